@@ -1,0 +1,15 @@
+# Source me (bash): the workspace environment for running heli rig processes.
+# Sets loopback-only DDS discovery and a domain id (keeps one you already set).
+_heli_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck disable=SC1091
+source "$_heli_root/.venv/bin/activate"
+set +u
+# shellcheck disable=SC1091
+source "$_heli_root/install/setup.bash"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+  ROS_DOMAIN_ID="$("$_heli_root/.venv/bin/python" -c 'import sys; sys.path.insert(0, "'"$_heli_root"'/tests"); from harness import pick_domain_id; print(pick_domain_id())')"
+  export ROS_DOMAIN_ID
+fi
+unset _heli_root

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Idempotent set-up used by both README commands:
+#   1. create .venv (Python 3.11+) if missing
+#   2. install requirements.txt when it changed since the last install (else no network)
+#   3. colcon build --symlink-install when the package layout changed
+# Then `source scripts/env.sh` gives the workspace environment.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+PY="${PYTHON:-python3}"
+
+if [ ! -x .venv/bin/python ]; then
+  echo "[setup] creating .venv with $($PY --version 2>&1)"
+  "$PY" -m venv .venv
+fi
+
+req_hash="$(sha256sum requirements.txt | cut -d' ' -f1)"
+if [ "$(cat .venv/.requirements.sha256 2>/dev/null || true)" != "$req_hash" ]; then
+  echo "[setup] installing requirements.txt into .venv"
+  .venv/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+  echo "$req_hash" > .venv/.requirements.sha256
+else
+  echo "[setup] requirements up to date"
+fi
+
+# Rebuild when the set of files under src/ or any package manifest changed
+# (python sources are symlinked, so edits need no rebuild).
+layout_hash="$( (find src -type f ! -path '*/__pycache__/*' ! -name '*.pyc' | LC_ALL=C sort; \
+  cat src/*/setup.py src/*/setup.cfg src/*/package.xml) | sha256sum | cut -d' ' -f1)"
+if [ ! -f install/setup.bash ] || [ "$(cat install/.layout.sha256 2>/dev/null || true)" != "$layout_hash" ]; then
+  echo "[setup] colcon build"
+  # shellcheck disable=SC1091
+  source .venv/bin/activate
+  colcon --log-base build/log build --symlink-install --base-paths src \
+    --event-handlers console_direct- summary+ >/dev/null
+  echo "$layout_hash" > install/.layout.sha256
+else
+  echo "[setup] workspace build up to date"
+fi

@@ -1,0 +1,1 @@
+"""Parameter files, graph launcher, rosbag2 recorder and offline review report."""

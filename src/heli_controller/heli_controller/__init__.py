@@ -1,0 +1,1 @@
+"""Discrete PID attitude controller with live-tunable parameters and reference profiles."""

@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "heli_controller"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
+        (f"share/{package_name}", ["package.xml"]),
+        (f"share/{package_name}/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="heli rig developers",
+    maintainer_email="heli-rig@example.com",
+    description="Discrete PID attitude controller with live-tunable parameters and reference profiles.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "pid_node = heli_controller.pid_node:main"
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""CEKF attitude estimator (TRIAD + gyro propagation): numpy core and node."""

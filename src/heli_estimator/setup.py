@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "heli_estimator"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
+        (f"share/{package_name}", ["package.xml"]),
+        (f"share/{package_name}/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="heli rig developers",
+    maintainer_email="heli-rig@example.com",
+    description="CEKF attitude estimator (TRIAD + gyro propagation): numpy core and node.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "cekf_node = heli_estimator.cekf_node:main"
+        ],
+    },
+)

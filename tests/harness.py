@@ -1,0 +1,269 @@
+"""Test harness for node tests: real processes over Fast DDS on loopback.
+
+- Every process gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the session's
+  ROS_DOMAIN_ID (chosen free per pytest session in conftest.py).
+- Processes start in their own process group; :meth:`Procs.stop_all` always
+  stops every one (SIGINT, then SIGKILL after a grace period).
+- Waiting is done on conditions with deadlines (:func:`wait_for`), never bare sleeps.
+- Each process writes to a log file that the conftest prints when a test fails.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+INSTALL = ROOT / "install"
+
+
+class Timeout(AssertionError):
+    """A waited-for condition did not become true before its deadline."""
+
+
+def wait_for(cond: Callable[[], Any], timeout: float, what: str, poll: float = 0.01) -> Any:
+    """Poll ``cond`` until it returns a truthy value or ``timeout`` s pass; return the value."""
+    deadline = time.monotonic() + timeout
+    while True:
+        v = cond()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            raise Timeout(f"timed out after {timeout:.1f} s waiting for {what}")
+        time.sleep(poll)
+
+
+def _domain_port_free(domain: int) -> bool:
+    """True if the Fast DDS discovery unicast port of participant 0 in ``domain`` is free."""
+    port = 7400 + 250 * domain + 10  # RTPS well-known port formula, PB=7400 DG=250 d1=10
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def pick_domain_id(rng: random.Random | None = None) -> int:
+    """A ROS_DOMAIN_ID in 1..100 whose discovery port is not in use on this machine."""
+    rng = rng or random.Random(os.getpid() ^ time.time_ns())
+    ids = list(range(1, 101))
+    rng.shuffle(ids)
+    for d in ids:
+        if _domain_port_free(d):
+            return d
+    raise RuntimeError("no free ROS domain id in 1..100")
+
+
+def ros_env(domain_id: int, extra: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment for a ROS child process: loopback discovery, the given domain."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    if extra:
+        env.update(extra)
+    return env
+
+
+def executable(pkg: str, name: str) -> Path:
+    """Path of an installed executable, where ``ros2 run pkg name`` finds it."""
+    p = INSTALL / pkg / "lib" / pkg / name
+    if not p.exists():
+        raise FileNotFoundError(f"{p} not found: run scripts/setup.sh (colcon build) first")
+    return p
+
+
+@dataclass
+class Proc:
+    """A started child process and its log."""
+
+    name: str
+    popen: subprocess.Popen
+    log_path: Path
+
+    def log(self) -> str:
+        """Everything the process wrote so far."""
+        try:
+            return self.log_path.read_text(errors="replace")
+        except FileNotFoundError:
+            return ""
+
+    def alive(self) -> bool:
+        """True while the process runs."""
+        return self.popen.poll() is None
+
+    def signal(self, sig: int) -> None:
+        """Send ``sig`` to the process group."""
+        if self.alive():
+            try:
+                os.killpg(self.popen.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def wait(self, timeout: float) -> int:
+        """Wait for exit; return the code (raises subprocess.TimeoutExpired)."""
+        return self.popen.wait(timeout=timeout)
+
+
+@dataclass
+class Procs:
+    """The processes of one test; stops them all at teardown."""
+
+    domain_id: int
+    log_dir: Path
+    procs: list[Proc] = field(default_factory=list)
+
+    def start(
+        self,
+        name: str,
+        argv: Sequence[str | os.PathLike],
+        env: dict[str, str] | None = None,
+        cwd: str | os.PathLike | None = None,
+    ) -> Proc:
+        """Start ``argv`` in its own process group with the ROS env of this session."""
+        log_path = self.log_dir / f"{len(self.procs):02d}_{name}.log"
+        f = open(log_path, "wb")  # noqa: SIM115 - kept open for the child's lifetime
+        p = subprocess.Popen(
+            [str(a) for a in argv],
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=ros_env(self.domain_id, env),
+            cwd=cwd,
+            start_new_session=True,
+        )
+        f.close()
+        proc = Proc(name, p, log_path)
+        self.procs.append(proc)
+        return proc
+
+    def node(self, pkg: str, exe: str, *ros_args: str, name: str | None = None, args: Sequence[str] = (), env: dict[str, str] | None = None) -> Proc:
+        """Start an installed executable like ``ros2 run pkg exe args --ros-args ros_args``."""
+        argv: list[str | os.PathLike] = [executable(pkg, exe), *args]
+        if ros_args:
+            argv += ["--ros-args", *ros_args]
+        return self.start(name or exe, argv, env=env)
+
+    def python(self, name: str, script: str | os.PathLike, *args: str, env: dict[str, str] | None = None) -> Proc:
+        """Start a Python helper script with this interpreter."""
+        return self.start(name, [sys.executable, str(script), *args], env=env)
+
+    def stop(self, proc: Proc, grace: float = 5.0) -> int | None:
+        """SIGINT, wait ``grace`` s, then SIGKILL. Returns the exit code."""
+        if proc.alive():
+            proc.signal(signal.SIGINT)
+            try:
+                return proc.wait(grace)
+            except subprocess.TimeoutExpired:
+                proc.signal(signal.SIGKILL)
+                return proc.wait(5.0)
+        return proc.popen.returncode
+
+    def stop_all(self) -> None:
+        """Stop every process started by this test, newest first."""
+        for p in reversed(self.procs):
+            self.stop(p)
+
+    def logs(self) -> str:
+        """All logs, for a failing test's report."""
+        return "\n".join(f"----- {p.name} (pid {p.popen.pid}, rc {p.popen.poll()}) -----\n{p.log()}" for p in self.procs)
+
+
+class RosProbe:
+    """An rclpy node inside the test process, in its own context, spun on a thread.
+
+    Use it to publish, subscribe, call services and set parameters of the nodes
+    under test. Collected messages are appended to lists under a lock.
+    """
+
+    def __init__(self, name: str = "probe", namespace: str = "/heli") -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - context shut down under us
+                if self._stop:
+                    return
+                raise
+
+    def collect(self, msg_type: type, topic: str, qos: Any = None) -> list[Any]:
+        """Subscribe and return the list that receives every message (arrival order)."""
+        from heli_msgs_py.qos import RELIABLE_SUB_QOS
+
+        out: list[Any] = []
+
+        def cb(m: Any) -> None:
+            with self.lock:
+                out.append(m)
+
+        self.node.create_subscription(msg_type, topic, cb, qos or RELIABLE_SUB_QOS)
+        return out
+
+    def publisher(self, msg_type: type, topic: str, qos: Any = None) -> Any:
+        """A publisher on ``topic`` with the contract QoS."""
+        from heli_msgs_py.qos import PUBLISHER_QOS
+
+        return self.node.create_publisher(msg_type, topic, qos or PUBLISHER_QOS)
+
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 10.0) -> Any:
+        """Call a service, waiting for it to appear; return the response."""
+        cli = self.node.create_client(srv_type, name)
+        wait_for(lambda: cli.service_is_ready(), timeout, f"service {name}")
+        fut = cli.call_async(request)
+        wait_for(fut.done, timeout, f"response of {name}")
+        return fut.result()
+
+    def set_parameters(self, node_fqn: str, params: dict[str, Any], timeout: float = 10.0) -> list[Any]:
+        """Set parameters through the node's real /set_parameters service; return the results."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        req = SetParameters.Request()
+        req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in params.items()]
+        return list(self.call(SetParameters, f"{node_fqn}/set_parameters", req, timeout).results)
+
+    def get_parameters(self, node_fqn: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
+        """Read parameters through the node's /get_parameters service."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        req = GetParameters.Request(names=names)
+        res = self.call(GetParameters, f"{node_fqn}/get_parameters", req, timeout)
+        return {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}
+
+    def close(self) -> None:
+        """Stop spinning and shut the context down."""
+        self._stop = True
+        self._thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
