@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import signal
@@ -110,10 +111,8 @@ class Proc:
     def signal(self, sig: int) -> None:
         """Send ``sig`` to the process group."""
         if self.alive():
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(self.popen.pid, sig)
-            except ProcessLookupError:
-                pass
 
     def wait(self, timeout: float) -> int:
         """Wait for exit; return the code (raises subprocess.TimeoutExpired)."""
@@ -152,7 +151,9 @@ class Procs:
         self.procs.append(proc)
         return proc
 
-    def node(self, pkg: str, exe: str, *ros_args: str, name: str | None = None, args: Sequence[str] = (), env: dict[str, str] | None = None) -> Proc:
+    def node(
+        self, pkg: str, exe: str, *ros_args: str, name: str | None = None, args: Sequence[str] = (), env: dict[str, str] | None = None
+    ) -> Proc:
         """Start an installed executable like ``ros2 run pkg exe args --ros-args ros_args``."""
         argv: list[str | os.PathLike] = [executable(pkg, exe), *args]
         if ros_args:
@@ -210,7 +211,7 @@ class RosProbe:
         while not self._stop and self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - context shut down under us
+            except Exception:
                 if self._stop:
                     return
                 raise

@@ -3,7 +3,7 @@
 <package format="3">
   <name>heli_msgs_py</name>
   <version>0.1.0</version>
-  <description>The heli rig contract in code: topic names, QoS, channel order, frames, units, message <-> numpy helpers, quaternion/Euler helpers.</description>
+  <description>The heli rig contract in code: topic names, QoS, channel order, frames, units, message-numpy helpers, quaternion/Euler helpers.</description>
   <maintainer email="heli-rig@example.com">heli rig developers</maintainer>
   <license>Apache-2.0</license>
 

@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = "heli_msgs_py"
@@ -16,11 +14,9 @@ setup(
     zip_safe=True,
     maintainer="heli rig developers",
     maintainer_email="heli-rig@example.com",
-    description="The heli rig contract in code: topic names, QoS, channel order, frames, units, message <-> numpy helpers, quaternion/Euler helpers.",
+    description="heli rig contract in code: topics, QoS, channels, frames, units, converters.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [
-            
-        ],
+        "console_scripts": [],
     },
 )

@@ -147,7 +147,7 @@ def _check(spec: Param, v: Any) -> str | None:
 
 def values_by_prefix(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
     """{'roll.p': 1, 'pitch.p': 2} with prefix 'roll.' -> {'p': 1}."""
-    return {k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)}
+    return {k[len(prefix) :]: v for k, v in values.items() if k.startswith(prefix)}
 
 
 def names(specs: Iterable[Param]) -> list[str]:

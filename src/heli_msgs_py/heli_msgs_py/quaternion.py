@@ -36,8 +36,7 @@ def check_unit(q: np.ndarray, tol: float = NORM_TOL) -> np.ndarray:
     bad = np.abs(n - 1.0) > tol
     if np.any(bad):
         raise QuaternionError(
-            f"quaternion is not unit norm (|q| = {np.atleast_1d(n)[np.atleast_1d(bad)][0]:.9g}, "
-            f"tolerance {tol:g}); normalise it first"
+            f"quaternion is not unit norm (|q| = {np.atleast_1d(n)[np.atleast_1d(bad)][0]:.9g}, tolerance {tol:g}); normalise it first"
         )
     return q
 
@@ -108,13 +107,19 @@ def to_matrix(q: np.ndarray) -> np.ndarray:
     w, x, y, z = np.moveaxis(q, -1, 0)
     r = np.stack(
         [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
         ],
         axis=-1,
     )
-    return r.reshape(q.shape[:-1] + (3, 3))
+    return r.reshape((*q.shape[:-1], 3, 3))
 
 
 def from_matrix(r: np.ndarray) -> np.ndarray:

@@ -1,0 +1,185 @@
+"""Discrete PID core (thesis section 2.7, eq. 2.21), no ROS.
+
+Eq. 2.21 (thesis)::
+
+    c[k] = c[0] + Kp e[k] + Ki Ts sum_{j=0}^{k-1} e[j] + Kd (e[k] - e[k-1]) / Ts
+
+implemented per sample k (dt = Ts, or the measured sample interval) as::
+
+    e[k]   = r[k] - y[k]                        (wrapped to (-pi, pi] for yaw)
+    P[k]   = Kp e[k]
+    I[k]   = Ki Ts sum_{j<k} e[j]               (the *term* is stored: Ki changes are bumpless)
+    D[k]   = Kd x'_f[k]   with x = e (derivative_on='error', eq. 2.21)
+             or -Kd y'_f[k] (derivative_on='measurement', default: no kick on a setpoint step)
+             x'_f = first-order filtered difference, tau_d x'_f' + x'_f = dx/dt, backward Euler:
+             x'_f[k] = (tau_d x'_f[k-1] + (x[k] - x[k-1])) / (tau_d + Ts)   (tau_d = 0: eq. 2.21)
+    u[k]   = P + I + D ;  output = clamp(u, u_clamp_min, u_clamp_max)
+    I[k+1] = clamp(I[k] + Ki Ts e[k] + AW, i_clamp_min, i_clamp_max)
+
+c[0] (the output bias of eq. 2.21) is the driver offset (driver.py). On the first sample
+after a reset x[k-1] = x[k] (no derivative). Anti-windup AW: 'none' (only the i clamps),
+'conditional_integration' (do not integrate while the output is saturated and the error
+pushes further into saturation), 'back_calculation' (AW = Ts/Tt (output - u), Tt =
+tracking_time_constant, 0 -> sqrt(Kd/Ki), or Kp/Ki without D). |e| <= error_deadband
+stops integration (control_toolbox semantics).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+from heli_msgs_py.units import wrap_angle
+
+INF = math.inf
+ANTIWINDUP_STRATEGIES: tuple[str, ...] = ("none", "back_calculation", "conditional_integration")
+DERIVATIVE_MODES: tuple[str, ...] = ("measurement", "error")
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Gains and options of one axis (names as control_toolbox's PidROS where it has one).
+
+    Units: error in rad, output in PID units (the driver maps it to a model input).
+    """
+
+    p: float = 0.0  # Kp, 1/rad
+    i: float = 0.0  # Ki, 1/(rad s)
+    d: float = 0.0  # Kd, s/rad
+    i_clamp_min: float = -INF  # bounds of the integral term (output units)
+    i_clamp_max: float = INF
+    u_clamp_min: float = -INF  # bounds of the output
+    u_clamp_max: float = INF
+    antiwindup_strategy: str = "none"
+    tracking_time_constant: float = 0.0  # Tt, s (back_calculation); 0 = default
+    error_deadband: float = 0.0  # rad; |e| <= deadband does not integrate
+    derivative_filter_time_constant: float = 0.0  # tau_d, s; 0 = raw difference (eq. 2.21)
+    derivative_on: str = "measurement"  # 'measurement' | 'error'
+    wrap: bool = False  # angle error wrapped to (-pi, pi] (yaw)
+
+    def validate(self) -> str | None:
+        """A reason why these gains are invalid, or None."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and math.isnan(v):
+                return f"{f.name} is NaN"
+        for name in ("p", "i", "d", "tracking_time_constant", "error_deadband", "derivative_filter_time_constant"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0:
+                return f"{name} must be finite and >= 0, got {v}"
+        if self.i_clamp_min > self.i_clamp_max:
+            return f"i_clamp_min ({self.i_clamp_min}) > i_clamp_max ({self.i_clamp_max})"
+        if self.u_clamp_min > self.u_clamp_max:
+            return f"u_clamp_min ({self.u_clamp_min}) > u_clamp_max ({self.u_clamp_max})"
+        if self.antiwindup_strategy not in ANTIWINDUP_STRATEGIES:
+            return f"antiwindup_strategy must be one of {list(ANTIWINDUP_STRATEGIES)}, got {self.antiwindup_strategy!r}"
+        if self.derivative_on not in DERIVATIVE_MODES:
+            return f"derivative_on must be one of {list(DERIVATIVE_MODES)}, got {self.derivative_on!r}"
+        return None
+
+    def tracking_tc(self) -> float:
+        """Tt of back-calculation (s): the parameter, or sqrt(Ti Td) = sqrt(Kd/Ki), or Ti = Kp/Ki."""
+        if self.tracking_time_constant > 0:
+            return self.tracking_time_constant
+        if self.i <= 0:
+            return INF
+        if self.d > 0:
+            return math.sqrt(self.d / self.i)
+        return self.p / self.i if self.p > 0 else 1.0
+
+
+@dataclass(frozen=True)
+class PidOutput:
+    """One sample of the PID state, fields in heli_msgs_py.channels.PID_STATE_FIELDS order."""
+
+    reference: float
+    measurement: float
+    error: float
+    p: float
+    i: float
+    d: float
+    output: float
+    saturated: bool
+
+    def values(self) -> list[float]:
+        """Values in PID_STATE_FIELDS order (saturated as 0.0 / 1.0)."""
+        return [self.reference, self.measurement, self.error, self.p, self.i, self.d, self.output, float(self.saturated)]
+
+
+class Pid:
+    """One discrete PID axis. ``update`` once per sample."""
+
+    def __init__(self, gains: PidGains | None = None) -> None:
+        self._g = PidGains()
+        self.set_gains(gains or PidGains())
+        self.reset()
+
+    @property
+    def gains(self) -> PidGains:
+        """Current gains."""
+        return self._g
+
+    @property
+    def i_term(self) -> float:
+        """Integral term I[k] the next update will use (output units)."""
+        return self._i
+
+    def set_gains(self, gains: PidGains) -> None:
+        """Replace the gains (raises ValueError with the reason if invalid).
+
+        Bumpless: the stored integral *term* is kept (only re-clamped to the new i clamps),
+        so a change of Ki does not move the output; changes of Kp/Kd act on the next sample.
+        """
+        reason = gains.validate()
+        if reason:
+            raise ValueError(reason)
+        self._g = gains
+        if hasattr(self, "_i"):
+            self._i = min(max(self._i, gains.i_clamp_min), gains.i_clamp_max)
+
+    def update_gains(self, **changes: object) -> None:
+        """``set_gains(replace(gains, **changes))``."""
+        self.set_gains(replace(self._g, **changes))
+
+    def reset(self, i_term: float = 0.0) -> None:
+        """Integrator reset (to ``i_term``) and forget the derivative history."""
+        self._i = min(max(float(i_term), self._g.i_clamp_min), self._g.i_clamp_max)
+        self._x_prev: float | None = None  # e[k-1] or y[k-1]
+        self._dx_f = 0.0  # filtered derivative of x (1/s units of x)
+
+    def update(self, reference: float, measurement: float, dt: float) -> PidOutput:
+        """One sample: returns the state incl. the (clamped) output. ``dt`` in s, > 0."""
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be finite and > 0, got {dt}")
+        g = self._g
+        e = reference - measurement
+        if g.wrap:
+            e = wrap_angle(e)
+        x = e if g.derivative_on == "error" else measurement
+        if self._x_prev is None:
+            dx = 0.0
+        else:
+            dx = x - self._x_prev
+            if g.wrap:
+                dx = wrap_angle(dx)
+        self._x_prev = x
+        tau = g.derivative_filter_time_constant
+        self._dx_f = (tau * self._dx_f + dx) / (tau + dt)
+        p_term = g.p * e
+        i_term = self._i
+        d_term = g.d * self._dx_f if g.derivative_on == "error" else -g.d * self._dx_f
+        u = p_term + i_term + d_term
+        out = min(max(u, g.u_clamp_min), g.u_clamp_max)
+        saturated = out != u
+
+        # integral for the next sample (eq. 2.21: the sum runs to k-1)
+        inc = g.i * dt * e if abs(e) > g.error_deadband else 0.0
+        if g.antiwindup_strategy == "conditional_integration":
+            if saturated and inc * (u - out) > 0:
+                inc = 0.0
+        elif g.antiwindup_strategy == "back_calculation":
+            tt = g.tracking_tc()
+            if math.isfinite(tt):
+                inc += min(dt / tt, 1.0) * (out - u)  # factor <= 1: never over-corrects
+        self._i = min(max(self._i + inc, g.i_clamp_min), g.i_clamp_max)
+        return PidOutput(float(reference), float(measurement), float(e), p_term, i_term, d_term, out, saturated)
