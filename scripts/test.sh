@@ -7,7 +7,7 @@ bash scripts/setup.sh
 # shellcheck disable=SC1091
 source scripts/env.sh
 echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
-ruff check src tests bench scripts
+ruff check .
 export HELI_TEST_DOMAIN_ID="$ROS_DOMAIN_ID"
 set +e
 python -m pytest "$@"
