@@ -17,13 +17,16 @@ setup(
     zip_safe=True,
     maintainer="heli rig developers",
     maintainer_email="heli-rig@example.com",
-    description="Real rig interface: serial (Arduino) and I2C (Raspberry Pi) backends, calibration, actuator mapping, fail-safe watchdog, calibration tool.",
+    description=(
+        "Real rig interface: serial (Arduino) and I2C (Raspberry Pi) backends, calibration, "
+        "actuator mapping, fail-safe watchdog, calibration tool."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "interface_node = heli_interface.interface_node:main",
             "calibrate = heli_interface.calibrate:main",
-            "firmware_emulator = heli_interface.firmware_emulator:main"
+            "firmware_emulator = heli_interface.firmware_emulator:main",
         ],
     },
 )

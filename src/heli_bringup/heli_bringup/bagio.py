@@ -10,10 +10,9 @@ Jazzy, storage MCAP) and adds what the recorder needs:
   after a SIGKILL everything written up to the last flush is still readable
   (the file then has no summary/footer and the bag no metadata.yaml).
 
-Reading: :func:`iter_raw` yields ``(topic, msgtype, log_time_ns, cdr_bytes)`` from a bag
-folder with metadata.yaml (rosbags ``Reader``), or — when metadata.yaml is missing, as
-after a SIGKILL — straight from the ``.mcap`` file(s) with the ``mcap`` stream reader,
-stopping cleanly at a truncated tail.
+Reading: :func:`iter_raw` yields ``(topic, msgtype, log_time_ns, publish_time_ns, cdr)``
+straight from the ``.mcap`` file(s) with the ``mcap`` stream reader, for a closed bag and
+for one without metadata.yaml (after a SIGKILL) alike, stopping cleanly at a truncated tail.
 """
 
 from __future__ import annotations
@@ -130,10 +129,44 @@ class BagWriter:
         self._conns[topic] = conn
         self.counts[topic] = 0
 
-    def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
-        """Append one serialized (CDR) message of a registered topic."""
-        self._w.write(self._conns[topic], int(log_time_ns), data)
+    def write(self, topic: str, log_time_ns: int, data: bytes | memoryview, publish_time_ns: int | None = None) -> None:
+        """Append one serialized (CDR) message of a registered topic.
+
+        ``log_time_ns``: when it was received (rosbag2's recv_timestamp); ``publish_time_ns``:
+        when it was sent (the DDS source timestamp, rosbag2's send_timestamp), default = log time.
+        """
+        conn = self._conns[topic]
+        if publish_time_ns is None or publish_time_ns == log_time_ns:
+            self._w.write(conn, int(log_time_ns), data)
+        else:
+            self._write_mcap(conn, int(log_time_ns), int(publish_time_ns), data)
         self.counts[topic] += 1
+
+    def _write_mcap(self, conn, log_ns: int, pub_ns: int, data: bytes | memoryview) -> None:
+        """rosbags' McapWriter.write with a distinct MCAP publish_time (its own writes log = publish)."""
+        from io import BytesIO
+
+        from rosbags.rosbag2.storage_mcap import write_record, write_uint16, write_uint32, write_uint64
+
+        w, st = self._w, self._w.storage
+        st.message_start_time = min(log_ns, st.message_start_time)
+        st.message_end_time = max(log_ns, st.message_end_time)
+        st.channel_stats[conn.id] += 1
+        st.chunk.message_start_time = min(log_ns, st.chunk.message_start_time)
+        st.chunk.message_end_time = max(log_ns, st.chunk.message_end_time)
+        st.chunk.msgs[conn.id].append((log_ns, st.chunk.bio.tell()))
+        rec = BytesIO()
+        write_uint16(rec, conn.id)
+        write_uint32(rec, 0)  # sequence
+        write_uint64(rec, log_ns)
+        write_uint64(rec, pub_ns)
+        rec.write(data)
+        write_record(st.chunk.bio, 0x05, rec)
+        if st.chunk.bio.tell() > 2**20:
+            st.close_chunk()
+        w.counts[conn.id] += 1
+        w.min_timestamp = min(log_ns, w.min_timestamp)
+        w.max_timestamp = max(log_ns, w.max_timestamp)
 
     def flush(self) -> None:
         """Close the pending MCAP chunk (if it holds messages) and flush the file to the OS.
@@ -171,27 +204,20 @@ def has_metadata(bag: str | Path) -> bool:
     return p.is_dir() and (p / "metadata.yaml").exists()
 
 
-def iter_raw(bag: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
-    """Yield ``(topic, msgtype, log_time_ns, cdr)`` for every message of the bag.
+def iter_raw(bag: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, int, bytes]]:
+    """Yield ``(topic, msgtype, log_time_ns, publish_time_ns, cdr)`` for every message of the bag.
 
-    A cleanly closed bag is read with rosbags' ``Reader`` (log-time order); a bag
-    without metadata.yaml (recorder killed) is streamed from its .mcap file(s) in file
-    order, up to the last complete record.
+    Streams the bag's .mcap file(s) in file (= write) order with the ``mcap`` stream reader,
+    so a bag without metadata.yaml and MCAP summary (recorder killed) reads like a closed
+    one, up to the last complete record. (rosbags' Reader needs metadata.yaml and drops
+    the MCAP publish_time.)
     """
     want = set(topics) if topics is not None else None
-    if has_metadata(bag):
-        from rosbags.rosbag2 import Reader
-
-        with Reader(Path(bag)) as r:
-            conns = [c for c in r.connections if want is None or c.topic in want]
-            for c, t, data in r.messages(connections=conns):
-                yield c.topic, c.msgtype, int(t), bytes(data)
-        return
     for f in mcap_files(bag):
         yield from _iter_mcap_stream(f, want)
 
 
-def _iter_mcap_stream(path: Path, want: set[str] | None) -> Iterator[tuple[str, str, int, bytes]]:
+def _iter_mcap_stream(path: Path, want: set[str] | None) -> Iterator[tuple[str, str, int, int, bytes]]:
     """Stream an MCAP file that may lack its summary and footer (truncated tail tolerated)."""
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
@@ -206,7 +232,7 @@ def _iter_mcap_stream(path: Path, want: set[str] | None) -> Iterator[tuple[str, 
                 rec = next(it)
             except StopIteration:
                 return
-            except Exception:  # noqa: BLE001 - any parse error at the end
+            except Exception:
                 return  # truncated tail after a SIGKILL: stop at the last complete record
             if isinstance(rec, Schema):
                 schemas[rec.id] = rec.name
@@ -215,7 +241,7 @@ def _iter_mcap_stream(path: Path, want: set[str] | None) -> Iterator[tuple[str, 
             elif isinstance(rec, Message):
                 topic, msgtype = channels.get(rec.channel_id, ("", ""))
                 if topic and (want is None or topic in want):
-                    yield topic, msgtype, int(rec.log_time), bytes(rec.data)
+                    yield topic, msgtype, int(rec.log_time), int(rec.publish_time), bytes(rec.data)
 
 
 def deserialize(data: bytes, msgtype: str):

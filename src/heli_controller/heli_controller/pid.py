@@ -128,14 +128,19 @@ class Pid:
         """Replace the gains (raises ValueError with the reason if invalid).
 
         Bumpless: the stored integral *term* is kept (only re-clamped to the new i clamps),
-        so a change of Ki does not move the output; changes of Kp/Kd act on the next sample.
+        so a change of Ki does not move the output; changes of Kp/Kd act on the next sample;
+        switching derivative_on restarts the derivative (no kick).
         """
         reason = gains.validate()
         if reason:
             raise ValueError(reason)
+        old = self._g
         self._g = gains
         if hasattr(self, "_i"):
             self._i = min(max(self._i, gains.i_clamp_min), gains.i_clamp_max)
+            if gains.derivative_on != old.derivative_on:  # x changes meaning (e <-> y): no kick
+                self._x_prev = None
+                self._dx_f = 0.0
 
     def update_gains(self, **changes: object) -> None:
         """``set_gains(replace(gains, **changes))``."""

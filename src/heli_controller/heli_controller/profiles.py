@@ -54,7 +54,8 @@ class StepProfile:
 
 def from_thesis_deg(steps: Sequence[tuple[float, float, float, float]], duration: float) -> StepProfile:
     """Steps given as (t, phi, theta, psi) in the thesis' z-down degrees -> FLU radians."""
-    return StepProfile(tuple((float(t), r * DEG, -p * DEG, -y * DEG) for t, r, p, y in steps), float(duration))
+    # (+ 0.0 turns -0.0 into 0.0)
+    return StepProfile(tuple((float(t), r * DEG + 0.0, -p * DEG + 0.0, -y * DEG + 0.0) for t, r, p, y in steps), float(duration))
 
 
 # (t [s], phi, theta, psi [deg, thesis z-down]) -- reconstruction of fig. 4.13 (see module doc)
@@ -64,11 +65,11 @@ FIG_4_13 = from_thesis_deg(
         (20.0, 0.0, 10.0, 20.0),  # pitch step
         (30.0, 10.0, 10.0, 20.0),  # roll step
         (40.0, -10.0, -10.0, -20.0),  # all three together at t = 40 s
-        (50.0, 0.0, -10.0, -20.0),  # back to zero at different instants
-        (55.0, 0.0, 0.0, -20.0),
-        (60.0, 0.0, 0.0, 0.0),
+        (48.0, -10.0, -10.0, 0.0),  # back to zero at different instants (yaw, pitch, roll:
+        (51.0, -10.0, 0.0, 0.0),  # slowest-settling axis first), each axis holding every
+        (54.0, 0.0, 0.0, 0.0),  # reference >= 6 s, so the profile fits the 60 s main job
     ),
-    duration=70.0,
+    duration=60.0,
 )
 
 ZERO = StepProfile((), 0.0)

@@ -1,1 +1,2 @@
-"""Real rig interface: serial (Arduino) and I2C (Raspberry Pi) backends, calibration, actuator mapping, fail-safe watchdog, calibration tool."""
+"""Real rig interface: serial (Arduino) and I2C (Raspberry Pi) backends, calibration,
+actuator mapping, fail-safe watchdog, calibration tool."""

@@ -168,7 +168,7 @@ class CommandFormat:
         else:
             if len(text) != 5 * n:
                 raise ValueError(f"command line of {len(text)} chars, expected {5 * n}: {text!r}")
-            fields = [text[5 * i: 5 * i + 5] for i in range(n)]
+            fields = [text[5 * i : 5 * i + 5] for i in range(n)]
         if len(fields) != n or not all(re.fullmatch(r"\d\d\.\d\d", f) for f in fields):
             raise ValueError(f"malformed command line {text!r}")
         return {c: float(f) for c, f in zip(self.order, fields, strict=True)}

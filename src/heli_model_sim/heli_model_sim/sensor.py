@@ -94,3 +94,37 @@ class SimulatedSen10724:
         else:
             g = g + self.gyro_bias
         return self._quantise(self.board.si_to_raw(g, a, m))
+
+
+def load_sensor_config(path: str | None = None) -> tuple[Sen10724Calibration, SensorNoise]:
+    """Board truth and noise of the simulated board from ``config/sen10724_sim.yaml`` (or ``path``).
+
+    The file has two mappings: ``board`` (Sen10724Calibration.from_dict form: the board's
+    true bias / scale / soft-iron / axis map) and ``noise`` (SensorNoise fields).
+    """
+    import yaml
+
+    from heli_model_sim.model_params import default_config_file
+
+    p = path or default_config_file("sen10724_sim.yaml")
+    with open(p, encoding="utf-8") as f:
+        data = yaml.safe_load(f) or {}
+    unknown = set(data) - {"board", "noise"}
+    if unknown:
+        raise ValueError(f"{p}: unknown section(s) {sorted(unknown)}; expected board, noise")
+    return Sen10724Calibration.from_dict(data.get("board") or {}), SensorNoise.from_dict(data.get("noise") or {})
+
+
+def si_covariances(noise: SensorNoise, cal: Sen10724Calibration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Diagonal covariances (gyro, accel, mag) in SI of the calibrated outputs: white noise
+    variance plus the quantisation variance (1 count^2 / 12) mapped through ``cal``."""
+
+    def quant(sc: Any) -> np.ndarray:
+        full = sc.full
+        return (full**2).sum(axis=1) / 12.0
+
+    return (
+        noise.gyro_std**2 + quant(cal.gyro),
+        noise.accel_std**2 + quant(cal.accel),
+        noise.mag_std**2 + quant(cal.mag),
+    )

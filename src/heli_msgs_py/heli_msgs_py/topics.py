@@ -9,6 +9,8 @@ from __future__ import annotations
 NAMESPACE = "/heli"
 
 IMU_RAW = "imu/data_raw"  # sensor_msgs/Imu, interface or plant -> estimator
+# std_msgs/Int32MultiArray, 9 signed SEN-10724 counts (sen10724.RAW_FIELDS order), interface -> recorder / calibrate
+IMU_RAW_COUNTS = "imu/raw_counts"
 MAG = "imu/mag"  # sensor_msgs/MagneticField, tesla, same stamp as its Imu sample
 ATTITUDE = "attitude"  # geometry_msgs/QuaternionStamped, body in reference frame
 IMU_DATA = "imu/data"  # sensor_msgs/Imu with estimated orientation (imu_tools style)

@@ -1,0 +1,58 @@
+"""Lockstep speed of the whole graph: sim seconds per wall second for the fig. 4.13 scenario.
+
+    source scripts/env.sh && python bench/bench_bringup.py [--duration 60] [--out DIR]
+
+Runs ``launch_rig`` (plant lockstep, cekf, pid, recorder as processes) and prints the
+sim/wall ratio measured by the launcher from /clock (wall time from the plant's start to
+the scenario's end; start-up and the review are excluded), plus the review's key figures.
+Target (issue 7): >= 10x real time on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / "install" / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="sim s")
+    ap.add_argument("--out", default="", help="run folder (default: a temporary one)")
+    a = ap.parse_args()
+    out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_bringup_")) / "run"
+    t0 = time.monotonic()
+    p = subprocess.run([str(LAUNCH), "--duration", str(a.duration), "--out", str(out)], capture_output=True, text=True)
+    total = time.monotonic() - t0
+    sys.stdout.write(p.stdout)
+    sys.stderr.write(p.stderr[-4000:])
+    m = re.search(r"ran ([\d.]+) s of sim time in ([\d.]+) s wall \(([\d.]+)x real time\)", p.stdout)
+    if not m:
+        print(f"bench_bringup: no speed line from launch_rig (rc {p.returncode})", file=sys.stderr)
+        return 1
+    sim_s, wall_s, ratio = map(float, m.groups())
+    print("\n=== bench_bringup: lockstep speed ===")
+    print(f"sim time            : {sim_s:.2f} s")
+    print(f"wall time (loop)    : {wall_s:.2f} s   (whole command incl. start-up and review: {total:.1f} s)")
+    print(f"speed               : {ratio:.2f} sim s / wall s   (target >= 10)  -> {'OK' if ratio >= 10 else 'BELOW TARGET'}")
+    mj = out / "report" / "metrics.json"
+    if mj.exists():
+        res = json.loads(mj.read_text())
+        lp = res.get("loop", {})
+        print(f"missed samples      : {lp.get('missed_samples')}   latency p50/p99 ms: "
+              f"{lp.get('latency_ms', {}).get('p50')}/{lp.get('latency_ms', {}).get('p99')}")
+        print(f"checks              : {res.get('checks')}")
+    print(f"launch_rig rc       : {p.returncode}; run folder {out}")
+    return 0 if p.returncode == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""Estimator benchmark: CEKF (tuned, thesis settings, gyro-only, TRIAD-only) vs ahrs / imufusion.
+
+    python bench/bench_estimator.py [--ablation] [--scenarios a,b]
+
+Same deterministic synthetic SEN-10724 samples for every filter (bench/estimator_scenarios.py).
+Errors (deg) scored after the 20 s alignment window: total = quaternion angle, rp =
+tilt (angle between true and estimated vertical), yaw = rotation about the vertical.
+CEKF rows in the rig frame are scored against the truth relative to the initial
+attitude; ENU rows (CEKF enu and every peer) against the ENU truth. us = median
+wall time of one update call (after alignment), this machine, this run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import estimator_peers as peers  # noqa: E402
+import estimator_scenarios as sc  # noqa: E402
+
+from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig, load_profile  # noqa: E402
+
+CONFIG_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src", "heli_estimator", "config")
+
+
+def run_cekf(s: sc.Scenario, cfg: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
+    est = AttitudeEstimator(cfg)
+    n = len(s.t)
+    out = np.empty((n, 4))
+    cost = np.empty(n)
+    t, g, a, m = s.t.tolist(), s.gyro.tolist(), s.accel.tolist(), s.mag.tolist()
+    for k in range(n):
+        t0 = time.perf_counter_ns()
+        out[k] = est.step(t[k], g[k], a[k], m[k])
+        cost[k] = time.perf_counter_ns() - t0
+    return out, cost / 1000.0
+
+
+def score(s: sc.Scenario, q: np.ndarray, cost: np.ndarray, frame: str) -> dict[str, float]:
+    k = s.t >= s.score_from
+    truth = s.q_true_rig if frame == "rig" else s.q_true
+    e = {key: np.degrees(v) for key, v in sc.errors(q[k], truth[k]).items()}
+    rms = {key: float(np.sqrt(np.mean(v**2))) for key, v in e.items()}
+    mx = {key: float(np.max(v)) for key, v in e.items()}
+    return {"rms": rms["total"], "max": mx["total"], "rp_rms": rms["rp"], "rp_max": mx["rp"], "yaw_rms": rms["yaw"], "yaw_max": mx["yaw"],
+            "us": float(np.median(cost[k])), "final": float(np.mean(e["total"][-500:]))}
+
+
+def filters(ablation: bool) -> list[tuple[str, str, object]]:
+    default = load_profile(os.path.join(CONFIG_DIR, "cekf.yaml"))
+    thesis = load_profile(os.path.join(CONFIG_DIR, "thesis.yaml"))
+    rows: list[tuple[str, str, object]] = [
+        ("CEKF default (rig)", "rig", default),
+        ("CEKF default (enu)", "enu", replace(default, reference_frame="enu")),
+        ("CEKF thesis annex III", "rig", thesis),
+        ("gyro_only", "rig", replace(default, mode="gyro_only")),
+        ("triad_only", "rig", replace(default, mode="triad_only")),
+    ]
+    if ablation:
+        rows += [
+            ("- no gates, no vib. model", "rig", replace(default, gates=False, accel_noise_tau=0.0)),
+            ("- no gates", "rig", replace(default, gates=False)),
+            ("- no vibration model", "rig", replace(default, accel_noise_tau=0.0)),
+            ("- S = 0 (use_s false)", "rig", replace(default, use_s=False)),
+            ("+ online gyro bias", "rig", replace(default, gyro_bias_online=True)),
+            ("+ Black TRIAD", "rig", replace(default, triad_variant="black")),
+            ("thesis + gates + vib.", "rig", replace(thesis, gates=True, accel_noise_tau=1.0)),
+        ]
+    rows += [("ahrs EKF", "enu", "ekf"), ("ahrs Madgwick", "enu", "madgwick"), ("ahrs Mahony", "enu", "mahony"),
+             ("imufusion (rejection)", "enu", "fusion"), ("imufusion (default)", "enu", "fusion_default")]
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ablation", action="store_true", help="also run the beyond-thesis ablations")
+    ap.add_argument("--scenarios", default=",".join(sc.SCENARIOS))
+    args = ap.parse_args()
+    print("| scenario | filter | RMS | max | rp RMS | rp max | yaw RMS | yaw max | us/update |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    summary: dict[str, dict[str, dict[str, float]]] = {}
+    for name in args.scenarios.split(","):
+        s = sc.make(name)
+        summary[name] = {}
+        for label, frame, f in filters(args.ablation):
+            if isinstance(f, EstimatorConfig):
+                q, cost = run_cekf(s, f)
+            elif f == "ekf":
+                q, cost = peers.run_ahrs_ekf(sc.DT, s.gyro, s.accel, s.mag, sc.M_ENU)
+            elif f == "madgwick":
+                q, cost = peers.run_madgwick(sc.DT, s.gyro, s.accel, s.mag)
+            elif f == "mahony":
+                q, cost = peers.run_mahony(sc.DT, s.gyro, s.accel, s.mag)
+            else:
+                q, cost = peers.run_imufusion(sc.DT, s.gyro, s.accel, s.mag, tuned=(f == "fusion"))
+            r = score(s, q, cost, frame)
+            summary[name][label] = r
+            print(f"| {name} | {label} | {r['rms']:.2f} | {r['max']:.2f} | {r['rp_rms']:.2f} | {r['rp_max']:.2f} | "
+                  f"{r['yaw_rms']:.2f} | {r['yaw_max']:.2f} | {r['us']:.1f} |", flush=True)
+    if "static" in summary:
+        print("\nstatic convergence check (mean error of the last 10 s, deg; < 2 deg = converged, frames right):")
+        for label, r in summary["static"].items():
+            print(f"  {label:28s} {r['final']:7.3f}  {'ok' if r['final'] < 2.0 else 'NOT CONVERGED'}")
+    print("\nCEKF default vs best peer (RMS deg) and cost ratio to ahrs EKF:")
+    peer_labels = ("ahrs EKF", "ahrs Madgwick", "ahrs Mahony", "imufusion (rejection)", "imufusion (default)")
+    for name, rows in summary.items():
+        best = min(peer_labels, key=lambda p: rows[p]["rms"])
+        c = rows["CEKF default (rig)"]
+        print(f"  {name:16s} CEKF {c['rms']:.3f} (enu {rows['CEKF default (enu)']['rms']:.3f}) | best peer {best} {rows[best]['rms']:.3f} | "  # noqa: E501
+              f"thesis settings {rows['CEKF thesis annex III']['rms']:.3f} | us CEKF/EKF {c['us']:.1f}/{rows['ahrs EKF']['us']:.1f} = {c['us'] / rows['ahrs EKF']['us']:.2f}")  # noqa: E501
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,116 @@
+"""Real-time mode at 50 Hz: latency, misses and memory of every node over a long run.
+
+    source scripts/env.sh && python bench/bench_realtime.py [--duration 600] [--sample 5] [--out DIR]
+
+Runs ``launch_rig --realtime --duration D`` (the whole graph as processes), samples the
+resident set size (VmRSS) of each node process (children of launch_rig, named by their
+``__node:=`` argument) every ``--sample`` s, then prints from the review: sensor-to-command
+latency p50/p99/max (recorder wall clock; target p99 < 5 ms) and missed samples
+(target 0), and per node the RSS after warm-up (first 10 % of the run), at the end, the
+maximum, and the least-squares slope in MiB/min (target: no growth).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / "install" / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
+
+
+def children(ppid: int) -> dict[str, int]:
+    """{node name: pid} of the processes whose parent is ``ppid``."""
+    out: dict[str, int] = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            if int(stat.rsplit(")", 1)[1].split()[1]) != ppid:
+                continue
+            cmd = (d / "cmdline").read_bytes().split(b"\0")
+        except (OSError, ValueError, IndexError):
+            continue
+        names = [c.decode()[len("__node:="):] for c in cmd if c.startswith(b"__node:=")]
+        if names:
+            out[names[0]] = int(d.name)
+    return out
+
+
+def rss_mib(pid: int) -> float | None:
+    """VmRSS of ``pid`` in MiB."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=600.0, help="s of (real) time")
+    ap.add_argument("--sample", type=float, default=5.0, help="RSS sampling period, s")
+    ap.add_argument("--out", default="", help="run folder (default: a temporary one)")
+    a = ap.parse_args()
+    out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_realtime_")) / "run"
+    p = subprocess.Popen([str(LAUNCH), "--realtime", "--duration", str(a.duration), "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    series: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    t0 = time.monotonic()
+    lines: list[str] = []
+    import threading
+
+    reader = threading.Thread(target=lambda: lines.extend(iter(p.stdout.readline, "")), daemon=True)
+    reader.start()
+    while p.poll() is None:
+        now = time.monotonic() - t0
+        for name, pid in children(p.pid).items():
+            r = rss_mib(pid)
+            if r is not None:
+                series[name].append((now, r))
+        time.sleep(a.sample)
+    reader.join(timeout=5)
+    sys.stdout.write("".join(lines))
+    print(f"\n=== bench_realtime: {a.duration:.0f} s at 50 Hz, real-time pacing ===")
+    mj = out / "report" / "metrics.json"
+    if mj.exists():
+        res = json.loads(mj.read_text())
+        lp = res.get("loop", {})
+        la = lp.get("latency_ms", {})
+        p99 = la.get("p99")
+        print(f"latency (ms)        : p50 {la.get('p50')}  p99 {p99}  max {la.get('max')}  n {la.get('n')}"
+              f"   (target p99 < 5) -> {'OK' if p99 is not None and p99 < 5 else 'FAIL'}")
+        print(f"missed samples      : {lp.get('missed_samples')} (gaps {lp.get('sample_gaps')}, reported {lp.get('reported_misses')},"
+              f" late commands {lp.get('late_commands')}, unanswered {lp.get('unanswered_samples')})")
+        print(f"checks              : {res.get('checks')}")
+    m = re.search(r"ran ([\d.]+) s of sim time in ([\d.]+) s wall", "".join(lines))
+    if m:
+        print(f"sim / wall          : {m.group(1)} s / {m.group(2)} s")
+    print("RSS per node (MiB)  : after warm-up, end, max, slope MiB/min")
+    for name, pts in sorted(series.items()):
+        t = np.array([x for x, _ in pts])
+        r = np.array([y for _, y in pts])
+        warm = t >= 0.1 * t[-1] if t.size else t
+        if warm.sum() >= 2:
+            slope = float(np.polyfit(t[warm] / 60.0, r[warm], 1)[0])
+            print(f"  {name:10s}: {r[warm][0]:8.1f} {r[-1]:8.1f} {r.max():8.1f} {slope:+8.3f}  ({warm.sum()} samples)")
+        else:
+            print(f"  {name:10s}: too few samples ({len(pts)})")
+    print(f"launch_rig rc       : {p.returncode}; run folder {out}")
+    return 0 if p.returncode == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

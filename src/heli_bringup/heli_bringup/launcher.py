@@ -1,0 +1,463 @@
+"""launch_rig: the whole closed loop as separate processes, recorded and reviewed.
+
+    launch_rig [--hardware --link /dev/ttyUSB0] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
+               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review]
+
+Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
+others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
+except the recorder (wall log times) and the plant (it owns /clock). ``--hardware``:
+interface_node instead of plant_node, no sim time; nothing else changes.
+Every process gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and one ROS_DOMAIN_ID (yours,
+or a free one), its package's params file(s) then heli_bringup's scenario file
+(``--ros-args --params-file``), and a log under DIR/logs/.
+The run ends after ``--duration`` s of sim time (watching /clock; wall time on hardware)
+or on Ctrl-C. Stop order: in simulation the plant first (time stops, no lockstep misses),
+on hardware the controller first (the interface's watchdog puts the rig in fail-safe);
+the recorder always last so the bag is closed. A node that dies is reported with the end
+of its log and the run exits non-zero. Then the review writes DIR/report/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime as _dt
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from heli_msgs_py import topics as T
+
+PKG = "heli_bringup"
+
+
+# ----------------------------------------------------------------------------- environment
+
+
+def _domain_port_free(domain: int) -> bool:
+    """Fast DDS discovery unicast port of participant 0 in ``domain`` is free on loopback."""
+    port = 7400 + 250 * domain + 10
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def pick_domain_id() -> int:
+    """ROS_DOMAIN_ID from the environment, else a free one in 1..100."""
+    env = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if env:
+        return int(env)
+    ids = list(range(1, 101))
+    random.Random(os.getpid() ^ time.time_ns()).shuffle(ids)
+    for d in ids:
+        if _domain_port_free(d):
+            return d
+    raise RuntimeError("no free ROS domain id in 1..100")
+
+
+def ros_env(domain_id: int) -> dict[str, str]:
+    """Environment of every child: loopback discovery, one domain, Fast DDS, unbuffered."""
+    env = dict(os.environ)
+    env.update(
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_DOMAIN_ID=str(domain_id),
+        RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
+        PYTHONUNBUFFERED="1",
+        RCUTILS_COLORIZED_OUTPUT="0",
+    )
+    return env
+
+
+def share_dir(pkg: str) -> Path | None:
+    """share/<pkg> of the installed package (None if not installed)."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        return Path(get_package_share_directory(pkg))
+    except PackageNotFoundError:
+        return None
+
+
+def prefix_dir(pkg: str) -> Path | None:
+    """Install prefix of ``pkg``."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        return Path(get_package_prefix(pkg))
+    except PackageNotFoundError:
+        return None
+
+
+def executable(pkg: str, exe: str) -> Path:
+    """install/<pkg>/lib/<pkg>/<exe>, where ``ros2 run`` finds it."""
+    pre = prefix_dir(pkg)
+    p = pre / "lib" / pkg / exe if pre else None
+    if p is None or not p.exists():
+        raise FileNotFoundError(f"executable {exe} of package {pkg} not installed (looked at {p}); run scripts/setup.sh")
+    return p
+
+
+def is_params_file(path: Path, node_names: tuple[str, ...]) -> bool:
+    """True if ``path`` is a ROS params file (``/**:`` or the node's name -> ros__parameters)."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError):
+        return False
+    if not isinstance(doc, dict):
+        return False
+    keys = {"/**", *node_names, *(f"/{T.NAMESPACE.strip('/')}/{n}" for n in node_names), f"{T.NAMESPACE}/**"}
+    return any(k in keys and isinstance(v, dict) and "ros__parameters" in v for k, v in doc.items())
+
+
+def package_params(pkg: str, node: str, exe: str) -> list[Path]:
+    """The package's own params file(s): ``<node>.yaml`` / ``<exe>.yaml`` if present and in
+    params form, else every params-form YAML in share/<pkg>/config."""
+    sd = share_dir(pkg)
+    if sd is None or not (sd / "config").is_dir():
+        return []
+    stem = exe.removesuffix("_node")
+    files = sorted((sd / "config").glob("*.yaml"))
+    named = [f for f in files if f.stem in (node, exe, stem) and is_params_file(f, (node, exe))]
+    return named or [f for f in files if is_params_file(f, (node, exe))]
+
+
+# ----------------------------------------------------------------------------- processes
+
+
+@dataclass
+class NodeSpec:
+    """One process of the graph."""
+
+    name: str
+    pkg: str
+    exe: str
+    params_files: list[Path] = field(default_factory=list)
+    params: dict[str, str] = field(default_factory=dict)
+    args: list[str] = field(default_factory=list)
+
+    def argv(self) -> list[str]:
+        """Command line: executable, args, --ros-args (namespace, name, params files, -p ...)."""
+        a = [str(executable(self.pkg, self.exe)), *self.args, "--ros-args", "-r", f"__ns:={T.NAMESPACE}", "-r", f"__node:={self.name}"]
+        for f in self.params_files:
+            a += ["--params-file", str(f)]
+        for k, v in self.params.items():
+            a += ["-p", f"{k}:={v}"]
+        return a
+
+
+@dataclass
+class Running:
+    """A started node."""
+
+    spec: NodeSpec
+    popen: subprocess.Popen
+    log: Path
+    stopping: bool = False
+
+    def tail(self, n: int = 30) -> str:
+        """Last ``n`` lines of its log."""
+        try:
+            return "\n".join(self.log.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return ""
+
+
+def start(spec: NodeSpec, env: dict[str, str], log_dir: Path) -> Running:
+    """Start ``spec`` in its own process group (Ctrl-C reaches only the launcher)."""
+    log = log_dir / f"{spec.name}.log"
+    with open(log, "wb") as f:
+        f.write((" ".join(spec.argv()) + "\n").encode())
+        f.flush()
+        p = subprocess.Popen(spec.argv(), stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+    return Running(spec, p, log)
+
+
+def stop(r: Running, grace: float = 10.0) -> int:
+    """SIGINT to the process group, SIGKILL after ``grace`` s; return the exit code."""
+    r.stopping = True
+    if r.popen.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(r.popen.pid, signal.SIGINT)
+        try:
+            return r.popen.wait(grace)
+        except subprocess.TimeoutExpired:
+            print(f"[launch_rig] {r.spec.name} did not stop in {grace:.0f} s: SIGKILL", flush=True)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(r.popen.pid, signal.SIGKILL)
+            return r.popen.wait(10.0)
+    return r.popen.returncode
+
+
+# ----------------------------------------------------------------------------- graph watcher
+
+
+class Watcher:
+    """An rclpy node in the launcher: sim time from /clock, subscriptions in the graph."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("launch_rig", namespace=T.NAMESPACE, context=self.context)
+        self.clock_ns: int | None = None
+        self.first_clock_ns: int | None = None
+        self.clock_wall = time.monotonic()
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _on_clock(self, m) -> None:
+        ns = int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec)
+        if self.first_clock_ns is None:
+            self.first_clock_ns = ns
+        if self.clock_ns is None or ns > self.clock_ns:
+            self.clock_ns = ns
+            self.clock_wall = time.monotonic()
+
+    def _spin(self) -> None:
+        while not self._stop and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # context shut down under us
+                return
+
+    def sim_elapsed(self) -> float | None:
+        """Sim seconds since the first /clock seen (None before)."""
+        if self.clock_ns is None or self.first_clock_ns is None:
+            return None
+        return (self.clock_ns - self.first_clock_ns) * 1e-9
+
+    def subscribed(self, topic: str, node: str) -> bool:
+        """True if ``node`` (in /heli) has a subscription on ``topic``."""
+        return any(i.node_name == node for i in self.node.get_subscriptions_info_by_topic(topic))
+
+    def close(self) -> None:
+        """Stop spinning, shut down the context."""
+        self._stop = True
+        self._thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+
+
+# ----------------------------------------------------------------------------- graph
+
+
+def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
+    """(nodes started first, the sensor source started last) for the options."""
+    cfg = share_dir(PKG) / "config"
+    sim = not a.hardware
+    sim_time = {"use_sim_time": "true"} if sim else {}
+    rec = NodeSpec(T.RECORDER_NODE, PKG, "recorder", [cfg / "recorder.yaml"], {"output": str(bag)})
+    cekf = NodeSpec(T.ESTIMATOR_NODE, "heli_estimator", "cekf_node", package_params("heli_estimator", T.ESTIMATOR_NODE, "cekf_node"),
+                    dict(sim_time))
+    pid = NodeSpec(T.CONTROLLER_NODE, "heli_controller", "pid_node", package_params("heli_controller", T.CONTROLLER_NODE, "pid_node"),
+                   dict(sim_time))
+    if a.gains == "tuned":
+        # table 4.6 (pid.yaml) fails the < 0.5 deg criterion in pitch and yaw on this plant;
+        # pid_tuned.yaml changes pitch.i and yaw.d only (heli_controller README, "Closed loop")
+        pid.params_files.append(share_dir("heli_controller") / "config" / "pid_tuned.yaml")
+    if sim:
+        cekf.params_files.append(cfg / "sim_cekf.yaml")
+        pid.params_files.append(cfg / "sim_pid.yaml")
+    if a.profile:
+        pid.params["reference.profile"] = a.profile
+    if sim:
+        src = NodeSpec(T.PLANT_NODE, "heli_model_sim", "plant_node", [*package_params("heli_model_sim", T.PLANT_NODE, "plant_node"),
+                       cfg / "sim_plant.yaml"])
+        src.params["pacing"] = "realtime" if a.realtime else "lockstep"
+        if a.realtime:
+            src.params["real_time_factor"] = str(a.rtf)
+    else:
+        src = NodeSpec(T.INTERFACE_NODE, "heli_interface", "interface_node",
+                       package_params("heli_interface", T.INTERFACE_NODE, "interface_node"))
+        if (cfg / "hw_interface.yaml").exists():
+            src.params_files.append(cfg / "hw_interface.yaml")
+        if a.link:
+            src.params[a.link_param] = a.link
+    nodes = [rec, cekf, pid]
+    for s in a.set or []:
+        who, _, kv = s.partition(":")
+        k, sep, v = kv.partition(":=")
+        if not sep:
+            raise SystemExit(f"--set {s!r}: expected NODE:NAME:=VALUE")
+        for n in [*nodes, src]:
+            if n.name == who:
+                n.params[k] = v
+                break
+        else:
+            raise SystemExit(f"--set {s!r}: no node {who!r} (nodes: {[n.name for n in [*nodes, src]]})")
+    return nodes, src
+
+
+def parse(argv: list[str] | None) -> argparse.Namespace:
+    """Command-line options."""
+    ap = argparse.ArgumentParser(prog="launch_rig", description="Run the heli rig closed loop, record it, review it.")
+    ap.add_argument("--hardware", action="store_true", help="interface_node (real rig / emulator) instead of plant_node")
+    ap.add_argument("--link", default="", help="hardware: serial device of the interface (e.g. the emulator's pty link)")
+    ap.add_argument("--link-param", default="serial.port", help="hardware: interface_node parameter that takes --link")
+    ap.add_argument("--duration", type=float, default=60.0, help="scenario length, s of sim time (wall time on hardware)")
+    ap.add_argument("--out", default="", help="run folder (bag/, report/, logs/); default runs/rig_<date>_<time>")
+    ap.add_argument("--realtime", action="store_true", help="plant paced in real time instead of lockstep")
+    ap.add_argument("--rtf", type=float, default=1.0, help="real-time factor with --realtime")
+    ap.add_argument("--gains", choices=("tuned", "thesis"), default="tuned",
+                    help="PID gains: thesis = table 4.6 (heli_controller pid.yaml); tuned = pid.yaml + pid_tuned.yaml (default)")
+    ap.add_argument("--profile", default="", help="pid_node reference.profile (default from sim_pid.yaml: fig_4_13)")
+    ap.add_argument("--set", action="append", metavar="NODE:NAME:=VALUE", help="extra parameter for one node (repeatable)")
+    ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
+    ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
+    ap.add_argument("--stall-timeout", type=float, default=30.0, help="wall s without /clock progress before giving up")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code (0 ok, 1 a node died / stalled, 130 Ctrl-C)."""
+    a = parse(argv)
+    out = Path(a.out) if a.out else Path("runs") / _dt.datetime.now().strftime("rig_%Y%m%d_%H%M%S")
+    out = out.resolve()
+    bag, logs, report = out / "bag", out / "logs", out / "report"
+    if bag.exists():
+        print(f"[launch_rig] {bag} exists: choose another --out", file=sys.stderr)
+        return 2
+    logs.mkdir(parents=True, exist_ok=True)
+    domain = pick_domain_id()
+    env = ros_env(domain)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")})
+    nodes, src = graph(a, bag)
+    print(f"[launch_rig] {'hardware' if a.hardware else 'simulation'} run, ROS_DOMAIN_ID={domain} (LOCALHOST), out {out}", flush=True)
+
+    interrupted = False
+
+    def on_sigint(_sig, _frm):
+        nonlocal interrupted
+        interrupted = True
+
+    old_int = signal.signal(signal.SIGINT, on_sigint)
+    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    watcher = Watcher()
+    running: list[Running] = []
+    failure = ""
+    t_wall0 = time.monotonic()
+    try:
+        for spec in nodes:
+            running.append(start(spec, env, logs))
+        ready = {(T.absolute(T.IMU_RAW), T.ESTIMATOR_NODE), (T.absolute(T.ATTITUDE), T.CONTROLLER_NODE),
+                 (T.absolute(T.IMU_RAW), T.RECORDER_NODE), (T.absolute(T.ACTUATOR_CMD), T.RECORDER_NODE)}
+        deadline = time.monotonic() + a.startup_timeout
+        while not failure and not interrupted:
+            failure = _dead(running)
+            missing = [f"{n} on {t}" for t, n in ready if not watcher.subscribed(t, n)]
+            if not missing:
+                break
+            if time.monotonic() > deadline:
+                failure = f"nodes not up after {a.startup_timeout:.0f} s: missing subscriptions {missing}"
+            time.sleep(0.05)
+        if not failure and not interrupted:
+            running.append(start(src, env, logs))
+            t_wall0 = time.monotonic()
+            failure = _run_until_done(a, watcher, running, lambda: interrupted)
+    finally:
+        sim_s = watcher.sim_elapsed()
+        wall_s = time.monotonic() - t_wall0
+        cpu = {r.spec.name: cpu_seconds(r.popen.pid) for r in running}
+        order = ([T.PLANT_NODE, T.CONTROLLER_NODE, T.ESTIMATOR_NODE] if not a.hardware
+                 else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE]) + [T.RECORDER_NODE]
+        by_name = {r.spec.name: r for r in running}
+        for name in order:
+            r = by_name.get(name)
+            if r is not None:
+                rc = stop(r)
+                if rc not in (0, -signal.SIGINT, 130) and not failure:
+                    print(f"[launch_rig] note: {name} exited with {rc} when stopped (log {r.log})", flush=True)
+        watcher.close()
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+    if sim_s is not None and not a.hardware:
+        print(f"[launch_rig] ran {sim_s:.2f} s of sim time in {wall_s:.2f} s wall ({sim_s / max(wall_s, 1e-9):.2f}x real time)", flush=True)
+    print("[launch_rig] CPU s per node: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items() if v is not None), flush=True)
+    if failure:
+        print(f"[launch_rig] FAILED: {failure}", file=sys.stderr, flush=True)
+    rc = 1 if failure else (130 if interrupted else 0)
+    if not a.no_review and (bag / f"{bag.name}.mcap").exists():
+        from heli_bringup.review import review
+
+        res = review(bag, report)
+        for k, v in res["checks"].items():
+            print(f"[review] {'PASS' if v else 'FAIL'}  {k}", flush=True)
+        print(f"[launch_rig] report: {report / 'summary.md'}", flush=True)
+    print(f"[launch_rig] bag: {bag}  logs: {logs}", flush=True)
+    return rc
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time (s) of a running process, from /proc (None if gone)."""
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _dead(running: list[Running]) -> str:
+    """Description of the first node that exited on its own, with its log tail; '' if none."""
+    for r in running:
+        rc = r.popen.poll()
+        if rc is not None and not r.stopping:
+            return f"node {r.spec.name} ({r.spec.pkg}/{r.spec.exe}) died with exit code {rc}; log {r.log}:\n{r.tail()}"
+    return ""
+
+
+def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], interrupted) -> str:
+    """Wait for the scenario's end; return a failure description or ''."""
+    t0 = time.monotonic()
+    next_report = 10.0
+    while not interrupted():
+        dead = _dead(running)
+        if dead:
+            return dead
+        now = time.monotonic()
+        if a.hardware:
+            if now - t0 >= a.duration:
+                return ""
+        else:
+            el = w.sim_elapsed()
+            if el is None:
+                if now - t0 > a.startup_timeout:
+                    return f"no /clock from the plant after {a.startup_timeout:.0f} s"
+            else:
+                if el >= a.duration:
+                    return ""
+                if now - w.clock_wall > a.stall_timeout:
+                    return f"sim time stalled at {el:.2f} s for {a.stall_timeout:.0f} s"
+                if el >= next_report:
+                    print(f"[launch_rig] t = {el:.1f} s sim ({el / max(now - t0, 1e-9):.1f}x real time)", flush=True)
+                    next_report += 10.0
+        time.sleep(0.02)
+    return ""
+
+
+if __name__ == "__main__":
+    sys.exit(main())

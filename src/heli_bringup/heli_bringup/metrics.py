@@ -1,0 +1,198 @@
+"""Closed-loop and estimator figures of merit — pure numpy, no ROS.
+
+Step criteria of the thesis, section 2.7 (fig. 2.5):
+- steady-state error e_ss = Ref - y_ss, with y_ss the mean output over the last
+  ``ss_window`` s of the step's segment (the output "em regime permanente");
+- overshoot = peak of the output beyond y_ss, in the direction of the step (>= 0),
+  also given in % of the reference step |A|;
+- settling time (5 %) = time from the step until the output stays within
+  +-``band`` * |A| of y_ss for the rest of the segment (nan unless it stays there for
+  at least ``ss_window`` before the segment ends).
+A *segment* of an axis runs from one change of its reference to the next (or to the
+end of the run); its step is A = r_new - r_old (for the first segment, r - y(t0)).
+Angles in, angles out (the caller picks rad or deg); times in s.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+def wrap_pi(a: np.ndarray | float) -> np.ndarray:
+    """Angle(s) wrapped to [-pi, pi) rad."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Criteria of section 2.7 for one reference segment of one axis."""
+
+    axis: str
+    index: int
+    t_start: float  # s, time of the reference change
+    t_end: float  # s, end of the segment
+    ref_before: float
+    ref: float
+    step: float  # A = ref - ref_before (first segment: ref - y(t_start))
+    y_ss: float  # mean output over the last ss_window s
+    ess: float  # ref - y_ss
+    overshoot: float  # >= 0, same unit as the angles; nan when |A| < min_step
+    overshoot_pct: float  # 100 * overshoot / |A|; nan when |A| < min_step
+    settling_time: float  # s after t_start; nan if never settled or |A| < min_step
+    steady: bool  # True if the segment is longer than ss_window (y_ss is meaningful)
+
+    def as_dict(self) -> dict:
+        """Plain dict (JSON-ready: nan -> None)."""
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def segments(r: np.ndarray, tol: float) -> list[tuple[int, int]]:
+    """Index ranges [i0, i1) where the reference ``r`` is constant (changes > ``tol`` split)."""
+    r = np.asarray(r, dtype=float)
+    if r.size == 0:
+        return []
+    cuts = np.flatnonzero(np.abs(np.diff(r)) > tol) + 1
+    bounds = np.concatenate([[0], cuts, [r.size]])
+    return [(int(a), int(b)) for a, b in itertools.pairwise(bounds) if b > a]
+
+
+def settling_time(t: np.ndarray, y: np.ndarray, y_final: float, tol: float) -> float:
+    """Time from t[0] after which |y - y_final| <= tol holds to the end; nan if it never does."""
+    outside = np.flatnonzero(np.abs(np.asarray(y) - y_final) > tol)
+    if outside.size == 0:
+        return 0.0
+    last = outside[-1]
+    if last == len(t) - 1:
+        return float("nan")
+    return float(t[last + 1] - t[0])
+
+
+def step_metrics(
+    axis: str,
+    t: np.ndarray,
+    r: np.ndarray,
+    y: np.ndarray,
+    ss_window: float = 1.0,
+    band: float = 0.05,
+    ref_tol: float = 1e-6,
+    min_step: float | None = None,
+) -> list[StepMetrics]:
+    """Per-segment criteria for reference ``r`` and output ``y`` sampled at times ``t`` (s).
+
+    ``ref_tol``: reference changes smaller than this are not steps. ``min_step``: steps
+    smaller than this get no overshoot / settling time (default 10 * ref_tol).
+    """
+    t = np.asarray(t, dtype=float)
+    r = np.asarray(r, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if not (t.shape == r.shape == y.shape):
+        raise ValueError(f"t, r, y shapes differ: {t.shape} {r.shape} {y.shape}")
+    min_step = 10.0 * ref_tol if min_step is None else min_step
+    out: list[StepMetrics] = []
+    for idx, (i0, i1) in enumerate(segments(r, ref_tol)):
+        ts, ys = t[i0:i1], y[i0:i1]
+        ref = float(r[i0])
+        ref_before = float(r[i0 - 1]) if i0 > 0 else float(y[i0])
+        A = ref - ref_before
+        t_end = float(t[i1]) if i1 < t.size else float(t[-1])
+        tail = ts >= ts[-1] - ss_window
+        steady = bool(ts[-1] - ts[0] > ss_window)
+        y_ss = float(np.mean(ys[tail]))
+        if abs(A) >= min_step:
+            ov = max(0.0, float(np.max(np.sign(A) * (ys - y_ss))))
+            pct = 100.0 * ov / abs(A)
+            st = settling_time(ts, ys, y_ss, band * abs(A))
+            if not ts[-1] - (ts[0] + st) >= ss_window:
+                st = float("nan")  # not shown to stay in the band for ss_window before the segment ends
+        else:
+            ov = pct = st = float("nan")
+        out.append(StepMetrics(axis, idx, float(ts[0]), t_end, ref_before, ref, A, y_ss, ref - y_ss, ov, pct, st, steady))
+    return out
+
+
+@dataclass(frozen=True)
+class ErrorStats:
+    """RMS / max / count of an error signal."""
+
+    rms: float
+    max: float
+    n: int
+
+    def as_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def error_stats(err: np.ndarray) -> ErrorStats:
+    """RMS and max of |err| (nan when empty)."""
+    e = np.abs(np.asarray(err, dtype=float))
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        return ErrorStats(float("nan"), float("nan"), 0)
+    return ErrorStats(float(np.sqrt(np.mean(e**2))), float(np.max(e)), int(e.size))
+
+
+def match_stamps(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (ia, ib) of equal integer stamps in ``a`` and ``b`` (first occurrence in b)."""
+    a = np.asarray(a, dtype=np.int64)
+    b = np.asarray(b, dtype=np.int64)
+    ub, first = np.unique(b, return_index=True)
+    pos = np.searchsorted(ub, a)
+    if ub.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    pos = np.clip(pos, 0, ub.size - 1)
+    ok = ub[pos] == a
+    ia = np.flatnonzero(ok)
+    return ia, first[pos[ia]]
+
+
+def quat_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Rotation angle (rad) between unit quaternions (N,4) wxyz, sign-invariant."""
+    d = np.abs(np.sum(np.asarray(q1) * np.asarray(q2), axis=-1))
+    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+
+
+def latencies(cmd_stamps: np.ndarray, cmd_log: np.ndarray, sample_stamps: np.ndarray, sample_log: np.ndarray) -> np.ndarray:
+    """Sensor-to-command latency (s): (send) time of the command answering sample k minus the
+    time of sample k, for every command whose stamp matches a sample stamp."""
+    ic, isamp = match_stamps(cmd_stamps, sample_stamps)
+    return (np.asarray(cmd_log, dtype=np.int64)[ic] - np.asarray(sample_log, dtype=np.int64)[isamp]) * 1e-9
+
+
+def stamp_gaps(stamps: np.ndarray, period: float) -> int:
+    """Number of samples missing from a stamp sequence (s or ns consistent with ``period``):
+    each gap of n periods counts n - 1."""
+    s = np.sort(np.asarray(stamps, dtype=float))
+    if s.size < 2:
+        return 0
+    n = np.rint(np.diff(s) / period)
+    return int(np.sum(np.clip(n - 1, 0, None)))
+
+
+def unanswered(sample_stamps: np.ndarray, cmd_stamps: np.ndarray) -> int:
+    """Samples (after the first answered one, excluding the last) with no command stamped with them."""
+    s = np.unique(np.asarray(sample_stamps, dtype=np.int64))
+    c = np.unique(np.asarray(cmd_stamps, dtype=np.int64))
+    if c.size == 0 or s.size < 2:
+        return 0
+    s = s[(s >= c[0]) & (s < s[-1])]
+    return int(np.sum(~np.isin(s, c)))
+
+
+def late_commands(cmd_stamps: np.ndarray, cmd_log: np.ndarray, sample_stamps: np.ndarray, sample_log: np.ndarray) -> int:
+    """Commands for sample k whose time is after sample k+1's (the k -> k+1 rule broken)."""
+    s_order = np.argsort(sample_stamps)
+    ss = np.asarray(sample_stamps, dtype=np.int64)[s_order]
+    sl = np.asarray(sample_log, dtype=np.int64)[s_order]
+    ic, isamp = match_stamps(cmd_stamps, ss)
+    has_next = isamp + 1 < ss.size
+    return int(np.sum(np.asarray(cmd_log, dtype=np.int64)[ic[has_next]] > sl[isamp[has_next] + 1]))
+
+
+def percentile(x: np.ndarray, q: float) -> float:
+    """np.percentile that returns nan on empty input."""
+    x = np.asarray(x, dtype=float)
+    return float(np.percentile(x, q)) if x.size else float("nan")

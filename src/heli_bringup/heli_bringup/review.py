@@ -1,0 +1,509 @@
+"""review: offline report of a recorded run — `review BAG --out DIR`.
+
+Reads a rosbag2 MCAP bag (closed, or without metadata.yaml after a SIGKILL), computes
+- per reference step and axis the criteria of thesis 2.7 (steady-state error, overshoot,
+  5 % settling time; metrics.step_metrics) from pid_state's ``<axis>.reference`` and the
+  response (ground_truth when recorded, else pid_state's ``<axis>.measurement``);
+- estimator error against ground_truth by stamp (rotation angle RMS / max, deg; and per
+  Euler axis for CEKF attitude, TRIAD imu/rpy/raw and gyro-only imu/rpy/gyro);
+- loop figures: sensor-to-command latency (send time of actuator_cmd stamped k minus send
+  time of imu/data_raw stamped k: the DDS source timestamps the recorder stores as MCAP
+  publish_time, wall clock, so the recorder's own delays do not count); missed samples = sample-stamp
+  gaps + samples never answered + commands sent after the next sample, counted from
+  the first answered sample (the loop closed); the misses the plant / interface count in
+  /diagnostics (cumulative, start-up included) are reported beside it;
+and writes DIR/summary.md, DIR/metrics.json and PNG plots in the spirit of figs.
+4.13-4.16 (references, responses, rotor state, commands) and 4.3-4.5 (gyro-only vs TRIAD
+vs CEKF vs truth). No rclpy: messages are decoded with the rosbags typestore.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from heli_bringup import bagio
+from heli_bringup import metrics as M
+from heli_msgs_py import topics as T
+from heli_msgs_py.channels import ACTUATOR_CHANNELS, AXES
+from heli_msgs_py.quaternion import to_euler_zyx
+
+DEG = 180.0 / math.pi
+A = T.absolute
+
+
+@dataclass
+class Series:
+    """One topic's samples: header stamps (ns), send times (ns, DDS source timestamp =
+    MCAP publish_time, wall clock), values (N, k)."""
+
+    stamp: list[int] = field(default_factory=list)
+    log: list[int] = field(default_factory=list)
+    values: list[list[float]] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(stamp ns int64, log ns int64, values float (N, k))."""
+        v = np.asarray(self.values, dtype=float) if self.values else np.zeros((0, max(len(self.names), 1)))
+        return np.asarray(self.stamp, dtype=np.int64), np.asarray(self.log, dtype=np.int64), v
+
+    def __len__(self) -> int:
+        return len(self.stamp)
+
+
+@dataclass
+class Run:
+    """Everything the review needs from a bag."""
+
+    bag: Path
+    series: dict[str, Series] = field(default_factory=lambda: defaultdict(Series))
+    counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    diagnostics: list[tuple[int, list[dict[str, Any]]]] = field(default_factory=list)
+    clock_ns: list[int] = field(default_factory=list)
+    closed: bool = True
+
+
+def _stamp(h) -> int:
+    return int(h.stamp.sec) * 1_000_000_000 + int(h.stamp.nanosec)
+
+
+def _vec(v) -> list[float]:
+    return [float(v.x), float(v.y), float(v.z)]
+
+
+def _total_messages(bag: Path) -> int | None:
+    if not bagio.has_metadata(bag):
+        return None
+    import yaml
+
+    meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())
+    return int(meta["rosbag2_bagfile_information"]["message_count"])
+
+
+SKIP = {A(T.MAG), A(T.IMU_DATA)}  # not needed by the report
+
+
+def load(bag: str | Path, progress: bool | None = None) -> Run:
+    """Decode the bag's messages into per-topic series (tqdm bar on long bags)."""
+    from tqdm import tqdm
+
+    bag = Path(bag)
+    run = Run(bag=bag, closed=bagio.has_metadata(bag))
+    total = _total_messages(bag)
+    if progress is None:
+        progress = sys.stderr.isatty() and (total is None or total > 20_000)
+    bar = tqdm(total=total, unit="msg", desc="review", disable=not progress, file=sys.stderr)
+    for topic, msgtype, log_ns, pub_ns, data in bagio.iter_raw(bag):
+        bar.update(1)
+        run.counts[topic] += 1
+        if topic in SKIP:
+            continue
+        try:
+            m = bagio.deserialize(data, msgtype)
+        except Exception:  # a message that does not decode is counted, not fatal
+            run.counts["<undecodable>"] += 1
+            continue
+        s = run.series[topic]
+        if msgtype == "rosgraph_msgs/msg/Clock":
+            run.clock_ns.append(int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec))
+            continue
+        if msgtype == "diagnostic_msgs/msg/DiagnosticArray":
+            run.diagnostics.append(
+                (log_ns, [{"name": st.name, "hardware_id": st.hardware_id, "level": int(st.level), "message": st.message,
+                           "values": {kv.key: kv.value for kv in st.values}} for st in m.status])
+            )
+            continue
+        if msgtype == "sensor_msgs/msg/Imu":
+            vals = _vec(m.angular_velocity) + _vec(m.linear_acceleration)
+        elif msgtype == "geometry_msgs/msg/QuaternionStamped":
+            q = m.quaternion
+            vals = [float(q.w), float(q.x), float(q.y), float(q.z)]
+        elif msgtype == "geometry_msgs/msg/Vector3Stamped":
+            vals = _vec(m.vector)
+        elif msgtype == "sensor_msgs/msg/JointState":
+            names = list(m.name)
+            if not s.names:
+                s.names = names
+            if names != s.names:  # reorder to the first message's order; skip foreign layouts
+                if set(names) != set(s.names):
+                    continue
+                pos = dict(zip(names, m.position, strict=False))
+                vals = [float(pos[n]) for n in s.names]
+            else:
+                vals = [float(x) for x in m.position]
+            if len(vals) != len(s.names):
+                continue
+        else:
+            continue
+        s.stamp.append(_stamp(m.header))
+        s.log.append(int(pub_ns or log_ns))  # send time; reception time if the bag has none
+        s.values.append(vals)
+    bar.close()
+    return run
+
+
+# ----------------------------------------------------------------------------- analysis
+
+
+def _t(stamp_ns: np.ndarray) -> np.ndarray:
+    return np.asarray(stamp_ns, dtype=np.int64) * 1e-9
+
+
+def truth_rpy(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
+    """(stamps ns, rpy rad (N,3)) of ground_truth, or None."""
+    s = run.series.get(A(T.GROUND_TRUTH))
+    if not s or not len(s):
+        return None
+    st, _, q = s.arrays()
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return st, to_euler_zyx(q, check=False)
+
+
+def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0, skip_s: float = 0.0) -> dict[str, Any]:
+    """All figures of the report as a JSON-ready dict (angles in deg, times in s, latency in ms)."""
+    out: dict[str, Any] = {"bag": str(run.bag), "bag_closed": run.closed, "message_counts": dict(sorted(run.counts.items()))}
+    imu = run.series.get(A(T.IMU_RAW))
+    if imu and len(imu):
+        st, _, _ = imu.arrays()
+        out["samples"] = len(imu)
+        out["sim_duration_s"] = float((st.max() - st.min()) * 1e-9)
+    tr = truth_rpy(run)
+
+    # --- steps (thesis 2.7)
+    steps: list[dict] = []
+    ps = run.series.get(A(T.PID_STATE))
+    if ps and len(ps):
+        pst, _, pv = ps.arrays()
+        idx = {n: i for i, n in enumerate(ps.names)}
+        t = _t(pst)
+        source = "pid_state measurement"
+        ytrue = None
+        if tr is not None:
+            ia, ib = M.match_stamps(pst, tr[0])
+            if ia.size >= 0.9 * pst.size:
+                keep = ia
+                ytrue = tr[1][ib]
+                source = "ground_truth"
+        for k, axis in enumerate(AXES):
+            rname, mname = f"{axis}.reference", f"{axis}.measurement"
+            if rname not in idx:
+                continue
+            if ytrue is not None:
+                r = pv[keep, idx[rname]]
+                y = ytrue[:, k]
+                tt = t[keep]
+            elif mname in idx:
+                r, y, tt = pv[:, idx[rname]], pv[:, idx[mname]], t
+            else:
+                continue
+            y = r + M.wrap_pi(y - r)  # no 2 pi jumps in yaw
+            for sm in M.step_metrics(axis, tt, r * DEG, y * DEG, ss_window=ss_window, band=band, ref_tol=1e-3):
+                steps.append(sm.as_dict())
+        out["response_source"] = source
+    out["steps"] = steps
+
+    # --- estimators vs truth
+    est: dict[str, Any] = {}
+    if tr is not None:
+        gst, _, gq = run.series[A(T.GROUND_TRUTH)].arrays()
+        gq = gq / np.linalg.norm(gq, axis=1, keepdims=True)
+        t0 = gst.min() + int(skip_s * 1e9)
+        att = run.series.get(A(T.ATTITUDE))
+        if att and len(att):
+            ast, _, aq = att.arrays()
+            ia, ib = M.match_stamps(ast, gst)
+            ok = ast[ia] >= t0
+            ia, ib = ia[ok], ib[ok]
+            aqn = aq[ia] / np.linalg.norm(aq[ia], axis=1, keepdims=True)
+            ang = M.quat_angle(aqn, gq[ib]) * DEG
+            e_rpy = M.wrap_pi(to_euler_zyx(aqn, check=False) - tr[1][ib]) * DEG
+            est["cekf"] = {"angle": M.error_stats(ang).as_dict(),
+                           **{axis: M.error_stats(e_rpy[:, k]).as_dict() for k, axis in enumerate(AXES)}}
+        for name, topic in (("cekf_rpy", T.ATTITUDE_RPY), ("triad", T.TRIAD_RPY), ("gyro_only", T.GYRO_RPY)):
+            s = run.series.get(A(topic))
+            if not s or not len(s):
+                continue
+            sst, _, sv = s.arrays()
+            ia, ib = M.match_stamps(sst, gst)
+            ok = sst[ia] >= t0
+            e = M.wrap_pi(sv[ia[ok]] - tr[1][ib[ok]]) * DEG
+            est[name] = {axis: M.error_stats(e[:, k]).as_dict() for k, axis in enumerate(AXES)}
+            est[name]["all_axes_rms"] = float(np.sqrt(np.mean(e**2))) if e.size else None
+    out["estimator"] = est
+
+    # --- loop: latency, misses
+    loop: dict[str, Any] = {}
+    cmd = run.series.get(A(T.ACTUATOR_CMD))
+    if imu and len(imu) and cmd and len(cmd):
+        sst, sl, _ = imu.arrays()
+        cst, cl, _ = cmd.arrays()
+        lat = M.latencies(cst, cl, sst, sl) * 1e3
+        loop["commands"] = len(cmd)
+        loop["latency_ms"] = {"n": int(lat.size), "p50": M.percentile(lat, 50), "p99": M.percentile(lat, 99),
+                              "max": float(lat.max()) if lat.size else None}
+        loop["late_commands"] = M.late_commands(cst, cl, sst, sl)
+        loop["unanswered_samples"] = M.unanswered(sst, cst)
+    if imu and len(imu):
+        loop["sample_gaps"] = M.stamp_gaps(imu.arrays()[0], 1e9 / rate_hz)
+    loop["reported_misses"] = reported_misses(run)
+    # missed = samples lost (stamp gaps) + samples the loop did not answer once it was closed
+    # (no command stamped with them, or the command recorded after the next sample). The
+    # source's own counters (cumulative, including before the graph was connected) are
+    # reported next to it, not added.
+    loop["missed_samples"] = int(loop.get("sample_gaps", 0) + loop.get("unanswered_samples", 0) + loop.get("late_commands", 0))
+    out["loop"] = loop
+    return out
+
+
+def reported_misses(run: Run) -> dict[str, int]:
+    """Largest value of every /diagnostics key mentioning 'miss' from the sensor source
+    (plant or interface), keyed 'status name: key'."""
+    best: dict[str, int] = {}
+    for _log, statuses in run.diagnostics:
+        for st in statuses:
+            who = f"{st['name']} {st['hardware_id']}".lower()
+            if not any(w in who for w in ("plant", "interface", "sim")):
+                continue
+            for k, v in st["values"].items():
+                if "miss" not in k.lower():
+                    continue
+                try:
+                    n = int(float(v))
+                except ValueError:
+                    continue
+                key = f"{st['name']}: {k}"
+                best[key] = max(best.get(key, 0), n)
+    return best
+
+
+# ----------------------------------------------------------------------------- plots
+
+
+def plots(run: Run, out_dir: Path) -> list[str]:
+    """Write the PNG figures whose data are in the bag; return their file names."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written: list[str] = []
+    tr = truth_rpy(run)
+    ps = run.series.get(A(T.PID_STATE))
+
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out_dir / name, dpi=90)
+        plt.close(fig)
+        written.append(name)
+
+    refs = None
+    if ps and len(ps):
+        pst, _, pv = ps.arrays()
+        idx = {n: i for i, n in enumerate(ps.names)}
+        if all(f"{a}.reference" in idx for a in AXES):
+            refs = (_t(pst), np.stack([pv[:, idx[f"{a}.reference"]] for a in AXES], axis=1))
+    if refs is not None:  # fig. 4.13
+        fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+        for k, a in enumerate(AXES):
+            axs[k].plot(refs[0], refs[1][:, k] * DEG, "k")
+            axs[k].set_ylabel(f"{a} ref (deg)")
+            axs[k].grid(True)
+        axs[-1].set_xlabel("t (s)")
+        fig.suptitle("Attitude references (cf. fig. 4.13)")
+        save(fig, "fig_4_13_references.png")
+    att = run.series.get(A(T.ATTITUDE_RPY))
+    if refs is not None or tr is not None:  # fig. 4.14
+        fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+        for k, a in enumerate(AXES):
+            if refs is not None:
+                axs[k].plot(refs[0], refs[1][:, k] * DEG, "k--", label="reference")
+            if tr is not None:
+                axs[k].plot(_t(tr[0]), tr[1][:, k] * DEG, "b", label="ground truth")
+            if att and len(att):
+                s, _, v = att.arrays()
+                axs[k].plot(_t(s), v[:, k] * DEG, "r", lw=0.8, label="CEKF")
+            axs[k].set_ylabel(f"{a} (deg)")
+            axs[k].grid(True)
+        axs[0].legend(loc="best", fontsize=8)
+        axs[-1].set_xlabel("t (s)")
+        fig.suptitle("Closed-loop response (cf. fig. 4.14)")
+        save(fig, "fig_4_14_response.png")
+    rs = run.series.get(A(T.ROTOR_STATE))
+    if rs and len(rs):  # fig. 4.15
+        s, _, v = rs.arrays()
+        n = v.shape[1]
+        fig, axs = plt.subplots(n, 1, sharex=True, figsize=(8, 1.6 * n + 1))
+        axs = np.atleast_1d(axs)
+        for k in range(n):
+            axs[k].plot(_t(s), v[:, k])
+            axs[k].set_ylabel(rs.names[k] if k < len(rs.names) else str(k), fontsize=8)
+            axs[k].grid(True)
+        axs[-1].set_xlabel("t (s)")
+        fig.suptitle("Rotor state (cf. fig. 4.15)")
+        save(fig, "fig_4_15_rotor_state.png")
+    cmd = run.series.get(A(T.ACTUATOR_CMD))
+    if cmd and len(cmd):  # fig. 4.16
+        s, _, v = cmd.arrays()
+        fig, axs = plt.subplots(v.shape[1], 1, sharex=True, figsize=(8, 6))
+        axs = np.atleast_1d(axs)
+        labels = {"collective": "U_col", "lateral": "U_lat", "longitudinal": "U_lon", "pedal": "U_ped"}
+        for k in range(v.shape[1]):
+            name = cmd.names[k] if k < len(cmd.names) else ACTUATOR_CHANNELS[k]
+            axs[k].plot(_t(s), v[:, k])
+            axs[k].set_ylabel(labels.get(name, name))
+            axs[k].grid(True)
+        axs[-1].set_xlabel("t (s)")
+        fig.suptitle("Controller commands (cf. fig. 4.16)")
+        save(fig, "fig_4_16_commands.png")
+    sources = [(T.GYRO_RPY, "gyro only (cf. fig. 4.3)", "g"), (T.TRIAD_RPY, "TRIAD (cf. fig. 4.4)", "m"),
+               (T.ATTITUDE_RPY, "CEKF (cf. fig. 4.5)", "r")]
+    present = [(A(tp), lab, c) for tp, lab, c in sources if run.series.get(A(tp)) and len(run.series[A(tp)])]
+    if present:  # figs. 4.3-4.5
+        fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+        for k, a in enumerate(AXES):
+            for tp, lab, c in present:
+                s, _, v = run.series[tp].arrays()
+                axs[k].plot(_t(s), v[:, k] * DEG, c, lw=0.8, label=lab)
+            if tr is not None:
+                axs[k].plot(_t(tr[0]), tr[1][:, k] * DEG, "k", lw=1.0, label="ground truth")
+            axs[k].set_ylabel(f"{a} (deg)")
+            axs[k].grid(True)
+        axs[0].legend(loc="best", fontsize=7)
+        axs[-1].set_xlabel("t (s)")
+        fig.suptitle("Attitude estimators vs truth (cf. figs. 4.3-4.5)")
+        save(fig, "fig_4_3_to_4_5_estimators.png")
+    imu = run.series.get(A(T.IMU_RAW))
+    if imu and len(imu) and cmd and len(cmd):
+        sst, sl, _ = imu.arrays()
+        cst, cl, _ = cmd.arrays()
+        lat = M.latencies(cst, cl, sst, sl) * 1e3
+        if lat.size:
+            fig, ax = plt.subplots(figsize=(7, 3.5))
+            ax.hist(lat, bins=60)
+            ax.set_xlabel("sensor-to-command latency (ms, DDS send times)")
+            ax.set_ylabel("commands")
+            ax.grid(True)
+            save(fig, "latency.png")
+    return written
+
+
+# ----------------------------------------------------------------------------- summary
+
+
+def _f(v: Any, fmt: str = ".3f") -> str:
+    return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float) -> dict[str, bool]:
+    """Pass/fail of the issue's criteria (absent data -> not in the dict)."""
+    out: dict[str, bool] = {}
+    steady = [s for s in res["steps"] if s["steady"]]
+    if steady:
+        out[f"every step: abs(e_ss) < {max_ess_deg} deg"] = all(abs(s["ess"]) < max_ess_deg for s in steady)
+    cekf = res["estimator"].get("cekf")
+    if cekf and cekf["angle"]["rms"] is not None:
+        out[f"estimator RMS < {max_rms_deg} deg"] = cekf["angle"]["rms"] < max_rms_deg
+    if "missed_samples" in res["loop"]:
+        out["zero missed samples"] = res["loop"]["missed_samples"] == 0
+    return out
+
+
+def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool]) -> str:
+    """The markdown report."""
+    L = ["# heli rig run review", "", f"- bag: `{res['bag']}`" + ("" if res["bag_closed"] else " (no metadata.yaml: read from the .mcap)")]
+    if "sim_duration_s" in res:
+        L.append(f"- samples: {res['samples']} over {res['sim_duration_s']:.2f} s (sensor stamps)")
+    L.append(f"- step response from: {res.get('response_source', '—')}")
+    L += ["", "## Checks", "", "| criterion | result |", "|---|---|"]
+    L += [f"| {k} | {'PASS' if v else 'FAIL'} |" for k, v in ok.items()]
+    L += ["", "## Reference steps (thesis 2.7)", "",
+          "| axis | # | t (s) | ref before → ref (deg) | e_ss (deg) | overshoot (deg) | overshoot (%) | settling 5 % (s) |",
+          "|---|---|---|---|---|---|---|---|"]
+    for s in res["steps"]:
+        L.append(f"| {s['axis']} | {s['index']} | {_f(s['t_start'], '.2f')} | {_f(s['ref_before'], '.2f')} → {_f(s['ref'], '.2f')} | "
+                 f"{_f(s['ess'])}{'' if s['steady'] else ' (short)'} | {_f(s['overshoot'])} | {_f(s['overshoot_pct'], '.1f')} | "
+                 f"{_f(s['settling_time'], '.2f')} |")
+    L += ["", "## Estimators vs ground truth (deg)", "", "| estimator | quantity | RMS | max | n |", "|---|---|---|---|---|"]
+    for name, d in res["estimator"].items():
+        for q, st in d.items():
+            if isinstance(st, dict):
+                L.append(f"| {name} | {q} | {_f(st['rms'])} | {_f(st['max'])} | {st['n']} |")
+    lp = res["loop"]
+    L += ["", "## Loop", ""]
+    if "latency_ms" in lp:
+        la = lp["latency_ms"]
+        L.append(f"- sensor-to-command latency (DDS send times): p50 {_f(la['p50'])} ms, p99 {_f(la['p99'])} ms, "
+                 f"max {_f(la['max'])} ms over {la['n']} commands")
+        L.append(f"- commands sent after the next sample: {lp['late_commands']}; samples never answered: {lp['unanswered_samples']}")
+    L.append(f"- sensor stamp gaps (missing samples): {lp.get('sample_gaps', '—')}; misses reported in /diagnostics: "
+             f"{lp['reported_misses'] or 'none reported'}")
+    L.append(f"- missed samples (gaps + unanswered + late, from the loop's first answered sample): {lp['missed_samples']}")
+    L += ["", "## Messages", "", "| topic | messages |", "|---|---|"]
+    L += [f"| {k} | {v} |" for k, v in res["message_counts"].items()]
+    L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figs]
+    return "\n".join(L) + "\n"
+
+
+def _clean(x: Any) -> Any:
+    """JSON-ready copy: nan/inf -> None, numpy scalars -> Python."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0,
+           skip_s: float = 0.0, max_ess_deg: float = 1.0, max_rms_deg: float = 2.0, progress: bool | None = None) -> dict[str, Any]:
+    """Load, analyse, plot, write the report folder; return the results dict."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    run = load(bag, progress)
+    res = analyse(run, ss_window=ss_window, band=band, rate_hz=rate_hz, skip_s=skip_s)
+    figs = plots(run, out)
+    ok = checks(res, max_ess_deg, max_rms_deg)
+    res["checks"] = ok
+    res["figures"] = figs
+    (out / "metrics.json").write_text(json.dumps(_clean(res), indent=1))
+    (out / "summary.md").write_text(summary_md(res, figs, ok))
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI entry point."""
+    ap = argparse.ArgumentParser(prog="review", description=__doc__.split("\n")[0])
+    ap.add_argument("bag", help="rosbag2 folder (or .mcap file)")
+    ap.add_argument("--out", default=None, help="report folder (default: <bag>_report)")
+    ap.add_argument("--ss-window", type=float, default=1.0, help="steady-state averaging window at the end of each step, s")
+    ap.add_argument("--band", type=float, default=0.05, help="settling band, fraction of the step")
+    ap.add_argument("--rate", type=float, default=50.0, help="nominal sensor rate, Hz (stamp-gap check)")
+    ap.add_argument("--skip", type=float, default=0.0, help="ignore the first SKIP s of estimator error")
+    ap.add_argument("--max-ess", type=float, default=1.0, help="check: |steady-state error| limit, deg")
+    ap.add_argument("--max-rms", type=float, default=2.0, help="check: estimator RMS limit, deg")
+    ap.add_argument("--check", action="store_true", help="exit 1 if a check fails")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
+    g.add_argument("--no-progress", dest="progress", action="store_false", help="never show it")
+    a = ap.parse_args(argv)
+    out = Path(a.out) if a.out else Path(str(Path(a.bag).resolve()).rstrip("/") + "_report")
+    res = review(a.bag, out, a.ss_window, a.band, a.rate, a.skip, a.max_ess, a.max_rms, a.progress)
+    for k, v in res["checks"].items():
+        print(f"[review] {'PASS' if v else 'FAIL'}  {k}")
+    print(f"[review] report: {out / 'summary.md'}")
+    return 1 if a.check and not all(res["checks"].values()) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,125 @@
+"""metrics.py on synthetic signals whose answers are known in closed form."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from heli_bringup import metrics as M
+
+DT = 0.001
+
+
+def _first_order(t, A, tau, offset=0.0):
+    return (A - offset) * (1.0 - np.exp(-t / tau))
+
+
+def _second_order(t, A, zeta, wn):
+    wd = wn * math.sqrt(1 - zeta**2)
+    return A * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t)))
+
+
+def test_first_order_step_settling_is_tau_ln20_and_no_overshoot():
+    t = np.arange(0, 20, DT)
+    tau, A = 0.5, 10.0
+    r = np.where(t >= 2.0, A, 0.0)
+    y = np.where(t >= 2.0, _first_order(t - 2.0, A, tau), 0.0)
+    steps = M.step_metrics("roll", t, r, y, ss_window=1.0)
+    assert len(steps) == 2
+    s = steps[1]
+    assert s.t_start == pytest.approx(2.0, abs=DT)
+    assert s.step == A and s.ref_before == 0.0
+    assert s.ess == pytest.approx(0.0, abs=1e-9)
+    assert s.overshoot == pytest.approx(0.0, abs=1e-9)
+    assert s.settling_time == pytest.approx(tau * math.log(20.0), abs=2 * DT)  # |A e^{-t/tau}| = 0.05 A
+
+
+def test_second_order_overshoot_matches_closed_form():
+    t = np.arange(0, 30, DT)
+    zeta, wn, A = 0.3, 4.0, -5.0  # a negative step: overshoot counted in the step direction
+    r = np.where(t >= 1.0, A, 0.0)
+    y = np.where(t >= 1.0, _second_order(t - 1.0, A, zeta, wn), 0.0)
+    s = M.step_metrics("pitch", t, r, y)[1]
+    mp = math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2))
+    assert s.overshoot == pytest.approx(abs(A) * mp, rel=1e-4)
+    assert s.overshoot_pct == pytest.approx(100 * mp, rel=1e-4)
+    # settling: brute force over the analytic response on a 10x finer grid
+    tf = np.arange(0, 29, DT / 10)
+    yf = _second_order(tf, A, zeta, wn)
+    out = np.flatnonzero(np.abs(yf - A) > 0.05 * abs(A))
+    assert s.settling_time == pytest.approx(tf[out[-1]], abs=2 * DT)
+
+
+def test_steady_state_error_of_an_offset_response_and_segments_per_reference_change():
+    t = np.arange(0, 30, DT)
+    r = np.select([t < 5, t < 15, t < 25], [0.0, 20.0, -10.0], 0.0)
+    y = np.zeros_like(t)
+    y[(t >= 5) & (t < 15)] = _first_order(t[(t >= 5) & (t < 15)] - 5, 20.0, 0.3, offset=0.4)
+    seg3 = (t >= 15) & (t < 25)
+    y[seg3] = y[seg3.argmax() - 1] + _first_order(t[seg3] - 15, -10.0 - 19.6, 0.3, offset=-0.25)
+    seg4 = t >= 25
+    y[seg4] = y[seg4.argmax() - 1] * np.exp(-(t[seg4] - 25) / 0.3)
+    steps = M.step_metrics("yaw", t, r, y, ss_window=1.0)
+    assert [s.ref for s in steps] == [0.0, 20.0, -10.0, 0.0]
+    assert [round(s.t_start, 3) for s in steps] == [0.0, 5.0, 15.0, 25.0]
+    assert steps[1].ess == pytest.approx(0.4, abs=1e-6)
+    assert steps[2].ess == pytest.approx(-0.25, abs=1e-6)
+    assert steps[2].step == -30.0
+    assert steps[3].ess == pytest.approx(0.0, abs=1e-4)
+    assert all(s.steady for s in steps)
+
+
+def test_never_settling_output_has_nan_settling_time_and_small_steps_none():
+    t = np.arange(0, 10, 0.01)
+    r = np.where(t >= 1, 1.0, 0.0)
+    y = np.where(t >= 1, 1.0 + 0.5 * np.sin(2 * np.pi * t), 0.0)  # oscillates forever
+    s = M.step_metrics("roll", t, r, y)[1]
+    assert math.isnan(s.settling_time)
+    first = M.step_metrics("roll", t, r, y)[0]
+    assert first.step == 0.0 and math.isnan(first.overshoot) and math.isnan(first.settling_time)
+    assert first.as_dict()["overshoot"] is None
+
+
+def test_quat_angle_agrees_with_scipy():
+    rng = np.random.default_rng(1)
+    r1 = Rotation.random(50, random_state=rng)
+    r2 = Rotation.random(50, random_state=rng)
+    q1 = np.roll(r1.as_quat(), 1, axis=1)  # xyzw -> wxyz
+    q2 = -np.roll(r2.as_quat(), 1, axis=1)  # sign must not matter
+    np.testing.assert_allclose(M.quat_angle(q1, q2), (r1.inv() * r2).magnitude(), atol=1e-7)
+
+
+def test_error_stats():
+    e = np.array([3.0, -4.0, np.nan])
+    s = M.error_stats(e)
+    assert s.n == 2 and s.max == 4.0 and s.rms == pytest.approx(math.sqrt(12.5))
+
+
+def test_latency_gaps_unanswered_and_late_commands():
+    period = 20_000_000
+    samples = np.arange(100, dtype=np.int64) * period
+    keep = np.ones(100, bool)
+    keep[[10, 50, 51]] = False  # 3 samples never published
+    s_st = samples[keep]
+    s_log = 1_000_000_000 + np.arange(100, dtype=np.int64)[keep] * 5_000_000
+    lat_ns = (np.arange(s_st.size) % 7 + 1) * 100_000  # 0.1 .. 0.7 ms
+    c_st = s_st.copy()
+    c_log = s_log + lat_ns
+    c_log[20] = s_log[21] + 1  # answer recorded after the next sample
+    drop = np.ones(c_st.size, bool)
+    drop[30] = False  # one sample never answered
+    lat = M.latencies(c_st[drop], c_log[drop], s_st, s_log)
+    expected = (c_log - s_log)[drop] * 1e-9
+    np.testing.assert_allclose(np.sort(lat), np.sort(expected))
+    assert M.stamp_gaps(s_st, period) == 3
+    assert M.unanswered(s_st, c_st[drop]) == 1
+    assert M.late_commands(c_st[drop], c_log[drop], s_st, s_log) == 1
+
+
+def test_match_stamps_and_wrap():
+    ia, ib = M.match_stamps(np.array([5, 1, 7, 3]), np.array([3, 4, 5, 6]))
+    assert list(ia) == [0, 3] and list(ib) == [2, 0]
+    np.testing.assert_allclose(M.wrap_pi([np.pi + 0.1, -np.pi - 0.1, 0.2]), [-np.pi + 0.1, np.pi - 0.1, 0.2])

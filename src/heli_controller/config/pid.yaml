@@ -1,0 +1,72 @@
+# pid_node parameters (ROS params-file form). Defaults = thesis table 4.6 gains.
+# On the heli_model_sim plant table 4.6 does not reach < 0.5 deg steady-state error in pitch
+# (Ki = 0.01: no integral action) and yaw (Kd = 50: slowest mode -0.2 +- 0.4j rad/s); load
+# pid_tuned.yaml after this file for the gains that do (README.md, "Closed loop").
+# Use floats (30.0, not 30): the parameters are typed double.
+# Frames: the PIDs work on FLU ZYX angles (attitude is FLU). The model inputs keep the
+# thesis' sign conventions (z-down pitch/yaw): the signs of driver.*.gain carry the
+# conversion (see src/heli_controller/README.md, 'Signs').
+/**:
+  ros__parameters:
+    # roll: table 4.6 (Kp, Ki, Kd) = (50, 40, 10); error in rad
+    roll.p: 50.0
+    roll.i: 40.0
+    roll.d: 10.0
+    roll.i_clamp_max: .inf
+    roll.i_clamp_min: -.inf
+    roll.u_clamp_max: .inf   # the driver limits below also bound the PID output
+    roll.u_clamp_min: -.inf
+    roll.antiwindup_strategy: back_calculation   # none | back_calculation | conditional_integration
+    roll.tracking_time_constant: 0.0   # s; 0 = sqrt(Kd/Ki)
+    roll.error_deadband: 0.0
+    roll.derivative_filter_time_constant: 0.0   # s; 0 = eq. 2.21 difference
+    roll.derivative_on: measurement   # measurement | error (eq. 2.21)
+    # pitch: table 4.6 (Kp, Ki, Kd) = (30, 0.01, 10); error in rad
+    pitch.p: 30.0
+    pitch.i: 0.01
+    pitch.d: 10.0
+    pitch.i_clamp_max: .inf
+    pitch.i_clamp_min: -.inf
+    pitch.u_clamp_max: .inf   # the driver limits below also bound the PID output
+    pitch.u_clamp_min: -.inf
+    pitch.antiwindup_strategy: back_calculation   # none | back_calculation | conditional_integration
+    pitch.tracking_time_constant: 0.0   # s; 0 = sqrt(Kd/Ki)
+    pitch.error_deadband: 0.0
+    pitch.derivative_filter_time_constant: 0.0   # s; 0 = eq. 2.21 difference
+    pitch.derivative_on: measurement   # measurement | error (eq. 2.21)
+    # yaw: table 4.6 (Kp, Ki, Kd) = (20, 10, 50); error in rad
+    yaw.p: 20.0
+    yaw.i: 10.0
+    yaw.d: 50.0
+    yaw.i_clamp_max: .inf
+    yaw.i_clamp_min: -.inf
+    yaw.u_clamp_max: .inf   # the driver limits below also bound the PID output
+    yaw.u_clamp_min: -.inf
+    yaw.antiwindup_strategy: back_calculation   # none | back_calculation | conditional_integration
+    yaw.tracking_time_constant: 0.0   # s; 0 = sqrt(Kd/Ki)
+    yaw.error_deadband: 0.0
+    yaw.derivative_filter_time_constant: 0.0   # s; 0 = eq. 2.21 difference
+    yaw.derivative_on: measurement   # measurement | error (eq. 2.21)
+    # output driver (fig. 4.12): roll -> lateral, pitch -> longitudinal, yaw -> pedal
+    driver.collective: 0.018315   # hover U_col (DESIGN.md erratum 12)
+    # Driver gains: model input per PID output unit (PID error in rad). Magnitudes chosen on the
+    # heli_model_sim plant (closed-loop sweep, README.md); signs from the plant's input conventions:
+    # U_lat > 0 -> +roll (same in FLU); U_lon > 0 -> +thesis pitch = -FLU pitch (gain < 0);
+    # U_ped > 0 -> -thesis yaw = +FLU yaw (gain > 0). U_ped is the tail-rotor thrust command (N).
+    driver.lateral.gain: 0.3
+    driver.lateral.offset: 0.0
+    driver.lateral.min: -1.0
+    driver.lateral.max: 1.0
+    driver.longitudinal.gain: -0.2
+    driver.longitudinal.offset: 0.0
+    driver.longitudinal.min: -1.0
+    driver.longitudinal.max: 1.0
+    driver.pedal.gain: 0.02
+    driver.pedal.offset: 0.0
+    driver.pedal.min: -1.0
+    driver.pedal.max: 1.0
+    reference.profile: zero   # topic | zero | fig_4_13
+    reference.start_time: -1.0   # ROS time s; < 0 = first attitude after selecting the profile
+    sample_period: 0.02   # s, 50 Hz
+    stale_samples: 3
+    diagnostics_period: 1.0

@@ -1,0 +1,128 @@
+"""PID core (eq. 2.21) against hand-computed values, anti-windup, derivative kick, validation."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from heli_controller.pid import Pid, PidGains
+
+
+def run(pid: Pid, refs, meas, dt):
+    return [pid.update(r, y, dt) for r, y in zip(refs, meas, strict=True)]
+
+
+def test_eq_2_21_hand_computed():
+    # Kp=2, Ki=0.5, Kd=0.1, Ts=0.1, e = [1, 0.5, -0.25, -0.5] (r = 0, y = -e), c[0] = 0:
+    # c[0] = 2*1                                         =  2.0      (no e[-1]: D = 0)
+    # c[1] = 2*0.5   + 0.5*0.1*1        + 0.1*(0.5-1)/0.1   =  0.55
+    # c[2] = 2*-0.25 + 0.5*0.1*1.5      + 0.1*(-0.75)/0.1   = -1.175
+    # c[3] = 2*-0.5  + 0.5*0.1*1.25     + 0.1*(-0.25)/0.1   = -1.1875
+    expected = [2.0, 0.55, -1.175, -1.1875]
+    e = [1.0, 0.5, -0.25, -0.5]
+    for mode in ("error", "measurement"):  # same with a constant reference
+        pid = Pid(PidGains(p=2.0, i=0.5, d=0.1, derivative_on=mode))
+        out = run(pid, [0.0] * 4, [-x for x in e], 0.1)
+        assert [o.output for o in out] == pytest.approx(expected, abs=1e-12), mode
+        assert [o.i for o in out] == pytest.approx([0.0, 0.05, 0.075, 0.0625], abs=1e-12)
+        assert [o.error for o in out] == pytest.approx(e)
+
+
+def test_no_derivative_kick_on_setpoint_step_with_derivative_on_measurement():
+    refs = [0.0] * 5 + [1.0] * 5
+    meas = [0.0] * 10
+    g = PidGains(p=1.0, i=0.0, d=5.0)
+    on_meas = run(Pid(g), refs, meas, 0.02)
+    on_err = run(Pid(PidGains(p=1.0, i=0.0, d=5.0, derivative_on="error")), refs, meas, 0.02)
+    assert max(abs(o.d) for o in on_meas) == 0.0
+    assert on_meas[5].output == pytest.approx(1.0)  # only Kp * step
+    assert on_err[5].d == pytest.approx(5.0 / 0.02)  # the kick eq. 2.21 gives
+
+
+@pytest.mark.parametrize("strategy", ["back_calculation", "conditional_integration"])
+def test_antiwindup_keeps_integrator_bounded_under_saturated_step(strategy):
+    n = 2000
+    base = dict(p=0.5, i=2.0, d=0.0, u_clamp_min=-1.0, u_clamp_max=1.0)
+    wound = Pid(PidGains(**base, antiwindup_strategy="none"))
+    aw = Pid(PidGains(**base, antiwindup_strategy=strategy))
+    out_w = run(wound, [1.0] * n, [0.0] * n, 0.02)  # error 1 rad for 40 s, output saturated at 1
+    out_a = run(aw, [1.0] * n, [0.0] * n, 0.02)
+    assert min(o.output for o in out_a[100:]) > 0.99  # still pushing against the limit
+    assert wound.i_term == pytest.approx(2.0 * 0.02 * n)  # 80: unbounded without anti-windup
+    assert abs(aw.i_term) <= 1.0  # bounded near u_max - Kp e
+    assert max(abs(o.i) for o in out_a) <= 1.0
+    # after the error reverses, the anti-windup PID leaves saturation at once, the wound one does not
+    back_w = run(wound, [-0.5] * 50, [0.0] * 50, 0.02)
+    back_a = run(aw, [-0.5] * 50, [0.0] * 50, 0.02)
+    assert back_a[2].output < 1.0
+    assert all(o.output == 1.0 for o in back_w)
+    del out_w
+
+
+def test_i_clamp_and_deadband():
+    pid = Pid(PidGains(p=0.0, i=1.0, i_clamp_min=-0.1, i_clamp_max=0.1))
+    run(pid, [1.0] * 100, [0.0] * 100, 0.02)
+    assert pid.i_term == pytest.approx(0.1)
+    pid = Pid(PidGains(p=0.0, i=1.0, error_deadband=0.01))
+    run(pid, [0.005] * 100, [0.0] * 100, 0.02)
+    assert pid.i_term == 0.0
+    run(pid, [0.02] * 10, [0.0] * 10, 0.02)
+    assert pid.i_term == pytest.approx(10 * 0.02 * 0.02)
+
+
+def test_yaw_error_wrapped():
+    pid = Pid(PidGains(p=1.0, d=0.1, wrap=True))
+    a = pid.update(math.radians(179.0), math.radians(-179.0), 0.02)
+    assert a.error == pytest.approx(math.radians(-2.0))
+    b = pid.update(math.radians(179.0), math.radians(179.0), 0.02)  # measurement crosses +-pi by +2 deg
+    assert b.d == pytest.approx(-0.1 * math.radians(-2.0) / 0.02)
+
+
+def test_bumpless_ki_change_and_reset():
+    pid = Pid(PidGains(p=1.0, i=1.0))
+    run(pid, [0.5] * 50, [0.0] * 50, 0.02)
+    before = pid.update(0.5, 0.0, 0.02).output
+    i_before = pid.i_term
+    pid.update_gains(i=10.0)
+    after = pid.update(0.5, 0.0, 0.02).output  # the stored I term is unchanged by the new Ki
+    assert after - before == pytest.approx(1.0 * 0.02 * 0.5)  # one old-Ki increment, no jump
+    assert pid.i_term == pytest.approx(i_before + 10.0 * 0.02 * 0.5)  # new Ki integrates from now on
+    pid.reset()
+    assert pid.i_term == 0.0
+    assert pid.update(0.5, 0.0, 0.02).output == pytest.approx(0.5)
+
+
+def test_switching_derivative_mode_gives_no_kick():
+    pid = Pid(PidGains(p=0.0, d=1.0))
+    run(pid, [1.0] * 3, [0.0] * 3, 0.02)  # e = 1, y = 0: x jumps if the history were kept
+    pid.update_gains(derivative_on="error")
+    assert pid.update(1.0, 0.0, 0.02).d == 0.0
+
+
+def test_derivative_filter_first_order():
+    tau, dt, kd = 0.1, 0.02, 1.0
+    pid = Pid(PidGains(d=kd, derivative_filter_time_constant=tau))
+    out = run(pid, [0.0] * 4, [0.0, 1.0, 1.0, 1.0], dt)
+    d1 = -kd * 1.0 / (tau + dt)
+    assert out[1].d == pytest.approx(d1)
+    assert out[2].d == pytest.approx(d1 * tau / (tau + dt))
+
+
+@pytest.mark.parametrize(
+    ("changes", "reason"),
+    [
+        (dict(p=float("nan")), "p is NaN"),
+        (dict(d=-1.0), "d must be finite and >= 0"),
+        (dict(u_clamp_min=2.0, u_clamp_max=1.0), "u_clamp_min (2.0) > u_clamp_max (1.0)"),
+        (dict(i_clamp_min=1.0, i_clamp_max=0.0), "i_clamp_min"),
+        (dict(antiwindup_strategy="legacy"), "antiwindup_strategy must be one of"),
+        (dict(derivative_on="both"), "derivative_on must be one of"),
+    ],
+)
+def test_invalid_gains_rejected_with_reason_and_old_kept(changes, reason):
+    pid = Pid(PidGains(p=3.0))
+    with pytest.raises(ValueError, match=None) as ei:
+        pid.update_gains(**changes)
+    assert reason in str(ei.value)
+    assert pid.gains.p == 3.0 and pid.gains.validate() is None

@@ -1,0 +1,431 @@
+"""The estimator used by cekf_node and the batch API: alignment, input checks, gates, modes.
+
+Pure Python/numpy (no rclpy). One :class:`AttitudeEstimator` per stream of samples;
+``step(t, gyro, accel, mag)`` runs one sample (mag may be None: missing) and returns
+the attitude quaternion (wxyz, body FLU -> reference). Every sample gives an output,
+also during alignment (identity in the rig frame, large covariance).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+
+from heli_estimator.cekf import CEKF, eye_plus_ones, rotate_to_body
+from heli_estimator.triad import VARIANTS, Triad, TriadError
+
+MODES = ("cekf", "gyro_only", "triad_only")
+FRAMES = ("rig", "enu")
+
+
+@dataclass
+class EstimatorConfig:
+    """All tuning of the estimator; field names are the ROS parameter names.
+
+    Matrices use the annex III form ``eye(n)*a + ones(n)*b`` given as ``[a, b]``.
+    Quaternion covariances are in quaternion units^2 (a small angle theta is a
+    quaternion change theta/2).
+    """
+
+    mode: str = "cekf"
+    triad_variant: str = "symmetric"  # symmetric (eq. 2.9) | black
+    reference_frame: str = "rig"  # rig: initial attitude = identity (thesis) | enu
+    alignment_samples: int = 1000  # static window: gyro bias + TRIAD references
+    magnetic_declination: float = 0.0  # rad, east of true north (enu only)
+    mag_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # T, subtracted from imu/mag
+    p0: tuple[float, float] = (1e-6, 0.0)  # P after alignment
+    p_align: float = 1.0  # P published during alignment ("large covariance")
+    q0: tuple[float, float] = (1e-9, 0.0)  # Q0 added every prediction
+    r0: tuple[float, float] = (1e-6, 0.0)  # R0 (5x5)
+    eta_u: tuple[float, float] = (4.4e-5, 0.0)  # gyro covariance, (rad/s)^2
+    eta_accel: tuple[float, float] = (1.6e-3, 0.0)  # accel covariance, (m/s^2)^2
+    eta_mag: tuple[float, float] = (1e-13, 0.0)  # mag covariance, T^2
+    gates: bool = True  # beyond the thesis: gate / de-weight the TRIAD correction
+    accel_gate: float = 0.25  # | |a|/g - 1 | above this: no correction
+    accel_soft: float = 0.0  # R *= 1 + (| |a|/g - 1 | / accel_soft)^2 (0: off; the vibration EMA below works better)
+    mag_norm_gate: float = 0.05  # | |m|/|m_ref| - 1 | above this: gravity-only
+    mag_dip_gate: float = 0.035  # rad, |dip - dip_ref| above this: gravity-only
+    accel_noise_tau: float = 1.0  # s, EMA of (|a| - g)^2: vibration variance added to eta_accel (0: off)
+    heading_std: float = 1.0  # rad, heading std of the gravity-only comparison
+    use_s: bool = True  # correlated gain in the gravity-only correction
+    gyro_bias_online: bool = False  # beyond the thesis: integral gyro-bias estimate
+    gyro_bias_gain: float = 0.02  # fraction of the correction rate fed to the bias per sample
+    gyro_bias_max: float = 0.05  # rad/s, clamp of the online bias
+    dt_nominal: float = 0.02  # s, used when stamps give no usable dt
+    dt_max: float = 0.2  # s, a larger stamp gap is replaced by dt_nominal (counted)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> EstimatorConfig:
+        """From a mapping of field names (unknown keys rejected), values checked."""
+        names = {f.name for f in fields(cls)}
+        bad = set(d) - names
+        if bad:
+            raise ValueError(f"unknown estimator parameter(s) {sorted(bad)}")
+        kw = {}
+        for k, v in d.items():
+            if isinstance(v, (list, tuple)):
+                v = tuple(float(x) for x in v)
+            kw[k] = v
+        cfg = cls(**kw)
+        reason = cfg.check()
+        if reason:
+            raise ValueError(reason)
+        return cfg
+
+    def to_dict(self) -> dict[str, Any]:
+        """Field -> value (lists for tuples), the ROS parameter form."""
+        return {f.name: (list(getattr(self, f.name)) if isinstance(getattr(self, f.name), tuple) else getattr(self, f.name)) for f in fields(self)}  # noqa: E501
+
+    def check(self) -> str | None:
+        """A reason if the configuration is unusable, else None."""
+        if self.mode not in MODES:
+            return f"mode must be one of {MODES}, got {self.mode!r}"
+        if self.triad_variant not in VARIANTS:
+            return f"triad_variant must be one of {VARIANTS}"
+        if self.reference_frame not in FRAMES:
+            return f"reference_frame must be one of {FRAMES}"
+        if self.alignment_samples < 0:
+            return "alignment_samples must be >= 0"
+        for name in ("p0", "q0", "r0", "eta_u", "eta_accel", "eta_mag"):
+            v = getattr(self, name)
+            if len(v) != 2:
+                return f"{name} must be [a, b] (eye*a + ones*b)"
+            a, b = v
+            n = 5 if name == "r0" else (4 if name in ("p0", "q0") else 3)
+            if not (math.isfinite(a) and math.isfinite(b)) or a <= 0.0 or a + n * b <= 0.0:
+                return f"{name} = eye*a + ones*b must be positive definite (a > 0, a + {n}*b > 0), got {[a, b]}"
+        for name in ("p_align", "accel_gate", "heading_std", "dt_nominal", "dt_max", "gyro_bias_max"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                return f"{name} must be finite and > 0, got {v}"
+        for name in ("accel_soft", "accel_noise_tau", "mag_norm_gate", "mag_dip_gate", "gyro_bias_gain", "magnetic_declination"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or (name != "magnetic_declination" and v < 0.0):
+                return f"{name} must be finite and >= 0, got {v}"
+        if self.gyro_bias_gain >= 1.0:
+            return "gyro_bias_gain must be < 1"
+        if len(self.mag_bias) != 3 or not all(math.isfinite(x) for x in self.mag_bias):
+            return "mag_bias must be 3 finite values (T)"
+        return None
+
+
+# Fields that can change while running without re-aligning (the rest need a reset).
+LIVE_FIELDS = frozenset(
+    {"mode", "q0", "r0", "eta_u", "eta_accel", "eta_mag", "gates", "accel_gate", "accel_soft", "mag_norm_gate",
+     "mag_dip_gate", "accel_noise_tau", "heading_std", "use_s", "gyro_bias_online", "gyro_bias_gain", "gyro_bias_max", "dt_nominal",
+     "dt_max", "mag_bias", "p_align"}
+)
+
+
+def _finite3(v: Sequence[float] | None) -> tuple[float, float, float] | None:
+    if v is None or len(v) != 3:
+        return None
+    a, b, c = v
+    if not math.isfinite(a + b + c):  # NaN or inf in any component
+        return None
+    return float(a), float(b), float(c)
+
+
+@dataclass
+class StepInfo:
+    """What happened on the last sample."""
+
+    correction: str = "none"  # full | gravity_only | none | aligning
+    weight: float = 1.0
+    triad_q: np.ndarray | None = None  # TRIAD (or gravity-only) comparison quaternion
+    event: str = ""  # last input fault / gate event of this sample
+
+
+class AttitudeEstimator:
+    """Alignment + CEKF / gyro-only / TRIAD-only, with input checks and TRIAD gates."""
+
+    def __init__(self, config: EstimatorConfig | None = None) -> None:
+        self.config = config or EstimatorConfig()
+        reason = self.config.check()
+        if reason:
+            raise ValueError(reason)
+        self.counters: Counter[str] = Counter()
+        self.last_reason: dict[str, str] = {}
+        self.reset()
+
+    # ---------------------------------------------------------------- setup
+    def reset(self) -> None:
+        """Forget everything and start a new alignment."""
+        self.aligned = False
+        self._sum = [np.zeros(3), np.zeros(3), np.zeros(3)]
+        self._sum_na = [0.0, 0.0]  # sum |a|, sum |a|^2 (vibration variance of the window)
+        self._n = 0
+        self._nm = 0
+        self.t_prev: float | None = None
+        self.bias = [0.0, 0.0, 0.0]
+        self.filter: CEKF | None = None
+        self.triad: Triad | None = None
+        self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self.P = np.eye(4) * self.config.p_align
+        self.info = StepInfo(correction="aligning")
+        self.samples = 0
+        self.vib_var = 0.0  # (m/s^2)^2, EMA of (|a| - g)^2
+
+    def reconfigure(self, changes: Mapping[str, Any]) -> bool:
+        """Apply parameter changes; returns True if a re-alignment was needed (and started)."""
+        kw = {k: (tuple(float(x) for x in v) if isinstance(v, (list, tuple)) else v) for k, v in changes.items()}
+        new = replace(self.config, **kw)
+        reason = new.check()
+        if reason:
+            raise ValueError(reason)
+        self.config = new
+        if set(kw) - LIVE_FIELDS:
+            self.reset()
+            return True
+        if self.filter is not None:
+            self._load_matrices(self.filter)
+        return False
+
+    def _load_matrices(self, flt: CEKF) -> None:
+        c = self.config
+        flt.q0 = eye_plus_ones(4, *c.q0)
+        flt.r0 = eye_plus_ones(5, *c.r0)
+        flt.eta_u = eye_plus_ones(3, *c.eta_u)
+        flt.eta_a = eye_plus_ones(3, *c.eta_accel)
+        flt.eta_s[:3, :3] = flt.eta_a
+        flt.eta_s[3:, 3:] = eye_plus_ones(3, *c.eta_mag)
+        flt.heading_var = c.heading_std**2
+        self._eta_a_diag = float(flt.eta_s[0, 0])
+        flt.use_s = c.use_s
+
+    def _count(self, event: str, reason: str = "") -> None:
+        self.counters[event] += 1
+        if reason:
+            self.last_reason[event] = reason
+        self.info.event = event
+
+    def _finish_alignment(self) -> None:
+        c = self.config
+        n = max(self._n, 1)
+        self.bias = (self._sum[0] / n).tolist()
+        g = self._sum[1] / n
+        if self._nm > 0:
+            m = self._sum[2] / self._nm
+        else:  # no magnetometer during alignment: heading stays the gyro's (gravity-only forever)
+            self._count("mag_reference_missing", "no valid imu/mag sample during alignment")
+            m = np.cross(g, [0.0, 1.0, 0.0]) if abs(g[0]) > 0.9 * np.linalg.norm(g) else np.cross(g, [1.0, 0.0, 0.0])
+            m = np.cross(m, g)
+        self.g_norm = float(np.linalg.norm(g))
+        mean_na = self._sum_na[0] / n
+        self.vib_var = max(0.0, self._sum_na[1] / n - mean_na * mean_na) if c.accel_noise_tau > 0.0 else 0.0
+        self.m_norm = float(np.linalg.norm(m))
+        gu, mu = g / self.g_norm, m / self.m_norm
+        self.dip_ref = math.asin(max(-1.0, min(1.0, -float(gu @ mu))))  # down positive
+        self.mag_ref_ok = self._nm > 0
+        if c.reference_frame == "rig":
+            g_ref, m_ref = gu, mu
+        else:
+            cd, d = math.cos(self.dip_ref), c.magnetic_declination
+            g_ref = np.array([0.0, 0.0, 1.0])
+            m_ref = np.array([cd * math.sin(d), cd * math.cos(d), -math.sin(self.dip_ref)])
+        self.triad = Triad(g_ref, m_ref, c.triad_variant)
+        x0 = (1.0, 0.0, 0.0, 0.0) if c.reference_frame == "rig" else tuple(self.triad.update(g, m))
+        flt = CEKF(self.triad, eye_plus_ones(4, *c.p0), np.eye(4), np.eye(5), np.eye(3), np.eye(3), np.eye(3), x0=x0)
+        self._load_matrices(flt)
+        self.filter = flt
+        self.q = flt.x.copy()
+        self.P = flt.P.copy()
+        self.aligned = True
+
+    # ---------------------------------------------------------------- one sample
+    def step(self, t: float, gyro: Sequence[float], accel: Sequence[float] | None, mag: Sequence[float] | None) -> np.ndarray:
+        """Process one sample at time ``t`` (s); returns the attitude quaternion (wxyz)."""
+        c = self.config
+        info = self.info
+        info.correction, info.weight, info.triad_q, info.event = "none", 1.0, None, ""
+        self.samples += 1
+        g = _finite3(gyro)
+        a = _finite3(accel)
+        if a is not None and a[0] * a[0] + a[1] * a[1] + a[2] * a[2] < 1e-12:
+            a = None
+            self._count("accel_invalid", "zero-norm accelerometer vector")
+        elif a is None:
+            self._count("accel_invalid", "missing or non-finite accelerometer vector")
+        m = None
+        if mag is None:
+            self._count("mag_missing", "no imu/mag sample with this stamp")
+        else:
+            m = _finite3(mag)
+            if m is None:
+                self._count("mag_invalid", "non-finite magnetometer vector")
+            else:
+                b = c.mag_bias
+                m = (m[0] - b[0], m[1] - b[1], m[2] - b[2])
+                if m[0] * m[0] + m[1] * m[1] + m[2] * m[2] < 1e-24:
+                    m = None
+                    self._count("mag_invalid", "zero-norm magnetometer vector")
+        if g is None:
+            self._count("gyro_invalid", "missing or non-finite gyro vector: sample skipped")
+            return self.q
+        dt = c.dt_nominal if self.t_prev is None else t - self.t_prev
+        if not (0.0 < dt <= c.dt_max):
+            if self.t_prev is not None:
+                self._count("dt_invalid", f"stamp step {dt:.6g} s outside (0, {c.dt_max}]: used dt_nominal")
+            dt = c.dt_nominal
+        self.t_prev = t
+
+        if not self.aligned:
+            if a is not None:
+                self._n += 1
+                self._sum[0] += g
+                self._sum[1] += a
+                na2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
+                self._sum_na[0] += math.sqrt(na2)
+                self._sum_na[1] += na2
+                if m is not None:
+                    self._nm += 1
+                    self._sum[2] += m
+            self.info.correction = "aligning"
+            if self._n >= max(c.alignment_samples, 1):
+                self._finish_alignment()
+            elif c.reference_frame == "enu" and self._nm > 0 and self._n > 0:
+                with contextlib.suppress(TriadError):  # current best in ENU: TRIAD of the running means
+                    self.q = _enu_triad(self._sum[1] / self._n, self._sum[2] / self._nm, c)
+            return self.q
+
+        b = self.bias
+        u = (g[0] - b[0], g[1] - b[1], g[2] - b[2])
+        flt = self.filter
+        assert flt is not None and self.triad is not None
+        if c.mode == "triad_only":
+            return self._triad_only(a, m)
+        flt.predict(u, dt)
+        if c.mode == "cekf" and a is not None:
+            weight, m_use = self._gate(a, m)
+            if weight > 0.0:
+                try:
+                    kind = flt.correct(a, m_use, weight)
+                    self.info.correction, self.info.weight = kind, weight
+                    self.info.triad_q = flt.last_y
+                    self.counters[kind] += 1
+                    if c.gyro_bias_online:
+                        self._bias_update(flt, dt)
+                except (TriadError, np.linalg.LinAlgError) as e:
+                    self._count("correction_failed", str(e))
+        elif c.mode == "gyro_only" and a is not None and m is not None:
+            with contextlib.suppress(TriadError):
+                self.info.triad_q = self.triad.update(a, m)
+        self.q = flt.x
+        self.P = flt.P
+        return self.q
+
+    def _gate(self, a: tuple[float, float, float], m: tuple[float, float, float] | None) -> tuple[float, tuple[float, float, float] | None]:
+        """R weight (0: reject) and the magnetometer vector to use (None: gravity-only)."""
+        c = self.config
+        na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        weight = 1.0
+        sig_tilt = 0.0
+        if c.accel_noise_tau > 0.0:  # vibration: (|a| - g)^2 estimates the per-axis accel noise variance
+            k = min(1.0, c.dt_nominal / c.accel_noise_tau)
+            d = na - self.g_norm
+            self.vib_var += k * (d * d - self.vib_var)
+            flt = self.filter
+            flt.eta_s[0, 0] = flt.eta_s[1, 1] = flt.eta_s[2, 2] = self._eta_a_diag + self.vib_var
+            sig_tilt = math.sqrt(self.vib_var) / self.g_norm
+        if c.gates:
+            ea = abs(na / self.g_norm - 1.0)
+            if ea > c.accel_gate:
+                self._count("accel_gated", f"|a| = {na:.4g} m/s^2 is {100 * ea:.1f} % from the reference")
+                return 0.0, None
+            if c.accel_soft > 0.0:
+                weight = 1.0 + (ea / c.accel_soft) ** 2
+                if weight > 1.5:
+                    self.counters["accel_deweighted"] += 1
+        if m is None:
+            return weight, None
+        if not self.mag_ref_ok:
+            return weight, None
+        nm = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+        cos_am = (a[0] * m[0] + a[1] * m[1] + a[2] * m[2]) / (na * nm)
+        if abs(cos_am) > 0.999:
+            self._count("mag_parallel", "magnetometer vector parallel to the accelerometer vector")
+            return weight, None
+        if c.gates:
+            em = abs(nm / self.m_norm - 1.0)
+            edip = abs(math.asin(max(-1.0, min(1.0, -cos_am))) - self.dip_ref)
+            if em > c.mag_norm_gate or edip > c.mag_dip_gate + 3.0 * sig_tilt:
+                self._count("mag_gated", f"|m| {100 * em:.1f} % from the reference, dip off by {math.degrees(edip):.2f} deg")
+                return weight, None
+        return weight, m
+
+    def _bias_update(self, flt: CEKF, dt: float) -> None:
+        """Integral bias from the body-frame correction angle dtheta = 2 vec(x_pred^-1 x)."""
+        p, x = flt.x_pred, flt.x
+        s = 1.0 if p @ x >= 0.0 else -1.0
+        # vector part of conj(p) * x
+        v = (
+            p[0] * x[1] - p[1] * x[0] - p[2] * x[3] + p[3] * x[2],
+            p[0] * x[2] + p[1] * x[3] - p[2] * x[0] - p[3] * x[1],
+            p[0] * x[3] - p[1] * x[2] + p[2] * x[1] - p[3] * x[0],
+        )
+        k = self.config.gyro_bias_gain * 2.0 * s / dt
+        lim = self.config.gyro_bias_max
+        for i in range(3):
+            self.bias[i] = min(lim, max(-lim, self.bias[i] - k * v[i]))
+
+    def _triad_only(self, a: tuple[float, float, float] | None, m: tuple[float, float, float] | None) -> np.ndarray:
+        flt = self.filter
+        assert flt is not None
+        if a is None:
+            return self.q
+        try:
+            weight, m_use = self._gate(a, m) if self.config.gates else (1.0, m)
+            if weight <= 0.0:
+                return self.q
+            flt.x = self.q
+            flt.Fu = np.zeros((4, 3))
+            y, R, _, kind = flt.comparison(a, m_use, max(weight, 1.0))
+        except TriadError as e:
+            self._count("triad_failed", str(e))
+            return self.q
+        self.q = y[:4] / np.linalg.norm(y[:4])
+        self.P = R[:4, :4]
+        self.info.correction = kind
+        self.info.triad_q = self.q
+        self.counters[kind] += 1
+        return self.q
+
+
+def _enu_triad(g: np.ndarray, m: np.ndarray, c: EstimatorConfig) -> np.ndarray:
+    gu, mu = g / np.linalg.norm(g), m / np.linalg.norm(m)
+    dip = math.asin(max(-1.0, min(1.0, -float(gu @ mu))))
+    cd, d = math.cos(dip), c.magnetic_declination
+    tr = Triad([0.0, 0.0, 1.0], [cd * math.sin(d), cd * math.cos(d), -math.sin(dip)], c.triad_variant)
+    return tr.update(g, m)
+
+
+def orientation_covariance(q: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """3x3 small-angle covariance (rad^2, body axes) of P: theta = 2 vec(q^-1 dq)."""
+    w, x, y, z = q
+    # d theta / d q = 2 * rows 1..3 of the left-product matrix of conj(q)
+    J = 2.0 * np.array([[-x, w, z, -y], [-y, -z, w, x], [-z, y, -x, w]])
+    C = J @ P @ J.T
+    return 0.5 * (C + C.T)
+
+
+__all__ = ["FRAMES", "LIVE_FIELDS", "MODES", "AttitudeEstimator", "EstimatorConfig", "StepInfo", "orientation_covariance", "rotate_to_body"]
+
+
+NODE_ONLY_PARAMS = frozenset({"mag_wait", "diagnostics_period", "frame_id"})
+
+
+def load_profile(path: str) -> EstimatorConfig:
+    """EstimatorConfig from a ``/**: ros__parameters:`` YAML file (node-only keys ignored)."""
+    import yaml
+
+    with open(path, encoding="utf-8") as f:
+        data = yaml.safe_load(f) or {}
+    block = next(iter(data.values())) if data else {}
+    values = dict(block.get("ros__parameters", {}))
+    return EstimatorConfig.from_dict({k: v for k, v in values.items() if k not in NODE_ONLY_PARAMS})

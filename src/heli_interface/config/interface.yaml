@@ -1,0 +1,55 @@
+# interface_node parameters (ROS params-file form). Load with
+#   interface_node --ros-args --params-file share/heli_interface/config/interface.yaml
+# Physical values of the Belt CPX rig: centre/gain/limits are per-servo trims, to be set on the bench.
+/**:
+  ros__parameters:
+    backend: serial                 # serial | i2c
+    frame_id: imu_link
+    linear_acceleration_stddev: 0.04   # m/s^2 (ADXL345 ~1 LSB rms at 50 Hz)
+    angular_velocity_stddev: 0.0066    # rad/s (ITG-3200 0.38 deg/s rms)
+    magnetic_field_stddev: 3.0e-7      # T (HMC5843 ~3 mGa)
+    calibration_file: ""            # YAML written by `calibrate`; empty = datasheet gains, zero bias
+    rate_hz: 50.0
+    publish_raw_counts: true
+    diagnostics_period_s: 1.0
+    failsafe.timeout_samples: 3
+    failsafe.start_latched: false
+    serial.port: /dev/ttyUSB0
+    serial.baud: 115200
+    serial.channel_order: [esc, collective_servo, lateral_servo, longitudinal_servo, tail_servo]
+    serial.separator: ""
+    serial.reconnect_backoff_max_s: 0.5
+    i2c.bus: "1"
+    i2c.block_read: true
+    i2c.pca9685_address: 64         # 0x40
+    i2c.pwm_hz: 50.0
+    i2c.osc_hz: 25000000.0
+    collective_servo.source: collective
+    collective_servo.centre_deg: 90.0
+    collective_servo.gain_deg: 40.0
+    collective_servo.min_deg: 50.0
+    collective_servo.max_deg: 130.0
+    collective_servo.pca9685_channel: 0
+    lateral_servo.source: lateral
+    lateral_servo.centre_deg: 90.0
+    lateral_servo.gain_deg: 40.0
+    lateral_servo.min_deg: 50.0
+    lateral_servo.max_deg: 130.0
+    lateral_servo.pca9685_channel: 1
+    longitudinal_servo.source: longitudinal
+    longitudinal_servo.centre_deg: 90.0
+    longitudinal_servo.gain_deg: 40.0
+    longitudinal_servo.min_deg: 50.0
+    longitudinal_servo.max_deg: 130.0
+    longitudinal_servo.pca9685_channel: 2
+    tail_servo.source: pedal
+    tail_servo.centre_deg: 90.0
+    tail_servo.gain_deg: 40.0
+    tail_servo.min_deg: 50.0
+    tail_servo.max_deg: 130.0
+    tail_servo.pca9685_channel: 3
+    esc.idle_throttle: 0.0
+    esc.run_throttle: 0.5
+    esc.arm_s: 2.0
+    esc.ramp_per_s: 0.25
+    esc.pca9685_channel: 4

@@ -1,0 +1,224 @@
+"""Actuator mapping: model inputs U -> servo angles / ESC throttle -> pulse widths.
+
+Five output channels (thesis 3.4, annex I): four servos (collective pitch, lateral and
+longitudinal cyclic, tail-rotor pitch) and the ESC of the main motor.
+
+Servo channel ``c`` driven by model input ``U_src`` (one of ACTUATOR_CHANNELS)::
+
+    angle = clamp(centre_deg + gain_deg * U_src, min_deg, max_deg)      # deg, 0..180
+    pulse = pulse_min_us + angle / 180 * (pulse_max_us - pulse_min_us)  # us
+    percent = 100 * angle / 180                                          # wire field
+
+ESC: throttle in [0, 1] from the arming sequence (not from U: the Belt CPX keeps the
+rotor speed constant and U_col is blade pitch), ``pulse = pulse_min + throttle *
+(pulse_max - pulse_min)``, wire percent = 100 * throttle.
+
+Arming (:class:`EscArming`): disarmed -> (outputs enabled) hold idle for ``arm_s``
+(ESCs arm on a steady minimum pulse) -> ramp to ``run_throttle`` at ``ramp_per_s``
+-> running. Disabling the outputs (fail-safe) drops straight to idle and disarms, so
+every restart goes through the hold and the ramp again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from heli_msgs_py.channels import ACTUATOR_CHANNELS
+
+SERVO_CHANNELS: tuple[str, ...] = ("collective_servo", "lateral_servo", "longitudinal_servo", "tail_servo")
+ESC_CHANNEL = "esc"
+OUTPUT_CHANNELS: tuple[str, ...] = (ESC_CHANNEL, *SERVO_CHANNELS)
+# Annex I order (sinalmotor[0] = DC motor ... [4] = tail servo); table 3.2 read byte 0 first.
+DEFAULT_WIRE_ORDER: tuple[str, ...] = ("esc", "collective_servo", "lateral_servo", "longitudinal_servo", "tail_servo")
+DEFAULT_SOURCES = {
+    "collective_servo": "collective",
+    "lateral_servo": "lateral",
+    "longitudinal_servo": "longitudinal",
+    "tail_servo": "pedal",
+}
+SERVO_RANGE_DEG = 180.0
+
+
+class ConfigError(ValueError):
+    """Bad actuator configuration."""
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """One servo channel (degrees of horn angle, Arduino Servo.write convention 0..180)."""
+
+    source: str
+    centre_deg: float = 90.0
+    gain_deg: float = 40.0  # deg per unit of U_source (sign = direction)
+    min_deg: float = 50.0
+    max_deg: float = 130.0
+    pulse_min_us: float = 1000.0  # pulse at 0 deg
+    pulse_max_us: float = 2000.0  # pulse at 180 deg
+    pca9685_channel: int = 0
+
+    def check(self, name: str) -> None:
+        """Raise ConfigError with a reason."""
+        if self.source not in ACTUATOR_CHANNELS:
+            raise ConfigError(f"{name}.source must be one of {list(ACTUATOR_CHANNELS)}, got {self.source!r}")
+        vals = (self.centre_deg, self.gain_deg, self.min_deg, self.max_deg, self.pulse_min_us, self.pulse_max_us)
+        if not all(math.isfinite(v) for v in vals):
+            raise ConfigError(f"{name}: non-finite value")
+        if not 0.0 <= self.min_deg <= self.centre_deg <= self.max_deg <= SERVO_RANGE_DEG:
+            raise ConfigError(
+                f"{name}: need 0 <= min_deg <= centre_deg <= max_deg <= 180, got {self.min_deg}, {self.centre_deg}, {self.max_deg}"
+            )
+        if not 0.0 < self.pulse_min_us < self.pulse_max_us < 20000.0:
+            raise ConfigError(f"{name}: need 0 < pulse_min_us < pulse_max_us < 20000")
+        if not 0 <= self.pca9685_channel <= 15:
+            raise ConfigError(f"{name}.pca9685_channel must be 0..15")
+
+    def pulse_us(self, angle_deg: float) -> float:
+        """Horn angle (deg) -> pulse width (us)."""
+        return self.pulse_min_us + angle_deg / SERVO_RANGE_DEG * (self.pulse_max_us - self.pulse_min_us)
+
+
+@dataclass(frozen=True)
+class EscConfig:
+    """ESC channel: throttle 0..1 -> pulse; arming hold and ramp."""
+
+    idle_throttle: float = 0.0
+    run_throttle: float = 0.5
+    arm_s: float = 2.0
+    ramp_per_s: float = 0.25
+    pulse_min_us: float = 1000.0
+    pulse_max_us: float = 2000.0
+    pca9685_channel: int = 4
+
+    def check(self) -> None:
+        """Raise ConfigError with a reason."""
+        vals = (self.idle_throttle, self.run_throttle, self.arm_s, self.ramp_per_s, self.pulse_min_us, self.pulse_max_us)
+        if not all(math.isfinite(v) for v in vals):
+            raise ConfigError("esc: non-finite value")
+        if not 0.0 <= self.idle_throttle <= self.run_throttle <= 1.0:
+            raise ConfigError(f"esc: need 0 <= idle_throttle <= run_throttle <= 1, got {self.idle_throttle}, {self.run_throttle}")
+        if self.arm_s < 0 or self.ramp_per_s <= 0:
+            raise ConfigError("esc: arm_s must be >= 0 and ramp_per_s > 0")
+        if not 0.0 < self.pulse_min_us < self.pulse_max_us < 20000.0:
+            raise ConfigError("esc: need 0 < pulse_min_us < pulse_max_us < 20000")
+        if not 0 <= self.pca9685_channel <= 15:
+            raise ConfigError("esc.pca9685_channel must be 0..15")
+
+    def pulse_us(self, throttle: float) -> float:
+        """Throttle 0..1 -> pulse width (us)."""
+        return self.pulse_min_us + throttle * (self.pulse_max_us - self.pulse_min_us)
+
+
+class EscArming:
+    """ESC arming state machine; :meth:`update` once per sample period."""
+
+    def __init__(self, cfg: EscConfig) -> None:
+        self.cfg = cfg
+        self.state = "disarmed"
+        self.throttle = cfg.idle_throttle
+        self._held = 0.0
+
+    def update(self, dt: float, enabled: bool) -> float:
+        """Advance by ``dt`` s with outputs ``enabled``; return the throttle 0..1."""
+        c = self.cfg
+        if not enabled:
+            self.state, self.throttle, self._held = "disarmed", c.idle_throttle, 0.0
+            return self.throttle
+        if self.state == "disarmed":
+            self.state, self._held = "arming", 0.0
+        if self.state == "arming":
+            self._held += dt
+            self.throttle = c.idle_throttle
+            if self._held >= c.arm_s:
+                self.state = "ramping"
+            return self.throttle
+        if self.state == "ramping":
+            self.throttle = min(c.run_throttle, self.throttle + c.ramp_per_s * dt)
+            if self.throttle >= c.run_throttle:
+                self.state = "running"
+        return self.throttle
+
+
+@dataclass
+class Outputs:
+    """One actuator frame: per output channel the physical value, pulse and wire percent."""
+
+    angle_deg: dict[str, float] = field(default_factory=dict)  # servo channels
+    throttle: float = 0.0  # esc
+    pulse_us: dict[str, float] = field(default_factory=dict)  # every channel
+    percent: dict[str, float] = field(default_factory=dict)  # every channel, wire value
+    clamped: tuple[str, ...] = ()  # servo channels that hit min/max
+
+
+class ActuatorMapper:
+    """U (4,) in ACTUATOR_CHANNELS order -> :class:`Outputs`."""
+
+    def __init__(self, servos: Mapping[str, ServoConfig], esc: EscConfig) -> None:
+        missing = [c for c in SERVO_CHANNELS if c not in servos]
+        extra = [c for c in servos if c not in SERVO_CHANNELS]
+        if missing or extra:
+            raise ConfigError(f"servo channels must be exactly {list(SERVO_CHANNELS)} (missing {missing}, unknown {extra})")
+        for name, s in servos.items():
+            s.check(name)
+        esc.check()
+        pca = [s.pca9685_channel for s in servos.values()] + [esc.pca9685_channel]
+        if len(set(pca)) != len(pca):
+            raise ConfigError(f"pca9685 channels must be distinct, got {pca}")
+        self.servos = dict(servos)
+        self.esc = esc
+
+    def servo_angles(self, u: Sequence[float]) -> tuple[dict[str, float], tuple[str, ...]]:
+        """Clamped servo angles (deg) and the names that were clamped."""
+        u = np.asarray(u, dtype=float)
+        if u.shape != (len(ACTUATOR_CHANNELS),) or not np.all(np.isfinite(u)):
+            raise ValueError(f"U must be {len(ACTUATOR_CHANNELS)} finite values, got {u}")
+        angles: dict[str, float] = {}
+        clamped: list[str] = []
+        for name, s in self.servos.items():
+            a = s.centre_deg + s.gain_deg * float(u[ACTUATOR_CHANNELS.index(s.source)])
+            c = min(max(a, s.min_deg), s.max_deg)
+            if c != a:
+                clamped.append(name)
+            angles[name] = c
+        return angles, tuple(clamped)
+
+    def frame(self, angles: Mapping[str, float], throttle: float, clamped: tuple[str, ...] = ()) -> Outputs:
+        """Assemble pulses and wire percents for given angles and throttle."""
+        out = Outputs(angle_deg=dict(angles), throttle=float(throttle), clamped=clamped)
+        for name, a in angles.items():
+            out.pulse_us[name] = self.servos[name].pulse_us(a)
+            out.percent[name] = 100.0 * a / SERVO_RANGE_DEG
+        out.pulse_us[ESC_CHANNEL] = self.esc.pulse_us(throttle)
+        out.percent[ESC_CHANNEL] = 100.0 * throttle
+        return out
+
+    def map(self, u: Sequence[float], throttle: float) -> Outputs:
+        """U and the current ESC throttle -> outputs (servos clamped to min/max)."""
+        angles, clamped = self.servo_angles(u)
+        return self.frame(angles, throttle, clamped)
+
+    def neutral(self) -> Outputs:
+        """Fail-safe frame: every servo at its centre (U = 0), ESC at idle."""
+        return self.frame({n: s.centre_deg for n, s in self.servos.items()}, self.esc.idle_throttle)
+
+    def pca9685_pulses(self, out: Outputs) -> dict[int, float]:
+        """PCA9685 channel -> pulse width (us) for a frame."""
+        m = {s.pca9685_channel: out.pulse_us[n] for n, s in self.servos.items()}
+        m[self.esc.pca9685_channel] = out.pulse_us[ESC_CHANNEL]
+        return m
+
+
+def from_params(values: Mapping[str, Any]) -> ActuatorMapper:
+    """Build from flat ROS parameter values ``<channel>.<field>`` / ``esc.<field>``."""
+    servos = {}
+    for ch in SERVO_CHANNELS:
+        kw = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith(ch + ".")}
+        kw.setdefault("source", DEFAULT_SOURCES[ch])
+        kw.setdefault("pca9685_channel", SERVO_CHANNELS.index(ch))
+        servos[ch] = ServoConfig(**kw)
+    esc_kw = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith(ESC_CHANNEL + ".")}
+    return ActuatorMapper(servos, EscConfig(**esc_kw))

@@ -1,0 +1,150 @@
+"""Serial backend (pyserial, 115200 8N1): table 3.1 samples in, table 3.2 commands out.
+
+The port is reopened with exponential backoff when it vanishes (unplugged USB, or the
+firmware emulator closing its pty): :meth:`SerialLink.poll` never raises for I/O errors,
+it reports them in :attr:`SerialLink.events` and returns no lines until the port is back.
+One thread reads (``poll``), any thread may write (``write_line``, serialised by a lock).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from heli_interface.protocol import LineFramer
+from heli_msgs_py.diagnostics import EventCounter
+
+
+@dataclass
+class RxLine:
+    """One framed line and the monotonic times (ns) of the read that started it and of framing."""
+
+    data: bytes
+    t_first_ns: int
+    t_done_ns: int
+
+
+def _default_factory(port: str, baud: int, timeout: float) -> Any:
+    import serial
+
+    return serial.Serial(port=port, baudrate=baud, bytesize=8, parity="N", stopbits=1, timeout=timeout, write_timeout=0.05, exclusive=False)
+
+
+class SerialLink:
+    """A line-oriented serial port that reopens itself."""
+
+    def __init__(
+        self,
+        port: str,
+        baud: int = 115200,
+        read_timeout: float = 0.02,
+        backoff_initial_s: float = 0.05,
+        backoff_max_s: float = 0.5,
+        factory: Callable[[str, int, float], Any] = _default_factory,
+        clock: Callable[[], int] = time.monotonic_ns,
+    ) -> None:
+        self.port, self.baud, self.read_timeout = port, baud, read_timeout
+        self.backoff_initial_s, self.backoff_max_s = backoff_initial_s, backoff_max_s
+        self.factory, self.clock = factory, clock
+        self.ser: Any = None
+        self.framer = LineFramer()
+        self.events = EventCounter()
+        self.lock = threading.Lock()
+        self._backoff = backoff_initial_s
+        self._next_try_ns = 0
+        self._line_start_ns: int | None = None
+        self.opened_once = False
+        self.on_reopen: Callable[[], None] | None = None
+
+    @property
+    def is_open(self) -> bool:
+        """True while the port is open."""
+        return self.ser is not None
+
+    def try_open(self) -> bool:
+        """Open the port if the backoff allows; return True if it is open."""
+        if self.ser is not None:
+            return True
+        now = self.clock()
+        if now < self._next_try_ns:
+            return False
+        try:
+            ser = self.factory(self.port, self.baud, self.read_timeout)
+            ser.reset_input_buffer()  # stale bytes from before the (re)open
+        except Exception as e:  # noqa: BLE001 - pyserial raises SerialException/OSError/ValueError
+            self.events.count("open_failures", f"{self.port}: {e}")
+            self._next_try_ns = now + int(self._backoff * 1e9)
+            self._backoff = min(self._backoff * 2.0, self.backoff_max_s)
+            return False
+        with self.lock:
+            self.ser = ser
+        self.framer.reset()
+        self._line_start_ns = None
+        self._backoff = self.backoff_initial_s
+        if self.opened_once:
+            self.events.count("reopens", f"{self.port} reopened")
+            if self.on_reopen:
+                self.on_reopen()
+        self.opened_once = True
+        return True
+
+    def _lost(self, why: str) -> None:
+        with self.lock:
+            ser, self.ser = self.ser, None
+        if ser is not None:
+            self.events.count("disconnects", f"{self.port}: {why}")
+            with contextlib.suppress(Exception):  # already gone
+                ser.close()
+        self._next_try_ns = self.clock() + int(self._backoff * 1e9)
+
+    def poll(self) -> list[RxLine]:
+        """Read what is available (blocks up to ``read_timeout``); return complete lines."""
+        if not self.try_open():
+            time.sleep(min(self.read_timeout, max(0.0, (self._next_try_ns - self.clock()) / 1e9)))
+            return []
+        ser = self.ser
+        try:
+            n = ser.in_waiting
+            data = ser.read(n if n > 0 else 1)
+        except Exception as e:  # noqa: BLE001 - SerialException / OSError on a vanished device
+            self._lost(str(e))
+            return []
+        if not data:
+            return []
+        t = self.clock()
+        if self._line_start_ns is None:
+            self._line_start_ns = t
+        lines = self.framer.feed(data)
+        out = []
+        for i, ln in enumerate(lines):
+            out.append(RxLine(ln, self._line_start_ns if i == 0 else t, t))
+        if lines:
+            self._line_start_ns = t if self.framer.buf else None
+        return out
+
+    def write_line(self, line: bytes) -> bool:
+        """Write one command line; False (counted) if the port is closed or the write fails."""
+        with self.lock:
+            ser = self.ser
+            if ser is None:
+                self.events.count("tx_dropped", "port closed")
+                return False
+            try:
+                ser.write(line)
+                return True
+            except Exception as e:  # noqa: BLE001 - the reader thread reopens
+                self.events.count("tx_errors", str(e))
+                return False
+
+    def close(self) -> None:
+        """Close for good (no reopen)."""
+        with self.lock:
+            ser, self.ser = self.ser, None
+        if ser is not None:
+            with contextlib.suppress(Exception):
+                ser.flush()
+            ser.close()

@@ -1,0 +1,236 @@
+"""Equations of motion of the helicopter on the 3-DOF gimbal (pure Python floats).
+
+Internal frames are the thesis' (section 3.6): rig frame O_0 x forward, y right,
+z DOWN (gravity +z); body frame at the pivot with the same axes at level.
+State (11 floats): quaternion q0..q3 (body -> O_0, scalar first), body rates p, q, r
+(rad/s), main-rotor flapping beta_1c, beta_1s (rad), flybar flapping c, d (rad).
+
+Written with plain floats and the math module on purpose: a 3-vector numpy call
+costs more than the whole scalar expression (see bench/bench_plant.py).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from heli_model_sim.model_params import ModelParams
+
+State = tuple[float, float, float, float, float, float, float, float, float, float, float]
+N_STATE = 11
+
+
+@dataclass(frozen=True)
+class RotorOutput:
+    """Main-rotor operating point for a held collective (eqs. 3.15/3.16, 3.26)."""
+
+    thrust: float  # T_MR, N (along -z of the tip-path plane; negative = downward)
+    inflow: float  # v_i, m/s (signed like the thrust)
+    drag_torque: float  # Q_MR, N m (>= 0, opposes the rotor's rotation)
+
+
+def rotor_thrust(p: ModelParams, u_col: float, rotor_on: bool = True) -> RotorOutput:
+    """Solve thrust and induced inflow of eqs. 3.15a/3.16 (erratum 9: the implicit pair).
+
+    T = K (w_b - v_i), v_i = sqrt(|T| / (2 rho pi R^2)) sign(T), w_b = 2/3 Omega R U_col,
+    K = rho Omega R^2 a B c / 4. With s = sqrt(|T|) this is the quadratic
+    s^2 + (K / sqrt(2 rho A)) s - K |w_b| = 0, solved exactly (no iteration, no
+    algebraic loop). The rig does not translate, so w_r = v_hat = 0 (3.15 -> 3.16).
+    """
+    if not rotor_on or p.rotor_speed == 0.0:
+        return RotorOutput(0.0, 0.0, 0.0)
+    area = math.pi * p.rotor_radius**2
+    k = p.air_density * p.rotor_speed * p.rotor_radius**2 * p.lift_slope * p.blades * p.blade_chord / 4.0
+    w_b = 2.0 / 3.0 * p.rotor_speed * p.rotor_radius * u_col
+    b = k / math.sqrt(2.0 * p.air_density * area)
+    s = 0.5 * (-b + math.sqrt(b * b + 4.0 * k * abs(w_b)))
+    t = math.copysign(s * s, w_b)
+    v_i = math.copysign(math.sqrt(abs(t) / (2.0 * p.air_density * area)), w_b)
+    q = p.drag_a * abs(t) ** 1.5 + p.drag_b
+    return RotorOutput(t, v_i, q)
+
+
+def inertia_about_pivot(p: ModelParams) -> tuple[tuple[float, float, float], ...]:
+    """J about the pivot: J_cg + m (|r|^2 I - r r^T) + rig parts (erratum 8), 3x3 rows."""
+    ixx, iyy, izz, ixy, ixz, iyz = p.inertia_cg
+    x, y, z = p.cg
+    m = p.mass
+    r2 = x * x + y * y + z * z
+    j = [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]
+    r = (x, y, z)
+    for i in range(3):
+        for k in range(3):
+            j[i][k] += m * ((r2 if i == k else 0.0) - r[i] * r[k])
+        j[i][i] += p.rig_inertia[i]
+    return tuple(tuple(row) for row in j)
+
+
+def _inv3(a: tuple[tuple[float, float, float], ...]) -> tuple[tuple[float, float, float], ...]:
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    c00 = a11 * a22 - a12 * a21
+    c01 = a02 * a21 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a10 * c01 + a20 * c02
+    if not abs(det) > 0.0:
+        raise ValueError("inertia tensor is singular")
+    return (
+        (c00 / det, c01 / det, c02 / det),
+        ((a12 * a20 - a10 * a22) / det, (a00 * a22 - a02 * a20) / det, (a02 * a10 - a00 * a12) / det),
+        ((a10 * a21 - a11 * a20) / det, (a01 * a20 - a00 * a21) / det, (a00 * a11 - a01 * a10) / det),
+    )
+
+
+Deriv = Callable[..., tuple[float, ...]]
+
+
+def make_derivative(p: ModelParams) -> Deriv:
+    """Return ``f(state, T, Q, u_lat, u_lon, u_ped, rotor_on, friction_on) -> (dstate, T_tr)``.
+
+    Torques about the pivot in body axes (erratum 8), summed as in eq. 3.36:
+    main-rotor thrust tilted by flapping (3.17/3.18) x its lever, rotor drag torque
+    -Q along the tip-path-plane axis (3.26-3.28), hub spring K_beta beta, gravity
+    r_cg x m g_body (3.30-3.32), friction per body axis (3.33, erratum 11), tail rotor
+    (3.19-3.25) as a heading hold, and J w' = tau - w x (J w + h_rotor).
+    """
+    j = inertia_about_pivot(p)
+    ji = _inv3(j)
+    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = j
+    (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = ji
+    xc, yc, zc = p.cg
+    mg = p.mass * p.g
+    xm, ym, zm = p.main_hub
+    xt, _yt, zt = p.tail_hub
+    # tail-rotor torque per newton of thrust along body +y (eq. 3.20): r_tr x e_y
+    tux, tuy, tuz = -zt, 0.0, xt
+    bx = i00 * tux + i01 * tuy + i02 * tuz
+    by = i10 * tux + i11 * tuy + i12 * tuz
+    bz = i20 * tux + i21 * tuy + i22 * tuz
+    if abs(bz) < 1e-12:
+        raise ValueError("tail rotor has no yaw authority (tail hub x = 0)")
+    kb = p.hub_stiffness
+    h_spin = p.spin_inertia * p.rotor_speed  # N m s along body +z (rotor turns about +z_down)
+    tf_inv = 1.0 / p.tau_f
+    ts_inv = 1.0 / p.tau_s
+    a_lon, a_c, b_lat, b_d, c_lon, d_lat = p.a_lon, p.a_c, p.b_lat, p.b_d, p.c_lon, p.d_lat
+    kx, ky, kz = p.coulomb
+    mux, muy, muz = p.viscous
+    eps_inv = 1.0 / p.coulomb_smoothing
+    sin, cos, tanh, sqrt = math.sin, math.cos, math.tanh, math.sqrt
+
+    def f(
+        s: State, thrust: float, drag: float, u_lat: float, u_lon: float, u_ped: float, rotor_on: bool, friction_on: bool
+    ) -> tuple[tuple[float, ...], float]:
+        q0, q1, q2, q3, wp, wq, wr, b1c, b1s, fc, fd = s
+        # gravity in body axes: m g R^T e_z (third row of R(q)), eq. 3.30
+        gx = mg * 2.0 * (q1 * q3 - q0 * q2)
+        gy = mg * 2.0 * (q2 * q3 + q0 * q1)
+        gz = mg * (1.0 - 2.0 * (q1 * q1 + q2 * q2))
+        # eq. 3.32 as r_cg x F_G in body axes
+        tx = yc * gz - zc * gy
+        ty = zc * gx - xc * gz
+        tz = xc * gy - yc * gx
+        # angular momentum J w (+ spinning parts), gyroscopic term w x H
+        hx = j00 * wp + j01 * wq + j02 * wr
+        hy = j10 * wp + j11 * wq + j12 * wr
+        hz = j20 * wp + j21 * wq + j22 * wr
+        if rotor_on:
+            hz += h_spin
+            # tip-path-plane axis n (O_3 z, eq. 3.18 direction), normalised
+            s1c = sin(b1c)
+            s1s = sin(b1s)
+            nz = cos(b1c) * cos(b1s)
+            inv_n = 1.0 / sqrt(s1c * s1c + s1s * s1s + nz * nz)
+            nx = s1c * inv_n
+            ny = -s1s * inv_n
+            nz *= inv_n
+            # thrust F = -T n at the hub (3.17/3.18): r_mr x F; drag torque -Q n (3.27/3.28)
+            tx += -thrust * (ym * nz - zm * ny) - drag * nx + kb * b1s
+            ty += -thrust * (zm * nx - xm * nz) - drag * ny + kb * b1c
+            tz += -thrust * (xm * ny - ym * nx) - drag * nz
+            # Mettler flapping with flybar (erratum 7)
+            db1c = -wq + (a_lon * u_lon + a_c * fc - b1c) * tf_inv
+            db1s = -wp + (b_lat * u_lat + b_d * fd - b1s) * tf_inv
+            dfc = -wq + (c_lon * u_lon - fc) * ts_inv
+            dfd = -wp + (d_lat * u_lat - fd) * ts_inv
+        else:
+            db1c = db1s = dfc = dfd = 0.0
+        tx -= wq * hz - wr * hy
+        ty -= wr * hx - wp * hz
+        tz -= wp * hy - wq * hx
+        ax = i00 * tx + i01 * ty + i02 * tz
+        ay = i10 * tx + i11 * ty + i12 * tz
+        az = i20 * tx + i21 * ty + i22 * tz
+        if rotor_on:
+            # heading hold (3.19, erratum 10): cancel the yaw acceleration of all other
+            # torques except the pivot friction, plus the pedal thrust U_ped (N)
+            t_tr = -az / bz + u_ped
+            ax += t_tr * bx
+            ay += t_tr * by
+            az += t_tr * bz
+        else:
+            t_tr = 0.0
+        if friction_on:
+            fx = -(kx * tanh(wp * eps_inv) + mux * wp)
+            fy = -(ky * tanh(wq * eps_inv) + muy * wq)
+            fz = -(kz * tanh(wr * eps_inv) + muz * wr)
+            ax += i00 * fx + i01 * fy + i02 * fz
+            ay += i10 * fx + i11 * fy + i12 * fz
+            az += i20 * fx + i21 * fy + i22 * fz
+        # quaternion kinematics q' = 1/2 q (x) (0, w) (erratum 3)
+        return (
+            (
+                0.5 * (-q1 * wp - q2 * wq - q3 * wr),
+                0.5 * (q0 * wp + q2 * wr - q3 * wq),
+                0.5 * (q0 * wq - q1 * wr + q3 * wp),
+                0.5 * (q0 * wr + q1 * wq - q2 * wp),
+                ax,
+                ay,
+                az,
+                db1c,
+                db1s,
+                dfc,
+                dfd,
+            ),
+            t_tr,
+        )
+
+    return f
+
+
+def make_stepper(p: ModelParams) -> Callable[..., State]:
+    """Return ``step(state, n, h, T, Q, u_lat, u_lon, u_ped, rotor_on, friction_on, held)``:
+    ``n`` fixed RK4 steps of ``h`` s with the quaternion renormalised after each step.
+
+    ``held``: the gimbal is held still (rates zero, attitude frozen); the rotor states
+    still integrate with w = 0.
+    """
+    f = make_derivative(p)
+    sqrt = math.sqrt
+
+    def step(
+        s: State, n: int, h: float, thrust: float, drag: float, u_lat: float, u_lon: float, u_ped: float,
+        rotor_on: bool, friction_on: bool, held: bool,
+    ) -> State:
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        args = (thrust, drag, u_lat, u_lon, u_ped, rotor_on, friction_on)
+        for _ in range(n):
+            if held:
+                s = (s[0], s[1], s[2], s[3], 0.0, 0.0, 0.0, *s[7:])
+            k1 = f(s, *args)[0]
+            k2 = f(tuple([a + h2 * b for a, b in zip(s, k1, strict=True)]), *args)[0]
+            k3 = f(tuple([a + h2 * b for a, b in zip(s, k2, strict=True)]), *args)[0]
+            k4 = f(tuple([a + h * b for a, b in zip(s, k3, strict=True)]), *args)[0]
+            y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=True)]
+            if held:
+                y[0:7] = s[0:7]
+            inv = 1.0 / sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
+            y[0] *= inv
+            y[1] *= inv
+            y[2] *= inv
+            y[3] *= inv
+            s = tuple(y)
+        return s
+
+    return step

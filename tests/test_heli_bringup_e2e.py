@@ -1,0 +1,65 @@
+"""End-to-end: the full graph as real processes via launch_rig, recorded and reviewed.
+
+1. Simulation, lockstep, the 60 s fig. 4.13 scenario: every step's steady-state error
+   < 1 deg, estimator RMS < 2 deg, zero missed samples, report files non-empty.
+2. Hardware path: interface_node on the pty firmware emulator instead of the plant:
+   commands reach the emulator, the bag holds its samples.
+"""
+
+from __future__ import annotations
+
+import json
+
+import yaml
+
+from harness import executable, wait_for
+
+FIGS = ["fig_4_13_references.png", "fig_4_14_response.png", "fig_4_15_rotor_state.png", "fig_4_16_commands.png",
+        "fig_4_3_to_4_5_estimators.png", "latency.png"]
+
+
+def _bag_counts(bag) -> dict[str, int]:
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+
+
+def test_sim_fig_4_13_closed_loop_recorded_and_reviewed(procs, tmp_path):
+    out = tmp_path / "run"
+    p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--duration", "60", "--out", out])
+    wait_for(lambda: not p.alive(), 600.0, "launch_rig to finish the 60 s scenario", poll=0.5)
+    assert p.popen.returncode == 0, p.log()[-6000:]
+    res = json.loads((out / "report" / "metrics.json").read_text())
+    steady = [s for s in res["steps"] if s["steady"]]
+    assert res["response_source"] == "ground_truth"
+    assert len({s["axis"] for s in steady}) == 3 and len(steady) >= 9, res["steps"]
+    bad = [(s["axis"], s["t_start"], s["ess"]) for s in steady if not abs(s["ess"]) < 1.0]
+    assert not bad, f"steps with |e_ss| >= 1 deg: {bad}"
+    assert res["estimator"]["cekf"]["angle"]["rms"] < 2.0, res["estimator"]
+    assert res["loop"]["missed_samples"] == 0, res["loop"]
+    assert res["loop"]["latency_ms"]["n"] >= 0.99 * res["samples"]
+    assert res["sim_duration_s"] >= 59.9
+    for f in ["summary.md", "metrics.json", *FIGS]:
+        assert (out / "report" / f).stat().st_size > 0, f
+    counts = _bag_counts(out / "bag")
+    assert counts["/heli/imu/data_raw"] >= 3000 and counts["/clock"] >= 3000
+    assert counts["/heli/actuator_cmd"] >= 3000 and counts["/heli/pid_state"] >= 3000
+
+
+def test_hardware_graph_on_firmware_emulator(procs, tmp_path):
+    link = tmp_path / "ttyHELI"
+    stats = tmp_path / "emulator_stats.json"
+    emu = procs.node("heli_interface", "firmware_emulator", args=["--link", str(link), "--rate", "50", "--stats", str(stats)])
+    wait_for(lambda: link.exists() or not emu.alive(), 30.0, "the emulator's pty link")
+    assert emu.alive(), emu.log()
+    out = tmp_path / "run"
+    p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--hardware", "--link", link, "--duration", "8",
+                                   "--out", out])
+    wait_for(lambda: not p.alive(), 180.0, "launch_rig --hardware to finish", poll=0.5)
+    assert p.popen.returncode == 0, p.log()[-6000:]
+    st = json.loads(stats.read_text())
+    assert st["commands_ok"] > 100, st
+    counts = _bag_counts(out / "bag")
+    assert counts["/heli/imu/data_raw"] >= 8 * 50 * 0.8, counts
+    assert counts["/heli/actuator_cmd"] >= 0.8 * counts["/heli/imu/data_raw"], counts
+    assert "/clock" not in counts and "/heli/ground_truth" not in counts
+    assert (out / "report" / "summary.md").stat().st_size > 0

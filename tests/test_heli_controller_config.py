@@ -1,0 +1,29 @@
+"""config/pid.yaml is in params-file form, holds table 4.6 and matches the node's declared defaults."""
+
+from __future__ import annotations
+
+import math
+
+from heli_controller.config import TABLE_4_6, cross_check, driver_of, gains_of, load_params
+from heli_controller.pid_node import param_specs
+from heli_msgs_py.channels import AXES
+
+
+def test_yaml_matches_declared_defaults_and_table_4_6():
+    values = load_params()  # installed share/heli_controller/config/pid.yaml
+    specs = {p.name: p for p in param_specs()}
+    assert set(values) == set(specs)
+    for name, v in values.items():
+        d = specs[name].default
+        assert type(v) is type(d), f"{name}: YAML {v!r} has not the declared type of {d!r} (write 30.0, not 30)"
+        assert v == d or (isinstance(v, float) and math.isinf(v) and v == d), name
+        r = specs[name].check(v) if specs[name].check else None
+        assert r is None, (name, r)
+    for a in AXES:
+        assert (values[f"{a}.p"], values[f"{a}.i"], values[f"{a}.d"]) == TABLE_4_6[a]
+    assert values["driver.collective"] == 0.018315
+    assert cross_check(values) is None
+    drv = driver_of(values)
+    g = gains_of(values, "yaw", drv)
+    assert g.wrap and not gains_of(values, "roll", drv).wrap
+    assert g.u_clamp_min == -g.u_clamp_max  # symmetric driver limits -> symmetric PID range

@@ -1,0 +1,132 @@
+"""Node test: the real cekf_node fed by a publisher process; attitude == batch output.
+
+Run as a script (``python tests/test_heli_estimator_node.py --feed N``) it is the
+publisher: it sends N imu/mag samples in lockstep (next sample after the attitude of
+the previous one), with some mags missing, some NaN, some sent after their imu sample.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+N = 260
+ALIGN = 60
+
+
+def samples(n: int = N) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Deterministic noisy samples (t s, gyro, accel, mag; NaN rows = mag not sent / NaN)."""
+    rng = np.random.default_rng(11)
+    t = 100.0 + np.arange(n) * 0.02
+    ang = 0.4 * np.sin(np.arange(n) * 0.02 * 2.0)
+    w = np.zeros((n, 3))
+    w[1:, 0] = np.diff(ang) / 0.02
+    c, s = np.cos(ang), np.sin(ang)
+    g = np.array([0, 0, 9.80665])
+    m = np.array([0, 2.1e-5, -0.8e-5])
+    acc = np.stack([0 * ang, g[2] * s, g[2] * c], axis=1) + rng.normal(0, 0.04, (n, 3))
+    mag = np.stack([0 * ang, c * m[1] + s * m[2], -s * m[1] + c * m[2]], axis=1) + rng.normal(0, 3e-7, (n, 3))
+    gyro = w + 0.003 + rng.normal(0, 0.0066, (n, 3))
+    return t, gyro, acc, mag
+
+
+def missing(k: int) -> bool:
+    return k % 17 == 5 or k % 29 == 3
+
+
+def feed(n: int) -> None:
+    import threading
+
+    import rclpy
+    from geometry_msgs.msg import QuaternionStamped
+
+    from heli_msgs_py import convert, qos, topics
+
+    rclpy.init()
+    node = rclpy.create_node("estimator_feed", namespace=topics.NAMESPACE)
+    pub_i = node.create_publisher(__import__("sensor_msgs.msg", fromlist=["Imu"]).Imu, topics.IMU_RAW, qos.PUBLISHER_QOS)
+    pub_m = node.create_publisher(__import__("sensor_msgs.msg", fromlist=["MagneticField"]).MagneticField, topics.MAG, qos.PUBLISHER_QOS)
+    got = threading.Event()
+    node.create_subscription(QuaternionStamped, topics.ATTITUDE, lambda _m: got.set(), qos.RELIABLE_SUB_QOS)
+    t, gyro, acc, mag = samples(n)
+    import time
+
+    deadline = time.monotonic() + 30
+    while (pub_i.get_subscription_count() == 0 or pub_m.get_subscription_count() == 0 or node.count_publishers(topics.ATTITUDE) == 0):
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if time.monotonic() > deadline:
+            raise SystemExit("no cekf_node")
+    for k in range(n):
+        ns = round(t[k] * 1e9)
+        mm = None if missing(k) else mag[k]
+        if k % 13 == 7:
+            mm = np.array([np.nan, 0.0, 0.0])
+        got.clear()
+        if mm is not None and k % 2 == 0:
+            pub_m.publish(convert.mag_msg(ns, mm, "imu_link"))  # mag first
+        pub_i.publish(convert.imu_msg(ns, gyro[k], acc[k], "imu_link"))
+        if mm is not None and k % 2 == 1:
+            pub_m.publish(convert.mag_msg(ns, mm, "imu_link"))  # mag right after its imu sample
+        end = time.monotonic() + 5
+        while not got.is_set() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def test_cekf_node_matches_batch(procs, probe) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import QuaternionStamped
+    from sensor_msgs.msg import Imu
+
+    from harness import wait_for
+    from heli_estimator.batch import estimate
+    from heli_msgs_py import convert, diagnostics
+
+    att = probe.collect(QuaternionStamped, "attitude")
+    imu = probe.collect(Imu, "imu/data")
+    diag = probe.collect(DiagnosticArray, "/diagnostics")
+    procs.node("heli_estimator", "cekf_node", "-p", f"alignment_samples:={ALIGN}", "-p", "mag_wait:=0.05", "-p", "diagnostics_period:=0.5")
+    wait_for(lambda: probe.node.count_subscribers("/heli/imu/data_raw") > 0, 20, "cekf_node subscription")
+    # a bad parameter is rejected with a reason, a good one accepted live
+    res = probe.set_parameters("/heli/cekf", {"accel_gate": -1.0})
+    assert not res[0].successful and "accel_gate" in res[0].reason
+    assert probe.set_parameters("/heli/cekf", {"mag_norm_gate": 0.05})[0].successful
+    feeder = procs.python("feed", __file__, "--feed", str(N))
+    wait_for(lambda: len(att) >= N, 60, f"{N} attitude messages")
+    assert feeder.wait(20) == 0
+    t, gyro, acc, mag = samples(N)
+    m_in = mag.copy()
+    for k in range(N):
+        if missing(k) or k % 13 == 7:
+            m_in[k] = np.nan
+    q_ref, _ = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN})
+    with probe.lock:
+        got = {convert.quaternion_stamped_to_numpy(m)[0]: convert.quaternion_stamped_to_numpy(m)[1] for m in att}
+        n_imu = len(imu)
+    stamps = [round(x * 1e9) for x in t]
+    assert len(got) == N and set(got) == set(stamps)  # one attitude per imu sample, also while aligning
+    q_node = np.array([got[s] for s in stamps])
+    assert np.allclose(q_node[:ALIGN - 1], [1, 0, 0, 0])
+    err = np.abs(np.sum(q_node * q_ref, axis=1))
+    assert np.all(err > 1 - 1e-12), f"max deviation {np.max(1 - err)}"
+    assert abs(q_node[-1][1]) > 0.01  # the attitude moved (roll), so matching is not trivial
+    assert n_imu == N
+
+    def counts():
+        with probe.lock:
+            for d in reversed(diag):
+                for st in d.status:
+                    v = diagnostics.values_of(st)
+                    if v.get("samples") == str(N):
+                        return v
+        return None
+
+    v = wait_for(counts, 10, "diagnostics after all samples")
+    assert int(v["mag_missing"]) + int(v["mag_invalid"]) == sum(1 for k in range(N) if missing(k) or k % 13 == 7)
+    assert v["aligning"] == "False" and int(v["gravity_only"]) > 0
+
+
+if __name__ == "__main__" and "--feed" in sys.argv:
+    feed(int(sys.argv[sys.argv.index("--feed") + 1]))
