@@ -52,14 +52,17 @@ def test_hardware_graph_on_firmware_emulator(procs, tmp_path):
     wait_for(lambda: link.exists() or not emu.alive(), 30.0, "the emulator's pty link")
     assert emu.alive(), emu.log()
     out = tmp_path / "run"
-    p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--hardware", "--link", link, "--duration", "8",
+    p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--hardware", "--link", link, "--duration", "12",
                                    "--out", out])
     wait_for(lambda: not p.alive(), 180.0, "launch_rig --hardware to finish", poll=0.5)
     assert p.popen.returncode == 0, p.log()[-6000:]
     st = json.loads(stats.read_text())
     assert st["commands_ok"] > 100, st
     counts = _bag_counts(out / "bag")
-    assert counts["/heli/imu/data_raw"] >= 8 * 50 * 0.8, counts
+    # The interface starts last and streams at once; the recorder matches its writers after
+    # DDS discovery (measured 0.5-2.7 s here under load), so the first samples may be missing.
+    assert counts["/heli/imu/data_raw"] >= 0.6 * st["samples_sent"], (counts, st)
+    assert counts["/heli/imu/data_raw"] >= 12 * 50 * 0.5, counts
     assert counts["/heli/actuator_cmd"] >= 0.8 * counts["/heli/imu/data_raw"], counts
     assert "/clock" not in counts and "/heli/ground_truth" not in counts
     assert (out / "report" / "summary.md").stat().st_size > 0

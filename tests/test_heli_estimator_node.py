@@ -57,6 +57,7 @@ def feed(n: int) -> None:
         rclpy.spin_once(node, timeout_sec=0.05)
         if time.monotonic() > deadline:
             raise SystemExit("no cekf_node")
+    t_start = time.monotonic()
     for k in range(n):
         ns = round(t[k] * 1e9)
         mm = None if missing(k) else mag[k]
@@ -71,6 +72,11 @@ def feed(n: int) -> None:
         end = time.monotonic() + 5
         while not got.is_set() and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.01)
+        # and at most at the sensor's 50 Hz, like the real source: a reliable keep-last-10
+        # writer drops samples for a reader that lags 10 behind, and the probe reading
+        # attitude in the test process must not be outrun by a feeder faster than any IMU
+        while (left := t_start + (k + 1) * 0.02 - time.monotonic()) > 0:
+            rclpy.spin_once(node, timeout_sec=left)
     node.destroy_node()
     rclpy.shutdown()
 
@@ -93,6 +99,14 @@ def test_cekf_node_matches_batch(procs, probe) -> None:
     res = probe.set_parameters("/heli/cekf", {"accel_gate": -1.0})
     assert not res[0].successful and "accel_gate" in res[0].reason
     assert probe.set_parameters("/heli/cekf", {"mag_norm_gate": 0.05})[0].successful
+
+    def cekf_reaches_probe() -> bool:
+        # cekf's writers match the probe's readers (created before cekf started, announced
+        # together) once one of its messages arrived: then no attitude is lost to discovery
+        with probe.lock:
+            return any(st.name.startswith("cekf") for d in diag for st in d.status)
+
+    wait_for(cekf_reaches_probe, 20, "a /diagnostics message from cekf_node at the probe")
     feeder = procs.python("feed", __file__, "--feed", str(N))
     wait_for(lambda: len(att) >= N, 60, f"{N} attitude messages")
     assert feeder.wait(20) == 0

@@ -38,6 +38,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from heli_bringup import bagio
 from heli_bringup.graph import CONTRACT_TYPES, default_selection, resolve
 from heli_msgs_py import diagnostics as diag
+from heli_msgs_py import executor
 from heli_msgs_py import params as P
 from heli_msgs_py import topics as T
 from heli_msgs_py.qos import PUBLISHER_QOS
@@ -220,7 +221,7 @@ def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args)
     node = RecorderNode()
     try:
-        rclpy.spin(node)
+        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -24,8 +24,8 @@ from heli_controller.driver import DRIVEN_CHANNELS, HOVER_COLLECTIVE, Channel, d
 from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, Pid
 from heli_controller.profiles import PROFILE_NAMES, PROFILES
 from heli_msgs_py import diagnostics as diag
+from heli_msgs_py import executor, topics
 from heli_msgs_py import params as prm
-from heli_msgs_py import topics
 from heli_msgs_py.channels import AXES, pid_state_names
 from heli_msgs_py.convert import command_msg, joint_state, quaternion_stamped_to_numpy, rpy_stamped_to_numpy
 from heli_msgs_py.diagnostics import EventCounter
@@ -267,7 +267,7 @@ def main(args: list[str] | None = None) -> None:
     node = None
     try:
         node = PidNode()
-        rclpy.spin(node)
+        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

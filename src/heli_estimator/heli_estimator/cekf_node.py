@@ -18,12 +18,13 @@ import rclpy
 import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
 
 from heli_estimator.estimator import FRAMES, MODES, AttitudeEstimator, EstimatorConfig, orientation_covariance
 from heli_estimator.triad import VARIANTS
-from heli_msgs_py import convert, diagnostics, frames, params, qos, topics
+from heli_msgs_py import convert, diagnostics, executor, frames, params, qos, topics
 from heli_msgs_py import quaternion as quat
 from heli_msgs_py.timeutil import NS_PER_S
 
@@ -92,7 +93,11 @@ class CekfNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.PUBLISHER_QOS)
         self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.SENSOR_SUB_QOS)
         self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.SENSOR_SUB_QOS)
-        self.create_timer(max(self.values["mag_wait"], 0.001) / 2.0, self._flush_pending)
+        # one-shot wall-clock timer, armed only while an imu sample waits for its mag: on the
+        # steady clock because in lockstep sim time stands still until this node answers
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.flush_timer = self.create_timer(max(self.values["mag_wait"], 1e-4), self._flush_pending, clock=steady)
+        self.flush_timer.cancel()
         self.create_timer(self.values["diagnostics_period"], self._publish_diagnostics)
         self.get_logger().info(f"cekf_node: mode {self.est.config.mode}, frame {self.est.config.reference_frame}, aligning on {self.est.config.alignment_samples} samples")  # noqa: E501
 
@@ -100,6 +105,8 @@ class CekfNode(Node):
         return EstimatorConfig.from_dict({k: v for k, v in self.values.items() if k in EstimatorConfig.__dataclass_fields__})
 
     def _on_change(self, changes: dict[str, Any]) -> None:
+        if "mag_wait" in changes:
+            self.flush_timer.timer_period_ns = int(max(changes["mag_wait"], 1e-4) * 1e9)
         est_changes = {k: v for k, v in changes.items() if k in EstimatorConfig.__dataclass_fields__}
         if est_changes:
             realigned = self.est.reconfigure(est_changes)
@@ -111,6 +118,7 @@ class CekfNode(Node):
         if self.pending is not None and self.pending[0] == stamp:
             p = self.pending
             self.pending = None
+            self.flush_timer.cancel()
             self._process(p[0], p[1], p[2], m)
             return
         if self.processed_stamps and stamp <= self.processed_stamps[-1]:
@@ -126,15 +134,18 @@ class CekfNode(Node):
         if self.pending is not None:  # the previous one never got its mag
             p = self.pending
             self.pending = None
+            self.flush_timer.cancel()
             self._process(p[0], p[1], p[2], None)
         m = self.mags.pop(stamp, None)
         if m is not None or self.values["mag_wait"] <= 0.0:
             self._process(stamp, g, a, m)
         else:
             self.pending = (stamp, g, a, time.monotonic())
+            self.flush_timer.reset()
 
     def _flush_pending(self) -> None:
-        if self.pending is not None and time.monotonic() - self.pending[3] >= self.values["mag_wait"]:
+        self.flush_timer.cancel()
+        if self.pending is not None:
             p = self.pending
             self.pending = None
             self._process(p[0], p[1], p[2], None)
@@ -202,7 +213,7 @@ def main(args: list[str] | None = None) -> None:
     node = None
     try:
         node = CekfNode()
-        rclpy.spin(node)
+        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:

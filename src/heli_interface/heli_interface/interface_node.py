@@ -27,7 +27,7 @@ from heli_interface.protocol import CommandFormat, ParseError, parse_sample
 from heli_interface.timing import TimingStats
 from heli_interface.watchdog import Watchdog
 from heli_msgs_py import diagnostics as diag
-from heli_msgs_py import topics
+from heli_msgs_py import executor, topics
 from heli_msgs_py.convert import CommandError, command_to_numpy, imu_msg, mag_msg
 from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.frames import IMU_FRAME
@@ -405,7 +405,7 @@ def main(args: list[str] | None = None) -> None:
     node = None
     try:
         node = InterfaceNode()
-        rclpy.spin(node)
+        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -35,7 +35,7 @@ from std_srvs.srv import Trigger
 from heli_model_sim.model import MAX_DT, HeliModel
 from heli_model_sim.model_params import load_model_params
 from heli_model_sim.sensor import SimulatedSen10724, load_sensor_config, si_covariances
-from heli_msgs_py import convert, diagnostics, frames, topics
+from heli_msgs_py import convert, diagnostics, executor, frames, topics
 from heli_msgs_py.channels import ROTOR_STATE_NAMES
 from heli_msgs_py.params import Param, declare, in_range, length, nonneg, one_of, positive
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
@@ -212,8 +212,6 @@ class PlantNode(Node):
         rates = m.rates
         raw = self.sensor.sample(self.period_s, rates, m.specific_force, m.magnetic_field)
         gyro, accel, mag = self.cal.raw_to_si(raw)
-        self.msg_clock.clock = stamp
-        self.pub_clock.publish(self.msg_clock)
         mm = self.msg_mag
         mm.header.stamp = stamp
         mm.magnetic_field = convert.vec3(mag)
@@ -223,7 +221,10 @@ class PlantNode(Node):
         im.angular_velocity = convert.vec3(gyro)
         im.linear_acceleration = convert.vec3(accel)
         self.pub_imu.publish(im)
-        # ground truth and rotor state after the sensor sample: the loop is already running downstream
+        # clock, ground truth and rotor state after the sensor sample: the loop is already
+        # running downstream (the sample's stamp, not /clock, times the estimator and controller)
+        self.msg_clock.clock = stamp
+        self.pub_clock.publish(self.msg_clock)
         self.msg_gt.header.stamp = stamp
         self.msg_gt.quaternion = convert.quat_msg(m.quaternion)
         self.pub_gt.publish(self.msg_gt)
@@ -278,7 +279,7 @@ def main(args: list[str] | None = None) -> None:
     rc = 0
     try:
         node = PlantNode()
-        rclpy.spin(node)
+        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError) as e:

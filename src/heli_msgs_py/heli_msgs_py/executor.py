@@ -1,0 +1,176 @@
+"""A lean single-threaded spin loop for one rclpy node (the heli rig nodes' ``spin``).
+
+rclpy's ``SingleThreadedExecutor`` rebuilds its wait set in Python and wraps every
+callback in a Task coroutine on each iteration; with a dozen entities per node that is
+a few hundred microseconds per message, which dominates a lockstep loop of three hops
+per 20 ms sample. :func:`spin` keeps one wait set, rebuilds it only when the node's
+entities change, and calls the callbacks directly. Same semantics for what our nodes
+use: subscriptions (incl. raw and with message info), timers, services (parameter
+services, ~/reset, ...), guard conditions and waitables (QoS event handlers); service
+clients are not supported (a node that has them falls back to rclpy's executor).
+SIGINT wakes the wait at once through rclpy's signal guard condition.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import inspect
+
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
+
+_POLL_NS = 200_000_000  # re-check context.ok() at least every 0.2 s
+
+
+class LeanExecutor:
+    """Spin one node with a cached wait set (see the module docstring)."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.context = node.context
+        self._sigint = SignalHandlerGuardCondition(self.context)
+        self._key: tuple[int, ...] = ()
+        self._ws = None
+        self._subs: list[Subscription] = []
+        self._timers: list = []
+        self._services: list = []
+        self._guards: list[GuardCondition] = []
+        self._waitables: list = []
+
+    def _entities_key(self) -> tuple[int, ...]:
+        n = self.node
+        return (
+            *map(id, n.subscriptions),
+            -1,
+            *map(id, n.timers),
+            -2,
+            *map(id, n.services),
+            -3,
+            *map(id, n.guards),
+            -4,
+            *map(id, n.waitables),
+        )
+
+    def _rebuild(self) -> None:
+        n = self.node
+        self._subs = list(n.subscriptions)
+        self._timers = list(n.timers)
+        self._services = list(n.services)
+        self._guards = list(n.guards)
+        self._waitables = list(n.waitables)
+        n_events = 0
+        n_subs, n_guards, n_timers, n_clients, n_services = (
+            len(self._subs),
+            len(self._guards) + 1,
+            len(self._timers),
+            0,
+            len(self._services),
+        )
+        for w in self._waitables:
+            c = w.get_num_entities()
+            n_subs += c.num_subscriptions
+            n_guards += c.num_guard_conditions
+            n_timers += c.num_timers
+            n_clients += c.num_clients
+            n_services += c.num_services
+            n_events += c.num_events
+        self._ws = _rclpy.WaitSet(n_subs, n_guards, n_timers, n_clients, n_services, n_events, self.context.handle)
+        self._key = self._entities_key()
+
+    def spin_once(self, timeout_ns: int = _POLL_NS) -> None:
+        """Wait for work (at most ``timeout_ns``) and run every ready callback once."""
+        if self._ws is None or self._entities_key() != self._key:
+            self._rebuild()
+        ws = self._ws
+        ws.clear_entities()
+        try:
+            for s in self._subs:
+                ws.add_subscription(s.handle)
+            for t in self._timers:
+                ws.add_timer(t.handle)
+            for s in self._services:
+                ws.add_service(s.handle)
+            for g in self._guards:
+                ws.add_guard_condition(g.handle)
+            ws.add_guard_condition(self._sigint.handle)
+            for w in self._waitables:
+                w.add_to_wait_set(ws)
+        except InvalidHandle:
+            self._ws = None  # an entity was destroyed under us: rebuild next time
+            return
+        ws.wait(timeout_ns)
+        if not self.context.ok():
+            return
+        ready_w = [w for w in self._waitables if w.is_ready(ws)]
+        timers = ws.get_ready_entities("timer")
+        subs = ws.get_ready_entities("subscription")
+        services = ws.get_ready_entities("service")
+        guards = ws.get_ready_entities("guard_condition")
+        for t in self._timers:
+            if t.handle.pointer in timers and t.handle.is_timer_ready():
+                t.handle.call_timer()
+                t.callback()
+        for s in self._subs:
+            if s.handle.pointer in subs:
+                info = s.handle.take_message(s.msg_type, s.raw)
+                if info is None:
+                    continue
+                if s._callback_type is Subscription.CallbackType.MessageOnly:
+                    s.callback(info[0])
+                else:
+                    s.callback(*info)
+        for s in self._services:
+            if s.handle.pointer in services:
+                request, header = s.handle.service_take_request(s.srv_type.Request)
+                if header is None:
+                    continue
+                s.send_response(s.callback(request, s.srv_type.Response()), header)
+        for g in self._guards:
+            if g.handle.pointer in guards and g.callback is not None:
+                g.callback()
+        for w in ready_w:
+            data = w.take_data()
+            res = w.execute(data)
+            if inspect.iscoroutine(res):
+                with contextlib.suppress(StopIteration):
+                    res.send(None)
+
+    def spin(self) -> None:
+        """Run until the context shuts down (SIGINT/SIGTERM or rclpy.shutdown())."""
+        while self.context.ok():
+            self.spin_once()
+
+    def destroy(self) -> None:
+        """Release the signal guard condition."""
+        self._sigint.destroy()
+
+
+def spin(node: Node) -> None:
+    """Spin ``node`` until shutdown: the lean loop, or rclpy's executor for nodes with clients.
+
+    Returns normally on shutdown (no ExternalShutdownException), so a node's ``finally``
+    (fail-safe, closing a bag) always runs.
+    """
+    if list(node.clients):
+        ex = SingleThreadedExecutor(context=node.context)
+        ex.add_node(node)
+        try:
+            ex.spin()
+        except ExternalShutdownException:
+            pass
+        finally:
+            ex.shutdown()
+        return
+    ex = LeanExecutor(node)
+    try:
+        ex.spin()
+    finally:
+        ex.destroy()
+
+
+__all__ = ["LeanExecutor", "spin"]
