@@ -39,10 +39,14 @@ def main() -> int:
         print(f"bench_bringup: no speed line from launch_rig (rc {p.returncode})", file=sys.stderr)
         return 1
     sim_s, wall_s, ratio = map(float, m.groups())
+    ml = re.search(r"loop speed \(.*\): ([\d.]+)x real time", p.stdout)
+    loop = float(ml.group(1)) if ml else float("nan")
     print("\n=== bench_bringup: lockstep speed ===")
     print(f"sim time            : {sim_s:.2f} s")
-    print(f"wall time (loop)    : {wall_s:.2f} s   (whole command incl. start-up and review: {total:.1f} s)")
-    print(f"speed               : {ratio:.2f} sim s / wall s   (target >= 10)  -> {'OK' if ratio >= 10 else 'BELOW TARGET'}")
+    print(f"wall time           : {wall_s:.2f} s from the plant's start   (whole command incl. review: {total:.1f} s)")
+    print(f"speed, whole run    : {ratio:.2f} sim s / wall s (incl. the plant's start-up and DDS discovery)")
+    print(f"speed, loop         : {loop:.2f} sim s / wall s while samples flow   (target >= 10)  -> "
+          f"{'OK' if loop >= 10 else 'BELOW TARGET'}")
     mj = out / "report" / "metrics.json"
     if mj.exists():
         res = json.loads(mj.read_text())

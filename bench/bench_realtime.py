@@ -58,12 +58,29 @@ def rss_mib(pid: int) -> float | None:
     return None
 
 
+def sleep_jitter(seconds: float = 10.0, period: float = 0.02) -> tuple[float, float, float]:
+    """Baseline of this machine: lateness (ms p50, p99, max) of a bare 50 Hz sleep loop,
+    no ROS, nothing else of ours running. No node can wake more punctually than this."""
+    import numpy as np
+
+    t0 = time.monotonic()
+    late = []
+    for k in range(round(seconds / period)):
+        due = t0 + (k + 1) * period
+        while (left := due - time.monotonic()) > 0:
+            time.sleep(left)
+        late.append((time.monotonic() - due) * 1e3)
+    return float(np.median(late)), float(np.percentile(late, 99)), float(np.max(late))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=600.0, help="s of (real) time")
     ap.add_argument("--sample", type=float, default=5.0, help="RSS sampling period, s")
     ap.add_argument("--out", default="", help="run folder (default: a temporary one)")
+    ap.add_argument("--baseline", type=float, default=10.0, help="s of the bare sleep-loop jitter baseline (0: skip)")
     a = ap.parse_args()
+    base = sleep_jitter(a.baseline) if a.baseline > 0 else None
     out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_realtime_")) / "run"
     p = subprocess.Popen([str(LAUNCH), "--realtime", "--duration", str(a.duration), "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -90,6 +107,8 @@ def main() -> int:
         lp = res.get("loop", {})
         la = lp.get("latency_ms", {})
         p99 = la.get("p99")
+        if base:
+            print(f"machine baseline    : bare 50 Hz sleep loop lateness p50 {base[0]:.3f} p99 {base[1]:.3f} max {base[2]:.3f} ms")
         print(f"latency (ms)        : p50 {la.get('p50')}  p99 {p99}  max {la.get('max')}  n {la.get('n')}"
               f"   (target p99 < 5) -> {'OK' if p99 is not None and p99 < 5 else 'FAIL'}")
         print(f"missed samples      : {lp.get('missed_samples')} (gaps {lp.get('sample_gaps')}, reported {lp.get('reported_misses')},"

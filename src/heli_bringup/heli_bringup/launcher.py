@@ -220,6 +220,7 @@ class Watcher:
         self.node = rclpy.create_node("launch_rig", namespace=T.NAMESPACE, context=self.context)
         self.clock_ns: int | None = None
         self.first_clock_ns: int | None = None
+        self.first_clock_wall: float | None = None  # wall time of the first sample: loop start
         self.clock_wall = time.monotonic()
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos)
@@ -233,6 +234,7 @@ class Watcher:
         ns = int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec)
         if self.first_clock_ns is None:
             self.first_clock_ns = ns
+            self.first_clock_wall = time.monotonic()
         if self.clock_ns is None or ns > self.clock_ns:
             self.clock_ns = ns
             self.clock_wall = time.monotonic()
@@ -245,10 +247,17 @@ class Watcher:
                 return
 
     def sim_elapsed(self) -> float | None:
-        """Sim seconds since the first /clock seen (None before)."""
-        if self.clock_ns is None or self.first_clock_ns is None:
+        """Sim seconds of the scenario: the plant's sim time, which starts at 0 (None before
+        the first /clock; the watcher may see its first /clock late, after discovery)."""
+        if self.clock_ns is None:
             return None
-        return (self.clock_ns - self.first_clock_ns) * 1e-9
+        return self.clock_ns * 1e-9
+
+    def loop_speed(self) -> float | None:
+        """Sim s per wall s between the first and the last /clock this watcher saw."""
+        if self.first_clock_wall is None or self.clock_ns is None or self.clock_wall <= self.first_clock_wall:
+            return None
+        return (self.clock_ns - self.first_clock_ns) * 1e-9 / (self.clock_wall - self.first_clock_wall)
 
     def subscribed(self, topic: str, node: str) -> bool:
         """True if ``node`` (in /heli) has a subscription on ``topic``."""
@@ -289,6 +298,8 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
         src = NodeSpec(T.PLANT_NODE, "heli_model_sim", "plant_node", [*package_params("heli_model_sim", T.PLANT_NODE, "plant_node"),
                        cfg / "sim_plant.yaml"])
         src.params["pacing"] = "realtime" if a.realtime else "lockstep"
+        src.params["end_time"] = str(float(a.duration))  # sim time stops exactly at the scenario's end
+        src.params["start_subscribers"] = "2"  # cekf and recorder matched on imu/data_raw before sample 0
         if a.realtime:
             src.params["real_time_factor"] = str(a.rtf)
     else:
@@ -382,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         sim_s = watcher.sim_elapsed()
         wall_s = time.monotonic() - t_wall0
+        loop_speed = watcher.loop_speed()
         cpu = {r.spec.name: cpu_seconds(r.popen.pid) for r in running}
         order = ([T.PLANT_NODE, T.CONTROLLER_NODE, T.ESTIMATOR_NODE] if not a.hardware
                  else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE]) + [T.RECORDER_NODE]
@@ -397,6 +409,9 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, old_term)
     if sim_s is not None and not a.hardware:
         print(f"[launch_rig] ran {sim_s:.2f} s of sim time in {wall_s:.2f} s wall ({sim_s / max(wall_s, 1e-9):.2f}x real time)", flush=True)
+        if loop_speed:
+            print(f"[launch_rig] loop speed (sim s per wall s while samples flow, start-up excluded): {loop_speed:.2f}x real time",
+                  flush=True)
     print("[launch_rig] CPU s per node: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items() if v is not None), flush=True)
     if failure:
         print(f"[launch_rig] FAILED: {failure}", file=sys.stderr, flush=True)

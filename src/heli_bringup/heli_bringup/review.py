@@ -465,12 +465,34 @@ def _clean(x: Any) -> Any:
     return x
 
 
+def add_offline_gyro_only(run: Run, alignment_samples: int) -> bool:
+    """Gyro-only attitude (cf. fig. 4.3) from the recorded imu/data_raw when the bag has no
+    imu/rpy/gyro: heli_estimator's batch API in ``gyro_only`` mode on the same samples,
+    aligned on the first ``alignment_samples`` (the rig held still, as in the scenario)."""
+    imu = run.series.get(A(T.IMU_RAW))
+    if A(T.GYRO_RPY) in run.series or not imu or len(imu) <= alignment_samples:
+        return False
+    from heli_estimator.batch import estimate
+
+    st, _, v = imu.arrays()
+    order = np.argsort(st, kind="stable")
+    st, v = st[order], v[order]
+    q, _ = estimate(st * 1e-9, v[:, 0:3], v[:, 3:6], None, mode="gyro_only", config={"alignment_samples": alignment_samples})
+    s = run.series[A(T.GYRO_RPY)]
+    s.stamp, s.log = st.tolist(), st.tolist()
+    s.values = to_euler_zyx(q / np.linalg.norm(q, axis=1, keepdims=True), check=False).tolist()
+    return True
+
+
 def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0,
-           skip_s: float = 0.0, max_ess_deg: float = 1.0, max_rms_deg: float = 2.0, progress: bool | None = None) -> dict[str, Any]:
+           skip_s: float = 0.0, max_ess_deg: float = 1.0, max_rms_deg: float = 2.0, progress: bool | None = None,
+           gyro_alignment: int = 100) -> dict[str, Any]:
     """Load, analyse, plot, write the report folder; return the results dict."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     run = load(bag, progress)
+    if gyro_alignment > 0:
+        add_offline_gyro_only(run, gyro_alignment)
     res = analyse(run, ss_window=ss_window, band=band, rate_hz=rate_hz, skip_s=skip_s)
     figs = plots(run, out)
     ok = checks(res, max_ess_deg, max_rms_deg)
@@ -492,13 +514,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip", type=float, default=0.0, help="ignore the first SKIP s of estimator error")
     ap.add_argument("--max-ess", type=float, default=1.0, help="check: |steady-state error| limit, deg")
     ap.add_argument("--max-rms", type=float, default=2.0, help="check: estimator RMS limit, deg")
+    ap.add_argument("--gyro-alignment", type=int, default=100,
+                    help="samples the offline gyro-only estimate aligns on when imu/rpy/gyro is not recorded (0: none)")
     ap.add_argument("--check", action="store_true", help="exit 1 if a check fails")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
     g.add_argument("--no-progress", dest="progress", action="store_false", help="never show it")
     a = ap.parse_args(argv)
     out = Path(a.out) if a.out else Path(str(Path(a.bag).resolve()).rstrip("/") + "_report")
-    res = review(a.bag, out, a.ss_window, a.band, a.rate, a.skip, a.max_ess, a.max_rms, a.progress)
+    res = review(a.bag, out, a.ss_window, a.band, a.rate, a.skip, a.max_ess, a.max_rms, a.progress, a.gyro_alignment)
     for k, v in res["checks"].items():
         print(f"[review] {'PASS' if v else 'FAIL'}  {k}")
     print(f"[review] report: {out / 'summary.md'}")

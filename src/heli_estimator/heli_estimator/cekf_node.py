@@ -26,7 +26,7 @@ from heli_estimator.estimator import FRAMES, MODES, AttitudeEstimator, Estimator
 from heli_estimator.triad import VARIANTS
 from heli_msgs_py import convert, diagnostics, executor, frames, params, qos, topics
 from heli_msgs_py import quaternion as quat
-from heli_msgs_py.timeutil import NS_PER_S
+from heli_msgs_py.timeutil import NS_PER_S, ns_to_stamp
 
 _CHECKS: dict[str, params.Check] = {
     "mode": params.one_of(*MODES),
@@ -91,6 +91,9 @@ class CekfNode(Node):
         self.pub_rpy = self.create_publisher(Vector3Stamped, topics.ATTITUDE_RPY, qos.PUBLISHER_QOS)
         self.pub_triad = self.create_publisher(Vector3Stamped, topics.TRIAD_RPY, qos.PUBLISHER_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.PUBLISHER_QOS)
+        self.msg_att = QuaternionStamped()
+        self.msg_imu = convert.imu_msg(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), frames.IMU_FRAME, orientation_wxyz=(1.0, 0.0, 0.0, 0.0))
+        self.msg_rpy, self.msg_triad = Vector3Stamped(), Vector3Stamped()
         self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.SENSOR_SUB_QOS)
         self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.SENSOR_SUB_QOS)
         # one-shot wall-clock timer, armed only while an imu sample waits for its mag: on the
@@ -166,15 +169,30 @@ class CekfNode(Node):
             del self.processed_stamps[:50]
         for k in [k for k in self.mags if k <= stamp]:
             del self.mags[k]
+        # the attitude first (the controller waits for it), then the debug outputs; message
+        # objects are reused and share one stamp per sample (keeps the lockstep hop short)
         ref = frames.REFERENCE_FRAME if self.est.config.reference_frame == "rig" else frames.WORLD_ENU
-        self.pub_att.publish(convert.quaternion_stamped(stamp, q, ref))
-        cov = orientation_covariance(q, self.est.P)
-        self.pub_imu.publish(convert.imu_msg(stamp, g, a, self.values["frame_id"], orientation_wxyz=q, orientation_cov=cov))
-        self.pub_rpy.publish(convert.rpy_stamped(stamp, quat.to_euler_zyx(q, check=False), ref))
+        t = ns_to_stamp(stamp)
+        m_att = self.msg_att
+        m_att.header.stamp, m_att.header.frame_id, m_att.quaternion = t, ref, convert.quat_msg(q)
+        self.pub_att.publish(m_att)
+        m_imu = self.msg_imu
+        m_imu.header.stamp, m_imu.header.frame_id = t, self.values["frame_id"]
+        m_imu.orientation = m_att.quaternion
+        m_imu.orientation_covariance = orientation_covariance(q, self.est.P).reshape(9)
+        m_imu.angular_velocity, m_imu.linear_acceleration = convert.vec3(g), convert.vec3(a)
+        self.pub_imu.publish(m_imu)
+        self._publish_rpy(self.pub_rpy, self.msg_rpy, t, ref, q)
         tq = self.est.info.triad_q
         if tq is not None:
-            self.pub_triad.publish(convert.rpy_stamped(stamp, quat.to_euler_zyx(tq / np.linalg.norm(tq), check=False), ref))
+            self._publish_rpy(self.pub_triad, self.msg_triad, t, ref, tq / np.linalg.norm(tq))
         self.n_out += 1
+
+    @staticmethod
+    def _publish_rpy(pub: Any, msg: Vector3Stamped, t: Any, ref: str, q: np.ndarray) -> None:
+        msg.header.stamp, msg.header.frame_id = t, ref
+        msg.vector = convert.vec3(quat.to_euler_zyx(q, check=False))
+        pub.publish(msg)
 
     def _publish_diagnostics(self) -> None:
         est = self.est

@@ -65,6 +65,9 @@ SPECS = [
     Param("sample_period", 0.02, "s, sensor/command period", in_range(1e-3, 1.0), read_only=True),
     Param("initial_command", [HOVER, 0.0, 0.0, 0.0], "U_col, U_lat, U_lon, U_ped until the first good command", length(4)),
     Param("diagnostics_period", 1.0, "wall s between /diagnostics messages", positive, read_only=True),
+    Param("start_subscribers", 0, "wait until imu/data_raw has this many matched readers and actuator_cmd a writer "
+          "before sample 0 (0 = start at once)", lambda v: None if int(v) >= 0 else "must be >= 0", read_only=True),
+    Param("end_time", 0.0, "sim s at which the plant stops advancing (scenario end; 0 = run forever)", nonneg),
 ]
 
 
@@ -103,12 +106,12 @@ class PlantNode(Node):
         self.pub_gt_rates = self.create_publisher(Vector3Stamped, topics.GROUND_TRUTH_RATES, PUBLISHER_QOS)
         self.pub_rotor = self.create_publisher(JointState, topics.ROTOR_STATE, PUBLISHER_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, PUBLISHER_QOS)
-        self.create_subscription(JointState, topics.ACTUATOR_CMD, self._on_command, RELIABLE_SUB_QOS)
+        self.sub_cmd = self.create_subscription(JointState, topics.ACTUATOR_CMD, self._on_command, RELIABLE_SUB_QOS)
         self.create_service(Trigger, topics.RESET, self._on_reset)
 
         self._make_messages()
         self.pace_timer: Any = None
-        self._make_pace_timer()
+        self.started = False
         self._diag_wall = time.monotonic()
         self._diag_samples = 0
         self._diag_sim = 0.0
@@ -118,6 +121,21 @@ class PlantNode(Node):
             f"plant up: pacing={v['pacing']} rtf={v['real_time_factor']} timeout={v['lockstep_timeout']} s, "
             f"dt={v['dt']} s, sample={self.period_s} s, hold={v['hold_s']} s, rotors_on={v['rotors_on']}"
         )
+        if v["start_subscribers"] > 0:
+            # sample 0 only once the estimator (and recorder) will receive it and the controller
+            # can answer: no sample is lost to DDS discovery, in either pacing mode
+            self.start_timer = self.create_timer(0.01, self._start_when_matched, clock=self.steady)
+        else:
+            self._start()
+
+    def _start_when_matched(self) -> None:
+        if self.pub_imu.get_subscription_count() >= self.values["start_subscribers"] and self.sub_cmd.get_publisher_count() >= 1:
+            self.destroy_timer(self.start_timer)
+            self._start()
+
+    def _start(self) -> None:
+        self.started = True
+        self._make_pace_timer()
         self._publish_sample()
 
     # --- state -----------------------------------------------------------------
@@ -146,7 +164,7 @@ class PlantNode(Node):
             self.sensor.reset()
         if "rotors_on" in changed:
             self.model.rotors_on = bool(changed["rotors_on"])
-        if {"pacing", "real_time_factor", "lockstep_timeout"} & set(changed):
+        if {"pacing", "real_time_factor", "lockstep_timeout"} & set(changed) and self.started:
             self._make_pace_timer(dict(self.values, **changed))
 
     def _make_pace_timer(self, v: dict[str, Any] | None = None) -> None:
@@ -180,6 +198,8 @@ class PlantNode(Node):
             self.events.count("stamp_mismatch", f"stamp {stamp_ns} ns > awaited {awaited} ns")
 
     def _on_timeout(self) -> None:
+        if self.events["ended"]:
+            return  # nothing is awaited after the scenario's end
         self.events.count("misses", f"no command stamped {self.k * self.period_ns} ns within {self.values['lockstep_timeout']} s")
         self._advance()
 
@@ -188,6 +208,12 @@ class PlantNode(Node):
 
     def _advance(self) -> None:
         m = self.model
+        end = self.values["end_time"]
+        if end > 0.0 and m.time >= end - 1e-9:
+            if not self.events["ended"]:
+                self.events.count("ended", f"scenario end_time {end} s reached: sim time stopped")
+                self.get_logger().info(f"end_time {end} s reached: sim time stopped, waiting to be stopped")
+            return
         m.held = m.time < self.hold_until - 1e-9
         m.step(self.u, self.period_s)
         self.k += 1
