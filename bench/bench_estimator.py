@@ -69,7 +69,7 @@ def filters(ablation: bool) -> list[tuple[str, str, object]]:
             ("- no gates", "rig", replace(default, gates=False)),
             ("- no vibration model", "rig", replace(default, accel_noise_tau=0.0)),
             ("- S = 0 (use_s false)", "rig", replace(default, use_s=False)),
-            ("+ online gyro bias", "rig", replace(default, gyro_bias_online=True)),
+            ("- no online gyro bias", "rig", replace(default, gyro_bias_online=False)),
             ("+ Black TRIAD", "rig", replace(default, triad_variant="black")),
             ("thesis + gates + vib.", "rig", replace(thesis, gates=True, accel_noise_tau=1.0)),
         ]

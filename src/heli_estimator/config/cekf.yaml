@@ -12,11 +12,11 @@
     mag_bias: [0.0, 0.0, 0.0]   # T, subtracted from imu/mag
     p0: [1.0e-6, 0.0]           # P after alignment, quaternion units^2
     p_align: 1.0                # P published while aligning
-    q0: [1.0e-9, 0.0]           # Q0 added every prediction
+    q0: [2.0e-9, 0.0]           # Q0 added every prediction
     r0: [1.0e-6, 0.0]           # R0 (5x5)
     eta_u: [4.4e-5, 0.0]        # gyro noise (rad/s)^2  (0.0066 rad/s)^2
-    eta_accel: [1.6e-3, 0.0]    # accel noise (m/s^2)^2 (0.04 m/s^2)^2
-    eta_mag: [1.0e-13, 0.0]     # mag noise T^2        (0.32 uT)^2
+    eta_accel: [3.2e-3, 0.0]    # accel noise (m/s^2)^2, 2 x (0.04 m/s^2)^2 (tuned)
+    eta_mag: [7.0e-14, 0.0]     # mag noise T^2, 0.7 x (0.32 uT)^2 (tuned)
     gates: true                 # beyond the thesis: accel / mag gates
     accel_gate: 0.25            # | |a|/g - 1 | above this: no correction
     accel_soft: 0.0             # R *= 1 + (| |a|/g - 1 |/accel_soft)^2, 0 = off
@@ -25,8 +25,8 @@
     mag_dip_gate: 0.035         # rad (2 deg) + 3 x vibration tilt noise
     heading_std: 1.0            # rad, heading std of the gravity-only comparison
     use_s: true                 # correlated gain (S != 0) in the gravity-only correction
-    gyro_bias_online: false     # integral gyro-bias estimate (mixed results, see README)
-    gyro_bias_gain: 0.02
+    gyro_bias_online: true      # integral gyro-bias estimate (slow: tracks the bias walk, see README)
+    gyro_bias_gain: 0.0015
     gyro_bias_max: 0.05         # rad/s
     dt_nominal: 0.02            # s
     dt_max: 0.2                 # s

@@ -35,8 +35,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf as _potrf
-from scipy.linalg.lapack import dpotrs as _potrs
+from scipy.linalg.lapack import dposv as _posv
 
 from heli_estimator.triad import Triad, TriadError, l3
 
@@ -187,57 +186,86 @@ class CEKF:
         self.x_pred = self.x.copy()
         self.S_last = np.zeros((4, 5))
         self.last_y: np.ndarray | None = None
-        self._eye4 = np.eye(4)
-        self._eu_seen: np.ndarray | None = None
-        self._eu_iso: float | None = None
-        self._H = np.vstack([np.eye(4), np.zeros((1, 4))])
+        # work buffers (fewer small-array allocations per update)
+        self._B7 = np.zeros((7, 7))  # blockdiag(P, eta_u) of the prediction
+        self._B9 = np.zeros((9, 9))  # [[P, -S], [-S^T, R]] of the Joseph update
+        self._b9_has_s = False
+        # E = [[I4, 0], [H_x, -I5]], H_x = [I4; x^T/|x|]; [I-KH, K] = E[:4] - K E[4:]
+        self._E = np.zeros((9, 9))
+        self._E[:4, :4] = self._E[4:8, :4] = np.eye(4)
+        self._E[4:, 4:] = -np.eye(5)
+        self._Et, self._Eb = self._E[:4], self._E[4:]  # views
 
     # -- prediction (eq. 2.18)
     def predict(self, u: Sequence[float], dt: float) -> None:
-        """x = f(x, u) (2.18b); Q = F_u eta_u F_u^T + Q0 (2.18a); P = F_x P F_x^T + Q (2.18c)."""
+        """x = f(x, u) (2.18b); Q = F_u eta_u F_u^T + Q0 (2.18a); P = F_x P F_x^T + Q (2.18c).
+
+        Computed as P = [F_x F_u] blockdiag(P, eta_u) [F_x F_u]^T + Q0 (same expression, two products).
+        """
         hh = 0.5 * dt
         u0, u1, u2 = u
         a = hh * math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
         sc = sinc(a)
         c, s = math.cos(a), hh * sc
-        p0, p1, p2, p3 = c, s * u0, s * u1, s * u2
-        Fx = np.array([[p0, -p1, -p2, -p3], [p1, p0, p3, -p2], [p2, -p3, p0, p1], [p3, p2, -p1, p0]])
+        p0, p1, p2, p3 = c, s * u0, s * u1, s * u2  # dq; F_x = right_matrix(dq)
         # F_u = L(x) d(dq)/du = v u^T + (hh sinc) L3(x), v = r0 x + c2 L3(x) u
         x0, x1, x2, x3 = self.x.tolist()
         r0, c2 = -hh * hh * sc, hh * hh * hh * dsinc_over_a(a)
-        l0 = (-x1 * u0 - x2 * u1 - x3 * u2, x0 * u0 - x3 * u1 + x2 * u2, x3 * u0 + x0 * u1 - x1 * u2, -x2 * u0 + x1 * u1 + x0 * u2)
-        v0, v1, v2, v3 = r0 * x0 + c2 * l0[0], r0 * x1 + c2 * l0[1], r0 * x2 + c2 * l0[2], r0 * x3 + c2 * l0[3]
-        Fu = np.array(
-            [
-                [v0 * u0 - s * x1, v0 * u1 - s * x2, v0 * u2 - s * x3],
-                [v1 * u0 + s * x0, v1 * u1 - s * x3, v1 * u2 + s * x2],
-                [v2 * u0 + s * x3, v2 * u1 + s * x0, v2 * u2 - s * x1],
-                [v3 * u0 - s * x2, v3 * u1 + s * x1, v3 * u2 + s * x0],
-            ]
-        )
-        self.Fu = Fu
-        self.x_pred = self.x = Fx @ self.x
-        eu = self.eta_u
-        if eu is not self._eu_seen:  # cache: is the gyro noise isotropic (one product less)?
-            self._eu_seen = eu
-            self._eu_iso = float(eu[0, 0]) if np.array_equal(eu, np.eye(3) * eu[0, 0]) else None
-        Qk = Fu @ eu @ Fu.T if self._eu_iso is None else (Fu @ Fu.T) * self._eu_iso
-        Qk += self.q0  # eq. 2.18a
-        self.P = Fx @ self.P @ Fx.T + Qk
+        l0, l1 = -x1 * u0 - x2 * u1 - x3 * u2, x0 * u0 - x3 * u1 + x2 * u2  # L3(x) u
+        l2, l3_ = x3 * u0 + x0 * u1 - x1 * u2, -x2 * u0 + x1 * u1 + x0 * u2
+        v0, v1, v2, v3 = r0 * x0 + c2 * l0, r0 * x1 + c2 * l1, r0 * x2 + c2 * l2, r0 * x3 + c2 * l3_
+        A = np.fromiter(
+            (
+                p0, -p1, -p2, -p3, v0 * u0 - s * x1, v0 * u1 - s * x2, v0 * u2 - s * x3,
+                p1, p0, p3, -p2, v1 * u0 + s * x0, v1 * u1 - s * x3, v1 * u2 + s * x2,
+                p2, -p3, p0, p1, v2 * u0 + s * x3, v2 * u1 + s * x0, v2 * u2 - s * x1,
+                p3, p2, -p1, p0, v3 * u0 - s * x2, v3 * u1 + s * x1, v3 * u2 + s * x0,
+            ),
+            float,
+            28,
+        ).reshape(4, 7)  # [F_x F_u], rows  # fmt: skip
+        self.Fu = A[:, 4:]
+        self.x_pred = self.x = np.array(
+            (
+                p0 * x0 - p1 * x1 - p2 * x2 - p3 * x3,
+                p1 * x0 + p0 * x1 + p3 * x2 - p2 * x3,
+                p2 * x0 - p3 * x1 + p0 * x2 + p1 * x3,
+                p3 * x0 + p2 * x1 - p1 * x2 + p0 * x3,
+            )
+        )  # F_x x
+        B = self._B7
+        B[:4, :4] = self.P
+        B[4:, 4:] = self.eta_u
+        P = A.dot(B).dot(A.T)  # ndarray.dot: same product as @, less call overhead on small arrays
+        P += self.q0  # eq. 2.18a
+        self.P = P
 
     # -- correction (eq. 2.19)
     def comparison(self, acc: Sequence[float], mag: Sequence[float] | None, weight: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:  # noqa: E501
         """y (5), R (5x5), S (4x5 or None when zero) and the kind ('full' or 'gravity_only')."""
-        x = self.x
-        xs = x.tolist()
+        xs = self.x.tolist()
         R = self.r0.copy()
         if mag is not None:
-            qt, J = self.triad.quaternion_jacobian(acc, mag)
+            qt, tb, cm = self.triad.quaternion_jacobian_parts(acc, mag)
             if qt[0] * xs[0] + qt[1] * xs[1] + qt[2] * xs[2] + qt[3] * xs[3] < 0.0:  # erratum 5
                 qt = (-qt[0], -qt[1], -qt[2], -qt[3])
             w, qx, qy, qz = qt[0] * 0.5, qt[1] * 0.5, qt[2] * 0.5, qt[3] * 0.5
-            Gs = np.array([[qx, qy, qz], [-w, qz, -qy], [-qz, -w, qx], [qy, -qx, -w]]) @ J  # eq. 2.17a: -1/2 L3(q) dphi/ds
-            R[:4, :4] += Gs @ self.eta_s @ Gs.T  # eq. 2.19b
+            # M = -1/2 L3(q) T_b (4x3), rows of -1/2 L3(q): (qx, qy, qz), (-w, qz, -qy), (-qz, -w, qx), (qy, -qx, -w)
+            (t00, t01, t02), (t10, t11, t12), (t20, t21, t22) = tb
+            c1, c2, c3 = cm
+            Z = np.fromiter(
+                (
+                    qx * t00 + qy * t10 + qz * t20, qx * t01 + qy * t11 + qz * t21, qx * t02 + qy * t12 + qz * t22, 0.0, 0.0, 0.0,
+                    -w * t00 + qz * t10 - qy * t20, -w * t01 + qz * t11 - qy * t21, -w * t02 + qz * t12 - qy * t22, 0.0, 0.0, 0.0,
+                    -qz * t00 - w * t10 + qx * t20, -qz * t01 - w * t11 + qx * t21, -qz * t02 - w * t12 + qx * t22, 0.0, 0.0, 0.0,
+                    qy * t00 - qx * t10 - w * t20, qy * t01 - qx * t11 - w * t21, qy * t02 - qx * t12 - w * t22, 0.0, 0.0, 0.0,
+                    *c1, *c2, *c3,
+                ),
+                float,
+                42,
+            ).reshape(7, 6)  # [M 0; C], rows  # fmt: skip
+            Gs = Z[:4, :3].dot(Z[4:])  # eq. 2.17a: -1/2 L3(q) dphi/ds, dphi/ds = T_b C
+            R[:4, :4] += Gs.dot(self.eta_s).dot(Gs.T)  # eq. 2.19b
             S = None  # eq. 2.19c with G_u = 0
             kind = "full"
         else:
@@ -246,52 +274,61 @@ class CEKF:
             if qt[0] * xs[0] + qt[1] * xs[1] + qt[2] * xs[2] + qt[3] * xs[3] < 0.0:
                 qt = (-qt[0], -qt[1], -qt[2], -qt[3])
             L = np.array(l3(qt)) * -0.5
-            Ga = L @ np.array(j1)
-            Gx = L @ np.array(j2) @ np.array(jac_rotate_to_body(xs, self.triad.m_ref))
-            Gu = Gx @ self.Fu  # y depends on u through x_pred
-            t = L @ np.array(r1)  # heading (rotation about gravity) direction of y
-            R[:4, :4] += Ga @ self.eta_a @ Ga.T + Gu @ self.eta_u @ Gu.T + self.heading_var * (t[:, None] * t[None, :])
+            Ga = L.dot(j1)
+            Gx = L.dot(j2).dot(jac_rotate_to_body(xs, self.triad.m_ref))
+            Gu = Gx.dot(self.Fu)  # y depends on u through x_pred
+            t = L.dot(r1)  # heading (rotation about gravity) direction of y
+            R[:4, :4] += Ga.dot(self.eta_a).dot(Ga.T) + Gu.dot(self.eta_u).dot(Gu.T) + self.heading_var * np.outer(t, t)
             S = None
             if self.use_s:
                 S = np.zeros((4, 5))
-                S[:, :4] = self.Fu @ self.eta_u @ Gu.T  # eq. 2.19c
+                S[:, :4] = self.Fu.dot(self.eta_u).dot(Gu.T)  # eq. 2.19c
             kind = "gravity_only"
         if weight != 1.0:
             R *= weight  # de-weighting (gates); S is a cross-covariance with the prediction, kept
-        y = np.array([qt[0], qt[1], qt[2], qt[3], 1.0])
+        y = np.array((qt[0], qt[1], qt[2], qt[3], 1.0))
         return y, R, S, kind
 
     def correct(self, acc: Sequence[float], mag: Sequence[float] | None, weight: float = 1.0) -> str:
-        """One correction; raises TriadError for unusable vectors (state untouched)."""
+        """One correction; raises TriadError for unusable vectors (state untouched).
+
+        Joseph form as one product: with A = [I-KH, K] and B = [[P, -S], [-S^T, R]],
+        A B A^T = (I-KH) P (I-KH)^T + K R K^T - (I-KH) S K^T - K S^T (I-KH)^T.
+        """
         y, R, S, kind = self.comparison(acc, mag, weight)
-        x, P = self.x, self.P
-        x0, x1, x2, x3 = x.tolist()
+        x0, x1, x2, x3 = self.x.tolist()
         nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3)
-        H = self._H
-        H[4] = (x0 / nx, x1 / nx, x2 / nx, x3 / nx)  # H_x, eq. 3.12
-        PHt = P @ H.T
-        Sinn = H @ PHt + R
+        E = self._E  # [[I4, 0], [H_x, -I5]]
+        E[8, :4] = (x0 / nx, x1 / nx, x2 / nx, x3 / nx)  # H_x row 5 = x^T/|x|, eq. 3.12
+        B = self._B9
+        B[:4, :4] = self.P
+        B[4:, 4:] = R
         if S is not None:
-            HS = H @ S
-            Sinn += HS + HS.T
-            PHt = PHt + S
-        c, info = _potrf(Sinn)
+            np.negative(S, out=B[:4, 4:])
+            B[4:, :4] = B[:4, 4:].T
+            self._b9_has_s = True
+        elif self._b9_has_s:
+            B[:4, 4:] = 0.0
+            B[4:, :4] = 0.0
+            self._b9_has_s = False
+        # with Eb = [H_x, -I5]: T = B Eb^T = [P H^T + S; -(S^T H^T + R)], Eb T = H P H^T + H S + S^T H^T + R
+        Eb = self._Eb
+        T = B.dot(Eb.T)
+        _, Kt, info = _posv(Eb.dot(T), T[:4].T)  # K^T = Sinn^-1 (P H^T + S)^T  (Cholesky, eq. 2.19d)
         if info != 0:
-            raise np.linalg.LinAlgError(f"innovation covariance not positive definite (potrf info {info})")
-        K = _potrs(c, PHt.T)[0].T  # eq. 2.19d
+            raise np.linalg.LinAlgError(f"innovation covariance not positive definite (posv info {info})")
+        K = Kt.T
         y0, y1, y2, y3, _ = y.tolist()
         self.last_y = y[:4]
-        x = x + K @ np.array([y0 - x0, y1 - x1, y2 - x2, y3 - x3, 1.0 - nx])  # eq. 2.19e with y - h(x)
-        IKH = self._eye4 - K @ H
-        P = IKH @ P @ IKH.T + K @ R @ K.T  # eq. 2.19f (Joseph)
-        if S is not None:
-            C = IKH @ S @ K.T
-            P -= C + C.T
-        P += P.T
+        d0, d1, d2, d3 = (K.dot((y0 - x0, y1 - x1, y2 - x2, y3 - x3, 1.0 - nx))).tolist()  # eq. 2.19e with y - h(x)
+        x0, x1, x2, x3 = x0 + d0, x1 + d1, x2 + d2, x3 + d3
+        A = self._Et - K.dot(Eb)  # [I-KH, K]
+        P = A.dot(B).dot(A.T)  # eq. 2.19f (Joseph), generalised to S != 0
+        P = P + P.T  # exactly symmetric
         P *= 0.5
         self.P = P
-        x /= math.sqrt(float(x @ x))
-        self.x = x
+        nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3)
+        self.x = np.array((x0 / nx, x1 / nx, x2 / nx, x3 / nx))
         self.S_last = S
         return kind
 

@@ -41,11 +41,11 @@ class EstimatorConfig:
     mag_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # T, subtracted from imu/mag
     p0: tuple[float, float] = (1e-6, 0.0)  # P after alignment
     p_align: float = 1.0  # P published during alignment ("large covariance")
-    q0: tuple[float, float] = (1e-9, 0.0)  # Q0 added every prediction
+    q0: tuple[float, float] = (2e-9, 0.0)  # Q0 added every prediction
     r0: tuple[float, float] = (1e-6, 0.0)  # R0 (5x5)
     eta_u: tuple[float, float] = (4.4e-5, 0.0)  # gyro covariance, (rad/s)^2
-    eta_accel: tuple[float, float] = (1.6e-3, 0.0)  # accel covariance, (m/s^2)^2
-    eta_mag: tuple[float, float] = (1e-13, 0.0)  # mag covariance, T^2
+    eta_accel: tuple[float, float] = (3.2e-3, 0.0)  # accel covariance, (m/s^2)^2 (2 x the SEN-10724 per-sample variance, tuned)
+    eta_mag: tuple[float, float] = (7e-14, 0.0)  # mag covariance, T^2 (tuned)
     gates: bool = True  # beyond the thesis: gate / de-weight the TRIAD correction
     accel_gate: float = 0.25  # | |a|/g - 1 | above this: no correction
     accel_soft: float = 0.0  # R *= 1 + (| |a|/g - 1 | / accel_soft)^2 (0: off; the vibration EMA below works better)
@@ -54,8 +54,8 @@ class EstimatorConfig:
     accel_noise_tau: float = 1.0  # s, EMA of (|a| - g)^2: vibration variance added to eta_accel (0: off)
     heading_std: float = 1.0  # rad, heading std of the gravity-only comparison
     use_s: bool = True  # correlated gain in the gravity-only correction
-    gyro_bias_online: bool = False  # beyond the thesis: integral gyro-bias estimate
-    gyro_bias_gain: float = 0.02  # fraction of the correction rate fed to the bias per sample
+    gyro_bias_online: bool = True  # beyond the thesis: integral gyro-bias estimate (tracks the bias walk)
+    gyro_bias_gain: float = 0.0015  # fraction of the correction rate fed to the bias per sample
     gyro_bias_max: float = 0.05  # rad/s, clamp of the online bias
     dt_nominal: float = 0.02  # s, used when stamps give no usable dt
     dt_max: float = 0.2  # s, a larger stamp gap is replaced by dt_nominal (counted)
@@ -361,18 +361,20 @@ class AttitudeEstimator:
 
     def _bias_update(self, flt: CEKF, dt: float) -> None:
         """Integral bias from the body-frame correction angle dtheta = 2 vec(x_pred^-1 x)."""
-        p, x = flt.x_pred, flt.x
-        s = 1.0 if p @ x >= 0.0 else -1.0
+        p0, p1, p2, p3 = flt.x_pred.tolist()
+        x0, x1, x2, x3 = flt.x.tolist()
+        s = 1.0 if p0 * x0 + p1 * x1 + p2 * x2 + p3 * x3 >= 0.0 else -1.0
         # vector part of conj(p) * x
         v = (
-            p[0] * x[1] - p[1] * x[0] - p[2] * x[3] + p[3] * x[2],
-            p[0] * x[2] + p[1] * x[3] - p[2] * x[0] - p[3] * x[1],
-            p[0] * x[3] - p[1] * x[2] + p[2] * x[1] - p[3] * x[0],
+            p0 * x1 - p1 * x0 - p2 * x3 + p3 * x2,
+            p0 * x2 + p1 * x3 - p2 * x0 - p3 * x1,
+            p0 * x3 - p1 * x2 + p2 * x1 - p3 * x0,
         )
         k = self.config.gyro_bias_gain * 2.0 * s / dt
         lim = self.config.gyro_bias_max
+        b = self.bias
         for i in range(3):
-            self.bias[i] = min(lim, max(-lim, self.bias[i] - k * v[i]))
+            b[i] = min(lim, max(-lim, b[i] - k * v[i]))
 
     def _triad_only(self, a: tuple[float, float, float] | None, m: tuple[float, float, float] | None) -> np.ndarray:
         flt = self.filter

@@ -168,11 +168,16 @@ class Triad:
         return np.array(quat_from_triads(self.tn, triad_basis(v1, v2)[:3]))
 
     def quaternion_jacobian(self, acc: Sequence[float], mag: Sequence[float]) -> tuple[tuple[float, ...], np.ndarray]:
-        """TRIAD quaternion and dphi/ds (3x6 numpy, s = [a, m]); dq/ds = -1/2 L3(q) dphi/ds.
+        """TRIAD quaternion and dphi/ds (3x6 numpy, s = [a, m]); dq/ds = -1/2 L3(q) dphi/ds."""
+        q, tb, c = self.quaternion_jacobian_parts(acc, mag)
+        return q, np.array(tb) @ np.array(c)
 
-        Written out for speed: dphi/ds = T_b C with C's rows along r1, r2, r3 (see
-        :func:`phi_jacobians`; the normalisation of a and m in the symmetric variant
-        is the projector (I - u u^T)/|v|).
+    def quaternion_jacobian_parts(self, acc: Sequence[float], mag: Sequence[float]) -> tuple[tuple[float, ...], tuple, tuple]:
+        """TRIAD quaternion, T_b (3x3 rows) and C (3x6 rows) with dphi/ds = T_b C (plain floats).
+
+        Written out for speed: C's rows are along r1, r2, r3 (see :func:`phi_jacobians`;
+        the normalisation of a and m in the symmetric variant is the projector
+        (I - u u^T)/|v|).
         """
         ax, ay, az = acc
         mx, my, mz = mag
@@ -180,50 +185,56 @@ class Triad:
         nm = math.sqrt(mx * mx + my * my + mz * mz)
         if not (na > MIN_NORM and nm > MIN_NORM and math.isfinite(na + nm)):
             raise TriadError("zero or non-finite accelerometer / magnetometer vector")
-        if self.variant == "symmetric":
+        sym = self.variant == "symmetric"
+        if sym:
             ux, uy, uz = ax / na, ay / na, az / na
             wx, wy, wz = mx / nm, my / nm, mz / nm
-            v1 = (ux + wx, uy + wy, uz + wz)
-            v2 = (ux - wx, uy - wy, uz - wz)
+            v10, v11, v12 = ux + wx, uy + wy, uz + wz
+            v20, v21, v22 = ux - wx, uy - wy, uz - wz
         else:
-            v1 = (ax, ay, az)
-            v2 = (mx, my, mz)
+            v10, v11, v12 = ax, ay, az
+            v20, v21, v22 = mx, my, mz
         # triad_basis / _cross inlined (hot path)
-        n1 = math.sqrt(v1[0] * v1[0] + v1[1] * v1[1] + v1[2] * v1[2])
-        c0, c1_, c2_ = v1[1] * v2[2] - v1[2] * v2[1], v1[2] * v2[0] - v1[0] * v2[2], v1[0] * v2[1] - v1[1] * v2[0]
+        n1 = math.sqrt(v10 * v10 + v11 * v11 + v12 * v12)
+        c0, c1_, c2_ = v11 * v22 - v12 * v21, v12 * v20 - v10 * v22, v10 * v21 - v11 * v20
         nc = math.sqrt(c0 * c0 + c1_ * c1_ + c2_ * c2_)
-        n2 = math.sqrt(v2[0] * v2[0] + v2[1] * v2[1] + v2[2] * v2[2])
+        n2 = math.sqrt(v20 * v20 + v21 * v21 + v22 * v22)
         if not (n1 > MIN_NORM and n2 > MIN_NORM and nc > MIN_SIN * n1 * n2):
             raise TriadError("TRIAD vectors are (anti)parallel or zero")
-        r1 = (v1[0] / n1, v1[1] / n1, v1[2] / n1)
-        r2 = (c0 / nc, c1_ / nc, c2_ / nc)
-        r3 = (r1[1] * r2[2] - r1[2] * r2[1], r1[2] * r2[0] - r1[0] * r2[2], r1[0] * r2[1] - r1[1] * r2[0])
-        q = quat_from_triads(self.tn, (r1, r2, r3))
-        p = (v2[1] * r3[2] - v2[2] * r3[1], v2[2] * r3[0] - v2[0] * r3[2], v2[0] * r3[1] - v2[1] * r3[0])
-        t = (r3[1] * v1[2] - r3[2] * v1[1], r3[2] * v1[0] - r3[0] * v1[2], r3[0] * v1[1] - r3[1] * v1[0])
-        if self.variant == "symmetric":
+        r10, r11, r12 = v10 / n1, v11 / n1, v12 / n1
+        r20, r21, r22 = c0 / nc, c1_ / nc, c2_ / nc
+        r30, r31, r32 = r11 * r22 - r12 * r21, r12 * r20 - r10 * r22, r10 * r21 - r11 * r20
+        q = quat_from_triads(self.tn, ((r10, r11, r12), (r20, r21, r22), (r30, r31, r32)))
+        p0, p1, p2 = v21 * r32 - v22 * r31, v22 * r30 - v20 * r32, v20 * r31 - v21 * r30  # v2 x r3
+        t0, t1, t2 = r31 * v12 - r32 * v11, r32 * v10 - r30 * v12, r30 * v11 - r31 * v10  # r3 x v1
+        if sym:
             # A = J1 + J2 projected by (I - u u^T)/|a|, B = J1 - J2 by (I - w w^T)/|m|
-            u = (ux, uy, uz)
-            w = (wx, wy, wz)
-            pa = (p[0] + t[0], p[1] + t[1], p[2] + t[2])
-            pm = (p[0] - t[0], p[1] - t[1], p[2] - t[2])
+            pa0, pa1, pa2 = p0 + t0, p1 + t1, p2 + t2
+            pm0, pm1, pm2 = p0 - t0, p1 - t1, p2 - t2
             ka, km = 1.0 / (nc * na), 1.0 / (nc * nm)
             la, lm = 1.0 / (n1 * na), 1.0 / (n1 * nm)
-            da = pa[0] * ux + pa[1] * uy + pa[2] * uz
-            d2a = r2[0] * ux + r2[1] * uy + r2[2] * uz
-            d3a = r3[0] * ux + r3[1] * uy + r3[2] * uz
-            dm = pm[0] * wx + pm[1] * wy + pm[2] * wz
-            d2m = r2[0] * wx + r2[1] * wy + r2[2] * wz
-            d3m = r3[0] * wx + r3[1] * wy + r3[2] * wz
-            c1 = [ka * (pa[k] - da * u[k]) for k in range(3)] + [km * (pm[k] - dm * w[k]) for k in range(3)]
-            c2 = [-la * (r3[k] - d3a * u[k]) for k in range(3)] + [-lm * (r3[k] - d3m * w[k]) for k in range(3)]
-            c3 = [la * (r2[k] - d2a * u[k]) for k in range(3)] + [lm * (r2[k] - d2m * w[k]) for k in range(3)]
+            da = pa0 * ux + pa1 * uy + pa2 * uz
+            d2a = r20 * ux + r21 * uy + r22 * uz
+            d3a = r30 * ux + r31 * uy + r32 * uz
+            dm = pm0 * wx + pm1 * wy + pm2 * wz
+            d2m = r20 * wx + r21 * wy + r22 * wz
+            d3m = r30 * wx + r31 * wy + r32 * wz
+            c = (
+                (ka * (pa0 - da * ux), ka * (pa1 - da * uy), ka * (pa2 - da * uz),
+                 km * (pm0 - dm * wx), km * (pm1 - dm * wy), km * (pm2 - dm * wz)),
+                (-la * (r30 - d3a * ux), -la * (r31 - d3a * uy), -la * (r32 - d3a * uz),
+                 -lm * (r30 - d3m * wx), -lm * (r31 - d3m * wy), -lm * (r32 - d3m * wz)),
+                (la * (r20 - d2a * ux), la * (r21 - d2a * uy), la * (r22 - d2a * uz),
+                 lm * (r20 - d2m * wx), lm * (r21 - d2m * wy), lm * (r22 - d2m * wz)),
+            )
         else:
-            c1 = [p[0] / nc, p[1] / nc, p[2] / nc, t[0] / nc, t[1] / nc, t[2] / nc]
-            c2 = [-r3[0] / n1, -r3[1] / n1, -r3[2] / n1, 0.0, 0.0, 0.0]
-            c3 = [r2[0] / n1, r2[1] / n1, r2[2] / n1, 0.0, 0.0, 0.0]
-        tb = np.array([[r1[0], r2[0], r3[0]], [r1[1], r2[1], r3[1]], [r1[2], r2[2], r3[2]]])
-        return q, tb @ np.array([c1, c2, c3])
+            c = (
+                (p0 / nc, p1 / nc, p2 / nc, t0 / nc, t1 / nc, t2 / nc),
+                (-r30 / n1, -r31 / n1, -r32 / n1, 0.0, 0.0, 0.0),
+                (r20 / n1, r21 / n1, r22 / n1, 0.0, 0.0, 0.0),
+            )
+        tb = ((r10, r20, r30), (r11, r21, r31), (r12, r22, r32))
+        return q, tb, c
 
     def gravity_only(self, acc: Sequence[float], m_pred: Sequence[float]) -> tuple[tuple[float, ...], list[list[float]], list[list[float]], Vec]:  # noqa: E501
         """Black TRIAD on the measured ``acc`` and a *predicted* body field ``m_pred``.

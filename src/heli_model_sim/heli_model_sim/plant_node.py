@@ -49,6 +49,8 @@ def _seed_ok(v: Any) -> str | None:
     return None if isinstance(v, int) and v >= 0 else f"must be an integer >= 0, got {v!r}"
 
 
+MAX_CATCH_UP = 25  # samples (0.5 s at 50 Hz) a late real-time tick may publish at once
+
 SPECS = [
     Param("pacing", "lockstep", "lockstep | realtime", one_of("lockstep", "realtime")),
     Param("real_time_factor", 1.0, "realtime pacing: sim s per wall s", in_range(1e-3, 1000.0)),
@@ -172,6 +174,8 @@ class PlantNode(Node):
         if self.pace_timer is not None:
             self.destroy_timer(self.pace_timer)
         if v["pacing"] == "realtime":
+            # the schedule is anchored at this moment and sample k is due at k * period / rtf
+            self.rt_anchor = (time.monotonic(), self.k)
             self.pace_timer = self.create_timer(self.period_s / v["real_time_factor"], self._on_realtime_tick, clock=self.steady)
         else:
             self.pace_timer = self.create_timer(v["lockstep_timeout"], self._on_timeout, clock=self.steady)
@@ -204,7 +208,18 @@ class PlantNode(Node):
         self._advance()
 
     def _on_realtime_tick(self) -> None:
-        self._advance()
+        """Advance to the sample due now. A late tick (the OS woke us late; rcl then skips
+        periods) publishes the samples it owes at once, so sim time stays locked to wall
+        time x real_time_factor; more than MAX_CATCH_UP owed re-anchors the schedule instead."""
+        t0, k0 = self.rt_anchor
+        due = k0 + int((time.monotonic() - t0) * self.values["real_time_factor"] / self.period_s + 0.5)
+        owed = due - self.k
+        if owed > MAX_CATCH_UP:
+            self.events.count("realtime_overruns", f"{owed} samples late: schedule re-anchored")
+            self.rt_anchor = (time.monotonic(), self.k + 1)
+            owed = 1
+        for _ in range(owed):
+            self._advance()
 
     def _advance(self) -> None:
         m = self.model
