@@ -9,7 +9,7 @@ source "$_heli_root/install/setup.bash"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then
-  ROS_DOMAIN_ID="$("$_heli_root/.venv/bin/python" -c 'import sys; sys.path.insert(0, "'"$_heli_root"'/tests"); from harness import pick_domain_id; print(pick_domain_id())')"
+  ROS_DOMAIN_ID="$(python -m heli_msgs_py.dds)"
   export ROS_DOMAIN_ID
 fi
 unset _heli_root

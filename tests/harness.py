@@ -14,7 +14,6 @@ import contextlib
 import os
 import random
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -23,6 +22,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from heli_msgs_py import dds
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"
@@ -44,41 +45,14 @@ def wait_for(cond: Callable[[], Any], timeout: float, what: str, poll: float = 0
         time.sleep(poll)
 
 
-def _domain_port_free(domain: int) -> bool:
-    """True if the Fast DDS discovery unicast port of participant 0 in ``domain`` is free."""
-    port = 7400 + 250 * domain + 10  # RTPS well-known port formula, PB=7400 DG=250 d1=10
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
 def pick_domain_id(rng: random.Random | None = None) -> int:
     """A ROS_DOMAIN_ID in 1..100 whose discovery port is not in use on this machine."""
-    rng = rng or random.Random(os.getpid() ^ time.time_ns())
-    ids = list(range(1, 101))
-    rng.shuffle(ids)
-    for d in ids:
-        if _domain_port_free(d):
-            return d
-    raise RuntimeError("no free ROS domain id in 1..100")
+    return dds.free_domain_id(rng)
 
 
 def ros_env(domain_id: int, extra: dict[str, str] | None = None) -> dict[str, str]:
     """Environment for a ROS child process: loopback discovery, the given domain."""
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
-    env["PYTHONUNBUFFERED"] = "1"
-    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-    if extra:
-        env.update(extra)
-    return env
+    return dds.ros_env(domain_id, extra=extra)
 
 
 def executable(pkg: str, name: str) -> Path:

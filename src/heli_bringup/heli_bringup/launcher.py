@@ -23,9 +23,7 @@ import argparse
 import contextlib
 import datetime as _dt
 import os
-import random
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -33,6 +31,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from heli_msgs_py import dds
 from heli_msgs_py import topics as T
 
 PKG = "heli_bringup"
@@ -41,43 +40,14 @@ PKG = "heli_bringup"
 # ----------------------------------------------------------------------------- environment
 
 
-def _domain_port_free(domain: int) -> bool:
-    """Fast DDS discovery unicast port of participant 0 in ``domain`` is free on loopback."""
-    port = 7400 + 250 * domain + 10
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
 def pick_domain_id() -> int:
     """ROS_DOMAIN_ID from the environment, else a free one in 1..100."""
-    env = os.environ.get("ROS_DOMAIN_ID", "").strip()
-    if env:
-        return int(env)
-    ids = list(range(1, 101))
-    random.Random(os.getpid() ^ time.time_ns()).shuffle(ids)
-    for d in ids:
-        if _domain_port_free(d):
-            return d
-    raise RuntimeError("no free ROS domain id in 1..100")
+    return dds.domain_id()
 
 
 def ros_env(domain_id: int) -> dict[str, str]:
     """Environment of every child: loopback discovery, one domain, Fast DDS, unbuffered."""
-    env = dict(os.environ)
-    env.update(
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        ROS_DOMAIN_ID=str(domain_id),
-        RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
-        PYTHONUNBUFFERED="1",
-        RCUTILS_COLORIZED_OUTPUT="0",
-    )
-    return env
+    return dds.ros_env(domain_id, extra={"RCUTILS_COLORIZED_OUTPUT": "0"})
 
 
 def share_dir(pkg: str) -> Path | None:

@@ -29,9 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -216,19 +214,15 @@ class RecorderNode(Node):
         print(f"[recorder] bag closed: {self.bag.path} ({sum(self.bag.counts.values())} messages)", file=sys.stderr, flush=True)
 
 
+def _close_bag(node: RecorderNode) -> None:
+    node.close()
+
+
 def main(args: list[str] | None = None) -> None:
     """Entry point: spin until SIGINT/SIGTERM, then close the bag."""
-    rclpy.init(args=args)
-    node = RecorderNode()
-    try:
-        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    rc = executor.run(RecorderNode, "recorder", args, finalize=_close_bag)
+    if rc:
+        raise SystemExit(rc)
 
 
 if __name__ == "__main__":

@@ -11,10 +11,8 @@ import math
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -262,19 +260,10 @@ class PidNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point (console_scripts pid_node)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PidNode()
-        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """Entry point (console_scripts pid_node); exit 2 on bad parameters."""
+    rc = executor.run(PidNode, "pid_node", args)
+    if rc:
+        raise SystemExit(rc)
 
 
 if __name__ == "__main__":

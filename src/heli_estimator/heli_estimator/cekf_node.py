@@ -14,8 +14,6 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
-import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
@@ -226,19 +224,10 @@ class CekfNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point (console_scripts cekf_node)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = CekfNode()
-        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    """Entry point (console_scripts cekf_node); exit 2 on bad parameters."""
+    rc = executor.run(CekfNode, "cekf_node", args)
+    if rc:
+        raise SystemExit(rc)
 
 
 if __name__ == "__main__":

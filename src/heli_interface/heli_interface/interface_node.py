@@ -15,8 +15,6 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_msgs.msg import Int32MultiArray, MultiArrayDimension, MultiArrayLayout
@@ -400,20 +398,16 @@ class InterfaceNode(Node):
             self.i2c.close()
 
 
+def _failsafe_on_exit(node: InterfaceNode) -> None:
+    node.shutdown_failsafe()
+    print("interface_node: fail-safe sent, device closed", flush=True)
+
+
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = InterfaceNode()
-        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.shutdown_failsafe()
-            print("interface_node: fail-safe sent, device closed", flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Entry point: spin; on SIGINT/SIGTERM send the fail-safe before closing the device."""
+    rc = executor.run(InterfaceNode, "interface_node", args, finalize=_failsafe_on_exit)
+    if rc:
+        raise SystemExit(rc)
 
 
 if __name__ == "__main__":

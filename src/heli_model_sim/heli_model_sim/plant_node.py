@@ -22,11 +22,9 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState, MagneticField
@@ -315,21 +313,7 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point: spin until SIGINT / shutdown; exit 2 on bad parameters or files."""
-    rclpy.init(args=args)
-    node = None
-    rc = 0
-    try:
-        node = PlantNode()
-        executor.spin(node)  # lean loop: rclpy's executor costs ~0.2 ms per message
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, OSError) as e:
-        print(f"plant_node: {e}", flush=True)
-        rc = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    rc = executor.run(PlantNode, "plant_node", args)
     if rc:
         raise SystemExit(rc)
 

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import contextlib
 import inspect
+from collections.abc import Callable
 
+import rclpy
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.guard_condition import GuardCondition
@@ -173,4 +175,33 @@ def spin(node: Node) -> None:
         ex.destroy()
 
 
-__all__ = ["LeanExecutor", "spin"]
+
+
+def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None, finalize: Callable[[Node], None] | None = None) -> int:
+    """A node's whole life, as every heli rig ``main()`` runs it: rclpy.init, build the node,
+    :func:`spin` until SIGINT/SIGTERM, then ``finalize(node)`` (fail-safe, close a bag) and
+    shutdown. A bad parameter value or file (ValueError/OSError while building) is printed
+    as one clear line and returns 2; a clean stop returns 0."""
+    rclpy.init(args=args)
+    node = None
+    rc = 0
+    try:
+        node = make_node()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, OSError) as e:
+        if node is not None:
+            raise
+        print(f"{name}: {e}", flush=True)
+        rc = 2
+    finally:
+        if node is not None:
+            if finalize is not None:
+                finalize(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+__all__ = ["LeanExecutor", "run", "spin"]

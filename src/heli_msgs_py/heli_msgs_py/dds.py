@@ -1,0 +1,65 @@
+"""DDS rules of these machines (DESIGN.md, 'DDS on these machines'), in one place.
+
+Every ROS process we start gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+``ROS_DOMAIN_ID`` of its own run, so discovery and data stay on 127.0.0.1 and parallel
+runs never cross-talk. Pure Python (no rclpy): usable before rclpy is imported.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import socket
+import time
+from collections.abc import Mapping
+
+DOMAIN_RANGE = range(1, 101)  # ids whose ports never collide with the ephemeral range
+
+
+def domain_port_free(domain: int) -> bool:
+    """True if the Fast DDS discovery unicast port of participant 0 in ``domain`` is free
+    on loopback (RTPS well-known ports: PB 7400 + DG 250 * domain + d1 10)."""
+    port = 7400 + 250 * domain + 10
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def free_domain_id(rng: random.Random | None = None) -> int:
+    """A ROS_DOMAIN_ID in 1..100 whose discovery port nobody on this machine uses."""
+    ids = list(DOMAIN_RANGE)
+    (rng or random.Random(os.getpid() ^ time.time_ns())).shuffle(ids)
+    for d in ids:
+        if domain_port_free(d):
+            return d
+    raise RuntimeError("no free ROS domain id in 1..100")
+
+
+def domain_id(environ: Mapping[str, str] = os.environ) -> int:
+    """ROS_DOMAIN_ID from the environment if set, else a free one."""
+    env = environ.get("ROS_DOMAIN_ID", "").strip()
+    return int(env) if env else free_domain_id()
+
+
+def ros_env(domain: int, base: Mapping[str, str] = os.environ, extra: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment for a ROS child process: loopback discovery, ``domain``, Fast DDS, unbuffered."""
+    env = dict(base)
+    env.update(
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_DOMAIN_ID=str(domain),
+        RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
+        PYTHONUNBUFFERED="1",
+    )
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    if extra:
+        env.update(extra)
+    return env
+
+
+if __name__ == "__main__":  # scripts/env.sh: print a free domain id
+    print(free_domain_id())

@@ -1,0 +1,31 @@
+"""DDS environment rules: loopback discovery, a free per-run domain id."""
+
+import random
+import socket
+
+from heli_msgs_py import dds
+
+
+def test_ros_env_forces_loopback_and_domain():
+    env = dds.ros_env(42, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "PATH": "/bin"}, extra={"X": "1"})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["ROS_DOMAIN_ID"] == "42" and env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
+    assert env["PATH"] == "/bin" and env["X"] == "1"
+
+
+def test_domain_id_from_environment_or_free():
+    assert dds.domain_id({"ROS_DOMAIN_ID": "17"}) == 17
+    assert dds.domain_id({}) in dds.DOMAIN_RANGE
+
+
+def test_a_busy_domain_is_skipped():
+    rng = random.Random(3)
+    first = dds.free_domain_id(random.Random(3))
+    port = 7400 + 250 * first + 10
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", port))
+    try:
+        assert not dds.domain_port_free(first)
+        assert dds.free_domain_id(rng) != first
+    finally:
+        s.close()
