@@ -27,6 +27,7 @@ from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 
 _POLL_NS = 200_000_000  # re-check context.ok() at least every 0.2 s
+WAITABLE_EVERY = 16  # waits between looks at the QoS event handlers
 
 
 class LeanExecutor:
@@ -43,6 +44,7 @@ class LeanExecutor:
         self._services: list = []
         self._guards: list[GuardCondition] = []
         self._waitables: list = []
+        self._n = 0
 
     def _entities_key(self) -> tuple[int, ...]:
         n = self.node
@@ -82,6 +84,10 @@ class LeanExecutor:
             n_services += c.num_services
             n_events += c.num_events
         self._ws = _rclpy.WaitSet(n_subs, n_guards, n_timers, n_clients, n_services, n_events, self.context.handle)
+        self._sub_handles = [x.handle for x in self._subs]
+        self._timer_handles = [x.handle for x in self._timers]
+        self._service_handles = [x.handle for x in self._services]
+        self._guard_handles = [x.handle for x in self._guards] + [self._sigint.handle]
         self._key = self._entities_key()
 
     def spin_once(self, timeout_ns: int = _POLL_NS) -> None:
@@ -90,17 +96,21 @@ class LeanExecutor:
             self._rebuild()
         ws = self._ws
         ws.clear_entities()
+        # QoS event handlers (incompatible QoS, matched, ...) only report: they stay ready until
+        # taken, so looking at them every WAITABLE_EVERY-th wait is enough and keeps the
+        # per-message cost of the loop down
+        self._n += 1
+        waitables = self._waitables if self._n % WAITABLE_EVERY == 0 else ()
         try:
-            for s in self._subs:
-                ws.add_subscription(s.handle)
-            for t in self._timers:
-                ws.add_timer(t.handle)
-            for s in self._services:
-                ws.add_service(s.handle)
-            for g in self._guards:
-                ws.add_guard_condition(g.handle)
-            ws.add_guard_condition(self._sigint.handle)
-            for w in self._waitables:
+            for h in self._sub_handles:
+                ws.add_subscription(h)
+            for h in self._timer_handles:
+                ws.add_timer(h)
+            for h in self._service_handles:
+                ws.add_service(h)
+            for h in self._guard_handles:
+                ws.add_guard_condition(h)
+            for w in waitables:
                 w.add_to_wait_set(ws)
         except InvalidHandle:
             self._ws = None  # an entity was destroyed under us: rebuild next time
@@ -108,7 +118,7 @@ class LeanExecutor:
         ws.wait(timeout_ns)
         if not self.context.ok():
             return
-        ready_w = [w for w in self._waitables if w.is_ready(ws)]
+        ready_w = [w for w in waitables if w.is_ready(ws)]
         timers = ws.get_ready_entities("timer")
         subs = ws.get_ready_entities("subscription")
         services = ws.get_ready_entities("service")

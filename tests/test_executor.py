@@ -1,0 +1,60 @@
+"""heli_msgs_py.executor: the lean spin loop serves subscriptions, timers, services and
+parameter services of a real node, picks up entities created while spinning, and returns
+when the context shuts down."""
+
+from __future__ import annotations
+
+import threading
+
+import rclpy
+from std_msgs.msg import Int64
+from std_srvs.srv import Trigger
+
+from harness import wait_for
+from heli_msgs_py.executor import LeanExecutor
+from heli_msgs_py.qos import PUBLISHER_QOS
+
+
+def test_lean_executor_serves_a_real_node(probe):
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = rclpy.create_node("lean", namespace="/heli", context=ctx)
+    got: list[int] = []
+    ticks: list[int] = []
+    node.create_subscription(Int64, "lean_in", lambda m: got.append(m.data), PUBLISHER_QOS)
+    node.create_timer(0.01, lambda: ticks.append(1))
+    node.declare_parameter("gain", 1.0)
+
+    def on_trigger(_req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success, res.message = True, f"{len(got)} messages"
+        return res
+
+    node.create_service(Trigger, "~/trigger", on_trigger)
+    ex = LeanExecutor(node)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    try:
+        pub = probe.publisher(Int64, "lean_in")
+        wait_for(lambda: pub.get_subscription_count() > 0, 20, "lean node subscription matched")
+        for k in range(50):  # one at a time: keep-last 10 would drop a burst by design
+            pub.publish(Int64(data=k))
+            wait_for(lambda k=k: len(got) == k + 1, 10, f"message {k} through the lean loop")
+        assert got == list(range(50))
+        wait_for(lambda: len(ticks) >= 5, 10, "timer callbacks")
+        res = probe.call(Trigger, "/heli/lean/trigger", Trigger.Request())
+        assert res.success and res.message == "50 messages"
+        ok = probe.set_parameters("/heli/lean", {"gain": 2.5})
+        assert ok[0].successful and node.get_parameter("gain").value == 2.5
+        # an entity created while spinning is served too (the wait set is rebuilt)
+        late: list[int] = []
+        node.create_subscription(Int64, "lean_late", lambda m: late.append(m.data), PUBLISHER_QOS)
+        pub2 = probe.publisher(Int64, "lean_late")
+        wait_for(lambda: pub2.get_subscription_count() > 0, 20, "late subscription matched")
+        pub2.publish(Int64(data=7))
+        wait_for(lambda: late == [7], 10, "message on the subscription created while spinning")
+    finally:
+        rclpy.shutdown(context=ctx)
+        th.join(5.0)
+    assert not th.is_alive(), "spin did not return after the context shut down"
+    ex.destroy()
+    node.destroy_node()
