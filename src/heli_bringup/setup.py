@@ -23,7 +23,8 @@ setup(
         "console_scripts": [
             "launch_rig = heli_bringup.launcher:main",
             "recorder = heli_bringup.recorder_node:main",
-            "review = heli_bringup.review:main"
+            "review = heli_bringup.review:main",
+            "param = heli_bringup.param_cli:main"
         ],
     },
 )

@@ -1,0 +1,28 @@
+"""The `param` executable (our `ros2 param`) tunes a running pid_node through its real
+parameter services; a rejected value prints the node's reason and changes nothing."""
+
+from __future__ import annotations
+
+import subprocess
+
+from harness import executable, ros_env, wait_for
+
+
+def _param(procs, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(executable("heli_bringup", "param")), *args], env=ros_env(procs.domain_id),
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_param_set_get_list_and_rejection(procs, probe):
+    procs.node("heli_controller", "pid_node", "-r", "__ns:=/heli")
+    wait_for(lambda: "/heli/pid" in [f"{ns.rstrip('/')}/{n}" for n, ns in probe.node.get_node_names_and_namespaces()], 20, "pid_node up")
+    ok = _param(procs, "set", "/heli/pid", "roll.p", "40.0")
+    assert ok.returncode == 0, ok.stderr
+    assert "set roll.p = 40.0" in ok.stdout
+    got = _param(procs, "get", "/heli/pid", "roll.p", "pitch.i")
+    assert got.returncode == 0 and "roll.p: 40.0" in got.stdout and "pitch.i: 0.01" in got.stdout, got.stdout
+    bad = _param(procs, "set", "/heli/pid", "roll.p", "-1.0")
+    assert bad.returncode == 1 and "rejected" in bad.stderr and "roll.p" in bad.stderr, bad.stderr
+    assert probe.get_parameters("/heli/pid", ["roll.p"])["roll.p"] == 40.0
+    names = _param(procs, "list", "/heli/pid")
+    assert names.returncode == 0 and "roll.antiwindup_strategy" in names.stdout.split()
