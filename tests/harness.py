@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from heli_msgs_py import dds
+from heli_msgs_py.background import BackgroundNode
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"
@@ -159,7 +160,7 @@ class Procs:
         return "\n".join(f"----- {p.name} (pid {p.popen.pid}, rc {p.popen.poll()}) -----\n{p.log()}" for p in self.procs)
 
 
-class RosProbe:
+class RosProbe(BackgroundNode):
     """An rclpy node inside the test process, in its own context, spun on a thread.
 
     Use it to publish, subscribe, call services and set parameters of the nodes
@@ -167,28 +168,8 @@ class RosProbe:
     """
 
     def __init__(self, name: str = "probe", namespace: str = "/heli") -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         self.lock = threading.Lock()
-        self._stop = False
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:
-                if self._stop:
-                    return
-                raise
+        super().__init__(name, namespace)
 
     def collect(self, msg_type: type, topic: str, qos: Any = None) -> list[Any]:
         """Subscribe and return the list that receives every message (arrival order)."""
@@ -234,11 +215,3 @@ class RosProbe:
         req = GetParameters.Request(names=names)
         res = self.call(GetParameters, f"{node_fqn}/get_parameters", req, timeout)
         return {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}
-
-    def close(self) -> None:
-        """Stop spinning and shut the context down."""
-        self._stop = True
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.shutdown(context=self.context)

@@ -26,13 +26,13 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from heli_msgs_py import dds
 from heli_msgs_py import topics as T
+from heli_msgs_py.background import BackgroundNode
 
 PKG = "heli_bringup"
 
@@ -175,30 +175,20 @@ def stop(r: Running, grace: float = 10.0) -> int:
 # ----------------------------------------------------------------------------- graph watcher
 
 
-class Watcher:
+class Watcher(BackgroundNode):
     """An rclpy node in the launcher: sim time from /clock, subscriptions in the graph."""
 
     def __init__(self) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("launch_rig", namespace=T.NAMESPACE, context=self.context)
         self.clock_ns: int | None = None
         self.first_clock_ns: int | None = None
         self.first_clock_wall: float | None = None  # wall time of the first sample: loop start
         self.clock_wall = time.monotonic()
+        super().__init__("launch_rig", T.NAMESPACE)
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = False
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
 
     def _on_clock(self, m) -> None:
         ns = int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec)
@@ -208,13 +198,6 @@ class Watcher:
         if self.clock_ns is None or ns > self.clock_ns:
             self.clock_ns = ns
             self.clock_wall = time.monotonic()
-
-    def _spin(self) -> None:
-        while not self._stop and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # context shut down under us
-                return
 
     def sim_elapsed(self) -> float | None:
         """Sim seconds of the scenario: the plant's sim time, which starts at 0 (None before
@@ -232,14 +215,6 @@ class Watcher:
     def subscribed(self, topic: str, node: str) -> bool:
         """True if ``node`` (in /heli) has a subscription on ``topic``."""
         return any(i.node_name == node for i in self.node.get_subscriptions_info_by_topic(topic))
-
-    def close(self) -> None:
-        """Stop spinning, shut down the context."""
-        self._stop = True
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.shutdown(context=self.context)
 
 
 # ----------------------------------------------------------------------------- graph

@@ -1,0 +1,48 @@
+"""An rclpy node beside the graph: its own context, spun on a daemon thread.
+
+For tools that watch or poke the graph from a process that does other work: the
+launcher's /clock watcher, the tests' probe. It uses rclpy's executor (these nodes make
+service calls, which the lean loop of :mod:`heli_msgs_py.executor` does not serve) and
+installs no signal handlers (the host process keeps its own SIGINT handling).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from heli_msgs_py.topics import NAMESPACE
+
+
+class BackgroundNode:
+    """``self.node`` spins on a thread until :meth:`close`."""
+
+    def __init__(self, name: str, namespace: str = NAMESPACE) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:
+                if self._stop or not self.context.ok():
+                    return  # shut down under us
+                raise
+
+    def close(self) -> None:
+        """Stop spinning, destroy the node, shut the context down."""
+        self._stop = True
+        self._thread.join(timeout=5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
