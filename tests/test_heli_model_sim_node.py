@@ -102,13 +102,17 @@ def test_lockstep_clock_steps_20ms_per_answered_sample_and_bad_commands_are_coun
 
 
 def test_no_commands_misses_hold_and_reset(procs, probe) -> None:
+    # subscribed before the plant starts, and the plant waits for the probe's imu reader and a
+    # (silent) command writer, so the held first 0.4 s are not lost to DDS discovery
+    gts = probe.collect(QuaternionStamped, topics.GROUND_TRUTH)
+    diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
+    probe.collect(Imu, topics.IMU_RAW)
+    probe.publisher(JointState, topics.ACTUATOR_CMD)  # never publishes: every sample is a miss
     plant = procs.node(
         "heli_model_sim", "plant_node",
         "-p", "lockstep_timeout:=0.02", "-p", "hold_s:=0.4", "-p", "initial_rpy:=[0.1, 0.0, 0.0]",
-        "-p", "diagnostics_period:=0.3",
+        "-p", "diagnostics_period:=0.3", "-p", "start_subscribers:=1",
     )
-    gts = probe.collect(QuaternionStamped, topics.GROUND_TRUTH)
-    diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
     wait_for(lambda: len(gts) > 60, 20, "ground truth samples")
     d = wait_for(lambda: plant_diag(diags, probe.lock), 5, "plant diagnostics")
     assert int(d["misses"]) > 0 and int(d["samples"]) > int(d["misses"]) - 1
