@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import yaml
 
@@ -16,6 +17,9 @@ from harness import executable, wait_for
 
 FIGS = ["fig_4_13_references.png", "fig_4_14_response.png", "fig_4_15_rotor_state.png", "fig_4_16_commands.png",
         "fig_4_3_to_4_5_estimators.png", "latency.png"]
+
+
+SIM_PLANT = Path(__file__).resolve().parents[1] / "src" / "heli_bringup" / "config" / "sim_plant.yaml"
 
 
 def _bag_counts(bag) -> dict[str, int]:
@@ -41,7 +45,9 @@ def test_sim_fig_4_13_closed_loop_recorded_and_reviewed(procs, tmp_path):
     for f in ["summary.md", "metrics.json", *FIGS]:
         assert (out / "report" / f).stat().st_size > 0, f
     counts = _bag_counts(out / "bag")
-    assert counts["/heli/imu/data_raw"] >= 3000 and counts["/clock"] >= 3000
+    clock_every = yaml.safe_load(SIM_PLANT.read_text())["/**"]["ros__parameters"]["lockstep_clock_every"]
+    # lockstep: /clock on every n-th sample (sim_plant.yaml) and the last one
+    assert counts["/heli/imu/data_raw"] == 3001 and counts["/clock"] == 3000 // clock_every + 1
     assert counts["/heli/actuator_cmd"] >= 3000 and counts["/heli/pid_state"] >= 3000
 
 

@@ -186,7 +186,9 @@ class Watcher(BackgroundNode):
         self.first_clock_ns: int | None = None
         self.first_clock_wall: float | None = None  # wall time of the first sample: loop start
         self.clock_wall = time.monotonic()
-        super().__init__("launch_rig", T.NAMESPACE)
+        # /clock comes at 50 Hz x the loop's speed; the watcher only needs the latest one,
+        # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
+        super().__init__("launch_rig", T.NAMESPACE, poll_period=0.02)
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos)
 

@@ -8,6 +8,10 @@ Parameters (``--ros-args -p name:=value``):
 - ``flush_period`` (s, wall): how often the pending MCAP chunk is closed and flushed, so a
   SIGKILL loses at most this much.
 - ``queue_depth``: subscription history depth (keep-last) that buffers bursts.
+- ``batch_period`` (s, wall, read-only): the recorder wakes at most once per period and
+  then takes every queued message (heli_msgs_py.executor batching): one wake-up per batch
+  instead of one per message keeps its CPU off the control loop's cores. Each batch is
+  written in reception order. 0 = wake per message.
 
 Contract topics are subscribed at start-up (types known from DESIGN.md), so the first
 samples are not lost to discovery; other topics when the graph scan finds them. The
@@ -49,6 +53,8 @@ SPECS = [
     P.Param("flush_period", 1.0, "MCAP chunk flush period, wall s", P.positive),
     P.Param("queue_depth", 1000, "subscription keep-last depth", lambda v: None if int(v) >= 1 else "must be >= 1"),
     P.Param("diagnostics_period", 1.0, "recorder /diagnostics period, wall s", P.positive),
+    P.Param("batch_period", 0.01, "wake at most once per this many wall s and take all queued messages; 0 = per message",
+            lambda v: None if 0.0 <= float(v) <= 0.1 else "must be in [0, 0.1] s", read_only=True),
 ]
 
 
@@ -96,6 +102,9 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording to {out}")
         self._subs: dict[str, tuple[str, Any, ReliabilityPolicy]] = {}  # topic -> (type, sub, reliability)
         self._skipped: set[str] = set()
+        # (receive ns, send ns, topic, type, data) taken since the last batch (executor batching)
+        self._pending: list[tuple[int, int, str, str, bytes]] = []
+        self.spin_batch_s = float(self.values["batch_period"])
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_pub = self.create_publisher(diag.DiagnosticArray, T.DIAGNOSTICS, PUBLISHER_QOS)
         self._scan_timer = self.create_timer(self.values["discovery_period"], self._scan, clock=steady)
@@ -179,6 +188,20 @@ class RecorderNode(Node):
         t = int(info.get("received_timestamp", 0)) if info else 0
         t = t or time.time_ns()
         pub = int(info.get("source_timestamp", 0)) if info else 0
+        if self.spin_batch_s > 0.0:
+            self._pending.append((t, pub, topic, msgtype, data))
+        else:
+            self._write(t, pub, topic, msgtype, data)
+
+    def on_spin_batch(self) -> None:
+        """Write what this wake took, in reception order (called by the executor)."""
+        if self._pending:
+            batch, self._pending = self._pending, []
+            batch.sort(key=lambda r: r[0])
+            for rec in batch:
+                self._write(*rec)
+
+    def _write(self, t: int, pub: int, topic: str, msgtype: str, data: bytes) -> None:
         if not self.bag.has_topic(topic):
             infos = self.get_publishers_info_by_topic(topic)
             offered = [qos_spec(i.qos_profile) for i in infos if i.topic_type == msgtype]
@@ -209,6 +232,7 @@ class RecorderNode(Node):
 
     def close(self) -> None:
         """Finalise the bag (summary, footer, metadata.yaml)."""
+        self.on_spin_batch()
         self.bag.close()
         # the context may be shut down already (SIGINT): no rosout, plain stderr
         print(f"[recorder] bag closed: {self.bag.path} ({sum(self.bag.counts.values())} messages)", file=sys.stderr, flush=True)

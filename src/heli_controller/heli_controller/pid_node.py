@@ -21,11 +21,11 @@ from heli_controller.config import TABLE_4_6, cross_check, driver_of, gains_of
 from heli_controller.driver import DRIVEN_CHANNELS, HOVER_COLLECTIVE, Channel, drive
 from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, Pid
 from heli_controller.profiles import PROFILE_NAMES, PROFILES
+from heli_msgs_py import cdr, executor, topics
 from heli_msgs_py import diagnostics as diag
-from heli_msgs_py import executor, topics
 from heli_msgs_py import params as prm
-from heli_msgs_py.channels import AXES, pid_state_names
-from heli_msgs_py.convert import command_msg, joint_state, quaternion_stamped_to_numpy, rpy_stamped_to_numpy
+from heli_msgs_py.channels import ACTUATOR_CHANNELS, AXES, pid_state_names
+from heli_msgs_py.convert import rpy_stamped_to_numpy
 from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.quaternion import to_euler_zyx
@@ -119,7 +119,10 @@ class PidNode(Node):
         self.pub_cmd = self.create_publisher(JointState, topics.ACTUATOR_CMD, PUBLISHER_QOS)
         self.pub_state = self.create_publisher(JointState, topics.PID_STATE, PUBLISHER_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, PUBLISHER_QOS)
-        self.create_subscription(QuaternionStamped, topics.ATTITUDE, self._on_attitude, RELIABLE_SUB_QOS)
+        # the loop's hop: serialized in and out (heli_msgs_py.cdr), per-message cost down
+        self.t_cmd = cdr.joint_state_template(ACTUATOR_CHANNELS)
+        self.t_state = cdr.joint_state_template(self.names)
+        self.create_subscription(QuaternionStamped, topics.ATTITUDE, self._on_attitude, RELIABLE_SUB_QOS, raw=True)
         self.create_subscription(Vector3Stamped, topics.ATTITUDE_REF, self._on_ref, RELIABLE_SUB_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._stale_timer = self.create_timer(self.values["sample_period"], self._check_stale)
@@ -165,8 +168,12 @@ class PidNode(Node):
     def _window_ns(self) -> int:
         return round(self.values["stale_samples"] * self.values["sample_period"] * 1e9)
 
-    def _on_attitude(self, msg: QuaternionStamped) -> None:
-        stamp_ns, q = quaternion_stamped_to_numpy(msg, check=False)
+    def _on_attitude(self, data: bytes) -> None:
+        try:
+            stamp_ns, q = cdr.quaternion_stamped_to_numpy(data)
+        except cdr.CdrError as e:
+            self.events.count("bad_attitude", f"malformed message: {e}")
+            return
         n = float(np.linalg.norm(q)) if np.all(np.isfinite(q)) else math.nan
         if not abs(n - 1.0) <= QUAT_NORM_TOL:
             self.events.count("bad_attitude", f"quaternion {q.tolist()} (|q| = {n:.6g})")
@@ -192,13 +199,19 @@ class PidNode(Node):
         ref = self._reference(stamp_ns)
         outs = [self.pids[a].update(float(ref[i]), float(rpy[i]), dt) for i, a in enumerate(AXES)]
         u, limited = drive(self.driver, *(o.output for o in outs))
-        self.pub_cmd.publish(command_msg(stamp_ns, u))
+        t = self.t_cmd
+        t.set_stamp(stamp_ns)
+        t.set("position", *map(float, u))
+        self.pub_cmd.publish(t.data())
         vals: list[float] = []
         for o, lim in zip(outs, limited, strict=True):
             v = o.values()
             v[-1] = float(o.saturated or lim)
             vals += v
-        self.pub_state.publish(joint_state(stamp_ns, self.names, vals))
+        t = self.t_state
+        t.set_stamp(stamp_ns)
+        t.set("position", *cdr.finite_or_nan(vals))
+        self.pub_state.publish(t.data())
         self.samples += 1
         self.commands += 1
 

@@ -22,9 +22,9 @@ from sensor_msgs.msg import Imu, MagneticField
 
 from heli_estimator.estimator import FRAMES, MODES, AttitudeEstimator, EstimatorConfig, orientation_covariance
 from heli_estimator.triad import VARIANTS
-from heli_msgs_py import convert, diagnostics, executor, frames, params, qos, topics
+from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, topics
 from heli_msgs_py import quaternion as quat
-from heli_msgs_py.timeutil import NS_PER_S, ns_to_stamp
+from heli_msgs_py.timeutil import NS_PER_S
 
 _CHECKS: dict[str, params.Check] = {
     "mode": params.one_of(*MODES),
@@ -70,6 +70,12 @@ def _cross_check(values: dict[str, Any]) -> str | None:
     return None
 
 
+def _imu_data_template(frame_id: str) -> cdr.Template:
+    """imu/data: the imu_tools form (rates, accel, estimated orientation + covariance)."""
+    z3 = (0.0, 0.0, 0.0)
+    return cdr.imu_template_like(convert.imu_msg(0, z3, z3, frame_id, orientation_wxyz=(1.0, 0.0, 0.0, 0.0)))
+
+
 class CekfNode(Node):
     """See the module docstring."""
 
@@ -89,11 +95,11 @@ class CekfNode(Node):
         self.pub_rpy = self.create_publisher(Vector3Stamped, topics.ATTITUDE_RPY, qos.PUBLISHER_QOS)
         self.pub_triad = self.create_publisher(Vector3Stamped, topics.TRIAD_RPY, qos.PUBLISHER_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.PUBLISHER_QOS)
-        self.msg_att = QuaternionStamped()
-        self.msg_imu = convert.imu_msg(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), frames.IMU_FRAME, orientation_wxyz=(1.0, 0.0, 0.0, 0.0))
-        self.msg_rpy, self.msg_triad = Vector3Stamped(), Vector3Stamped()
-        self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.SENSOR_SUB_QOS)
-        self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.SENSOR_SUB_QOS)
+        # serialized in and out (heli_msgs_py.cdr): the lockstep loop's per-message cost;
+        # templates per (topic, frame_id): both frames are parameters that may change live
+        self._templates: dict[tuple[str, str], cdr.Template] = {}
+        self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.SENSOR_SUB_QOS, raw=True)
+        self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.SENSOR_SUB_QOS, raw=True)
         # one-shot wall-clock timer, armed only while an imu sample waits for its mag: on the
         # steady clock because in lockstep sim time stands still until this node answers
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -114,8 +120,18 @@ class CekfNode(Node):
             self.get_logger().info(f"parameters changed {sorted(est_changes)}" + (": re-aligning" if realigned else ""))
 
     # ------------------------------------------------------------ inputs
-    def _on_mag(self, msg: MagneticField) -> None:
-        stamp, m = convert.mag_to_numpy(msg)
+    def _decode(self, what: str, decode: Any, data: bytes) -> Any:
+        try:
+            return decode(data)
+        except cdr.CdrError as e:
+            self.node_events.count("malformed_message", f"{what}: {e}")
+            return None
+
+    def _on_mag(self, data: bytes) -> None:
+        d = self._decode("imu/mag", cdr.mag_to_numpy, data)
+        if d is None:
+            return
+        stamp, m = d
         if self.pending is not None and self.pending[0] == stamp:
             p = self.pending
             self.pending = None
@@ -130,8 +146,11 @@ class CekfNode(Node):
             for k in sorted(self.mags)[:-50]:
                 del self.mags[k]
 
-    def _on_imu(self, msg: Imu) -> None:
-        stamp, g, a = convert.imu_to_numpy(msg)
+    def _on_imu(self, data: bytes) -> None:
+        d = self._decode("imu/data_raw", cdr.imu_to_numpy, data)
+        if d is None:
+            return
+        stamp, g, a = d
         if self.pending is not None:  # the previous one never got its mag
             p = self.pending
             self.pending = None
@@ -167,30 +186,37 @@ class CekfNode(Node):
             del self.processed_stamps[:50]
         for k in [k for k in self.mags if k <= stamp]:
             del self.mags[k]
-        # the attitude first (the controller waits for it), then the debug outputs; message
-        # objects are reused and share one stamp per sample (keeps the lockstep hop short)
+        # the attitude first (the controller waits for it), then the debug outputs
         ref = frames.REFERENCE_FRAME if self.est.config.reference_frame == "rig" else frames.WORLD_ENU
-        t = ns_to_stamp(stamp)
-        m_att = self.msg_att
-        m_att.header.stamp, m_att.header.frame_id, m_att.quaternion = t, ref, convert.quat_msg(q)
-        self.pub_att.publish(m_att)
-        m_imu = self.msg_imu
-        m_imu.header.stamp, m_imu.header.frame_id = t, self.values["frame_id"]
-        m_imu.orientation = m_att.quaternion
-        m_imu.orientation_covariance = orientation_covariance(q, self.est.P).reshape(9)
-        m_imu.angular_velocity, m_imu.linear_acceleration = convert.vec3(g), convert.vec3(a)
-        self.pub_imu.publish(m_imu)
-        self._publish_rpy(self.pub_rpy, self.msg_rpy, t, ref, q)
+        q_xyzw = cdr.xyzw(q)
+        t = self._template("attitude", ref, cdr.quaternion_stamped_template)
+        t.set_stamp(stamp)
+        t.set("quaternion", *q_xyzw)
+        self.pub_att.publish(t.data())
+        t = self._template("imu", self.values["frame_id"], _imu_data_template)
+        t.set_stamp(stamp)
+        t.set("orientation", *q_xyzw)
+        t.set("orientation_covariance", *orientation_covariance(q, self.est.P).reshape(9).tolist())
+        t.set("angular_velocity", *g.tolist())
+        t.set("linear_acceleration", *a.tolist())
+        self.pub_imu.publish(t.data())
+        self._publish_rpy(self.pub_rpy, "rpy", stamp, ref, q)
         tq = self.est.info.triad_q
         if tq is not None:
-            self._publish_rpy(self.pub_triad, self.msg_triad, t, ref, tq / np.linalg.norm(tq))
+            self._publish_rpy(self.pub_triad, "triad", stamp, ref, tq / np.linalg.norm(tq))
         self.n_out += 1
 
-    @staticmethod
-    def _publish_rpy(pub: Any, msg: Vector3Stamped, t: Any, ref: str, q: np.ndarray) -> None:
-        msg.header.stamp, msg.header.frame_id = t, ref
-        msg.vector = convert.vec3(quat.to_euler_zyx(q, check=False))
-        pub.publish(msg)
+    def _template(self, topic: str, frame_id: str, make: Any) -> cdr.Template:
+        t = self._templates.get((topic, frame_id))
+        if t is None:
+            t = self._templates[(topic, frame_id)] = make(frame_id)
+        return t
+
+    def _publish_rpy(self, pub: Any, topic: str, stamp: int, ref: str, q: np.ndarray) -> None:
+        t = self._template(topic, ref, cdr.vector3_stamped_template)
+        t.set_stamp(stamp)
+        t.set("vector", *quat.to_euler_zyx(q, check=False).tolist())
+        pub.publish(t.data())
 
     def _publish_diagnostics(self) -> None:
         est = self.est

@@ -4,8 +4,8 @@ Thin ROS shell around :class:`heli_model_sim.model.HeliModel` and
 :class:`heli_model_sim.sensor.SimulatedSen10724` (docs/INTERFACES.md, DESIGN.md Time).
 
 Per sample k (stamp t_k = k * sample_period, sim time starts at 0) it publishes, in this
-order: /clock = t_k, imu/mag, imu/data_raw (same stamp), ground_truth,
-ground_truth/rates, rotor_state. Pacing:
+order: imu/mag, imu/data_raw (same stamp: the loop starts on these), /clock = t_k,
+ground_truth, ground_truth/rates, rotor_state. Pacing:
 
 - lockstep: the step k -> k+1 is done inside the actuator_cmd callback as soon as a
   command stamped t_k arrives (event-driven). A one-shot wall-clock (steady) timer of
@@ -14,6 +14,12 @@ ground_truth/rates, rotor_state. Pacing:
   latest good command.
 
 The node's own clock is never sim time: it is the clock owner.
+
+/clock: every sample in realtime pacing; in lockstep on every ``lockstep_clock_every``-th
+sample (and the last one before ``end_time``). In lockstep the loop is timed by the
+samples' stamps and nothing can go stale (the plant waits), so /clock only has to tick
+timers and diagnostics; every /clock message costs a DDS delivery to each sim-time node
+and the recorder, which is what limits a lockstep run's speed. Values are exact t_k.
 """
 
 from __future__ import annotations
@@ -33,12 +39,12 @@ from std_srvs.srv import Trigger
 from heli_model_sim.model import MAX_DT, HeliModel
 from heli_model_sim.model_params import load_model_params
 from heli_model_sim.sensor import SimulatedSen10724, load_sensor_config, si_covariances
-from heli_msgs_py import convert, diagnostics, executor, frames, topics
+from heli_msgs_py import cdr, convert, diagnostics, executor, frames, topics
 from heli_msgs_py.channels import ROTOR_STATE_NAMES
 from heli_msgs_py.params import Param, declare, in_range, length, nonneg, one_of, positive
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import Sen10724Calibration
-from heli_msgs_py.timeutil import NS_PER_S, ns_to_stamp
+from heli_msgs_py.timeutil import NS_PER_S
 
 HOVER = 0.018315  # thesis 4.5.2
 
@@ -68,6 +74,8 @@ SPECS = [
     Param("start_subscribers", 0, "wait until imu/data_raw has this many matched readers and actuator_cmd a writer "
           "before sample 0 (0 = start at once)", lambda v: None if int(v) >= 0 else "must be >= 0", read_only=True),
     Param("end_time", 0.0, "sim s at which the plant stops advancing (scenario end; 0 = run forever)", nonneg),
+    Param("lockstep_clock_every", 1, "lockstep: publish /clock on every n-th sample (1 = every sample)",
+          lambda v: None if isinstance(v, int) and 1 <= v <= 50 else "must be an integer in [1, 50]"),
 ]
 
 
@@ -106,7 +114,8 @@ class PlantNode(Node):
         self.pub_gt_rates = self.create_publisher(Vector3Stamped, topics.GROUND_TRUTH_RATES, PUBLISHER_QOS)
         self.pub_rotor = self.create_publisher(JointState, topics.ROTOR_STATE, PUBLISHER_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, PUBLISHER_QOS)
-        self.sub_cmd = self.create_subscription(JointState, topics.ACTUATOR_CMD, self._on_command, RELIABLE_SUB_QOS)
+        # serialized in and out (heli_msgs_py.cdr): the lockstep loop's per-message cost
+        self.sub_cmd = self.create_subscription(JointState, topics.ACTUATOR_CMD, self._on_command, RELIABLE_SUB_QOS, raw=True)
         self.create_service(Trigger, topics.RESET, self._on_reset)
 
         self._make_messages()
@@ -179,10 +188,10 @@ class PlantNode(Node):
             self.pace_timer = self.create_timer(v["lockstep_timeout"], self._on_timeout, clock=self.steady)
 
     # --- pacing ----------------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
         try:
-            stamp_ns, u = convert.command_to_numpy(msg)
-        except convert.CommandError as e:
+            stamp_ns, u = cdr.command_to_numpy(data)
+        except ValueError as e:  # convert.CommandError (bad channels / values) or cdr.CdrError
             self.events.count("rejected_commands", str(e))
             self.get_logger().warning(f"rejected actuator_cmd: {e}", throttle_duration_sec=1.0)
             return
@@ -234,49 +243,61 @@ class PlantNode(Node):
 
     # --- output ----------------------------------------------------------------
     def _make_messages(self) -> None:
-        """Message objects built once with the contract helpers; per sample only stamps and
-        values change (keeps the lockstep loop short)."""
+        """Serialized message templates (heli_msgs_py.cdr) built once from the contract
+        helpers; per sample only stamps and values are written into them."""
         z3 = np.zeros(3)
-        self.msg_clock = ClockMsg()
-        self.msg_imu = convert.imu_msg(0, z3, z3, frames.IMU_FRAME, self.gyro_cov, self.accel_cov)
-        self.msg_mag = convert.mag_msg(0, z3, frames.IMU_FRAME, self.mag_cov)
-        self.msg_gt = convert.quaternion_stamped(0, (1.0, 0.0, 0.0, 0.0), frames.REFERENCE_FRAME)
-        self.msg_rates = Vector3Stamped(header=convert.header(0, frames.BODY_FRAME), vector=convert.vec3(z3))
-        self.msg_rotor = convert.joint_state(0, ROTOR_STATE_NAMES, [0.0] * len(ROTOR_STATE_NAMES))
+        self.t_clock = cdr.clock_template()
+        self.t_imu = cdr.imu_template_like(convert.imu_msg(0, z3, z3, frames.IMU_FRAME, self.gyro_cov, self.accel_cov))
+        self.t_mag = cdr.mag_template_like(convert.mag_msg(0, z3, frames.IMU_FRAME, self.mag_cov))
+        self.t_gt = cdr.quaternion_stamped_template(frames.REFERENCE_FRAME)
+        self.t_rates = cdr.vector3_stamped_template(frames.BODY_FRAME)
+        self.t_rotor = cdr.joint_state_template(ROTOR_STATE_NAMES)
 
     def _publish_sample(self) -> None:
         m = self.model
         stamp_ns = self.k * self.period_ns
-        stamp = ns_to_stamp(stamp_ns)
         rates = m.rates
         raw = self.sensor.sample(self.period_s, rates, m.specific_force, m.magnetic_field)
         gyro, accel, mag = self.cal.raw_to_si(raw)
-        mm = self.msg_mag
-        mm.header.stamp = stamp
-        mm.magnetic_field = convert.vec3(mag)
-        self.pub_mag.publish(mm)
-        im = self.msg_imu
-        im.header.stamp = stamp
-        im.angular_velocity = convert.vec3(gyro)
-        im.linear_acceleration = convert.vec3(accel)
-        self.pub_imu.publish(im)
+        t = self.t_mag
+        t.set_stamp(stamp_ns)
+        t.set("magnetic_field", *mag.tolist())
+        self.pub_mag.publish(t.data())
+        t = self.t_imu
+        t.set_stamp(stamp_ns)
+        t.set("angular_velocity", *gyro.tolist())
+        t.set("linear_acceleration", *accel.tolist())
+        self.pub_imu.publish(t.data())
         # clock, ground truth and rotor state after the sensor sample: the loop is already
         # running downstream (the sample's stamp, not /clock, times the estimator and controller)
-        self.msg_clock.clock = stamp
-        self.pub_clock.publish(self.msg_clock)
-        self.msg_gt.header.stamp = stamp
-        self.msg_gt.quaternion = convert.quat_msg(m.quaternion)
-        self.pub_gt.publish(self.msg_gt)
-        self.msg_rates.header.stamp = stamp
-        self.msg_rates.vector = convert.vec3(rates)
-        self.pub_gt_rates.publish(self.msg_rates)
+        if self._clock_due():
+            self.t_clock.set_stamp(stamp_ns)
+            self.pub_clock.publish(self.t_clock.data())
+        t = self.t_gt
+        t.set_stamp(stamp_ns)
+        t.set("quaternion", *cdr.xyzw(m.quaternion))
+        self.pub_gt.publish(t.data())
+        t = self.t_rates
+        t.set_stamp(stamp_ns)
+        t.set("vector", *np.asarray(rates, dtype=float).tolist())
+        self.pub_gt_rates.publish(t.data())
         rs = m.rotor_state
-        self.msg_rotor.header.stamp = stamp
-        self.msg_rotor.position = [rs[n] for n in ROTOR_STATE_NAMES]
-        self.pub_rotor.publish(self.msg_rotor)
+        t = self.t_rotor
+        t.set_stamp(stamp_ns)
+        t.set("position", *[float(rs[n]) for n in ROTOR_STATE_NAMES])
+        self.pub_rotor.publish(t.data())
         self.events.count("samples")
         if self.values["pacing"] == "lockstep" and self.pace_timer is not None:
             self.pace_timer.reset()  # one-shot timeout restarts at every published sample
+
+    def _clock_due(self) -> bool:
+        """/clock for sample k? (module docstring: every n-th in lockstep, and the last)."""
+        v = self.values
+        n = v["lockstep_clock_every"]
+        if n <= 1 or v["pacing"] != "lockstep" or self.k % n == 0:
+            return True
+        end = v["end_time"]
+        return end > 0.0 and self.model.time >= end - 1e-9
 
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()

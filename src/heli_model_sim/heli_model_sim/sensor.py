@@ -58,6 +58,9 @@ class SimulatedSen10724:
         """Restart the RNG and the gyro bias drift."""
         self.rng = np.random.default_rng(self.seed if seed is None else seed)
         self.gyro_bias = np.array(self.noise.gyro_bias, dtype=float)
+        self._affine = self.board.si_to_raw_affine()  # the board truth, inverted once
+        n = self.noise
+        self._std9 = np.repeat([n.gyro_std, n.accel_std, n.mag_std], 3)
 
     def _quantise(self, raw: np.ndarray) -> np.ndarray:
         return np.clip(np.rint(raw), INT16_MIN, INT16_MAX).astype(np.int64)
@@ -66,16 +69,16 @@ class SimulatedSen10724:
         """One raw sample (9,) int counts from true body rates (rad/s), specific force
         (m/s^2) and field (T), FLU body axes; ``dt`` (s) since the previous sample drives
         the gyro bias random walk."""
-        g = np.asarray(gyro, dtype=float) + self.gyro_bias
-        a = np.asarray(accel, dtype=float)
-        m = np.asarray(mag, dtype=float)
+        # true [gyro + bias, accel, mag]; noise drawn in one call, same stream as the batch
+        # form's per-sensor draws: gyro, accel, mag white noise, then the bias walk
+        gam = np.concatenate((np.asarray(gyro, dtype=float) + self.gyro_bias, np.asarray(accel, dtype=float), np.asarray(mag, dtype=float)))
         if self.noise_enabled:
-            n = self.noise
-            g = g + self.rng.normal(0.0, n.gyro_std, 3)
-            a = a + self.rng.normal(0.0, n.accel_std, 3)
-            m = m + self.rng.normal(0.0, n.mag_std, 3)
-            self.gyro_bias = self.gyro_bias + self.rng.normal(0.0, n.gyro_bias_walk * np.sqrt(max(dt, 0.0)), 3)
-        return self._quantise(self.board.si_to_raw(g, a, m))
+            z = self.rng.standard_normal(12)
+            gam += z[:9] * self._std9
+            self.gyro_bias = self.gyro_bias + z[9:] * (self.noise.gyro_bias_walk * np.sqrt(max(dt, 0.0)))
+        a_mat, b = self._affine
+        si = np.concatenate((gam[3:6], gam[0:3], gam[6:9]))  # RAW_FIELDS order: accel, gyro, mag
+        return self._quantise(a_mat @ si + b)
 
     def sample_batch(self, dt: float, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray) -> np.ndarray:
         """Raw samples (N, 9) for N true samples at a fixed period ``dt`` (vectorised)."""

@@ -9,6 +9,7 @@ installs no signal handlers (the host process keeps its own SIGINT handling).
 from __future__ import annotations
 
 import threading
+import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -20,7 +21,11 @@ from heli_msgs_py.topics import NAMESPACE
 class BackgroundNode:
     """``self.node`` spins on a thread until :meth:`close`."""
 
-    def __init__(self, name: str, namespace: str = NAMESPACE) -> None:
+    def __init__(self, name: str, namespace: str = NAMESPACE, poll_period: float = 0.0) -> None:
+        """``poll_period`` > 0: sleep that long (s) between executor turns, so a watcher of a
+        fast topic (depth 1) takes the latest message a few times per period instead of
+        waking for every one; 0 = serve every message at once (the tests' probe)."""
+        self.poll_period = poll_period
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
@@ -38,6 +43,8 @@ class BackgroundNode:
                 if self._stop or not self.context.ok():
                     return  # shut down under us
                 raise
+            if self.poll_period > 0.0:
+                time.sleep(self.poll_period)
 
     def close(self) -> None:
         """Stop spinning, destroy the node, shut the context down."""

@@ -129,8 +129,14 @@ def command_to_numpy(m: JointState) -> tuple[int, np.ndarray]:
     present exactly once. Raises :class:`CommandError` with a reason otherwise, or
     for NaN/inf values.
     """
-    names = list(m.name)
-    pos = list(m.position)
+    return stamp_to_ns(m.header.stamp), command_from_lists(list(m.name), list(m.position))
+
+
+def command_from_lists(names: Sequence[str], pos: Sequence[float]) -> np.ndarray:
+    """JointState name[] / position[] -> u (4,) in ACTUATOR_CHANNELS order, with the checks of
+    :func:`command_to_numpy` (raises :class:`CommandError`)."""
+    names = list(names)
+    pos = list(pos)
     if len(names) != len(pos):
         raise CommandError(f"{len(names)} names but {len(pos)} positions")
     unknown = [n for n in names if n not in ACTUATOR_CHANNELS]
@@ -144,7 +150,7 @@ def command_to_numpy(m: JointState) -> tuple[int, np.ndarray]:
     u = np.array([pos[names.index(n)] for n in ACTUATOR_CHANNELS], dtype=float)
     if not np.all(np.isfinite(u)):
         raise CommandError(f"non-finite command value(s): {dict(zip(ACTUATOR_CHANNELS, u.tolist(), strict=True))}")
-    return stamp_to_ns(m.header.stamp), u
+    return u
 
 
 def quaternion_stamped(stamp_ns: int, q_wxyz: Sequence[float], frame_id: str) -> QuaternionStamped:

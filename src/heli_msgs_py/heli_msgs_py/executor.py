@@ -9,12 +9,20 @@ use: subscriptions (incl. raw and with message info), timers, services (paramete
 services, ~/reset, ...), guard conditions and waitables (QoS event handlers); service
 clients are not supported (a node that has them falls back to rclpy's executor).
 SIGINT wakes the wait at once through rclpy's signal guard condition.
+
+Batching (for nodes that take many messages and answer none, e.g. the recorder): a node
+with an attribute ``spin_batch_s > 0`` has every ready subscription drained at each wake,
+then its ``on_spin_batch()`` (if any) called, then the loop sleeps out the rest of
+``spin_batch_s`` so the next wake finds several messages waiting: one wake-up per batch
+instead of one per message. Messages wait at most ``spin_batch_s`` (plus the wait itself)
+in the subscription's history, so its depth must hold that many.
 """
 
 from __future__ import annotations
 
 import contextlib
 import inspect
+import time
 from collections.abc import Callable
 
 import rclpy
@@ -33,8 +41,12 @@ WAITABLE_EVERY = 16  # waits between looks at the QoS event handlers
 class LeanExecutor:
     """Spin one node with a cached wait set (see the module docstring)."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, batch_s: float = 0.0, on_batch: Callable[[], None] | None = None) -> None:
+        """``batch_s`` > 0: drain subscriptions and coalesce wake-ups (module docstring);
+        ``on_batch`` runs after the callbacks of each wake."""
         self.node = node
+        self.batch_ns = max(int(batch_s * 1e9), 0)
+        self.on_batch = on_batch
         self.context = node.context
         self._sigint = SignalHandlerGuardCondition(self.context)
         self._key: tuple[int, ...] = ()
@@ -91,7 +103,8 @@ class LeanExecutor:
         self._key = self._entities_key()
 
     def spin_once(self, timeout_ns: int = _POLL_NS) -> None:
-        """Wait for work (at most ``timeout_ns``) and run every ready callback once."""
+        """Wait for work (at most ``timeout_ns``) and run every ready callback once (every
+        queued message of a ready subscription when batching)."""
         if self._ws is None or self._entities_key() != self._key:
             self._rebuild()
         ws = self._ws
@@ -127,15 +140,20 @@ class LeanExecutor:
             if t.handle.pointer in timers and t.handle.is_timer_ready():
                 t.handle.call_timer()
                 t.callback()
+        drain = self.batch_ns > 0
         for s in self._subs:
             if s.handle.pointer in subs:
-                info = s.handle.take_message(s.msg_type, s.raw)
-                if info is None:
-                    continue
-                if s._callback_type is Subscription.CallbackType.MessageOnly:
-                    s.callback(info[0])
-                else:
-                    s.callback(*info)
+                only_msg = s._callback_type is Subscription.CallbackType.MessageOnly
+                while True:
+                    info = s.handle.take_message(s.msg_type, s.raw)
+                    if info is None:
+                        break
+                    if only_msg:
+                        s.callback(info[0])
+                    else:
+                        s.callback(*info)
+                    if not drain:
+                        break
         for s in self._services:
             if s.handle.pointer in services:
                 request, header = s.handle.service_take_request(s.srv_type.Request)
@@ -154,8 +172,18 @@ class LeanExecutor:
 
     def spin(self) -> None:
         """Run until the context shuts down (SIGINT/SIGTERM or rclpy.shutdown())."""
+        if not self.batch_ns:
+            while self.context.ok():
+                self.spin_once()
+            return
         while self.context.ok():
+            t0 = time.monotonic_ns()
             self.spin_once()
+            if self.on_batch is not None:
+                self.on_batch()
+            rest = self.batch_ns - (time.monotonic_ns() - t0)
+            if rest > 0 and self.context.ok():
+                time.sleep(rest * 1e-9)
 
     def destroy(self) -> None:
         """Release the signal guard condition."""
@@ -165,6 +193,7 @@ class LeanExecutor:
 def spin(node: Node) -> None:
     """Spin ``node`` until shutdown: the lean loop, or rclpy's executor for nodes with clients.
 
+    A node's ``spin_batch_s`` / ``on_spin_batch`` select batching (module docstring).
     Returns normally on shutdown (no ExternalShutdownException), so a node's ``finally``
     (fail-safe, closing a bag) always runs.
     """
@@ -178,7 +207,7 @@ def spin(node: Node) -> None:
         finally:
             ex.shutdown()
         return
-    ex = LeanExecutor(node)
+    ex = LeanExecutor(node, float(getattr(node, "spin_batch_s", 0.0)), getattr(node, "on_spin_batch", None))
     try:
         ex.spin()
     finally:

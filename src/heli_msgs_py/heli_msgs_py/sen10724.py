@@ -146,6 +146,14 @@ class Sen10724Calibration:
         """Inverse of :meth:`raw_to_si`, float counts (the simulated sensor rounds and clips)."""
         return np.concatenate([self.accel.to_raw(accel), self.gyro.to_raw(gyro), self.mag.to_raw(mag)], axis=-1)
 
+    def si_to_raw_affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A (9, 9), b (9,)) with ``raw = A @ [accel, gyro, mag] + b`` = :meth:`si_to_raw`
+        as one affine map (RAW_FIELDS order in and out), for per-sample use."""
+        a = np.zeros((9, 9))
+        for i, sc in enumerate((self.accel, self.gyro, self.mag)):
+            a[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = np.linalg.inv(sc.full)
+        return a, np.concatenate([self.accel.bias, self.gyro.bias, self.mag.bias]).astype(float)
+
     # --- YAML form -------------------------------------------------------------
     # sensor:
     #   bias: [bx, by, bz]            # counts
