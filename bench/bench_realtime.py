@@ -1,6 +1,6 @@
 """Real-time mode at 50 Hz: latency, misses and memory of every node over a long run.
 
-    source scripts/env.sh && python bench/bench_realtime.py [--duration 600] [--sample 5] [--out DIR]
+    source scripts/env.sh && python bench/bench_realtime.py [--duration 600] [--sample 5] [--out DIR] [--cpu-latency-us 0]
 
 Runs ``launch_rig --realtime --duration D`` (the whole graph as processes), samples the
 resident set size (VmRSS) of each node process (children of launch_rig, named by their
@@ -8,6 +8,13 @@ resident set size (VmRSS) of each node process (children of launch_rig, named by
 latency p50/p99/max (recorder wall clock; target p99 < 5 ms) and missed samples
 (target 0), and per node the RSS after warm-up (first 10 % of the run), at the end, the
 maximum, and the least-squares slope in MiB/min (target: no growth).
+
+Beside the run, bench/vcpu_stalls.py records every interval in which a CPU of this
+machine did not run (a VM whose vCPUs the host stops); the latency is then also given for
+the samples whose loop (imu sent -> command sent) no such stall touched, and the missed
+samples are split by whether a stall fell within the sample period before the miss.
+The run holds a PM QoS CPU latency request of 0 us (launch_rig --cpu-latency-us) unless
+``--cpu-latency-us -1``.
 """
 
 from __future__ import annotations
@@ -73,16 +80,55 @@ def sleep_jitter(seconds: float = 10.0, period: float = 0.02) -> tuple[float, fl
     return float(np.median(late)), float(np.percentile(late, 99)), float(np.max(late))
 
 
+def loop_windows(bag: Path) -> np.ndarray:
+    """(N, 3) int64 per answered sample: stamp, imu send ns, command send ns (DDS source
+    timestamps, wall clock), from the bag."""
+    from heli_bringup.bagio import iter_raw
+    from heli_bringup.graph import resolve
+    from heli_msgs_py import cdr
+    from heli_msgs_py import topics as T
+
+    imu: dict[int, int] = {}
+    cmd: dict[int, int] = {}
+    imu_topic, cmd_topic = resolve(T.IMU_RAW), resolve(T.ACTUATOR_CMD)
+    for topic, _, _, pub, data in iter_raw(bag, [imu_topic, cmd_topic]):
+        if topic == imu_topic:
+            imu[cdr.imu_to_numpy(data)[0]] = pub
+        else:
+            cmd.setdefault(cdr.joint_state_to_lists(data)[0], pub)
+    ks = sorted(set(imu) & set(cmd))
+    return np.array([(k, imu[k], cmd[k]) for k in ks], dtype=np.int64).reshape(-1, 3)
+
+
+def touched(windows: np.ndarray, stalls: list[tuple[int, int]], before_ns: int = 0) -> np.ndarray:
+    """Per window [imu send - before_ns, command send]: does any stall interval overlap it?"""
+    if not stalls or windows.size == 0:
+        return np.zeros(len(windows), dtype=bool)
+    iv = np.array(sorted(stalls), dtype=np.int64)
+    ends_max = np.maximum.accumulate(iv[:, 1])
+    lo, hi = windows[:, 1] - before_ns, windows[:, 2]
+    # last stall starting before hi; overlap if the running max end of those reaches past lo
+    j = np.searchsorted(iv[:, 0], hi, side="left") - 1
+    return (j >= 0) & (ends_max[np.clip(j, 0, None)] > lo)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=600.0, help="s of (real) time")
     ap.add_argument("--sample", type=float, default=5.0, help="RSS sampling period, s")
     ap.add_argument("--out", default="", help="run folder (default: a temporary one)")
     ap.add_argument("--baseline", type=float, default=10.0, help="s of the bare sleep-loop jitter baseline (0: skip)")
+    ap.add_argument("--cpu-latency-us", type=int, default=0,
+                    help="launch_rig --cpu-latency-us (PM QoS request held for the run; -1 = none)")
     a = ap.parse_args()
     base = sleep_jitter(a.baseline) if a.baseline > 0 else None
     out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_realtime_")) / "run"
-    p = subprocess.Popen([str(LAUNCH), "--realtime", "--duration", str(a.duration), "--out", str(out)],
+    stalls_file = out.parent / f"{out.name}_vcpu_stalls.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    census = subprocess.Popen([sys.executable, str(ROOT / "bench" / "vcpu_stalls.py"), "--duration", str(a.duration + 20.0),
+                               "--out", str(stalls_file)], stdout=subprocess.PIPE, text=True)
+    p = subprocess.Popen([str(LAUNCH), "--realtime", "--duration", str(a.duration), "--out", str(out),
+                          "--cpu-latency-us", str(a.cpu_latency_us)],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     series: dict[str, list[tuple[float, float]]] = defaultdict(list)
     t0 = time.monotonic()
@@ -99,6 +145,7 @@ def main() -> int:
                 series[name].append((now, r))
         time.sleep(a.sample)
     reader.join(timeout=5)
+    census_lines = census.communicate(timeout=a.duration + 120.0)[0].strip().splitlines()
     sys.stdout.write("".join(lines))
     print(f"\n=== bench_realtime: {a.duration:.0f} s at 50 Hz, real-time pacing ===")
     mj = out / "report" / "metrics.json"
@@ -114,6 +161,26 @@ def main() -> int:
         print(f"missed samples      : {lp.get('missed_samples')} (gaps {lp.get('sample_gaps')}, reported {lp.get('reported_misses')},"
               f" late commands {lp.get('late_commands')}, unanswered {lp.get('unanswered_samples')})")
         print(f"checks              : {res.get('checks')}")
+        print("CPU stalls beside the run (bench/vcpu_stalls.py, >= 4 ms without running a ready sleeper):")
+        for line in census_lines:
+            print(f"  {line}")
+        if stalls_file.exists() and (out / "bag").exists():
+            st = [tuple(x) for iv in json.loads(stalls_file.read_text()).values() for x in iv]
+            w = loop_windows(out / "bag")
+            lat = (w[:, 2] - w[:, 1]) * 1e-6
+            hit = touched(w, st)
+            free = lat[~hit]
+            if free.size:
+                print(f"latency, loops no stall touched: p50 {np.percentile(free, 50):.3f}  p99 {np.percentile(free, 99):.3f}"
+                      f"  max {free.max():.3f} ms  (n {free.size} of {lat.size}; {hit.sum()} touched, their p50"
+                      f" {np.percentile(lat[hit], 50) if hit.any() else float('nan'):.3f} ms)")
+            # a late command (answer after the next sample went out): was a stall in its period?
+            nxt = np.full(len(w), np.iinfo(np.int64).max)
+            nxt[:-1] = w[1:, 1]
+            late = w[:, 2] > nxt
+            near = touched(w, st, before_ns=20_000_000)
+            print(f"late commands       : {late.sum()}, of them with a CPU stall within 20 ms before or during"
+                  f" their loop: {(late & near).sum()}")
     m = re.search(r"ran ([\d.]+) s of sim time in ([\d.]+) s wall", "".join(lines))
     if m:
         print(f"sim / wall          : {m.group(1)} s / {m.group(2)} s")

@@ -4,9 +4,12 @@ when the context shuts down."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
+from collections.abc import Callable, Iterator
 
 import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int64
 from std_srvs.srv import Trigger
 
@@ -15,10 +18,32 @@ from heli_msgs_py.executor import LeanExecutor
 from heli_msgs_py.qos import PUBLISHER_QOS
 
 
-def test_lean_executor_serves_a_real_node(probe):
+@contextlib.contextmanager
+def spinning(name: str, batch_s: float = 0.0, on_batch: Callable[[], None] | None = None) -> Iterator:
+    """A node in its own context spun by LeanExecutor on a thread; on exit the context is shut
+    down and spin must return."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    node = rclpy.create_node("lean", namespace="/heli", context=ctx)
+    node = rclpy.create_node(name, namespace="/heli", context=ctx)
+    ex = LeanExecutor(node, batch_s, on_batch)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    try:
+        yield node, th.start
+    finally:
+        rclpy.shutdown(context=ctx)
+        if th.ident is not None:
+            th.join(5.0)
+    assert not th.is_alive(), "spin did not return after the context shut down"
+    ex.destroy()
+    node.destroy_node()
+
+
+def test_lean_executor_serves_a_real_node(probe):
+    with spinning("lean") as (node, start):
+        _serve(probe, node, start)
+
+
+def _serve(probe, node, start) -> None:
     got: list[int] = []
     ticks: list[int] = []
     node.create_subscription(Int64, "lean_in", lambda m: got.append(m.data), PUBLISHER_QOS)
@@ -30,31 +55,46 @@ def test_lean_executor_serves_a_real_node(probe):
         return res
 
     node.create_service(Trigger, "~/trigger", on_trigger)
-    ex = LeanExecutor(node)
-    th = threading.Thread(target=ex.spin, daemon=True)
-    th.start()
-    try:
-        pub = probe.publisher(Int64, "lean_in")
-        wait_for(lambda: pub.get_subscription_count() > 0, 20, "lean node subscription matched")
-        for k in range(50):  # one at a time: keep-last 10 would drop a burst by design
+    start()
+    pub = probe.publisher(Int64, "lean_in")
+    wait_for(lambda: pub.get_subscription_count() > 0, 20, "lean node subscription matched")
+    for k in range(50):  # one at a time: keep-last 10 would drop a burst by design
+        pub.publish(Int64(data=k))
+        wait_for(lambda k=k: len(got) == k + 1, 10, f"message {k} through the lean loop")
+    assert got == list(range(50))
+    wait_for(lambda: len(ticks) >= 5, 10, "timer callbacks")
+    res = probe.call(Trigger, "/heli/lean/trigger", Trigger.Request())
+    assert res.success and res.message == "50 messages"
+    ok = probe.set_parameters("/heli/lean", {"gain": 2.5})
+    assert ok[0].successful and node.get_parameter("gain").value == 2.5
+    # an entity created while spinning is served too (the wait set is rebuilt)
+    late: list[int] = []
+    node.create_subscription(Int64, "lean_late", lambda m: late.append(m.data), PUBLISHER_QOS)
+    pub2 = probe.publisher(Int64, "lean_late")
+    wait_for(lambda: pub2.get_subscription_count() > 0, 20, "late subscription matched")
+    pub2.publish(Int64(data=7))
+    wait_for(lambda: late == [7], 10, "message on the subscription created while spinning")
+
+
+def test_batching_drains_every_queued_message_once_per_wake(probe):
+    """spin_batch_s: a burst is taken in few wakes, nothing lost or reordered (the recorder's mode)."""
+    got: list[int] = []
+    batches: list[int] = []
+
+    def on_batch() -> None:
+        if got and sum(batches) < len(got):
+            batches.append(len(got) - sum(batches))
+
+    deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    with spinning("lean_batch", batch_s=0.2, on_batch=on_batch) as (node, start):
+        node.create_subscription(Int64, "lean_batch_in", lambda m: got.append(m.data), deep)
+        start()
+        pub = probe.publisher(Int64, "lean_batch_in", qos=deep)
+        wait_for(lambda: pub.get_subscription_count() > 0, 20, "batching node subscription matched")
+        for k in range(300):
             pub.publish(Int64(data=k))
-            wait_for(lambda k=k: len(got) == k + 1, 10, f"message {k} through the lean loop")
-        assert got == list(range(50))
-        wait_for(lambda: len(ticks) >= 5, 10, "timer callbacks")
-        res = probe.call(Trigger, "/heli/lean/trigger", Trigger.Request())
-        assert res.success and res.message == "50 messages"
-        ok = probe.set_parameters("/heli/lean", {"gain": 2.5})
-        assert ok[0].successful and node.get_parameter("gain").value == 2.5
-        # an entity created while spinning is served too (the wait set is rebuilt)
-        late: list[int] = []
-        node.create_subscription(Int64, "lean_late", lambda m: late.append(m.data), PUBLISHER_QOS)
-        pub2 = probe.publisher(Int64, "lean_late")
-        wait_for(lambda: pub2.get_subscription_count() > 0, 20, "late subscription matched")
-        pub2.publish(Int64(data=7))
-        wait_for(lambda: late == [7], 10, "message on the subscription created while spinning")
-    finally:
-        rclpy.shutdown(context=ctx)
-        th.join(5.0)
-    assert not th.is_alive(), "spin did not return after the context shut down"
-    ex.destroy()
-    node.destroy_node()
+        wait_for(lambda: len(got) == 300, 20, "all 300 messages through the batching loop")
+        assert got == list(range(300))
+        # one wake per 0.2 s batch: 300 messages published in well under a second arrive in a
+        # handful of batches, not 300 wakes
+        assert len(batches) <= 10, batches

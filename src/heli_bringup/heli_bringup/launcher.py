@@ -1,7 +1,7 @@
 """launch_rig: the whole closed loop as separate processes, recorded and reviewed.
 
     launch_rig [--hardware --link /dev/ttyUSB0] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
-               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review]
+               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--cpu-latency-us 0]
 
 Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
 others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
@@ -15,6 +15,8 @@ or on Ctrl-C. Stop order: in simulation the plant first (time stops, no lockstep
 on hardware the controller first (the interface's watchdog puts the rig in fail-safe);
 the recorder always last so the bag is closed. A node that dies is reported with the end
 of its log and the run exits non-zero. Then the review writes DIR/report/.
+``--cpu-latency-us 0`` holds a PM QoS request (heli_bringup.pm_qos) for the run: CPUs do
+not idle-halt, every wake-up in the loop is shorter (real-time and hardware runs).
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from heli_bringup.pm_qos import DEVICE as PM_QOS_DEVICE
+from heli_bringup.pm_qos import CpuLatencyRequest
 from heli_msgs_py import dds
 from heli_msgs_py import topics as T
 from heli_msgs_py.background import BackgroundNode
@@ -288,7 +292,25 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
     ap.add_argument("--stall-timeout", type=float, default=30.0, help="wall s without /clock progress before giving up")
+    ap.add_argument("--cpu-latency-us", type=int, default=-1, metavar="US",
+                    help="hold a PM QoS CPU wake-up latency request of US microseconds for the run (/dev/cpu_dma_latency; "
+                         "0 = CPUs poll instead of idling: shorter loop latency in --realtime / --hardware runs); "
+                         "-1 (default) = leave the CPUs' idle states alone")
     return ap.parse_args(argv)
+
+
+def cpu_latency_request(us: int, device: Path = PM_QOS_DEVICE) -> CpuLatencyRequest | None:
+    """The held request for ``--cpu-latency-us`` (None when not asked for or refused: said why)."""
+    if us < 0:
+        return None
+    req = CpuLatencyRequest(us, device)
+    try:
+        req.open()
+    except OSError as e:
+        print(f"[launch_rig] warning: CPU latency request of {us} us not held ({e}); running without it", flush=True)
+        return None
+    print(f"[launch_rig] holding a CPU wake-up latency request of {us} us ({req.device}) for the run", flush=True)
+    return req
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -316,6 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     old_int = signal.signal(signal.SIGINT, on_sigint)
     old_term = signal.signal(signal.SIGTERM, on_sigint)
     watcher = Watcher()
+    latency_req = cpu_latency_request(a.cpu_latency_us)
     running: list[Running] = []
     failure = ""
     t_wall0 = time.monotonic()
@@ -352,6 +375,8 @@ def main(argv: list[str] | None = None) -> int:
                 if rc not in (0, -signal.SIGINT, 130) and not failure:
                     print(f"[launch_rig] note: {name} exited with {rc} when stopped (log {r.log})", flush=True)
         watcher.close()
+        if latency_req is not None:
+            latency_req.close()
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
     if sim_s is not None and not a.hardware:
