@@ -8,6 +8,8 @@ set +u
 source "$_heli_root/install/setup.bash"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+# the publishing thread sends (heli_msgs_py.dds.PUBLICATION_MODE); keeps one you already set
+export RMW_FASTRTPS_PUBLICATION_MODE="${RMW_FASTRTPS_PUBLICATION_MODE:-SYNCHRONOUS}"
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then
   ROS_DOMAIN_ID="$(python -m heli_msgs_py.dds)"
   export ROS_DOMAIN_ID

@@ -325,7 +325,8 @@ def main(argv: list[str] | None = None) -> int:
     logs.mkdir(parents=True, exist_ok=True)
     domain = pick_domain_id()
     env = ros_env(domain)
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")})
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION",
+                                           "RMW_FASTRTPS_PUBLICATION_MODE")})
     nodes, src = graph(a, bag)
     print(f"[launch_rig] {'hardware' if a.hardware else 'simulation'} run, ROS_DOMAIN_ID={domain} (LOCALHOST), out {out}", flush=True)
 

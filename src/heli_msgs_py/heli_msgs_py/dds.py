@@ -2,7 +2,8 @@
 
 Every ROS process we start gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
 ``ROS_DOMAIN_ID`` of its own run, so discovery and data stay on 127.0.0.1 and parallel
-runs never cross-talk. Pure Python (no rclpy): usable before rclpy is imported.
+runs never cross-talk; and synchronous publication (lower loop latency, measured in
+bench/bench_bringup.py) unless the environment says otherwise. Pure Python (no rclpy): usable before rclpy is imported.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import time
 from collections.abc import Mapping
 
 DOMAIN_RANGE = range(1, 101)  # ids whose ports never collide with the ephemeral range
+PUBLICATION_MODE = "SYNCHRONOUS"  # RMW_FASTRTPS_PUBLICATION_MODE of our processes (see ros_env)
 
 
 def domain_port_free(domain: int) -> bool:
@@ -56,6 +58,9 @@ def ros_env(domain: int, base: Mapping[str, str] = os.environ, extra: Mapping[st
         PYTHONUNBUFFERED="1",
     )
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    # the publishing thread sends (rmw_fastrtps' default, ASYNCHRONOUS, hands every sample to
+    # a sender thread: one more wake-up per message on the loop's path); a user's choice stays
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", PUBLICATION_MODE)
     if extra:
         env.update(extra)
     return env

@@ -12,6 +12,8 @@ Convention used everywhere in heli rig:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 NORM_TOL = 1e-6  # accepted | |q| - 1 | for "unit" input
@@ -159,6 +161,8 @@ def to_euler_zyx(q: np.ndarray, check: bool = True) -> np.ndarray:
     angles still reproduce the rotation.
     """
     q = check_unit(q) if check else np.asarray(q, dtype=float)
+    if q.shape == (4,):  # one quaternion (every loop sample): plain floats, same formulas
+        return np.array(_euler_zyx_one(*q.tolist()))
     w, x, y, z = np.moveaxis(q, -1, 0)
     s = np.clip(2.0 * (w * y - x * z), -1.0, 1.0)
     pitch = np.arcsin(s)
@@ -172,6 +176,16 @@ def to_euler_zyx(q: np.ndarray, check: bool = True) -> np.ndarray:
         yaw = np.where(lock, np.arctan2(np.sin(yaw_lock), np.cos(yaw_lock)), yaw)
         pitch = np.where(lock, np.sign(s) * np.pi / 2.0, pitch)
     return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def _euler_zyx_one(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """:func:`to_euler_zyx` of one quaternion with math on floats (incl. the gimbal-lock rule)."""
+    s = min(max(2.0 * (w * y - x * z), -1.0), 1.0)
+    if abs(s) > 1.0 - 1e-12:
+        yaw = -2.0 * math.copysign(1.0, s) * math.atan2(x, w)
+        return 0.0, math.copysign(math.pi / 2.0, s), math.atan2(math.sin(yaw), math.cos(yaw))
+    return (math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)), math.asin(s),
+            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 
 
 def angle_between(p: np.ndarray, q: np.ndarray) -> np.ndarray | float:

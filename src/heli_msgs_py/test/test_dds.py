@@ -11,6 +11,9 @@ def test_ros_env_forces_loopback_and_domain():
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert env["ROS_DOMAIN_ID"] == "42" and env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     assert env["PATH"] == "/bin" and env["X"] == "1"
+    assert env["RMW_FASTRTPS_PUBLICATION_MODE"] == "SYNCHRONOUS"
+    mine = dds.ros_env(42, base={"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"})
+    assert mine["RMW_FASTRTPS_PUBLICATION_MODE"] == "ASYNCHRONOUS"  # a user's choice is kept
 
 
 def test_domain_id_from_environment_or_free():

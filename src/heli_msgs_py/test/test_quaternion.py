@@ -86,3 +86,16 @@ def test_from_rotvec_matches_scipy_and_is_finite_at_zero():
     assert np.allclose(hq.from_rotvec(v), ref, atol=1e-12)
     assert np.allclose(hq.from_rotvec(np.zeros(3)), [1, 0, 0, 0])
     assert np.allclose(hq.from_rotvec(np.full(3, 1e-10)), [1, 5e-11, 5e-11, 5e-11], atol=1e-15)
+
+
+def test_euler_of_one_quaternion_equals_the_batch_form_incl_gimbal_lock():
+    """The float fast path for a single quaternion gives the vectorised result."""
+    rng = np.random.default_rng(3)
+    qs = rng.normal(size=(2000, 4))
+    qs /= np.linalg.norm(qs, axis=1, keepdims=True)
+    c = np.cos(np.pi / 4)
+    qs[:4] = [[c, 0.0, c, 0.0], [c, 0.0, -c, 0.0], [0.5, 0.5, 0.5, 0.5], [0.5, -0.5, 0.5, -0.5]]  # pitch +-90 deg
+    batch = hq.to_euler_zyx(qs, check=False)
+    one = np.array([hq.to_euler_zyx(q, check=False) for q in qs])
+    assert np.abs(one - batch).max() < 1e-12
+    assert abs(one[0, 1] - np.pi / 2) < 1e-12 and one[0, 0] == 0.0
