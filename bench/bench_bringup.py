@@ -30,12 +30,13 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="sim s")
     ap.add_argument("--out", default="", help="run folder (default: a temporary one)")
     ap.add_argument("--repeat", type=int, default=1, help="runs; prints each run's loop speed and the median")
+    ap.add_argument("--cpu-latency-us", type=int, default=0, help="launch_rig --cpu-latency-us (its default 0; -1 = none)")
     a = ap.parse_args()
     speeds, rc = [], 0
     for i in range(a.repeat):
         base = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_bringup_"))
         out = base / f"run{i}" if a.out and a.repeat > 1 else base if a.out else base / "run"
-        r, loop = one_run(a.duration, out)
+        r, loop = one_run(a.duration, out, a.cpu_latency_us)
         rc = rc or r
         speeds.append(loop)
     if a.repeat > 1:
@@ -46,11 +47,12 @@ def main() -> int:
     return rc
 
 
-def one_run(duration: float, out: Path) -> tuple[int, float]:
+def one_run(duration: float, out: Path, cpu_latency_us: int = 0) -> tuple[int, float]:
     """One launch_rig run; prints its figures; (exit code, loop speed)."""
     a = argparse.Namespace(duration=duration)
     t0 = time.monotonic()
-    p = subprocess.run([str(LAUNCH), "--duration", str(a.duration), "--out", str(out)], capture_output=True, text=True)
+    p = subprocess.run([str(LAUNCH), "--duration", str(a.duration), "--out", str(out), "--cpu-latency-us", str(cpu_latency_us)],
+                       capture_output=True, text=True)
     total = time.monotonic() - t0
     sys.stdout.write(p.stdout)
     sys.stderr.write(p.stderr[-4000:])

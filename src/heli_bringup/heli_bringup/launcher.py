@@ -1,7 +1,7 @@
 """launch_rig: the whole closed loop as separate processes, recorded and reviewed.
 
     launch_rig [--hardware --link /dev/ttyUSB0] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
-               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--cpu-latency-us 0]
+               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--cpu-latency-us US]
 
 Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
 others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
@@ -15,8 +15,9 @@ or on Ctrl-C. Stop order: in simulation the plant first (time stops, no lockstep
 on hardware the controller first (the interface's watchdog puts the rig in fail-safe);
 the recorder always last so the bag is closed. A node that dies is reported with the end
 of its log and the run exits non-zero. Then the review writes DIR/report/.
-``--cpu-latency-us 0`` holds a PM QoS request (heli_bringup.pm_qos) for the run: CPUs do
-not idle-halt, every wake-up in the loop is shorter (real-time and hardware runs).
+For the run it holds a PM QoS CPU latency request of ``--cpu-latency-us`` (default 0;
+heli_bringup.pm_qos): CPUs do not idle-halt, so every wake-up in the loop is shorter
+(lockstep 10.3-11.7x -> 14.5-15.3x here); ``-1`` leaves the CPUs alone.
 """
 
 from __future__ import annotations
@@ -292,10 +293,10 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
     ap.add_argument("--stall-timeout", type=float, default=30.0, help="wall s without /clock progress before giving up")
-    ap.add_argument("--cpu-latency-us", type=int, default=-1, metavar="US",
+    ap.add_argument("--cpu-latency-us", type=int, default=0, metavar="US",
                     help="hold a PM QoS CPU wake-up latency request of US microseconds for the run (/dev/cpu_dma_latency; "
-                         "0 = CPUs poll instead of idling: shorter loop latency in --realtime / --hardware runs); "
-                         "-1 (default) = leave the CPUs' idle states alone")
+                         "default 0 = CPUs poll instead of idling: every hop of the loop wakes sooner); -1 = leave the "
+                         "CPUs' idle states alone. Refused (no write access) = a warning, the run goes on")
     return ap.parse_args(argv)
 
 
