@@ -223,6 +223,10 @@ class Watcher(BackgroundNode):
         """True if ``node`` (in /heli) has a subscription on ``topic``."""
         return any(i.node_name == node for i in self.node.get_subscriptions_info_by_topic(topic))
 
+    def publishing(self, topic: str, node: str) -> bool:
+        """True if ``node`` (in /heli) has a publisher on ``topic`` that this watcher discovered."""
+        return any(i.node_name == node for i in self.node.get_publishers_info_by_topic(topic))
+
 
 # ----------------------------------------------------------------------------- graph
 
@@ -420,8 +424,14 @@ def _dead(running: list[Running]) -> str:
 
 
 def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], interrupted) -> str:
-    """Wait for the scenario's end; return a failure description or ''."""
+    """Wait for the scenario's end; return a failure description or ''.
+
+    On hardware the ``--duration`` wall seconds count from when the interface's imu/data_raw
+    publisher is discovered (the rig streams from its start; DDS discovery of the new
+    participant takes 0.5-3 s here, and samples before it reach no one), so the recording
+    holds the whole duration."""
     t0 = time.monotonic()
+    t_hw: float | None = None
     next_report = 10.0
     while not interrupted():
         dead = _dead(running)
@@ -429,7 +439,13 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
             return dead
         now = time.monotonic()
         if a.hardware:
-            if now - t0 >= a.duration:
+            if t_hw is None:
+                if w.publishing(T.absolute(T.IMU_RAW), T.INTERFACE_NODE):
+                    t_hw = now
+                    print(f"[launch_rig] interface publishing after {now - t0:.1f} s: {a.duration:.0f} s run starts", flush=True)
+                elif now - t0 > a.startup_timeout:
+                    return f"no imu/data_raw publisher from {T.INTERFACE_NODE} after {a.startup_timeout:.0f} s"
+            elif now - t_hw >= a.duration:
                 return ""
         else:
             el = w.sim_elapsed()
