@@ -199,19 +199,13 @@ class PidNode(Node):
         ref = self._reference(stamp_ns)
         outs = [self.pids[a].update(float(ref[i]), float(rpy[i]), dt) for i, a in enumerate(AXES)]
         u, limited = drive(self.driver, *(o.output for o in outs))
-        t = self.t_cmd
-        t.set_stamp(stamp_ns)
-        t.set("position", *map(float, u))
-        self.pub_cmd.publish(t.data())
+        self.pub_cmd.publish(self.t_cmd.message(stamp_ns, position=[float(x) for x in u]))
         vals: list[float] = []
         for o, lim in zip(outs, limited, strict=True):
             v = o.values()
             v[-1] = float(o.saturated or lim)
             vals += v
-        t = self.t_state
-        t.set_stamp(stamp_ns)
-        t.set("position", *cdr.finite_or_nan(vals))
-        self.pub_state.publish(t.data())
+        self.pub_state.publish(self.t_state.message(stamp_ns, position=cdr.finite_or_nan(vals)))
         self.samples += 1
         self.commands += 1
 

@@ -189,17 +189,11 @@ class CekfNode(Node):
         # the attitude first (the controller waits for it), then the debug outputs
         ref = frames.REFERENCE_FRAME if self.est.config.reference_frame == "rig" else frames.WORLD_ENU
         q_xyzw = cdr.xyzw(q)
-        t = self._template("attitude", ref, cdr.quaternion_stamped_template)
-        t.set_stamp(stamp)
-        t.set("quaternion", *q_xyzw)
-        self.pub_att.publish(t.data())
+        self.pub_att.publish(self._template("attitude", ref, cdr.quaternion_stamped_template).message(stamp, quaternion=q_xyzw))
         t = self._template("imu", self.values["frame_id"], _imu_data_template)
-        t.set_stamp(stamp)
-        t.set("orientation", *q_xyzw)
-        t.set("orientation_covariance", *orientation_covariance(q, self.est.P).reshape(9).tolist())
-        t.set("angular_velocity", *g.tolist())
-        t.set("linear_acceleration", *a.tolist())
-        self.pub_imu.publish(t.data())
+        cov = orientation_covariance(q, self.est.P).reshape(9).tolist()
+        self.pub_imu.publish(t.message(stamp, orientation=q_xyzw, orientation_covariance=cov, angular_velocity=g.tolist(),
+                                       linear_acceleration=a.tolist()))
         self._publish_rpy(self.pub_rpy, "rpy", stamp, ref, q)
         tq = self.est.info.triad_q
         if tq is not None:
@@ -213,10 +207,8 @@ class CekfNode(Node):
         return t
 
     def _publish_rpy(self, pub: Any, topic: str, stamp: int, ref: str, q: np.ndarray) -> None:
-        t = self._template(topic, ref, cdr.vector3_stamped_template)
-        t.set_stamp(stamp)
-        t.set("vector", *quat.to_euler_zyx(q, check=False).tolist())
-        pub.publish(t.data())
+        rpy = quat.to_euler_zyx(q, check=False).tolist()
+        pub.publish(self._template(topic, ref, cdr.vector3_stamped_template).message(stamp, vector=rpy))
 
     def _publish_diagnostics(self) -> None:
         est = self.est

@@ -259,33 +259,16 @@ class PlantNode(Node):
         rates = m.rates
         raw = self.sensor.sample(self.period_s, rates, m.specific_force, m.magnetic_field)
         gyro, accel, mag = self.cal.raw_to_si(raw)
-        t = self.t_mag
-        t.set_stamp(stamp_ns)
-        t.set("magnetic_field", *mag.tolist())
-        self.pub_mag.publish(t.data())
-        t = self.t_imu
-        t.set_stamp(stamp_ns)
-        t.set("angular_velocity", *gyro.tolist())
-        t.set("linear_acceleration", *accel.tolist())
-        self.pub_imu.publish(t.data())
+        self.pub_mag.publish(self.t_mag.message(stamp_ns, magnetic_field=mag.tolist()))
+        self.pub_imu.publish(self.t_imu.message(stamp_ns, angular_velocity=gyro.tolist(), linear_acceleration=accel.tolist()))
         # clock, ground truth and rotor state after the sensor sample: the loop is already
         # running downstream (the sample's stamp, not /clock, times the estimator and controller)
         if self._clock_due():
-            self.t_clock.set_stamp(stamp_ns)
-            self.pub_clock.publish(self.t_clock.data())
-        t = self.t_gt
-        t.set_stamp(stamp_ns)
-        t.set("quaternion", *cdr.xyzw(m.quaternion))
-        self.pub_gt.publish(t.data())
-        t = self.t_rates
-        t.set_stamp(stamp_ns)
-        t.set("vector", *np.asarray(rates, dtype=float).tolist())
-        self.pub_gt_rates.publish(t.data())
+            self.pub_clock.publish(self.t_clock.message(stamp_ns))
+        self.pub_gt.publish(self.t_gt.message(stamp_ns, quaternion=cdr.xyzw(m.quaternion)))
+        self.pub_gt_rates.publish(self.t_rates.message(stamp_ns, vector=np.asarray(rates, dtype=float).tolist()))
         rs = m.rotor_state
-        t = self.t_rotor
-        t.set_stamp(stamp_ns)
-        t.set("position", *[float(rs[n]) for n in ROTOR_STATE_NAMES])
-        self.pub_rotor.publish(t.data())
+        self.pub_rotor.publish(self.t_rotor.message(stamp_ns, position=[float(rs[n]) for n in ROTOR_STATE_NAMES]))
         self.events.count("samples")
         if self.values["pacing"] == "lockstep" and self.pace_timer is not None:
             self.pace_timer.reset()  # one-shot timeout restarts at every published sample

@@ -59,6 +59,14 @@ class Template:
         """The serialized message (a copy: safe to publish while the template is reused)."""
         return bytes(self._buf)
 
+    def message(self, stamp_ns: int, **slots: Sequence[float]) -> bytes:
+        """Stamp and the given slots' values written, the serialized message returned:
+        ``pub.publish(t.message(stamp, vector=rpy))``."""
+        self.set_stamp(stamp_ns)
+        for name, values in slots.items():
+            self.set(name, *values)
+        return bytes(self._buf)
+
 
 class Layout:
     """Builds a :class:`Template` field by field, in message order."""

@@ -9,6 +9,7 @@ readers ignore both.)"""
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -173,3 +174,11 @@ def test_templates_like_typed_messages() -> None:
     assert m.orientation_covariance[0] == -1.0  # not reported: kept by the template
     mm = convert.mag_msg(5_000_000, (2e-5, 0.0, -4e-5), "imu_link", cov=np.eye(3) * 1e-12)
     assert deserialize_message(cdr.mag_template_like(mm).data(), MagneticField) == mm
+
+
+def test_message_sets_stamp_and_slots_in_one_call() -> None:
+    t = cdr.vector3_stamped_template("rig")
+    m = deserialize_message(t.message(42_000_000_007, vector=(1.0, -2.0, 3.5)), Vector3Stamped)
+    assert m == convert.rpy_stamped(42_000_000_007, (1.0, -2.0, 3.5), "rig")
+    with pytest.raises(struct.error):
+        t.message(0, vector=(1.0, 2.0))  # wrong count: refused, not padded
