@@ -47,7 +47,7 @@ def test_sim_fig_4_13_closed_loop_recorded_and_reviewed(procs, tmp_path):
     counts = _bag_counts(out / "bag")
     clock_every = yaml.safe_load(SIM_PLANT.read_text())["/**"]["ros__parameters"]["lockstep_clock_every"]
     # lockstep: /clock on every n-th sample (sim_plant.yaml) and the last one
-    assert counts["/heli/imu/data_raw"] == 3001 and counts["/clock"] == 3000 // clock_every + 1
+    assert counts["/heli/imu/data_raw"] == 3001 and counts["/clock"] == len({*range(0, 3001, clock_every), 3000})
     assert counts["/heli/actuator_cmd"] >= 3000 and counts["/heli/pid_state"] >= 3000
 
 
