@@ -81,23 +81,19 @@ def sleep_jitter(seconds: float = 10.0, period: float = 0.02) -> tuple[float, fl
 
 
 def loop_windows(bag: Path) -> np.ndarray:
-    """(N, 3) int64 per answered sample: stamp, imu send ns, command send ns (DDS source
-    timestamps, wall clock), from the bag."""
-    from heli_bringup.bagio import iter_raw
-    from heli_bringup.graph import resolve
-    from heli_msgs_py import cdr
+    """(N, 3) int64 per answered sample, in stamp order: stamp, imu send ns, command send ns
+    (DDS source timestamps, wall clock): the pairs the review's latency is computed from."""
+    from heli_bringup import metrics as M
+    from heli_bringup import review
     from heli_msgs_py import topics as T
 
-    imu: dict[int, int] = {}
-    cmd: dict[int, int] = {}
-    imu_topic, cmd_topic = resolve(T.IMU_RAW), resolve(T.ACTUATOR_CMD)
-    for topic, _, _, pub, data in iter_raw(bag, [imu_topic, cmd_topic]):
-        if topic == imu_topic:
-            imu[cdr.imu_to_numpy(data)[0]] = pub
-        else:
-            cmd.setdefault(cdr.joint_state_to_lists(data)[0], pub)
-    ks = sorted(set(imu) & set(cmd))
-    return np.array([(k, imu[k], cmd[k]) for k in ks], dtype=np.int64).reshape(-1, 3)
+    imu_topic, cmd_topic = T.absolute(T.IMU_RAW), T.absolute(T.ACTUATOR_CMD)
+    run = review.load(bag, progress=False, topics=[imu_topic, cmd_topic])
+    sst, sl, _ = run.series[imu_topic].arrays()
+    cst, cl, _ = run.series[cmd_topic].arrays()
+    ic, isamp = M.match_stamps(cst, sst)
+    w = np.stack([sst[isamp], sl[isamp], cl[ic]], axis=1).reshape(-1, 3)
+    return w[np.argsort(w[:, 0], kind="stable")]
 
 
 def touched(windows: np.ndarray, stalls: list[tuple[int, int]], before_ns: int = 0) -> np.ndarray:

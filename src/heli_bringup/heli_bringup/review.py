@@ -91,8 +91,8 @@ def _total_messages(bag: Path) -> int | None:
 SKIP = {A(T.MAG), A(T.IMU_DATA)}  # not needed by the report
 
 
-def load(bag: str | Path, progress: bool | None = None) -> Run:
-    """Decode the bag's messages into per-topic series (tqdm bar on long bags)."""
+def load(bag: str | Path, progress: bool | None = None, topics: list[str] | None = None) -> Run:
+    """Decode the bag's messages (of ``topics``, default all) into per-topic series (tqdm bar on long bags)."""
     from tqdm import tqdm
 
     bag = Path(bag)
@@ -101,7 +101,7 @@ def load(bag: str | Path, progress: bool | None = None) -> Run:
     if progress is None:
         progress = sys.stderr.isatty() and (total is None or total > 20_000)
     bar = tqdm(total=total, unit="msg", desc="review", disable=not progress, file=sys.stderr)
-    for topic, msgtype, log_ns, pub_ns, data in bagio.iter_raw(bag):
+    for topic, msgtype, log_ns, pub_ns, data in bagio.iter_raw(bag, topics):
         bar.update(1)
         run.counts[topic] += 1
         if topic in SKIP:

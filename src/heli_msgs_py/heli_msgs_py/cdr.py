@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from heli_msgs_py.convert import command_from_lists
-from heli_msgs_py.timeutil import NS_PER_S
+from heli_msgs_py.timeutil import NS_PER_S, stamp_to_ns
 
 ENCAPSULATION_LE = b"\x00\x01\x00\x00"  # CDR_LE, options 0
 _U32 = struct.Struct("<I")
@@ -167,17 +167,12 @@ def clock_template() -> Template:
     return Layout().slot("stamp", "iI", 4).build()
 
 
-def _stamp_ns(header: object) -> int:
-    st = header.stamp  # type: ignore[attr-defined]
-    return int(st.sec) * NS_PER_S + int(st.nanosec)
-
-
 def imu_template_like(m: object) -> Template:
     """An Imu template holding every field of the typed message ``m`` (e.g. from
     convert.imu_msg: constant covariances, orientation not reported); per sample only
     stamp / rates / accel need setting."""
     t = imu_template(m.header.frame_id)  # type: ignore[attr-defined]
-    t.set_stamp(_stamp_ns(m.header))  # type: ignore[attr-defined]
+    t.set_stamp(stamp_to_ns(m.header.stamp))  # type: ignore[attr-defined]
     o, w, a = m.orientation, m.angular_velocity, m.linear_acceleration  # type: ignore[attr-defined]
     t.set("orientation", o.x, o.y, o.z, o.w)
     t.set("orientation_covariance", *m.orientation_covariance)  # type: ignore[attr-defined]
@@ -191,7 +186,7 @@ def imu_template_like(m: object) -> Template:
 def mag_template_like(m: object) -> Template:
     """A MagneticField template holding every field of the typed message ``m``."""
     t = mag_template(m.header.frame_id)  # type: ignore[attr-defined]
-    t.set_stamp(_stamp_ns(m.header))  # type: ignore[attr-defined]
+    t.set_stamp(stamp_to_ns(m.header.stamp))  # type: ignore[attr-defined]
     f = m.magnetic_field  # type: ignore[attr-defined]
     t.set("magnetic_field", f.x, f.y, f.z)
     t.set("magnetic_field_covariance", *m.magnetic_field_covariance)  # type: ignore[attr-defined]
