@@ -2,18 +2,29 @@
 on-set-parameters callback that rejects bad values with a reason).
 
 Each node lists :class:`Param` specs; :func:`declare` declares them with
-descriptors and installs one callback that checks every changed value and the
-cross-parameter rule of the node, then hands accepted changes to the node.
+descriptors (description, read-only flag, the finite range of an :func:`in_range`
+check as FloatingPointRange / IntegerRange) and installs three callbacks:
+- pre-set: an integer given for a double parameter becomes that double (ROS users type
+  ``-p roll.p:=30`` and ``param set /heli/pid roll.p 30``); the same coercion applies to
+  command-line and params-file overrides before declaration;
+- on-set: checks every changed value and the node's cross-parameter rule, rejecting with
+  a one-line reason; nothing is changed there;
+- post-set: hands the accepted changes to the node (side effects: timers, gains).
+Non-finite values are rejected for every numeric parameter, so ``ros2 param dump`` ->
+``ros2 param load`` round-trips (no ``.inf`` strings). A bad initial value or type (a bad
+params file or ``-p``) raises ValueError with the reason, which executor.run prints as one line.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+import re
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -50,13 +61,33 @@ def positive(v: Any) -> str | None:
     return finite(v) or (None if float(v) > 0 else f"must be > 0, got {v}")
 
 
-def in_range(lo: float, hi: float) -> Check:
-    """Finite and in [lo, hi]."""
+class Range:
+    """Check: finite and in [lo, hi]; the bounds are published in the parameter descriptor
+    (FloatingPointRange / IntegerRange) so ROS tools show them."""
 
-    def _c(v: Any) -> str | None:
-        return finite(v) or (None if lo <= float(v) <= hi else f"must be in [{lo}, {hi}], got {v}")
+    def __init__(self, lo: float, hi: float) -> None:
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise ValueError(f"a range needs finite lo <= hi, got [{lo}, {hi}]")
+        self.lo = lo
+        self.hi = hi
 
-    return _c
+    def __call__(self, v: Any) -> str | None:
+        vals = v if isinstance(v, (list, tuple)) else [v]
+        for x in vals:
+            r = finite(x)
+            if r:
+                return r
+            if not self.lo <= float(x) <= self.hi:
+                return f"must be in [{self.lo:g}, {self.hi:g}], got {x}"
+        return None
+
+    def __repr__(self) -> str:
+        return f"Range({self.lo:g}, {self.hi:g})"
+
+
+def in_range(lo: float, hi: float) -> Range:
+    """Finite and in [lo, hi] (each element, for a list); published in the descriptor."""
+    return Range(lo, hi)
 
 
 def one_of(*choices: str) -> Check:
@@ -69,7 +100,8 @@ def one_of(*choices: str) -> Check:
 
 
 def length(n: int, each: Check | None = finite) -> Check:
-    """A list of exactly ``n`` values, each passing ``each``."""
+    """A list of exactly ``n`` values, each passing ``each`` (a :class:`Range` there is
+    published in the descriptor)."""
 
     def _c(v: Any) -> str | None:
         if len(v) != n:
@@ -80,7 +112,96 @@ def length(n: int, each: Check | None = finite) -> Check:
                 return r
         return None
 
+    _c.each = each  # type: ignore[attr-defined]
     return _c
+
+
+def text(max_len: int = 256, forbid: str = "", allow_empty: bool = False) -> Check:
+    """A string of at most ``max_len`` characters, none of ``forbid`` nor a control
+    character (newline, CR, NUL, ...), non-empty unless ``allow_empty``."""
+
+    def _c(v: Any) -> str | None:
+        if not isinstance(v, str):
+            return f"must be a string, got {type(v).__name__}"
+        if not v and not allow_empty:
+            return "must not be empty"
+        if len(v) > max_len:
+            return f"must be at most {max_len} characters, got {len(v)}"
+        bad = [c for c in v if c in forbid or (ord(c) < 32 and c != "\t") or ord(c) == 127]
+        if bad:
+            return f"must not contain {bad[0]!r}"
+        return None
+
+    return _c
+
+
+_FRAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_/]*$")
+
+
+def frame_id(v: Any) -> str | None:
+    """A tf2 frame id: non-empty, at most 64 characters, letters, digits, '_' and '/'
+    (no leading '/', as tf2 wants), starting with a letter or '_'."""
+    if not isinstance(v, str):
+        return f"must be a string, got {type(v).__name__}"
+    if not v:
+        return "must not be empty"
+    if len(v) > 64:
+        return f"must be at most 64 characters, got {len(v)}"
+    if not _FRAME_RE.match(v):
+        return f"must be letters, digits, '_' or '/' starting with a letter or '_', got {v[:32]!r}"
+    return None
+
+
+def range_of(spec: Param) -> Range | None:
+    """The :class:`Range` a spec's check publishes (its own, or its list elements'), if any."""
+    c = spec.check
+    if isinstance(c, Range):
+        return c
+    each = getattr(c, "each", None)
+    return each if isinstance(each, Range) else None
+
+
+def is_numeric(spec: Param) -> bool:
+    """True for int/float parameters and lists of them (bool is not numeric)."""
+    d = spec.default
+    vals = d if isinstance(d, (list, tuple)) else [d]
+    return bool(vals) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals)
+
+
+def missing_ranges(specs: Iterable[Param]) -> list[str]:
+    """Names of numeric specs without a finite :class:`Range` (DESIGN.md: every numeric
+    parameter has a finite, physically meaningful range published in its descriptor)."""
+    return [p.name for p in specs if is_numeric(p) and range_of(p) is None]
+
+
+def descriptor(spec: Param) -> ParameterDescriptor:
+    """The ROS descriptor of a spec: description, read-only flag, published range."""
+    d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    r = range_of(spec)
+    if r is not None:
+        vals = spec.default if isinstance(spec.default, (list, tuple)) else [spec.default]
+        if all(isinstance(x, int) for x in vals) and float(r.lo).is_integer() and float(r.hi).is_integer():
+            d.integer_range = [IntegerRange(from_value=int(r.lo), to_value=int(r.hi), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(r.lo), to_value=float(r.hi), step=0.0)]
+    return d
+
+
+def _is_float_spec(spec: Param) -> bool:
+    d = spec.default
+    return isinstance(d, float) or (isinstance(d, (list, tuple)) and bool(d) and all(isinstance(x, float) for x in d))
+
+
+def coerce(spec: Param, prm: Parameter) -> Parameter:
+    """An integer (or integer list) given for a double (list) parameter, as the double
+    one; anything else unchanged. ``-p roll.p:=30`` and ``param set ... 30`` type integers."""
+    if not _is_float_spec(spec):
+        return prm
+    if prm.type_ == Parameter.Type.INTEGER:
+        return Parameter(prm.name, Parameter.Type.DOUBLE, float(prm.value))
+    if prm.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(prm.name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in prm.value])
+    return prm
 
 
 def declare(
@@ -97,8 +218,17 @@ def declare(
     (a bad params file), with the reason.
     """
     by_name = {p.name: p for p in specs}
+    overrides = node._parameter_overrides  # rclpy's parsed --ros-args -p / --params-file values
     for p in specs:
-        node.declare_parameter(p.name, p.default, ParameterDescriptor(description=p.description, read_only=p.read_only))
+        if p.name in overrides:
+            overrides[p.name] = coerce(p, overrides[p.name])
+            reason = _check(p, overrides[p.name].value)
+            if reason:
+                raise ValueError(f"parameter {p.name}: {reason}")
+        try:
+            node.declare_parameter(p.name, p.default, descriptor(p))
+        except (ParameterException, TypeError) as e:
+            raise ValueError(f"parameter {p.name}: {e}") from None
     values = {p.name: node.get_parameter(p.name).value for p in specs}
     for name, v in values.items():
         reason = _check(by_name[name], v)
@@ -109,9 +239,11 @@ def declare(
         if reason:
             raise ValueError(reason)
 
+    def _pre(params: list[Parameter]) -> list[Parameter]:
+        return [coerce(by_name[p.name], p) if p.name in by_name else p for p in params]
+
     def _cb(params: list[Parameter]) -> SetParametersResult:
         new = dict(values)
-        changed: dict[str, Any] = {}
         for prm in params:
             spec = by_name.get(prm.name)
             if spec is None:
@@ -120,17 +252,22 @@ def declare(
             if reason:
                 return SetParametersResult(successful=False, reason=f"{prm.name}: {reason}")
             new[prm.name] = prm.value
-            changed[prm.name] = prm.value
         if cross_check:
             reason = cross_check(new)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _post(params: list[Parameter]) -> None:
+        # side effects run only once rclpy has stored the values (after every check passed)
+        changed = {p.name: p.value for p in params if p.name in by_name}
         values.update(changed)
         if on_change and changed:
             on_change(changed)
-        return SetParametersResult(successful=True)
 
+    node.add_pre_set_parameters_callback(_pre)
     node.add_on_set_parameters_callback(_cb)
+    node.add_post_set_parameters_callback(_post)
     return values
 
 
@@ -143,11 +280,6 @@ def _check(spec: Param, v: Any) -> str | None:
         return spec.check(v)
     except (TypeError, ValueError) as e:
         return f"invalid value {v!r}: {e}"
-
-
-def values_by_prefix(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
-    """{'roll.p': 1, 'pitch.p': 2} with prefix 'roll.' -> {'p': 1}."""
-    return {k[len(prefix) :]: v for k, v in values.items() if k.startswith(prefix)}
 
 
 def names(specs: Iterable[Param]) -> list[str]:
