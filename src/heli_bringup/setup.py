@@ -12,6 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
         (f"share/{package_name}/config", glob("config/*.yaml")),
+        (f"share/{package_name}/foxglove", glob("foxglove/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -24,7 +25,8 @@ setup(
             "launch_rig = heli_bringup.launcher:main",
             "recorder = heli_bringup.recorder_node:main",
             "review = heli_bringup.review:main",
-            "param = heli_bringup.param_cli:main"
+            "param = heli_bringup.param_cli:main",
+            "live_view = heli_bringup.live_view_node:main",
         ],
     },
 )

@@ -1,7 +1,7 @@
 """launch_rig: the whole closed loop as separate processes, recorded and reviewed.
 
     launch_rig [--hardware --link /dev/ttyUSB0] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
-               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--cpu-latency-us US]
+               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--cpu-latency-us US] [--live]
 
 Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
 others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
@@ -266,6 +266,8 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
         if a.link:
             src.params[a.link_param] = a.link
     nodes = [rec, cekf, pid]
+    if a.live:  # Foxglove bridge: it only listens, never on the loop's path (heli_bringup README, "Live view")
+        nodes.append(NodeSpec(T.LIVE_VIEW_NODE, PKG, "live_view", [cfg / "live_view.yaml"], dict(sim_time)))
     for s in a.set or []:
         who, _, kv = s.partition(":")
         k, sep, v = kv.partition(":=")
@@ -294,6 +296,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
                     help="PID gains: thesis = table 4.6 (heli_controller pid.yaml); tuned = pid.yaml + pid_tuned.yaml (default)")
     ap.add_argument("--profile", default="", help="pid_node reference.profile (default from sim_pid.yaml: fig_4_13)")
     ap.add_argument("--set", action="append", metavar="NODE:NAME:=VALUE", help="extra parameter for one node (repeatable)")
+    ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
     ap.add_argument("--stall-timeout", type=float, default=30.0, help="wall s without /clock progress before giving up")
@@ -372,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
         loop_speed = watcher.loop_speed()
         cpu = {r.spec.name: cpu_seconds(r.popen.pid) for r in running}
         order = ([T.PLANT_NODE, T.CONTROLLER_NODE, T.ESTIMATOR_NODE] if not a.hardware
-                 else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE]) + [T.RECORDER_NODE]
+                 else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE]) + [T.LIVE_VIEW_NODE, T.RECORDER_NODE]
         by_name = {r.spec.name: r for r in running}
         for name in order:
             r = by_name.get(name)

@@ -36,6 +36,7 @@ INTERFACE_NODE = "interface"
 ESTIMATOR_NODE = "cekf"
 CONTROLLER_NODE = "pid"
 RECORDER_NODE = "recorder"
+LIVE_VIEW_NODE = "live_view"  # heli_bringup live_view (Foxglove WebSocket bridge)
 
 
 def absolute(name: str, namespace: str = NAMESPACE) -> str:
