@@ -58,11 +58,20 @@ main_rotor:
   # (The blades' and flybar's own gyroscopic stiffness is the -q/-p term of the flapping equations.)
   spin_inertia: 1.0e-5
   hover_collective: 0.018315      # U_col balancing gravity torque at level, thesis 4.5.2 (erratum 12)
+  # Blade stall: the blade-element thrust of eq. 3.15a is linear in the collective pitch U_col (rad)
+  # only up to the stall angle of the blade section; beyond it the lift stops growing. 12 deg is the
+  # usual stall angle of thin symmetric sections at model-rotor Reynolds numbers (~1e5). Estimate.
+  # The model holds the thrust at T(+-stall_pitch) for larger |U_col| (keeps the core finite).
+  stall_pitch_deg: 12.0
 
 tail_rotor:
   # Pivot -> tail hub, body FRD: 0.36 m behind the joint (650 mm fuselage), 3 mm above it.
   # z tuned to 4.5.2/4.5.3: the tail thrust's small roll torque is what U_lat = 0.0075 trims.
   hub: [-0.360, 0.0, -0.003]
+  # Largest tail thrust either way (tail blades on their pitch stops), N. Hover needs Q/0.36 m ~ 0.11 N;
+  # small tail rotors have a large margin for yaw manoeuvres: estimate ~14x -> 1.5 N. The heading hold
+  # plus U_ped (eq. 3.19, erratum 10) is clamped to it.
+  thrust_max: 1.5
 
 flapping:
   # Mettler's form (erratum 7): tau_f b1c' = -tau_f q - b1c + A_lon U_lon + A_c c, etc.
@@ -74,6 +83,11 @@ flapping:
   B_d: 0.8                        # rad/rad, flybar -> rotor lateral (as A_c)
   C_lon: 0.15                     # rad/unit, cyclic -> flybar longitudinal, estimate
   D_lat: 0.15                     # rad/unit, cyclic -> flybar lateral, estimate
+  # Mechanical stop of the teetering head: a cyclic that would flap the rotor past it has no
+  # further effect (U_lat, U_lon are cut where B_lat U_lat, D_lat U_lat, A_lon U_lon, C_lon U_lon
+  # reach it: |U| <= 1.75 here). Estimate: ~15 deg, about twice the flapping of the full
+  # servo travel (B_lat x 1 = 8.6 deg). The rate-induced lag (-tau q) is not clipped.
+  stop_deg: 15.0
 
 friction:
   # Per body axis [roll, pitch, yaw], eq. 3.33 with the sign fixed (erratum 11):

@@ -36,19 +36,34 @@ def rotor_thrust(p: ModelParams, u_col: float, rotor_on: bool = True) -> RotorOu
     T = K (w_b - v_i), v_i = sqrt(|T| / (2 rho pi R^2)) sign(T), w_b = 2/3 Omega R U_col,
     K = rho Omega R^2 a B c / 4. With s = sqrt(|T|) this is the quadratic
     s^2 + (K / sqrt(2 rho A)) s - K |w_b| = 0, solved exactly (no iteration, no
-    algebraic loop). The rig does not translate, so w_r = v_hat = 0 (3.15 -> 3.16).
+    algebraic loop) in the cancellation-free form s = 2 K|w_b| / (b + sqrt(b^2 + 4 K|w_b|)).
+    The rig does not translate, so w_r = v_hat = 0 (3.15 -> 3.16).
+
+    Blade stall: the collective pitch is held inside +-``stall_pitch`` (rad), so the thrust,
+    inflow and drag are bounded for any finite U_col (no overflow, no NaN). Non-finite
+    U_col raises ValueError.
     """
+    if not math.isfinite(u_col):
+        raise ValueError(f"U_col must be finite, got {u_col}")
     if not rotor_on or p.rotor_speed == 0.0:
         return RotorOutput(0.0, 0.0, 0.0)
+    pitch = min(max(u_col, -p.stall_pitch), p.stall_pitch)
     area = math.pi * p.rotor_radius**2
     k = p.air_density * p.rotor_speed * p.rotor_radius**2 * p.lift_slope * p.blades * p.blade_chord / 4.0
-    w_b = 2.0 / 3.0 * p.rotor_speed * p.rotor_radius * u_col
+    w_b = 2.0 / 3.0 * p.rotor_speed * p.rotor_radius * pitch
     b = k / math.sqrt(2.0 * p.air_density * area)
-    s = 0.5 * (-b + math.sqrt(b * b + 4.0 * k * abs(w_b)))
+    c = k * abs(w_b)
+    s = 2.0 * c / (b + math.sqrt(b * b + 4.0 * c))
     t = math.copysign(s * s, w_b)
     v_i = math.copysign(math.sqrt(abs(t) / (2.0 * p.air_density * area)), w_b)
     q = p.drag_a * abs(t) ** 1.5 + p.drag_b
     return RotorOutput(t, v_i, q)
+
+
+def cyclic_limit(gain_direct: float, gain_flybar: float, stop: float) -> float:
+    """|U| beyond which the direct flapping (or flybar) target alone passes the stop (rad / (rad/unit))."""
+    g = max(abs(gain_direct), abs(gain_flybar))
+    return stop / g if g > 0.0 else 1.0e6
 
 
 def inertia_about_pivot(p: ModelParams) -> tuple[tuple[float, float, float], ...]:
@@ -109,6 +124,7 @@ def make_derivative(p: ModelParams) -> Deriv:
     if abs(bz) < 1e-12:
         raise ValueError("tail rotor has no yaw authority (tail hub x = 0)")
     kb = p.hub_stiffness
+    t_tr_max = p.tail_thrust_max
     h_spin = p.spin_inertia * p.rotor_speed  # N m s along body +z (rotor turns about +z_down)
     tf_inv = 1.0 / p.tau_f
     ts_inv = 1.0 / p.tau_s
@@ -165,6 +181,11 @@ def make_derivative(p: ModelParams) -> Deriv:
             # heading hold (3.19, erratum 10): cancel the yaw acceleration of all other
             # torques except the pivot friction, plus the pedal thrust U_ped (N)
             t_tr = -az / bz + u_ped
+            # the tail blades have pitch stops: the heading hold cannot ask for more thrust
+            if t_tr > t_tr_max:
+                t_tr = t_tr_max
+            elif t_tr < -t_tr_max:
+                t_tr = -t_tr_max
             ax += t_tr * bx
             ay += t_tr * by
             az += t_tr * bz
@@ -198,39 +219,62 @@ def make_derivative(p: ModelParams) -> Deriv:
     return f
 
 
+ROTATION_PER_STEP = 0.2  # rad: largest body rotation per RK4 step (|w| h); faster spins are sub-stepped
+MAX_SUBSTEPS = 512  # per internal step; bounded torques and friction keep |w| far below 512 x 0.2 / h
+
+
 def make_stepper(p: ModelParams) -> Callable[..., State]:
     """Return ``step(state, n, h, T, Q, u_lat, u_lon, u_ped, rotor_on, friction_on, held)``:
     ``n`` fixed RK4 steps of ``h`` s with the quaternion renormalised after each step.
 
     ``held``: the gimbal is held still (rates zero, attitude frozen); the rotor states
     still integrate with w = 0.
+
+    Robustness (any finite, bounded input gives a finite state; HeliModel.step bounds the
+    inputs): a step whose body rotation |w| h would exceed ROTATION_PER_STEP is split into
+    sub-steps, so the RK4 solution of the quaternion kinematics and the gyroscopic term
+    stays inside its stability region. A zero or non-finite quaternion norm raises
+    ArithmeticError.
     """
     f = make_derivative(p)
-    sqrt = math.sqrt
+    sqrt, ceil = math.sqrt, math.ceil
+
+    def one(s: State, h: float, args: tuple, held: bool) -> State:
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        if held:
+            s = (s[0], s[1], s[2], s[3], 0.0, 0.0, 0.0, *s[7:])
+        k1 = f(s, *args)[0]
+        k2 = f(tuple([a + h2 * b for a, b in zip(s, k1, strict=True)]), *args)[0]
+        k3 = f(tuple([a + h2 * b for a, b in zip(s, k2, strict=True)]), *args)[0]
+        k4 = f(tuple([a + h * b for a, b in zip(s, k3, strict=True)]), *args)[0]
+        y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=True)]
+        if held:
+            y[0:7] = s[0:7]
+        n2 = y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3]
+        if not 0.0 < n2 < math.inf:
+            raise ArithmeticError(f"quaternion norm^2 {n2} after an RK4 step")
+        inv = 1.0 / sqrt(n2)
+        y[0] *= inv
+        y[1] *= inv
+        y[2] *= inv
+        y[3] *= inv
+        return tuple(y)  # type: ignore[return-value]
 
     def step(
         s: State, n: int, h: float, thrust: float, drag: float, u_lat: float, u_lon: float, u_ped: float,
         rotor_on: bool, friction_on: bool, held: bool,
     ) -> State:
-        h2 = 0.5 * h
-        h6 = h / 6.0
         args = (thrust, drag, u_lat, u_lon, u_ped, rotor_on, friction_on)
         for _ in range(n):
-            if held:
-                s = (s[0], s[1], s[2], s[3], 0.0, 0.0, 0.0, *s[7:])
-            k1 = f(s, *args)[0]
-            k2 = f(tuple([a + h2 * b for a, b in zip(s, k1, strict=True)]), *args)[0]
-            k3 = f(tuple([a + h2 * b for a, b in zip(s, k2, strict=True)]), *args)[0]
-            k4 = f(tuple([a + h * b for a, b in zip(s, k3, strict=True)]), *args)[0]
-            y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=True)]
-            if held:
-                y[0:7] = s[0:7]
-            inv = 1.0 / sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
-            y[0] *= inv
-            y[1] *= inv
-            y[2] *= inv
-            y[3] *= inv
-            s = tuple(y)
+            rot = (abs(s[4]) + abs(s[5]) + abs(s[6])) * h  # >= |w| h
+            if rot > ROTATION_PER_STEP:
+                m = min(ceil(rot / ROTATION_PER_STEP), MAX_SUBSTEPS)
+                hm = h / m
+                for _ in range(m):
+                    s = one(s, hm, args, held)
+            else:
+                s = one(s, h, args, held)
         return s
 
     return step

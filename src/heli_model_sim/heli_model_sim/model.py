@@ -11,6 +11,13 @@ RK4 and exposes everything at the boundary in REP-103 FLU (docs/INTERFACES.md):
 
 Input sign conventions are the thesis': U_lon > 0 raises the z-down pitch (a negative
 FLU pitch), U_ped > 0 gives a negative z-down yaw (positive FLU yaw).
+
+Any finite input sequence gives a finite state: the core has the rotor's own physical
+bounds (blade stall of the collective, the hub stop for the cyclic, the tail rotor's
+largest thrust; belt_cpx.yaml) and sub-steps fast spins (dynamics.make_stepper). Should a
+step still end non-finite, :meth:`HeliModel.step` raises :class:`NonFiniteStateError` and
+keeps the last finite state. (The actuators' own limits, heli_msgs_py.actuator_limits,
+are applied by plant_node before the model.)
 """
 
 from __future__ import annotations
@@ -21,14 +28,18 @@ from collections.abc import Sequence
 import numpy as np
 
 from heli_model_sim import zdown
-from heli_model_sim.dynamics import N_STATE, State, inertia_about_pivot, make_derivative, make_stepper, rotor_thrust
+from heli_model_sim.dynamics import N_STATE, State, cyclic_limit, inertia_about_pivot, make_derivative, make_stepper, rotor_thrust
 from heli_model_sim.model_params import ModelParams, load_model_params
 from heli_msgs_py.channels import ROTOR_STATE_NAMES
 from heli_msgs_py.quaternion import from_euler_zyx, to_euler_zyx
 
-__all__ = ["HeliModel", "ModelParams", "load_model_params"]
+__all__ = ["HeliModel", "ModelParams", "NonFiniteStateError", "load_model_params"]
 
 MAX_DT = 0.002  # s, DESIGN.md: internal step <= 2 ms
+
+
+class NonFiniteStateError(ArithmeticError):
+    """A step ended in a non-finite state; the model kept its last finite state."""
 
 
 def _rt_apply(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
@@ -66,6 +77,11 @@ class HeliModel:
         self._f = make_derivative(self.params)
         self._step = make_stepper(self.params)
         self._field_rig = earth_field_rig_zdown(self.params)
+        p = self.params
+        # physical bounds of the inputs inside the rotor (module docstring)
+        self._lat_max = cyclic_limit(p.b_lat, p.d_lat, p.flap_stop)
+        self._lon_max = cyclic_limit(p.a_lon, p.c_lon, p.flap_stop)
+        self._ped_max = p.tail_thrust_max
         self._u = (0.0, 0.0, 0.0, 0.0)
         self._rotor = rotor_thrust(self.params, 0.0, self.rotors_on)
         self._rotor_key: tuple[float, bool] = (0.0, self.rotors_on)
@@ -102,21 +118,37 @@ class HeliModel:
             self._rotor_key = key
 
     def step(self, u: Sequence[float], duration: float = 0.02) -> None:
-        """Advance ``duration`` s holding ``u = [U_col, U_lat, U_lon, U_ped]`` (fixed RK4 steps of dt)."""
+        """Advance ``duration`` s holding ``u = [U_col, U_lat, U_lon, U_ped]`` (fixed RK4 steps of dt).
+
+        Raises ValueError on a non-finite input or duration (nothing changes) and
+        NonFiniteStateError if the step ends non-finite (state and time stay as they were).
+        """
         u_col, u_lat, u_lon, u_ped = (float(x) for x in u)
         if not all(math.isfinite(x) for x in (u_col, u_lat, u_lon, u_ped)):
             raise ValueError(f"non-finite input {list(u)}")
-        if not duration >= 0.0:
-            raise ValueError(f"duration must be >= 0, got {duration}")
+        if not 0.0 <= duration < math.inf:
+            raise ValueError(f"duration must be finite and >= 0, got {duration}")
+        # cyclic beyond the hub stops and pedal beyond the tail's thrust have no further effect
+        u_lat = min(max(u_lat, -self._lat_max), self._lat_max)
+        u_lon = min(max(u_lon, -self._lon_max), self._lon_max)
+        u_ped = min(max(u_ped, -self._ped_max), self._ped_max)
+        prev_u, prev_rotor, prev_key = self._u, self._rotor, self._rotor_key
         self._u = (u_col, u_lat, u_lon, u_ped)
         self._rotor_for(u_col)
         r = self._rotor
         n = int(duration / self.dt + 1e-9)
         rest = duration - n * self.dt
         args = (r.thrust, r.drag_torque, u_lat, u_lon, u_ped, self.rotors_on, self.friction_on, self.held)
-        s = self._step(self._s, n, self.dt, *args)
-        if rest > 1e-12:
-            s = self._step(s, 1, rest, *args)
+        try:
+            s = self._step(self._s, n, self.dt, *args)
+            if rest > 1e-12:
+                s = self._step(s, 1, rest, *args)
+            bad = not all(math.isfinite(x) for x in s)
+        except ArithmeticError as e:  # OverflowError, ZeroDivisionError, the stepper's norm check
+            bad, s = True, (str(e),)  # type: ignore[assignment]
+        if bad:
+            self._u, self._rotor, self._rotor_key = prev_u, prev_rotor, prev_key
+            raise NonFiniteStateError(f"step of {duration} s from t={self.time:.6g} s with u={list(u)} ended non-finite: {s}")
         self._s = s
         self.time += duration
         self._update_outputs()

@@ -50,8 +50,10 @@ class ModelParams:
     hub_stiffness: float  # K_beta, N m/rad
     spin_inertia: float  # kg m^2, parts rigidly spinning with the shaft (gyroscopic torque)
     hover_collective: float  # U_col that balances gravity torque at level (thesis 4.5.2)
+    stall_pitch: float  # rad, collective blade pitch beyond which the lift stops growing (blade stall)
     # tail rotor
     tail_hub: Vec3  # m, pivot -> tail rotor hub, body FRD
+    tail_thrust_max: float  # N, largest tail-rotor thrust either way (tail blades at their pitch stops)
     # flapping (Mettler form, DESIGN.md erratum 7)
     tau_f: float  # s, main rotor flapping time constant
     tau_s: float  # s, flybar time constant
@@ -61,6 +63,7 @@ class ModelParams:
     b_d: float
     c_lon: float
     d_lat: float
+    flap_stop: float  # rad, teetering-hub stop: bounds the flapping the cyclic inputs can command
     # friction per body axis, roll/pitch/yaw (eq. 3.33, erratum 11)
     coulomb: Vec3  # N m
     viscous: Vec3  # N m s/rad
@@ -106,8 +109,9 @@ _LAYOUT: dict[str, dict[str, tuple[str, str]]] = {
         "hub_stiffness": ("hub_stiffness", "f"),
         "spin_inertia": ("spin_inertia", "f"),
         "hover_collective": ("hover_collective", "f"),
+        "stall_pitch_deg": ("stall_pitch", "deg"),
     },
-    "tail_rotor": {"hub": ("tail_hub", "v3")},
+    "tail_rotor": {"hub": ("tail_hub", "v3"), "thrust_max": ("tail_thrust_max", "f")},
     "flapping": {
         "tau_f": ("tau_f", "f"),
         "tau_s": ("tau_s", "f"),
@@ -117,6 +121,7 @@ _LAYOUT: dict[str, dict[str, tuple[str, str]]] = {
         "B_d": ("b_d", "f"),
         "C_lon": ("c_lon", "f"),
         "D_lat": ("d_lat", "f"),
+        "stop_deg": ("flap_stop", "deg"),
     },
     "friction": {
         "coulomb": ("coulomb", "v3"),
@@ -125,7 +130,8 @@ _LAYOUT: dict[str, dict[str, tuple[str, str]]] = {
     },
 }
 
-_POSITIVE = {"g", "air_density", "mass", "rotor_radius", "blade_chord", "blades", "lift_slope", "tau_f", "tau_s", "coulomb_smoothing"}
+_POSITIVE = {"g", "air_density", "mass", "rotor_radius", "blade_chord", "blades", "lift_slope", "tau_f", "tau_s", "coulomb_smoothing",
+             "stall_pitch", "tail_thrust_max", "flap_stop"}
 _NONNEG = {"earth_field_total", "rotor_speed", "drag_a", "drag_b", "hub_stiffness", "spin_inertia"}
 
 
