@@ -20,6 +20,10 @@ setup(
     maintainer_email="heli-rig@example.com",
     description="Parameter files, graph launcher, rosbag2 recorder and offline review report.",
     license="Apache-2.0",
+    # pytest runs `colcon test` (colcon picks its pytest step from these): tests_require as the
+    # Jazzy `ros2 pkg create` template writes it, extras_require for setuptools >= 72
+    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             "launch_rig = heli_bringup.launcher:main",

@@ -19,6 +19,10 @@ setup(
     maintainer_email="heli-rig@example.com",
     description="CEKF attitude estimator (TRIAD + gyro propagation): numpy core and node.",
     license="Apache-2.0",
+    # pytest runs `colcon test` (colcon picks its pytest step from these): tests_require as the
+    # Jazzy `ros2 pkg create` template writes it, extras_require for setuptools >= 72
+    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             "cekf_node = heli_estimator.cekf_node:main"

@@ -22,6 +22,10 @@ setup(
         "actuator mapping, fail-safe watchdog, calibration tool."
     ),
     license="Apache-2.0",
+    # pytest runs `colcon test` (colcon picks its pytest step from these): tests_require as the
+    # Jazzy `ros2 pkg create` template writes it, extras_require for setuptools >= 72
+    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             "interface_node = heli_interface.interface_node:main",

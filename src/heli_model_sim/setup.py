@@ -19,6 +19,10 @@ setup(
     maintainer_email="heli-rig@example.com",
     description="Nonlinear helicopter-on-gimbal plant, simulated SEN-10724 and sim-time clock.",
     license="Apache-2.0",
+    # pytest runs `colcon test` (colcon picks its pytest step from these): tests_require as the
+    # Jazzy `ros2 pkg create` template writes it, extras_require for setuptools >= 72
+    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             "plant_node = heli_model_sim.plant_node:main"

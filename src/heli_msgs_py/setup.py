@@ -17,6 +17,10 @@ setup(
     maintainer_email="heli-rig@example.com",
     description="heli rig contract in code: topics, QoS, channels, frames, units, converters.",
     license="Apache-2.0",
+    # pytest runs `colcon test` (colcon picks its pytest step from these): tests_require as the
+    # Jazzy `ros2 pkg create` template writes it, extras_require for setuptools >= 72
+    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [],
     },
