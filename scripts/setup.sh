@@ -2,7 +2,9 @@
 # Idempotent set-up used by both README commands:
 #   1. create .venv (Python 3.11+) if missing
 #   2. install requirements.txt when it changed since the last install (else no network)
-#   3. colcon build --symlink-install when the package layout changed
+#   3. colcon build --symlink-install when the package layout changed: the packages under src/
+#      and tests/ (heli_system_tests: the node and graph tests), per-package arguments from
+#      colcon.meta
 # Then `source scripts/env.sh` gives the workspace environment.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -23,15 +25,17 @@ else
   echo "[setup] requirements up to date"
 fi
 
-# Rebuild when the set of files under src/ or any package manifest changed
-# (python sources are symlinked, so edits need no rebuild).
-layout_hash="$( (find src -type f ! -path '*/__pycache__/*' ! -name '*.pyc' | LC_ALL=C sort; \
-  cat src/*/setup.py src/*/setup.cfg src/*/package.xml) | sha256sum | cut -d' ' -f1)"
+# Rebuild when the set of files under src/, any package manifest or colcon.meta changed
+# (python sources are symlinked, so edits need no rebuild; heli_system_tests installs only its
+# manifest, so test files added under tests/ need none either).
+layout_hash="$( (find src tests/resource -type f ! -path '*/__pycache__/*' ! -name '*.pyc' | LC_ALL=C sort; \
+  cat src/*/setup.py src/*/setup.cfg src/*/package.xml tests/setup.py tests/setup.cfg tests/package.xml colcon.meta) \
+  | sha256sum | cut -d' ' -f1)"
 if [ ! -f install/setup.bash ] || [ "$(cat install/.layout.sha256 2>/dev/null || true)" != "$layout_hash" ]; then
   echo "[setup] colcon build"
   # shellcheck disable=SC1091
   source .venv/bin/activate
-  colcon --log-base build/log build --symlink-install --base-paths src \
+  colcon --log-base build/log build --symlink-install --base-paths src tests --metas ./colcon.meta \
     --event-handlers console_direct- summary+ >/dev/null
   echo "$layout_hash" > install/.layout.sha256
 else

@@ -8,16 +8,26 @@
   <license>Apache-2.0</license>
 
   <exec_depend>heli_msgs_py</exec_depend>
+  <!-- launch_rig starts interface_node, plant_node, cekf_node, pid_node (heli_estimator: review's batch estimate) -->
   <exec_depend>heli_interface</exec_depend>
   <exec_depend>heli_estimator</exec_depend>
   <exec_depend>heli_model_sim</exec_depend>
   <exec_depend>heli_controller</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- bagio reads MCAP with mcap (rosdistro has no key for mcap alone; mcap-ros2-support pulls it) -->
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

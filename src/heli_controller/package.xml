@@ -8,19 +8,19 @@
   <license>Apache-2.0</license>
 
   <exec_depend>heli_msgs_py</exec_depend>
+  <!-- wrong direction, to be moved (issue 12): closed_loop.py (offline closed loop) runs the plant core -->
+  <exec_depend>heli_model_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <!-- closed_loop.py / closed-loop tests run the plant core; the lockstep test runs plant_node -->
-  <test_depend>heli_model_sim</test_depend>
-  <test_depend>rosgraph_msgs</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

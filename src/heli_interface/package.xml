@@ -8,17 +8,20 @@
   <license>Apache-2.0</license>
 
   <exec_depend>heli_msgs_py</exec_depend>
+  <!-- wrong direction, to be moved (issue 12): interface_node's sim backend and firmware_emulator use heli_model_sim.sensor -->
+  <exec_depend>heli_model_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>python3-serial</exec_depend>
-  <exec_depend>python3-smbus2</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-serial</exec_depend>
+  <exec_depend>python3-smbus2</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
