@@ -5,7 +5,10 @@ the orientation of the FLU body in ENU (wxyz). Pitfalls (checked by the static
 convergence row of the benchmark):
 - ahrs EKF (0.4.0) in ENU uses a_ref = (0, 0, -1): it wants the gravity vector, i.e. the
   negated specific force; its h() returns 3 rows unless the *constructor* attribute
-  ``mag`` is set, so it is set to a dummy array.
+  ``mag`` is set, so it is set to a dummy array. Its initial attitude comes from ecompass,
+  which in ENU takes the specific force as is (its z axis = a = up): given the negated
+  vector it starts upside down (earlier versions of this adapter did; hidden by the old
+  benchmark's 20 s alignment window, not by the family's 1 s).
 - ahrs Madgwick works in NED (gravity reference +z down, expects -specific force); its
   output is FLU -> NED and is rotated to ENU here (a level FLU body is 180 deg about x... in NED).
 - ahrs Mahony works in ENU with the specific force as is.
@@ -49,7 +52,7 @@ def run_ahrs_ekf(dt: float, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray
     f = EKF(frequency=1.0 / dt, frame="ENU", magnetic_ref=m_ref_enu / np.linalg.norm(m_ref_enu))
     f.mag = mag  # only used as a flag in h()
     acc, mg = -accel, mag * 1e9
-    q = [_norm(ecompass(acc[0], mg[0], frame="ENU", representation="quaternion"))]
+    q = [_norm(ecompass(accel[0], mg[0], frame="ENU", representation="quaternion"))]  # ecompass: a = up in ENU
 
     def step(k: int) -> np.ndarray:
         if k > 0:
