@@ -1,21 +1,28 @@
 """heli_msgs_py.executor: the lean spin loop serves subscriptions, timers, services and
 parameter services of a real node, picks up entities created while spinning, and returns
-when the context shuts down."""
+when the context shuts down or a stop is requested; executor.run stops in order on SIGINT
+(also inherited as ignored) and SIGTERM, and when the launcher that started it is killed."""
 
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import threading
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
+import pytest
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int64
 from std_srvs.srv import Trigger
 
 from harness import wait_for
-from heli_msgs_py.executor import LeanExecutor
+from heli_msgs_py.executor import LeanExecutor, StopRequest, parent_alive, parent_env, proc_start_time
 from heli_msgs_py.qos import PUBLISHER_QOS
+
+PROCS = Path(__file__).resolve().parent / "procs"
 
 
 @contextlib.contextmanager
@@ -98,3 +105,71 @@ def test_batching_drains_every_queued_message_once_per_wake(probe):
         # one wake per 0.2 s batch: 300 messages published in well under a second arrive in a
         # handful of batches, not 300 wakes
         assert len(batches) <= 10, batches
+
+
+def test_stop_request_returns_spin_between_callbacks(probe):
+    """StopRequest (what SIGINT/SIGTERM set in executor.run) ends spin from another thread
+    while the context stays valid (the node's finalize still publishes)."""
+    stop = StopRequest()
+    got: list[int] = []
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = rclpy.create_node("lean_stop", namespace="/heli", context=ctx)
+    try:
+        node.create_subscription(Int64, "lean_stop_in", lambda m: got.append(m.data), PUBLISHER_QOS)
+        ex = LeanExecutor(node, stop=stop)
+        th = threading.Thread(target=ex.spin, daemon=True)
+        th.start()
+        pub = probe.publisher(Int64, "lean_stop_in")
+        wait_for(lambda: pub.get_subscription_count() > 0, 20, "subscription matched")
+        pub.publish(Int64(data=1))
+        wait_for(lambda: got == [1], 10, "a message before the stop")
+        stop.request("test")
+        th.join(10.0)
+        assert not th.is_alive(), "spin did not return after the stop request"
+        assert ctx.ok() and stop.reason == "test"
+        ex.destroy()
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def test_parent_alive_checks_pid_and_start_time():
+    me = os.getpid()
+    assert parent_alive(me) and parent_alive(me, proc_start_time(me))
+    assert not parent_alive(me, str(int(proc_start_time(me)) + 1))  # same pid, another process
+    assert parent_env(me) == {"HELI_PARENT_PID": str(me), "HELI_PARENT_START": proc_start_time(me)}
+
+
+def _start_counter(procs, probe, *args: str, env: dict[str, str] | None = None):
+    counts = probe.collect(Int64, "exec_count")
+    p = procs.python("executor_node", PROCS / "executor_node.py", *args, env=env)
+    wait_for(lambda: len(counts) >= 50, 30, "the node's counter flowing")
+    return p, counts
+
+
+@pytest.mark.node
+@pytest.mark.parametrize(("sig", "ignore"), [(signal.SIGINT, False), (signal.SIGINT, True), (signal.SIGTERM, True)],
+                         ids=["sigint", "sigint-inherited-ignored", "sigterm"])
+def test_run_stops_in_order_on_signal(procs, probe, sig, ignore):
+    """SIGINT (also when inherited as ignored) and SIGTERM while callbacks publish at 1 kHz:
+    exit 0, no traceback, finalize ran and could still publish."""
+    p, counts = _start_counter(procs, probe, *(["--ignore-sigint"] if ignore else []))
+    p.signal(sig)
+    assert p.wait(20.0) == 0, p.log()
+    log = p.log()
+    assert "Traceback" not in log, log
+    assert "finalized after" in log and signal.Signals(sig).name in log, log
+    wait_for(lambda: -1 in [m.data for m in list(counts)[-20:]], 10, "finalize's last word (-1) on a live context")
+
+
+@pytest.mark.node
+def test_run_stops_when_the_parent_is_killed(procs, probe):
+    """HELI_PARENT_PID (what launch_rig sets): SIGKILL of that process -> orderly stop, exit 0."""
+    parent = procs.start("parent", ["sleep", "600"])
+    p, _ = _start_counter(procs, probe, env=parent_env(parent.popen.pid))
+    os.kill(parent.popen.pid, signal.SIGKILL)
+    parent.wait(10.0)
+    assert p.wait(20.0) == 0, p.log()
+    log = p.log()
+    assert f"parent process {parent.popen.pid} is gone" in log and "finalized after" in log and "Traceback" not in log, log

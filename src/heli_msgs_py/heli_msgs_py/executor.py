@@ -8,7 +8,18 @@ entities change, and calls the callbacks directly. Same semantics for what our n
 use: subscriptions (incl. raw and with message info), timers, services (parameter
 services, ~/reset, ...), guard conditions and waitables (QoS event handlers); service
 clients are not supported (a node that has them falls back to rclpy's executor).
-SIGINT wakes the wait at once through rclpy's signal guard condition.
+
+Shutdown (:func:`run`): SIGINT and SIGTERM are handled here, not by rclpy. Their handlers
+only *request* a stop (:class:`StopRequest`, which wakes the wait through a guard
+condition); the loop returns between callbacks, then the node's ``finalize`` runs (the
+interface's neutral line, the recorder's bag), the node is destroyed and only then the
+context is shut down. So no callback ever runs on a shut-down context (rclpy's own handler
+shuts the context down from its signal thread while a callback may be publishing:
+``RCLError: publisher's context is invalid``), and a process started with SIGINT ignored
+(``node &`` in a script) stops on SIGINT all the same. Parent watch: a process started by
+``launch_rig`` finds the launcher's pid in ``HELI_PARENT_PID`` and stops when that
+process is gone (also when killed with SIGKILL; grandchildren through wrappers included),
+exiting hard if its orderly stop takes longer than ``HELI_PARENT_GRACE`` s.
 
 Batching (for nodes that take many messages and answer none, e.g. the recorder): a node
 with an attribute ``spin_batch_s > 0`` has every ready subscription drained at each wake,
@@ -22,8 +33,14 @@ from __future__ import annotations
 
 import contextlib
 import inspect
+import os
+import select
+import signal
+import sys
+import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import rclpy
 from rclpy.exceptions import InvalidHandle
@@ -31,24 +48,71 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
-_POLL_NS = 200_000_000  # re-check context.ok() at least every 0.2 s
+_POLL_NS = 200_000_000  # re-check context.ok() and the stop request at least every 0.2 s
 WAITABLE_EVERY = 16  # waits between looks at the QoS event handlers
+PARENT_PID_ENV = "HELI_PARENT_PID"  # pid of the launcher whose death stops this process
+PARENT_START_ENV = "HELI_PARENT_START"  # its start time (/proc/<pid>/stat field 22): no pid reuse
+PARENT_GRACE_ENV = "HELI_PARENT_GRACE"  # s for the orderly stop after the parent died, then exit hard
+PARENT_POLL_S = 0.2  # s between looks at the parent
+FLUSH_S = 1.0  # s at most for the publishers' acknowledgements after finalize
+# what rclpy raises when an entity or its context went away under a call (shutdown boundary)
+SHUTDOWN_ERRORS: tuple[type[BaseException], ...] = (_rclpy.RCLError, InvalidHandle, ExternalShutdownException)
+
+
+class StopRequest:
+    """An orderly stop asked for (signal, parent gone): the reason, and the wake-ups of the
+    spin loops waiting on it. Safe to set from signal handlers and other threads."""
+
+    def __init__(self) -> None:
+        self.reason = ""
+        self._lock = threading.RLock()  # re-entrant: a signal handler may run inside a holder
+        self._wakes: list[Callable[[], None]] = []
+
+    def __bool__(self) -> bool:
+        return bool(self.reason)
+
+    def request(self, reason: str) -> None:
+        """Ask every attached loop to stop (the first reason is kept)."""
+        with self._lock:
+            self.reason = self.reason or reason
+            for wake in self._wakes:
+                with contextlib.suppress(*SHUTDOWN_ERRORS):
+                    wake()
+
+    def attach(self, wake: Callable[[], None]) -> None:
+        """Call ``wake`` (e.g. a guard condition's trigger) on a request, at once if one is pending."""
+        with self._lock:
+            self._wakes.append(wake)
+            if self.reason:
+                wake()
+
+    def detach(self, wake: Callable[[], None]) -> None:
+        """Stop calling ``wake`` (before destroying what it wakes)."""
+        with self._lock, contextlib.suppress(ValueError):
+            self._wakes.remove(wake)
+
+
+STOP = StopRequest()  # this process's stop request (set by the handlers of install_stop_handlers)
 
 
 class LeanExecutor:
     """Spin one node with a cached wait set (see the module docstring)."""
 
-    def __init__(self, node: Node, batch_s: float = 0.0, on_batch: Callable[[], None] | None = None) -> None:
+    def __init__(self, node: Node, batch_s: float = 0.0, on_batch: Callable[[], None] | None = None,
+                 stop: StopRequest | None = None) -> None:
         """``batch_s`` > 0: drain subscriptions and coalesce wake-ups (module docstring);
-        ``on_batch`` runs after the callbacks of each wake."""
+        ``on_batch`` runs after the callbacks of each wake; ``stop``: :meth:`spin` also returns
+        when it is requested (else only when the context shuts down)."""
         self.node = node
         self.batch_ns = max(int(batch_s * 1e9), 0)
         self.on_batch = on_batch
         self.context = node.context
-        self._sigint = SignalHandlerGuardCondition(self.context)
+        self.stop = stop if stop is not None else StopRequest()
+        self._wake = GuardCondition(None, None, self.context)  # triggered by the stop request
+        self.stop.attach(self._wake.trigger)
         self._key: tuple[int, ...] = ()
         self._ws = None
         self._subs: list[Subscription] = []
@@ -99,7 +163,7 @@ class LeanExecutor:
         self._sub_handles = [x.handle for x in self._subs]
         self._timer_handles = [x.handle for x in self._timers]
         self._service_handles = [x.handle for x in self._services]
-        self._guard_handles = [x.handle for x in self._guards] + [self._sigint.handle]
+        self._guard_handles = [x.handle for x in self._guards] + [self._wake.handle]
         self._key = self._entities_key()
 
     def spin_once(self, timeout_ns: int = _POLL_NS) -> None:
@@ -129,7 +193,7 @@ class LeanExecutor:
             self._ws = None  # an entity was destroyed under us: rebuild next time
             return
         ws.wait(timeout_ns)
-        if not self.context.ok():
+        if self.stop or not self.context.ok():
             return
         ready_w = [w for w in waitables if w.is_ready(ws)]
         timers = ws.get_ready_entities("timer")
@@ -171,64 +235,164 @@ class LeanExecutor:
                     res.send(None)
 
     def spin(self) -> None:
-        """Run until the context shuts down (SIGINT/SIGTERM or rclpy.shutdown())."""
+        """Run until a stop is requested or the context shuts down (rclpy.shutdown())."""
+        stop, ctx = self.stop, self.context
         if not self.batch_ns:
-            while self.context.ok():
+            while not stop and ctx.ok():
                 self.spin_once()
             return
-        while self.context.ok():
+        while not stop and ctx.ok():
             t0 = time.monotonic_ns()
             self.spin_once()
             if self.on_batch is not None:
                 self.on_batch()
             rest = self.batch_ns - (time.monotonic_ns() - t0)
-            if rest > 0 and self.context.ok():
-                time.sleep(rest * 1e-9)
+            if rest > 0 and not stop and ctx.ok():
+                time.sleep(rest * 1e-9)  # batching (module docstring); a stop waits at most one batch
 
     def destroy(self) -> None:
-        """Release the signal guard condition."""
-        self._sigint.destroy()
+        """Release the wake-up guard condition."""
+        self.stop.detach(self._wake.trigger)
+        self._wake.destroy()
 
 
-def spin(node: Node) -> None:
-    """Spin ``node`` until shutdown: the lean loop, or rclpy's executor for nodes with clients.
-
-    A node's ``spin_batch_s`` / ``on_spin_batch`` select batching (module docstring).
-    Returns normally on shutdown (no ExternalShutdownException), so a node's ``finally``
-    (fail-safe, closing a bag) always runs.
+def spin(node: Node, stop: StopRequest = STOP) -> None:
+    """Spin ``node`` until ``stop`` is requested or its context shuts down: the lean loop, or
+    rclpy's executor for nodes with clients. A node's ``spin_batch_s`` / ``on_spin_batch``
+    select batching (module docstring). Returns between callbacks, never raises
+    ExternalShutdownException, so a node's ``finalize`` (fail-safe, closing a bag) always runs
+    on a live context.
     """
     if list(node.clients):
         ex = SingleThreadedExecutor(context=node.context)
         ex.add_node(node)
+        stop.attach(ex.wake)
         try:
-            ex.spin()
+            while not stop and node.context.ok():
+                ex.spin_once(timeout_sec=_POLL_NS * 1e-9)
         except ExternalShutdownException:
             pass
         finally:
+            stop.detach(ex.wake)
             ex.shutdown()
         return
-    ex = LeanExecutor(node, float(getattr(node, "spin_batch_s", 0.0)), getattr(node, "on_spin_batch", None))
+    ex = LeanExecutor(node, float(getattr(node, "spin_batch_s", 0.0)), getattr(node, "on_spin_batch", None), stop)
     try:
         ex.spin()
     finally:
         ex.destroy()
 
 
+# ----------------------------------------------------------------------------- signals, parent watch
+
+
+def install_stop_handlers(stop: StopRequest = STOP) -> None:
+    """SIGINT and SIGTERM -> ``stop.request`` (also when SIGINT was inherited as ignored), and a
+    daemon thread that wakes the spin loop at once: the signal's byte arrives on a wake-up fd
+    while the main thread waits in rcl (Python runs signal handlers only between bytecodes)
+    and, with ``HELI_PARENT_PID`` set, watches that the launcher is alive. Main thread only."""
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.request(signal.Signals(signum).name)
+
+    rfd, wfd = os.pipe()
+    os.set_blocking(wfd, False)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.set_wakeup_fd(wfd, warn_on_full_buffer=False)
+    parent = _parent_from_env()
+    threading.Thread(target=_watch, args=(rfd, stop, parent), name="heli_stop_watch", daemon=True).start()
+
+
+def proc_start_time(pid: int) -> str:
+    """Start time of process ``pid`` (clock ticks since boot, /proc/<pid>/stat field 22);
+    '' where /proc does not say."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return ""
+
+
+def parent_env(pid: int | None = None) -> dict[str, str]:
+    """The environment entries that make a child stop when process ``pid`` (default: this one)
+    is gone (the launcher sets them for every node it starts)."""
+    pid = os.getpid() if pid is None else pid
+    return {PARENT_PID_ENV: str(pid), PARENT_START_ENV: proc_start_time(pid)}
+
+
+def _parent_from_env() -> tuple[int, str] | None:
+    try:
+        pid = int(os.environ.get(PARENT_PID_ENV, ""))
+    except ValueError:
+        return None
+    return (pid, os.environ.get(PARENT_START_ENV, "")) if pid > 1 else None
+
+
+def parent_alive(pid: int, start: str = "") -> bool:
+    """True while process ``pid`` runs and (if ``start`` is given) is the one started then."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass  # exists, another user's
+    if start:
+        now = proc_start_time(pid)
+        return not now or now == start
+    return True
+
+
+def _watch(rfd: int, stop: StopRequest, parent: tuple[int, str] | None) -> None:
+    """Daemon thread: wake the loop on a signal; stop (then exit hard) when the parent is gone."""
+    gone_at: float | None = None
+    grace = float(os.environ.get(PARENT_GRACE_ENV, "") or 10.0)
+    while True:
+        ready, _, _ = select.select([rfd], [], [], PARENT_POLL_S if parent else None)
+        if ready:
+            data = os.read(rfd, 64)
+            for b in data:
+                with contextlib.suppress(ValueError):
+                    stop.request(signal.Signals(b).name)
+        if parent is None:
+            continue
+        if gone_at is None:
+            if not parent_alive(*parent):
+                gone_at = time.monotonic()
+                print(f"[{_prog()}] parent process {parent[0]} is gone: stopping", file=sys.stderr, flush=True)
+                stop.request(f"parent {parent[0]} gone")
+        elif time.monotonic() - gone_at > grace:
+            print(f"[{_prog()}] orderly stop took more than {grace:.0f} s after the parent died: exiting", file=sys.stderr, flush=True)
+            os._exit(1)
+
+
+def _prog() -> str:
+    return Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
+
+
+# ----------------------------------------------------------------------------- a node's life
 
 
 def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None, finalize: Callable[[Node], None] | None = None) -> int:
-    """A node's whole life, as every heli rig ``main()`` runs it: rclpy.init, build the node,
-    :func:`spin` until SIGINT/SIGTERM, then ``finalize(node)`` (fail-safe, close a bag) and
-    shutdown. A bad parameter value or file (ValueError/OSError while building) is printed
-    as one clear line and returns 2; a clean stop returns 0."""
-    rclpy.init(args=args)
+    """A node's whole life, as every heli rig ``main()`` runs it: our SIGINT/SIGTERM handlers
+    (:func:`install_stop_handlers`), rclpy.init without rclpy's, build the node, :func:`spin`
+    until a stop is requested, then ``finalize(node)`` (fail-safe, close a bag), wait for
+    the reliable publishers' acknowledgements (:func:`flush_publishers`), destroy the
+    node and shut the context down -- in that order, so nothing runs on a dead context.
+    A bad parameter value or file (ValueError/OSError while building) is printed as one
+    clear line and returns 2; a clean stop returns 0."""
+    install_stop_handlers()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     rc = 0
     try:
         node = make_node()
         spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except KeyboardInterrupt:
+        pass  # an embedding host's SIGINT handling: an orderly stop like ours
+    except SHUTDOWN_ERRORS:
+        # only at the shutdown boundary: the context went away under a callback (someone
+        # called rclpy.shutdown); anything else is a bug and keeps its traceback
+        if node is not None and node.context.ok() and not STOP:
+            raise
     except (ValueError, OSError) as e:
         if node is not None:
             raise
@@ -238,9 +402,27 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
         if node is not None:
             if finalize is not None:
                 finalize(node)
+            flush_publishers(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return rc
 
 
-__all__ = ["LeanExecutor", "run", "spin"]
+def flush_publishers(node: Node, timeout: float = FLUSH_S) -> bool:
+    """Wait (at most ``timeout`` s in all) until every reliable publisher of ``node`` has its
+    samples acknowledged, so the last words of a finalize reach their readers before the
+    node is destroyed. True if all were acknowledged."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout
+    ok = True
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        try:
+            ok = pub.wait_for_all_acked(Duration(nanoseconds=max(int(left * 1e9), 0))) and ok
+        except SHUTDOWN_ERRORS:
+            ok = False
+    return ok
+
+
+__all__ = ["STOP", "LeanExecutor", "StopRequest", "flush_publishers", "install_stop_handlers", "parent_alive", "parent_env", "run", "spin"]
