@@ -321,11 +321,15 @@ def cpu_latency_request(us: int, device: Path = PM_QOS_DEVICE) -> CpuLatencyRequ
     return req
 
 
+def run_dir(out: str) -> Path:
+    """The run folder (absolute): ``out``, or runs/rig_<date>_<time> under the current directory."""
+    return (Path(out) if out else Path("runs") / _dt.datetime.now().strftime("rig_%Y%m%d_%H%M%S")).resolve()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code (0 ok, 1 a node died / stalled, 130 Ctrl-C)."""
     a = parse(argv)
-    out = Path(a.out) if a.out else Path("runs") / _dt.datetime.now().strftime("rig_%Y%m%d_%H%M%S")
-    out = out.resolve()
+    out = run_dir(a.out)
     bag, logs, report = out / "bag", out / "logs", out / "report"
     if bag.exists():
         print(f"[launch_rig] {bag} exists: choose another --out", file=sys.stderr)
