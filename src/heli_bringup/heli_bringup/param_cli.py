@@ -1,9 +1,17 @@
-"""param: get, set and list a running node's ROS parameters (what ``ros2 param`` does, for
-machines without the ros2 CLI), through the node's real parameter services.
+"""param: list, get, set, describe, dump and load a running node's ROS parameters (what
+``ros2 param`` does, for machines without the ros2 CLI), through the node's real parameter services.
 
     scripts/heli-run heli_bringup param list /heli/pid
     scripts/heli-run heli_bringup param get /heli/pid roll.p roll.i
     scripts/heli-run heli_bringup param set /heli/pid roll.p 40.0
+    scripts/heli-run heli_bringup param describe /heli/pid roll.p
+    scripts/heli-run heli_bringup param dump /heli/pid > pid_now.yaml
+    scripts/heli-run heli_bringup param load /heli/pid pid_now.yaml
+
+dump writes the params-file form ``ros2 param dump`` writes; load reads such a file (or any
+params file with a ``/**`` block) and types values as ``ros2 param load`` does, so a dump loads
+back; load skips read-only parameters (they are fixed at start-up), sets each of the others on its
+own and reports every rejection (exit 1 if any).
 
 Values are YAML scalars or lists (``40.0``, ``true``, ``[0.0, 0.1, 0.0]``, ``fig_4_13``), typed
 as the parameter is declared: give floats with a decimal point. A rejected value prints the
@@ -38,19 +46,31 @@ def _call(node: Any, srv_type: type, name: str, request: Any, timeout: float) ->
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point."""
     ap = argparse.ArgumentParser(prog="param", description=__doc__.splitlines()[0])
-    ap.add_argument("verb", choices=("list", "get", "set"))
+    ap.add_argument("verb", choices=("list", "get", "set", "describe", "dump", "load"))
     ap.add_argument("node", help="fully qualified node name, e.g. /heli/pid")
-    ap.add_argument("args", nargs="*", help="get: NAME...; set: NAME VALUE")
+    ap.add_argument("args", nargs="*", help="get/describe: NAME...; set: NAME VALUE; load: FILE")
     ap.add_argument("--timeout", type=float, default=10.0, help="s to wait for the node's services")
     a = ap.parse_args(argv)
     if a.verb == "set" and len(a.args) != 2:
         ap.error("set takes NAME VALUE")
     if a.verb == "get" and not a.args:
         ap.error("get takes NAME...")
+    if a.verb == "load" and len(a.args) != 1:
+        ap.error("load takes FILE")
 
     import rclpy
-    from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+    from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
     from rclpy.parameter import Parameter, parameter_value_to_python
+
+    from heli_bringup import param_io
+
+    if a.verb == "load":
+        try:
+            with open(a.args[0]) as f:
+                loaded = param_io.load(f.read(), a.node.rstrip("/"))
+        except (OSError, ValueError, yaml.YAMLError) as e:
+            print(f"param: {a.args[0]}: {e}", file=sys.stderr)
+            return 2
 
     rclpy.init(args=None)
     node = rclpy.create_node("param_cli", start_parameter_services=False)
@@ -61,6 +81,34 @@ def main(argv: list[str] | None = None) -> int:
             for n in sorted(res.result.names):
                 print(n)
             return 0
+        if a.verb == "dump":
+            names = _call(node, ListParameters, f"{node_fqn}/list_parameters", ListParameters.Request(), a.timeout).result.names
+            res = _call(node, GetParameters, f"{node_fqn}/get_parameters", GetParameters.Request(names=names), a.timeout)
+            print(param_io.dump(node_fqn, {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}), end="")
+            return 0
+        if a.verb == "describe":
+            res = _call(node, DescribeParameters, f"{node_fqn}/describe_parameters", DescribeParameters.Request(names=a.args), a.timeout)
+            for d in res.descriptors:
+                rng = ""
+                if d.floating_point_range:
+                    rng = f" range [{d.floating_point_range[0].from_value:g}, {d.floating_point_range[0].to_value:g}]"
+                elif d.integer_range:
+                    rng = f" range [{d.integer_range[0].from_value}, {d.integer_range[0].to_value}]"
+                ro = " (read-only)" if d.read_only else ""
+                print(f"{d.name}: {Parameter.Type(d.type).name.lower()}{rng}{ro}: {d.description}")
+            return 0
+        if a.verb == "load":
+            names = list(loaded)
+            desc = _call(node, DescribeParameters, f"{node_fqn}/describe_parameters", DescribeParameters.Request(names=names), a.timeout)
+            read_only = {n for n, d in zip(names, desc.descriptors, strict=True) if d.read_only}
+            todo = {n: v for n, v in loaded.items() if n not in read_only}
+            req = SetParameters.Request(parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in todo.items()])
+            results = _call(node, SetParameters, f"{node_fqn}/set_parameters", req, a.timeout).results
+            bad = [(n, r.reason) for n, r in zip(todo, results, strict=True) if not r.successful]
+            for n, why in bad:
+                print(f"rejected {n}: {why}", file=sys.stderr)
+            print(f"loaded {len(todo) - len(bad)} of {len(todo)} parameters ({len(read_only)} read-only skipped)")
+            return 1 if bad else 0
         if a.verb == "get":
             res = _call(node, GetParameters, f"{node_fqn}/get_parameters", GetParameters.Request(names=a.args), a.timeout)
             for n, v in zip(a.args, res.values, strict=True):

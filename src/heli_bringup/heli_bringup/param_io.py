@@ -1,0 +1,72 @@
+"""Parameter files as ``ros2 param dump`` writes them and ``ros2 param load`` reads them
+(pure: no rclpy). The dump nests dotted names (``roll.p`` -> ``roll: {p: ...}``) under
+``<node>: {ros__parameters: ...}``; the load flattens them again and types each value the
+way ros2param does: ``yaml.safe_load(str(value))``. That is why a dumped ``.inf`` comes
+back as the string ``'inf'``: our nodes hold no non-finite values, so a dump loads back."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import yaml
+
+
+def nest(values: dict[str, Any]) -> dict[str, Any]:
+    """{'roll.p': 1.0, 'rate_hz': 50.0} -> {'roll': {'p': 1.0}, 'rate_hz': 50.0}."""
+    out: dict[str, Any] = {}
+    for name in sorted(values):
+        d = out
+        *head, last = name.split(".")
+        for h in head:
+            d = d.setdefault(h, {})
+        d[last] = values[name]
+    return out
+
+
+def flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Inverse of :func:`nest`."""
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, name + "."))
+        else:
+            out[name] = v
+    return out
+
+
+def dump(node_fqn: str, values: dict[str, Any]) -> str:
+    """YAML text of one node's parameters in the params-file form."""
+    return yaml.safe_dump({node_fqn: {"ros__parameters": nest(values)}}, default_flow_style=False, sort_keys=True)
+
+
+def typed(value: Any) -> Any:
+    """The value ros2param would send for a loaded value (``yaml.safe_load(str(value))``;
+    a value YAML cannot read back stays the string)."""
+    text = str(value)
+    try:
+        v = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if v is None:
+        return text
+    if isinstance(v, list) and not (all(isinstance(x, bool) for x in v) or all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+                                    or all(isinstance(x, float) for x in v) or all(isinstance(x, str) for x in v)):
+        return text
+    return v
+
+
+def load(text: str, node_fqn: str) -> dict[str, Any]:
+    """Parameters for ``node_fqn`` from a params file (its own key, or ``/**``), typed as
+    :func:`typed` does. Raises ValueError when the file holds nothing for the node."""
+    doc = yaml.safe_load(text) or {}
+    if not isinstance(doc, dict):
+        raise ValueError("a parameter file is a mapping of node names")
+    found: dict[str, Any] = {}
+    for key in ("/**", node_fqn, node_fqn.lstrip("/")):
+        block = doc.get(key)
+        if isinstance(block, dict) and isinstance(block.get("ros__parameters"), dict):
+            found.update(flatten(block["ros__parameters"]))
+    if not found:
+        raise ValueError(f"no ros__parameters for {node_fqn} in the file")
+    return {k: typed(v) for k, v in found.items()}
