@@ -14,6 +14,9 @@
   <exec_depend>heli_model_sim</exec_depend>
   <exec_depend>heli_controller</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <!-- launch/rig.launch.py (ros2 launch) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>

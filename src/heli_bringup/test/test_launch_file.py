@@ -1,0 +1,127 @@
+"""rig.launch.py describes launch_rig's graph (launch itself is not installable here, so the
+launch file's plain-data part is compared with the launcher's graph and its launch part is read
+as source)."""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import inspect
+from pathlib import Path
+
+import pytest
+
+from heli_bringup import launcher
+from heli_msgs_py import topics as T
+
+LAUNCH_FILE = Path(__file__).resolve().parents[1] / "launch" / "rig.launch.py"
+
+# launch_rig options that only its supervisor uses (no node of the graph changes with them)
+SUPERVISOR_ONLY = {"--no-review", "--startup-timeout", "--stall-timeout", "--cpu-latency-us"}
+
+# keyword arguments of launch_ros.actions.Node (Jazzy) and of the ExecuteProcess it extends
+NODE_KWARGS = {"executable", "package", "name", "namespace", "exec_name", "parameters", "remappings", "ros_arguments",
+               "arguments", "additional_env", "output", "respawn", "respawn_delay", "cwd", "env", "sigterm_timeout",
+               "sigkill_timeout", "emulate_tty", "prefix", "shell", "log_cmd", "on_exit"}
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("heli_bringup_rig_launch", LAUNCH_FILE)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+rig = _load()
+
+# (launch arguments, the launch_rig command line a user types for the same run)
+CASES = [
+    ({"out": "/tmp/heli-run-a"}, ["--out", "/tmp/heli-run-a"]),
+    ({"out": "/tmp/heli-run-b", "realtime": "true", "rtf": "2.5", "gains": "thesis", "profile": "step_roll", "duration": "12"},
+     ["--out", "/tmp/heli-run-b", "--realtime", "--rtf", "2.5", "--gains", "thesis", "--profile", "step_roll", "--duration", "12"]),
+    ({"out": "/tmp/heli-run-c", "hardware": "true", "link": "/dev/ttyUSB0", "live": "true"},
+     ["--out", "/tmp/heli-run-c", "--hardware", "--link", "/dev/ttyUSB0", "--live"]),
+    ({"out": "/tmp/heli-run-d", "set": "pid:roll.p:=30 plant:real_time_factor:=0.5"},
+     ["--out", "/tmp/heli-run-d", "--set", "pid:roll.p:=30", "--set", "plant:real_time_factor:=0.5"]),
+]
+
+
+@pytest.mark.parametrize(("values", "argv"), CASES, ids=["sim", "sim-realtime-thesis", "hardware-live", "set"])
+def test_launch_file_starts_launch_rigs_graph(values, argv):
+    a = launcher.parse(argv)
+    nodes, src = launcher.graph(a, launcher.run_dir(a.out) / "bag")
+    specs = [*nodes, src]
+    described = rig.node_descriptions(values)
+    assert [d["name"] for d in described] == [s.name for s in specs]  # same nodes, same start order
+    for d, s in zip(described, specs, strict=True):
+        assert (d["package"], d["executable"], d["namespace"], d["arguments"]) == (s.pkg, s.exe, T.NAMESPACE, s.args)
+        files = [p for p in d["parameters"] if isinstance(p, str)]
+        assert files == [str(f) for f in s.params_files] and all(Path(f).is_file() for f in files)
+        overrides = [p for p in d["parameters"] if isinstance(p, dict)]
+        assert d["parameters"][: len(files)] == files  # overrides after the files, as -p after --params-file
+        assert overrides == ([{k: rig.parameter_value(v) for k, v in s.params.items()}] if s.params else [])
+        assert set(d) <= NODE_KWARGS
+    # the contract's node names; sim or hardware source
+    source = T.INTERFACE_NODE if "--hardware" in argv else T.PLANT_NODE
+    expected = [T.RECORDER_NODE, T.ESTIMATOR_NODE, T.CONTROLLER_NODE, *([T.LIVE_VIEW_NODE] if "--live" in argv else []), source]
+    assert [d["name"] for d in described] == expected
+
+
+def test_parameter_values_are_typed_as_on_the_command_line():
+    texts = ("2", "60.0", "true", "lockstep", "/tmp/x/bag", "")
+    assert [rig.parameter_value(v) for v in texts] == [2, 60.0, True, "lockstep", "/tmp/x/bag", ""]
+    d = {n["name"]: n for n in rig.node_descriptions({"out": "/tmp/heli-run-e", "duration": "7"})}
+    over = d[T.PLANT_NODE]["parameters"][-1]
+    assert over["end_time"] == 7.0 and over["pacing"] == "lockstep" and over["start_subscribers"] == 2
+    assert d[T.ESTIMATOR_NODE]["parameters"][-1] == {"use_sim_time": True}
+    assert d[T.RECORDER_NODE]["parameters"][-1] == {"output": "/tmp/heli-run-e/bag"}
+
+
+def test_every_node_gets_the_dds_rules(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", "42")
+    monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
+    for d in rig.node_descriptions({"out": "/tmp/heli-run-f"}):
+        env = d["additional_env"]
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env["ROS_DOMAIN_ID"] == "42"
+        assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
+        assert {k: v for k, v in launcher.ros_env(42).items() if k in env} == env  # what launch_rig gives its children
+    monkeypatch.delenv("ROS_DOMAIN_ID")
+    ids = {int(d["additional_env"]["ROS_DOMAIN_ID"]) for d in rig.node_descriptions({"out": "/tmp/heli-run-g"})}
+    assert len(ids) == 1 and 1 <= ids.pop() <= 100  # a free one, the same for every node
+
+
+def test_every_launch_rig_option_is_a_launch_argument():
+    tree = ast.parse(inspect.getsource(launcher.parse))
+    options = {c.args[0].value for c in ast.walk(tree)
+               if isinstance(c, ast.Call) and isinstance(c.func, ast.Attribute) and c.func.attr == "add_argument"}
+    assert "--hardware" in options and "--cpu-latency-us" in options
+    mirrored = {option for _default, option, _help in rig.ARGUMENTS.values()}
+    assert options - SUPERVISOR_ONLY == mirrored, "a launch_rig option changed: mirror it in rig.launch.py ARGUMENTS"
+
+
+def test_flag_arguments_are_checked():
+    assert rig.launcher_argv({"hardware": "True", "live": "0"})[:1] == ["--hardware"]
+    with pytest.raises(ValueError, match="hardware"):
+        rig.launcher_argv({"hardware": "yes please"})
+
+
+def test_launch_part_hands_every_description_to_node():
+    """generate_launch_description (not run here) declares every argument and passes each node
+    description whole to launch_ros Node."""
+    tree = ast.parse(LAUNCH_FILE.read_text())
+    gen = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "generate_launch_description")
+    calls = [c for c in ast.walk(gen) if isinstance(c, ast.Call) and isinstance(c.func, ast.Name)]
+    node_calls = [c for c in calls if c.func.id == "Node"]
+    assert len(node_calls) == 1
+    (call,) = node_calls
+    assert not call.args and [k.arg for k in call.keywords] == [None, "output"]  # Node(**description, output=...)
+    declare = [c for c in calls if c.func.id == "DeclareLaunchArgument"]
+    assert declare and "ARGUMENTS" in ast.unparse(gen)
+    assert any(isinstance(c.func, ast.Name) and c.func.id == "node_descriptions" for c in calls)
+    imported = {a.name for n in ast.walk(gen) if isinstance(n, ast.ImportFrom) for a in n.names}
+    assert {"LaunchDescription", "DeclareLaunchArgument", "OpaqueFunction", "Node", "LaunchConfiguration"} <= imported
+
+
+def test_launch_file_is_installed():
+    share = launcher.share_dir("heli_bringup")
+    assert share is not None and (share / "launch" / "rig.launch.py").is_file()
