@@ -27,3 +27,14 @@ def test_yaml_matches_declared_defaults_and_table_4_6():
     g = gains_of(values, "yaw", drv)
     assert g.wrap and not gains_of(values, "roll", drv).wrap
     assert g.u_clamp_min == -g.u_clamp_max  # symmetric driver limits -> symmetric PID range
+
+
+def test_every_numeric_parameter_has_a_finite_range():
+    from heli_msgs_py.params import missing_ranges, range_of
+
+    specs = param_specs()
+    assert missing_ranges(specs) == []
+    for p in specs:
+        r = range_of(p)
+        if r is not None:
+            assert math.isfinite(r.lo) and math.isfinite(r.hi) and r.lo <= p.default <= r.hi, p.name

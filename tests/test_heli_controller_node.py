@@ -136,11 +136,11 @@ def test_live_parameters_rejection_and_stale_attitude(procs, probe):
 
     # rejected values return their reason; the old value stays and stays in use
     bad = [
-        ({"roll.p": -1.0}, "roll.p: must be >= 0"),
-        ({"roll.d": math.nan}, "roll.d: must be finite"),
+        ({"roll.p": -1.0}, "roll.p out of range Min: 0.0"),  # (rclpy checks the published range first)
+        ({"roll.d": math.nan}, "roll.d out of range"),
         ({"roll.i_clamp_min": 0.8}, "roll.i_clamp_min (0.8) > roll.i_clamp_max (0.5)"),
         ({"yaw.antiwindup_strategy": "legacy"}, "yaw.antiwindup_strategy: must be one of"),
-        ({"driver.pedal.min": 2.0}, "driver.pedal.min (2.0) > max (1.0)"),
+        ({"driver.pedal.min": 2.0}, "driver.pedal.min out of range"),
     ]
     assert probe.set_parameters(NODE, {"roll.i_clamp_max": 0.5})[0].successful  # (the service sets one at a time)
     for change, reason in bad:
@@ -150,7 +150,7 @@ def test_live_parameters_rejection_and_stale_attitude(procs, probe):
     assert now == {
         "roll.p": 10.0,
         "roll.d": 0.0,
-        "roll.i_clamp_min": -math.inf,
+        "roll.i_clamp_min": -1000.0,
         "yaw.antiwindup_strategy": "back_calculation",
         "driver.pedal.min": -1.0,
     }

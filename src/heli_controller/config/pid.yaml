@@ -3,6 +3,9 @@
 # (Ki = 0.01: no integral action) and yaw (Kd = 50: slowest mode -0.2 +- 0.4j rad/s); load
 # pid_tuned.yaml after this file for the gains that do (README.md, "Closed loop").
 # Use floats (30.0, not 30): the parameters are typed double.
+# Every numeric parameter has a finite range (README.md "Parameters"): gains [0, 1000],
+# clamps [-1000, 1000] PID units (+-1000 = no clamp), model inputs / driver limits and offsets
+# [-1, 1] (the servo travel), driver gains [-10, 10], time constants [0, 1000] s.
 # Frames: the PIDs work on FLU ZYX angles (attitude is FLU). The model inputs keep the
 # thesis' sign conventions (z-down pitch/yaw): the signs of driver.*.gain carry the
 # conversion (see src/heli_controller/README.md, 'Signs').
@@ -12,10 +15,10 @@
     roll.p: 50.0
     roll.i: 40.0
     roll.d: 10.0
-    roll.i_clamp_max: .inf
-    roll.i_clamp_min: -.inf
-    roll.u_clamp_max: .inf   # the driver limits below also bound the PID output
-    roll.u_clamp_min: -.inf
+    roll.i_clamp_max: 1000.0   # PID units, range [-1000, 1000]; +-1000 = no clamp (finite sentinel, no inf)
+    roll.i_clamp_min: -1000.0
+    roll.u_clamp_max: 1000.0   # the driver limits below also bound the PID output
+    roll.u_clamp_min: -1000.0
     roll.antiwindup_strategy: back_calculation   # none | back_calculation | conditional_integration
     roll.tracking_time_constant: 0.0   # s; 0 = sqrt(Kd/Ki)
     roll.error_deadband: 0.0
@@ -25,10 +28,10 @@
     pitch.p: 30.0
     pitch.i: 0.01
     pitch.d: 10.0
-    pitch.i_clamp_max: .inf
-    pitch.i_clamp_min: -.inf
-    pitch.u_clamp_max: .inf   # the driver limits below also bound the PID output
-    pitch.u_clamp_min: -.inf
+    pitch.i_clamp_max: 1000.0   # PID units, range [-1000, 1000]; +-1000 = no clamp (finite sentinel, no inf)
+    pitch.i_clamp_min: -1000.0
+    pitch.u_clamp_max: 1000.0   # the driver limits below also bound the PID output
+    pitch.u_clamp_min: -1000.0
     pitch.antiwindup_strategy: back_calculation   # none | back_calculation | conditional_integration
     pitch.tracking_time_constant: 0.0   # s; 0 = sqrt(Kd/Ki)
     pitch.error_deadband: 0.0
@@ -38,10 +41,10 @@
     yaw.p: 20.0
     yaw.i: 10.0
     yaw.d: 50.0
-    yaw.i_clamp_max: .inf
-    yaw.i_clamp_min: -.inf
-    yaw.u_clamp_max: .inf   # the driver limits below also bound the PID output
-    yaw.u_clamp_min: -.inf
+    yaw.i_clamp_max: 1000.0   # PID units, range [-1000, 1000]; +-1000 = no clamp (finite sentinel, no inf)
+    yaw.i_clamp_min: -1000.0
+    yaw.u_clamp_max: 1000.0   # the driver limits below also bound the PID output
+    yaw.u_clamp_min: -1000.0
     yaw.antiwindup_strategy: back_calculation   # none | back_calculation | conditional_integration
     yaw.tracking_time_constant: 0.0   # s; 0 = sqrt(Kd/Ki)
     yaw.error_deadband: 0.0
@@ -67,6 +70,7 @@
     driver.pedal.max: 1.0
     reference.profile: zero   # topic | zero | fig_4_13
     reference.start_time: -1.0   # ROS time s; < 0 = first attitude after selecting the profile
-    sample_period: 0.02   # s, 50 Hz
-    stale_samples: 3
-    diagnostics_period: 1.0
+    sample_period: 0.02   # s, 50 Hz; range [0.001, 1]
+    stale_samples: 3      # attitude older than 3 x sample_period on the node clock stops the output; [1, 1000]
+    stamp_window: 1.0     # s: attitude stamps further ahead of / behind the node clock are rejected; [0.01, 60]
+    diagnostics_period: 1.0   # s, steady clock; [0.05, 60]

@@ -17,6 +17,22 @@ from heli_controller.pid import PidGains
 from heli_msgs_py.channels import AXES
 
 INF = math.inf
+
+# Finite physical ranges of pid_node's numeric parameters (DESIGN.md: no accepted value may kill
+# the node or make its output non-finite). No +-inf anywhere: the "no clamp" default of the
+# i/u clamps is the finite sentinel +-CLAMP_LIMIT.
+GAIN_MAX = 1.0e3  # Kp (1/rad), Ki (1/(rad s)), Kd (s/rad); table 4.6 peaks at 50
+CLAMP_LIMIT = 1.0e3  # PID units: |i_clamp_*|, |u_clamp_*| <= this; +-CLAMP_LIMIT = no clamp in practice
+# (the driver limits bound the PID output to |c| <= (U limit + |offset|) / |gain|, 3.3 PID
+# units for roll with the default gain 0.3, far inside CLAMP_LIMIT). The model-input limits
+# (driver.collective, driver.*.min/max/offset) are the servo travel of heli_msgs_py.actuator_limits.
+DRIVER_GAIN_MAX = 10.0  # |driver.*.gain|, model input per PID output unit
+TIME_CONSTANT_MAX = 1.0e3  # s: tracking and derivative-filter time constants
+START_TIME_MAX = 1.0e10  # s of ROS time (sim time, or system time on hardware: year 2286)
+SAMPLE_PERIOD_RANGE = (1.0e-3, 1.0)  # s: 1 kHz .. 1 Hz attitude
+STALE_SAMPLES_RANGE = (1, 1000)
+DIAGNOSTICS_PERIOD_RANGE = (0.05, 60.0)  # s, steady clock
+
 # thesis table 4.6 (Kp, Ki, Kd) -- also in config/pid.yaml
 TABLE_4_6: dict[str, tuple[float, float, float]] = {"pitch": (30.0, 0.01, 10.0), "roll": (50.0, 40.0, 10.0), "yaw": (20.0, 10.0, 50.0)}
 

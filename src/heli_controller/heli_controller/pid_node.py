@@ -3,25 +3,48 @@
 Subscribes attitude (QuaternionStamped, FLU) and attitude_ref (Vector3Stamped, used when
 reference.profile = 'topic'); publishes actuator_cmd (stamped with the attitude stamp it
 answers), pid_state and /diagnostics. Parameters: see README.md and config/pid.yaml.
+
+Stamps and time (README.md "Stamps, time jumps, diagnostics"): an attitude stamped more than
+``stamp_window`` s ahead of or behind the node clock is rejected and counted (heli_msgs_py.stamps);
+a backward jump of the clock (rclpy jump callback) or a stamp regression restarts the PIDs and
+the stamp state, so the loop resumes on the next sample. /diagnostics runs on the steady clock.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections import Counter
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from heli_controller.config import TABLE_4_6, cross_check, driver_of, gains_of
-from heli_controller.driver import DRIVEN_CHANNELS, HOVER_COLLECTIVE, Channel, drive
+from heli_controller.config import (
+    CLAMP_LIMIT,
+    DIAGNOSTICS_PERIOD_RANGE,
+    DRIVER_GAIN_MAX,
+    GAIN_MAX,
+    SAMPLE_PERIOD_RANGE,
+    STALE_SAMPLES_RANGE,
+    START_TIME_MAX,
+    TABLE_4_6,
+    TIME_CONSTANT_MAX,
+    cross_check,
+    driver_of,
+    gains_of,
+)
+from heli_controller.control import NonFiniteOutput, control_step
+from heli_controller.driver import DRIVEN_CHANNELS, HOVER_COLLECTIVE, Channel
 from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, Pid
 from heli_controller.profiles import PROFILE_NAMES, PROFILES
-from heli_msgs_py import cdr, executor, topics
+from heli_msgs_py import actuator_limits, cdr, executor, stamps, topics
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import params as prm
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, AXES, pid_state_names
@@ -30,8 +53,11 @@ from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.quaternion import to_euler_zyx
 
-INF = math.inf
 QUAT_NORM_TOL = 1e-3  # |q| within 1 +- this is renormalised; further off is rejected
+STAMP_WINDOW = 1.0  # s: default accepted |attitude stamp - node clock|
+BACKWARD_JUMP = Duration(nanoseconds=-1)  # any backward step of the node clock restarts the loop
+REJECTIONS = ("bad_attitude", "stale_attitude", *stamps.REJECTED)
+RESTARTS = ("time_jump", stamps.REGRESSION, "reset")
 
 # driver defaults (config/pid.yaml): signs FLU -> thesis input conventions, see README.md
 DRIVER_DEFAULTS: dict[str, Channel] = {
@@ -41,60 +67,58 @@ DRIVER_DEFAULTS: dict[str, Channel] = {
 }
 
 
-def not_nan(v: Any) -> str | None:
-    """Reject NaN (clamps may be +-inf = no clamp)."""
-    return "must not be NaN" if isinstance(v, float) and math.isnan(v) else None
-
-
 def param_specs() -> list[prm.Param]:
-    """All parameters of pid_node with their defaults (= config/pid.yaml)."""
+    """All parameters of pid_node with their defaults (= config/pid.yaml) and finite ranges."""
+    gain, tc, clamp = prm.in_range(0.0, GAIN_MAX), prm.in_range(0.0, TIME_CONSTANT_MAX), prm.in_range(-CLAMP_LIMIT, CLAMP_LIMIT)
     specs: list[prm.Param] = []
     for a in AXES:
         kp, ki, kd = TABLE_4_6[a]
         specs += [
-            prm.Param(f"{a}.p", kp, f"{a} Kp (PID units / rad)", prm.nonneg),
-            prm.Param(f"{a}.i", ki, f"{a} Ki (PID units / (rad s))", prm.nonneg),
-            prm.Param(f"{a}.d", kd, f"{a} Kd (PID units s / rad)", prm.nonneg),
-            prm.Param(f"{a}.i_clamp_max", INF, f"{a} upper bound of the integral term (PID units; inf = none)", not_nan),
-            prm.Param(f"{a}.i_clamp_min", -INF, f"{a} lower bound of the integral term", not_nan),
-            prm.Param(f"{a}.u_clamp_max", INF, f"{a} upper bound of the PID output (also limited by the driver)", not_nan),
-            prm.Param(f"{a}.u_clamp_min", -INF, f"{a} lower bound of the PID output", not_nan),
+            prm.Param(f"{a}.p", kp, f"{a} Kp (PID units / rad)", gain),
+            prm.Param(f"{a}.i", ki, f"{a} Ki (PID units / (rad s))", gain),
+            prm.Param(f"{a}.d", kd, f"{a} Kd (PID units s / rad)", gain),
+            prm.Param(f"{a}.i_clamp_max", CLAMP_LIMIT, f"{a} upper bound of the integral term (PID units; {CLAMP_LIMIT:g} = none)", clamp),
+            prm.Param(f"{a}.i_clamp_min", -CLAMP_LIMIT, f"{a} lower bound of the integral term ({-CLAMP_LIMIT:g} = none)", clamp),
+            prm.Param(f"{a}.u_clamp_max", CLAMP_LIMIT, f"{a} upper bound of the PID output (also limited by the driver)", clamp),
+            prm.Param(f"{a}.u_clamp_min", -CLAMP_LIMIT, f"{a} lower bound of the PID output", clamp),
             prm.Param(
                 f"{a}.antiwindup_strategy",
                 "back_calculation",
                 f"{a}: one of {list(ANTIWINDUP_STRATEGIES)}",
                 prm.one_of(*ANTIWINDUP_STRATEGIES),
             ),
-            prm.Param(f"{a}.tracking_time_constant", 0.0, f"{a} back-calculation Tt, s (0 = sqrt(Kd/Ki))", prm.nonneg),
-            prm.Param(f"{a}.error_deadband", 0.0, f"{a}: |error| <= this (rad) does not integrate", prm.nonneg),
-            prm.Param(
-                f"{a}.derivative_filter_time_constant", 0.0, f"{a} first-order D filter tau, s (0 = eq. 2.21 difference)", prm.nonneg
-            ),
+            prm.Param(f"{a}.tracking_time_constant", 0.0, f"{a} back-calculation Tt, s (0 = sqrt(Kd/Ki))", tc),
+            prm.Param(f"{a}.error_deadband", 0.0, f"{a}: |error| <= this (rad) does not integrate", prm.in_range(0.0, math.pi)),
+            prm.Param(f"{a}.derivative_filter_time_constant", 0.0, f"{a} first-order D filter tau, s (0 = eq. 2.21 difference)", tc),
             prm.Param(f"{a}.derivative_on", "measurement", f"{a}: one of {list(DERIVATIVE_MODES)}", prm.one_of(*DERIVATIVE_MODES)),
         ]
-    specs.append(prm.Param("driver.collective", HOVER_COLLECTIVE, "U_col held constant (hover 0.018315)", prm.finite))
+    # model-input ranges: the servo travel (heli_msgs_py.actuator_limits, share/heli_msgs_py/config/actuator_limits.yaml)
+    lim = actuator_limits.load().as_dict()
+    specs.append(prm.Param("driver.collective", HOVER_COLLECTIVE, f"U_col held constant (hover 0.018315; servo travel {lim['collective']})",
+                           prm.in_range(*lim["collective"])))
     for ch in DRIVEN_CHANNELS:
         d = DRIVER_DEFAULTS[ch]
+        u = prm.in_range(*lim[ch])
         specs += [
-            prm.Param(f"driver.{ch}.gain", d.gain, f"{ch}: model input per PID output unit (sign = frame convention)", prm.finite),
-            prm.Param(f"driver.{ch}.offset", d.offset, f"{ch}: offset added after the gain (c[0] of eq. 2.21)", prm.finite),
-            prm.Param(f"driver.{ch}.min", d.min, f"{ch}: lower limit of the model input", prm.finite),
-            prm.Param(f"driver.{ch}.max", d.max, f"{ch}: upper limit of the model input", prm.finite),
-        ]
+            prm.Param(f"driver.{ch}.gain", d.gain, f"{ch}: model input per PID output unit (sign = frame convention)",
+                      prm.in_range(-DRIVER_GAIN_MAX, DRIVER_GAIN_MAX)),
+            prm.Param(f"driver.{ch}.offset", d.offset, f"{ch}: offset added after the gain (c[0] of eq. 2.21)", u),
+            prm.Param(f"driver.{ch}.min", d.min, f"{ch}: lower limit of the model input", u),
+            prm.Param(f"driver.{ch}.max", d.max, f"{ch}: upper limit of the model input", u),
+        ]  # fmt: skip
     specs += [
         prm.Param("reference.profile", "zero", f"reference source: one of {list(PROFILE_NAMES)}", prm.one_of(*PROFILE_NAMES)),
-        prm.Param(
-            "reference.start_time", -1.0, "ROS time (s) at which the profile starts; < 0 = first attitude after selection", prm.finite
-        ),
-        prm.Param("sample_period", 0.02, "nominal attitude period Ts (s): first-sample dt and stale window unit", prm.positive),
-        prm.Param(
-            "stale_samples",
-            3,
-            "attitude older than stale_samples * sample_period stops the output",
-            lambda v: None if v >= 1 else f"must be >= 1, got {v}",
-        ),
-        prm.Param("diagnostics_period", 1.0, "period of /diagnostics (s, ROS clock)", prm.positive),
-    ]
+        prm.Param("reference.start_time", -1.0, "ROS time (s) at which the profile starts; < 0 = first attitude after selection",
+                  prm.in_range(-1.0, START_TIME_MAX)),
+        prm.Param("sample_period", 0.02, "nominal attitude period Ts (s): first-sample dt, stale window unit, stale check timer",
+                  prm.in_range(*SAMPLE_PERIOD_RANGE)),
+        prm.Param("stale_samples", 3, "attitude older than stale_samples * sample_period (node clock) stops the output",
+                  prm.in_range(*STALE_SAMPLES_RANGE)),
+        prm.Param("stamp_window", STAMP_WINDOW, "s: attitude stamps further than this ahead of or behind the node clock are rejected",
+                  prm.in_range(*stamps.WINDOW_RANGE_S)),
+        prm.Param("diagnostics_period", 1.0, "period of /diagnostics (s, steady clock: also while sim time stands still)",
+                  prm.in_range(*DIAGNOSTICS_PERIOD_RANGE)),
+    ]  # fmt: skip
     return specs
 
 
@@ -107,13 +131,16 @@ class PidNode(Node):
         self.values = prm.declare(self, param_specs(), on_change=self._on_params, cross_check=cross_check)
         self.driver = driver_of(self.values)
         self.pids = {a: Pid(gains_of(self.values, a, self.driver)) for a in AXES}
+        self.gate = stamps.StampGate(round(self.values["stamp_window"] * 1e9))
         self.ref_topic = np.zeros(3)
         self.profile_start_ns: int | None = None
-        self.last_stamp_ns: int | None = None
         self.last_age_s = math.nan
         self.stale = False
-        self.samples = 0
+        self.received = 0  # attitude messages taken
+        self.samples = 0  # attitude samples answered
         self.commands = 0
+        self.wall_last_attitude: float | None = None  # time.monotonic() of the last attitude taken
+        self._win: tuple[Counter, int, int] = (Counter(), 0, 0)  # events, received, commands at the last diagnostics
         self.names = pid_state_names()
 
         self.pub_cmd = self.create_publisher(JointState, topics.ACTUATOR_CMD, PUBLISHER_QOS)
@@ -125,12 +152,25 @@ class PidNode(Node):
         self.create_subscription(QuaternionStamped, topics.ATTITUDE, self._on_attitude, RELIABLE_SUB_QOS, raw=True)
         self.create_subscription(Vector3Stamped, topics.ATTITUDE_REF, self._on_ref, RELIABLE_SUB_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
-        self._stale_timer = self.create_timer(self.values["sample_period"], self._check_stale)
-        self._diag_timer = self.create_timer(self.values["diagnostics_period"], self._publish_diag)
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._stale_timer = self.create_timer(self.values["sample_period"], self._check_stale)  # node (sim) clock
+        self._diag_timer = self.create_timer(self.values["diagnostics_period"], self._on_diag_timer, clock=self.steady)
+        self._jump = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=BACKWARD_JUMP, on_clock_change=True), post_callback=self._on_time_jump
+        )
         self.get_logger().info(
             f"pid_node up: profile={self.values['reference.profile']}, gains (p,i,d) = "
             + ", ".join(f"{a}=({g.p}, {g.i}, {g.d})" for a, g in ((a, p.gains) for a, p in self.pids.items()))
         )
+
+    def destroy_node(self) -> None:
+        """Unregister the jump callback, then the usual."""
+        self._jump.unregister()
+        super().destroy_node()
+
+    def _shutting_down(self, e: Exception) -> bool:
+        """True if ``e`` came from publishing while the context shuts down (SIGINT): not a fault."""
+        return not self.context.ok()
 
     # ---------------------------------------------------------------- parameters
     def _on_params(self, changed: dict[str, Any]) -> None:
@@ -140,12 +180,14 @@ class PidNode(Node):
             self.pids[a].set_gains(gains_of(self.values, a, self.driver))
         if "reference.profile" in changed or "reference.start_time" in changed:
             self.profile_start_ns = None
+        if "stamp_window" in changed:
+            self.gate.window_ns = round(changed["stamp_window"] * 1e9)
         if "sample_period" in changed:
-            self._stale_timer.cancel()
+            self.destroy_timer(self._stale_timer)
             self._stale_timer = self.create_timer(self.values["sample_period"], self._check_stale)
         if "diagnostics_period" in changed:
-            self._diag_timer.cancel()
-            self._diag_timer = self.create_timer(self.values["diagnostics_period"], self._publish_diag)
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = self.create_timer(self.values["diagnostics_period"], self._on_diag_timer, clock=self.steady)
         self.get_logger().info(f"parameters changed: {changed}")
 
     # ---------------------------------------------------------------- inputs
@@ -170,6 +212,15 @@ class PidNode(Node):
 
     def _on_attitude(self, data: bytes) -> None:
         try:
+            self._attitude(data)
+        except Exception as e:
+            if not self._shutting_down(e):
+                raise
+
+    def _attitude(self, data: bytes) -> None:
+        self.received += 1
+        self.wall_last_attitude = time.monotonic()
+        try:
             stamp_ns, q = cdr.quaternion_stamped_to_numpy(data)
         except cdr.CdrError as e:
             self.events.count("bad_attitude", f"malformed message: {e}")
@@ -178,44 +229,68 @@ class PidNode(Node):
         if not abs(n - 1.0) <= QUAT_NORM_TOL:
             self.events.count("bad_attitude", f"quaternion {q.tolist()} (|q| = {n:.6g})")
             return
-        rpy = to_euler_zyx(q / n, check=False)
         now_ns = self.get_clock().now().nanoseconds
         self.last_age_s = (now_ns - stamp_ns) * 1e-9
         window = self._window_ns()
-        if now_ns - stamp_ns > window:
+        if now_ns - stamp_ns > window:  # too old to act on: the output stops (the interface fails safe)
             self.events.count("stale_attitude", f"attitude stamp {stamp_ns * 1e-9:.3f} s is {self.last_age_s:.3f} s old")
             self._set_stale(True, f"attitude {self.last_age_s:.3f} s old")
             return
-        if self.last_stamp_ns is not None and stamp_ns <= self.last_stamp_ns:
-            self.events.count("out_of_order", f"stamp {stamp_ns} <= last {self.last_stamp_ns}")
-            return
-        dt_ns = None if self.last_stamp_ns is None else stamp_ns - self.last_stamp_ns
+        prev = self.gate.latest_ns
+        verdict = self.gate.check(stamp_ns, now_ns)
+        if verdict != stamps.ACCEPT:
+            self.events.count(verdict, self.gate.why(verdict, stamp_ns, now_ns))
+            if verdict != stamps.REGRESSION:
+                return
+            self._restart(verdict, "stamps went back: PIDs and stamp state restarted", keep_gate=True)
+            prev = None
+        dt_ns = None if prev is None else stamp_ns - prev
         if self.stale or (dt_ns is not None and dt_ns > window):
             self._resume()
             dt_ns = None
-        self.last_stamp_ns = stamp_ns
         dt = self.values["sample_period"] if dt_ns is None else dt_ns * 1e-9
-
-        ref = self._reference(stamp_ns)
-        outs = [self.pids[a].update(float(ref[i]), float(rpy[i]), dt) for i, a in enumerate(AXES)]
-        u, limited = drive(self.driver, *(o.output for o in outs))
-        self.pub_cmd.publish(self.t_cmd.message(stamp_ns, position=[float(x) for x in u]))
-        vals: list[float] = []
-        for o, lim in zip(outs, limited, strict=True):
-            v = o.values()
-            v[-1] = float(o.saturated or lim)
-            vals += v
-        self.pub_state.publish(self.t_state.message(stamp_ns, position=cdr.finite_or_nan(vals)))
+        rpy = to_euler_zyx(q / n, check=False)
+        try:
+            u, vals = control_step(self.pids, self.driver, self._reference(stamp_ns), rpy, dt)
+        except (NonFiniteOutput, ValueError) as e:  # never published: PIDs restart from zero
+            for p in self.pids.values():
+                p.reset()
+            self.events.count("nonfinite_output", f"{e}: not published, PIDs reset")
+            self.get_logger().error(f"{e}: not published, PIDs reset")
+            return
+        self.pub_cmd.publish(self.t_cmd.message(stamp_ns, position=u))
+        self.pub_state.publish(self.t_state.message(stamp_ns, position=vals))
         self.samples += 1
         self.commands += 1
 
-    # ---------------------------------------------------------------- staleness
+    # ---------------------------------------------------------------- staleness, restarts
     def _resume(self) -> None:
         """Attitude fresh again after a stale period: restart the PIDs from zero."""
         for p in self.pids.values():
             p.reset()
         self.events.count("resumed")
         self._set_stale(False, "attitude fresh again; PIDs reset")
+
+    def _restart(self, event: str, reason: str, keep_gate: bool = False, restart_profile: bool = True) -> None:
+        """Forget the PID and stamp state: the next in-window attitude starts a new run."""
+        for p in self.pids.values():
+            p.reset()
+        if not keep_gate:
+            self.gate.reset()
+        if restart_profile:
+            self.profile_start_ns = None
+        if event != stamps.REGRESSION:  # (the gate's verdict was counted by the caller)
+            self.events.count(event, reason)
+        self.get_logger().warn(f"{event}: {reason}")
+        self._set_stale(False, reason)
+
+    def _on_time_jump(self, jump: TimeJump) -> None:
+        """rclpy jump callback (node clock went back, or ROS time switched on/off)."""
+        try:
+            self._restart("time_jump", f"node clock jumped {jump.delta.nanoseconds * 1e-9:+.3f} s ({jump.clock_change.name})")
+        except Exception as e:  # a raising jump callback would stop rcl calling the timers' ones
+            if not self._shutting_down(e):
+                self.get_logger().error(f"time jump handling failed: {e!r}")
 
     def _set_stale(self, stale: bool, reason: str) -> None:
         if stale == self.stale:
@@ -229,39 +304,73 @@ class PidNode(Node):
         self._publish_diag()
 
     def _check_stale(self) -> None:
-        if self.last_stamp_ns is None:
+        last = self.gate.latest_ns
+        if last is None:
             return
         now_ns = self.get_clock().now().nanoseconds
-        if now_ns - self.last_stamp_ns > self._window_ns():
-            self._set_stale(True, f"no attitude for {(now_ns - self.last_stamp_ns) * 1e-9:.3f} s")
+        if now_ns - last > self._window_ns():
+            try:
+                self._set_stale(True, f"no attitude for {(now_ns - last) * 1e-9:.3f} s")
+            except Exception as e:
+                if not self._shutting_down(e):
+                    raise
 
     # ---------------------------------------------------------------- services / diagnostics
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        for p in self.pids.values():
-            p.reset()
-        self.events.count("reset")
+        self._restart("reset", "~/reset: integrators, derivative history and stamp state reset", restart_profile=False)
         self._publish_diag()
-        res.success, res.message = True, "integrators and derivative history reset"
+        res.success, res.message = True, "integrators, derivative history and stamp state reset: the next attitude starts a new run"
         return res
 
-    def _publish_diag(self) -> None:
-        if self.last_stamp_ns is None:
-            level, message = diag.WARN, "waiting for attitude"
-        elif self.stale:
-            level, message = diag.ERROR, "attitude stale: output stopped"
-        else:
-            level, message = diag.OK, "running"
+    def _on_diag_timer(self) -> None:
+        try:
+            self._publish_diag(roll=True)
+        except Exception as e:
+            if not self._shutting_down(e):
+                raise
+
+    def health(self) -> tuple[int, str]:
+        """(level, message) over the current diagnostics window (README.md "Diagnostics levels")."""
+        ev0, rx0, cmd0 = self._win
+        d = {k: self.events[k] - ev0[k] for k in (*REJECTIONS, *RESTARTS, "nonfinite_output")}
+        rx, cmds = self.received - rx0, self.commands - cmd0
+        rejected = {k: d[k] for k in REJECTIONS if d[k]}
+        restarted = {k: d[k] for k in RESTARTS if d[k]}
+        if d["nonfinite_output"]:
+            return diag.ERROR, f"non-finite PID output x{d['nonfinite_output']}: not published, PIDs reset"
+        if self.stale:
+            return diag.ERROR, "attitude stale: output stopped"
+        if rx and not cmds:
+            return diag.ERROR, f"output stopped: {rx} attitudes, none answered (rejected {rejected})"
+        if self.commands == 0:
+            return diag.WARN, "waiting for attitude"
+        if not rx:
+            idle = math.inf if self.wall_last_attitude is None else time.monotonic() - self.wall_last_attitude
+            return diag.WARN, f"waiting: no attitude for {idle:.1f} s"
+        if rejected:
+            return diag.WARN, f"running, rejecting attitudes {rejected}"
+        if restarted:
+            return diag.WARN, f"running, restarted {restarted}"
+        return diag.OK, "running"
+
+    def _publish_diag(self, roll: bool = False) -> None:
+        """Publish /diagnostics; ``roll``: the timer's call, which starts the next window."""
+        level, message = self.health()
         values: dict[str, object] = {
-            "state": "stale" if self.stale else ("waiting" if self.last_stamp_ns is None else "running"),
+            "state": "stale" if self.stale else ("waiting" if self.commands == 0 else "running"),
+            "received": self.received,
             "samples": self.samples,
             "commands": self.commands,
             "last_attitude_age_s": self.last_age_s,
             "profile": self.values["reference.profile"],
+            "stamp_window_s": self.gate.window_ns * 1e-9,
         }
-        for k in ("stale", "stale_attitude", "bad_attitude", "out_of_order", "bad_reference", "resumed", "reset"):
+        for k in ("stale", *REJECTIONS, "bad_reference", "resumed", *RESTARTS, "nonfinite_output"):
             values[k] = self.events[k]
         for k, r in self.events.last_reason.items():
             values[f"last_reason.{k}"] = r
+        if roll:
+            self._win = (Counter(self.events), self.received, self.commands)
         st = diag.status(f"{self.get_name()}: controller", "heli_controller", level, message, values)
         self.pub_diag.publish(diag.array(self.get_clock().now().nanoseconds, [st]))
 

@@ -1,0 +1,37 @@
+"""One controller sample: the three PIDs + the output driver (fig. 4.12), finite or nothing; no ROS.
+
+pid_node publishes what :func:`control_step` returns and nothing when it raises
+:class:`NonFiniteOutput` (DESIGN.md: no parameter value or input may produce non-finite output).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+from heli_controller.driver import DriverConfig, drive
+from heli_controller.pid import Pid
+from heli_msgs_py.channels import AXES
+
+
+class NonFiniteOutput(ArithmeticError):
+    """A command or PID state value of this sample is NaN or infinite (nothing may be published)."""
+
+
+def control_step(
+    pids: Mapping[str, Pid], driver: DriverConfig, ref: Sequence[float], rpy: Sequence[float], dt: float
+) -> tuple[list[float], list[float]]:
+    """PIDs on FLU ZYX angles (rad) with sample time ``dt`` (s) -> (u = [U_col, U_lat, U_lon, U_ped],
+    pid_state values in channels.pid_state_names() order). Raises NonFiniteOutput (PID state is then
+    unreliable: the caller resets the PIDs)."""
+    outs = [pids[a].update(float(ref[i]), float(rpy[i]), dt) for i, a in enumerate(AXES)]
+    u, limited = drive(driver, *(o.output for o in outs))
+    vals: list[float] = []
+    for o, lim in zip(outs, limited, strict=True):
+        v = o.values()
+        v[-1] = float(o.saturated or lim)
+        vals += v
+    cmd = [float(x) for x in u]
+    if not all(map(math.isfinite, cmd)) or not all(map(math.isfinite, vals)):
+        raise NonFiniteOutput(f"non-finite output: u = {cmd}, PID outputs {[o.output for o in outs]}")
+    return cmd, vals
