@@ -189,19 +189,19 @@ def test_truth_commands_failsafe_latch_and_shutdown(procs, probe, tmp_path):
     t = wait_for(lambda: (latest_status(diags, ": timing") or {}).get("on_time_share") and latest_status(diags, ": timing"), 10, "timing")
     assert float(t["commands_total"]) > 0 and 0.0 <= float(t["on_time_share"]) <= 1.0 and float(t["latency_ms_max"]) > 0
 
-    # 3. commands stop -> fail-safe reaches the emulator within 3 sample periods
+    # 3. commands stop -> fail-safe reaches the emulator after failsafe.timeout_samples (5) sample periods
     ctl["send"] = False
     wait_for(lambda: (rows := read_csv(tmp_path / "cmds.csv")) and rows[-1]["line"] == NEUTRAL, 10, "fail-safe line")
     rows = read_csv(tmp_path / "cmds.csv")
     last_cmd = max(i for i, r in enumerate(rows) if r["line"] == want)
     first_fs = next(i for i in range(last_cmd, len(rows)) if rows[i]["line"] == NEUTRAL)
     gap = int(rows[first_fs]["last_sample_index"]) - int(rows[last_cmd]["last_sample_index"])
-    # node side (deterministic): tripped on the 3rd sample without a command
+    # node side: tripped on the command watchdog (100 ms of wall time without a valid command)
     fs = wait_for(lambda: (x := latest_status(diags, ": fail-safe")) and x["state"] == "tripped" and x, 5, "tripped state")
-    assert fs["missed_samples"] == "3" and int(fs["trips"]) >= 1
-    # device side: 3 sample periods on a quiet host; up to 2 more periods of host / emulator scheduling lag
-    # are tolerated (4 and 5 observed at load average 3-6 on this shared 2-core machine)
-    assert 1 <= gap <= 5, f"fail-safe {gap} sample periods after the last command"
+    assert fs["reason"].startswith("no valid command") and int(fs["trips.command_timeout"]) >= 1
+    # device side: 5 sample periods on a quiet host; a late last command or host / emulator
+    # scheduling lag on this shared 2-core machine moves it by a few
+    assert 3 <= gap <= 9, f"fail-safe {gap} sample periods after the last command"
     print(f"fail-safe reached the device {gap} sample periods after the last command")
 
     # 4. commands resume: latched, servos stay neutral until ~/clear_failsafe

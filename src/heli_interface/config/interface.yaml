@@ -9,11 +9,13 @@
     angular_velocity_stddev: 0.0066    # rad/s (ITG-3200 0.38 deg/s rms)
     magnetic_field_stddev: 3.0e-7      # T (HMC5843 ~3 mGa)
     calibration_file: ""            # YAML written by `calibrate`; empty = datasheet gains, zero bias
-    rate_hz: 50.0
+    rate_hz: 50.0                   # Hz; the fail-safe timeout is failsafe.timeout_samples / rate_hz
     publish_raw_counts: true
     diagnostics_period_s: 1.0
-    failsafe.timeout_samples: 3
+    failsafe.timeout_samples: 5     # 5 periods = 100 ms at 50 Hz without a valid sample / command -> latched
     failsafe.start_latched: false
+    command.stamp_max_age_s: 0.1    # accept command stamps in [latest sample - 0.1 s, latest sample + 0.02 s]
+    command.stamp_max_lead_s: 0.02
     serial.port: /dev/ttyUSB0
     serial.baud: 115200
     serial.channel_order: [esc, collective_servo, lateral_servo, longitudinal_servo, tail_servo]

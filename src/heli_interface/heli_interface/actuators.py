@@ -42,6 +42,7 @@ DEFAULT_SOURCES = {
     "tail_servo": "pedal",
 }
 SERVO_RANGE_DEG = 180.0
+PULSE_RANGE_US = (400.0, 2600.0)  # widest RC servo / ESC pulse, us (standard 1000..2000, extended 500..2500)
 
 
 class ConfigError(ValueError):
@@ -72,8 +73,9 @@ class ServoConfig:
             raise ConfigError(
                 f"{name}: need 0 <= min_deg <= centre_deg <= max_deg <= 180, got {self.min_deg}, {self.centre_deg}, {self.max_deg}"
             )
-        if not 0.0 < self.pulse_min_us < self.pulse_max_us < 20000.0:
-            raise ConfigError(f"{name}: need 0 < pulse_min_us < pulse_max_us < 20000")
+        lo, hi = PULSE_RANGE_US
+        if not lo <= self.pulse_min_us < self.pulse_max_us <= hi:
+            raise ConfigError(f"{name}: need {lo:g} <= pulse_min_us < pulse_max_us <= {hi:g}")
         if not 0 <= self.pca9685_channel <= 15:
             raise ConfigError(f"{name}.pca9685_channel must be 0..15")
 
@@ -103,8 +105,9 @@ class EscConfig:
             raise ConfigError(f"esc: need 0 <= idle_throttle <= run_throttle <= 1, got {self.idle_throttle}, {self.run_throttle}")
         if self.arm_s < 0 or self.ramp_per_s <= 0:
             raise ConfigError("esc: arm_s must be >= 0 and ramp_per_s > 0")
-        if not 0.0 < self.pulse_min_us < self.pulse_max_us < 20000.0:
-            raise ConfigError("esc: need 0 < pulse_min_us < pulse_max_us < 20000")
+        lo, hi = PULSE_RANGE_US
+        if not lo <= self.pulse_min_us < self.pulse_max_us <= hi:
+            raise ConfigError(f"esc: need {lo:g} <= pulse_min_us < pulse_max_us <= {hi:g}")
         if not 0 <= self.pca9685_channel <= 15:
             raise ConfigError("esc.pca9685_channel must be 0..15")
 

@@ -23,13 +23,13 @@ from std_srvs.srv import Trigger
 from heli_interface import actuators as act
 from heli_interface.protocol import CommandFormat, ParseError, parse_sample
 from heli_interface.timing import TimingStats
-from heli_interface.watchdog import Watchdog
+from heli_interface.watchdog import CLEARED, TRIPPED, WAITING, Watchdog, stamp_verdict
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import executor, topics
 from heli_msgs_py.convert import CommandError, command_to_numpy, imu_msg, mag_msg
 from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.frames import IMU_FRAME
-from heli_msgs_py.params import Param, declare, in_range, nonneg, one_of, positive
+from heli_msgs_py.params import Param, declare, frame_id, in_range, one_of, text
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import RAW_FIELDS, CalibrationError, Sen10724Calibration
 
@@ -37,6 +37,9 @@ from heli_msgs_py.sen10724 import RAW_FIELDS, CalibrationError, Sen10724Calibrat
 def _cal_check(v: str) -> str | None:
     if not v:
         return None
+    r = text(4096)(v)
+    if r:
+        return r
     try:
         Sen10724Calibration.load_yaml(v)
     except (OSError, CalibrationError, ValueError) as e:
@@ -48,6 +51,21 @@ def _order_check(v: list[str]) -> str | None:
     return None if sorted(v) == sorted(act.OUTPUT_CHANNELS) else f"must be a permutation of {list(act.OUTPUT_CHANNELS)}, got {list(v)}"
 
 
+_SEPARATOR_MAX = 3  # characters: a 5-field line stays short and "dd.dd" fields stay unambiguous
+
+
+def _separator_check(v: str) -> str | None:
+    """Printable ASCII, at most a few characters, no digit / '.' (they belong to the dd.dd fields)."""
+    r = text(_SEPARATOR_MAX, forbid="0123456789.", allow_empty=True)(v)
+    if r:
+        return r
+    return None if v.isascii() else f"must be ASCII, got {v!r}"
+
+
+def _bus_check(v: str) -> str | None:
+    return None if v == "fake" or (v.isdigit() and 0 <= int(v) <= 255) else f"must be a bus number 0..255 or 'fake', got {v[:32]!r}"
+
+
 def _specs() -> list[Param]:
     s = [
         Param(
@@ -57,49 +75,58 @@ def _specs() -> list[Param]:
             one_of("serial", "i2c"),
             read_only=True,
         ),
-        Param("frame_id", IMU_FRAME, "header.frame_id of imu/data_raw and imu/mag (REP-145)"),
-        Param("linear_acceleration_stddev", 0.04, "m/s^2, fills linear_acceleration_covariance diagonal", nonneg),
-        Param("angular_velocity_stddev", 0.0066, "rad/s, fills angular_velocity_covariance diagonal", nonneg),
-        Param("magnetic_field_stddev", 3.0e-7, "T, fills magnetic_field_covariance diagonal", nonneg),
+        Param("frame_id", IMU_FRAME, "header.frame_id of imu/data_raw and imu/mag (REP-145)", frame_id),
+        Param("linear_acceleration_stddev", 0.04, "m/s^2, fills linear_acceleration_covariance diagonal", in_range(0.0, 50.0)),
+        Param("angular_velocity_stddev", 0.0066, "rad/s, fills angular_velocity_covariance diagonal", in_range(0.0, 5.0)),
+        Param("magnetic_field_stddev", 3.0e-7, "T, fills magnetic_field_covariance diagonal", in_range(0.0, 1.0e-3)),
         Param("calibration_file", "", "YAML with a 'calibration' mapping (Sen10724Calibration); empty: datasheet gains", _cal_check),
-        Param("rate_hz", 50.0, "sample rate: i2c read timer; serial nominal period for jitter", in_range(1.0, 1000.0)),
+        Param("rate_hz", 50.0, "sample rate, Hz: i2c read timer; serial nominal period (jitter, fail-safe timeout)", in_range(1.0, 500.0)),
         Param("publish_raw_counts", True, "publish imu/raw_counts (std_msgs/Int32MultiArray) for calibrate"),
-        Param("diagnostics_period_s", 1.0, "s between /diagnostics messages", positive),
-        Param("failsafe.timeout_samples", 3, "trip on the N-th consecutive sample without a valid command", in_range(2, 1000)),
+        Param("diagnostics_period_s", 1.0, "s between /diagnostics messages", in_range(0.05, 60.0)),
+        Param(
+            "failsafe.timeout_samples",
+            5,
+            "latch the fail-safe after this many sample periods without a valid sample or (outputs live) a valid command",
+            in_range(2, 50),
+        ),
         Param("failsafe.start_latched", False, "start tripped: an operator must clear before the first command acts", read_only=True),
-        Param("serial.port", "/dev/ttyUSB0", "serial device (or the firmware emulator's --link)", read_only=True),
-        Param("serial.baud", 115200, "baud rate (8N1)", positive, read_only=True),
+        Param("command.stamp_max_age_s", 0.1, "s: reject a command stamped older than the latest sample minus this", in_range(0.001, 10.0)),
+        Param("command.stamp_max_lead_s", 0.02, "s: reject a command stamped later than the latest sample plus this", in_range(0.0, 1.0)),
+        Param("serial.port", "/dev/ttyUSB0", "serial device (or the firmware emulator's --link)", text(4096), read_only=True),
+        Param("serial.baud", 115200, "baud rate (8N1)", in_range(300, 4_000_000), read_only=True),
         Param(
             "serial.channel_order", list(act.DEFAULT_WIRE_ORDER), "output channel of each 'dd.dd' command field (table 3.2)", _order_check
         ),
-        Param("serial.separator", "", "string between command fields (thesis: none)"),
-        Param("serial.reconnect_backoff_max_s", 0.5, "max s between reopen attempts of a vanished port", positive, read_only=True),
-        Param("i2c.bus", "1", "I2C bus number (/dev/i2c-N) or 'fake' (register-level simulation)", read_only=True),
+        Param("serial.separator", "", f"between command fields (thesis: none; <= {_SEPARATOR_MAX} printable chars)", _separator_check),
+        Param(
+            "serial.reconnect_backoff_max_s", 0.5, "max s between reopen attempts of a vanished port", in_range(0.05, 10.0), read_only=True
+        ),
+        Param("i2c.bus", "1", "I2C bus number (/dev/i2c-N) or 'fake' (register-level simulation)", _bus_check, read_only=True),
         Param("i2c.block_read", True, "3 block reads per sample (false: 18 byte reads as annex II)"),
         Param("i2c.pca9685_address", 0x40, "PCA9685 7-bit address", in_range(0x03, 0x77), read_only=True),
         Param("i2c.pwm_hz", 50.0, "servo PWM frequency, Hz", in_range(24.0, 1526.0), read_only=True),
-        Param("i2c.osc_hz", 25e6, "PCA9685 oscillator, Hz (calibrate against a scope)", positive, read_only=True),
+        Param("i2c.osc_hz", 25e6, "PCA9685 oscillator, Hz (calibrate against a scope)", in_range(1.0e6, 50.0e6), read_only=True),
     ]
     default = act.ServoConfig(source="collective")
     for ch in act.SERVO_CHANNELS:
         s += [
             Param(f"{ch}.source", act.DEFAULT_SOURCES[ch], f"model input driving {ch}", one_of(*act.ACTUATOR_CHANNELS)),
-            Param(f"{ch}.centre_deg", default.centre_deg, "servo angle at U = 0 (and in fail-safe), deg"),
-            Param(f"{ch}.gain_deg", default.gain_deg, "deg per unit U (sign = direction)"),
-            Param(f"{ch}.min_deg", default.min_deg, "lower clamp, deg"),
-            Param(f"{ch}.max_deg", default.max_deg, "upper clamp, deg"),
-            Param(f"{ch}.pulse_min_us", default.pulse_min_us, "pulse at 0 deg, us"),
-            Param(f"{ch}.pulse_max_us", default.pulse_max_us, "pulse at 180 deg, us"),
+            Param(f"{ch}.centre_deg", default.centre_deg, "servo angle at U = 0 (and in fail-safe), deg", in_range(0.0, 180.0)),
+            Param(f"{ch}.gain_deg", default.gain_deg, "deg per unit U (sign = direction)", in_range(-180.0, 180.0)),
+            Param(f"{ch}.min_deg", default.min_deg, "lower clamp, deg", in_range(0.0, 180.0)),
+            Param(f"{ch}.max_deg", default.max_deg, "upper clamp, deg", in_range(0.0, 180.0)),
+            Param(f"{ch}.pulse_min_us", default.pulse_min_us, "pulse at 0 deg, us", in_range(*act.PULSE_RANGE_US)),
+            Param(f"{ch}.pulse_max_us", default.pulse_max_us, "pulse at 180 deg, us", in_range(*act.PULSE_RANGE_US)),
             Param(f"{ch}.pca9685_channel", act.SERVO_CHANNELS.index(ch), "PCA9685 output (i2c backend)", in_range(0, 15)),
         ]
     e = act.EscConfig()
     s += [
         Param("esc.idle_throttle", e.idle_throttle, "throttle while disarmed / fail-safe, 0..1", in_range(0.0, 1.0)),
         Param("esc.run_throttle", e.run_throttle, "throttle once armed (constant rotor speed), 0..1", in_range(0.0, 1.0)),
-        Param("esc.arm_s", e.arm_s, "s of idle pulse before the ramp (ESC arming)", nonneg),
-        Param("esc.ramp_per_s", e.ramp_per_s, "throttle ramp, 1/s", positive),
-        Param("esc.pulse_min_us", e.pulse_min_us, "pulse at throttle 0, us"),
-        Param("esc.pulse_max_us", e.pulse_max_us, "pulse at throttle 1, us"),
+        Param("esc.arm_s", e.arm_s, "s of idle pulse before the ramp (ESC arming)", in_range(0.0, 30.0)),
+        Param("esc.ramp_per_s", e.ramp_per_s, "throttle ramp, 1/s", in_range(0.01, 10.0)),
+        Param("esc.pulse_min_us", e.pulse_min_us, "pulse at throttle 0, us", in_range(*act.PULSE_RANGE_US)),
+        Param("esc.pulse_max_us", e.pulse_max_us, "pulse at throttle 1, us", in_range(*act.PULSE_RANGE_US)),
         Param("esc.pca9685_channel", e.pca9685_channel, "PCA9685 output (i2c backend)", in_range(0, 15)),
     ]
     return s
@@ -123,25 +150,40 @@ def _act_values(values: dict[str, Any]) -> dict[str, Any]:
 
 
 class InterfaceNode(Node):
-    """Thin ROS shell around the protocol / actuator / watchdog / timing cores."""
+    """Thin ROS shell around the protocol / actuator / watchdog / timing cores.
+
+    Threads: the executor (actuator_cmd, ~/clear_failsafe, parameters, /diagnostics timer,
+    the i2c read timer), the serial reader (samples), and the supervisor, which trips the
+    fail-safe at its deadline even when no sample comes, keeps a neutral line per period on
+    the wire while the outputs are not live, and sends the neutral line first on shutdown.
+    ``self.lock`` (re-entrant) guards the watchdog, the ESC, the mapper and every write.
+    """
 
     def __init__(self) -> None:
         super().__init__(topics.INTERFACE_NODE, namespace=topics.NAMESPACE)
-        self.p = declare(self, _specs(), on_change=self._on_params, cross_check=_mapper_check)
-        self.lock = threading.Lock()
+        self.lock = threading.RLock()
         self.events = EventCounter()
+        self._final = False  # shutdown began: only neutral lines go out from now on
+        self._running = True
+        self._wake = threading.Event()
+        self._diag_now = False
+        self.p = declare(self, _specs(), on_change=self._on_params, cross_check=_mapper_check)
         self.cal = Sen10724Calibration.load_yaml(self.p["calibration_file"]) if self.p["calibration_file"] else Sen10724Calibration()
         self.mapper = act.from_params(_act_values(self.p))
         self.esc = act.EscArming(self.mapper.esc)
         self.cmd_fmt = CommandFormat(tuple(self.p["serial.channel_order"]), self.p["serial.separator"])
-        self.watchdog = Watchdog(int(self.p["failsafe.timeout_samples"]), bool(self.p["failsafe.start_latched"]))
         self.period_s = 1.0 / float(self.p["rate_hz"])
+        self.watchdog = Watchdog(int(self.p["failsafe.timeout_samples"]), self.period_s, bool(self.p["failsafe.start_latched"]))
         self.timing = TimingStats(int(self.period_s * 1e9))
         self.last_u: np.ndarray | None = None
         self.last_outputs: act.Outputs = self.mapper.neutral()
+        self.latest_stamp_ns: int | None = None  # ROS stamp of the latest valid sample
         self.samples_ok = 0
         self.frames_sent = 0
         self.failsafe_frames = 0
+        self._last_tx_ns = 0
+        self._up_since_ns = time.monotonic_ns()  # link up (opened / initialised) since
+        self._diag_prev: dict[str, int] = {}
 
         self.pub_imu = self.create_publisher(Imu, topics.IMU_RAW, PUBLISHER_QOS)
         self.pub_mag = self.create_publisher(MagneticField, topics.MAG, PUBLISHER_QOS)
@@ -154,7 +196,8 @@ class InterfaceNode(Node):
         self.backend = self.p["backend"]
         self.link = None
         self.i2c = None
-        self._running = True
+        self.reader: threading.Thread | None = None
+        self._i2c_timer = None
         self._i2c_next_init = 0.0
         self._i2c_backoff = 0.05
         if self.backend == "serial":
@@ -163,17 +206,24 @@ class InterfaceNode(Node):
             self.link = SerialLink(
                 self.p["serial.port"], int(self.p["serial.baud"]), backoff_max_s=float(self.p["serial.reconnect_backoff_max_s"])
             )
-            self.link.on_reopen = self.timing.reset_period
+            self.link.on_reopen = self._on_reopen
+            self.link.on_error = self._link_error
             self.reader = threading.Thread(target=self._serial_loop, name="serial_reader", daemon=True)
             self.reader.start()
         else:
             self.i2c = self._make_i2c()
-            self.create_timer(self.period_s, self._i2c_tick)
-        self.create_timer(float(self.p["diagnostics_period_s"]), self._publish_diagnostics)
-        self.get_logger().info(f"interface ({self.backend}) up; calibration: {self.p['calibration_file'] or 'datasheet defaults'}")
+            self._i2c_timer = self.create_timer(self.period_s, self._i2c_tick)
+        self._diag_timer = self.create_timer(float(self.p["diagnostics_period_s"]), self._publish_diagnostics)
+        self.supervisor = threading.Thread(target=self._supervise, name="failsafe_supervisor", daemon=True)
+        self.supervisor.start()
+        self.get_logger().info(
+            f"interface ({self.backend}) up; calibration: {self.p['calibration_file'] or 'datasheet defaults'}; "
+            f"fail-safe after {self.watchdog.timeout_samples} periods ({self.watchdog.timeout_ns / 1e6:.0f} ms)"
+        )
 
     # --- parameters -----------------------------------------------------------------------
     def _on_params(self, changed: dict[str, Any]) -> None:
+        """Accepted changes act at once (post-set callback, executor thread)."""
         with self.lock:
             if "calibration_file" in changed:
                 v = changed["calibration_file"]
@@ -183,8 +233,19 @@ class InterfaceNode(Node):
                 self.esc.cfg = self.mapper.esc
             if "serial.channel_order" in changed or "serial.separator" in changed:
                 self.cmd_fmt = CommandFormat(tuple(self.p["serial.channel_order"]), self.p["serial.separator"])
-            if "failsafe.timeout_samples" in changed:
-                self.watchdog.timeout_samples = int(changed["failsafe.timeout_samples"])
+            if "rate_hz" in changed or "failsafe.timeout_samples" in changed:
+                self.period_s = 1.0 / float(self.p["rate_hz"])
+                self.watchdog.set_timing(int(self.p["failsafe.timeout_samples"]), self.period_s)
+                self.timing.nominal = int(self.period_s * 1e9)
+                if self._i2c_timer is not None:
+                    self._i2c_timer.timer_period_ns = int(self.period_s * 1e9)
+                    self._i2c_timer.reset()
+            if "i2c.block_read" in changed and self.i2c is not None:
+                self.i2c.block_read = bool(changed["i2c.block_read"])
+        if "diagnostics_period_s" in changed:
+            self._diag_timer.timer_period_ns = int(float(changed["diagnostics_period_s"]) * 1e9)
+            self._diag_timer.reset()
+        self._wake.set()  # the supervisor re-reads the deadlines
 
     # --- backends ---------------------------------------------------------------------------
     def _make_i2c(self) -> Any:
@@ -212,10 +273,33 @@ class InterfaceNode(Node):
             float(self.p["i2c.osc_hz"]),
         )
 
+    def _link_up(self) -> bool:
+        if self.link is not None:
+            return self.link.is_open
+        return self._i2c_next_init < 0
+
+    def _on_reopen(self) -> None:
+        """The port is back (reader thread): stay latched, put the neutral line on the wire at once."""
+        self.timing.reset_period()
+        with self.lock:
+            self._up_since_ns = time.monotonic_ns()
+            self._send(self.mapper.neutral(), neutral=True)
+
+    def _link_error(self, why: str) -> None:
+        """Port vanished, read or write error (any thread): latch if the outputs were live."""
+        with self.lock:
+            self.events.count("link_errors", why)
+            if self.watchdog.on_link_error(time.monotonic_ns(), why):
+                self._tripped()
+
     def _serial_loop(self) -> None:
         assert self.link is not None
         while self._running:
-            for ln in self.link.poll():
+            lines = self.link.poll()
+            if not self.context.ok():
+                self._go_final()  # SIGINT / SIGTERM: neutral first, before anything else
+                return
+            for ln in lines:
                 try:
                     raw = parse_sample(ln.data)
                 except ParseError as e:
@@ -235,9 +319,11 @@ class InterfaceNode(Node):
         if self._i2c_next_init >= 0 and now >= self._i2c_next_init:
             try:
                 self.i2c.init()
-                self._i2c_next_init = -1.0
-                self._i2c_backoff = 0.05
-                self.i2c.write_pulses(self.mapper.pca9685_pulses(self.mapper.neutral()))
+                with self.lock:
+                    self._i2c_next_init = -1.0
+                    self._i2c_backoff = 0.05
+                    self._up_since_ns = time.monotonic_ns()
+                    self._send(self.mapper.neutral(), neutral=True)
             except (OSError, RuntimeError) as e:
                 self.events.count("i2c_init_failures", str(e))
                 self._i2c_next_init = now + self._i2c_backoff
@@ -250,49 +336,123 @@ class InterfaceNode(Node):
             raw = self.i2c.read()
         except OSError as e:
             self.events.count("i2c_read_errors", str(e))
+            self._link_error(f"I2C read failed: {e}")
             if self.events["i2c_read_errors"] % 5 == 0:
                 self._i2c_next_init = now  # several errors: re-init the devices
             return
         self._on_sample(raw, time.monotonic_ns() - t0)
 
-    def _send(self, out: act.Outputs) -> None:
-        """Send one actuator frame to the device (caller holds the lock)."""
+    def _send(self, out: act.Outputs, neutral: bool = False) -> bool:
+        """Send one actuator frame to the device (caller holds the lock); after shutdown
+        began only the neutral frame goes out. A failed write reports a link error."""
+        if self._final and not neutral:
+            return False
         self.last_outputs = out
-        try:
-            if self.link is not None:
-                if self.link.write_line(self.cmd_fmt.format(out.percent)):
-                    self.frames_sent += 1
-            elif self.i2c is not None and self._i2c_next_init < 0:
+        ok = False
+        if self.link is not None:
+            try:
+                line = self.cmd_fmt.format(out.percent)
+            except (KeyError, ValueError) as e:
+                self.events.count("output_errors", str(e))
+                return False
+            ok = self.link.write_line(line)  # a failure calls _link_error (re-entrant lock)
+        elif self.i2c is not None and self._i2c_next_init < 0:
+            try:
                 self.i2c.write_pulses(self.mapper.pca9685_pulses(out))
-                self.frames_sent += 1
-        except (OSError, ValueError) as e:
-            self.events.count("output_errors", str(e))
+                ok = True
+            except (OSError, ValueError) as e:
+                self.events.count("output_errors", str(e))
+                self._link_error(f"PCA9685 write failed: {e}")
+        if ok:
+            self.frames_sent += 1
+            self._last_tx_ns = time.monotonic_ns()
+        return ok
+
+    def _send_neutral(self) -> None:
+        self.esc.update(0.0, False)
+        if self._send(self.mapper.neutral(), neutral=True):
+            self.failsafe_frames += 1
+
+    def _tripped(self) -> None:
+        """The watchdog just latched (caller holds the lock): neutral on the wire at once."""
+        wd = self.watchdog
+        self.events.count("failsafe_trips", wd.reason)
+        self._send_neutral()
+        self.get_logger().error(
+            f"FAIL-SAFE: {wd.reason}: neutral servos, idle throttle; call ~/clear_failsafe, then fresh commands re-arm the ESC"
+        )
+        self._diag_now = True
+        self._wake.set()
+
+    def _go_final(self) -> None:
+        """Shutdown: neutral line first; from now on nothing else reaches the device."""
+        with self.lock:
+            if self._final:
+                return
+            self._final = True
+            self._send_neutral()
+
+    def _supervise(self) -> None:
+        """Fail-safe deadlines, the neutral keep-alive and the shutdown check, on wall time."""
+        while self._running:
+            now = time.monotonic_ns()
+            if not self.context.ok():
+                self._go_final()
+                return
+            with self.lock:
+                wd = self.watchdog
+                if wd.check(now):
+                    self._tripped()
+                keep_alive_ns = int(1.5 * self.period_s * 1e9)  # > 1 period: no extra line while samples drive them
+                idle = not self._final and not wd.output_enabled and self._link_up()
+                if idle and now - self._last_tx_ns >= keep_alive_ns:
+                    self._send_neutral()  # a neutral line about every period even when no sample comes
+                wake = [now + keep_alive_ns]
+                if idle:
+                    wake.append(self._last_tx_ns + keep_alive_ns)
+                deadline = wd.deadline_ns()
+                if deadline is not None:
+                    wake.append(deadline + 100_000)  # just past it: check() trips on > timeout
+                diag_now, self._diag_now = self._diag_now, False
+            if diag_now:
+                self._publish_diagnostics()
+            self._wake.wait(max(min(wake) - time.monotonic_ns(), 200_000) / 1e9)
+            self._wake.clear()
 
     # --- samples -----------------------------------------------------------------------------
     def _on_sample(self, raw: np.ndarray, read_ns: int) -> None:
         stamp = self.get_clock().now().nanoseconds
         gyro, accel, mag = self.cal.raw_to_si(raw)
         with self.lock:
+            if self._final:
+                return
             self.samples_ok += 1
+            self.latest_stamp_ns = stamp
             self.timing.on_sample(stamp, read_ns)
-            tripped = self.watchdog.on_sample()
+            self.watchdog.on_sample(time.monotonic_ns())
             throttle = self.esc.update(self.period_s, self.watchdog.output_enabled)
-            if tripped:
-                self.get_logger().error(
-                    f"FAIL-SAFE: no valid actuator_cmd for {self.watchdog.missed} samples: neutral servos, idle throttle; "
-                    "call ~/clear_failsafe and send fresh commands to resume"
-                )
             if not self.watchdog.output_enabled:
-                self._send(self.mapper.neutral())
-                self.failsafe_frames += 1
-            elif self.last_u is not None and self.esc.state in ("ramping",):
+                self._send_neutral()  # one neutral line per sample while not live
+            elif self.last_u is not None and self.esc.state == "ramping":
                 self._send(self.mapper.map(self.last_u, throttle))  # keep the ramp moving between commands
         sa, sg, sm = (float(self.p[k]) for k in ("linear_acceleration_stddev", "angular_velocity_stddev", "magnetic_field_stddev"))
         fid = self.p["frame_id"]
-        self.pub_imu.publish(imu_msg(stamp, gyro, accel, fid, gyro_cov=sg * sg, accel_cov=sa * sa))
-        self.pub_mag.publish(mag_msg(stamp, mag, fid, cov=sm * sm))
+        self._publish(self.pub_imu, imu_msg(stamp, gyro, accel, fid, gyro_cov=sg * sg, accel_cov=sa * sa))
+        self._publish(self.pub_mag, mag_msg(stamp, mag, fid, cov=sm * sm))
         if self.p["publish_raw_counts"]:
-            self.pub_raw.publish(Int32MultiArray(layout=self.raw_layout, data=[int(x) for x in raw]))
+            self._publish(self.pub_raw, Int32MultiArray(layout=self.raw_layout, data=[int(x) for x in raw]))
+
+    def _publish(self, pub: Any, msg: Any) -> None:
+        """Publish from any thread; after shutdown began (context invalid) go final quietly."""
+        if self._final:
+            return
+        try:
+            pub.publish(msg)
+        except Exception as e:  # noqa: BLE001 - rclpy raises RCLError / InvalidHandle once the context is shut down
+            if not self.context.ok():
+                self._go_final()
+                return
+            self.events.count("publish_errors", str(e))
 
     # --- commands ----------------------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
@@ -304,9 +464,25 @@ class InterfaceNode(Node):
             self.get_logger().warning(f"actuator_cmd rejected: {e}", throttle_duration_sec=2.0)
             return
         with self.lock:
+            if self._final:
+                return
+            kind = stamp_verdict(
+                stamp,
+                self.latest_stamp_ns,
+                int(float(self.p["command.stamp_max_age_s"]) * 1e9),
+                int(float(self.p["command.stamp_max_lead_s"]) * 1e9),
+            )
+            if kind is not None:
+                rel = "" if self.latest_stamp_ns is None else f", {(stamp - self.latest_stamp_ns) / 1e9:+.3f} s from the latest sample"
+                why = f"stamp {stamp / 1e9:.3f} s {kind}{rel}"
+                self.events.count("commands_rejected_stamp", why)
+                self.events.count(f"stamp_rejected.{kind}", why)
+                self.get_logger().warning(f"actuator_cmd rejected: {why}", throttle_duration_sec=2.0)
+                return
             self.timing.on_command(stamp, arrival)
-            if not self.watchdog.on_command():
-                self.events.count("commands_ignored_latched", "fail-safe latched: call ~/clear_failsafe")
+            ok, why = self.watchdog.on_command(time.monotonic_ns(), self._link_up())
+            if not ok:
+                self.events.count("commands_ignored_latched" if self.watchdog.state == TRIPPED else "commands_not_live", why)
                 return
             self.last_u = u
             out = self.mapper.map(u, self.esc.throttle)
@@ -316,63 +492,109 @@ class InterfaceNode(Node):
 
     def _on_clear(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         with self.lock:
-            res.success, res.message = self.watchdog.clear()
+            res.success, res.message = self.watchdog.clear(time.monotonic_ns(), self._link_up())
         self.get_logger().warning(f"~/clear_failsafe: {res.message}")
+        self._diag_now = True
+        self._wake.set()
         return res
 
     # --- diagnostics -------------------------------------------------------------------------
+    _DROPS = ("parse_errors", "publish_errors", "output_errors", "link_errors", "i2c_read_errors", "i2c_init_failures")
+    _REJECTS = ("bad_commands", "commands_rejected_stamp", "commands_ignored_latched", "commands_not_live")
+
     def _publish_diagnostics(self) -> None:
+        """Levels tell the truth (DESIGN.md): OK only while valid samples and commands flow and
+        the link takes the writes; WARN while dropping, rejecting or waiting; ERROR in
+        fail-safe or with the link down / no valid sample."""
         with self.lock:
+            now = time.monotonic_ns()
             wd = self.watchdog
             ev = dict(self.events)
+            if self.link is not None:
+                ev.update({f"link.{k}": v for k, v in self.link.events.items()})
+            delta = {k: v - self._diag_prev.get(k, 0) for k, v in ev.items()}
+            self._diag_prev = ev
             t = self.timing.summary()
+            link_up = self._link_up()
+            age_ms = None if wd.last_sample_ns is None else (now - wd.last_sample_ns) / 1e6
             link_vals: dict[str, object] = {
                 "backend": self.backend,
                 "samples_ok": self.samples_ok,
                 "parse_errors": ev.get("parse_errors", 0),
+                "last_valid_sample_age_ms": -1.0 if age_ms is None else age_ms,
+                "link_errors": ev.get("link_errors", 0),
+                "publish_errors": ev.get("publish_errors", 0),
+                "output_errors": ev.get("output_errors", 0),
             }
             for k, v in ev.items():
                 if k.startswith("parse_error.") or k.startswith("i2c_"):
                     link_vals[k] = v
-            level, msg = diag.OK, "streaming"
             if self.link is not None:
                 link_vals.update(
                     port=self.link.port,
                     open=self.link.is_open,
                     **{k: self.link.events[k] for k in ("disconnects", "reopens", "open_failures", "tx_dropped", "tx_errors")},
                 )
-                if not self.link.is_open:
-                    level, msg = diag.ERROR, f"port {self.link.port} not open (reconnecting)"
-            elif self._i2c_next_init >= 0:
-                level, msg = diag.ERROR, "I2C devices not initialised (retrying)"
-            if "parse_errors" in self.events.last_reason:
-                link_vals["last_parse_error"] = self.events.last_reason["parse_errors"]
+            for k in ("parse_errors", "link_errors"):
+                if k in self.events.last_reason:
+                    link_vals[f"last_{k[:-1]}"] = self.events.last_reason[k]
+            drops = sum(delta.get(k, 0) for k in (*self._DROPS, "link.tx_dropped", "link.tx_errors"))
+            timeout_ms = wd.timeout_ns / 1e6
+            if not link_up:
+                level = diag.ERROR
+                msg = f"port {self.link.port} not open (reconnecting)" if self.link else "I2C devices not initialised (retrying)"
+            elif age_ms is None:
+                since_ms = (now - self._up_since_ns) / 1e6
+                level = diag.ERROR if since_ms > timeout_ms else diag.WARN
+                msg = f"no valid sample in {since_ms:.0f} ms since the link came up ({ev.get('parse_errors', 0)} lines dropped)"
+            elif age_ms > timeout_ms:
+                level = diag.ERROR
+                msg = f"no valid sample for {age_ms:.0f} ms ({delta.get('parse_errors', 0)} lines dropped in the last period)"
+            elif drops:
+                level, msg = diag.WARN, f"streaming, {drops} lines/writes dropped in the last period"
+            else:
+                level, msg = diag.OK, "streaming"
+
+            rejected = sum(delta.get(k, 0) for k in self._REJECTS)
             fs_vals = {
                 "state": wd.state,
                 "latched": wd.latched,
+                "reason": wd.reason,
                 "trips": wd.trips,
-                "missed_samples": wd.missed,
+                **{f"trips.{k}": v for k, v in sorted(wd.trip_causes.items())},
+                "samples_since_command": wd.samples_since_command,
                 "timeout_samples": wd.timeout_samples,
+                "timeout_ms": timeout_ms,
                 "ignored_while_latched": wd.ignored_while_latched,
                 "bad_commands": ev.get("bad_commands", 0),
+                "commands_rejected_stamp": ev.get("commands_rejected_stamp", 0),
+                **{k: v for k, v in sorted(ev.items()) if k.startswith("stamp_rejected.")},
+                "commands_not_live": ev.get("commands_not_live", 0),
                 "clamped_commands": ev.get("clamped_commands", 0),
                 "frames_sent": self.frames_sent,
                 "failsafe_frames": self.failsafe_frames,
                 "esc_state": self.esc.state,
                 "esc_throttle": self.esc.throttle,
             }
-            if "bad_commands" in self.events.last_reason:
-                fs_vals["last_bad_command"] = self.events.last_reason["bad_commands"]
-            fs_level = diag.WARN if wd.latched else diag.OK
-            fs_msg = {
-                "tripped": "FAIL-SAFE latched: call ~/clear_failsafe",
-                "cleared": "cleared, waiting for a fresh command",
-                "waiting": "waiting for the first command",
-                "active": "commands flowing",
-            }[wd.state]
+            for k in ("bad_commands", "commands_rejected_stamp"):
+                if k in self.events.last_reason:
+                    fs_vals[f"last_{k}"] = self.events.last_reason[k]
+            if wd.state == TRIPPED:
+                fs_level, fs_msg = diag.ERROR, f"FAIL-SAFE latched: {wd.reason}; call ~/clear_failsafe, then fresh commands re-arm"
+            elif wd.state == CLEARED:
+                fs_level, fs_msg = diag.WARN, "cleared, waiting for a fresh command (the ESC re-arms from idle)"
+            elif wd.state == WAITING:
+                fs_level, fs_msg = diag.WARN, "waiting for the first valid command (outputs neutral)"
+            elif rejected:
+                fs_level, fs_msg = diag.WARN, f"commands flowing, {rejected} rejected in the last period"
+            elif self.esc.state != "running":
+                fs_level, fs_msg = diag.WARN, f"commands flowing, ESC {self.esc.state} (idle for esc.arm_s, then ramp)"
+            else:
+                fs_level, fs_msg = diag.OK, "commands flowing"
         name = self.get_name()
         hw = self.link.port if self.link is not None else f"i2c-{self.p['i2c.bus']}"
-        self.pub_diag.publish(
+        self._publish(
+            self.pub_diag,
             diag.array(
                 self.get_clock().now().nanoseconds,
                 [
@@ -380,18 +602,18 @@ class InterfaceNode(Node):
                     diag.status(f"{name}: fail-safe", hw, fs_level, fs_msg, fs_vals),
                     diag.status(f"{name}: timing", hw, diag.OK, "tables 4.1/4.2, N1/N2/N3", t),
                 ],
-            )
+            ),
         )
 
     # --- shutdown ----------------------------------------------------------------------------
     def shutdown_failsafe(self) -> None:
-        """Stop reading, send the fail-safe frame, close the device (SIGINT / SIGTERM / exit)."""
+        """SIGINT / SIGTERM / exit: the neutral line first, then stop the threads, close the device."""
+        self._go_final()
         self._running = False
-        if self.link is not None and self.reader.is_alive():
-            self.reader.join(timeout=1.0)
-        with self.lock:
-            self.esc.update(0.0, False)
-            self._send(self.mapper.neutral())
+        self._wake.set()
+        for th in (self.reader, self.supervisor):
+            if th is not None and th.is_alive():
+                th.join(timeout=1.0)
         if self.link is not None:
             self.link.close()
         if self.i2c is not None:

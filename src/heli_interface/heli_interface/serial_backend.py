@@ -2,8 +2,9 @@
 
 The port is reopened with exponential backoff when it vanishes (unplugged USB, or the
 firmware emulator closing its pty): :meth:`SerialLink.poll` never raises for I/O errors,
-it reports them in :attr:`SerialLink.events` and returns no lines until the port is back.
-One thread reads (``poll``), any thread may write (``write_line``, serialised by a lock).
+it reports them in :attr:`SerialLink.events` (and to :attr:`SerialLink.on_error`, which the
+node's fail-safe latches on) and returns no lines until the port is back. One thread reads
+(``poll``), any thread may write (``write_line``, serialised by a lock).
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ class SerialLink:
         self._next_try_ns = 0
         self._line_start_ns: int | None = None
         self.opened_once = False
-        self.on_reopen: Callable[[], None] | None = None
+        self.on_reopen: Callable[[], None] | None = None  # called (reader thread) after a reopen
+        self.on_error: Callable[[str], None] | None = None  # called on a read / write error (no lock held)
 
     @property
     def is_open(self) -> bool:
@@ -100,6 +102,8 @@ class SerialLink:
             with contextlib.suppress(Exception):  # already gone
                 ser.close()
         self._next_try_ns = self.clock() + int(self._backoff * 1e9)
+        if ser is not None and self.on_error:
+            self.on_error(f"{self.port} lost: {why}")
 
     def poll(self) -> list[RxLine]:
         """Read what is available (blocks up to ``read_timeout``); return complete lines."""
@@ -127,7 +131,8 @@ class SerialLink:
         return out
 
     def write_line(self, line: bytes) -> bool:
-        """Write one command line; False (counted) if the port is closed or the write fails."""
+        """Write one command line; False (counted) if the port is closed or the write fails
+        (a failed write is also reported to :attr:`on_error`)."""
         with self.lock:
             ser = self.ser
             if ser is None:
@@ -138,7 +143,10 @@ class SerialLink:
                 return True
             except Exception as e:  # noqa: BLE001 - the reader thread reopens
                 self.events.count("tx_errors", str(e))
-                return False
+                err = f"{self.port} write failed: {e}"
+        if self.on_error:
+            self.on_error(err)
+        return False
 
     def close(self) -> None:
         """Close for good (no reopen)."""
