@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from faults.interface_pty import PtyDevice, Streamer  # noqa: E402
 from faults.interface_rig import CLEAR, Diags, EchoController, first_neutral_after, go_live, start_interface  # noqa: E402
+
 from harness import Procs, RosProbe, wait_for  # noqa: E402
 
 

@@ -9,9 +9,9 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from faults.interface_pty import NEUTRAL, PtyDevice
 from sensor_msgs.msg import Imu, JointState
 
-from faults.interface_pty import NEUTRAL, PtyDevice
 from harness import Procs, RosProbe, wait_for
 from heli_msgs_py import topics
 from heli_msgs_py.convert import command_msg

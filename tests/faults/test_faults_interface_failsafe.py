@@ -10,8 +10,6 @@ the project's firmware emulator; interface_node, the probe and DDS are real.
 from __future__ import annotations
 
 import pytest
-from std_srvs.srv import Trigger
-
 from faults.interface_pty import NEUTRAL, PtyDevice, Streamer
 from faults.interface_rig import (
     CLEAR,
@@ -25,6 +23,8 @@ from faults.interface_rig import (
     is_live,
     start_interface,
 )
+from std_srvs.srv import Trigger
+
 from harness import wait_for
 
 pytestmark = pytest.mark.node

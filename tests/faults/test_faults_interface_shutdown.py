@@ -6,9 +6,9 @@ from __future__ import annotations
 import signal
 
 import pytest
-
 from faults.interface_pty import NEUTRAL, PtyDevice, Streamer
 from faults.interface_rig import Diags, EchoController, esc_percent, go_live, is_live, start_interface
+
 from harness import wait_for
 
 pytestmark = pytest.mark.node

@@ -5,9 +5,9 @@ reach the servos; commands carrying only such stamps starve the watchdog (fail-s
 from __future__ import annotations
 
 import pytest
-
 from faults.interface_pty import NEUTRAL, PtyDevice, Streamer
 from faults.interface_rig import ERROR, WARN, Diags, EchoController, go_live, start_interface
+
 from harness import wait_for
 from heli_msgs_py.convert import command_msg
 

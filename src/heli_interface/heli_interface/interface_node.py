@@ -296,7 +296,7 @@ class InterfaceNode(Node):
         assert self.link is not None
         while self._running:
             lines = self.link.poll()
-            if not self.context.ok():
+            if self._stopping():
                 self._go_final()  # SIGINT / SIGTERM: neutral first, before anything else
                 return
             for ln in lines:
@@ -392,11 +392,15 @@ class InterfaceNode(Node):
             self._final = True
             self._send_neutral()
 
+    def _stopping(self) -> bool:
+        """A stop was requested (SIGINT / SIGTERM / parent gone: executor.STOP) or the context is gone."""
+        return bool(executor.STOP) or not self.context.ok()
+
     def _supervise(self) -> None:
         """Fail-safe deadlines, the neutral keep-alive and the shutdown check, on wall time."""
         while self._running:
             now = time.monotonic_ns()
-            if not self.context.ok():
+            if self._stopping():
                 self._go_final()
                 return
             with self.lock:
@@ -448,8 +452,8 @@ class InterfaceNode(Node):
             return
         try:
             pub.publish(msg)
-        except Exception as e:  # noqa: BLE001 - rclpy raises RCLError / InvalidHandle once the context is shut down
-            if not self.context.ok():
+        except executor.SHUTDOWN_ERRORS as e:  # the context went away under us (someone called rclpy.shutdown)
+            if self._stopping():
                 self._go_final()
                 return
             self.events.count("publish_errors", str(e))
