@@ -25,6 +25,18 @@ else
   echo "[setup] requirements up to date"
 fi
 
+# Node.js test client of the live view (tests/live, pinned by its package-lock.json):
+# `npm ci` when the lockfile changed since the last install (like the requirements hash)
+lock=tests/live/package-lock.json
+if [ -f "$lock" ]; then
+  npm_hash="$(sha256sum "$lock" | cut -d' ' -f1)"
+  if [ "$(cat tests/live/node_modules/.lock.sha256 2>/dev/null || true)" != "$npm_hash" ]; then
+    echo "[setup] npm ci in tests/live"
+    (cd tests/live && npm ci --no-audit --no-fund --loglevel=error)
+    echo "$npm_hash" > tests/live/node_modules/.lock.sha256
+  fi
+fi
+
 # Rebuild when the set of files under src/, any package manifest or colcon.meta changed
 # (python sources are symlinked, so edits need no rebuild; heli_system_tests installs only its
 # manifest, so test files added under tests/ need none either).
