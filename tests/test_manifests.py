@@ -44,6 +44,7 @@ IMPORT_KEYS: dict[str, str] = {
     "ahrs": "python3-ahrs-pip",
     "imufusion": "python3-imufusion-pip",  # no rule in rosdistro yet: a local rosdep source must add it
     "ruff": "python3-ruff-pip",
+    "foxglove": "python3-foxglove-sdk-pip",  # PyPI foxglove-sdk (live_view); pip key by the naming rule
 }
 
 # ROS packages: the import name is the package name (rosdep resolves them from the distribution).

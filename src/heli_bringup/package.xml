@@ -25,6 +25,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- live_view: Foxglove WebSocket server (PyPI foxglove-sdk), Trigger services bridged -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <!-- bagio reads MCAP with mcap (rosdistro has no key for mcap alone; mcap-ros2-support pulls it) -->
   <exec_depend>mcap-ros2-support</exec_depend>
 
