@@ -106,6 +106,7 @@ def test_no_commands_misses_hold_and_reset(procs, probe) -> None:
     # (silent) command writer, so the held first 0.4 s are not lost to DDS discovery
     gts = probe.collect(QuaternionStamped, topics.GROUND_TRUTH)
     diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
+    clocks = probe.collect(Clock, topics.CLOCK)
     probe.collect(Imu, topics.IMU_RAW)
     probe.publisher(JointState, topics.ACTUATOR_CMD)  # never publishes: every sample is a miss
     plant = procs.node(
@@ -123,9 +124,23 @@ def test_no_commands_misses_hold_and_reset(procs, probe) -> None:
     assert held and free
     assert max(angle_between(held[0], q) for q in held) < 1e-9  # gimbal held still
     assert angle_between(held[0], free[-1]) > 1e-3  # then it moves (unstable, no controller)
+    # ~/reset = a plant restart without losing the connections: sim time back to 0, /clock too
+    n_gt, n_clock = len(gts), len(clocks)
     res = probe.call(Trigger, f"{topics.NAMESPACE}/{topics.PLANT_NODE}/reset", Trigger.Request())
-    assert res.success
+    assert res.success and "back to 0" in res.message
     wait_for(lambda: int(plant_diag(diags, probe.lock).get("resets", 0)) == 1, 5, "reset counted")
+    wait_for(lambda: len(gts) > n_gt + 20 and len(clocks) > n_clock, 10, "samples after the reset")
+    with probe.lock:
+        tail = [(stamp_to_ns(m.header.stamp), convert.quaternion_stamped_to_numpy(m)[1]) for m in gts[n_gt:]]
+        clock_tail = [stamp_to_ns(c.clock) for c in clocks[n_clock:]]
+    # samples published while the reset request travelled are of the old run; then time goes back to 0
+    i0 = next(i for i, (t, _) in enumerate(tail) if t == 0)
+    assert all(t > pts[-1][0] - PERIOD_NS for t, _ in tail[:i0]) and pts[-1][0] > 1_000_000_000
+    after = tail[i0:]
+    assert 0 in clock_tail and all(t > 1_000_000_000 for t in clock_tail[: clock_tail.index(0)])
+    assert all(b[0] - a[0] == PERIOD_NS for a, b in itertools.pairwise(after))  # and runs on from 0
+    assert angle_between(after[0][1], held[0]) < 1e-9  # at the initial attitude, held again
+    assert float(plant_diag(diags, probe.lock)["sim_time"]) < pts[-1][0] * 1e-9
     assert plant.alive()
 
 
@@ -140,3 +155,30 @@ def test_realtime_pacing_advances_without_commands(procs, probe) -> None:
     assert 1.0 < float(d["real_time_factor_measured"]) < 3.0  # loose: shared 2-core machine
     res = probe.set_parameters(f"{topics.NAMESPACE}/{topics.PLANT_NODE}", {"pacing": "sideways"})
     assert not res[0].successful and "lockstep" in res[0].reason
+
+
+def test_parameters_have_finite_published_ranges_and_live_ones_act(procs, probe) -> None:
+    from rcl_interfaces.srv import DescribeParameters
+
+    from heli_model_sim.plant_node import SPECS
+    from heli_msgs_py.params import missing_ranges
+
+    assert missing_ranges(SPECS) == []
+    diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
+    plant = procs.node("heli_model_sim", "plant_node", "-p", "pacing:=realtime", "-p", "diagnostics_period:=2.0")
+    fqn = f"{topics.NAMESPACE}/{topics.PLANT_NODE}"
+    d = probe.call(DescribeParameters, f"{fqn}/describe_parameters", DescribeParameters.Request(names=["lockstep_timeout", "stall_misses"]))
+    fr, ir = d.descriptors[0].floating_point_range[0], d.descriptors[1].integer_range[0]
+    assert (fr.from_value, fr.to_value) == (1e-3, 60.0) and (ir.from_value, ir.to_value) == (1, 100000)
+    for name, bad in (("lockstep_timeout", 1e308), ("diagnostics_period", 1e308), ("end_time", -1.0), ("stall_misses", 0),
+                      ("initial_command", [1e300, 0.0, 0.0, 0.0]), ("initial_rpy", [0.0, 1e9, 0.0])):
+        r = probe.set_parameters(fqn, {name: bad})[0]
+        assert not r.successful and ("must" in r.reason or "out of range" in r.reason), (name, r.reason)
+    # diagnostics_period acts live: 2 s -> 0.1 s gives 10 reports well before 2 s reports could
+    wait_for(lambda: len(diags) >= 1, 10, "first report")
+    assert probe.set_parameters(fqn, {"diagnostics_period": 0.1})[0].successful
+    n, t0 = len(diags), time.monotonic()
+    wait_for(lambda: len(diags) >= n + 10, 8, "10 reports at the new period")
+    assert time.monotonic() - t0 < 10 * 2.0
+    assert probe.set_parameters(fqn, {"lockstep_timeout": 1})[0].successful  # an integer for a double is taken
+    assert plant.alive()

@@ -1,17 +1,25 @@
 """plant_node: the helicopter-on-gimbal plant, simulated SEN-10724 and the sim-time /clock.
 
-Thin ROS shell around :class:`heli_model_sim.model.HeliModel` and
-:class:`heli_model_sim.sensor.SimulatedSen10724` (docs/INTERFACES.md, DESIGN.md Time).
+Thin ROS shell around :class:`heli_model_sim.plant.PlantCore` (HeliModel + actuator
+saturation + the non-finite guard) and :class:`heli_model_sim.sensor.SimulatedSen10724`
+(docs/INTERFACES.md, DESIGN.md Time and "Health, stamps and fail-safe").
 
 Per sample k (stamp t_k = k * sample_period, sim time starts at 0) it publishes, in this
 order: imu/mag, imu/data_raw (same stamp: the loop starts on these), /clock = t_k,
-ground_truth, ground_truth/rates, rotor_state. Pacing:
+ground_truth, ground_truth/rates, rotor_state (sample 0: /clock = 0 first). Pacing:
 
 - lockstep: the step k -> k+1 is done inside the actuator_cmd callback as soon as a
   command stamped t_k arrives (event-driven). A one-shot wall-clock (steady) timer of
-  ``lockstep_timeout`` s counts a miss and steps with the last good command.
+  ``lockstep_timeout`` s counts a miss and steps with the last good command. After
+  ``stall_misses`` consecutive misses the commands count as stopped: level ERROR, and the
+  plant no longer crawls at one sample per timeout but waits only one sample period per
+  sample (real-time pace) until a command answers its sample again, which resumes lockstep.
 - realtime: a steady timer steps every sample_period / real_time_factor wall s with the
-  latest good command.
+  latest good command; ``stall_misses`` samples without any command -> ERROR.
+
+Commands are saturated at the actuators' physical limits (heli_msgs_py.actuator_limits,
+the same file interface_node uses) and counted. Restart and ``~/reset`` put sim time back
+to 0: sample 0 (and /clock = 0) is published again, so every sim-time node sees the jump.
 
 The node's own clock is never sim time: it is the clock owner.
 
@@ -24,6 +32,7 @@ and the recorder, which is what limits a lockstep run's speed. Values are exact 
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -38,44 +47,49 @@ from std_srvs.srv import Trigger
 
 from heli_model_sim.model import MAX_DT, HeliModel
 from heli_model_sim.model_params import load_model_params
+from heli_model_sim.plant import PlantCore
 from heli_model_sim.sensor import SimulatedSen10724, load_sensor_config, si_covariances
-from heli_msgs_py import cdr, convert, diagnostics, executor, frames, topics
-from heli_msgs_py.channels import ROTOR_STATE_NAMES
-from heli_msgs_py.params import Param, declare, in_range, length, nonneg, one_of, positive
+from heli_msgs_py import actuator_limits, cdr, convert, diagnostics, executor, frames, topics
+from heli_msgs_py.channels import ACTUATOR_CHANNELS, ROTOR_STATE_NAMES
+from heli_msgs_py.params import Param, declare, in_range, length, one_of, text
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import Sen10724Calibration
 from heli_msgs_py.timeutil import NS_PER_S
 
 HOVER = 0.018315  # thesis 4.5.2
-
-
-def _seed_ok(v: Any) -> str | None:
-    return None if isinstance(v, int) and v >= 0 else f"must be an integer >= 0, got {v!r}"
-
-
 MAX_CATCH_UP = 25  # samples (0.5 s at 50 Hz) a late real-time tick may publish at once
+LIMITS = actuator_limits.load()  # the default limits (initial_command's published range); the node loads its file
+_U_LO, _U_HI = min(LIMITS.lo), max(LIMITS.hi)
+_PATH = text(max_len=4096, allow_empty=True)
+_RESET_NOTE = " (applies at start and at the next ~/reset)"
 
 SPECS = [
     Param("pacing", "lockstep", "lockstep | realtime", one_of("lockstep", "realtime")),
     Param("real_time_factor", 1.0, "realtime pacing: sim s per wall s", in_range(1e-3, 1000.0)),
     Param("lockstep_timeout", 0.5, "wall s to wait for the command answering a sample (then a miss)", in_range(1e-3, 60.0)),
-    Param("initial_rpy", [0.0, 0.0, 0.0], "rad, FLU ZYX initial attitude", length(3)),
-    Param("hold_s", 0.0, "sim s the gimbal is held still at the initial attitude after start / reset", nonneg),
+    Param("stall_misses", 25, "consecutive misses (lockstep) or samples without a command (realtime) after which the "
+          "commands count as stopped: ERROR, and lockstep waits one sample period instead of lockstep_timeout",
+          in_range(1, 100000)),
+    Param("initial_rpy", [0.0, 0.0, 0.0], "rad, FLU ZYX initial attitude" + _RESET_NOTE, length(3, in_range(-2 * math.pi, 2 * math.pi))),
+    Param("hold_s", 0.0, "sim s the gimbal is held still at the initial attitude after start / reset" + _RESET_NOTE,
+          in_range(0.0, 3600.0)),
     Param("noise_enabled", True, "sensor noise and gyro bias drift on"),
-    Param("seed", 0, "RNG seed of the simulated SEN-10724", _seed_ok),
-    Param("model_file", "", "model parameter YAML ('' = share/heli_model_sim/config/belt_cpx.yaml)", read_only=True),
-    Param("sensor_file", "", "simulated board YAML ('' = share/heli_model_sim/config/sen10724_sim.yaml)", read_only=True),
-    Param("calibration_file", "", "calibration YAML for raw->SI ('' = the board truth)", read_only=True),
+    Param("seed", 0, "RNG seed of the simulated SEN-10724 (a change restarts the noise sequence)", in_range(0, 2**31 - 1)),
+    Param("model_file", "", "model parameter YAML ('' = share/heli_model_sim/config/belt_cpx.yaml)", _PATH, read_only=True),
+    Param("sensor_file", "", "simulated board YAML ('' = share/heli_model_sim/config/sen10724_sim.yaml)", _PATH, read_only=True),
+    Param("calibration_file", "", "calibration YAML for raw->SI ('' = the board truth)", _PATH, read_only=True),
+    Param("actuator_limits_file", "", "actuator limits YAML ('' = share/heli_msgs_py/config/actuator_limits.yaml, "
+          "the file interface_node uses)", _PATH, read_only=True),
     Param("rotors_on", True, "main + tail rotor spinning"),
     Param("dt", MAX_DT, "s, internal RK4 step", in_range(1e-5, MAX_DT), read_only=True),
     Param("sample_period", 0.02, "s, sensor/command period", in_range(1e-3, 1.0), read_only=True),
-    Param("initial_command", [HOVER, 0.0, 0.0, 0.0], "U_col, U_lat, U_lon, U_ped until the first good command", length(4)),
-    Param("diagnostics_period", 1.0, "wall s between /diagnostics messages", positive, read_only=True),
+    Param("initial_command", [HOVER, 0.0, 0.0, 0.0], "U_col, U_lat, U_lon, U_ped until the first good command, saturated at "
+          "the actuator limits" + _RESET_NOTE, length(4, in_range(_U_LO, _U_HI))),
+    Param("diagnostics_period", 1.0, "wall s between /diagnostics messages", in_range(0.05, 60.0)),
     Param("start_subscribers", 0, "wait until imu/data_raw has this many matched readers and actuator_cmd a writer "
-          "before sample 0 (0 = start at once)", lambda v: None if int(v) >= 0 else "must be >= 0", read_only=True),
-    Param("end_time", 0.0, "sim s at which the plant stops advancing (scenario end; 0 = run forever)", nonneg),
-    Param("lockstep_clock_every", 1, "lockstep: publish /clock on every n-th sample (1 = every sample)",
-          lambda v: None if isinstance(v, int) and 1 <= v <= 50 else "must be an integer in [1, 50]"),
+          "before sample 0 (0 = start at once)", in_range(0, 100), read_only=True),
+    Param("end_time", 0.0, "sim s at which the plant stops advancing (scenario end; 0 = run forever)", in_range(0.0, 1.0e6)),
+    Param("lockstep_clock_every", 1, "lockstep: publish /clock on every n-th sample (1 = every sample)", in_range(1, 50)),
 ]
 
 
@@ -93,19 +107,23 @@ class PlantNode(Node):
         super().__init__(topics.PLANT_NODE, namespace=topics.NAMESPACE)
         self.values = declare(self, SPECS, on_change=self._on_params, cross_check=_cross_check)
         v = self.values
-        self.model = HeliModel(load_model_params(v["model_file"] or None), dt=v["dt"], rotors_on=v["rotors_on"])
+        self.limits = actuator_limits.load(v["actuator_limits_file"] or None)
+        model = HeliModel(load_model_params(v["model_file"] or None), dt=v["dt"], rotors_on=v["rotors_on"])
+        self.period_ns = round(v["sample_period"] * NS_PER_S)
+        self.period_s = self.period_ns / NS_PER_S
+        self.core = PlantCore(model, self.limits, self.period_s, v["initial_rpy"], v["hold_s"], v["initial_command"])
+        self.model = model
         board, noise = load_sensor_config(v["sensor_file"] or None)
         self.sensor = SimulatedSen10724(board, noise, seed=v["seed"], noise_enabled=v["noise_enabled"])
         self.cal = Sen10724Calibration.load_yaml(v["calibration_file"]) if v["calibration_file"] else board
         self.gyro_cov, self.accel_cov, self.mag_cov = si_covariances(noise, self.cal)
-        self.period_ns = round(v["sample_period"] * NS_PER_S)
-        self.period_s = self.period_ns / NS_PER_S
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
         self.events = diagnostics.EventCounter()
-        self.k = 0  # index of the last published sample
-        self.u = np.array(v["initial_command"], dtype=float)
-        self._reset_state()
+        self.ended = False  # end_time reached: sim time stopped
+        self.stalled = False  # commands stopped answering (stall_misses)
+        self.consecutive_misses = 0  # lockstep: samples in a row that timed out
+        self.since_command = 0  # samples published since the last good command
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, PUBLISHER_QOS)
         self.pub_imu = self.create_publisher(Imu, topics.IMU_RAW, PUBLISHER_QOS)
@@ -125,10 +143,11 @@ class PlantNode(Node):
         self._diag_samples = 0
         self._diag_sim = 0.0
         self._diag_prev: dict[str, int] = {}
-        self.create_timer(v["diagnostics_period"], self._publish_diagnostics, clock=self.steady)
+        self.diag_timer = self.create_timer(v["diagnostics_period"], self._publish_diagnostics, clock=self.steady)
+        lim = ", ".join(f"U_{c} [{lo:g}, {hi:g}]" for c, (lo, hi) in self.limits.as_dict().items())
         self.get_logger().info(
             f"plant up: pacing={v['pacing']} rtf={v['real_time_factor']} timeout={v['lockstep_timeout']} s, "
-            f"dt={v['dt']} s, sample={self.period_s} s, hold={v['hold_s']} s, rotors_on={v['rotors_on']}"
+            f"dt={v['dt']} s, sample={self.period_s} s, hold={v['hold_s']} s, rotors_on={v['rotors_on']}, limits {lim}"
         )
         if v["start_subscribers"] > 0:
             # sample 0 only once the estimator (and recorder) will receive it and the controller
@@ -148,21 +167,25 @@ class PlantNode(Node):
         self._publish_sample()
 
     # --- state -----------------------------------------------------------------
-    def _reset_state(self) -> None:
-        v = self.values
-        self.model.reset(rpy=v["initial_rpy"], time=self.k * self.period_s)
-        self.sensor.reset()
-        self.hold_until = self.model.time + v["hold_s"]
-        self.model.held = v["hold_s"] > 0.0
-        self.model.rotors_on = v["rotors_on"]
-        self.u = np.array(v["initial_command"], dtype=float)
-
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        self._reset_state()
+        """Sim time back to 0: like a plant restart, without losing the DDS connections."""
+        v = self.values
+        c = self.core
+        c.initial_rpy, c.hold_s = tuple(v["initial_rpy"]), float(v["hold_s"])
+        c.initial_command = tuple(v["initial_command"])
+        c.reset()
+        self.sensor.reset()
+        self.model.rotors_on = v["rotors_on"]
+        self.ended = False
+        self._set_stalled(False)
+        self.consecutive_misses = self.since_command = 0
         self.events.count("resets")
         res.success = True
-        res.message = f"reset to initial_rpy={list(self.values['initial_rpy'])} at sim t={self.model.time:.3f} s (time keeps running)"
+        res.message = f"reset to initial_rpy={list(v['initial_rpy'])}: sim time back to 0 (sample 0 published again)"
         self.get_logger().info(res.message)
+        if self.started:
+            self._make_pace_timer()
+            self._publish_sample()
         return res
 
     def _on_params(self, changed: dict[str, Any]) -> None:
@@ -173,35 +196,61 @@ class PlantNode(Node):
             self.sensor.reset()
         if "rotors_on" in changed:
             self.model.rotors_on = bool(changed["rotors_on"])
+        if "diagnostics_period" in changed:
+            self.destroy_timer(self.diag_timer)
+            self.diag_timer = self.create_timer(changed["diagnostics_period"], self._publish_diagnostics, clock=self.steady)
+        if "stall_misses" in changed:
+            n = self.consecutive_misses if self.values["pacing"] == "lockstep" else self.since_command
+            self._set_stalled(n >= changed["stall_misses"])
         if {"pacing", "real_time_factor", "lockstep_timeout"} & set(changed) and self.started:
-            self._make_pace_timer(dict(self.values, **changed))
+            self._make_pace_timer()
 
-    def _make_pace_timer(self, v: dict[str, Any] | None = None) -> None:
-        v = v or self.values
+    def _make_pace_timer(self) -> None:
+        v = self.values
         if self.pace_timer is not None:
             self.destroy_timer(self.pace_timer)
         if v["pacing"] == "realtime":
             # the schedule is anchored at this moment and sample k is due at k * period / rtf
-            self.rt_anchor = (time.monotonic(), self.k)
+            self.rt_anchor = (time.monotonic(), self.core.k)
             self.pace_timer = self.create_timer(self.period_s / v["real_time_factor"], self._on_realtime_tick, clock=self.steady)
         else:
-            self.pace_timer = self.create_timer(v["lockstep_timeout"], self._on_timeout, clock=self.steady)
+            # stalled: no crawl at one sample per timeout, one sample period per sample instead
+            wait = min(v["lockstep_timeout"], self.period_s) if self.stalled else v["lockstep_timeout"]
+            self.pace_timer = self.create_timer(wait, self._on_timeout, clock=self.steady)
+
+    def _set_stalled(self, stalled: bool) -> None:
+        if stalled == self.stalled:
+            return
+        self.stalled = stalled
+        if stalled:
+            n, t = self.values["stall_misses"], self.model.time
+            self.events.count("stalls", f"no command answered {n} samples in a row (sim t={t:.2f} s)")
+            self.get_logger().error(f"commands stopped answering: {self.events.last_reason['stalls']}")
+        else:
+            self.events.count("recoveries")
+            self.get_logger().info(f"commands answer again at sim t={self.model.time:.2f} s")
+        if self.started and self.values["pacing"] == "lockstep":
+            self._make_pace_timer()
 
     # --- pacing ----------------------------------------------------------------
     def _on_command(self, data: bytes) -> None:
         try:
             stamp_ns, u = cdr.command_to_numpy(data)
+            self.core.set_command(u)
         except ValueError as e:  # convert.CommandError (bad channels / values) or cdr.CdrError
             self.events.count("rejected_commands", str(e))
             self.get_logger().warning(f"rejected actuator_cmd: {e}", throttle_duration_sec=1.0)
             return
-        self.u = u
         self.events.count("commands")
-        awaited = self.k * self.period_ns
+        self.since_command = 0
+        awaited = self.core.k * self.period_ns
         if self.values["pacing"] != "lockstep":
+            self._set_stalled(False)
             return
         if stamp_ns == awaited:
             self.events.count("answered")
+            self.consecutive_misses = 0
+            self._set_stalled(False)
             self._advance()
         elif stamp_ns < awaited:
             self.events.count("late_commands", f"stamp {stamp_ns} ns < awaited {awaited} ns")
@@ -209,9 +258,12 @@ class PlantNode(Node):
             self.events.count("stamp_mismatch", f"stamp {stamp_ns} ns > awaited {awaited} ns")
 
     def _on_timeout(self) -> None:
-        if self.events["ended"]:
+        if self.ended:
             return  # nothing is awaited after the scenario's end
-        self.events.count("misses", f"no command stamped {self.k * self.period_ns} ns within {self.values['lockstep_timeout']} s")
+        self.events.count("misses", f"no command stamped {self.core.k * self.period_ns} ns within {self.values['lockstep_timeout']} s")
+        self.consecutive_misses += 1
+        if self.consecutive_misses >= self.values["stall_misses"]:
+            self._set_stalled(True)
         self._advance()
 
     def _on_realtime_tick(self) -> None:
@@ -220,25 +272,29 @@ class PlantNode(Node):
         time x real_time_factor; more than MAX_CATCH_UP owed re-anchors the schedule instead."""
         t0, k0 = self.rt_anchor
         due = k0 + int((time.monotonic() - t0) * self.values["real_time_factor"] / self.period_s + 0.5)
-        owed = due - self.k
+        owed = due - self.core.k
         if owed > MAX_CATCH_UP:
             self.events.count("realtime_overruns", f"{owed} samples late: schedule re-anchored")
-            self.rt_anchor = (time.monotonic(), self.k + 1)
+            self.rt_anchor = (time.monotonic(), self.core.k + 1)
             owed = 1
         for _ in range(owed):
             self._advance()
+        if self.since_command >= self.values["stall_misses"]:
+            self._set_stalled(True)
 
     def _advance(self) -> None:
-        m = self.model
         end = self.values["end_time"]
-        if end > 0.0 and m.time >= end - 1e-9:
-            if not self.events["ended"]:
+        if end > 0.0 and self.model.time >= end - 1e-9:
+            if not self.ended:
+                self.ended = True
                 self.events.count("ended", f"scenario end_time {end} s reached: sim time stopped")
                 self.get_logger().info(f"end_time {end} s reached: sim time stopped, waiting to be stopped")
             return
-        m.held = m.time < self.hold_until - 1e-9
-        m.step(self.u, self.period_s)
-        self.k += 1
+        if not self.core.advance():
+            self.get_logger().error(
+                f"non-finite model state: model reset to the initial attitude at sim t={self.model.time:.3f} s "
+                f"({self.core.last_reason.get('nonfinite_resets', '')})", throttle_duration_sec=1.0)
+        self.since_command += 1
         self._publish_sample()
 
     # --- output ----------------------------------------------------------------
@@ -255,15 +311,18 @@ class PlantNode(Node):
 
     def _publish_sample(self) -> None:
         m = self.model
-        stamp_ns = self.k * self.period_ns
+        k = self.core.k
+        stamp_ns = k * self.period_ns
         rates = m.rates
         raw = self.sensor.sample(self.period_s, rates, m.specific_force, m.magnetic_field)
         gyro, accel, mag = self.cal.raw_to_si(raw)
+        if k == 0:  # (re)start: /clock = 0 first, so sim-time nodes see the jump back before data stamped 0
+            self.pub_clock.publish(self.t_clock.message(0))
         self.pub_mag.publish(self.t_mag.message(stamp_ns, magnetic_field=mag.tolist()))
         self.pub_imu.publish(self.t_imu.message(stamp_ns, angular_velocity=gyro.tolist(), linear_acceleration=accel.tolist()))
         # clock, ground truth and rotor state after the sensor sample: the loop is already
         # running downstream (the sample's stamp, not /clock, times the estimator and controller)
-        if self._clock_due():
+        if k > 0 and self._clock_due():
             self.pub_clock.publish(self.t_clock.message(stamp_ns))
         self.pub_gt.publish(self.t_gt.message(stamp_ns, quaternion=cdr.xyzw(m.quaternion)))
         self.pub_gt_rates.publish(self.t_rates.message(stamp_ns, vector=np.asarray(rates, dtype=float).tolist()))
@@ -277,10 +336,31 @@ class PlantNode(Node):
         """/clock for sample k? (module docstring: every n-th in lockstep, and the last)."""
         v = self.values
         n = v["lockstep_clock_every"]
-        if n <= 1 or v["pacing"] != "lockstep" or self.k % n == 0:
+        if n <= 1 or v["pacing"] != "lockstep" or self.core.k % n == 0:
             return True
         end = v["end_time"]
         return end > 0.0 and self.model.time >= end - 1e-9
+
+    def _health(self, new: dict[str, int], n_samples: int) -> tuple[int, str]:
+        """Level and message of the last diagnostics period (DESIGN.md: OK only while
+        samples flow and commands answer)."""
+        if not self.started:
+            return diagnostics.WARN, f"waiting for {self.values['start_subscribers']} imu/data_raw readers and an actuator_cmd writer"
+        if new["nonfinite_resets"]:
+            why = self.core.last_reason["nonfinite_resets"]
+            return diagnostics.ERROR, f"{new['nonfinite_resets']} non-finite model states: model reset ({why})"
+        if self.stalled:
+            what = "consecutive misses" if self.values["pacing"] == "lockstep" else "samples without a command"
+            n = self.consecutive_misses if self.values["pacing"] == "lockstep" else self.since_command
+            return diagnostics.ERROR, f"commands stopped answering: {n} {what}"
+        if self.ended:
+            return diagnostics.WARN, f"scenario ended at end_time {self.values['end_time']} s: sim time stopped, no samples"
+        problems = [f"{v} {k}" for k, v in new.items() if v]
+        if n_samples == 0:
+            problems.insert(0, "no samples published")
+        if problems:
+            return diagnostics.WARN, "last period: " + ", ".join(problems)
+        return diagnostics.OK, "running"
 
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()
@@ -288,31 +368,39 @@ class PlantNode(Node):
         n = self.events["samples"] - self._diag_samples
         sim = self.model.time - self._diag_sim
         self._diag_wall, self._diag_samples, self._diag_sim = now, self.events["samples"], self.model.time
-        new = {k: self.events[k] - self._diag_prev.get(k, 0) for k in ("misses", "rejected_commands", "late_commands", "stamp_mismatch")}
-        self._diag_prev = {k: self.events[k] for k in new}
-        problems = [f"{v} {k}" for k, v in new.items() if v]
-        level = diagnostics.WARN if problems else diagnostics.OK
-        message = ("last period: " + ", ".join(problems)) if problems else "running"
+        counts = {k: self.events[k] for k in ("misses", "rejected_commands", "late_commands", "stamp_mismatch")}
+        counts.update({k: self.core.counts[k] for k in ("saturated_commands", "nonfinite_resets")})
+        new = {k: c - self._diag_prev.get(k, 0) for k, c in counts.items()}
+        self._diag_prev = counts
+        level, message = self._health(new, n)
         values: dict[str, object] = {
             "pacing": self.values["pacing"],
             "sim_time": self.model.time,
             "samples": self.events["samples"],
             "answered": self.events["answered"],
             "misses": self.events["misses"],
+            "consecutive_misses": self.consecutive_misses,
+            "stalled": self.stalled,
+            "stalls": self.events["stalls"],
+            "recoveries": self.events["recoveries"],
             "commands": self.events["commands"],
             "rejected_commands": self.events["rejected_commands"],
             "late_commands": self.events["late_commands"],
             "stamp_mismatch": self.events["stamp_mismatch"],
+            "saturated_commands": self.core.counts["saturated_commands"],
+            **{f"saturated_{c}": self.core.counts[f"saturated_{c}"] for c in ACTUATOR_CHANNELS},
+            "nonfinite_resets": self.core.counts["nonfinite_resets"],
             "resets": self.events["resets"],
             "sample_rate_hz": n / wall,
             "real_time_factor_measured": sim / wall,
-            "holding": self.model.time < self.hold_until - 1e-9,
-            "last_command": [round(float(x), 6) for x in self.u],
+            "holding": self.core.holding,
+            "last_command": [round(float(x), 6) for x in self.core.u],
+            "actuator_limits": {c: [lo, hi] for c, (lo, hi) in self.limits.as_dict().items()},
         }
-        for k, reason in self.events.last_reason.items():
+        for k, reason in (self.events.last_reason | self.core.last_reason).items():
             values[f"last_{k}_reason"] = reason
         st = diagnostics.status(f"{self.get_name()}: plant", "heli_model_sim/plant_node", level, message, values)
-        self.pub_diag.publish(diagnostics.array(self.k * self.period_ns, [st]))
+        self.pub_diag.publish(diagnostics.array(self.core.k * self.period_ns, [st]))
 
 
 def main(args: list[str] | None = None) -> None:
@@ -324,4 +412,3 @@ def main(args: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
-

@@ -1,0 +1,74 @@
+"""PlantCore (plant_node's stepping without ROS): saturation at the actuator limits, the
+non-finite guard, exact sample times, reset to sim time 0, hold."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from heli_model_sim.model import HeliModel, load_model_params
+from heli_model_sim.plant import PlantCore
+from heli_msgs_py import actuator_limits
+
+P = load_model_params()
+LIM = actuator_limits.load()
+HOVER = (P.hover_collective, 0.0, 0.0, 0.0)
+
+
+def core(**kw) -> PlantCore:
+    return PlantCore(HeliModel(P), LIM, 0.02, initial_command=HOVER, **kw)
+
+
+def test_commands_are_saturated_at_the_actuator_limits_and_counted() -> None:
+    c = core()
+    assert c.set_command([1e300, -1e3, 0.5 * LIM.hi[2], 0.0]) == ("collective", "lateral")
+    assert c.u == (LIM.hi[0], LIM.lo[1], 0.5 * LIM.hi[2], 0.0)
+    assert c.counts["saturated_commands"] == 1 and c.counts["saturated_collective"] == 1 and c.counts["saturated_lateral"] == 1
+    assert "clipped" in c.last_reason["saturated_commands"]
+    assert c.set_command(HOVER) == ()
+    assert c.counts["saturated_commands"] == 1  # a command inside the limits is not counted
+    with pytest.raises(ValueError):
+        c.set_command([math.nan, 0, 0, 0])
+    assert c.u == HOVER  # a refused command changes nothing
+
+
+def test_a_saturated_huge_command_equals_the_limit_command() -> None:
+    a, b = core(), core()
+    a.set_command([1e300, 1e300, -1e300, 1e300])
+    b.set_command([LIM.hi[0], LIM.hi[1], LIM.lo[2], LIM.hi[3]])
+    for _ in range(50):
+        assert a.advance() and b.advance()
+    assert a.model.state_zdown == b.model.state_zdown
+
+
+def test_sample_times_are_exact_and_reset_puts_time_back_to_zero() -> None:
+    c = core(initial_rpy=(0.1, 0.0, 0.0), hold_s=0.1)
+    q0 = c.model.quaternion.copy()
+    for k in range(1, 501):
+        c.advance()
+        assert c.k == k and c.model.time == k * 0.02  # t_k exactly, no summed drift
+        if k * 0.02 <= 0.1 + 1e-9:  # every step that began inside hold_s
+            assert (c.model.quaternion == q0).all()  # held still
+    assert not c.holding
+    c.set_command([0.3, 0.2, 0.1, 0.1])
+    c.advance()
+    c.reset()
+    assert c.k == 0 and c.model.time == 0.0 and c.holding
+    assert c.u == HOVER and (c.model.quaternion == q0).all()
+
+
+def test_a_non_finite_step_is_counted_reset_and_never_returned() -> None:
+    c = core(initial_rpy=(0.0, 0.2, 0.0))
+    for _ in range(10):
+        c.advance()
+    s = c.model.state_zdown
+    c.model.set_state_zdown((*s[:4], 1e300, -1e300, 1e300, *s[7:]))  # no integrator survives this spin
+    c.set_command([0.5, 0.0, 0.0, 0.0])
+    assert c.advance() is False
+    assert c.counts["nonfinite_resets"] == 1 and "non-finite" in c.last_reason["nonfinite_resets"]
+    assert c.k == 11 and c.model.time == pytest.approx(0.22)
+    assert c.outputs_finite()
+    assert max(abs(x) for x in c.model.rates) < 1.0  # from the initial attitude at rest
+    assert c.u == HOVER  # the command in force when it failed is dropped
+    assert c.advance() is True and c.counts["nonfinite_resets"] == 1
