@@ -58,15 +58,15 @@ def test_faults_plant_restart_loop_resumes(procs, probe) -> None:
         with probe.lock:
             return set(imus[n_imu:]) & set(cmds[n_cmd:])
 
-    def resumed() -> int | None:
+    def resumed() -> tuple[int] | None:
         got = sorted(answered_after_restart())
         # the loop is back once 50 consecutive samples (1 s) are answered
         for i in range(len(got) - 49):
             if got[i + 49] - got[i] == 49 * PERIOD_NS:
-                return got[i]
+                return (got[i],)  # a tuple: stamp 0 is a valid answer
         return None
 
-    t_resume = wait_for(resumed, 60, "50 consecutive answered samples after the restart", poll=0.05)
+    (t_resume,) = wait_for(resumed, 60, "50 consecutive answered samples after the restart", poll=0.05)
     print(f"\nplant restart: loop resumed at sim t = {t_resume * 1e-9:.2f} s after the backward jump "
           f"from {t_before * 1e-9:.2f} s")
     assert t_resume <= RESUME_S * 1e9, f"loop resumed only at {t_resume * 1e-9:.2f} s of sim time (> {RESUME_S} s)"
