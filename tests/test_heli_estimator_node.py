@@ -2,7 +2,8 @@
 
 Run as a script (``python tests/test_heli_estimator_node.py --feed N``) it is the
 publisher: it sends N imu/mag samples in lockstep (next sample after the attitude of
-the previous one), with some mags missing, some NaN, some sent after their imu sample.
+the previous one), with some mags missing, some NaN, some sent after their imu sample, and
+the sim-time /clock (cekf_node runs with use_sim_time and rejects stamps outside its window).
 """
 
 from __future__ import annotations
@@ -39,16 +40,23 @@ def feed(n: int) -> None:
     import threading
 
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import QuaternionStamped
+    from rosgraph_msgs.msg import Clock
 
     from heli_msgs_py import convert, qos, topics
+    from heli_msgs_py.timeutil import ns_to_stamp, stamp_to_ns
 
     rclpy.init()
     node = rclpy.create_node("estimator_feed", namespace=topics.NAMESPACE)
     pub_i = node.create_publisher(__import__("sensor_msgs.msg", fromlist=["Imu"]).Imu, topics.IMU_RAW, qos.PUBLISHER_QOS)
     pub_m = node.create_publisher(__import__("sensor_msgs.msg", fromlist=["MagneticField"]).MagneticField, topics.MAG, qos.PUBLISHER_QOS)
+    pub_c = node.create_publisher(Clock, topics.CLOCK, qos.PUBLISHER_QOS)
     got = threading.Event()
     node.create_subscription(QuaternionStamped, topics.ATTITUDE, lambda _m: got.set(), qos.RELIABLE_SUB_QOS)
+    clock_seen: list[int] = []  # cekf's /diagnostics header stamp = its clock
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda m: clock_seen.append(stamp_to_ns(m.header.stamp)),
+                             qos.RELIABLE_SUB_QOS)
     t, gyro, acc, mag = samples(n)
     import time
 
@@ -57,9 +65,17 @@ def feed(n: int) -> None:
         rclpy.spin_once(node, timeout_sec=0.05)
         if time.monotonic() > deadline:
             raise SystemExit("no cekf_node")
+    # sim time first: cekf_node's clock must read the first stamp before sample 0 is sent
+    t0 = round(t[0] * 1e9)
+    while not clock_seen or clock_seen[-1] < t0:
+        pub_c.publish(Clock(clock=ns_to_stamp(t0)))
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if time.monotonic() > deadline + 30:
+            raise SystemExit("cekf_node never took /clock")
     t_start = time.monotonic()
     for k in range(n):
         ns = round(t[k] * 1e9)
+        pub_c.publish(Clock(clock=ns_to_stamp(ns)))
         mm = None if missing(k) else mag[k]
         if k % 13 == 7:
             mm = np.array([np.nan, 0.0, 0.0])
@@ -93,7 +109,8 @@ def test_cekf_node_matches_batch(procs, probe) -> None:
     att = probe.collect(QuaternionStamped, "attitude")
     imu = probe.collect(Imu, "imu/data")
     diag = probe.collect(DiagnosticArray, "/diagnostics")
-    procs.node("heli_estimator", "cekf_node", "-p", f"alignment_samples:={ALIGN}", "-p", "mag_wait:=0.05", "-p", "diagnostics_period:=0.5")
+    procs.node("heli_estimator", "cekf_node", "-p", "use_sim_time:=true", "-p", f"alignment_samples:={ALIGN}", "-p", "mag_wait:=0.05",
+               "-p", "diagnostics_period:=0.5")
     wait_for(lambda: probe.node.count_subscribers("/heli/imu/data_raw") > 0, 20, "cekf_node subscription")
     # a bad parameter is rejected with a reason, a good one accepted live
     res = probe.set_parameters("/heli/cekf", {"accel_gate": -1.0})
@@ -140,6 +157,30 @@ def test_cekf_node_matches_batch(procs, probe) -> None:
     v = wait_for(counts, 10, "diagnostics after all samples")
     assert int(v["mag_missing"]) + int(v["mag_invalid"]) == sum(1 for k in range(N) if missing(k) or k % 13 == 7)
     assert v["aligning"] == "False" and int(v["gravity_only"]) > 0
+
+
+def test_every_numeric_parameter_has_a_finite_range() -> None:
+    """DESIGN.md: a finite, physical range for every numeric parameter, the YAML inside it."""
+    import math
+    from pathlib import Path
+
+    import yaml
+
+    from heli_estimator.cekf_node import _specs
+    from heli_msgs_py.params import missing_ranges, range_of
+
+    specs = _specs()
+    assert missing_ranges(specs) == []
+    cfg = Path(__file__).resolve().parents[1] / "src" / "heli_estimator" / "config" / "cekf.yaml"
+    (section,) = yaml.safe_load(cfg.read_text()).values()
+    values = section["ros__parameters"]
+    for p in specs:
+        r = range_of(p)
+        if r is None:
+            continue
+        assert math.isfinite(r.lo) and math.isfinite(r.hi)
+        for v in (p.default, values.get(p.name, p.default)):
+            assert r(v) is None, (p.name, v, r)
 
 
 if __name__ == "__main__" and "--feed" in sys.argv:

@@ -5,34 +5,71 @@ imu/data, attitude_rpy, imu/rpy/raw (TRIAD debug) and /diagnostics. One output p
 imu sample from the first one (identity + large covariance while aligning), so a
 lockstep plant never stalls. A mag sample that has not arrived when the imu sample
 is processed (at most ``mag_wait`` s later) means a gravity-only correction, counted.
+
+Stamps and time (README.md "Stamps, time jumps, diagnostics"): imu and mag samples stamped
+more than ``stamp_window`` s ahead of or behind the node clock are rejected and counted
+(heli_msgs_py.stamps); a backward jump of the clock (rclpy jump callback) or a stamp
+regression resets the estimator (a new alignment, publishing from the next sample on).
+/diagnostics runs on the steady clock.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
 
 from heli_estimator.estimator import FRAMES, MODES, AttitudeEstimator, EstimatorConfig, orientation_covariance
 from heli_estimator.triad import VARIANTS
-from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, topics
+from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, stamps, topics
 from heli_msgs_py import quaternion as quat
 from heli_msgs_py.timeutil import NS_PER_S
+
+STAMP_WINDOW = 1.0  # s: default accepted |input stamp - node clock|
+BACKWARD_JUMP = Duration(nanoseconds=-1)  # any backward step of the node clock resets the estimator
+MAG_WAIT_MAX = 0.5  # s (wall): a mag later than this is useless at 50 Hz
+DIAGNOSTICS_PERIOD_RANGE = (0.05, 60.0)  # s, steady clock
+RESTARTS = ("time_jump", stamps.REGRESSION)
 
 _CHECKS: dict[str, params.Check] = {
     "mode": params.one_of(*MODES),
     "triad_variant": params.one_of(*VARIANTS),
     "reference_frame": params.one_of(*FRAMES),
-    "alignment_samples": lambda v: None if int(v) >= 0 else "must be >= 0",
-    "mag_bias": params.length(3),
-    "magnetic_declination": params.in_range(-math.pi, math.pi),
+}
+# Finite physical ranges of the EstimatorConfig fields (DESIGN.md: no accepted value may kill the
+# node or make its output non-finite); [a, b] matrix pairs (eye*a + ones*b) per element, the
+# positive-definiteness is EstimatorConfig.check's. A new numeric field needs its range here
+# (tests/test_heli_estimator_node.py asserts none is missing).
+_RANGES: dict[str, tuple[float, float]] = {
+    "alignment_samples": (0, 100_000),  # samples: up to 2000 s at 50 Hz
+    "magnetic_declination": (-math.pi, math.pi),  # rad
+    "mag_bias": (-1e-3, 1e-3),  # T per axis (the HMC5843 reads +-4 G = 4e-4 T)
+    "p0": (-1.0, 1.0),  # quaternion units^2
+    "p_align": (1e-9, 10.0),
+    "q0": (-1.0, 1.0),
+    "r0": (-1.0, 1.0),
+    "eta_u": (-1.0, 1.0),  # (rad/s)^2
+    "eta_accel": (-100.0, 100.0),  # (m/s^2)^2
+    "eta_mag": (-1e-8, 1e-8),  # T^2 (100 uT std)
+    "accel_gate": (1e-3, 10.0),  # | |a|/g - 1 |
+    "accel_soft": (0.0, 10.0),
+    "mag_norm_gate": (0.0, 10.0),
+    "mag_dip_gate": (0.0, math.pi),  # rad
+    "accel_noise_tau": (0.0, 1000.0),  # s
+    "heading_std": (1e-6, 10.0),  # rad
+    "gyro_bias_gain": (0.0, 0.5),  # per sample
+    "gyro_bias_max": (1e-6, 10.0),  # rad/s
+    "dt_nominal": (1e-4, 1.0),  # s
+    "dt_max": (1e-4, 10.0),  # s
 }
 _DESCR = {
     "p0": "P after alignment: eye(4)*a + ones(4)*b, quaternion units^2",
@@ -44,20 +81,29 @@ _DESCR = {
 }
 
 
+def _check_of(name: str, default: Any) -> params.Check | None:
+    if name in _CHECKS:
+        return _CHECKS[name]
+    r = _RANGES.get(name)
+    if r is None:
+        return params.finite if isinstance(default, (float, list)) else None
+    rng = params.in_range(*r)
+    return params.length(len(default), rng) if isinstance(default, list) else rng
+
+
 def _specs() -> list[params.Param]:
     out = []
     for k, v in EstimatorConfig().to_dict().items():
         default = [float(x) for x in v] if isinstance(v, list) else v
-        if isinstance(v, list) and len(v) == 2:
-            chk: params.Check = params.length(2)
-        else:
-            chk = _CHECKS.get(k) or (params.finite if isinstance(v, float) else None)  # type: ignore[assignment]
-        out.append(params.Param(k, default, _DESCR.get(k, k.replace("_", " ")), chk))
+        out.append(params.Param(k, default, _DESCR.get(k, k.replace("_", " ")), _check_of(k, default)))
     out += [
-        params.Param("mag_wait", 0.01, "s (wall): longest wait for the imu/mag sample of an imu stamp", params.nonneg),
-        params.Param("diagnostics_period", 1.0, "s (wall) between /diagnostics messages", params.positive),
-        params.Param("frame_id", frames.IMU_FRAME, "frame_id of imu/data"),
-    ]
+        params.Param("mag_wait", 0.01, "s (wall): longest wait for the imu/mag sample of an imu stamp", params.in_range(0.0, MAG_WAIT_MAX)),
+        params.Param("stamp_window", STAMP_WINDOW, "s: imu/mag stamps further than this ahead of or behind the node clock are rejected",
+                     params.in_range(*stamps.WINDOW_RANGE_S)),
+        params.Param("diagnostics_period", 1.0, "s (steady clock) between /diagnostics messages",
+                     params.in_range(*DIAGNOSTICS_PERIOD_RANGE)),
+        params.Param("frame_id", frames.IMU_FRAME, "frame_id of imu/data", params.frame_id),
+    ]  # fmt: skip
     return out
 
 
@@ -83,12 +129,15 @@ class CekfNode(Node):
         super().__init__(topics.ESTIMATOR_NODE, namespace=topics.NAMESPACE)
         self.values = params.declare(self, _specs(), self._on_change, _cross_check)
         self.est = AttitudeEstimator(self._config())
+        self.gate = stamps.StampGate(round(self.values["stamp_window"] * 1e9))
         self.mags: dict[int, np.ndarray] = {}  # stamp ns -> field (T), recent only
         self.pending: tuple[int, np.ndarray, np.ndarray, float] | None = None  # imu waiting for its mag
-        self.processed_stamps: list[int] = []
         self.node_events = diagnostics.EventCounter()
+        self.received = 0  # imu messages taken
         self.n_out = 0
+        self.wall_last_imu: float | None = None  # time.monotonic() of the last imu message
         self.t_start = time.monotonic()
+        self._win: tuple[Counter, Counter, int, int, float] = (Counter(), Counter(), 0, 0, self.t_start)
         self.cost_ns: list[int] = []
         self.pub_att = self.create_publisher(QuaternionStamped, topics.ATTITUDE, qos.PUBLISHER_QOS)
         self.pub_imu = self.create_publisher(Imu, topics.IMU_DATA, qos.PUBLISHER_QOS)
@@ -102,18 +151,35 @@ class CekfNode(Node):
         self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.SENSOR_SUB_QOS, raw=True)
         # one-shot wall-clock timer, armed only while an imu sample waits for its mag: on the
         # steady clock because in lockstep sim time stands still until this node answers
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.flush_timer = self.create_timer(max(self.values["mag_wait"], 1e-4), self._flush_pending, clock=steady)
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.flush_timer = self.create_timer(max(self.values["mag_wait"], 1e-4), self._flush_pending, clock=self.steady)
         self.flush_timer.cancel()
-        self.create_timer(self.values["diagnostics_period"], self._publish_diagnostics)
+        # /diagnostics on the steady clock: it keeps coming while sim time stands still
+        self.diag_timer = self.create_timer(self.values["diagnostics_period"], self._on_diag_timer, clock=self.steady)
+        self._jump = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=BACKWARD_JUMP, on_clock_change=True), post_callback=self._on_time_jump
+        )
         self.get_logger().info(f"cekf_node: mode {self.est.config.mode}, frame {self.est.config.reference_frame}, aligning on {self.est.config.alignment_samples} samples")  # noqa: E501
+
+    def destroy_node(self) -> None:
+        """Unregister the jump callback, then the usual."""
+        self._jump.unregister()
+        super().destroy_node()
 
     def _config(self) -> EstimatorConfig:
         return EstimatorConfig.from_dict({k: v for k, v in self.values.items() if k in EstimatorConfig.__dataclass_fields__})
 
     def _on_change(self, changes: dict[str, Any]) -> None:
+        """Accepted changes (post-set): every parameter acts live."""
         if "mag_wait" in changes:
             self.flush_timer.timer_period_ns = int(max(changes["mag_wait"], 1e-4) * 1e9)
+        if "diagnostics_period" in changes:
+            self.destroy_timer(self.diag_timer)
+            self.diag_timer = self.create_timer(changes["diagnostics_period"], self._on_diag_timer, clock=self.steady)
+        if "stamp_window" in changes:
+            self.gate.window_ns = round(changes["stamp_window"] * 1e9)
+        if "frame_id" in changes:
+            self._templates = {k: t for k, t in self._templates.items() if k[0] != "imu"}
         est_changes = {k: v for k, v in changes.items() if k in EstimatorConfig.__dataclass_fields__}
         if est_changes:
             realigned = self.est.reconfigure(est_changes)
@@ -127,7 +193,18 @@ class CekfNode(Node):
             self.node_events.count("malformed_message", f"{what}: {e}")
             return None
 
+    def _guarded(self, f: Any, *args: Any) -> None:
+        """Run a callback body; an error from publishing while the context shuts down is not a fault."""
+        try:
+            f(*args)
+        except Exception:
+            if self.context.ok():
+                raise
+
     def _on_mag(self, data: bytes) -> None:
+        self._guarded(self._mag, data)
+
+    def _mag(self, data: bytes) -> None:
         d = self._decode("imu/mag", cdr.mag_to_numpy, data)
         if d is None:
             return
@@ -138,7 +215,13 @@ class CekfNode(Node):
             self.flush_timer.cancel()
             self._process(p[0], p[1], p[2], m)
             return
-        if self.processed_stamps and stamp <= self.processed_stamps[-1]:
+        now = self.get_clock().now().nanoseconds
+        if abs(stamp - now) > self.gate.window_ns:
+            verdict = stamps.FUTURE if stamp > now else stamps.STALE
+            self.node_events.count(f"mag_{verdict}", "imu/mag " + self.gate.why(verdict, stamp, now))
+            return
+        latest = self.gate.latest_ns
+        if latest is not None and stamp <= latest:
             self.node_events.count("mag_late", f"imu/mag stamp {stamp} arrived after its imu sample was processed")
             return
         self.mags[stamp] = m
@@ -147,10 +230,22 @@ class CekfNode(Node):
                 del self.mags[k]
 
     def _on_imu(self, data: bytes) -> None:
+        self._guarded(self._imu, data)
+
+    def _imu(self, data: bytes) -> None:
+        self.received += 1
+        self.wall_last_imu = time.monotonic()
         d = self._decode("imu/data_raw", cdr.imu_to_numpy, data)
         if d is None:
             return
         stamp, g, a = d
+        now = self.get_clock().now().nanoseconds
+        verdict = self.gate.check(stamp, now)
+        if verdict != stamps.ACCEPT:
+            self.node_events.count(verdict, self.gate.why(verdict, stamp, now))
+            if verdict != stamps.REGRESSION:
+                return
+            self._restart(verdict, "imu stamps went back: estimator reset (re-aligning)", keep_gate=True)
         if self.pending is not None:  # the previous one never got its mag
             p = self.pending
             self.pending = None
@@ -168,7 +263,28 @@ class CekfNode(Node):
         if self.pending is not None:
             p = self.pending
             self.pending = None
-            self._process(p[0], p[1], p[2], None)
+            self._guarded(self._process, p[0], p[1], p[2], None)
+
+    # ------------------------------------------------------------ restarts
+    def _restart(self, event: str, reason: str, keep_gate: bool = False) -> None:
+        """Forget the estimate and the stamp state: a new alignment from the next sample."""
+        self.est.reset()
+        self.mags.clear()
+        self.pending = None
+        self.flush_timer.cancel()
+        if not keep_gate:
+            self.gate.reset()
+        if event != stamps.REGRESSION:  # (the gate's verdict was counted by the caller)
+            self.node_events.count(event, reason)
+        self.get_logger().warn(f"{event}: {reason}")
+
+    def _on_time_jump(self, jump: TimeJump) -> None:
+        """rclpy jump callback (node clock went back, or ROS time switched on/off)."""
+        try:
+            self._restart("time_jump", f"node clock jumped {jump.delta.nanoseconds * 1e-9:+.3f} s ({jump.clock_change.name}): "
+                          "estimator reset (re-aligning)")
+        except Exception as e:  # a raising jump callback would stop rcl calling the timers' ones
+            self.get_logger().error(f"time jump handling failed: {e!r}")
 
     # ------------------------------------------------------------ one sample
     def _process(self, stamp: int, g: np.ndarray, a: np.ndarray, m: np.ndarray | None) -> None:
@@ -181,17 +297,20 @@ class CekfNode(Node):
         self.cost_ns.append(time.perf_counter_ns() - t0)
         if len(self.cost_ns) > 2000:
             del self.cost_ns[:1000]
-        self.processed_stamps.append(stamp)
-        if len(self.processed_stamps) > 100:
-            del self.processed_stamps[:50]
         for k in [k for k in self.mags if k <= stamp]:
             del self.mags[k]
+        cov = orientation_covariance(q, self.est.P).reshape(9).tolist()
+        if not (math.isfinite(sum(q)) and math.isfinite(sum(cov))):  # never published: a new alignment
+            self.est.reset()
+            self.node_events.count("state_nonfinite", f"estimate {np.asarray(q).tolist()} not finite at stamp {stamp}: not published, "
+                                   "estimator reset (re-aligning)")
+            self.get_logger().error(f"non-finite estimate at stamp {stamp}: not published, estimator reset")
+            return
         # the attitude first (the controller waits for it), then the debug outputs
         ref = frames.REFERENCE_FRAME if self.est.config.reference_frame == "rig" else frames.WORLD_ENU
         q_xyzw = cdr.xyzw(q)
         self.pub_att.publish(self._template("attitude", ref, cdr.quaternion_stamped_template).message(stamp, quaternion=q_xyzw))
         t = self._template("imu", self.values["frame_id"], _imu_data_template)
-        cov = orientation_covariance(q, self.est.P).reshape(9).tolist()
         self.pub_imu.publish(t.message(stamp, orientation=q_xyzw, orientation_covariance=cov, angular_velocity=g.tolist(),
                                        linear_acceleration=a.tolist()))
         self._publish_rpy(self.pub_rpy, "rpy", stamp, ref, q)
@@ -210,32 +329,62 @@ class CekfNode(Node):
         rpy = quat.to_euler_zyx(q, check=False).tolist()
         pub.publish(self._template(topic, ref, cdr.vector3_stamped_template).message(stamp, vector=rpy))
 
+    # ------------------------------------------------------------ diagnostics
+    def health(self) -> tuple[int, str]:
+        """(level, message) over the current diagnostics window (README.md "Diagnostics levels")."""
+        est_win, node_win, rx0, out0, _ = self._win
+        faults = {k: v - est_win[k] for k, v in self.est.counters.items() if (k.endswith("invalid") or k == "correction_failed")}
+        faults.update({k: v - node_win[k] for k, v in self.node_events.items() if k not in (*RESTARTS, "state_nonfinite")})
+        faults = {k: v for k, v in faults.items() if v > 0}
+        restarted = {k: self.node_events[k] - node_win[k] for k in RESTARTS if self.node_events[k] > node_win[k]}
+        rx, out = self.received - rx0, self.n_out - out0
+        phase = "aligning" if not self.est.aligned else "running"
+        if self.node_events["state_nonfinite"] > node_win["state_nonfinite"]:
+            return diagnostics.ERROR, "non-finite estimate: not published, estimator reset"
+        if rx and not out:
+            return diagnostics.ERROR, f"output stopped: {rx} imu samples, none answered (rejected {faults})"
+        if self.n_out == 0:
+            return diagnostics.WARN, "waiting for imu/data_raw"
+        if not rx:
+            idle = math.inf if self.wall_last_imu is None else time.monotonic() - self.wall_last_imu
+            return diagnostics.WARN, f"waiting: no imu sample for {idle:.1f} s"
+        if faults:
+            return diagnostics.WARN, f"{phase}, {sum(faults.values())} input faults {faults}"
+        if restarted:
+            return diagnostics.WARN, f"{phase}, restarted {restarted}"
+        return diagnostics.OK, phase
+
+    def _on_diag_timer(self) -> None:
+        self._guarded(self._publish_diagnostics)
+
     def _publish_diagnostics(self) -> None:
         est = self.est
-        level = diagnostics.OK
-        msg = "aligning" if not est.aligned else "running"
-        faults = sum(v for k, v in est.counters.items() if k.endswith("invalid") or k == "correction_failed")
-        if faults or self.node_events:
-            level = diagnostics.WARN
-            msg += f", {faults + sum(self.node_events.values())} input faults"
-        el = max(time.monotonic() - self.t_start, 1e-9)
+        level, msg = self.health()
+        now_wall = time.monotonic()
+        el = max(now_wall - self.t_start, 1e-9)
         vals: dict[str, object] = {
             "aligning": not est.aligned,
             "mode": est.config.mode,
             "reference_frame": est.config.reference_frame,
+            "received": self.received,
             "samples": est.samples,
             "published": self.n_out,
             "rate_hz": self.n_out / el,
+            "window_rate_hz": (self.n_out - self._win[3]) / max(now_wall - self._win[4], 1e-9),
+            "stamp_window_s": self.gate.window_ns * 1e-9,
             "p_trace": float(np.trace(est.P)),
             "median_update_us": float(np.median(self.cost_ns)) / 1000.0 if self.cost_ns else 0.0,
             "gyro_bias": [round(b, 6) for b in est.bias],
         }
+        for k in (*stamps.REJECTED, *RESTARTS, "state_nonfinite"):
+            vals[k] = self.node_events[k]
         for k, v in sorted(est.counters.items()):
             vals[k] = v
         for k, v in sorted(self.node_events.items()):
             vals[k] = v
         for k, r in {**est.last_reason, **self.node_events.last_reason}.items():
             vals[f"last_reason.{k}"] = r
+        self._win = (Counter(est.counters), Counter(self.node_events), self.received, self.n_out, now_wall)
         now = self.get_clock().now().nanoseconds
         st = diagnostics.status(f"{self.get_name()}: attitude estimator", "heli_estimator", level, msg, vals)
         self.pub_diag.publish(diagnostics.array(now, [st]))
