@@ -120,7 +120,8 @@ class Package:
 
 
 def _py_files(d: Path) -> list[Path]:
-    return sorted(p for p in d.rglob("*.py") if "__pycache__" not in p.parts) if d.is_dir() else []
+    skip = {"__pycache__", "node_modules"}  # node_modules: the live view's JavaScript test client (npm)
+    return sorted(p for p in d.rglob("*.py") if not skip & set(p.parts)) if d.is_dir() else []
 
 
 def load_package(manifest: Path) -> Package:
