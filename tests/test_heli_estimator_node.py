@@ -171,15 +171,17 @@ def test_every_numeric_parameter_has_a_finite_range() -> None:
 
     specs = _specs()
     assert missing_ranges(specs) == []
-    cfg = Path(__file__).resolve().parents[1] / "src" / "heli_estimator" / "config" / "cekf.yaml"
-    (section,) = yaml.safe_load(cfg.read_text()).values()
-    values = section["ros__parameters"]
+    profiles = []
+    for name in ("cekf.yaml", "thesis.yaml"):  # every shipped profile loads
+        cfg = Path(__file__).resolve().parents[1] / "src" / "heli_estimator" / "config" / name
+        (section,) = yaml.safe_load(cfg.read_text()).values()
+        profiles.append(section["ros__parameters"])
     for p in specs:
         r = range_of(p)
         if r is None:
             continue
         assert math.isfinite(r.lo) and math.isfinite(r.hi)
-        for v in (p.default, values.get(p.name, p.default)):
+        for v in (p.default, *(values.get(p.name, p.default) for values in profiles)):
             assert r(v) is None, (p.name, v, r)
 
 

@@ -53,11 +53,11 @@ _RANGES: dict[str, tuple[float, float]] = {
     "alignment_samples": (0, 100_000),  # samples: up to 2000 s at 50 Hz
     "magnetic_declination": (-math.pi, math.pi),  # rad
     "mag_bias": (-1e-3, 1e-3),  # T per axis (the HMC5843 reads +-4 G = 4e-4 T)
-    "p0": (-1.0, 1.0),  # quaternion units^2
+    "p0": (-1e3, 1e3),  # quaternion units^2 (config/thesis.yaml, annex III: R0 = eye*50 + ones)
     "p_align": (1e-9, 10.0),
-    "q0": (-1.0, 1.0),
-    "r0": (-1.0, 1.0),
-    "eta_u": (-1.0, 1.0),  # (rad/s)^2
+    "q0": (-1e3, 1e3),
+    "r0": (-1e3, 1e3),
+    "eta_u": (-100.0, 100.0),  # (rad/s)^2
     "eta_accel": (-100.0, 100.0),  # (m/s^2)^2
     "eta_mag": (-1e-8, 1e-8),  # T^2 (100 uT std)
     "accel_gate": (1e-3, 10.0),  # | |a|/g - 1 |
