@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from faults.interface_rig import NODE
 from sensor_msgs.msg import Imu, MagneticField
 
 from harness import wait_for
@@ -50,3 +53,10 @@ def test_i2c_backend_node_publishes_si_from_register_reads(procs, probe):
 
     v = wait_for(lambda: (x := link()) and int(x["samples_ok"]) > 0 and x, 10, "link diagnostics")
     assert v["backend"] == "i2c" and int(v.get("i2c_read_errors", 0)) == 0
+
+    # rate_hz acts live on the read timer (50 -> 10 Hz)
+    assert probe.set_parameters(NODE, {"rate_hz": 10.0})[0].successful
+    n0, t0 = len(imus), time.monotonic()
+    wait_for(lambda: time.monotonic() - t0 >= 2.0, 5, "2 s of samples")
+    rate = (len(imus) - n0) / (time.monotonic() - t0)
+    assert 5.0 <= rate <= 13.0, f"{rate:.1f} Hz after rate_hz 10"
