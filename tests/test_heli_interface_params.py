@@ -15,6 +15,7 @@ from rcl_interfaces.srv import DescribeParameters
 
 from harness import executable, ros_env, wait_for
 from heli_interface.interface_node import _specs
+from heli_msgs_py import actuator_limits
 from heli_msgs_py.params import is_numeric, missing_ranges
 
 pytestmark = pytest.mark.node
@@ -31,9 +32,11 @@ BAD = {
     "esc.arm_s": [1e308, -1.0],
     "esc.ramp_per_s": [1e308, 0.0],
     "linear_acceleration_stddev": [1e308, -1.0],
-    "lateral_servo.gain_deg": [1e308, -math.inf],
-    "lateral_servo.max_deg": [1e3],
+    "lateral_servo.pulse_min_us": [1e308, -math.inf, 0.0],
+    "lateral_servo.pca9685_channel": [16, 4],  # out of range; taken by the ESC
     "esc.pulse_max_us": [1e308],
+    "esc.idle_throttle": [0.9],  # above esc.run_throttle
+    "actuator_limits_file": ["/tmp/other.yaml"],  # read-only: one travel for plant and interface
     "calibration_file": [BIG, "/nonexistent.yaml"],
 }
 
@@ -41,7 +44,7 @@ BAD = {
 def test_every_numeric_interface_parameter_has_a_finite_range():
     specs = _specs()
     assert missing_ranges(specs) == []
-    assert sum(is_numeric(p) for p in specs) >= 40
+    assert sum(is_numeric(p) for p in specs) >= 25  # (a spec list that lost its numbers would pass vacuously)
 
 
 def test_bad_parameter_on_the_command_line_exits_2_with_the_reason(tmp_path):
@@ -63,6 +66,10 @@ def test_bad_values_rejected_ranges_published_and_live_parameters_act(procs, pro
     node = start_interface(procs, link, "esc.arm_s:=0.0", "diagnostics_period_s:=1.0")
     try:
         go_live(dev, diags, probe)
+        # 0. the servo travel is the actuator limits file the plant uses (one source)
+        lim = actuator_limits.load().as_dict()
+        want = " ".join(f"{c}=[{lo:g},{hi:g}]" for c, (lo, hi) in lim.items())
+        assert diags.wait(": fail-safe", lambda lv, m, v: "u_limits" in v, 5, "u_limits")[2]["u_limits"] == want
         # 1. every bad value is rejected with a reason, nothing changes, the node keeps running
         for name, values in BAD.items():
             for v in values:

@@ -21,7 +21,7 @@ from harness import executable, ros_env, wait_for
 from heli_interface import actuators as act
 from heli_interface import calibrate as cb
 from heli_model_sim.sensor import SimulatedSen10724
-from heli_msgs_py import topics
+from heli_msgs_py import actuator_limits, topics
 from heli_msgs_py.convert import command_msg, imu_to_numpy, mag_to_numpy
 from heli_msgs_py.diagnostics import values_of
 from heli_msgs_py.sen10724 import RAW_FIELDS, Sen10724Calibration
@@ -167,7 +167,7 @@ def test_truth_commands_failsafe_latch_and_shutdown(procs, probe, tmp_path):
     assert got_mag[0].magnetic_field_covariance[8] == pytest.approx(1.6e-13)
 
     # 2. the emulator receives correctly formatted commands with the mapped values (ESC armed and ramped)
-    mapper = act.from_params({})
+    mapper = act.from_params({}, actuator_limits.load())
     out = mapper.map(u, 0.5)
     want = "".join(f"{min(out.percent[c], 99.99):05.2f}" for c in act.DEFAULT_WIRE_ORDER)
     cleared = {"trips": 0}

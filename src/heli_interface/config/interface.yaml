@@ -1,6 +1,7 @@
 # interface_node parameters (ROS params-file form). Load with
 #   interface_node --ros-args --params-file share/heli_interface/config/interface.yaml
-# Physical values of the Belt CPX rig: centre/gain/limits are per-servo trims, to be set on the bench.
+# Physical values of the Belt CPX rig. The servo travel (which input moves which servo, centre, gain,
+# end stops) is heli_msgs_py's actuator_limits.yaml, the one source for interface and plant.
 /**:
   ros__parameters:
     backend: serial                 # serial | i2c
@@ -9,6 +10,7 @@
     angular_velocity_stddev: 0.0066    # rad/s (ITG-3200 0.38 deg/s rms)
     magnetic_field_stddev: 3.0e-7      # T (HMC5843 ~3 mGa)
     calibration_file: ""            # YAML written by `calibrate`; empty = datasheet gains, zero bias
+    actuator_limits_file: ""        # servo travel; empty = share/heli_msgs_py/config/actuator_limits.yaml (plant_node's too)
     rate_hz: 50.0                   # Hz; the fail-safe timeout is failsafe.timeout_samples / rate_hz
     publish_raw_counts: true
     diagnostics_period_s: 1.0
@@ -26,29 +28,9 @@
     i2c.pca9685_address: 64         # 0x40
     i2c.pwm_hz: 50.0
     i2c.osc_hz: 25000000.0
-    collective_servo.source: collective
-    collective_servo.centre_deg: 90.0
-    collective_servo.gain_deg: 40.0
-    collective_servo.min_deg: 50.0
-    collective_servo.max_deg: 130.0
     collective_servo.pca9685_channel: 0
-    lateral_servo.source: lateral
-    lateral_servo.centre_deg: 90.0
-    lateral_servo.gain_deg: 40.0
-    lateral_servo.min_deg: 50.0
-    lateral_servo.max_deg: 130.0
     lateral_servo.pca9685_channel: 1
-    longitudinal_servo.source: longitudinal
-    longitudinal_servo.centre_deg: 90.0
-    longitudinal_servo.gain_deg: 40.0
-    longitudinal_servo.min_deg: 50.0
-    longitudinal_servo.max_deg: 130.0
     longitudinal_servo.pca9685_channel: 2
-    tail_servo.source: pedal
-    tail_servo.centre_deg: 90.0
-    tail_servo.gain_deg: 40.0
-    tail_servo.min_deg: 50.0
-    tail_servo.max_deg: 130.0
     tail_servo.pca9685_channel: 3
     esc.idle_throttle: 0.0
     esc.run_throttle: 0.5

@@ -3,6 +3,12 @@
 Five output channels (thesis 3.4, annex I): four servos (collective pitch, lateral and
 longitudinal cyclic, tail-rotor pitch) and the ESC of the main motor.
 
+The servo travel (which model input moves which servo, centre, gain, end stops) is NOT
+configured here: it comes from :mod:`heli_msgs_py.actuator_limits`
+(share/heli_msgs_py/config/actuator_limits.yaml), the one source of the actuators' physical
+limits for interface_node and plant_node (DESIGN.md). This module adds the electrical side
+(pulse widths, PCA9685 channels) and the ESC.
+
 Servo channel ``c`` driven by model input ``U_src`` (one of ACTUATOR_CHANNELS)::
 
     angle = clamp(centre_deg + gain_deg * U_src, min_deg, max_deg)      # deg, 0..180
@@ -28,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from heli_msgs_py.actuator_limits import ActuatorLimits
 from heli_msgs_py.channels import ACTUATOR_CHANNELS
 
 SERVO_CHANNELS: tuple[str, ...] = ("collective_servo", "lateral_servo", "longitudinal_servo", "tail_servo")
@@ -35,12 +42,6 @@ ESC_CHANNEL = "esc"
 OUTPUT_CHANNELS: tuple[str, ...] = (ESC_CHANNEL, *SERVO_CHANNELS)
 # Annex I order (sinalmotor[0] = DC motor ... [4] = tail servo); table 3.2 read byte 0 first.
 DEFAULT_WIRE_ORDER: tuple[str, ...] = ("esc", "collective_servo", "lateral_servo", "longitudinal_servo", "tail_servo")
-DEFAULT_SOURCES = {
-    "collective_servo": "collective",
-    "lateral_servo": "lateral",
-    "longitudinal_servo": "longitudinal",
-    "tail_servo": "pedal",
-}
 SERVO_RANGE_DEG = 180.0
 PULSE_RANGE_US = (400.0, 2600.0)  # widest RC servo / ESC pulse, us (standard 1000..2000, extended 500..2500)
 
@@ -215,13 +216,31 @@ class ActuatorMapper:
         return m
 
 
-def from_params(values: Mapping[str, Any]) -> ActuatorMapper:
-    """Build from flat ROS parameter values ``<channel>.<field>`` / ``esc.<field>``."""
-    servos = {}
-    for ch in SERVO_CHANNELS:
-        kw = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith(ch + ".")}
-        kw.setdefault("source", DEFAULT_SOURCES[ch])
-        kw.setdefault("pca9685_channel", SERVO_CHANNELS.index(ch))
-        servos[ch] = ServoConfig(**kw)
+SERVO_PARAM_FIELDS = ("pulse_min_us", "pulse_max_us", "pca9685_channel")  # per servo, the rest is the travel
+
+
+def servo_configs(limits: ActuatorLimits, values: Mapping[str, Any] | None = None) -> dict[str, ServoConfig]:
+    """Servo channel -> ServoConfig: the travel from ``limits`` (source input, centre, gain, end
+    stops), the pulses and PCA9685 channel from flat parameter ``values`` (``<servo>.<field>``)."""
+    values = values or {}
+    by_servo = {t.servo: (ch, t) for ch, t in limits.travel.items()}
+    unknown = [s for s in by_servo if s not in SERVO_CHANNELS]
+    if unknown:
+        raise ConfigError(f"actuator limits name unknown servo(s) {unknown}; interface servos are {list(SERVO_CHANNELS)}")
+    out = {}
+    for i, ch in enumerate(SERVO_CHANNELS):
+        src, t = by_servo[ch]
+        kw = {f: values[f"{ch}.{f}"] for f in SERVO_PARAM_FIELDS if f"{ch}.{f}" in values}
+        kw.setdefault("pca9685_channel", i)
+        out[ch] = ServoConfig(source=src, centre_deg=t.centre_deg, gain_deg=t.gain_deg, min_deg=t.min_deg, max_deg=t.max_deg, **kw)
+    return out
+
+
+def from_params(values: Mapping[str, Any], limits: ActuatorLimits) -> ActuatorMapper:
+    """Build from the actuator limits (servo travel) and flat ROS parameter values
+    ``<servo>.pulse_min_us|pulse_max_us|pca9685_channel`` / ``esc.<field>``."""
+    bad = [k for k in values if k.split(".", 1)[0] in SERVO_CHANNELS and k.split(".", 1)[1] not in SERVO_PARAM_FIELDS]
+    if bad:
+        raise ConfigError(f"{bad}: the servo travel comes from heli_msgs_py.actuator_limits (actuator_limits_file), not parameters")
     esc_kw = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith(ESC_CHANNEL + ".")}
-    return ActuatorMapper(servos, EscConfig(**esc_kw))
+    return ActuatorMapper(servo_configs(limits, values), EscConfig(**esc_kw))

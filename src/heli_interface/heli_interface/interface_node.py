@@ -24,8 +24,9 @@ from heli_interface import actuators as act
 from heli_interface.protocol import CommandFormat, ParseError, parse_sample
 from heli_interface.timing import TimingStats
 from heli_interface.watchdog import CLEARED, TRIPPED, WAITING, Watchdog, stamp_verdict
+from heli_msgs_py import actuator_limits, executor, topics
 from heli_msgs_py import diagnostics as diag
-from heli_msgs_py import executor, topics
+from heli_msgs_py.actuator_limits import ActuatorLimits
 from heli_msgs_py.convert import CommandError, command_to_numpy, imu_msg, mag_msg
 from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.frames import IMU_FRAME
@@ -80,6 +81,13 @@ def _specs() -> list[Param]:
         Param("angular_velocity_stddev", 0.0066, "rad/s, fills angular_velocity_covariance diagonal", in_range(0.0, 5.0)),
         Param("magnetic_field_stddev", 3.0e-7, "T, fills magnetic_field_covariance diagonal", in_range(0.0, 1.0e-3)),
         Param("calibration_file", "", "YAML with a 'calibration' mapping (Sen10724Calibration); empty: datasheet gains", _cal_check),
+        Param(
+            "actuator_limits_file",
+            "",
+            "servo travel = actuator limits YAML ('' = share/heli_msgs_py/config/actuator_limits.yaml, the file plant_node uses)",
+            _limits_check,
+            read_only=True,
+        ),
         Param("rate_hz", 50.0, "sample rate, Hz: i2c read timer; serial nominal period (jitter, fail-safe timeout)", in_range(1.0, 500.0)),
         Param("publish_raw_counts", True, "publish imu/raw_counts (std_msgs/Int32MultiArray) for calibrate"),
         Param("diagnostics_period_s", 1.0, "s between /diagnostics messages", in_range(0.05, 60.0)),
@@ -108,13 +116,8 @@ def _specs() -> list[Param]:
         Param("i2c.osc_hz", 25e6, "PCA9685 oscillator, Hz (calibrate against a scope)", in_range(1.0e6, 50.0e6), read_only=True),
     ]
     default = act.ServoConfig(source="collective")
-    for ch in act.SERVO_CHANNELS:
+    for ch in act.SERVO_CHANNELS:  # the travel (source, centre, gain, end stops) is in the actuator limits file
         s += [
-            Param(f"{ch}.source", act.DEFAULT_SOURCES[ch], f"model input driving {ch}", one_of(*act.ACTUATOR_CHANNELS)),
-            Param(f"{ch}.centre_deg", default.centre_deg, "servo angle at U = 0 (and in fail-safe), deg", in_range(0.0, 180.0)),
-            Param(f"{ch}.gain_deg", default.gain_deg, "deg per unit U (sign = direction)", in_range(-180.0, 180.0)),
-            Param(f"{ch}.min_deg", default.min_deg, "lower clamp, deg", in_range(0.0, 180.0)),
-            Param(f"{ch}.max_deg", default.max_deg, "upper clamp, deg", in_range(0.0, 180.0)),
             Param(f"{ch}.pulse_min_us", default.pulse_min_us, "pulse at 0 deg, us", in_range(*act.PULSE_RANGE_US)),
             Param(f"{ch}.pulse_max_us", default.pulse_max_us, "pulse at 180 deg, us", in_range(*act.PULSE_RANGE_US)),
             Param(f"{ch}.pca9685_channel", act.SERVO_CHANNELS.index(ch), "PCA9685 output (i2c backend)", in_range(0, 15)),
@@ -132,21 +135,37 @@ def _specs() -> list[Param]:
     return s
 
 
+_LIMITS: dict[str, ActuatorLimits] = {}  # actuator limits file -> limits, loaded once (the parameter is read-only)
+
+
+def _limits(path: str) -> ActuatorLimits:
+    if path not in _LIMITS:
+        _LIMITS[path] = actuator_limits.load(path or None)
+    return _LIMITS[path]
+
+
+def _limits_check(v: str) -> str | None:
+    r = text(4096, allow_empty=True)(v)
+    if r:
+        return r
+    try:
+        _limits(v)
+    except (OSError, ValueError) as e:  # LimitsError is a ValueError
+        return f"cannot load actuator limits: {e}"
+    return None
+
+
 def _mapper_check(values: dict[str, Any]) -> str | None:
     try:
-        act.from_params(_act_values(values))
-    except (act.ConfigError, TypeError, ValueError) as e:
+        act.from_params(_act_values(values), _limits(values["actuator_limits_file"]))
+    except (OSError, TypeError, ValueError) as e:  # ConfigError / LimitsError are ValueErrors
         return str(e)
     return None
 
 
 def _act_values(values: dict[str, Any]) -> dict[str, Any]:
     keys = tuple(c + "." for c in act.OUTPUT_CHANNELS)
-    out = {}
-    for k, v in values.items():
-        if k.startswith(keys):
-            out[k] = int(v) if k.endswith("pca9685_channel") else (v if k.endswith(".source") else float(v))
-    return out
+    return {k: int(v) if k.endswith("pca9685_channel") else float(v) for k, v in values.items() if k.startswith(keys)}
 
 
 class InterfaceNode(Node):
@@ -169,7 +188,8 @@ class InterfaceNode(Node):
         self._diag_now = False
         self.p = declare(self, _specs(), on_change=self._on_params, cross_check=_mapper_check)
         self.cal = Sen10724Calibration.load_yaml(self.p["calibration_file"]) if self.p["calibration_file"] else Sen10724Calibration()
-        self.mapper = act.from_params(_act_values(self.p))
+        self.limits = _limits(self.p["actuator_limits_file"])
+        self.mapper = act.from_params(_act_values(self.p), self.limits)
         self.esc = act.EscArming(self.mapper.esc)
         self.cmd_fmt = CommandFormat(tuple(self.p["serial.channel_order"]), self.p["serial.separator"])
         self.period_s = 1.0 / float(self.p["rate_hz"])
@@ -229,7 +249,7 @@ class InterfaceNode(Node):
                 v = changed["calibration_file"]
                 self.cal = Sen10724Calibration.load_yaml(v) if v else Sen10724Calibration()
             if any(k.startswith(tuple(c + "." for c in act.OUTPUT_CHANNELS)) for k in changed):
-                self.mapper = act.from_params(_act_values(self.p))
+                self.mapper = act.from_params(_act_values(self.p), self.limits)
                 self.esc.cfg = self.mapper.esc
             if "serial.channel_order" in changed or "serial.separator" in changed:
                 self.cmd_fmt = CommandFormat(tuple(self.p["serial.channel_order"]), self.p["serial.separator"])
@@ -579,6 +599,7 @@ class InterfaceNode(Node):
                 "failsafe_frames": self.failsafe_frames,
                 "esc_state": self.esc.state,
                 "esc_throttle": self.esc.throttle,
+                "u_limits": " ".join(f"{c}=[{lo:g},{hi:g}]" for c, (lo, hi) in self.limits.as_dict().items()),
             }
             for k in ("bad_commands", "commands_rejected_stamp"):
                 if k in self.events.last_reason:

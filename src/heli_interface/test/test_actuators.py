@@ -1,15 +1,21 @@
-"""U -> servo angle / pulse, ESC arming, clamping (no ROS)."""
+"""U -> servo angle / pulse, ESC arming, clamping (no ROS); the servo travel from heli_msgs_py.actuator_limits."""
 
 import itertools
 import math
 
+import numpy as np
 import pytest
 
 from heli_interface import actuators as act
+from heli_msgs_py import actuator_limits
+from heli_msgs_py.channels import ACTUATOR_CHANNELS
+
+LIM = actuator_limits.load()
+SOURCES = {"collective_servo": "collective", "lateral_servo": "lateral", "longitudinal_servo": "longitudinal", "tail_servo": "pedal"}
 
 
 def mapper(**over):
-    servos = {c: act.ServoConfig(source=act.DEFAULT_SOURCES[c], pca9685_channel=i) for i, c in enumerate(act.SERVO_CHANNELS)}
+    servos = {c: act.ServoConfig(source=SOURCES[c], pca9685_channel=i) for i, c in enumerate(act.SERVO_CHANNELS)}
     servos.update(over)
     return act.ActuatorMapper(servos, act.EscConfig(arm_s=0.1, ramp_per_s=1.0, run_throttle=0.6, pca9685_channel=7))
 
@@ -51,8 +57,32 @@ def test_config_errors_have_reasons():
         mapper(tail_servo=act.ServoConfig(source="pedal", min_deg=100.0, pca9685_channel=3))
     with pytest.raises(act.ConfigError, match="distinct"):
         mapper(tail_servo=act.ServoConfig(source="pedal", pca9685_channel=0))
-    m = act.from_params({"esc.run_throttle": 0.3, "tail_servo.gain_deg": 10.0})
-    assert m.esc.run_throttle == 0.3 and m.servos["tail_servo"].gain_deg == 10.0
+    m = act.from_params({"esc.run_throttle": 0.3, "tail_servo.pulse_max_us": 2100.0}, LIM)
+    assert m.esc.run_throttle == 0.3 and m.servos["tail_servo"].pulse_max_us == 2100.0
+    with pytest.raises(act.ConfigError, match="actuator_limits"):
+        act.from_params({"tail_servo.gain_deg": 10.0}, LIM)  # the travel is not a parameter
+    renamed = {c: {**vars(t), "servo": "rudder_servo" if c == "pedal" else t.servo} for c, t in LIM.travel.items()}
+    bad = actuator_limits.from_mapping(renamed)
+    with pytest.raises(act.ConfigError, match="rudder_servo"):
+        act.from_params({}, bad)
+
+
+def test_servo_travel_is_the_actuator_limits_of_the_plant():
+    """One source: the interface clamps exactly where heli_msgs_py.actuator_limits saturates U."""
+    m = act.from_params({}, LIM)
+    by_input = {s.source: name for name, s in m.servos.items()}
+    assert sorted(by_input) == sorted(ACTUATOR_CHANNELS)
+    rng = np.random.default_rng(1)
+    for u in rng.uniform(-3.0, 3.0, size=(200, 4)):
+        out = m.map(u, 0.0)
+        u_sat, hit = LIM.saturate(u)
+        for i, ch in enumerate(ACTUATOR_CHANNELS):
+            servo = by_input[ch]
+            t = LIM.travel[ch]
+            assert t.servo == servo
+            assert out.angle_deg[servo] == pytest.approx(t.angle_deg(u[i]))
+            assert out.angle_deg[servo] == pytest.approx(t.centre_deg + t.gain_deg * u_sat[i])  # saturated U, same angle
+            assert (servo in out.clamped) == (ch in hit)
 
 
 def test_esc_arming_holds_idle_then_ramps_and_disarms_on_failsafe():
