@@ -28,6 +28,13 @@ CONTRACT_TYPES: dict[str, str] = {
 }
 
 
+# Contract topics with exactly one writer in a graph (the sensor source, the estimator, the
+# controller, the plant): the recorder checks their DDS sequence numbers for lost samples and
+# treats several writers at once as another graph in the same ROS domain. Not /diagnostics
+# (every node) nor attitude_ref (the user or a reference profile).
+SINGLE_SOURCE: frozenset[str] = frozenset(t for t in CONTRACT_TYPES if t not in (T.DIAGNOSTICS, T.absolute(T.ATTITUDE_REF)))
+
+
 def default_selection(name: str) -> bool:
     """The recorder's default: every topic under /heli, plus /clock and /diagnostics."""
     return name.startswith(NAMESPACE.rstrip("/") + "/") or name in (T.CLOCK, T.DIAGNOSTICS)

@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from heli_bringup.bagio import finish_after_recorder
 from heli_bringup.pm_qos import DEVICE as PM_QOS_DEVICE
 from heli_bringup.pm_qos import CpuLatencyRequest
 from heli_msgs_py import dds
@@ -236,7 +237,8 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
     cfg = share_dir(PKG) / "config"
     sim = not a.hardware
     sim_time = {"use_sim_time": "true"} if sim else {}
-    rec = NodeSpec(T.RECORDER_NODE, PKG, "recorder", [cfg / "recorder.yaml"], {"output": str(bag)})
+    rec = NodeSpec(T.RECORDER_NODE, PKG, "recorder", [cfg / "recorder.yaml"],
+                   {"output": str(bag), "planned_duration": str(float(a.duration))})  # the review fails a run cut short
     cekf = NodeSpec(T.ESTIMATOR_NODE, "heli_estimator", "cekf_node", package_params("heli_estimator", T.ESTIMATOR_NODE, "cekf_node"),
                     dict(sim_time))
     pid = NodeSpec(T.CONTROLLER_NODE, "heli_controller", "pid_node", package_params("heli_controller", T.CONTROLLER_NODE, "pid_node"),
@@ -387,6 +389,9 @@ def main(argv: list[str] | None = None) -> int:
                 rc = stop(r)
                 if rc not in (0, -signal.SIGINT, 130) and not failure:
                     print(f"[launch_rig] note: {name} exited with {rc} when stopped (log {r.log})", flush=True)
+        note = finish_after_recorder(bag)  # repairs a bag the recorder could not close
+        if note:
+            print(f"[launch_rig] {note}", flush=True)
         watcher.close()
         if latency_req is not None:
             latency_req.close()
@@ -402,11 +407,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[launch_rig] FAILED: {failure}", file=sys.stderr, flush=True)
     rc = 1 if failure else (130 if interrupted else 0)
     if not a.no_review and (bag / f"{bag.name}.mcap").exists():
-        from heli_bringup.review import review
+        from heli_bringup.review import review, verdict_lines
 
         res = review(bag, report)
-        for k, v in res["checks"].items():
-            print(f"[review] {'PASS' if v else 'FAIL'}  {k}", flush=True)
+        for line in verdict_lines(res):
+            print(line, flush=True)
         print(f"[launch_rig] report: {report / 'summary.md'}", flush=True)
     print(f"[launch_rig] bag: {bag}  logs: {logs}", flush=True)
     return rc

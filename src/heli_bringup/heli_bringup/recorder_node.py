@@ -1,26 +1,39 @@
 """recorder: rosbag2 MCAP recorder (rosbags writer), raw CDR in, no (de)serialisation.
 
-Parameters (``--ros-args -p name:=value``):
+Parameters (``--ros-args -p name:=value``; ranges published in the descriptors):
 - ``output`` (string, read-only): bag folder to create; default ``bags/rig_<date>_<time>``.
-- ``topics`` (string[]): topics to record (relative names resolve under /heli);
-  empty (default) = every /heli topic + /clock + /diagnostics found in the graph.
-- ``discovery_period`` (s, wall): how often the graph is scanned for new topics/publishers.
-- ``flush_period`` (s, wall): how often the pending MCAP chunk is closed and flushed, so a
-  SIGKILL loses at most this much.
-- ``queue_depth``: subscription history depth (keep-last) that buffers bursts.
+- ``topics`` (string[], live, <= 256 valid topic names): topics to record (relative names
+  resolve under /heli); empty (default) = every /heli topic + /clock + /diagnostics.
+- ``discovery_period`` (s, wall, live): how often the graph is scanned for topics/publishers.
+- ``flush_period`` (s, wall, live): how often the pending MCAP chunk is closed, flushed and
+  fsynced and the health record rewritten, so a SIGKILL loses at most this much.
+- ``diagnostics_period`` (s, wall, live): /diagnostics period.
+- ``queue_depth`` (read-only): subscription history depth (keep-last) that buffers bursts,
+  e.g. the samples the writers resend after a stall. Read-only: a new depth needs new
+  subscriptions, which would lose or duplicate samples in the middle of a run.
 - ``batch_period`` (s, wall, read-only): the recorder wakes at most once per period and
-  then takes every queued message (heli_msgs_py.executor batching): one wake-up per batch
-  instead of one per message keeps its CPU off the control loop's cores. Each batch is
-  written in reception order. 0 = wake per message.
+  then takes every queued message (heli_msgs_py.executor batching).
+- ``planned_duration`` (s, live): the scenario length the run is planned for (sim s in
+  simulation, wall s on hardware; launch_rig sets ``--duration``), stored in the bag's
+  health record so the review fails a run cut short; 0 = unknown.
 
-Contract topics are subscribed at start-up (types known from DESIGN.md), so the first
-samples are not lost to discovery; other topics when the graph scan finds them. The
-subscription QoS is adapted to the publishers (reliable when all offer reliable), as
-``ros2 bag record`` does; the publishers' offered QoS profiles are stored per topic.
+Types are pinned: a contract topic (heli_bringup.graph.CONTRACT_TYPES) is recorded as its
+contract type from start-up, any other topic as the type its publishers had when first
+found; publishers of another type on the same topic are ignored, counted and reported
+(WARN), never subscribed to (issue 11: a rogue publisher must not change what is recorded).
+
+Completeness (heli_bringup.recorder_health): every sample's DDS publication sequence
+number is checked on topics the contract gives one writer (sensor, estimator, controller,
+plant topics); a gap is a lost sample. DDS sample-lost events are counted on every topic.
+Several writers at once on such a topic (another graph in this ROS domain) is an error.
+Any loss -> /diagnostics ERROR with the reason, and the bag's health record
+``<bag>/recorder_health.json`` (also in metadata.yaml custom_data at close) says so, so the
+review fails. A failure to write the bag (disk full, file size limit) -> one ERROR line,
+the bag cut back to its last flush and closed (bagio.repair), the health record updated,
+and the recorder stops with exit code 3; everything flushed before stays readable.
+
 Every message's MCAP log time is its DDS reception time and its publish time the DDS
-source (send) timestamp — wall clock ns, like rosbag2's recv/send timestamps — so the
-review can measure sensor-to-command latency between the publishing processes even in a
-lockstep (sim time) run.
+source (send) timestamp, wall clock ns, like rosbag2's recv/send timestamps.
 SIGINT/SIGTERM finalise the bag (MCAP summary + metadata.yaml).
 """
 
@@ -28,17 +41,21 @@ from __future__ import annotations
 
 import datetime as _dt
 import importlib
+import json
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from heli_bringup import bagio
-from heli_bringup.graph import CONTRACT_TYPES, default_selection, resolve
+from heli_bringup import recorder_health as H
+from heli_bringup.graph import CONTRACT_TYPES, SINGLE_SOURCE, default_selection, resolve
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import executor
 from heli_msgs_py import params as P
@@ -46,15 +63,43 @@ from heli_msgs_py import topics as T
 from heli_msgs_py.qos import PUBLISHER_QOS
 from heli_msgs_py.timeutil import stamp_to_ns
 
+MAX_TOPICS = 256  # entries of the ``topics`` parameter
+EXIT_WRITE_FAILED = 3  # exit code after a bag write failure (disk full, ...)
+
+
+def topics_check(v: Any) -> str | None:
+    """``topics``: at most MAX_TOPICS entries, each '' or a valid topic name (after resolving)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    if len(v) > MAX_TOPICS:
+        return f"at most {MAX_TOPICS} topics, got {len(v)}"
+    for n in v:
+        if not n.strip():
+            continue
+        if len(n) > 256:
+            return f"topic name longer than 256 characters: {n[:32]!r}..."
+        try:
+            validate_full_topic_name(resolve(n))
+        except InvalidTopicNameException as e:
+            return f"invalid topic name {n!r}: {str(e).splitlines()[0]}"
+    return None
+
+
 SPECS = [
-    P.Param("output", "", "bag folder to create (must not exist); empty = bags/rig_<date>_<time>", read_only=True),
-    P.Param("topics", [""], "topics to record; [''] or [] = every /heli topic + /clock + /diagnostics"),
-    P.Param("discovery_period", 0.5, "graph scan period, wall s", P.positive),
-    P.Param("flush_period", 1.0, "MCAP chunk flush period, wall s", P.positive),
-    P.Param("queue_depth", 1000, "subscription keep-last depth", lambda v: None if int(v) >= 1 else "must be >= 1"),
-    P.Param("diagnostics_period", 1.0, "recorder /diagnostics period, wall s", P.positive),
+    P.Param("output", "", "bag folder to create (must not exist); empty = bags/rig_<date>_<time>",
+            P.text(4096, allow_empty=True), read_only=True),
+    P.Param("topics", [""], f"topics to record (<= {MAX_TOPICS}); [''] or [] = every /heli topic + /clock + /diagnostics",
+            topics_check),
+    P.Param("discovery_period", 0.5, "graph scan period, wall s", P.in_range(0.05, 60.0)),
+    P.Param("flush_period", 1.0, "MCAP chunk flush (+ fsync, health record) period, wall s", P.in_range(0.05, 60.0)),
+    P.Param("queue_depth", 5000, "subscription keep-last depth (read-only: new subscriptions mid-run lose or duplicate samples)",
+            P.in_range(1, 100_000), read_only=True),
+    P.Param("diagnostics_period", 1.0, "recorder /diagnostics period, wall s", P.in_range(0.05, 60.0)),
     P.Param("batch_period", 0.01, "wake at most once per this many wall s and take all queued messages; 0 = per message",
-            lambda v: None if 0.0 <= float(v) <= 0.1 else "must be in [0, 0.1] s", read_only=True),
+            P.in_range(0.0, 0.1), read_only=True),
+    P.Param("planned_duration", 0.0, "planned run length, s (sim s in simulation, wall s on hardware); 0 = unknown",
+            P.in_range(0.0, 1.0e6)),
 ]
 
 
@@ -89,6 +134,23 @@ def default_output() -> Path:
     return Path("bags") / _dt.datetime.now().strftime("rig_%Y%m%d_%H%M%S")
 
 
+def pick_type(publisher_types: list[str]) -> str:
+    """The type a newly found (non-contract) topic is pinned to: its publishers' most common
+    type (ties: the first in name order)."""
+    c = Counter(publisher_types)
+    return sorted(c, key=lambda t: (-c[t], t))[0]
+
+
+class _Sub:
+    """One recorded topic's subscription and its loss detector."""
+
+    def __init__(self, msgtype: str, sub: Any, reliability: ReliabilityPolicy) -> None:
+        self.msgtype = msgtype
+        self.sub = sub
+        self.reliability = reliability
+        self.seq = H.SeqTracker()
+
+
 class RecorderNode(Node):
     """Subscribes raw to the selected topics and writes them to a rosbag2 MCAP bag."""
 
@@ -99,23 +161,31 @@ class RecorderNode(Node):
         out = Path(self.values["output"]) if self.values["output"] else default_output()
         out.parent.mkdir(parents=True, exist_ok=True)
         self.bag = bagio.BagWriter(out)
+        self.health = H.Health(single_writer=set(SINGLE_SOURCE))
+        self.health.planned_duration_s = float(self.values["planned_duration"])
+        self.sidecar = H.Sidecar(out)
+        self.sidecar.write(self.health.as_dict())
+        self.exit_code = 0
         self.get_logger().info(f"recording to {out}")
-        self._subs: dict[str, tuple[str, Any, ReliabilityPolicy]] = {}  # topic -> (type, sub, reliability)
+        self._subs: dict[str, _Sub] = {}
+        self._pinned: dict[str, str] = {}  # topic -> the one type it is recorded as
         self._skipped: set[str] = set()
         # (receive ns, send ns, topic, type, data) taken since the last batch (executor batching)
         self._pending: list[tuple[int, int, str, str, bytes]] = []
         self.spin_batch_s = float(self.values["batch_period"])
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_pub = self.create_publisher(diag.DiagnosticArray, T.DIAGNOSTICS, PUBLISHER_QOS)
-        self._scan_timer = self.create_timer(self.values["discovery_period"], self._scan, clock=steady)
-        self._flush_timer = self.create_timer(self.values["flush_period"], self._flush, clock=steady)
-        self._diag_timer = self.create_timer(self.values["diagnostics_period"], self._publish_diagnostics, clock=steady)
+        self._periodic: dict[str, Any] = {}
+        for name, cb in (("discovery_period", self._scan), ("flush_period", self._flush),
+                         ("diagnostics_period", self._publish_diagnostics)):
+            self._periodic[name] = self.create_timer(self.values[name], cb, clock=self._steady)
         for topic, msgtype in CONTRACT_TYPES.items():
             if self._selected(topic):
+                self._pinned[topic] = msgtype
                 self._subscribe(topic, msgtype, ReliabilityPolicy.RELIABLE)
         self._scan()
 
-    # ------------------------------------------------------------------ selection
+    # ------------------------------------------------------------------ parameters
     def _selection(self) -> set[str] | None:
         names = [n for n in self.values["topics"] if n and n.strip()]
         return {resolve(n) for n in names} if names else None
@@ -125,8 +195,22 @@ class RecorderNode(Node):
         return default_selection(topic) if sel is None else topic in sel
 
     def _on_params(self, changed: dict[str, Any]) -> None:
+        """Accepted changes act at once: timers re-created, the selection re-applied."""
+        for name in ("discovery_period", "flush_period", "diagnostics_period"):
+            if name in changed:
+                cb = self._periodic[name].callback
+                self.destroy_timer(self._periodic[name])
+                self._periodic[name] = self.create_timer(float(changed[name]), cb, clock=self._steady)
+        if "planned_duration" in changed:
+            self.health.planned_duration_s = float(changed["planned_duration"])
         if "topics" in changed:
-            self.values["topics"] = changed["topics"]
+            for topic in [t for t in self._subs if not self._selected(t)]:
+                self._drain(topic)
+                self.destroy_subscription(self._subs.pop(topic).sub)
+            for topic, msgtype in CONTRACT_TYPES.items():
+                if self._selected(topic) and topic not in self._subs:
+                    self._pinned[topic] = msgtype
+                    self._subscribe(topic, msgtype, ReliabilityPolicy.RELIABLE)
             self._scan()
 
     # ------------------------------------------------------------------ subscriptions
@@ -150,36 +234,68 @@ class RecorderNode(Node):
         except (ImportError, AttributeError, ValueError) as e:
             self.events.count("unknown_type", f"{topic}: {e}")
             return
-        old = self._subs.pop(topic, None)
-        if old is not None:
-            self.destroy_subscription(old[1])
+        old = self._subs.get(topic)
+        th = self.health.topic(topic, msgtype)
 
         def cb(data: bytes, info: dict, topic: str = topic, msgtype: str = msgtype) -> None:
             self._on_message(topic, msgtype, data, info)
 
-        sub = self.create_subscription(cls, topic, cb, self._qos(reliability), raw=True)
-        self._subs[topic] = (msgtype, sub, reliability)
+        def lost(st: Any, th: H.TopicHealth = th) -> None:
+            th.dds_lost += int(st.total_count_change)
+
+        def wrong_type(st: Any, topic: str = topic) -> None:
+            self.events.count("incompatible_type", f"{topic}: a publisher of another type did not match")
+
+        events = SubscriptionEventCallbacks(message_lost=lost, incompatible_type=wrong_type, use_default_callbacks=True)
+        sub = self.create_subscription(cls, topic, cb, self._qos(reliability), raw=True, event_callbacks=events)
+        if old is not None:  # new reader first, then the old one's queue, so nothing falls in between
+            self._drain(topic)
+            self.destroy_subscription(old.sub)
+        self._subs[topic] = _Sub(msgtype, sub, reliability)
+
+    def _drain(self, topic: str) -> None:
+        """Take what is queued in ``topic``'s subscription (before destroying it)."""
+        s = self._subs.get(topic)
+        if s is None:
+            return
+        while True:
+            got = s.sub.handle.take_message(s.sub.msg_type, True)
+            if got is None:
+                break
+            self._on_message(topic, s.msgtype, got[0], got[1])
 
     def _scan(self) -> None:
-        """Subscribe to newly found topics; adapt reliability to the publishers."""
-        for topic, types in self.get_topic_names_and_types():
-            if not self._selected(topic) or not types:
+        """Subscribe to newly found topics (pinned type); count writers and foreign types."""
+        me = (self.get_name(), self.get_namespace())
+        for topic, _types in self.get_topic_names_and_types():
+            if not self._selected(topic):
                 continue
-            msgtype = types[0]
-            infos = self.get_publishers_info_by_topic(topic)
-            others = [i for i in infos if not (i.node_name == self.get_name() and i.node_namespace == self.get_namespace())]
-            if not others and topic not in self._subs:
-                continue  # only subscribers so far
-            want = (
-                ReliabilityPolicy.RELIABLE
-                if all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in others)
-                else ReliabilityPolicy.BEST_EFFORT
-            )
+            infos = [i for i in self.get_publishers_info_by_topic(topic) if (i.node_name, i.node_namespace) != me]
+            pinned = self._pinned.get(topic)
+            if pinned is None:
+                if not infos:
+                    continue  # only subscribers so far
+                pinned = self._pinned[topic] = pick_type([i.topic_type for i in infos])
+            mine = [i for i in infos if i.topic_type == pinned]
+            th = self.health.topic(topic, pinned)
+            foreign = Counter(i.topic_type for i in infos if i.topic_type != pinned)
+            for ty, n in foreign.items():
+                if n > th.foreign.get(ty, 0):
+                    self.get_logger().warning(f"{topic}: ignoring {n} publisher(s) of {ty} (recorded as {pinned})")
+                    self.events.count("foreign_type", f"{topic}: {n} publisher(s) of {ty} ignored", n - th.foreign.get(ty, 0))
+                    th.foreign[ty] = n
+            th.max_writers = max(th.max_writers, len(mine))
             cur = self._subs.get(topic)
-            if cur is None or cur[0] != msgtype or (others and cur[2] != want):
+            if cur is not None and topic in self.health.single_writer and len(mine) > 1:
+                cur.seq.reset()  # several writers: sequence numbers interleave (the event counts still hold)
+            if not mine and cur is not None:
+                continue
+            want = (ReliabilityPolicy.RELIABLE if all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in mine)
+                    else ReliabilityPolicy.BEST_EFFORT)
+            if cur is None or cur.reliability != want:
                 if cur is not None:
-                    self.get_logger().info(f"re-subscribing {topic} as {msgtype} ({want.name})")
-                self._subscribe(topic, msgtype, want)
+                    self.get_logger().info(f"re-subscribing {topic} as {pinned} ({want.name})")
+                self._subscribe(topic, pinned, want)
 
     # ------------------------------------------------------------------ writing
     def _on_message(self, topic: str, msgtype: str, data: bytes, info: dict | None = None) -> None:
@@ -188,6 +304,17 @@ class RecorderNode(Node):
         t = int(info.get("received_timestamp", 0)) if info else 0
         t = t or time.time_ns()
         pub = int(info.get("source_timestamp", 0)) if info else 0
+        th = self.health.topics.get(topic)
+        if th is not None:
+            th.received += 1
+            if topic in self.health.single_writer and info:
+                s = self._subs.get(topic)
+                if s is not None:
+                    gap = s.seq.see(info.get("publication_sequence_number"))
+                    if gap:
+                        th.seq_lost += gap
+                        self.events.count("samples_lost", f"{topic}: {gap} samples missing before sequence number "
+                                          f"{info.get('publication_sequence_number')}", gap)
         if self.spin_batch_s > 0.0:
             self._pending.append((t, pub, topic, msgtype, data))
         else:
@@ -202,49 +329,105 @@ class RecorderNode(Node):
                 self._write(*rec)
 
     def _write(self, t: int, pub: int, topic: str, msgtype: str, data: bytes) -> None:
-        if not self.bag.has_topic(topic):
-            infos = self.get_publishers_info_by_topic(topic)
-            offered = [qos_spec(i.qos_profile) for i in infos if i.topic_type == msgtype]
-            if not offered:
-                offered = [qos_spec(PUBLISHER_QOS)]
-                self.events.count("qos_fallback", f"{topic}: no publisher info yet, stored the contract QoS")
-            self.bag.add_topic(topic, msgtype, offered)
+        if self.bag.failed:
+            return
         try:
+            if not self.bag.has_topic(topic):
+                infos = self.get_publishers_info_by_topic(topic)
+                offered = [qos_spec(i.qos_profile) for i in infos if i.topic_type == msgtype]
+                if not offered:
+                    offered = [qos_spec(PUBLISHER_QOS)]
+                    self.events.count("qos_fallback", f"{topic}: no publisher info yet, stored the contract QoS")
+                self.bag.add_topic(topic, msgtype, offered)
             self.bag.write(topic, t, data, pub or None)
-        except Exception as e:
-            self.events.count("write_error", f"{topic}: {e}")
+        except bagio.BagWriteError:
+            self._write_failed()
 
     def _flush(self) -> None:
+        if self.bag.failed:
+            return
         try:
             self.bag.flush()
-        except Exception as e:
-            self.events.count("flush_error", str(e))
+        except bagio.BagWriteError:
+            self._write_failed()
+            return
+        self._save_health()
 
+    def _save_health(self) -> None:
+        """Rewrite the bag's health record (never fatal: it is also in /diagnostics)."""
+        self.health.flushed = dict(self.bag.flushed_counts)
+        self.health.flushed_offset = self.bag.flushed_offset
+        try:
+            self.sidecar.write(self.health.as_dict())
+        except OSError as e:
+            self.events.count("health_record_error", str(e))
+
+    def _write_failed(self) -> None:
+        """The bag cannot be written (disk full, ...): say so once, keep what was flushed, stop."""
+        if self.exit_code:
+            return
+        self.exit_code = EXIT_WRITE_FAILED
+        self.health.write_error = self.bag.failed
+        kept = sum(self.bag.flushed_counts.values())
+        self.get_logger().error(f"{self.bag.failed}: recording stopped; the {kept} messages flushed before are kept")
+        self._save_health()
+        self._publish_diagnostics()
+        executor.STOP.request("bag write failed")
+
+    # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
         total = sum(self.bag.counts.values())
-        level = diag.WARN if self.events else diag.OK
-        values: dict[str, object] = {"bag": str(self.bag.path), "messages": total, "topics": len(self.bag.counts)}
+        problems = self.health.problems()
+        level = max((lv for lv, _ in problems), default=H.OK)
+        if level == H.OK and (self.events or total == 0):
+            level = H.WARN
+        message = problems[0][1] if problems else ("waiting for messages" if total == 0 else "recording")
+        values: dict[str, object] = {"bag": str(self.bag.path), "messages": total, "topics": len(self.bag.counts),
+                                     "samples lost": self.health.lost_total, "flushed": sum(self.bag.flushed_counts.values())}
         values.update({f"count {k}": v for k, v in sorted(self.bag.counts.items())})
+        values.update({f"lost {k}": t.lost for k, t in sorted(self.health.topics.items()) if t.lost})
         values.update({f"event {k}": v for k, v in self.events.items()})
         values.update({f"reason {k}": v for k, v in self.events.last_reason.items()})
-        st = diag.status("heli rig recorder", "recorder", level, "recording", values)
+        st = diag.status("heli rig recorder", "recorder", level, message, values)
         self._diag_pub.publish(diag.array(stamp_to_ns(self.get_clock().now().to_msg()), [st]))
 
     def close(self) -> None:
-        """Finalise the bag (summary, footer, metadata.yaml)."""
+        """Finalise the bag (summary, footer, metadata.yaml with the health record)."""
         self.on_spin_batch()
-        self.bag.close()
-        # the context may be shut down already (SIGINT): no rosout, plain stderr
-        print(f"[recorder] bag closed: {self.bag.path} ({sum(self.bag.counts.values())} messages)", file=sys.stderr, flush=True)
+        if not self.bag.failed:
+            for topic in list(self._subs):
+                self._drain(topic)
+            self.on_spin_batch()
+        if not self.bag.failed:
+            self.health.closed = True
+            self.health.flushed = dict(self.bag.counts)
+            self.bag.set_custom_data(H.CUSTOM_DATA_KEY, json.dumps(self.health.as_dict(), separators=(",", ":")))
+            try:
+                self.bag.close()
+            except bagio.BagWriteError:
+                self.health.closed = False
+                self._write_failed()
+        self._save_health()
+        self.sidecar.close()
+        n = sum(self.bag.flushed_counts.values())
+        what = "closed" if self.health.closed else f"cut at its last flush ({self.bag.failed})"
+        lost = f"; {self.health.lost_total} samples LOST before the bag" if self.health.lost_total else ""
+        # the context may be shut down already: no rosout, plain stderr
+        print(f"[recorder] bag {what}: {self.bag.path} ({n} messages){lost}", file=sys.stderr, flush=True)
+
+
+_EXIT = {"code": 0}
 
 
 def _close_bag(node: RecorderNode) -> None:
     node.close()
+    _EXIT["code"] = node.exit_code
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point: spin until SIGINT/SIGTERM, then close the bag."""
+    """Entry point: spin until SIGINT/SIGTERM (or a bag write failure), then close the bag."""
     rc = executor.run(RecorderNode, "recorder", args, finalize=_close_bag)
+    rc = rc or _EXIT["code"]
     if rc:
         raise SystemExit(rc)
 

@@ -30,8 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from heli_bringup import bagio
+from heli_bringup import bagio, recorder_health
 from heli_bringup import metrics as M
+from heli_bringup.graph import SINGLE_SOURCE
 from heli_msgs_py import topics as T
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, AXES
 from heli_msgs_py.quaternion import to_euler_zyx
@@ -69,6 +70,9 @@ class Run:
     diagnostics: list[tuple[int, list[dict[str, Any]]]] = field(default_factory=list)
     clock_ns: list[int] = field(default_factory=list)
     closed: bool = True
+    nonfinite: dict[str, int] = field(default_factory=lambda: defaultdict(int))  # samples with NaN/inf, left out
+    health: dict[str, Any] | None = None  # the recorder's health record (recorder_health.read)
+    read_error: str = ""  # why the bag could not be read (from its start)
 
 
 def _stamp(h) -> int:
@@ -96,8 +100,23 @@ def load(bag: str | Path, progress: bool | None = None, topics: list[str] | None
     from tqdm import tqdm
 
     bag = Path(bag)
-    run = Run(bag=bag, closed=bagio.has_metadata(bag))
-    total = _total_messages(bag)
+    run = Run(bag=bag, closed=bagio.has_metadata(bag), health=recorder_health.read(bag))
+    try:
+        total = _total_messages(bag)
+    except Exception as e:  # a broken metadata.yaml: read the .mcap alone
+        run.read_error = f"metadata.yaml unreadable: {e}"
+        total = None
+    files = bagio.mcap_files(bag)
+    if not files:
+        run.read_error = f"no .mcap file in {bag}"
+        return run
+    try:
+        if files[0].stat().st_size < 8 or files[0].read_bytes()[:8] != bagio.MCAP_MAGIC:
+            run.read_error = f"{files[0]} is not an MCAP file"
+            return run
+    except OSError as e:
+        run.read_error = str(e)
+        return run
     if progress is None:
         progress = sys.stderr.isatty() and (total is None or total > 20_000)
     bar = tqdm(total=total, unit="msg", desc="review", disable=not progress, file=sys.stderr)
@@ -143,6 +162,9 @@ def load(bag: str | Path, progress: bool | None = None, topics: list[str] | None
                 continue
         else:
             continue
+        if not all(math.isfinite(x) for x in vals):
+            run.nonfinite[topic] += 1  # counted (the review fails), left out of the figures
+            continue
         s.stamp.append(_stamp(m.header))
         s.log.append(int(pub_ns or log_ns))  # send time; reception time if the bag has none
         s.values.append(vals)
@@ -167,8 +189,10 @@ def truth_rpy(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
     return st, to_euler_zyx(q, check=False)
 
 
-def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0, skip_s: float = 0.0) -> dict[str, Any]:
-    """All figures of the report as a JSON-ready dict (angles in deg, times in s, latency in ms)."""
+def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0, skip_s: float = 0.0,
+            planned_s: float | None = None) -> dict[str, Any]:
+    """All figures of the report as a JSON-ready dict (angles in deg, times in s, latency in ms).
+    ``planned_s``: the run's planned length (default: the recorder's health record's)."""
     out: dict[str, Any] = {"bag": str(run.bag), "bag_closed": run.closed, "message_counts": dict(sorted(run.counts.items()))}
     imu = run.series.get(A(T.IMU_RAW))
     if imu and len(imu):
@@ -260,7 +284,67 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
     # reported next to it, not added.
     loop["missed_samples"] = int(loop.get("sample_gaps", 0) + loop.get("unanswered_samples", 0) + loop.get("late_commands", 0))
     out["loop"] = loop
+    out["integrity"] = integrity(run, rate_hz, planned_s)
     return out
+
+
+WALL_CLOCK_NS = 1_000_000_000 * 86_400 * 365  # stamps beyond a year: wall clock (hardware), not sim time
+
+
+def integrity(run: Run, rate_hz: float = 50.0, planned_s: float | None = None) -> dict[str, Any]:
+    """Is the bag a whole, honest record of the run? Length against the plan, what the
+    recorder reported (losses, write failure, closing), non-finite values, node ERRORs in
+    /diagnostics while samples flowed, repeated sensor stamps (two sources)."""
+    h = run.health
+    out: dict[str, Any] = {"read_error": run.read_error, "messages": int(sum(v for k, v in run.counts.items() if not k.startswith("<"))),
+                           "undecodable": int(run.counts.get("<undecodable>", 0)), "nonfinite": dict(sorted(run.nonfinite.items()))}
+    if h is not None:
+        out["recorder"] = {k: h.get(k) for k in ("level", "problems", "lost_total", "write_error", "closed", "planned_duration_s")}
+        multi = {t: d.get("max_writers", 0) for t, d in (h.get("topics") or {}).items()
+                 if t in SINGLE_SOURCE and d.get("max_writers", 0) > 1}
+        out["recorder"]["several_writers"] = multi
+    if planned_s is None and h is not None and float(h.get("planned_duration_s") or 0.0) > 0.0:
+        planned_s = float(h["planned_duration_s"])
+    out["planned_s"] = planned_s if planned_s and planned_s > 0 else None
+    imu = run.series.get(A(T.IMU_RAW))
+    if imu and len(imu):
+        st, lg, _ = imu.arrays()
+        out["covered_s"] = float((st.max() - st.min()) * 1e-9)
+        out["clock"] = "wall" if st.min() > WALL_CLOCK_NS else "sim"
+        out["duplicate_samples"] = int(st.size - np.unique(st).size)
+        t0, t1 = int(lg.min()), int(lg.max())
+    else:
+        out["covered_s"] = 0.0
+        out["clock"] = "sim"
+        out["duplicate_samples"] = 0
+        t0, t1 = 0, -1
+    # node ERRORs while samples flowed (before the first sample nodes wait, after the last
+    # the plant has stopped: a node then reporting its inputs gone is telling the truth)
+    errs: dict[str, dict[str, Any]] = {}
+    for log_ns, statuses in run.diagnostics:
+        if not t0 <= log_ns <= t1:
+            continue
+        for st_ in statuses:
+            if st_["level"] < ERROR_LEVEL:
+                continue
+            key = st_["name"] or st_["hardware_id"]
+            e = errs.setdefault(key, {"name": key, "count": 0, "first_s": (log_ns - t0) * 1e-9, "message": st_["message"]})
+            e["count"] += 1
+    out["diagnostics_errors"] = list(errs.values())
+    return out
+
+
+ERROR_LEVEL = 2  # diagnostic_msgs/DiagnosticStatus.ERROR (STALE = 3 counts too)
+
+
+def duration_tolerance(planned_s: float, clock: str, rate_hz: float) -> float:
+    """How much shorter than planned the sensor stamps may span (s): two sample periods in
+    simulation (the plant stops exactly at end_time); on hardware (wall stamps) also the
+    DDS discovery of the interface by the recorder vs the launcher, max(3 s, 5 %)."""
+    tol = 2.0 / rate_hz
+    if clock == "wall":
+        tol += max(3.0, 0.05 * planned_s)
+    return tol
 
 
 def reported_misses(run: Run) -> dict[str, int]:
@@ -402,9 +486,45 @@ def _f(v: Any, fmt: str = ".3f") -> str:
     return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
 
 
-def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float) -> dict[str, bool]:
-    """Pass/fail of the issue's criteria (absent data -> not in the dict)."""
+def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float, rate_hz: float = 50.0) -> tuple[dict[str, bool], dict[str, str]]:
+    """Pass/fail of the issue's criteria (absent data -> not in the dict), and the reason of
+    every failed one."""
     out: dict[str, bool] = {}
+    why: dict[str, str] = {}
+
+    def check(name: str, ok: bool, reason: str) -> None:
+        out[name] = bool(ok)
+        if not ok:
+            why[name] = reason
+
+    ig = res.get("integrity", {})
+    check("bag readable", not ig.get("read_error") and ig.get("messages", 0) > 0,
+          ig.get("read_error") or "no messages in the bag")
+    check("sensor samples recorded", res.get("samples", 0) > 0, f"no {A(T.IMU_RAW)} samples in the bag")
+    if ig.get("planned_s"):
+        planned, covered = ig["planned_s"], ig.get("covered_s", 0.0)
+        tol = duration_tolerance(planned, ig.get("clock", "sim"), rate_hz)
+        check("run covers its planned duration", covered >= planned - tol,
+              f"run cut short: sensor stamps span {covered:.2f} s of the {planned:g} s planned")
+    rec = ig.get("recorder")
+    if rec is not None:
+        problems = "; ".join(rec.get("problems") or []) or "see the recorder's health record"
+        check("no samples lost before the bag", not rec.get("lost_total") and not rec.get("several_writers"),
+              f"recorder: {problems}")
+        closed = bool(rec.get("closed")) and not rec.get("write_error")
+        check("bag closed by the recorder", closed,
+              f"recorder: {rec['write_error']}" if rec.get("write_error")
+              else "the recorder did not close the bag (killed?): messages after its last flush are missing")
+    nf = ig.get("nonfinite") or {}
+    check("all values finite", not nf and not ig.get("undecodable"),
+          "non-finite values: " + ", ".join(f"{t} {n} samples" for t, n in nf.items()) if nf
+          else f"{ig.get('undecodable')} messages do not decode as their type")
+    errs = ig.get("diagnostics_errors") or []
+    check("no node ERROR in /diagnostics", not errs,
+          "; ".join(f"{e['name']}: ERROR x{e['count']} from {e['first_s']:.1f} s: {e['message']}" for e in errs))
+    check("one sensor source", not ig.get("duplicate_samples"),
+          f"{ig.get('duplicate_samples')} repeated {A(T.IMU_RAW)} stamps: two sources (another graph in this ROS domain) "
+          "or a restarted plant")
     steady = [s for s in res["steps"] if s["steady"]]
     if steady:
         out[f"every step: abs(e_ss) < {max_ess_deg} deg"] = all(abs(s["ess"]) < max_ess_deg for s in steady)
@@ -412,18 +532,36 @@ def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float) -> dict[
     if cekf and cekf["angle"]["rms"] is not None:
         out[f"estimator RMS < {max_rms_deg} deg"] = cekf["angle"]["rms"] < max_rms_deg
     if "missed_samples" in res["loop"]:
-        out["zero missed samples"] = res["loop"]["missed_samples"] == 0
-    return out
+        lp = res["loop"]
+        check("zero missed samples", lp["missed_samples"] == 0,
+              f"{lp['missed_samples']} missed: {lp.get('sample_gaps', 0)} stamp gaps, {lp.get('unanswered_samples', 0)} unanswered, "
+              f"{lp.get('late_commands', 0)} late commands")
+    for name, ok in out.items():
+        if not ok and name not in why:
+            why[name] = "criterion not met (see the tables)"
+    return out, why
 
 
-def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool]) -> str:
+def verdict_lines(res: dict[str, Any]) -> list[str]:
+    """'[review] PASS  name' / '[review] FAIL  name: reason' for every check, then the verdict."""
+    reasons = res.get("reasons", {})
+    lines = [f"[review] {'PASS' if ok else 'FAIL'}  {k}" + (f": {reasons[k]}" if not ok and k in reasons else "")
+             for k, ok in res["checks"].items()]
+    lines.append(f"[review] {'PASS' if res['checks'] and all(res['checks'].values()) else 'FAIL'}: "
+                 f"{sum(res['checks'].values())} of {len(res['checks'])} checks passed")
+    return lines
+
+
+def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool], reasons: dict[str, str] | None = None) -> str:
     """The markdown report."""
+    reasons = reasons or {}
     L = ["# heli rig run review", "", f"- bag: `{res['bag']}`" + ("" if res["bag_closed"] else " (no metadata.yaml: read from the .mcap)")]
     if "sim_duration_s" in res:
         L.append(f"- samples: {res['samples']} over {res['sim_duration_s']:.2f} s (sensor stamps)")
     L.append(f"- step response from: {res.get('response_source', '—')}")
-    L += ["", "## Checks", "", "| criterion | result |", "|---|---|"]
-    L += [f"| {k} | {'PASS' if v else 'FAIL'} |" for k, v in ok.items()]
+    L.append(f"- verdict: **{'PASS' if ok and all(ok.values()) else 'FAIL'}**")
+    L += ["", "## Checks", "", "| criterion | result | reason |", "|---|---|---|"]
+    L += [f"| {k} | {'PASS' if v else 'FAIL'} | {'' if v else reasons.get(k, '').replace('|', '/')} |" for k, v in ok.items()]
     L += ["", "## Reference steps (thesis 2.7)", "",
           "| axis | # | t (s) | ref before → ref (deg) | e_ss (deg) | overshoot (deg) | overshoot (%) | settling 5 % (s) |",
           "|---|---|---|---|---|---|---|---|"]
@@ -486,20 +624,24 @@ def add_offline_gyro_only(run: Run, alignment_samples: int) -> bool:
 
 def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0,
            skip_s: float = 0.0, max_ess_deg: float = 1.0, max_rms_deg: float = 2.0, progress: bool | None = None,
-           gyro_alignment: int = 100) -> dict[str, Any]:
-    """Load, analyse, plot, write the report folder; return the results dict."""
+           gyro_alignment: int = 100, planned_s: float | None = None) -> dict[str, Any]:
+    """Load, analyse, plot, write the report folder; return the results dict (``checks``:
+    name -> pass, ``reasons``: name -> why it failed). ``planned_s``: the run's planned
+    length (default: from the recorder's health record in the bag)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     run = load(bag, progress)
     if gyro_alignment > 0:
         add_offline_gyro_only(run, gyro_alignment)
-    res = analyse(run, ss_window=ss_window, band=band, rate_hz=rate_hz, skip_s=skip_s)
+    res = analyse(run, ss_window=ss_window, band=band, rate_hz=rate_hz, skip_s=skip_s, planned_s=planned_s)
     figs = plots(run, out)
-    ok = checks(res, max_ess_deg, max_rms_deg)
+    ok, why = checks(res, max_ess_deg, max_rms_deg, rate_hz)
     res["checks"] = ok
+    res["reasons"] = why
+    res["failures"] = [f"{k}: {v}" for k, v in why.items()]
     res["figures"] = figs
     (out / "metrics.json").write_text(json.dumps(_clean(res), indent=1))
-    (out / "summary.md").write_text(summary_md(res, figs, ok))
+    (out / "summary.md").write_text(summary_md(res, figs, ok, why))
     return res
 
 
@@ -516,15 +658,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-rms", type=float, default=2.0, help="check: estimator RMS limit, deg")
     ap.add_argument("--gyro-alignment", type=int, default=100,
                     help="samples the offline gyro-only estimate aligns on when imu/rpy/gyro is not recorded (0: none)")
+    ap.add_argument("--duration", type=float, default=0.0,
+                    help="planned run length, s (default: the recorder's planned_duration stored in the bag; 0 = unknown)")
     ap.add_argument("--check", action="store_true", help="exit 1 if a check fails")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
     g.add_argument("--no-progress", dest="progress", action="store_false", help="never show it")
     a = ap.parse_args(argv)
     out = Path(a.out) if a.out else Path(str(Path(a.bag).resolve()).rstrip("/") + "_report")
-    res = review(a.bag, out, a.ss_window, a.band, a.rate, a.skip, a.max_ess, a.max_rms, a.progress, a.gyro_alignment)
-    for k, v in res["checks"].items():
-        print(f"[review] {'PASS' if v else 'FAIL'}  {k}")
+    res = review(a.bag, out, a.ss_window, a.band, a.rate, a.skip, a.max_ess, a.max_rms, a.progress, a.gyro_alignment,
+                 a.duration if a.duration > 0 else None)
+    for line in verdict_lines(res):
+        print(line)
     print(f"[review] report: {out / 'summary.md'}")
     return 1 if a.check and not all(res["checks"].values()) else 0
 

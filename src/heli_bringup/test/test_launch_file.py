@@ -74,7 +74,7 @@ def test_parameter_values_are_typed_as_on_the_command_line():
     over = d[T.PLANT_NODE]["parameters"][-1]
     assert over["end_time"] == 7.0 and over["pacing"] == "lockstep" and over["start_subscribers"] == 2
     assert d[T.ESTIMATOR_NODE]["parameters"][-1] == {"use_sim_time": True}
-    assert d[T.RECORDER_NODE]["parameters"][-1] == {"output": "/tmp/heli-run-e/bag"}
+    assert d[T.RECORDER_NODE]["parameters"][-1] == {"output": "/tmp/heli-run-e/bag", "planned_duration": 7.0}
 
 
 def test_every_node_gets_the_dds_rules(monkeypatch):

@@ -1,0 +1,129 @@
+"""Samples lost when the recorder stalls (SIGSTOP, SIGCONT) during a lockstep run.
+
+    source scripts/env.sh && python bench/bench_recorder_stall.py [--trials 3] [--stall 1.0] [--duration 40]
+
+Each trial runs ``launch_rig`` (the whole graph in lockstep), waits until the plant has
+run ``--at`` s of sim time, stops the recorder process for ``--stall`` wall s, resumes it,
+and lets the run finish. Then it counts, per recorded topic with a fixed sample rate,
+the samples missing from the bag (stamp gaps of imu/data_raw, imu/mag, ground_truth,
+attitude, actuator_cmd, pid_state at 50 Hz of sim time) and prints the recorder's own
+loss report (bag sidecar) and the review's verdict. Goal (issue 11): 0 samples lost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / "install" / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
+PERIODIC = ["/heli/imu/data_raw", "/heli/imu/mag", "/heli/ground_truth", "/heli/attitude", "/heli/actuator_cmd", "/heli/pid_state"]
+
+
+def child_pid(parent: int, exe: str) -> int | None:
+    """pid of the child of ``parent`` whose command line runs ``exe`` (from /proc)."""
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            cmd = (d / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if int(stat[1]) == parent and any(c.endswith(f"/{exe}".encode()) for c in cmd):
+            return int(d.name)
+    return None
+
+
+def sim_time(log: Path) -> float:
+    """Latest 't = X s sim' progress line of launch_rig's output."""
+    t = 0.0
+    try:
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("[launch_rig] t = "):
+                t = float(line.split()[3])
+    except OSError:
+        pass
+    return t
+
+
+def gaps(bag: Path) -> dict[str, int]:
+    """Samples missing per periodic topic (stamp gaps at 50 Hz)."""
+    from heli_bringup import bagio, metrics
+
+    stamps: dict[str, list[int]] = {t: [] for t in PERIODIC}
+    for topic, _ty, _log, _pub, data in bagio.iter_raw(bag, PERIODIC):
+        stamps[topic].append(bagio.header_stamp_ns(data))
+    return {t: metrics.stamp_gaps(s, 20_000_000) for t, s in stamps.items()}
+
+
+def trial(out: Path, a: argparse.Namespace) -> dict:
+    """One run with one stall; the figures of the trial."""
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "launch_rig.out"
+    with open(log, "wb") as f:
+        p = subprocess.Popen([str(LAUNCH), "--duration", str(a.duration), "--out", str(out / "run")], stdout=f,
+                             stderr=subprocess.STDOUT)
+    stalled = False
+    try:
+        while p.poll() is None:
+            if not stalled and sim_time(log) >= a.at:
+                pid = child_pid(p.pid, "recorder")
+                if pid is None:
+                    raise RuntimeError("recorder process not found")
+                os.kill(pid, signal.SIGSTOP)
+                t0 = time.monotonic()
+                time.sleep(a.stall)
+                os.kill(pid, signal.SIGCONT)
+                stalled = True
+                print(f"  recorder {pid} stopped for {time.monotonic() - t0:.3f} s at t >= {a.at} s sim", flush=True)
+            time.sleep(0.05)
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+        p.wait(120)
+    bag = out / "run" / "bag"
+    res = {"rc": p.returncode, "stalled": stalled, "gaps": gaps(bag)}
+    side = bag / "recorder_health.json"
+    if side.exists():
+        h = json.loads(side.read_text())
+        res["recorder_lost"] = h.get("lost_total")
+        res["recorder_level"] = h.get("level")
+    mj = out / "run" / "report" / "metrics.json"
+    if mj.exists():
+        r = json.loads(mj.read_text())
+        res["review"] = "PASS" if all(r["checks"].values()) else "FAIL " + "; ".join(r.get("failures", []))
+    return res
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--stall", type=float, default=1.0, help="wall s the recorder is stopped")
+    ap.add_argument("--at", type=float, default=10.0, help="sim s at which the stall starts")
+    ap.add_argument("--duration", type=float, default=40.0, help="sim s of each run")
+    ap.add_argument("--out", default="", help="folder for the runs (default: a temporary one)")
+    a = ap.parse_args()
+    base = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_recorder_stall_"))
+    lost = []
+    for i in range(a.trials):
+        r = trial(base / f"trial{i}", a)
+        n = sum(r["gaps"].values())
+        lost.append(n)
+        print(f"trial {i}: rc {r['rc']}, samples lost {n} {r['gaps']}, recorder reported lost {r.get('recorder_lost')} "
+              f"({r.get('recorder_level')}), review {r.get('review')}", flush=True)
+    print(f"\n=== bench_recorder_stall: {a.trials} trials, {a.stall} s stall ===")
+    print(f"samples lost per trial (all periodic topics): {lost}   (goal 0) -> {'OK' if not any(lost) else 'LOSS'}")
+    print(f"runs in {base}")
+    return 0 if not any(lost) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

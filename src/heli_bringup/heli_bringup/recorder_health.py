@@ -1,0 +1,216 @@
+"""What the recorder knows about the completeness of its bag — pure Python, no rclpy.
+
+- :class:`SeqTracker`: DDS publication sequence numbers of one topic -> samples lost
+  between the writers and the recorder (a writer numbers its samples 1, 2, 3, ...; a gap
+  after the first sample the recorder got from a writer is a loss).
+- :class:`Health`: per-topic counts (received, lost by sequence gaps, lost by DDS
+  sample-lost events, writers seen at once, publishers of another type ignored), write
+  failures; its :meth:`Health.level` is the recorder's /diagnostics level and its
+  :meth:`Health.as_dict` the bag's health record.
+- :class:`Sidecar`: that record as ``<bag>/recorder_health.json``, rewritten in place at
+  every flush (pre-allocated, so it can still be written on a full disk); :func:`read`
+  finds it again (or in metadata.yaml's custom_data) for the review.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+SIDECAR = "recorder_health.json"
+CUSTOM_DATA_KEY = "heli_recorder_health"  # metadata.yaml custom_data key holding the same record
+SIDECAR_BYTES = 65536  # pre-allocated size: updates overwrite it in place, no new blocks needed
+FORMAT = 1
+
+OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR"}
+
+
+class SeqTracker:
+    """Sample loss on one topic from the writers' publication sequence numbers.
+
+    rclpy's message info has no writer id, so interleaved writers are told apart by their
+    numbers: a sample continues the stream whose last number is the largest one below it;
+    a number at or below every stream's last starts a new stream (a new writer, e.g. a
+    restarted plant). Each stream's numbers are consecutive unless samples were lost, so
+    the gaps summed over the streams count the lost samples. Only exact for a topic with one
+    writer at a time (the caller suspends it with :meth:`reset` while several write).
+    """
+
+    def __init__(self, max_streams: int = 64) -> None:
+        self.max_streams = max_streams
+        self.streams: list[int] = []  # last sequence number of each writer seen
+        self.lost = 0
+        self.samples = 0
+
+    def see(self, seq: int | None) -> int:
+        """Account one sample's publication sequence number; return the samples it shows lost."""
+        if seq is None or seq <= 0 or seq >= 2**63:
+            return 0  # the rmw does not number samples
+        self.samples += 1
+        best = -1
+        for i, last in enumerate(self.streams):
+            if last < seq and (best < 0 or last > self.streams[best]):
+                best = i
+        if best < 0:
+            self.streams.append(seq)
+            if len(self.streams) > self.max_streams:
+                self.streams.pop(0)
+            return 0
+        gap = seq - self.streams[best] - 1
+        self.streams[best] = seq
+        self.lost += gap
+        return gap
+
+    def reset(self) -> None:
+        """Forget the streams (several writers at once, or the writers changed): the next
+        sample starts a new baseline; the lost count is kept."""
+        self.streams.clear()
+
+
+@dataclass
+class TopicHealth:
+    """Counts of one recorded topic."""
+
+    msgtype: str
+    received: int = 0
+    seq_lost: int = 0  # samples missing from the writers' sequence numbers
+    dds_lost: int = 0  # samples DDS reported lost (sample-lost status)
+    max_writers: int = 0  # most matched writers of the recorded type at once
+    foreign: dict[str, int] = field(default_factory=dict)  # publishers of another type -> count (ignored)
+
+    @property
+    def lost(self) -> int:
+        """Samples known lost (the larger of the two detectors: they may see the same loss)."""
+        return max(self.seq_lost, self.dds_lost)
+
+
+class Health:
+    """Everything the recorder reports about its bag's completeness."""
+
+    def __init__(self, single_writer: set[str] | None = None) -> None:
+        self.topics: dict[str, TopicHealth] = {}
+        self.single_writer = set(single_writer or ())  # topics the contract gives exactly one source
+        self.write_error = ""  # first failure writing the bag (disk full, ...): recording stopped
+        self.planned_duration_s = 0.0
+        self.closed = False
+        self.flushed: dict[str, int] = {}  # messages per topic on disk at the last flush
+        self.flushed_offset = 0  # bytes of the .mcap at the last flush
+
+    def topic(self, name: str, msgtype: str) -> TopicHealth:
+        """The record of ``name`` (created on first use)."""
+        th = self.topics.get(name)
+        if th is None:
+            th = self.topics[name] = TopicHealth(msgtype)
+        return th
+
+    @property
+    def lost_total(self) -> int:
+        """Samples known lost over all topics."""
+        return sum(t.lost for t in self.topics.values())
+
+    def multi_source(self) -> dict[str, int]:
+        """Single-source topics (DESIGN.md: one sensor source) that had several writers at once."""
+        return {n: t.max_writers for n, t in self.topics.items() if n in self.single_writer and t.max_writers > 1}
+
+    def problems(self) -> list[tuple[int, str]]:
+        """(level, one-line reason) of everything not OK, worst first."""
+        out: list[tuple[int, str]] = []
+        if self.write_error:
+            out.append((ERROR, f"bag write failed, recording stopped: {self.write_error}"))
+        lost = {n: t.lost for n, t in self.topics.items() if t.lost}
+        if lost:
+            detail = ", ".join(f"{n} {k}" for n, k in sorted(lost.items()))
+            out.append((ERROR, f"{sum(lost.values())} samples lost before the bag: {detail}"))
+        multi = self.multi_source()
+        if multi:
+            out.append((ERROR, "several writers on a single-source topic (another graph in this ROS domain?): "
+                        + ", ".join(f"{n} {k}" for n, k in sorted(multi.items()))))
+        foreign = {n: t.foreign for n, t in self.topics.items() if t.foreign}
+        if foreign:
+            out.append((WARN, "publishers of another type ignored: " + "; ".join(
+                f"{n} ({', '.join(f'{k} x{v}' for k, v in sorted(f.items()))})" for n, f in sorted(foreign.items()))))
+        return out
+
+    def level(self) -> int:
+        """OK / WARN / ERROR (0 / 1 / 2) from :meth:`problems`."""
+        return max((lv for lv, _ in self.problems()), default=OK)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready record (the sidecar, metadata custom_data)."""
+        probs = self.problems()
+        return {
+            "format": FORMAT,
+            "level": LEVEL_NAMES[max((lv for lv, _ in probs), default=OK)],
+            "problems": [r for _, r in probs],
+            "lost_total": self.lost_total,
+            "write_error": self.write_error,
+            "planned_duration_s": self.planned_duration_s,
+            "closed": self.closed,
+            "flushed_offset": self.flushed_offset,
+            "flushed": dict(sorted(self.flushed.items())),
+            "topics": {n: {"type": t.msgtype, "received": t.received, "lost": t.lost, "seq_lost": t.seq_lost,
+                           "dds_lost": t.dds_lost, "max_writers": t.max_writers, "foreign_publishers": dict(t.foreign)}
+                       for n, t in sorted(self.topics.items())},
+        }
+
+
+class Sidecar:
+    """``<bag>/recorder_health.json``: the health record, overwritten in place.
+
+    The file is created at full size (``SIDECAR_BYTES``, JSON then spaces) when recording
+    starts, so later updates need no new disk blocks and still succeed on a full disk; each
+    update is one ``pwrite`` at offset 0. :func:`read` parses the first JSON value, so a
+    shorter record over a longer one's tail still reads."""
+
+    def __init__(self, bag: str | Path, size: int = SIDECAR_BYTES) -> None:
+        self.path = Path(bag) / SIDECAR
+        self.size = size
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        os.pwrite(self._fd, b" " * size, 0)
+
+    def write(self, record: dict[str, Any]) -> None:
+        """Overwrite the record (raises OSError if even that fails)."""
+        data = json.dumps(record, separators=(",", ":")).encode()
+        os.pwrite(self._fd, data + b" " * max(self.size - len(data), 1), 0)
+
+    def sync(self) -> None:
+        """fsync the record."""
+        os.fsync(self._fd)
+
+    def close(self) -> None:
+        """Close the file."""
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+def read(bag: str | Path) -> dict[str, Any] | None:
+    """The recorder's health record of a bag folder: the sidecar, else metadata.yaml's
+    custom_data; None if the bag has neither (an older or foreign bag)."""
+    p = Path(bag)
+    side = p / SIDECAR if p.is_dir() else p.parent / SIDECAR
+    try:
+        text = side.read_text(errors="replace").lstrip()
+        if text:
+            rec, _ = json.JSONDecoder().raw_decode(text)
+            if isinstance(rec, dict):
+                return rec
+    except (OSError, ValueError):
+        pass
+    meta = p / "metadata.yaml"
+    if meta.exists():
+        import yaml
+
+        try:
+            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            raw = (info.get("custom_data") or {}).get(CUSTOM_DATA_KEY)
+            if raw:
+                rec = json.loads(raw)
+                return rec if isinstance(rec, dict) else None
+        except (OSError, ValueError, KeyError, TypeError, yaml.YAMLError):
+            return None
+    return None
