@@ -64,6 +64,18 @@ def contract_channels() -> list[ChannelSpec]:
     return [s for t, m in CONTRACT_TYPES.items() if (s := spec(t, m)) is not None]
 
 
+def header_stamp_ns(data: bytes) -> int:
+    """Stamp (ns) of a CDR message that starts with a std_msgs/Header or a builtin Time (every
+    contract type does); 0 when ``data`` is too short. Layout: 4-byte encapsulation header,
+    int32 sec, uint32 nanosec (little endian for CDR_LE, big for CDR_BE)."""
+    if len(data) < 12:
+        return 0
+    order = "little" if data[1] & 1 else "big"
+    sec = int.from_bytes(data[4:8], order, signed=True)
+    nsec = int.from_bytes(data[8:12], order)
+    return max(sec * 1_000_000_000 + nsec, 0)
+
+
 class Interest:
     """Which ROS topics must be subscribed: those with a client on their channel, plus the
     scene's inputs while a client watches the scene or its transforms."""

@@ -408,9 +408,8 @@ class Listener(foxglove.websocket.ServerListener):
     def on_get_parameters(self, client, param_names, request_id=None):
         try:
             return self.owner.rpc.get(list(param_names))
-        except RpcError as e:
-            self.owner.rpc._status(f"get parameters: {e}", StatusLevel.Warning)
-            return []
+        except RpcError:
+            return []  # counted in /diagnostics (a status would go to every client, not only this one)
 
     def on_set_parameters(self, client, parameters, request_id=None):
         try:
@@ -455,6 +454,7 @@ class LiveViewNode(Node):
         self.reference: Any = None
         self._next_tf = 0.0
         self._next_scene = 0.0
+        self._ghosts = (False, False)
         self._last_time_ns = -1
         self.sdk_log = SdkLog(self.events, self.lock)
         log = logging.getLogger("foxglove")
@@ -549,7 +549,7 @@ class LiveViewNode(Node):
         clock = self.get_clock()
 
         def cb(data: bytes) -> None:
-            t = clock.now().nanoseconds
+            t = clock.now().nanoseconds or C.header_stamp_ns(data)  # sim clock not started yet: the stamp
             log(data, t)
             self.forwarded += 1
             if scene:
@@ -583,8 +583,10 @@ class LiveViewNode(Node):
         except (ValueError, FloatingPointError) as e:
             self.events.count("bad_scene_input", f"attitude {q}: {e}")
             return
-        if now >= self._next_scene:  # the entities are frame-locked: resent once a second for late joiners
+        ghosts = (self.truth is not None, self.reference is not None)
+        if now >= self._next_scene or ghosts != self._ghosts:  # frame-locked entities: resent each second (late joiners)
             self._next_scene = now + 1.0
+            self._ghosts = ghosts
             self.scene_channel.log(json.dumps(S.scene_update(self.geometry, stamp_ns, self.truth is not None,
                                                              self.reference is not None)).encode(), log_time=t_ns)
         self.tf_channel.log(json.dumps(tf).encode(), log_time=t_ns)

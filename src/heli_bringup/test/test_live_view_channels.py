@@ -92,3 +92,12 @@ def test_flat_msgdef_of_trigger_fields():
     assert C.flat_msgdef({}) == ""
     with pytest.raises(ValueError):
         C.flat_msgdef({"h": "std_msgs/Header"})
+
+
+def test_header_stamp_of_cdr_bytes():
+    from heli_msgs_py import cdr
+
+    data = cdr.quaternion_stamped_template("rig").message(1_234_567_890_123, quaternion=(0.0, 0.0, 0.0, 1.0))
+    assert C.header_stamp_ns(data) == 1_234_567_890_123
+    assert C.header_stamp_ns(cdr.clock_template().message(7)) == 7
+    assert C.header_stamp_ns(b"\x00\x01\x00") == 0

@@ -27,7 +27,9 @@ class BackgroundNode:
         waking for every one; 0 = serve every message at once (the tests' probe)."""
         self.poll_period = poll_period
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        # args=[]: never the process's command line, whose --ros-args (node name and namespace
+        # remaps, parameters) belong to the process's own node (live_view's rpc node beside it)
+        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
