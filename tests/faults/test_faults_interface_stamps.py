@@ -29,23 +29,25 @@ def test_faults_interface_out_of_window_command_stamps_rejected_and_never_reach_
     ctl = EchoController(probe)
     # a wide window and timeout: the controller in this process may answer a sample late on this
     # loaded machine; its commands must not be the ones rejected (the count is exact)
-    start_interface(procs, link, "esc.arm_s:=0.0", "command.stamp_max_age_s:=2.0", "failsafe.timeout_samples:=25")
+    start_interface(
+        procs, link, "esc.arm_s:=0.0", "command.stamp_max_age_s:=2.0", "failsafe.timeout_samples:=25", "diagnostics_period_s:=0.05"
+    )
     pub = ctl.pub  # the controller's publisher: already matched with the node (no message lost to discovery)
     try:
         go_live(dev, diags, probe)
-        # bad stamps interleaved with the controller's good commands: one per sample (the writer
-        # history holds them all), 5 rounds of every kind
+        # bad stamps interleaved with the controller's good commands, one at a time (each counted
+        # before the next: the node's keep-last reader queue never overflows), 5 rounds of every kind
         sent = dict.fromkeys(KIND, 0)
+        total = 0
         for _ in range(5):
             for name in KIND:
                 ns = ABSOLUTE[name] if name in ABSOLUTE else ctl.latest_stamp + RELATIVE[name]
                 pub.publish(command_msg(ns, U_BAD))
                 sent[name] += 1
-                n = ctl.samples
-                wait_for(lambda n=n: ctl.samples > n, 5, "the next sample")
-        total = sum(sent.values())
+                total += 1
+                diags.wait(": fail-safe", lambda lv, m, v, t=total: int(v["commands_rejected_stamp"]) >= t, 5, f"rejection {total}")
         stale = sum(v for k, v in sent.items() if KIND[k] == "stale")
-        _, _, v = diags.wait(": fail-safe", lambda lv, m, v: int(v["commands_rejected_stamp"]) >= total, 10, f"{total} rejections")
+        _, _, v = diags.latest(": fail-safe")
         assert int(v["commands_rejected_stamp"]) == total
         assert int(v["stamp_rejected.stale"]) == stale and int(v["stamp_rejected.future"]) == total - stale
         assert v["state"] == "active"  # the good commands kept the outputs live
