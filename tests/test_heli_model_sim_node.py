@@ -181,4 +181,15 @@ def test_parameters_have_finite_published_ranges_and_live_ones_act(procs, probe)
     wait_for(lambda: len(diags) >= n + 10, 8, "10 reports at the new period")
     assert time.monotonic() - t0 < 10 * 2.0
     assert probe.set_parameters(fqn, {"lockstep_timeout": 1})[0].successful  # an integer for a double is taken
+    # end_time acts live both ways: an end in the past stops sim time, no end lets it run on
+    clocks = probe.collect(Clock, topics.CLOCK)
+    wait_for(lambda: clocks, 10, "/clock")
+    assert probe.set_parameters(fqn, {"end_time": 0.02})[0].successful
+    ended = wait_for(lambda: (d := plant_diag(diags, probe.lock)) and "last_ended_reason" in d and d, 10, "end_time reached")
+    n_d = len(diags)
+    wait_for(lambda: len(diags) >= n_d + 3, 10, "3 more reports")
+    assert plant_diag(diags, probe.lock)["samples"] == ended["samples"]  # sim time stopped
+    n = len(clocks)
+    assert probe.set_parameters(fqn, {"end_time": 0.0})[0].successful
+    wait_for(lambda: len(clocks) > n + 10, 10, "/clock running on after end_time 0")
     assert plant.alive()

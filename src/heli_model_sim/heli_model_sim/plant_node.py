@@ -204,6 +204,12 @@ class PlantNode(Node):
             self._set_stalled(n >= changed["stall_misses"])
         if {"pacing", "real_time_factor", "lockstep_timeout"} & set(changed) and self.started:
             self._make_pace_timer()
+        if "end_time" in changed and self.ended and not self._at_end():
+            # a later (or no) end: sim time runs on from the last sample, on a fresh schedule
+            self.ended = False
+            self.get_logger().info(f"end_time {changed['end_time']} s: sim time runs on from {self.model.time:.3f} s")
+            self._make_pace_timer()
+            self._advance()
 
     def _make_pace_timer(self) -> None:
         v = self.values
@@ -282,9 +288,13 @@ class PlantNode(Node):
         if self.since_command >= self.values["stall_misses"]:
             self._set_stalled(True)
 
+    def _at_end(self) -> bool:
+        end = self.values["end_time"]
+        return end > 0.0 and self.model.time >= end - 1e-9
+
     def _advance(self) -> None:
         end = self.values["end_time"]
-        if end > 0.0 and self.model.time >= end - 1e-9:
+        if self._at_end():
             if not self.ended:
                 self.ended = True
                 self.events.count("ended", f"scenario end_time {end} s reached: sim time stopped")
@@ -338,8 +348,7 @@ class PlantNode(Node):
         n = v["lockstep_clock_every"]
         if n <= 1 or v["pacing"] != "lockstep" or self.core.k % n == 0:
             return True
-        end = v["end_time"]
-        return end > 0.0 and self.model.time >= end - 1e-9
+        return self._at_end()
 
     def _health(self, new: dict[str, int], n_samples: int) -> tuple[int, str]:
         """Level and message of the last diagnostics period (DESIGN.md: OK only while
