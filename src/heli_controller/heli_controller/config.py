@@ -6,7 +6,6 @@ The flat parameter names (``roll.p``, ``driver.lateral.gain``, ...) are those of
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +14,6 @@ import yaml
 from heli_controller.driver import DRIVEN_CHANNELS, Channel, DriverConfig
 from heli_controller.pid import PidGains
 from heli_msgs_py.channels import AXES
-
-INF = math.inf
 
 # Finite physical ranges of pid_node's numeric parameters (DESIGN.md: no accepted value may kill
 # the node or make its output non-finite). No +-inf anywhere: the "no clamp" default of the
