@@ -27,7 +27,8 @@ from heli_bringup import live_view_channels as C
 from heli_bringup.graph import CONTRACT_TYPES
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import topics as T
-from heli_msgs_py.quaternion import rotate
+from heli_msgs_py.channels import AXES
+from heli_msgs_py.quaternion import rotate, to_euler_zyx
 from heli_msgs_py.timeutil import stamp_to_ns
 
 pytestmark = pytest.mark.node
@@ -99,7 +100,7 @@ def test_foxglove_client_sees_the_graph_sets_parameters_and_calls_services(procs
     attitude = probe.collect(QuaternionStamped, T.ATTITUDE, DEEP)
     url, ps = _graph(procs, probe)
     roll_p0 = probe.get_parameters(PID, ["roll.p"], timeout=30.0)["roll.p"]
-    cfg = {"url": url, "topics": [t for t in CONTRACT_TYPES if C.bridged(t)] + [C.TF_TOPIC, C.SCENE_TOPIC],
+    cfg = {"url": url, "topics": [t for t in CONTRACT_TYPES if C.bridged(t)] + list(C.DERIVED_TOPICS),
            "n_attitude": 40, "n_tf": 10, "roll_p_new": roll_p0 + 7.5, "roll_p_bad": -5.0, "roll_p_external": roll_p0 + 2.25,
            "timeout_s": 150}
     cl = _client(procs, "main", cfg)
@@ -144,6 +145,13 @@ def test_foxglove_client_sees_the_graph_sets_parameters_and_calls_services(procs
         checked += 1
     assert "heli_truth" in tfs[-1]["frames"]  # the ground truth ghost, once the plant's truth came
     assert checked >= cfg["n_tf"] // 2, f"only {checked} transforms matched an attitude stamp"
+    # the angle plots' channel: the estimate in degrees of the attitude of that stamp, with truth and reference
+    rpys = [e for e in ev if e["event"] == "rpy" and int(e["stamp"]) in ref]
+    assert len(rpys) >= cfg["n_tf"] // 2
+    for e in rpys:
+        deg = np.degrees(to_euler_zyx(ref[int(e["stamp"])]))
+        np.testing.assert_allclose([e["estimate"][a] for a in AXES], deg, atol=1e-9)
+    assert rpys[-1]["truth"] is not None and rpys[-1]["reference"] is not None
     ents = {x["id"]: x["frame_id"] for x in next(e for e in ev if e["event"] == "scene")["entities"]}
     assert ents["helicopter"] == "heli_body" and ents["ground_truth_ghost"] == "heli_truth"
 

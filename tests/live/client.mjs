@@ -2,6 +2,7 @@
 //
 //   node client.mjs main '{"url": "ws://127.0.0.1:8765", ...}'   channels, CDR data, scene, parameters, services
 //   node client.mjs bad  '{"url": ...}'                          bad clients beside a good one
+//   node client.mjs watch '{"url": ..., "topics": [...]}'         subscribe and count (bench/bench_live_view.py)
 //
 // Prints one JSON object per line ({"event": ...}); the pytest wrapper
 // (tests/test_heli_bringup_live_view.py) compares them with what rclpy sees. Exit 0 when the
@@ -136,8 +137,10 @@ async function main() {
   for (const c of s.channels.values()) if (c.encoding === "cdr") parse(c.schema, { ros2: true }); // every schema parses
 
   // data: the attitude (CDR) and the scene's transforms (JSON), decoded here
-  for (const t of ["/heli/attitude", "/heli/actuator_cmd", "/diagnostics", "/live_view/tf", "/live_view/scene"]) subscribe(s, t);
-  let att = 0, tfs = 0, other = 0, scene = null;
+  for (const t of ["/heli/attitude", "/heli/actuator_cmd", "/diagnostics", "/live_view/tf", "/live_view/scene", "/live_view/rpy_deg"]) {
+    subscribe(s, t);
+  }
+  let att = 0, tfs = 0, rpys = 0, other = 0, scene = null;
   let seen = 0;
   await until(() => {
     for (; seen < s.msgs.length; seen++) {
@@ -151,11 +154,15 @@ async function main() {
         const body = chain(msg, "heli_body");
         emit("tf", { stamp: String(stampNs(msg.transforms[0].timestamp)), body_x: rotate(body, [1, 0, 0]),
           frames: msg.transforms.map((t) => t.child_frame_id) });
+      } else if (topic === "/live_view/rpy_deg") {
+        rpys++;
+        emit("rpy", { stamp: String(stampNs(msg.header.stamp)), estimate: msg.estimate, truth: msg.truth ?? null,
+          reference: msg.reference ?? null });
       } else if (topic === "/live_view/scene") {
         scene = msg.entities.map((e) => ({ id: e.id, frame_id: e.frame_id }));
       } else other++;
     }
-    return att >= cfg.n_attitude && tfs >= cfg.n_tf && scene?.some((e) => e.id === "ground_truth_ghost") && other > 0;
+    return att >= cfg.n_attitude && tfs >= cfg.n_tf && rpys >= cfg.n_tf && scene?.some((e) => e.id === "ground_truth_ghost") && other > 0;
   }, `${cfg.n_attitude} attitudes, ${cfg.n_tf} transforms, the scene`);
   emit("scene", { entities: scene, other_messages: other });
   for (const id of [...s.subs.keys()]) s.client.unsubscribe(id);
@@ -273,4 +280,37 @@ async function bad() {
   emit("done");
 }
 
-(mode === "bad" ? bad() : main()).catch((e) => fail(String(e?.stack ?? e)));
+// ------------------------------------------------------------------------------------- watch (benchmarks)
+/** Connect (retrying until the server is up), subscribe cfg.topics, count messages until SIGINT/SIGTERM. */
+async function watch() {
+  let s = null;
+  const t0 = Date.now();
+  while (!s) {
+    try {
+      s = await connect(cfg.url);
+    } catch {
+      if (Date.now() - t0 > TIMEOUT_MS) throw new Error(`no server at ${cfg.url}`);
+      await sleep(200);
+    }
+  }
+  await until(() => cfg.topics.every((t) => s.channels.has(t)), `channels ${cfg.topics}`, 30000);
+  for (const t of cfg.topics) subscribe(s, t);
+  emit("subscribed", { topics: cfg.topics });
+  const count = new Map();
+  let bytes = 0;
+  s.client.on("message", (m) => {
+    const t = s.subs.get(m.subscriptionId).topic;
+    count.set(t, (count.get(t) ?? 0) + 1);
+    bytes += m.data.byteLength;
+  });
+  const report = () => emit("counts", { seconds: (Date.now() - t0) / 1000, bytes, messages: Object.fromEntries(count), closed: s.closed });
+  const stop = () => {
+    report();
+    process.exit(0);
+  };
+  process.on("SIGINT", stop);
+  process.on("SIGTERM", stop);
+  setInterval(report, 5000);
+}
+
+({ bad, watch }[mode] ?? main)().catch((e) => fail(String(e?.stack ?? e)));

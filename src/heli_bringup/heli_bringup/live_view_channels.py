@@ -27,10 +27,13 @@ from heli_msgs_py import topics as T
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 
-# Loop topics whose messages feed the 3D scene (estimate, ghosts)
-SCENE_INPUTS = (T.absolute(T.ATTITUDE), T.absolute(T.GROUND_TRUTH), T.absolute(T.ATTITUDE_REF))
+# Loop topics whose messages feed the scene and the angle plots (estimate, truth, reference:
+# the topic's or the one pid_node tracks, in pid_state)
+SCENE_INPUTS = (T.absolute(T.ATTITUDE), T.absolute(T.GROUND_TRUTH), T.absolute(T.ATTITUDE_REF), T.absolute(T.PID_STATE))
 SCENE_TOPIC = "/live_view/scene"  # foxglove.SceneUpdate (JSON)
 TF_TOPIC = "/live_view/tf"  # foxglove.FrameTransforms (JSON)
+RPY_TOPIC = "/live_view/rpy_deg"  # roll/pitch/yaw of estimate, truth, reference in degrees (JSON)
+DERIVED_TOPICS = (SCENE_TOPIC, TF_TOPIC, RPY_TOPIC)
 
 
 @dataclass(frozen=True)
@@ -82,11 +85,11 @@ class Interest:
 
     def __init__(self) -> None:
         self.channel = Counter()  # topic -> client subscriptions
-        self.scene = 0  # client subscriptions to SCENE_TOPIC / TF_TOPIC
+        self.scene = 0  # client subscriptions to the derived topics (scene, transforms, angles)
 
     def add(self, topic: str, n: int = 1) -> None:
         """A client subscribed (n = 1) or unsubscribed (n = -1) ``topic``."""
-        if topic in (SCENE_TOPIC, TF_TOPIC):
+        if topic in DERIVED_TOPICS:
             self.scene = max(self.scene + n, 0)
         else:
             self.channel[topic] = max(self.channel[topic] + n, 0)

@@ -8,7 +8,9 @@ Serves ws://127.0.0.1:8765 (parameters ``host``/``port``; loopback unless told o
   ``use_sim_time``), which is also sent as the protocol's server time;
 - /live_view/tf (foxglove.FrameTransforms) and /live_view/scene (foxglove.SceneUpdate), JSON:
   the gimbal and the helicopter oriented by /heli/attitude, ghosts of the ground truth and the
-  reference (heli_bringup.live_view_scene), at most ``scene_rate`` wall Hz;
+  reference (heli_bringup.live_view_scene), at most ``scene_rate`` wall Hz; /live_view/rpy_deg:
+  roll/pitch/yaw in degrees of the estimate, the truth and the reference pid_node tracks, per
+  attitude sample (plots of all three without quaternion maths in the panel);
 - the parameters capability on the nodes' own parameter services (names ``/heli/pid.roll.p``;
   a rejected value comes back unchanged with the node's reason as a status message), updates
   from /parameter_events; the services capability for the nodes' std_srvs/Trigger services
@@ -442,6 +444,7 @@ class LiveViewNode(Node):
             self._add_channel(s)
         self.tf_channel = Channel(C.TF_TOPIC, schema=S.json_schema(S.FRAME_TRANSFORMS_SCHEMA), context=self.ctx)
         self.scene_channel = Channel(C.SCENE_TOPIC, schema=S.json_schema(S.SCENE_UPDATE_SCHEMA), context=self.ctx)
+        self.rpy_channel = Channel(C.RPY_TOPIC, schema=S.json_schema(S.RPY_SCHEMA), context=self.ctx)
         self.interest = C.Interest()
         self.subs: dict[str, Any] = {}
         self.idle_since: dict[str, float] = {}
@@ -451,6 +454,7 @@ class LiveViewNode(Node):
         self.scene_updates = 0
         self.attitude: tuple[int, Any] | None = None
         self.truth: Any = None
+        self.truths: dict[int, Any] = {}
         self.reference: Any = None
         self._next_tf = 0.0
         self._next_scene = 0.0
@@ -561,25 +565,36 @@ class LiveViewNode(Node):
 
     # ---------------------------------------------------------- scene
     def _scene_input(self, topic: str, data: bytes, t_ns: int) -> None:
+        attitude, truth, ref_topic, pid_state = C.SCENE_INPUTS
         try:
-            if topic == C.SCENE_INPUTS[0]:
+            if topic == attitude:
                 self.attitude = cdr.quaternion_stamped_to_numpy(data)
-            elif topic == C.SCENE_INPUTS[1]:
-                self.truth = cdr.quaternion_stamped_to_numpy(data)[1]
-            else:
+            elif topic == truth:
+                ns, q = cdr.quaternion_stamped_to_numpy(data)
+                self.truths[ns] = q  # by stamp: the attitude of stamp k is shown beside the truth of k
+                if len(self.truths) > 64:
+                    del self.truths[next(iter(self.truths))]
+                self.truth = q
+            elif topic == ref_topic:
                 self.reference = cdr.vector3_stamped_to_numpy(data)[1]
+            elif topic == pid_state:
+                _, names, values = cdr.joint_state_to_lists(data)
+                self.reference = S.reference_from_pid_state(names, values) or self.reference
         except cdr.CdrError as e:
             self.events.count("bad_scene_input", f"{topic}: {e}")
             return
-        if topic != C.SCENE_INPUTS[0] or self.attitude is None:
+        if topic != attitude or self.attitude is None:
             return
+        stamp_ns, q = self.attitude
+        if self.rpy_channel.has_sinks():
+            self.rpy_channel.log(json.dumps(S.rpy_degrees(stamp_ns, q, self.truths.get(stamp_ns, self.truth), self.reference)).encode(),
+                                 log_time=t_ns)
         now = time.monotonic()
         if now < self._next_tf:
             return
         self._next_tf = now + 1.0 / self.values["scene_rate"]
-        stamp_ns, q = self.attitude
         try:
-            tf = S.frame_transforms(stamp_ns, q, self.truth, self.reference)
+            tf = S.frame_transforms(stamp_ns, q, self.truths.get(stamp_ns, self.truth), self.reference)
         except (ValueError, FloatingPointError) as e:
             self.events.count("bad_scene_input", f"attitude {q}: {e}")
             return

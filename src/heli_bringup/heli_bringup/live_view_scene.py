@@ -34,6 +34,7 @@ REFERENCE = "heli_reference"
 
 FRAME_TRANSFORMS_SCHEMA = "foxglove.FrameTransforms"
 SCENE_UPDATE_SCHEMA = "foxglove.SceneUpdate"
+RPY_SCHEMA = "heli_rig.RollPitchYawDegrees"
 
 
 @dataclass(frozen=True)
@@ -199,3 +200,34 @@ def scene_update(g: RigGeometry, stamp_ns: int, truth: bool, reference: bool) ->
 def json_schema(title: str) -> dict:
     """A minimal JSON schema naming a foxglove schema (the app picks panels by the title)."""
     return {"title": title, "type": "object"}
+
+
+# ----------------------------------------------------------------------------- angle plots
+
+
+def reference_from_pid_state(names: Sequence[str], values: Sequence[float]) -> tuple[float, float, float] | None:
+    """roll, pitch, yaw references (rad) from a pid_state message (``<axis>.reference``)."""
+    try:
+        return tuple(float(values[list(names).index(f"{a}.reference")]) for a in ("roll", "pitch", "yaw"))  # type: ignore[return-value]
+    except (ValueError, IndexError):
+        return None
+
+
+def _deg(rpy: Sequence[float]) -> dict[str, float]:
+    return {k: math.degrees(float(v)) for k, v in zip(("roll", "pitch", "yaw"), rpy, strict=True)}
+
+
+def rpy_degrees(stamp_ns: int, attitude: Sequence[float], truth: Sequence[float] | None = None,
+                reference_rpy: Sequence[float] | None = None) -> dict:
+    """One sample for the roll/pitch/yaw plots (deg, FLU ZYX): estimate, truth, reference, and the
+    estimate's error against the truth; ``header.stamp`` = the attitude's stamp."""
+    est = to_euler_zyx(np.asarray(attitude, dtype=float) / np.linalg.norm(attitude), check=False)
+    out: dict = {"header": {"stamp": stamp(stamp_ns)}, "estimate": _deg(est)}
+    if truth is not None:
+        tr = to_euler_zyx(np.asarray(truth, dtype=float) / np.linalg.norm(truth), check=False)
+        out["truth"] = _deg(tr)
+        err = (est - tr + math.pi) % (2.0 * math.pi) - math.pi
+        out["estimate_error"] = _deg(err)
+    if reference_rpy is not None:
+        out["reference"] = _deg(reference_rpy)
+    return out

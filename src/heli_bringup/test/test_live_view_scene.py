@@ -88,3 +88,25 @@ def test_scene_entities_are_frame_locked_in_the_right_frames():
     boom = heli["cubes"][1]
     assert boom["pose"]["position"]["x"] - boom["size"]["x"] / 2 == pytest.approx(-0.36)
     assert heli["arrows"][0]["pose"]["position"]["x"] > 0  # nose arrow on +x
+
+
+def test_rpy_degrees_of_estimate_truth_reference():
+    from heli_msgs_py.channels import pid_state_names
+
+    est = from_euler_zyx(math.radians(10.0), math.radians(-20.0), math.radians(170.0))
+    truth = from_euler_zyx(math.radians(11.0), math.radians(-20.0), math.radians(-179.0))
+    names = pid_state_names()
+    values = [0.0] * len(names)
+    for a, v in zip(("roll", "pitch", "yaw"), (0.1, -0.2, 0.3), strict=True):
+        values[names.index(f"{a}.reference")] = v
+    ref = S.reference_from_pid_state(names, values)
+    assert ref == (0.1, -0.2, 0.3)
+    assert S.reference_from_pid_state(["x"], [1.0]) is None
+    m = json.loads(json.dumps(S.rpy_degrees(2_000_000_001, est, truth, ref)))
+    assert m["header"]["stamp"] == {"sec": 2, "nsec": 1}
+    assert m["estimate"] == pytest.approx({"roll": 10.0, "pitch": -20.0, "yaw": 170.0})
+    assert m["truth"] == pytest.approx({"roll": 11.0, "pitch": -20.0, "yaw": -179.0})
+    # the error wraps: 170 - (-179) = 349 deg -> -11 deg
+    assert m["estimate_error"] == pytest.approx({"roll": -1.0, "pitch": 0.0, "yaw": -11.0}, abs=1e-9)
+    assert m["reference"] == pytest.approx({k: math.degrees(v) for k, v in zip(("roll", "pitch", "yaw"), ref, strict=True)})
+    assert set(S.rpy_degrees(0, est)) == {"header", "estimate"}
