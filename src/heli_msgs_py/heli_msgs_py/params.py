@@ -5,8 +5,9 @@ Each node lists :class:`Param` specs; :func:`declare` declares them with
 descriptors (description, read-only flag, the finite range of an :func:`in_range`
 check as FloatingPointRange / IntegerRange) and installs three callbacks:
 - pre-set: an integer given for a double parameter becomes that double (ROS users type
-  ``-p roll.p:=30`` and ``param set /heli/pid roll.p 30``); the same coercion applies to
-  command-line and params-file overrides before declaration;
+  ``-p roll.p:=30`` and ``param set /heli/pid roll.p 30``), and so does a string of numbers
+  (the ros2 CLI's YAML typing turns ``1e-06`` into a string: :func:`coerce`); the same
+  coercion applies to command-line and params-file overrides before declaration;
 - on-set: checks every changed value and the node's cross-parameter rule, rejecting with
   a one-line reason; nothing is changed there;
 - post-set: hands the accepted changes to the node (side effects: timers, gains).
@@ -192,15 +193,38 @@ def _is_float_spec(spec: Param) -> bool:
     return isinstance(d, float) or (isinstance(d, (list, tuple)) and bool(d) and all(isinstance(x, float) for x in d))
 
 
+def _floats(text: str) -> float | list[float] | None:
+    """'1e-06' -> 1e-06, '[1e-06, 0.0]' -> [1e-06, 0.0]; None when it is not numbers."""
+    t = text.strip()
+    try:
+        if t.startswith("[") and t.endswith("]"):
+            inner = t[1:-1].strip()
+            return [float(x) for x in inner.split(",")] if inner else None
+        return float(t)
+    except ValueError:
+        return None
+
+
 def coerce(spec: Param, prm: Parameter) -> Parameter:
-    """An integer (or integer list) given for a double (list) parameter, as the double
-    one; anything else unchanged. ``-p roll.p:=30`` and ``param set ... 30`` type integers."""
+    """A value for a double (list) parameter typed otherwise by the ROS tools, as the double
+    (list); anything else unchanged:
+    - an integer (list): ``-p roll.p:=30`` and ``param set ... 30`` type integers;
+    - a string of numbers: the ros2 CLI types values with YAML 1.1, which reads a float in
+      exponent notation without a dot (``1e-06``, what Python's str() writes for small values)
+      as a string, so ``ros2 param load`` of a dump and ``ros2 param set x 1e-6`` send strings
+      (ros2/ros2cli#834). ``'inf'``/``'nan'`` parse too and are then rejected as non-finite."""
     if not _is_float_spec(spec):
         return prm
     if prm.type_ == Parameter.Type.INTEGER:
         return Parameter(prm.name, Parameter.Type.DOUBLE, float(prm.value))
     if prm.type_ == Parameter.Type.INTEGER_ARRAY:
         return Parameter(prm.name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in prm.value])
+    if prm.type_ == Parameter.Type.STRING:
+        v = _floats(prm.value)
+        if isinstance(v, float) and isinstance(spec.default, float):
+            return Parameter(prm.name, Parameter.Type.DOUBLE, v)
+        if isinstance(v, list) and isinstance(spec.default, (list, tuple)):
+            return Parameter(prm.name, Parameter.Type.DOUBLE_ARRAY, v)
     return prm
 
 

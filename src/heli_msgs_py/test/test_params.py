@@ -63,6 +63,22 @@ def test_integer_for_double_on_the_command_line_and_at_run_time(make_node) -> No
     assert changes[-1] == {"gain": 7.0} and values["gain"] == 7.0
 
 
+def test_numbers_the_ros2_cli_types_as_strings_are_taken_as_doubles(make_node) -> None:
+    # ros2 param load / set type 1e-06 as a string (YAML 1.1 floats need a dot)
+    node, values, _ = make_node()
+    assert node.set_parameters_atomically([Parameter("gain", Parameter.Type.STRING, "5e-06")]).successful
+    assert node.get_parameter("gain").value == 5e-06
+    assert node.set_parameters_atomically([Parameter("rpy", Parameter.Type.STRING, "[1e-06, 0.0, -2e-05]")]).successful
+    assert node.get_parameter("rpy").value == [1e-06, 0.0, -2e-05]
+    bad = node.set_parameters_atomically([Parameter("gain", Parameter.Type.STRING, "inf")])
+    assert not bad.successful and "inf" in bad.reason
+    assert not node.set_parameters_atomically([Parameter("gain", Parameter.Type.STRING, "fast")]).successful
+    assert values["gain"] == 5e-06
+    # a real string parameter keeps its string
+    assert node.set_parameters_atomically([Parameter("sep", Parameter.Type.STRING, "1")]).successful
+    assert node.get_parameter("sep").value == "1"
+
+
 @pytest.mark.parametrize("value", [math.inf, -math.inf, math.nan, 100.5, -1.0, 1e308])
 def test_out_of_range_and_non_finite_are_rejected_with_a_reason(make_node, value: float) -> None:
     node, values, changes = make_node()
