@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from harness import INSTALL, Procs, RosProbe, wait_for  # noqa: E402
 
 PERIOD_NS = 20_000_000
-PLANT_ARGS = ("-p", "lockstep_timeout:=0.2", "-p", "start_subscribers:=2", "-p", "hold_s:=0.5")
+PLANT_ARGS = ("-p", "start_subscribers:=2", "-p", "start_clock_subscribers:=3", "-p", "hold_s:=0.5")  # cekf+probe; cekf, pid, probe
 
 
 def main() -> int:

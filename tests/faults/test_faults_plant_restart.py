@@ -38,7 +38,8 @@ def test_faults_plant_restart_loop_resumes(procs, probe) -> None:
                       "-p", "use_sim_time:=true", "-p", "alignment_samples:=50")
     pid = procs.node("heli_controller", "pid_node", "--params-file", str(CTRL / "pid.yaml"),
                      "-p", "use_sim_time:=true", "-p", "reference.profile:=zero")
-    plant_args = ("-p", "lockstep_timeout:=0.2", "-p", "start_subscribers:=2", "-p", "hold_s:=0.5", "-p", "diagnostics_period:=0.5")
+    # imu readers: cekf + probe; /clock readers: cekf, pid, probe (they see the jump before the data)
+    plant_args = ("-p", "start_subscribers:=2", "-p", "start_clock_subscribers:=3", "-p", "hold_s:=0.5", "-p", "diagnostics_period:=0.5")
     plant = procs.node("heli_model_sim", "plant_node", *plant_args, name="plant_1")
     wait_for(lambda: len(set(cmds) & set(imus)) >= 150, 60, "150 samples answered before the restart")
     assert procs.stop(plant) == 0
@@ -52,7 +53,7 @@ def test_faults_plant_restart_loop_resumes(procs, probe) -> None:
     with probe.lock:
         first_clock = stamp_to_ns(clocks[n_clock].clock)
         first_sample = imus[n_imu]
-    assert first_clock == 0 and first_sample == 0  # sim time went back to 0
+    assert first_sample == 0 and first_clock == 0  # sim time went back to 0
 
     def answered_after_restart() -> set[int]:
         with probe.lock:
