@@ -43,3 +43,8 @@ def default_selection(name: str) -> bool:
 def resolve(name: str) -> str:
     """A topic name from a parameter (relative = under /heli) -> absolute name."""
     return T.absolute(name.strip())
+
+
+# Nodes of a running graph (in /heli): another launch_rig finding one of these alive in its
+# ROS domain refuses to start (heli_bringup.launcher). The live view only listens: not one.
+GRAPH_NODES: tuple[str, ...] = (T.PLANT_NODE, T.INTERFACE_NODE, T.ESTIMATOR_NODE, T.CONTROLLER_NODE, T.RECORDER_NODE)

@@ -13,8 +13,18 @@ or a free one), its package's params file(s) then heli_bringup's scenario file
 The run ends after ``--duration`` s of sim time (watching /clock; wall time on hardware)
 or on Ctrl-C. Stop order: in simulation the plant first (time stops, no lockstep misses),
 on hardware the controller first (the interface's watchdog puts the rig in fail-safe);
-the recorder always last so the bag is closed. A node that dies is reported with the end
-of its log and the run exits non-zero. Then the review writes DIR/report/.
+the recorder always last so the bag is closed. A node that dies, exits non-zero when
+stopped or reports ERROR in /diagnostics while the loop runs is named (with the end of
+its log) and the run exits 1; SIGINT/SIGTERM to the launcher stops the graph in that
+order and exits 0. Then the review writes DIR/report/.
+Process hygiene (heli_bringup.process_guard): children die with the launcher, even on
+SIGKILL (PR_SET_PDEATHSIG = SIGTERM, and ``HELI_PARENT_PID`` for the nodes' own parent
+watch, which also reaches grandchildren through wrappers); the launcher refuses (exit 3,
+one line) to start a graph in a ROS_DOMAIN_ID where another launch_rig runs (a per-domain
+lock file) or where live graph nodes already answer: if other DDS participants of the
+domain run on this host (bound discovery ports), ``--discovery-window`` s of discovery,
+then a parameter-service call to each /heli/<graph node> found, so a killed node's stale
+discovery entry does not count.
 For the run it holds a PM QoS CPU latency request of ``--cpu-latency-us`` (default 0;
 heli_bringup.pm_qos): CPUs do not idle-halt, so every wake-up in the loop is shorter
 (lockstep 10.3-11.7x -> 14.5-15.3x here); ``-1`` leaves the CPUs alone.
@@ -34,11 +44,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from heli_bringup.bagio import finish_after_recorder
+from heli_bringup.graph import GRAPH_NODES
 from heli_bringup.pm_qos import DEVICE as PM_QOS_DEVICE
 from heli_bringup.pm_qos import CpuLatencyRequest
+from heli_bringup.process_guard import DomainLock, die_with_parent, participants_in_domain
 from heli_msgs_py import dds
 from heli_msgs_py import topics as T
 from heli_msgs_py.background import BackgroundNode
+from heli_msgs_py.executor import parent_env
 
 PKG = "heli_bringup"
 
@@ -153,12 +166,15 @@ class Running:
 
 
 def start(spec: NodeSpec, env: dict[str, str], log_dir: Path) -> Running:
-    """Start ``spec`` in its own process group (Ctrl-C reaches only the launcher)."""
+    """Start ``spec`` in its own process group (Ctrl-C reaches only the launcher), bound to
+    this process's life (SIGTERM when it dies, module docstring). Main thread only."""
     log = log_dir / f"{spec.name}.log"
     with open(log, "wb") as f:
         f.write((" ".join(spec.argv()) + "\n").encode())
         f.flush()
-        p = subprocess.Popen(spec.argv(), stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+        p = subprocess.Popen(spec.argv(), stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env={**env, **parent_env()},
+                             start_new_session=True, preexec_fn=die_with_parent(os.getpid()))
+    print(f"[launch_rig] started {spec.name} (pid {p.pid}, log {log})", flush=True)
     return Running(spec, p, log)
 
 
@@ -185,6 +201,7 @@ class Watcher(BackgroundNode):
     """An rclpy node in the launcher: sim time from /clock, subscriptions in the graph."""
 
     def __init__(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
@@ -197,6 +214,24 @@ class Watcher(BackgroundNode):
         super().__init__("launch_rig", T.NAMESPACE, poll_period=0.02)
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos)
+        self.errors: list[tuple[float, str, str]] = []  # (monotonic s, status name, message) of ERROR statuses
+        self._in_error: set[str] = set()
+        self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diagnostics, QoSProfile(depth=100))
+
+    def _on_diagnostics(self, m) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        for st in m.status:
+            if st.level == DiagnosticStatus.ERROR:
+                if st.name not in self._in_error:
+                    self._in_error.add(st.name)
+                    self.errors.append((time.monotonic(), st.name, st.message))
+            else:
+                self._in_error.discard(st.name)
+
+    def errors_since(self, t: float) -> list[str]:
+        """'NAME reported ERROR: MESSAGE' of each ERROR status that arrived since monotonic time ``t``."""
+        return [f"{name} reported ERROR: {msg}" for tm, name, msg in list(self.errors) if tm >= t]
 
     def _on_clock(self, m) -> None:
         ns = int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec)
@@ -227,6 +262,35 @@ class Watcher(BackgroundNode):
     def publishing(self, topic: str, node: str) -> bool:
         """True if ``node`` (in /heli) has a publisher on ``topic`` that this watcher discovered."""
         return any(i.node_name == node for i in self.node.get_publishers_info_by_topic(topic))
+
+    def live_graph(self, window: float, call_timeout: float = 3.0) -> list[str]:
+        """Graph nodes (heli_bringup.graph.GRAPH_NODES in /heli) of another run alive in this
+        domain: every such node discovered within ``window`` s is asked for a parameter
+        (GetParameters) and given ``call_timeout`` s from its discovery to answer; a node
+        killed a moment ago stays in discovery for its lease (~20 s) but answers nothing.
+        Returns the graph nodes seen as soon as one answers; [] if none does."""
+        from rcl_interfaces.srv import GetParameters
+
+        t0 = time.monotonic()
+        asked: dict[str, tuple[float, object, object]] = {}  # name -> (seen at, client, future or None)
+        try:
+            while True:
+                now = time.monotonic()
+                seen = sorted({n for n, ns in self.node.get_node_names_and_namespaces() if ns == T.NAMESPACE and n in GRAPH_NODES})
+                for n in seen:
+                    if n not in asked and now - t0 <= window:
+                        asked[n] = (now, self.node.create_client(GetParameters, f"{T.NAMESPACE}/{n}/get_parameters"), None)
+                for n, (t_seen, cli, fut) in list(asked.items()):
+                    if fut is None and cli.service_is_ready():
+                        asked[n] = (t_seen, cli, cli.call_async(GetParameters.Request(names=["use_sim_time"])))
+                    elif fut is not None and fut.done():
+                        return [f"{T.NAMESPACE}/{x}" for x in sorted({*seen, n})]
+                if now - t0 > window and all(now - t_seen > call_timeout for t_seen, _, _ in asked.values()):
+                    return []
+                time.sleep(0.02)
+        finally:
+            for _, cli, _ in asked.values():
+                self.node.destroy_client(cli)
 
 
 # ----------------------------------------------------------------------------- graph
@@ -302,6 +366,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
     ap.add_argument("--stall-timeout", type=float, default=30.0, help="wall s without /clock progress before giving up")
+    ap.add_argument("--discovery-window", type=float, default=3.0,
+                    help="wall s to look for another graph's nodes in the domain before starting, when other DDS "
+                         "participants run in it (refuse if one answers)")
+    ap.add_argument("--on-error", choices=("stop", "report"), default="stop",
+                    help="a node's ERROR in /diagnostics while the loop runs: stop the run (default) or report it and go "
+                         "on; either way the run exits 1")
     ap.add_argument("--cpu-latency-us", type=int, default=0, metavar="US",
                     help="hold a PM QoS CPU wake-up latency request of US microseconds for the run (/dev/cpu_dma_latency; "
                          "default 0 = CPUs poll instead of idling: every hop of the loop wakes sooner); -1 = leave the "
@@ -329,30 +399,53 @@ def run_dir(out: str) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit code (0 ok, 1 a node died / stalled, 130 Ctrl-C)."""
+    """Entry point; returns the exit code: 0 done or stopped by SIGINT/SIGTERM, 1 a node died,
+    failed or reported ERROR (or the loop stalled), 2 bad options, 3 refused (the domain
+    already has a graph)."""
     a = parse(argv)
     out = run_dir(a.out)
     bag, logs, report = out / "bag", out / "logs", out / "report"
     if bag.exists():
         print(f"[launch_rig] {bag} exists: choose another --out", file=sys.stderr)
         return 2
-    logs.mkdir(parents=True, exist_ok=True)
     domain = pick_domain_id()
     env = ros_env(domain)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION",
                                            "RMW_FASTRTPS_PUBLICATION_MODE")})
     nodes, src = graph(a, bag)
-    print(f"[launch_rig] {'hardware' if a.hardware else 'simulation'} run, ROS_DOMAIN_ID={domain} (LOCALHOST), out {out}", flush=True)
+    lock = DomainLock(domain)
+    held_by = lock.acquire()
+    if held_by:
+        print(f"[launch_rig] refused: {held_by}; stop that run or choose another ROS_DOMAIN_ID", file=sys.stderr, flush=True)
+        return 3
 
-    interrupted = False
+    interrupted = ""
 
-    def on_sigint(_sig, _frm):
+    def on_signal(sig, _frm):
         nonlocal interrupted
-        interrupted = True
+        interrupted = interrupted or signal.Signals(sig).name
 
-    old_int = signal.signal(signal.SIGINT, on_sigint)
-    old_term = signal.signal(signal.SIGTERM, on_sigint)
+    old_int = signal.signal(signal.SIGINT, on_signal)
+    old_term = signal.signal(signal.SIGTERM, on_signal)
+    # other DDS participants in the domain on this host (instant; LOCALHOST discovery: there
+    # are no others): only then is there a graph to look for
+    others = participants_in_domain(domain)
     watcher = Watcher()
+    try:
+        other = watcher.live_graph(a.discovery_window) if others else []
+    except BaseException:
+        watcher.close()
+        raise
+    if other:
+        watcher.close()
+        lock.release()
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+        print(f"[launch_rig] refused: ROS_DOMAIN_ID={domain} already has a running graph ({', '.join(other)}); "
+              "stop it or choose another ROS_DOMAIN_ID", file=sys.stderr, flush=True)
+        return 3
+    logs.mkdir(parents=True, exist_ok=True)
+    print(f"[launch_rig] {'hardware' if a.hardware else 'simulation'} run, ROS_DOMAIN_ID={domain} (LOCALHOST), out {out}", flush=True)
     latency_req = cpu_latency_request(a.cpu_latency_us)
     running: list[Running] = []
     failure = ""
@@ -380,21 +473,26 @@ def main(argv: list[str] | None = None) -> int:
         wall_s = time.monotonic() - t_wall0
         loop_speed = watcher.loop_speed()
         cpu = {r.spec.name: cpu_seconds(r.popen.pid) for r in running}
+        if interrupted:
+            print(f"[launch_rig] {interrupted}: stopping the graph", flush=True)
         order = ([T.PLANT_NODE, T.CONTROLLER_NODE, T.ESTIMATOR_NODE] if not a.hardware
                  else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE]) + [T.LIVE_VIEW_NODE, T.RECORDER_NODE]
         by_name = {r.spec.name: r for r in running}
         for name in order:
             r = by_name.get(name)
             if r is not None:
+                exited = r.popen.poll() is not None
                 rc = stop(r)
-                if rc not in (0, -signal.SIGINT, 130) and not failure:
-                    print(f"[launch_rig] note: {name} exited with {rc} when stopped (log {r.log})", flush=True)
+                print(f"[launch_rig] {'had exited' if exited else 'stopped'} {name}: exit code {rc}", flush=True)
+                if rc != 0 and not failure:
+                    failure = f"node {name} exited with {rc} when stopped; log {r.log}:\n{r.tail()}"
         note = finish_after_recorder(bag)  # repairs a bag the recorder could not close
         if note:
             print(f"[launch_rig] {note}", flush=True)
         watcher.close()
         if latency_req is not None:
             latency_req.close()
+        lock.release()
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
     if sim_s is not None and not a.hardware:
@@ -405,7 +503,7 @@ def main(argv: list[str] | None = None) -> int:
     print("[launch_rig] CPU s per node: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items() if v is not None), flush=True)
     if failure:
         print(f"[launch_rig] FAILED: {failure}", file=sys.stderr, flush=True)
-    rc = 1 if failure else (130 if interrupted else 0)
+    rc = 1 if failure else 0
     if not a.no_review and (bag / f"{bag.name}.mcap").exists():
         from heli_bringup.review import review, verdict_lines
 
@@ -441,15 +539,28 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
     On hardware the ``--duration`` wall seconds count from when the interface's imu/data_raw
     publisher is discovered (the rig streams from its start; DDS discovery of the new
     participant takes 0.5-3 s here, and samples before it reach no one), so the recording
-    holds the whole duration."""
+    holds the whole duration.
+
+    A node's ERROR in /diagnostics counts from when the loop runs (first /clock; on hardware
+    the interface's publisher): ``--on-error stop`` returns it at once, ``report`` prints it
+    and returns it at the scenario's end (an interrupted run too)."""
     t0 = time.monotonic()
     t_hw: float | None = None
     next_report = 10.0
+    reported: list[str] = []
     while not interrupted():
         dead = _dead(running)
         if dead:
             return dead
         now = time.monotonic()
+        loop_t0 = t_hw if a.hardware else w.first_clock_wall
+        for err in w.errors_since(loop_t0) if loop_t0 is not None else ():
+            if err in reported:
+                continue
+            if a.on_error == "stop":
+                return err
+            reported.append(err)
+            print(f"[launch_rig] {err} (--on-error report: the run goes on, and fails)", flush=True)
         if a.hardware:
             if t_hw is None:
                 if w.publishing(T.absolute(T.IMU_RAW), T.INTERFACE_NODE):
@@ -458,7 +569,7 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
                 elif now - t0 > a.startup_timeout:
                     return f"no imu/data_raw publisher from {T.INTERFACE_NODE} after {a.startup_timeout:.0f} s"
             elif now - t_hw >= a.duration:
-                return ""
+                return "; ".join(reported)
         else:
             el = w.sim_elapsed()
             if el is None:
@@ -466,14 +577,14 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
                     return f"no /clock from the plant after {a.startup_timeout:.0f} s"
             else:
                 if el >= a.duration:
-                    return ""
+                    return "; ".join(reported)
                 if now - w.clock_wall > a.stall_timeout:
                     return f"sim time stalled at {el:.2f} s for {a.stall_timeout:.0f} s"
                 if el >= next_report:
                     print(f"[launch_rig] t = {el:.1f} s sim ({el / max(now - t0, 1e-9):.1f}x real time)", flush=True)
                     next_report += 10.0
         time.sleep(0.02)
-    return ""
+    return "; ".join(reported)
 
 
 if __name__ == "__main__":
