@@ -198,7 +198,9 @@ def stop(r: Running, grace: float = 10.0) -> int:
 
 
 class Watcher(BackgroundNode):
-    """An rclpy node in the launcher: sim time from /clock, subscriptions in the graph."""
+    """An rclpy node in the launcher: sim time from /clock (and from the plant's /diagnostics,
+    reliable: a short run may end before this best-effort /clock reader is matched), ERRORs
+    on /diagnostics, subscriptions in the graph."""
 
     def __init__(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
@@ -208,7 +210,9 @@ class Watcher(BackgroundNode):
         self.clock_ns: int | None = None
         self.first_clock_ns: int | None = None
         self.first_clock_wall: float | None = None  # wall time of the first sample: loop start
-        self.clock_wall = time.monotonic()
+        self.clock_wall = self.last_clock_wall = time.monotonic()  # last sim time progress (any source; /clock)
+        self.diag_sim_ns: int | None = None  # the plant's sim_time in its /diagnostics
+        self.loop_wall: float | None = None  # wall time sim time was first seen (either way)
         # /clock comes at 50 Hz x the loop's speed; the watcher only needs the latest one,
         # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
         super().__init__("launch_rig", T.NAMESPACE, poll_period=0.02)
@@ -222,12 +226,26 @@ class Watcher(BackgroundNode):
         from diagnostic_msgs.msg import DiagnosticStatus
 
         for st in m.status:
+            if st.hardware_id.startswith("heli_model_sim"):
+                self._plant_sim_time(st)
             if st.level == DiagnosticStatus.ERROR:
                 if st.name not in self._in_error:
                     self._in_error.add(st.name)
                     self.errors.append((time.monotonic(), st.name, st.message))
             else:
                 self._in_error.discard(st.name)
+
+    def _plant_sim_time(self, st) -> None:
+        v = next((kv.value for kv in st.values if kv.key == "sim_time"), None)
+        try:
+            ns = round(float(v) * 1e9)
+        except (TypeError, ValueError, OverflowError):
+            return
+        if ns > 0 and (self.diag_sim_ns is None or ns > self.diag_sim_ns):
+            self.diag_sim_ns = ns
+            self.clock_wall = time.monotonic()
+            if self.loop_wall is None:
+                self.loop_wall = self.clock_wall
 
     def errors_since(self, t: float) -> list[str]:
         """'NAME reported ERROR: MESSAGE' of each ERROR status that arrived since monotonic time ``t``."""
@@ -238,22 +256,24 @@ class Watcher(BackgroundNode):
         if self.first_clock_ns is None:
             self.first_clock_ns = ns
             self.first_clock_wall = time.monotonic()
+            if self.loop_wall is None:
+                self.loop_wall = self.first_clock_wall
         if self.clock_ns is None or ns > self.clock_ns:
             self.clock_ns = ns
-            self.clock_wall = time.monotonic()
+            self.clock_wall = self.last_clock_wall = time.monotonic()
 
     def sim_elapsed(self) -> float | None:
         """Sim seconds of the scenario: the plant's sim time, which starts at 0 (None before
-        the first /clock; the watcher may see its first /clock late, after discovery)."""
-        if self.clock_ns is None:
-            return None
-        return self.clock_ns * 1e-9
+        the first /clock or plant /diagnostics; the watcher may see its first /clock late,
+        after discovery)."""
+        known = [x for x in (self.clock_ns, self.diag_sim_ns) if x is not None]
+        return max(known) * 1e-9 if known else None
 
     def loop_speed(self) -> float | None:
         """Sim s per wall s between the first and the last /clock this watcher saw."""
-        if self.first_clock_wall is None or self.clock_ns is None or self.clock_wall <= self.first_clock_wall:
+        if self.first_clock_wall is None or self.clock_ns is None or self.last_clock_wall <= self.first_clock_wall:
             return None
-        return (self.clock_ns - self.first_clock_ns) * 1e-9 / (self.clock_wall - self.first_clock_wall)
+        return (self.clock_ns - self.first_clock_ns) * 1e-9 / (self.last_clock_wall - self.first_clock_wall)
 
     def subscribed(self, topic: str, node: str) -> bool:
         """True if ``node`` (in /heli) has a subscription on ``topic``."""
@@ -553,7 +573,7 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
         if dead:
             return dead
         now = time.monotonic()
-        loop_t0 = t_hw if a.hardware else w.first_clock_wall
+        loop_t0 = t_hw if a.hardware else w.loop_wall
         for err in w.errors_since(loop_t0) if loop_t0 is not None else ():
             if err in reported:
                 continue
