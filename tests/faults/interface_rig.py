@@ -5,6 +5,7 @@ bench/bench_failsafe.py."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -54,13 +55,20 @@ class EchoController:
         self.samples = 0
         self.latest_stamp: int | None = None
         self.last_sent_ns = 0
+        self.extra: list[Callable[[int], JointState]] = []  # injected commands, built from the sample stamp
         self.pub = probe.publisher(JointState, topics.ACTUATOR_CMD)
         probe.node.create_subscription(Imu, topics.IMU_RAW, self._on_imu, 10)
+
+    def inject(self, make: Callable[[int], JointState]) -> None:
+        """Publish ``make(sample stamp)`` with the next answer (same thread, same publisher)."""
+        self.extra.append(make)
 
     def _on_imu(self, m: Imu) -> None:
         stamp = stamp_to_ns(m.header.stamp)
         self.latest_stamp = stamp
         self.samples += 1
+        while self.extra:
+            self.pub.publish(self.extra.pop(0)(stamp))
         if self.send:
             self.pub.publish(command_msg(stamp, self.u))
             self.sent += 1

@@ -32,17 +32,16 @@ def test_faults_interface_out_of_window_command_stamps_rejected_and_never_reach_
     start_interface(
         procs, link, "esc.arm_s:=0.0", "command.stamp_max_age_s:=2.0", "failsafe.timeout_samples:=25", "diagnostics_period_s:=0.05"
     )
-    pub = ctl.pub  # the controller's publisher: already matched with the node (no message lost to discovery)
     try:
         go_live(dev, diags, probe)
         # bad stamps interleaved with the controller's good commands, one at a time (each counted
-        # before the next: the node's keep-last reader queue never overflows), 5 rounds of every kind
+        # before the next), published by the controller's thread on its (matched) publisher;
+        # 5 rounds of every kind
         sent = dict.fromkeys(KIND, 0)
         total = 0
         for _ in range(5):
             for name in KIND:
-                ns = ABSOLUTE[name] if name in ABSOLUTE else ctl.latest_stamp + RELATIVE[name]
-                pub.publish(command_msg(ns, U_BAD))
+                ctl.inject(lambda stamp, name=name: command_msg(ABSOLUTE[name] if name in ABSOLUTE else stamp + RELATIVE[name], U_BAD))
                 sent[name] += 1
                 total += 1
                 diags.wait(": fail-safe", lambda lv, m, v, t=total: int(v["commands_rejected_stamp"]) >= t, 5, f"rejection {total}")
@@ -56,7 +55,7 @@ def test_faults_interface_out_of_window_command_stamps_rejected_and_never_reach_
         # while rejecting, the node says so (WARN), it does not claim OK
         seen_warn = False
         for _ in range(40):
-            pub.publish(command_msg(0, U_BAD))
+            ctl.inject(lambda stamp: command_msg(0, U_BAD))
             n = ctl.samples
             wait_for(lambda n=n: ctl.samples > n, 5, "the next sample")
             s = diags.latest(": fail-safe")
@@ -68,7 +67,7 @@ def test_faults_interface_out_of_window_command_stamps_rejected_and_never_reach_
         # only bad stamps: they are not valid commands, so the watchdog trips and the wire goes neutral
         ctl.send = False
         for k in range(50):
-            pub.publish(command_msg(ctl.latest_stamp + 1000 * S if k % 2 else 0, U_BAD))
+            ctl.inject(lambda stamp, k=k: command_msg(stamp + 1000 * S if k % 2 else 0, U_BAD))
             n = ctl.samples
             wait_for(lambda n=n: ctl.samples > n, 5, "the next sample")
             s = diags.latest(": fail-safe")
