@@ -106,6 +106,9 @@ class BagWriteError(OSError):
     :func:`repair` when there is room."""
 
 
+RESERVE = ".space_reserve"  # bag-folder file holding disk space for the summary (freed before it is written)
+RESERVE_BYTES = 4 * 2**20  # the summary of an hour of real-time recording fits (~1.6 MB)
+
 NO_ROOM = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded", errno.EFBIG: "file size limit reached"}
 
 
@@ -128,11 +131,12 @@ class BagWriter:
     :class:`BagWriteError` with the one-line reason ``failed``.
     """
 
-    def __init__(self, path: str | Path, sync: bool = True) -> None:
+    def __init__(self, path: str | Path, sync: bool = True, reserve_bytes: int = RESERVE_BYTES) -> None:
         self.path = Path(path)
         self.sync = sync
         self._w = Writer(self.path, version=METADATA_VERSION, storage_plugin=StoragePlugin.MCAP)
         self._w.open()
+        self.reserved = reserve_space(self.path, reserve_bytes)
         self._conns: dict[str, object] = {}
         self.counts: dict[str, int] = {}
         self.closed = False
@@ -238,8 +242,10 @@ class BagWriter:
         self.flushed_counts = dict(self.counts)
 
     def _fail(self, e: OSError) -> BagWriteError:
-        """Stop writing: cut the file back to the last flush, close it if there is room."""
+        """Stop writing: cut the file back to the last flush, close it if there is room (the
+        space reserve is freed for that)."""
         self.failed = f"{describe_os_error(e)} writing {self.mcap_path}"
+        release_space(self.path)
         st = self._w.storage
         self._w.storage = None
         if st is not None:
@@ -259,11 +265,37 @@ class BagWriter:
         if self.closed:
             return
         self.flush()  # everything on disk first: a failing summary then loses nothing
+        release_space(self.path)  # room for the summary on a nearly full disk
         try:
             self._w.close()
         except OSError as e:
             raise self._fail(e) from None
         self.closed = True
+
+
+def reserve_space(bag: Path, nbytes: int) -> bool:
+    """Write ``nbytes`` of zeros to ``bag``/.space_reserve (fsynced): disk space the summary
+    can use when the disk fills. False (and no file) if there is not even that much room or
+    the file size is limited below it."""
+    if nbytes <= 0:
+        return False
+    f = bag / RESERVE
+    try:
+        with open(f, "wb") as fh:
+            fh.write(bytes(nbytes))
+            fh.flush()
+            os.fsync(fh.fileno())
+        return True
+    except OSError:
+        with contextlib.suppress(OSError):
+            f.unlink()
+        return False
+
+
+def release_space(bag: Path) -> None:
+    """Delete the space reserve of ``bag`` (if any)."""
+    with contextlib.suppress(OSError):
+        (Path(bag) / RESERVE).unlink()
 
 
 # ----------------------------------------------------------------------------- reading
@@ -392,6 +424,16 @@ def _chunk_records(raw: bytes) -> Iterator[tuple[int, int, bytes]]:
         o += 9 + ln
 
 
+def _has_footer(path: Path, size: int) -> bool:
+    """True if the file ends with a Footer record and the closing magic."""
+    if size < 8 + 9 + 20 + 8:
+        return False
+    with open(path, "rb") as f:
+        f.seek(size - 37)
+        tail = f.read(37)
+    return tail[-8:] == MCAP_MAGIC and tail[0] == 0x02 and struct.unpack_from("<Q", tail, 1)[0] == 20
+
+
 def _scan_mcap(path: Path) -> _McapScan:
     """Walk the records of an MCAP file up to its end or its first torn/corrupt record."""
     from mcap.data_stream import ReadDataStream
@@ -414,7 +456,7 @@ def _scan_mcap(path: Path) -> _McapScan:
                 break  # torn: the record's end is past the end of the file
             body = f.read(ln)
             if op == Opcode.DATA_END:
-                scan.complete = True
+                scan.complete = _has_footer(path, size)  # a summary torn by a full disk is not complete
                 break
             if op == Opcode.CHUNK:
                 try:
@@ -591,6 +633,8 @@ def repair(bag: str | Path, custom_data: dict[str, str] | None = None) -> list[R
     import yaml
 
     p = Path(bag)
+    if p.is_dir():
+        release_space(p)  # a killed recorder's reserve: room for the summary
     results: list[RepairResult] = []
     scans: list[_McapScan] = []
     for f in mcap_files(p):
@@ -602,12 +646,7 @@ def repair(bag: str | Path, custom_data: dict[str, str] | None = None) -> list[R
         cut = scan.chunks[-1].start + scan.chunks[-1].length if scan.chunks else _first_record_end(f)
         info = _metadata(scan, f.name, custom_data)["rosbag2_bagfile_information"]
         tail = _summary_bytes(scan, cut, yaml.safe_dump(info, default_flow_style=False, sort_keys=False).strip())
-        with open(f, "r+b") as fh:
-            fh.truncate(cut)
-            fh.seek(cut)
-            fh.write(tail)
-            fh.flush()
-            os.fsync(fh.fileno())
+        _write_tail(f, cut, tail)
         results.append(RepairResult(f, "repaired", _topic_counts(scan), len(scan.chunks), max(0, scan.size - scan.good_end), False))
     if p.is_dir() and len(results) == 1 and not has_metadata(p):
         meta = _metadata(scans[0], results[0].mcap.name, custom_data)
@@ -616,6 +655,24 @@ def repair(bag: str | Path, custom_data: dict[str, str] | None = None) -> list[R
         tmp.replace(p / "metadata.yaml")
         results[0].metadata_written = True
     return results
+
+
+def _write_tail(path: Path, cut: int, tail: bytes) -> None:
+    """Truncate ``path`` at ``cut`` and write ``tail`` there (unbuffered, fsynced). If there is
+    no room for all of it, the file is left cut at ``cut`` (no torn tail) and OSError raised."""
+    fd = os.open(path, os.O_RDWR)
+    try:
+        os.ftruncate(fd, cut)
+        done = 0
+        try:
+            while done < len(tail):
+                done += os.pwrite(fd, tail[done:], cut + done)
+            os.fsync(fd)
+        except OSError:
+            os.ftruncate(fd, cut)
+            raise
+    finally:
+        os.close(fd)
 
 
 def _first_record_end(path: Path) -> int:

@@ -31,7 +31,7 @@ def _msg(k: int) -> bytes:
 def write_flushed(path, n: int = 1000, flush_every: int = 100):
     """A bag with topic /heli/a from the start and /heli/b added mid-way, flushed every
     ``flush_every`` messages of /heli/a; returns the writer (not closed)."""
-    bw = bagio.BagWriter(path, sync=False)
+    bw = bagio.BagWriter(path, sync=False, reserve_bytes=0)
     bw.add_topic("/heli/a", V3S, [bagio.QosSpec()])
     for k in range(n):
         bw.write("/heli/a", 10**9 + k * 1000, _msg(k), 10**9 + k * 1000 - 7)
@@ -94,7 +94,7 @@ def test_repair_after_kill_keeps_every_flushed_message(tmp_path, tail):
 
 
 def test_repair_of_a_bag_with_no_complete_chunk(tmp_path):
-    bw = bagio.BagWriter(tmp_path / "src", sync=False)
+    bw = bagio.BagWriter(tmp_path / "src", sync=False, reserve_bytes=0)
     bw.add_topic("/heli/a", V3S, [bagio.QosSpec()])
     bw.write("/heli/a", 10**9, _msg(0))  # never flushed
     bag = tmp_path / "empty"
@@ -113,6 +113,34 @@ def test_repair_leaves_a_closed_bag_untouched(tmp_path):
     assert res.status == "complete" and res.total == 300 + 149
     assert bw.mcap_path.read_bytes() == before
     assert bagio.finish_after_recorder(tmp_path / "closed") == ""
+
+
+def test_space_reserve_is_held_while_recording_and_freed_for_the_summary(tmp_path):
+    bw = bagio.BagWriter(tmp_path / "bag", sync=False, reserve_bytes=65536)
+    assert bw.reserved and (tmp_path / "bag" / bagio.RESERVE).stat().st_size == 65536
+    bw.add_topic("/heli/a", V3S, [bagio.QosSpec()])
+    bw.write("/heli/a", 10**9, _msg(0))
+    bw.close()
+    assert not (tmp_path / "bag" / bagio.RESERVE).exists()
+    # a killed recorder leaves it: the repair frees it before writing the summary
+    bw = bagio.BagWriter(tmp_path / "killed", sync=False, reserve_bytes=65536)
+    bw.add_topic("/heli/a", V3S, [bagio.QosSpec()])
+    bw.write("/heli/a", 10**9, _msg(0))
+    bw.flush()
+    [res] = bagio.repair(tmp_path / "killed")
+    assert res.total == 1 and not (tmp_path / "killed" / bagio.RESERVE).exists()
+
+
+def test_a_summary_torn_by_a_full_disk_is_repaired(tmp_path):
+    bw = write_flushed(tmp_path / "src", n=300)
+    bw.close()
+    data = bw.mcap_path.read_bytes()
+    bag = tmp_path / "torn"
+    bag.mkdir()
+    (bag / "torn.mcap").write_bytes(data[:-60])  # DataEnd written, the footer not
+    [res] = bagio.repair(bag)
+    assert res.status == "repaired" and res.total == 300 + 149
+    assert {t: len(v) for t, v in _read_standard(bag / "torn.mcap").items()} == {"/heli/a": 300, "/heli/b": 149}
 
 
 def test_repair_rejects_a_file_that_is_not_mcap(tmp_path):
