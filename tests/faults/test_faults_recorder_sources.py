@@ -53,12 +53,13 @@ def test_two_sources_of_the_sensor_topic_are_an_error(procs, probe, tmp_path):
     wait_for(diag.latest, 30.0, "the recorder's first /diagnostics")
     a = stream(procs, "plant_a", "--n", "400", "--rate", "100")
     b = stream(procs, "plant_b", "--n", "400", "--rate", "100")
-    wait_for(lambda: (st := diag.latest()) is not None and level(st) == ERROR, 30.0, "recorder ERROR: two writers")
-    assert "another graph in this ROS domain" in diag.latest().message
+    wait_for(lambda: any(level(st) == ERROR and "another graph in this ROS domain" in st.message for st in diag.statuses()),
+             30.0, "recorder ERROR: two writers")
     wait_for(lambda: not a.alive() and not b.alive(), 60.0, "both sources to finish", poll=0.1)
     assert procs.stop(rec, grace=15.0) == 0, rec.log()
     h = health(bag)
     assert h["topics"][IMU]["max_writers"] == 2 and h["level"] == "ERROR"
+    assert h["topics"][IMU]["seq_lost"] == 0  # interleaved writers are not mistaken for a loss
     assert len(stamps(bag)) == 800  # both recorded, nothing lost
     res = review.review(bag, tmp_path / "report", progress=False)
     assert res["checks"]["no samples lost before the bag"] is False

@@ -311,6 +311,11 @@ class RecorderNode(Node):
                 s = self._subs.get(topic)
                 if s is not None:
                     gap = s.seq.see(info.get("publication_sequence_number"))
+                    if gap and s.sub.get_publisher_count() != 1:
+                        # several writers matched (a second source joining late starts past 1):
+                        # their numbers interleave, so a gap proves nothing; DDS events still count
+                        s.seq.reset()
+                        gap = 0
                     if gap:
                         th.seq_lost += gap
                         self.events.count("samples_lost", f"{topic}: {gap} samples missing before sequence number "
