@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from harness import INSTALL, Procs, RosProbe, wait_for  # noqa: E402
 
 PERIOD_NS = 20_000_000
-PLANT_ARGS = ("-p", "start_subscribers:=2", "-p", "start_clock_subscribers:=3", "-p", "hold_s:=0.5")  # cekf+probe; cekf, pid, probe
+PLANT_ARGS = ("-p", "start_subscribers:=2", "-p", "start_clock_subscribers:=2", "-p", "hold_s:=0.5")  # imu: cekf + this; /clock: cekf + pid
 
 
 def main() -> int:
@@ -35,12 +35,14 @@ def main() -> int:
     ap.add_argument("--trials", type=int, default=5)
     ap.add_argument("--mode", choices=["restart", "reset"], default="restart")
     a = ap.parse_args()
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
     from std_srvs.srv import Trigger
 
     from heli_msgs_py import topics
     from heli_msgs_py.timeutil import stamp_to_ns
 
+    DEEP = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5000)  # noqa: N806 - lose nothing
     tmp = Path(tempfile.mkdtemp(prefix="bench_plant_restart_"))
     procs = Procs(domain_id=int(os.environ["ROS_DOMAIN_ID"]), log_dir=tmp)
     probe = RosProbe("bench_plant_restart")
@@ -56,8 +58,8 @@ def main() -> int:
                 lst.append(stamp_to_ns(m.header.stamp))
         return cb
 
-    probe.node.create_subscription(Imu, topics.IMU_RAW, add(imus), 50)
-    probe.node.create_subscription(JointState, topics.ACTUATOR_CMD, add(cmds), 50)
+    probe.node.create_subscription(Imu, topics.IMU_RAW, add(imus), DEEP)
+    probe.node.create_subscription(JointState, topics.ACTUATOR_CMD, add(cmds), DEEP)
     ctrl = INSTALL / "heli_controller" / "share" / "heli_controller" / "config"
     est = INSTALL / "heli_estimator" / "share" / "heli_estimator" / "config"
     try:

@@ -5,6 +5,7 @@ answer samples again within 1 s of sim time after the restart."""
 from __future__ import annotations
 
 import pytest
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
@@ -17,6 +18,7 @@ PERIOD_NS = 20_000_000
 RESUME_S = 1.0  # sim s: DESIGN.md, a node resumes within 1 s of sim time after a backward jump
 CTRL = INSTALL / "heli_controller" / "share" / "heli_controller" / "config"
 EST = INSTALL / "heli_estimator" / "share" / "heli_estimator" / "config"
+DEEP = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5000)  # the probe loses nothing
 
 
 def test_faults_plant_restart_loop_resumes(procs, probe) -> None:
@@ -32,8 +34,8 @@ def test_faults_plant_restart_loop_resumes(procs, probe) -> None:
         with probe.lock:
             cmds.append(stamp_to_ns(m.header.stamp))
 
-    probe.node.create_subscription(Imu, topics.IMU_RAW, on_imu, 50)
-    probe.node.create_subscription(JointState, topics.ACTUATOR_CMD, on_cmd, 50)
+    probe.node.create_subscription(Imu, topics.IMU_RAW, on_imu, DEEP)
+    probe.node.create_subscription(JointState, topics.ACTUATOR_CMD, on_cmd, DEEP)
     cekf = procs.node("heli_estimator", "cekf_node", "--params-file", str(EST / "cekf.yaml"),
                       "-p", "use_sim_time:=true", "-p", "alignment_samples:=50")
     pid = procs.node("heli_controller", "pid_node", "--params-file", str(CTRL / "pid.yaml"),
