@@ -82,7 +82,10 @@ LAYERS: dict[str, frozenset[str]] = {
     "heli_model_sim": _ROLE,
     "heli_controller": _ROLE,
     "heli_bringup": frozenset({"heli_msgs_py", "heli_interface", "heli_estimator", "heli_model_sim", "heli_controller"}),
-    TESTS_PKG: frozenset({"heli_msgs_py", "heli_interface", "heli_estimator", "heli_model_sim", "heli_controller", "heli_bringup"}),
+    # system identification (issue 16): reads bags (heli_bringup), fits the plant core, runs the offline loop
+    "heli_sysid": frozenset({"heli_msgs_py", "heli_interface", "heli_estimator", "heli_model_sim", "heli_controller", "heli_bringup"}),
+    TESTS_PKG: frozenset({"heli_msgs_py", "heli_interface", "heli_estimator", "heli_model_sim", "heli_controller", "heli_bringup",
+                          "heli_sysid"}),
 }
 
 # Known wrong-direction imports (issue 12): declared honestly in package.xml for now. Moving the

@@ -30,8 +30,9 @@ def console_scripts(pkg: str) -> list[str]:
     return re.findall(r'"([A-Za-z0-9_]+)\s*=\s*[A-Za-z0-9_.]+:[A-Za-z0-9_]+"', text)
 
 
-def test_all_six_packages_present():
-    assert PACKAGES == ["heli_bringup", "heli_controller", "heli_estimator", "heli_interface", "heli_model_sim", "heli_msgs_py"]
+def test_all_seven_packages_present():
+    assert PACKAGES == ["heli_bringup", "heli_controller", "heli_estimator", "heli_interface", "heli_model_sim", "heli_msgs_py",
+                        "heli_sysid"]
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)

@@ -336,10 +336,15 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
         pid.params_files.append(cfg / "sim_pid.yaml")
     if a.profile:
         pid.params["reference.profile"] = a.profile
+    if a.excitation:  # identification (heli_sysid README): hover reference + excitation at the actuator
+        pid.params["excitation.profile"] = a.excitation
+        pid.params["reference.profile"] = a.profile or "zero"
     if sim:
         src = NodeSpec(T.PLANT_NODE, "heli_model_sim", "plant_node", [*package_params("heli_model_sim", T.PLANT_NODE, "plant_node"),
                        cfg / "sim_plant.yaml"])
         src.params["pacing"] = "realtime" if a.realtime else "lockstep"
+        if a.model_file:
+            src.params["model_file"] = str(Path(a.model_file).resolve())
         src.params["end_time"] = str(float(a.duration))  # sim time stops exactly at the scenario's end
         src.params["start_subscribers"] = "2"  # cekf and recorder matched on imu/data_raw before sample 0
         if a.realtime:
@@ -381,6 +386,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--gains", choices=("tuned", "thesis"), default="tuned",
                     help="PID gains: thesis = table 4.6 (heli_controller pid.yaml); tuned = pid.yaml + pid_tuned.yaml (default)")
     ap.add_argument("--profile", default="", help="pid_node reference.profile (default from sim_pid.yaml: fig_4_13)")
+    ap.add_argument("--excitation", default="", help="pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference")
+    ap.add_argument("--model-file", default="", help="simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)")
     ap.add_argument("--set", action="append", metavar="NODE:NAME:=VALUE", help="extra parameter for one node (repeatable)")
     ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")

@@ -74,3 +74,12 @@
     stale_samples: 3      # attitude older than 3 x sample_period on the node clock stops the output; [1, 1000]
     stamp_window: 1.0     # s: attitude stamps further ahead of / behind the node clock are rejected; [0.01, 60]
     diagnostics_period: 1.0   # s, steady clock; [0.05, 60]
+    # identification excitation (heli_controller/excitation.py, issue 16): u = u_PID + u_exc, saturated
+    excitation.profile: none        # none | doublet | 3211 | multisine | chirp
+    excitation.channels: attitude   # all | attitude | cyclic | <channel> | comma list of channels
+    excitation.amplitude: 1.0       # x excitation.DEFAULT_AMPLITUDE per channel; [0, 5]
+    excitation.pulse: 0.5           # s, doublet / 3211 unit pulse; [0.05, 5]
+    excitation.period: 20.0         # s, multisine period / chirp sweep; [2, 600]
+    excitation.duration: 3600.0     # s of excitation; [0, 1e6]
+    excitation.delay: 3.0           # s after the start (hold + alignment first); [0, 600]
+    excitation.start_time: -1.0     # ROS time s; < 0 = first attitude after selecting the profile

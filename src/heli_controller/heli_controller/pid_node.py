@@ -42,6 +42,7 @@ from heli_controller.config import (
 )
 from heli_controller.control import NonFiniteOutput, control_step
 from heli_controller.driver import DRIVEN_CHANNELS, HOVER_COLLECTIVE, Channel
+from heli_controller.excitation import add_and_saturate
 from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, Pid
 from heli_controller.profiles import PROFILE_NAMES, PROFILES
 from heli_msgs_py import actuator_limits, cdr, executor, stamps, topics
@@ -106,6 +107,7 @@ def param_specs() -> list[prm.Param]:
             prm.Param(f"driver.{ch}.min", d.min, f"{ch}: lower limit of the model input", u),
             prm.Param(f"driver.{ch}.max", d.max, f"{ch}: upper limit of the model input", u),
         ]  # fmt: skip
+    specs += excitation_specs()
     specs += [
         prm.Param("reference.profile", "zero", f"reference source: one of {list(PROFILE_NAMES)}", prm.one_of(*PROFILE_NAMES)),
         prm.Param("reference.start_time", -1.0, "ROS time (s) at which the profile starts; < 0 = first attitude after selection",
@@ -122,6 +124,36 @@ def param_specs() -> list[prm.Param]:
     return specs
 
 
+def excitation_specs() -> list[prm.Param]:
+    """excitation.* (heli_controller.excitation): added at the actuator, u = u_PID + u_exc, saturated."""
+    from heli_controller import excitation as ex
+
+    return [
+        prm.Param("excitation.profile", "none", f"identification excitation added to the command: one of {list(ex.PROFILE_NAMES)}",
+                  prm.one_of(*ex.PROFILE_NAMES)),
+        prm.Param("excitation.channels", "attitude", f"excited inputs: one of {list(ex.CHANNEL_SETS)} or a comma list of channels",
+                  ex.check_channels),
+        prm.Param("excitation.amplitude", 1.0, "multiplier of the per-channel amplitudes (excitation.DEFAULT_AMPLITUDE)",
+                  prm.in_range(*ex.SCALE_RANGE)),
+        prm.Param("excitation.pulse", 0.5, "s, doublet / 3211 unit pulse width", prm.in_range(*ex.PULSE_RANGE)),
+        prm.Param("excitation.period", 20.0, "s, multisine period (lowest frequency 1/period) / chirp sweep length",
+                  prm.in_range(*ex.PERIOD_RANGE)),
+        prm.Param("excitation.duration", 3600.0, "s of excitation, then none", prm.in_range(*ex.DURATION_RANGE)),
+        prm.Param("excitation.delay", 3.0, "s after the start before the excitation begins (hold and alignment first)",
+                  prm.in_range(0.0, 600.0)),
+        prm.Param("excitation.start_time", -1.0, "ROS time (s) of the start; < 0 = first attitude after selection",
+                  prm.in_range(-1.0, START_TIME_MAX)),
+    ]
+
+
+def excitation_of(values: dict[str, Any]):  # -> heli_controller.excitation.Excitation
+    """The Excitation the excitation.* parameters describe."""
+    from heli_controller import excitation as ex
+
+    return ex.Excitation(values["excitation.profile"], ex.parse_channels(values["excitation.channels"]), values["excitation.amplitude"],
+                         values["excitation.pulse"], values["excitation.period"], values["excitation.duration"])
+
+
 class PidNode(Node):
     """ROS shell around Pid x3 + the output driver."""
 
@@ -134,6 +166,9 @@ class PidNode(Node):
         self.gate = stamps.StampGate(round(self.values["stamp_window"] * 1e9))
         self.ref_topic = np.zeros(3)
         self.profile_start_ns: int | None = None
+        self.excitation = excitation_of(self.values)
+        self.excitation_start_ns: int | None = None
+        self.limits = actuator_limits.load()
         self.last_age_s = math.nan
         self.stale = False
         self.received = 0  # attitude messages taken
@@ -180,6 +215,10 @@ class PidNode(Node):
             self.pids[a].set_gains(gains_of(self.values, a, self.driver))
         if "reference.profile" in changed or "reference.start_time" in changed:
             self.profile_start_ns = None
+        if any(k.startswith("excitation.") for k in changed):
+            self.excitation = excitation_of(self.values)
+            if "excitation.profile" in changed or "excitation.start_time" in changed:
+                self.excitation_start_ns = None
         if "stamp_window" in changed:
             self.gate.window_ns = round(changed["stamp_window"] * 1e9)
         if "sample_period" in changed:
@@ -206,6 +245,19 @@ class PidNode(Node):
             st = self.values["reference.start_time"]
             self.profile_start_ns = stamp_ns if st < 0 else round(st * 1e9)
         return PROFILES[name].at((stamp_ns - self.profile_start_ns) * 1e-9)
+
+    def _excite(self, u: list[float], stamp_ns: int) -> list[float]:
+        """u + the excitation at this stamp (ROS clock), saturated at the actuator limits."""
+        if self.excitation.profile == "none":
+            return u
+        if self.excitation_start_ns is None:
+            st = self.values["excitation.start_time"]
+            self.excitation_start_ns = stamp_ns if st < 0 else round(st * 1e9)
+        t = (stamp_ns - self.excitation_start_ns) * 1e-9 - self.values["excitation.delay"]
+        out, hit = add_and_saturate(u, self.excitation.at(t), self.limits.lo, self.limits.hi)
+        if hit:
+            self.events.count("excitation_saturated", f"u + excitation clipped on {list(hit)}")
+        return out
 
     def _window_ns(self) -> int:
         return round(self.values["stale_samples"] * self.values["sample_period"] * 1e9)
@@ -258,6 +310,7 @@ class PidNode(Node):
             self.events.count("nonfinite_output", f"{e}: not published, PIDs reset")
             self.get_logger().error(f"{e}: not published, PIDs reset")
             return
+        u = self._excite(u, stamp_ns)
         self.pub_cmd.publish(self.t_cmd.message(stamp_ns, position=u))
         self.pub_state.publish(self.t_state.message(stamp_ns, position=vals))
         self.samples += 1
@@ -279,6 +332,7 @@ class PidNode(Node):
             self.gate.reset()
         if restart_profile:
             self.profile_start_ns = None
+            self.excitation_start_ns = None
         if event != stamps.REGRESSION:  # (the gate's verdict was counted by the caller)
             self.events.count(event, reason)
         self.get_logger().warn(f"{event}: {reason}")
@@ -363,9 +417,10 @@ class PidNode(Node):
             "commands": self.commands,
             "last_attitude_age_s": self.last_age_s,
             "profile": self.values["reference.profile"],
+            "excitation": self.values["excitation.profile"],
             "stamp_window_s": self.gate.window_ns * 1e-9,
         }
-        for k in ("stale", *REJECTIONS, "bad_reference", "resumed", *RESTARTS, "nonfinite_output"):
+        for k in ("stale", *REJECTIONS, "bad_reference", "excitation_saturated", "resumed", *RESTARTS, "nonfinite_output"):
             values[k] = self.events[k]
         for k, r in self.events.last_reason.items():
             values[f"last_reason.{k}"] = r

@@ -1,0 +1,141 @@
+"""Recorded runs (rosbag2 MCAP) -> :class:`heli_sysid.recording.Recording`, with the checks the fit needs.
+
+Read with heli_bringup.review.load (rosbags, no rclpy). Used topics: actuator_cmd (the applied
+U, JointState in ACTUATOR_CHANNELS order), imu/data_raw (gyro), attitude (the estimator);
+ground_truth and ground_truth/rates when present (scoring only, never fitted).
+
+Every problem is a :class:`BagInputError` with one line naming the bag and what is missing:
+a required topic absent or empty, non-finite samples, a gap in the 50 Hz samples, a command
+layout or sample period that is not this rig's, commands outside its actuator limits.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from heli_msgs_py import actuator_limits
+from heli_msgs_py import topics as T
+from heli_msgs_py.channels import ACTUATOR_CHANNELS
+from heli_sysid.recording import Recording
+
+A = T.absolute
+REQUIRED = {A(T.ACTUATOR_CMD): "the applied command U", A(T.IMU_RAW): "the gyro rates", A(T.ATTITUDE): "the estimator's attitude"}
+OPTIONAL = (A(T.GROUND_TRUTH), A(T.GROUND_TRUTH_RATES))
+
+
+class BagInputError(ValueError):
+    """A bag sysid cannot use; the message is one line naming the bag and what is wrong."""
+
+
+def load(bag: str | Path, ts: float = 0.02, progress: bool = False) -> Recording:
+    """Read ``bag`` into a Recording on the samples where command, gyro and attitude all exist."""
+    from heli_bringup import review
+
+    bag = Path(bag)
+    if not bag.exists():
+        raise BagInputError(f"{bag}: no such bag")
+    run = review.load(bag, progress=progress, topics=[*REQUIRED, *OPTIONAL])
+    if run.read_error:
+        raise BagInputError(f"{bag}: {run.read_error}")
+    for topic, what in REQUIRED.items():
+        if run.nonfinite.get(topic):
+            raise BagInputError(f"{bag}: {run.nonfinite[topic]} non-finite (NaN/inf) samples in {topic} ({what})")
+        if topic not in run.series or not len(run.series[topic]):
+            raise BagInputError(f"{bag}: no {topic} ({what}) in the bag")
+    cmd = run.series[A(T.ACTUATOR_CMD)]
+    if tuple(cmd.names) != ACTUATOR_CHANNELS:
+        raise BagInputError(f"{bag}: {A(T.ACTUATOR_CMD)} channels {cmd.names} are not this rig's {list(ACTUATOR_CHANNELS)} "
+                            "(a different rig?)")
+    series = {k: run.series[k].arrays() for k in REQUIRED}
+    st_u, _, u = series[A(T.ACTUATOR_CMD)]
+    st_i, _, imu = series[A(T.IMU_RAW)]
+    st_a, _, att = series[A(T.ATTITUDE)]
+    if imu.shape[0] > 2:
+        period = float(np.median(np.diff(st_i))) * 1e-9
+        if not abs(period - ts) < 0.05 * ts:
+            raise BagInputError(f"{bag}: {A(T.IMU_RAW)} sample period {period * 1e3:.2f} ms, this rig samples at {ts * 1e3:.0f} ms "
+                                "(a different rig?)")
+    common, iu, ii = np.intersect1d(st_u, st_i, return_indices=True)
+    common, ja, jb = np.intersect1d(common, st_a, return_indices=True)
+    iu, ii = iu[ja], ii[ja]
+    if common.size < 100:
+        raise BagInputError(f"{bag}: only {common.size} samples carry a command, a gyro sample and an attitude (need >= 100)")
+    d = np.diff(common) * 1e-9
+    gap = np.nonzero(d > 1.5 * ts)[0]
+    if gap.size:
+        k = int(gap[0])
+        raise BagInputError(f"{bag}: gap of {d[k]:.3f} s at t = {common[k] * 1e-9:.3f} s (a sample without command, gyro or attitude; "
+                            f"{gap.size} gap(s) in all)")
+    u = u[iu]
+    lim = actuator_limits.load()
+    lo, hi = np.array(lim.lo), np.array(lim.hi)
+    out = np.nonzero(np.any((u < lo - 1e-9) | (u > hi + 1e-9), axis=0))[0]
+    if out.size:
+        c = ACTUATOR_CHANNELS[int(out[0])]
+        raise BagInputError(f"{bag}: {A(T.ACTUATOR_CMD)} {c} outside this rig's actuator limits {lim.as_dict()[c]} (a different rig?)")
+    q = att[jb]
+    n = np.linalg.norm(q, axis=1)
+    if not np.all(np.abs(n - 1.0) < 1e-3):
+        raise BagInputError(f"{bag}: {A(T.ATTITUDE)} has non-unit quaternions")
+    rec = Recording(t=(common - common[0]) * 1e-9, u=u, gyro=imu[ii, :3], attitude=q / n[:, None], source=str(bag))
+    gt = run.series.get(A(T.GROUND_TRUTH))
+    if gt is not None and len(gt):
+        st_g, _, qg = gt.arrays()
+        pos = {int(s): i for i, s in enumerate(st_g)}
+        if all(int(s) in pos for s in common):
+            rec.truth_q = qg[[pos[int(s)] for s in common]]
+    rec.meta["t0_ns"] = int(common[0])
+    rec.meta["samples"] = int(common.size)
+    rec.meta["duration_s"] = float(common.size * ts)
+    if not math.isfinite(float(np.sum(rec.gyro))):
+        raise BagInputError(f"{bag}: non-finite gyro")
+    return rec
+
+
+def write(rec: Recording, path: str | Path, channels: tuple[str, ...] = ACTUATOR_CHANNELS, t0_ns: int = 0,
+          topics: tuple[str, ...] | None = None) -> Path:
+    """A synthetic run as a rosbag2 MCAP bag with the graph's topics and types (tests, bench).
+
+    ``channels``: the actuator_cmd names (a different rig's layout to test rejection);
+    ``topics``: which of actuator_cmd / imu/data_raw / attitude / ground_truth to write (default all).
+    """
+    from heli_bringup import bagio
+
+    ts = bagio.typestore()
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    Header = ts.types["std_msgs/msg/Header"]
+    JointState = ts.types["sensor_msgs/msg/JointState"]
+    Imu = ts.types["sensor_msgs/msg/Imu"]
+    Quat = ts.types["geometry_msgs/msg/Quaternion"]
+    QuatSt = ts.types["geometry_msgs/msg/QuaternionStamped"]
+    Vec = ts.types["geometry_msgs/msg/Vector3"]
+    types = {A(T.ACTUATOR_CMD): "sensor_msgs/msg/JointState", A(T.IMU_RAW): "sensor_msgs/msg/Imu",
+             A(T.ATTITUDE): "geometry_msgs/msg/QuaternionStamped", A(T.GROUND_TRUTH): "geometry_msgs/msg/QuaternionStamped"}
+    want = [t for t in types if topics is None or t in topics]
+    if rec.truth_q is None and A(T.GROUND_TRUTH) in want:
+        want.remove(A(T.GROUND_TRUTH))
+    w = bagio.BagWriter(path, sync=False)
+    for t in want:
+        w.add_topic(t, types[t], [bagio.QosSpec()])
+    z9 = np.zeros(9)
+    for k in range(len(rec)):
+        ns = t0_ns + round(float(rec.t[k]) * 1e9)
+        hdr = Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id="base_link")
+        for t in want:
+            if t == A(T.ACTUATOR_CMD):
+                m = JointState(header=hdr, name=list(channels), position=np.asarray(rec.u[k], float),
+                               velocity=np.zeros(0), effort=np.zeros(0))
+            elif t == A(T.IMU_RAW):
+                g = rec.gyro[k]
+                m = Imu(header=hdr, orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=z9,
+                        angular_velocity=Vec(x=float(g[0]), y=float(g[1]), z=float(g[2])), angular_velocity_covariance=z9,
+                        linear_acceleration=Vec(x=0.0, y=0.0, z=9.80665), linear_acceleration_covariance=z9)
+            else:
+                q = rec.attitude[k] if t == A(T.ATTITUDE) else rec.truth_q[k]  # type: ignore[index]
+                m = QuatSt(header=hdr, quaternion=Quat(w=float(q[0]), x=float(q[1]), y=float(q[2]), z=float(q[3])))
+            w.write(t, ns, bagio.serialize(m, types[t]))
+    w.close()
+    return Path(path)

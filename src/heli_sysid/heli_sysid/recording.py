@@ -1,0 +1,99 @@
+"""What the fit needs from one run, as arrays, and the offline closed loop that makes such runs.
+
+:class:`Recording` holds, per 20 ms sample k (stamp t_k): the applied command u_k (actuator_cmd,
+held over [t_k, t_k+1]), the gyro (imu/data_raw), the estimator's attitude (attitude) and,
+when the source is the simulator, the ground truth (used only for scoring).
+
+:func:`closed_loop` produces a Recording without ROS, as the lockstep graph does: plant core
+(HeliModel) -> simulated SEN-10724 -> calibration raw_to_si -> CEKF (heli_estimator's
+AttitudeEstimator, the core of cekf_node) -> PIDs + driver (control_step, the core of pid_node)
++ excitation (heli_controller.excitation, as pid_node injects it) -> actuator limits -> plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from heli_model_sim.model_params import ModelParams
+
+
+@dataclass
+class Recording:
+    """One run: times (N,) s, u (N, 4) ACTUATOR_CHANNELS order, gyro (N, 3) rad/s FLU body,
+    attitude (N, 4) wxyz FLU (body in the rig frame), truth_q / truth_w optional (scoring only)."""
+
+    t: np.ndarray
+    u: np.ndarray
+    gyro: np.ndarray
+    attitude: np.ndarray
+    truth_q: np.ndarray | None = None
+    truth_w: np.ndarray | None = None
+    source: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def save_npz(self, path: str | Path) -> None:
+        """Arrays to an .npz (bench caching)."""
+        d = {k: v for k, v in (("t", self.t), ("u", self.u), ("gyro", self.gyro), ("attitude", self.attitude),
+                               ("truth_q", self.truth_q), ("truth_w", self.truth_w)) if v is not None}
+        np.savez(path, **d)
+
+
+def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, seed: int = 0, hold_s: float = 2.0,
+                delay_s: float = 3.0, ts: float = 0.02, pid_values: dict[str, Any] | None = None,
+                noise: bool = True) -> Recording:
+    """Closed-loop run of ``duration`` s on the plant core with ``truth`` parameters.
+
+    The gimbal is held for ``hold_s`` s (the estimator aligns, as sim_plant.yaml / sim_cekf.yaml),
+    the reference is hover (zero), the ``excitation`` (heli_controller.excitation.Excitation) starts
+    ``delay_s`` s after the first sample. ``seed``: sensor noise sequence.
+    """
+    from heli_controller.config import driver_of, gains_of, tuned_params
+    from heli_controller.control import control_step
+    from heli_controller.excitation import add_and_saturate
+    from heli_controller.pid import Pid
+    from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig
+    from heli_model_sim.model import HeliModel
+    from heli_model_sim.sensor import SimulatedSen10724, load_sensor_config
+    from heli_msgs_py import actuator_limits
+    from heli_msgs_py.channels import AXES
+    from heli_msgs_py.quaternion import to_euler_zyx
+
+    values = pid_values if pid_values is not None else tuned_params()
+    drv = driver_of(values)
+    pids = {a: Pid(gains_of(values, a, drv)) for a in AXES}
+    lim = actuator_limits.load()
+    board, sn = load_sensor_config()
+    sensor = SimulatedSen10724(board, sn, seed=seed, noise_enabled=noise)
+    est = AttitudeEstimator(EstimatorConfig(alignment_samples=round(hold_s / ts)))
+    m = HeliModel(truth)
+    m.reset()
+    n = round(duration / ts)
+    t = np.arange(n) * ts
+    u = np.zeros((n, 4))
+    gyro = np.zeros((n, 3))
+    att = np.zeros((n, 4))
+    tq = np.zeros((n, 4))
+    tw = np.zeros((n, 3))
+    ref = np.zeros(3)
+    for k in range(n):
+        m.held = t[k] < hold_s - 1e-9
+        tq[k], tw[k] = m.quaternion, m.rates
+        raw = sensor.sample(ts, m.rates, m.specific_force, m.magnetic_field)
+        g, a, mg = board.raw_to_si(raw)
+        gyro[k] = g
+        q = est.step(float(t[k]), g.tolist(), a.tolist(), mg.tolist())
+        att[k] = q
+        uk, _ = control_step(pids, drv, ref, to_euler_zyx(q, check=False), ts)
+        du = excitation.at(t[k] - delay_s)
+        uk, _ = add_and_saturate(uk, du, lim.lo, lim.hi)
+        u[k] = uk
+        m.step(uk, ts)
+    return Recording(t, u, gyro, att, tq, tw, source=f"closed_loop(seed={seed})",
+                     meta={"hold_s": hold_s, "excitation": getattr(excitation, "profile", "")})

@@ -1,0 +1,59 @@
+"""Bags in and out: a synthetic run round-trips; bad bags give one-line errors and sysid writes nothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from heli_model_sim.model_params import default_model_file
+from heli_msgs_py import topics as T
+from heli_sysid import bags, cli
+from heli_sysid.recording import Recording
+
+A = T.absolute
+
+
+def _rec(n: int = 300) -> Recording:
+    rng = np.random.default_rng(0)
+    t = np.arange(n) * 0.02
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    return Recording(t, np.tile([0.018315, 0.0, 0.0, 0.0], (n, 1)) + [0, 0.01, 0, 0] * rng.standard_normal((n, 1)),
+                     0.01 * rng.standard_normal((n, 3)), q, q.copy())
+
+
+def test_roundtrip(tmp_path):
+    rec = _rec()
+    back = bags.load(bags.write(rec, tmp_path / "b", t0_ns=5_000_000_000))
+    assert np.allclose(back.u, rec.u) and np.allclose(back.gyro, rec.gyro) and np.allclose(back.attitude, rec.attitude)
+    assert np.allclose(back.t, rec.t) and back.truth_q is not None
+
+
+def _bad(tmp_path, kind: str):
+    rec = _rec()
+    if kind == "no_cmd":
+        return bags.write(rec, tmp_path / kind, topics=(A(T.IMU_RAW), A(T.ATTITUDE))), "no /heli/actuator_cmd"
+    if kind == "nan":
+        rec.u[100, 1] = np.nan
+        return bags.write(rec, tmp_path / kind), "non-finite"
+    if kind == "gap":
+        keep = np.r_[0:120, 170:300]
+        r = Recording(rec.t[keep], rec.u[keep], rec.gyro[keep], rec.attitude[keep])
+        return bags.write(r, tmp_path / kind), "gap of 1.020 s"
+    if kind == "rig":
+        return bags.write(rec, tmp_path / kind, channels=("throttle", "aileron", "elevator", "rudder")), "a different rig"
+    if kind == "rate":
+        r = Recording(rec.t * 0.5, rec.u, rec.gyro, rec.attitude)
+        return bags.write(r, tmp_path / kind), "sample period 10.00 ms"
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["no_cmd", "nan", "gap", "rig", "rate"])
+def test_bad_bag_one_line_error_nothing_written(tmp_path, capsys, kind):
+    bag, expect = _bad(tmp_path, kind)
+    with pytest.raises(bags.BagInputError, match=expect.replace(".", r"\.")):
+        bags.load(bag)
+    out = tmp_path / "out"
+    rc = cli.main(["--bag", str(bag), "--model-file", str(default_model_file()), "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and expect in err[0] and str(bag) in err[0]
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == [kind]  # no temp folder left either
