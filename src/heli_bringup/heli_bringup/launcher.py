@@ -215,12 +215,16 @@ class Watcher(BackgroundNode):
         self.loop_wall: float | None = None  # wall time sim time was first seen (either way)
         # /clock comes at 50 Hz x the loop's speed; the watcher only needs the latest one,
         # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
-        super().__init__("launch_rig", T.NAMESPACE, poll_period=0.02)
-        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos)
         self.errors: list[tuple[float, str, str]] = []  # (monotonic s, status name, message) of ERROR statuses
         self._in_error: set[str] = set()
-        self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diagnostics, QoSProfile(depth=100))
+        super().__init__("launch_rig", T.NAMESPACE, poll_period=0.02)
+        try:
+            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos)
+            self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diagnostics, QoSProfile(depth=100))
+        except BaseException:
+            self.close()
+            raise
 
     def _on_diagnostics(self, m) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus

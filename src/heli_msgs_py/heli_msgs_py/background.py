@@ -34,6 +34,7 @@ class BackgroundNode:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = False
+        self._closed = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
@@ -49,9 +50,13 @@ class BackgroundNode:
                 time.sleep(self.poll_period)
 
     def close(self) -> None:
-        """Stop spinning, destroy the node, shut the context down."""
+        """Stop spinning, destroy the node, shut the context down (once; later calls do nothing).
+        Call it before the process exits: a spin thread left running aborts the interpreter."""
+        if self._closed:
+            return
+        self._closed = True
         self._stop = True
         self._thread.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
+        rclpy.try_shutdown(context=self.context)

@@ -399,12 +399,14 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
         print(f"{name}: {e}", flush=True)
         rc = 2
     finally:
-        if node is not None:
-            if finalize is not None:
-                finalize(node)
-            flush_publishers(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if node is not None and finalize is not None:
+                finalize(node)  # an error here is a bug: it keeps its traceback, the rest still runs
+        finally:
+            if node is not None:
+                flush_publishers(node)
+                node.destroy_node()
+            rclpy.try_shutdown()
     return rc
 
 
