@@ -8,9 +8,9 @@ Cases from bench/estimator_family.py: every seed draws its own conditions; ``--s
 ``batch.estimate(t, gyro, accel, mag, config={"reference_frame": "enu", "alignment_samples": 50})``
 (the YAML defaults otherwise). Errors (deg) in ENU from 1 s on, pooled over all scored
 samples of all seeds of a class (RMS), plus the median and worst per-seed RMS. us =
-median wall time per update (ours: a timed step loop on the class's first seed, same
-numbers as the batch call; peers: their own runs), this machine, this run.
-Peer outputs are cached (``--cache``, keyed by class, seed and the family file's hash).
+median wall time per update on the class's first seed (ours: a timed step loop, same
+numbers as the batch call; peers: their own runs), this machine, this run. Peer outputs
+(not their costs) are cached (``--cache``, keyed by class, seed and the family files' hash).
 """
 
 from __future__ import annotations
@@ -113,9 +113,16 @@ def main() -> None:
     ap.add_argument("--per-seed", action="store_true", help="print every seed's RMS and conditions")
     ap.add_argument("--no-peers", action="store_true", help="ours only (tuning runs)")
     ap.add_argument("--cache", default="/tmp/heli_estimator_family_cache", help="peer output cache dir ('' = none)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="extra ours row with these config overrides (YAML values), e.g. --set lever_arm_std=0.05")
     args = ap.parse_args()
     seeds = fam.split_seeds(args.split, args.n)
     rows = ours_rows(args.ablation)
+    if args.set:
+        import yaml
+
+        extra = {kv.split("=", 1)[0]: yaml.safe_load(kv.split("=", 1)[1]) for kv in args.set}
+        rows.append(("ours " + " ".join(args.set), lambda c, extra=extra: dict(extra)))
     labels = [r[0] for r in rows] + ([] if args.no_peers else list(PEERS))
     print(f"split {args.split}: seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per class)")
     print("| class | filter | RMS | tilt RMS | yaw RMS | median seed RMS | worst seed RMS | us/update |")
@@ -141,7 +148,9 @@ def main() -> None:
                 for p in PEERS:
                     q, u = cached_peer(p, c, args.cache or None)
                     results[p] = q
-                    us[p].append(u)
+                    if i == 0:  # cost measured in this run, beside ours (never from the cache)
+                        _, cost = run_peer(p, c)
+                        us[p].append(float(np.median(cost[c.t >= c.score_from])))
             line = []
             for lab, q in results.items():
                 e = sq_errors(c, q)

@@ -200,8 +200,13 @@ def _disturbances(tf: np.ndarray, rng: np.random.Generator, t_from: float, t_end
     return dw, db
 
 
-def make(cls: str, seed: int) -> Case:
-    """Case of condition class ``cls`` for ``seed`` (deterministic)."""
+def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
+    """Case of condition class ``cls`` for ``seed`` (deterministic).
+
+    ``force`` (diagnostics only) overrides drawn conditions: ``gyro_avg_s``, ``adxl_filter``,
+    ``lever_m`` (3-vector), ``calibration_exact`` (bool).
+    """
+    force = force or {}
     if cls not in CLASSES:
         raise ValueError(f"class must be one of {CLASSES}")
     rng = np.random.default_rng([seed, CLASSES.index(cls)])
@@ -220,6 +225,8 @@ def make(cls: str, seed: int) -> Case:
     w = _euler_rates_to_body(e, de)  # q0 constant: body rates of the relative motion
     wd = np.gradient(w, DTF, axis=0)
     r = _random_unit(rng) * float(rng.uniform(0.0, 0.05))
+    if "lever_m" in force:
+        r = np.asarray(force["lever_m"], dtype=float)
     Rt = np.transpose(quat.to_matrix(qf), (0, 2, 1))  # ENU -> body
     f = Rt @ np.array([0.0, 0.0, G0]) + np.cross(wd, r) + np.cross(w, np.cross(w, r))
     b_earth = float(rng.uniform(20e-6, 60e-6))
@@ -230,6 +237,7 @@ def make(cls: str, seed: int) -> Case:
     if cls == "vibration":
         vib = _vibration(tf, rng, rest, cond)
         filt = bool(rng.uniform() < 0.5)
+        filt = bool(force.get("adxl_filter", filt))
         cond["adxl345 filter"] = filt
         f = f + vib
         if filt:
@@ -242,6 +250,7 @@ def make(cls: str, seed: int) -> Case:
     # samples at t_k; gyro = mean rate over the last t_avg (DLPF-like .. interval mean)
     k = np.arange(n) * SUB
     t_avg = float(rng.uniform(0.002, DT))
+    t_avg = float(force.get("gyro_avg_s", t_avg))  # type: ignore[arg-type]
     m_avg = max(1, round(t_avg / DTF))
     cw = np.vstack([np.zeros((1, 3)), np.cumsum(w, axis=0)])
     lo = np.maximum(k - m_avg + 1, 0)
@@ -252,6 +261,8 @@ def make(cls: str, seed: int) -> Case:
     sensor = SimulatedSen10724(BOARD, noise, seed=int(rng.integers(2**31)))
     raw = sensor.sample_batch(DT, gyro_true, f[k], mb[k])
     cal = _perturbed_calibration(rng)
+    if force.get("calibration_exact"):
+        cal = BOARD
     gyro, accel, mag = cal.raw_to_si(raw)
     cond.update({"rpy0 deg": np.round(rpy0 / DEG, 1).tolist(), "lever cm": round(float(np.linalg.norm(r)) * 100, 2),
                  "B uT": round(b_earth * 1e6, 1), "dip deg": round(dip / DEG, 1), "gyro avg ms": round(m_avg * DTF * 1e3, 1),

@@ -1,10 +1,11 @@
-# heli_estimator tuned default (cekf_node --ros-args --params-file this file).
-# Matrices use the annex III form eye(n)*a + ones(n)*b, given as [a, b].
-# Tuned on bench/bench_estimator.py (SEN-10724 noise: accel 0.04 m/s^2, gyro 0.0066 rad/s,
-# mag 0.3 uT per sample at 50 Hz); see src/heli_estimator/README.md for the numbers.
+# heli_estimator default (cekf_node --ros-args --params-file this file) = EstimatorConfig defaults.
+# mode eskf: error-state filter (heli_estimator.eskf), tuned on the tuning seeds of
+# bench/estimator_family.py only; the cekf block below is the thesis' filter with errata,
+# tuned on bench/bench_estimator.py. See src/heli_estimator/README.md for the numbers.
+# Matrices (cekf) use the annex III form eye(n)*a + ones(n)*b, given as [a, b].
 /**:
   ros__parameters:
-    mode: cekf                  # cekf | gyro_only | triad_only
+    mode: eskf                  # eskf | cekf | gyro_only | triad_only
     triad_variant: symmetric    # symmetric (eq. 2.9) | black
     reference_frame: rig        # rig (initial attitude = identity, thesis) | enu
     alignment_samples: 1000     # static window: gyro bias + TRIAD references (20 s at 50 Hz)
@@ -17,7 +18,7 @@
     eta_u: [4.4e-5, 0.0]        # gyro noise (rad/s)^2  (0.0066 rad/s)^2
     eta_accel: [3.2e-3, 0.0]    # accel noise (m/s^2)^2, 2 x (0.04 m/s^2)^2 (tuned)
     eta_mag: [7.0e-14, 0.0]     # mag noise T^2, 0.7 x (0.32 uT)^2 (tuned)
-    gates: true                 # beyond the thesis: accel / mag gates
+    gates: true                 # beyond the thesis: accel / mag gates (eskf: chi-square, norm, dip)
     accel_gate: 0.25            # | |a|/g - 1 | above this: no correction
     accel_soft: 0.0             # R *= 1 + (| |a|/g - 1 |/accel_soft)^2, 0 = off
     accel_noise_tau: 1.0        # s, EMA of (|a|-g)^2 added to eta_accel (vibration), 0 = off
@@ -30,6 +31,27 @@
     gyro_bias_max: 0.05         # rad/s
     dt_nominal: 0.02            # s
     dt_max: 0.2                 # s
+    # --- eskf (gates, mag_norm_gate, mag_dip_gate, gyro_bias_online, gyro_bias_max above apply too)
+    imu_position: [0.0, 0.0, 0.0]   # m, IMU offset from the pivot, body FLU: prior of the lever-arm states
+    lever_arm_compensation: true    # remove w' x r + w x (w x r) from the specific force
+    lever_arm_wdot: true            # with the w' x r term (three-point gyro derivative)
+    lever_arm_std: 0.05             # m, prior std of the online lever-arm states (0: r = imu_position fixed)
+    gyro_delay: 0.005               # s, the gyro sample is the rate this long before its stamp (interval mean 0.01, plant 0)
+    gyro_delay_std: 0.005           # s, prior std of the online gyro-delay state (0: fixed)
+    accel_delay: 0.0                # s, accelerometer output-filter lag (ADXL345 at ODR 50 Hz: ~0.009)
+    gyro_std: 0.0066                # rad/s per sample (ITG-3200 datasheet, 0.38 deg/s rms)
+    gyro_scale_std: 0.01            # per-axis gyro scale uncertainty (rate-proportional angle noise)
+    gyro_bias_walk: 1.0e-4          # rad/s/sqrt(s), bias random walk of the bias states
+    gyro_bias_std0: 0.01            # rad/s, bias prior when the alignment window is not static
+    attitude_std0: 0.002            # rad, floor of the initial attitude std
+    accel_std: 0.04                 # m/s^2 per axis, floor of the accelerometer noise (ADXL345 ~1 LSB)
+    accel_adapt_tau: 1.0            # s, EMA of the innovation^2: adaptive accel noise (vibration), 0 = fixed
+    accel_chi2: 16.3                # chi-square gate of the accel innovation (3 dof, 99.9 %), 0 = off
+    mag_std: 3.0e-7                 # T per axis (HMC5843)
+    mag_update: heading             # heading (rotation about the vertical only) | vector (ablation)
+    mag_chi2: 10.8                  # chi-square gate of the heading innovation (1 dof, 99.9 %), 0 = off
+    mag_trust_delay: 0.5            # s of undisturbed field (norm, dip) before heading corrections resume
+    mag_reject_timeout: 10.0        # s of innovation-only rejections with an undisturbed field: accept again
     mag_wait: 0.01              # s (wall), longest wait for the imu/mag sample of an imu stamp
     diagnostics_period: 1.0     # s
     frame_id: imu_link

@@ -28,7 +28,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
 
-from heli_estimator.estimator import FRAMES, MODES, AttitudeEstimator, EstimatorConfig, orientation_covariance
+from heli_estimator.estimator import FRAMES, MAG_UPDATES, MODES, AttitudeEstimator, EstimatorConfig, orientation_covariance
 from heli_estimator.triad import VARIANTS
 from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, stamps, topics
 from heli_msgs_py import quaternion as quat
@@ -44,6 +44,7 @@ _CHECKS: dict[str, params.Check] = {
     "mode": params.one_of(*MODES),
     "triad_variant": params.one_of(*VARIANTS),
     "reference_frame": params.one_of(*FRAMES),
+    "mag_update": params.one_of(*MAG_UPDATES),
 }
 # Finite physical ranges of the EstimatorConfig fields (DESIGN.md: no accepted value may kill the
 # node or make its output non-finite); [a, b] matrix pairs (eye*a + ones*b) per element, the
@@ -70,6 +71,24 @@ _RANGES: dict[str, tuple[float, float]] = {
     "gyro_bias_max": (1e-6, 10.0),  # rad/s
     "dt_nominal": (1e-4, 1.0),  # s
     "dt_max": (1e-4, 10.0),  # s
+    # eskf mode
+    "imu_position": (-0.5, 0.5),  # m per axis from the pivot (the rig's stage is 15 cm across)
+    "lever_arm_std": (0.0, 0.5),  # m
+    "gyro_delay": (0.0, 0.1),  # s (5 samples)
+    "gyro_delay_std": (0.0, 0.05),  # s
+    "accel_delay": (0.0, 0.1),  # s
+    "gyro_std": (1e-6, 1.0),  # rad/s per sample
+    "gyro_scale_std": (0.0, 0.5),
+    "gyro_bias_walk": (0.0, 0.1),  # rad/s/sqrt(s)
+    "gyro_bias_std0": (0.0, 1.0),  # rad/s
+    "attitude_std0": (0.0, 1.0),  # rad
+    "accel_std": (1e-6, 100.0),  # m/s^2 per axis
+    "accel_adapt_tau": (0.0, 1000.0),  # s
+    "accel_chi2": (0.0, 1e6),
+    "mag_std": (1e-12, 1e-4),  # T per axis
+    "mag_chi2": (0.0, 1e6),
+    "mag_trust_delay": (0.0, 60.0),  # s
+    "mag_reject_timeout": (0.0, 3600.0),  # s
 }
 _DESCR = {
     "p0": "P after alignment: eye(4)*a + ones(4)*b, quaternion units^2",

@@ -4,6 +4,11 @@ Pure Python/numpy (no rclpy). One :class:`AttitudeEstimator` per stream of sampl
 ``step(t, gyro, accel, mag)`` runs one sample (mag may be None: missing) and returns
 the attitude quaternion (wxyz, body FLU -> reference). Every sample gives an output,
 also during alignment (identity in the rig frame, large covariance).
+
+Modes: ``eskf`` (default: error-state filter with gyro-bias states, lever-arm
+compensation, adaptive accelerometer noise, heading-only magnetometer with disturbance
+detection; heli_estimator.eskf), ``cekf`` (the thesis' CEKF with errata, heli_estimator.cekf),
+``gyro_only``, ``triad_only``.
 """
 
 from __future__ import annotations
@@ -18,10 +23,12 @@ from typing import Any
 import numpy as np
 
 from heli_estimator.cekf import CEKF, eye_plus_ones, rotate_to_body
+from heli_estimator.eskf import ESKF
 from heli_estimator.triad import VARIANTS, Triad, TriadError
 
-MODES = ("cekf", "gyro_only", "triad_only")
+MODES = ("eskf", "cekf", "gyro_only", "triad_only")
 FRAMES = ("rig", "enu")
+MAG_UPDATES = ("heading", "vector")
 
 
 @dataclass
@@ -33,7 +40,7 @@ class EstimatorConfig:
     quaternion change theta/2).
     """
 
-    mode: str = "cekf"
+    mode: str = "eskf"
     triad_variant: str = "symmetric"  # symmetric (eq. 2.9) | black
     reference_frame: str = "rig"  # rig: initial attitude = identity (thesis) | enu
     alignment_samples: int = 1000  # static window: gyro bias + TRIAD references
@@ -59,6 +66,27 @@ class EstimatorConfig:
     gyro_bias_max: float = 0.05  # rad/s, clamp of the online bias
     dt_nominal: float = 0.02  # s, used when stamps give no usable dt
     dt_max: float = 0.2  # s, a larger stamp gap is replaced by dt_nominal (counted)
+    # --- eskf mode (heli_estimator.eskf); gates, mag_norm_gate, mag_dip_gate, gyro_bias_max shared
+    imu_position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, IMU offset from the pivot, body FLU (plant: imu_position)
+    lever_arm_compensation: bool = True  # remove w' x r + w x (w x r) from the specific force
+    lever_arm_wdot: bool = True  # include the w' x r term (gyro derivative)
+    lever_arm_std: float = 0.05  # m, prior std of online lever-arm states around imu_position (0: r fixed, 6 states)
+    gyro_delay: float = 0.005  # s, the gyro sample is the rate this long before its stamp (interval mean dt/2; plant 0)
+    gyro_delay_std: float = 0.005  # s, prior std of an online gyro-delay state around gyro_delay (0: fixed)
+    accel_delay: float = 0.0  # s, the accelerometer sample lags its stamp by this much (its output filter)
+    gyro_std: float = 0.0066  # rad/s per sample (ITG-3200)
+    gyro_scale_std: float = 0.01  # relative gyro scale uncertainty (rate-proportional angle noise)
+    gyro_bias_walk: float = 1e-4  # rad/s/sqrt(s), bias random walk of the bias states
+    gyro_bias_std0: float = 0.01  # rad/s, prior bias std when the alignment window cannot give the bias
+    attitude_std0: float = 0.002  # rad, floor of the initial attitude std (plus the window's noise)
+    accel_std: float = 0.04  # m/s^2 per axis, floor of the accelerometer noise
+    accel_adapt_tau: float = 1.0  # s, EMA of the innovation^2 for the adaptive accel noise (0: fixed noise)
+    accel_chi2: float = 16.3  # chi-square gate of the accel innovation (3 dof; 0: off)
+    mag_std: float = 3e-7  # T per axis
+    mag_update: str = "heading"  # heading (rotation about the vertical only) | vector (ablation)
+    mag_chi2: float = 10.8  # chi-square gate of the heading innovation (1 dof; 0: off)
+    mag_trust_delay: float = 0.5  # s of an undisturbed field (norm, dip) before the heading is corrected again
+    mag_reject_timeout: float = 10.0  # s of innovation-only rejections with an undisturbed field: accept again
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> EstimatorConfig:
@@ -88,6 +116,8 @@ class EstimatorConfig:
             return f"mode must be one of {MODES}, got {self.mode!r}"
         if self.triad_variant not in VARIANTS:
             return f"triad_variant must be one of {VARIANTS}"
+        if self.mag_update not in MAG_UPDATES:
+            return f"mag_update must be one of {MAG_UPDATES}"
         if self.reference_frame not in FRAMES:
             return f"reference_frame must be one of {FRAMES}"
         if self.alignment_samples < 0:
@@ -110,6 +140,18 @@ class EstimatorConfig:
                 return f"{name} must be finite and >= 0, got {v}"
         if self.gyro_bias_gain >= 1.0:
             return "gyro_bias_gain must be < 1"
+        for name in ("gyro_std", "accel_std", "mag_std"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                return f"{name} must be finite and > 0, got {v}"
+        for name in ("lever_arm_std", "gyro_delay", "gyro_delay_std", "accel_delay", "gyro_scale_std", "gyro_bias_walk",
+                     "gyro_bias_std0", "attitude_std0",
+                     "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_trust_delay", "mag_reject_timeout"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                return f"{name} must be finite and >= 0, got {v}"
+        if len(self.imu_position) != 3 or not all(math.isfinite(x) for x in self.imu_position):
+            return "imu_position must be 3 finite values (m)"
         if len(self.mag_bias) != 3 or not all(math.isfinite(x) for x in self.mag_bias):
             return "mag_bias must be 3 finite values (T)"
         return None
@@ -119,7 +161,9 @@ class EstimatorConfig:
 LIVE_FIELDS = frozenset(
     {"mode", "q0", "r0", "eta_u", "eta_accel", "eta_mag", "gates", "accel_gate", "accel_soft", "mag_norm_gate",
      "mag_dip_gate", "accel_noise_tau", "heading_std", "use_s", "gyro_bias_online", "gyro_bias_gain", "gyro_bias_max", "dt_nominal",
-     "dt_max", "mag_bias", "p_align"}
+     "dt_max", "mag_bias", "p_align", "gyro_std", "gyro_scale_std", "gyro_bias_walk", "accel_std", "accel_adapt_tau",
+     "accel_chi2", "mag_std", "mag_update", "mag_chi2", "mag_trust_delay", "mag_reject_timeout", "accel_delay",
+     "lever_arm_compensation", "lever_arm_wdot"}
 )
 
 
@@ -127,19 +171,45 @@ def _finite3(v: Sequence[float] | None) -> tuple[float, float, float] | None:
     if v is None or len(v) != 3:
         return None
     a, b, c = v
-    if not math.isfinite(a + b + c):  # NaN or inf in any component
+    s = a + b + c
+    if s - s != 0.0:  # NaN or inf in any component (or a sum overflowing to inf)
         return None
     return float(a), float(b), float(c)
 
 
-@dataclass
 class StepInfo:
-    """What happened on the last sample."""
+    """What happened on the last sample.
 
-    correction: str = "none"  # full | gravity_only | none | aligning
-    weight: float = 1.0
-    triad_q: np.ndarray | None = None  # TRIAD (or gravity-only) comparison quaternion
-    event: str = ""  # last input fault / gate event of this sample
+    ``correction``: full | gravity_only | heading_only (eskf) | none | aligning; ``triad_q``: the
+    TRIAD (or gravity-only) quaternion of the sample
+    (the imu/rpy/raw debug output; in eskf mode computed only when read).
+    """
+
+    def __init__(self, correction: str = "none") -> None:
+        self.correction = correction
+        self.weight = 1.0
+        self.event = ""  # last input fault / gate event of this sample
+        self._triad_q: np.ndarray | None = None
+        self._lazy: tuple[Triad, tuple[float, float, float], tuple[float, float, float]] | None = None
+
+    def clear(self) -> None:
+        self.correction, self.weight, self.event, self._triad_q, self._lazy = "none", 1.0, "", None, None
+
+    @property
+    def triad_q(self) -> np.ndarray | None:
+        if self._lazy is not None:
+            tr, a, m = self._lazy
+            self._lazy = None
+            with contextlib.suppress(TriadError):
+                self._triad_q = tr.update(a, m)
+        return self._triad_q
+
+    @triad_q.setter
+    def triad_q(self, q: np.ndarray | None) -> None:
+        self._triad_q, self._lazy = q, None
+
+    def set_triad_lazy(self, tr: Triad, a: tuple[float, float, float], m: tuple[float, float, float]) -> None:
+        self._triad_q, self._lazy = None, (tr, a, m)
 
 
 class AttitudeEstimator:
@@ -165,7 +235,11 @@ class AttitudeEstimator:
         self.t_prev: float | None = None
         self.bias = [0.0, 0.0, 0.0]
         self.filter: CEKF | None = None
+        self.eskf: ESKF | None = None
         self.triad: Triad | None = None
+        self._buf: list[tuple[float, tuple[float, float, float], tuple[float, float, float], tuple[float, float, float] | None]] = []
+        self._mag_ok_time = 0.0  # s the field has looked undisturbed (norm, dip)
+        self._mag_rej_time = 0.0  # s of consecutive innovation rejections
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.P = np.eye(4) * self.config.p_align
         self.info = StepInfo(correction="aligning")
@@ -179,13 +253,34 @@ class AttitudeEstimator:
         reason = new.check()
         if reason:
             raise ValueError(reason)
+        old_mode = self.config.mode
         self.config = new
-        if set(kw) - LIVE_FIELDS:
+        if set(kw) - LIVE_FIELDS or (old_mode != new.mode and "eskf" in (old_mode, new.mode)):
             self.reset()
             return True
         if self.filter is not None:
             self._load_matrices(self.filter)
+        if self.eskf is not None:
+            self._load_eskf(self.eskf)
         return False
+
+    def _load_eskf(self, f: ESKF) -> None:
+        c = self.config
+        f._q_dt = -1.0  # noise changed: rebuild the cached part of Q
+        f.gyro_var = c.gyro_std**2
+        f.gyro_scale_var = c.gyro_scale_std**2
+        f.bias_walk_var = c.gyro_bias_walk**2 if c.gyro_bias_online else 0.0
+        f.accel_var = c.accel_std**2
+        f.accel_tau = c.accel_adapt_tau
+        if c.accel_adapt_tau <= 0.0:
+            f.accel_R = [f.accel_var] * 3
+        f.accel_chi2 = c.accel_chi2 if c.gates else 0.0
+        f.mag_var = c.mag_std**2
+        f.accel_delay = c.accel_delay
+        f.bias_max = c.gyro_bias_max
+        f.use_lever = c.lever_arm_compensation
+        f.use_wdot = c.lever_arm_wdot
+        f.mag_vector = c.mag_update == "vector"
 
     def _load_matrices(self, flt: CEKF) -> None:
         c = self.config
@@ -205,24 +300,24 @@ class AttitudeEstimator:
             self.last_reason[event] = reason
         self.info.event = event
 
-    def _finish_alignment(self) -> None:
+    def _references(self, g: np.ndarray, m: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference vectors (reference frame) from the window's mean specific force ``g`` and field ``m``.
+
+        Sets g_norm, m_norm, dip_ref, mag_ref_ok and the TRIAD; returns (g_ref, m_ref) (unit) and
+        the body field used (``m``, or a made-up one perpendicular to ``g`` without magnetometer).
+        """
         c = self.config
-        n = max(self._n, 1)
-        self.bias = (self._sum[0] / n).tolist()
-        g = self._sum[1] / n
-        if self._nm > 0:
-            m = self._sum[2] / self._nm
-        else:  # no magnetometer during alignment: heading stays the gyro's (gravity-only forever)
+        if m is None:  # no magnetometer during alignment: heading stays the gyro's (gravity-only forever)
             self._count("mag_reference_missing", "no valid imu/mag sample during alignment")
             m = np.cross(g, [0.0, 1.0, 0.0]) if abs(g[0]) > 0.9 * np.linalg.norm(g) else np.cross(g, [1.0, 0.0, 0.0])
             m = np.cross(m, g)
+            self.mag_ref_ok = False
+        else:
+            self.mag_ref_ok = True
         self.g_norm = float(np.linalg.norm(g))
-        mean_na = self._sum_na[0] / n
-        self.vib_var = max(0.0, self._sum_na[1] / n - mean_na * mean_na) if c.accel_noise_tau > 0.0 else 0.0
         self.m_norm = float(np.linalg.norm(m))
         gu, mu = g / self.g_norm, m / self.m_norm
         self.dip_ref = math.asin(max(-1.0, min(1.0, -float(gu @ mu))))  # down positive
-        self.mag_ref_ok = self._nm > 0
         if c.reference_frame == "rig":
             g_ref, m_ref = gu, mu
         else:
@@ -230,6 +325,21 @@ class AttitudeEstimator:
             g_ref = np.array([0.0, 0.0, 1.0])
             m_ref = np.array([cd * math.sin(d), cd * math.cos(d), -math.sin(self.dip_ref)])
         self.triad = Triad(g_ref, m_ref, c.triad_variant)
+        return g_ref, m_ref, m
+
+    def _finish_alignment(self) -> None:
+        c = self.config
+        if c.mode == "eskf":
+            self._start_eskf()
+            return
+        n = max(self._n, 1)
+        self.bias = (self._sum[0] / n).tolist()
+        g = self._sum[1] / n
+        m = self._sum[2] / self._nm if self._nm > 0 else None
+        mean_na = self._sum_na[0] / n
+        self.vib_var = max(0.0, self._sum_na[1] / n - mean_na * mean_na) if c.accel_noise_tau > 0.0 else 0.0
+        _, _, m = self._references(g, m)
+        assert self.triad is not None
         x0 = (1.0, 0.0, 0.0, 0.0) if c.reference_frame == "rig" else tuple(self.triad.update(g, m))
         flt = CEKF(self.triad, eye_plus_ones(4, *c.p0), np.eye(4), np.eye(5), np.eye(3), np.eye(3), np.eye(3), x0=x0)
         self._load_matrices(flt)
@@ -238,12 +348,143 @@ class AttitudeEstimator:
         self.P = flt.P.copy()
         self.aligned = True
 
+    def _static_prefix(self) -> int:
+        """Length of the window's static start: until a gyro sample leaves the running mean by 5 sigma."""
+        lim = 5.0 * self.config.gyro_std
+        s = np.zeros(3)
+        for k, (_, g, _, _) in enumerate(self._buf):
+            if k >= 10 and np.max(np.abs(np.asarray(g) - s / k)) > lim:
+                return max(k - 2, 0)
+            s += g
+        return len(self._buf)
+
+    def _start_eskf(self) -> None:
+        """ESKF from the alignment window (static start: bias and references), then the rest of the window replayed."""
+        c = self.config
+        buf = self._buf
+        ns = self._static_prefix()
+        static = ns >= 10
+        if not static:
+            self._count("alignment_not_static", f"gyro moved after {ns} samples of the window: bias prior instead of its mean")
+        use = buf[: max(ns, 1)]
+        G = np.array([s[1] for s in use])
+        A = np.array([s[2] for s in use])
+        Ms = [s[3] for s in use if s[3] is not None]
+        g = A.mean(axis=0)
+        m = np.mean(Ms, axis=0) if Ms else None
+        g_ref, m_ref, m = self._references(g, m)
+        black = Triad(g_ref, m_ref, "black")  # gravity exact, the field only for the heading
+        q0 = (1.0, 0.0, 0.0, 0.0) if c.reference_frame == "rig" else tuple(black.update(g, m))
+        n = len(use)
+        if static:  # the static start's mean rate is the bias, to its standard error (+ the walk over it)
+            b0 = G.mean(axis=0).tolist()
+            var_b = c.gyro_std**2 / n + c.gyro_bias_walk**2 * n * c.dt_nominal
+        else:
+            b0 = [0.0, 0.0, 0.0]
+            var_b = c.gyro_bias_std0**2
+        var_att = c.attitude_std0**2 + max(float(np.sum(A.var(axis=0))), 3.0 * c.accel_std**2) / (n * self.g_norm**2)
+        lever = c.lever_arm_std > 0.0 and c.lever_arm_compensation
+        delay = c.gyro_delay_std > 0.0
+        nst = 6 + (3 if lever else 0) + (1 if delay else 0)
+        P0 = np.zeros((nst, nst))
+        P0[0:3, 0:3] = np.eye(3) * var_att
+        P0[3:6, 3:6] = np.eye(3) * (var_b if c.gyro_bias_online else 0.0)
+        if lever:
+            P0[6:9, 6:9] = np.eye(3) * c.lever_arm_std**2
+        if delay:
+            P0[-1, -1] = c.gyro_delay_std**2
+        f = ESKF(q0, b0, P0, g_ref, m_ref, self.g_norm, c.imu_position, c.gyro_delay, lever, delay)
+        f.m_norm = self.m_norm
+        self._load_eskf(f)
+        self.eskf = f
+        self.bias = f.b
+        self._mag_ok_time = c.mag_trust_delay  # the alignment field is the reference: trusted
+        self._mag_rej_time = 0.0
+        self.q = np.array(f.q)
+        self._P = None
+        self.aligned = True
+        for dt, gs, a_s, m_s in buf[max(ns, 1):]:  # the moving rest of the window, through the filter
+            self._eskf_step(gs, a_s, m_s, dt)
+        self._buf = []
+
+    def _eskf_step(self, g: tuple[float, float, float], a: tuple[float, float, float] | None,
+                   m: tuple[float, float, float] | None, dt: float) -> np.ndarray:
+        c = self.config
+        f = self.eskf
+        assert f is not None
+        f.predict(g, dt)
+        m_use, gate = (self._mag_trusted(f, m, dt) if m is not None and self.mag_ref_ok else (None, 0.0))
+        res_a, res_m = "", ""
+        try:
+            res_a, res_m = f.correct(a, m_use, dt, gate)
+        except np.linalg.LinAlgError as e:
+            self._count("correction_failed", str(e))
+        cnt = self.counters
+        if res_a == "ok":  # same names as the cekf mode's corrections
+            if res_m == "ok":
+                self.info.correction = "full"
+                cnt["full"] += 1
+            else:
+                self.info.correction = "gravity_only"
+                cnt["gravity_only"] += 1
+        elif res_m == "ok":
+            self.info.correction = "heading_only"
+            cnt["heading_only"] += 1
+        if res_a == "rejected":
+            self._count("accel_rejected", f"innovation chi2 {f.chi2_accel:.1f} > {c.accel_chi2}")
+        if res_m == "ok":
+            if gate == 0.0 and c.gates:
+                self._count("mag_reject_timeout", f"field undisturbed, innovation rejected for {self._mag_rej_time:.1f} s: accepted")
+            self._mag_rej_time = 0.0
+        elif res_m == "rejected":
+            self._mag_rej_time += dt
+            self._count("mag_rejected", f"heading innovation chi2 {f.chi2_mag:.1f} > {gate}")
+        if a is not None and m is not None:
+            self.info._lazy = (self.triad, a, m)  # type: ignore[assignment]
+        self.q = np.array(f.q)
+        self._P = None  # computed when read (the output covariance, not needed by the filter)
+        self.bias = f.b
+        return self.q
+
+    @property
+    def P(self) -> np.ndarray:
+        """4x4 covariance of the published quaternion (quaternion units^2)."""
+        if self._P is None:
+            assert self.eskf is not None
+            self._P = self.eskf.quaternion_covariance()
+        return self._P
+
+    @P.setter
+    def P(self, value: np.ndarray) -> None:
+        self._P = value
+
+    def _mag_trusted(self, f: ESKF, m: tuple[float, float, float], dt: float) -> tuple[tuple[float, float, float] | None, float]:
+        """The field if trustworthy (norm and dip near the reference for mag_trust_delay), and its chi2 gate."""
+        c = self.config
+        if not c.gates:
+            return m, 0.0
+        nm = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+        en = abs(nm / self.m_norm - 1.0)
+        u = f.up_body()  # the filter's vertical, not the (vibrating) accelerometer
+        sin_dip = -(u[0] * m[0] + u[1] * m[1] + u[2] * m[2]) / nm
+        edip = abs(math.asin(max(-1.0, min(1.0, sin_dip))) - self.dip_ref)
+        P = f.P
+        tilt_sd = math.sqrt(max(P[0, 0] + P[1, 1] + P[2, 2], 0.0))
+        if en > c.mag_norm_gate or edip > c.mag_dip_gate + 3.0 * tilt_sd:
+            self._mag_ok_time = 0.0
+            self._count("mag_gated", f"|m| {100 * en:.1f} % from the reference, dip off by {math.degrees(edip):.2f} deg")
+            return None, 0.0
+        self._mag_ok_time += dt
+        if self._mag_ok_time < c.mag_trust_delay:
+            self.counters["mag_settling"] += 1
+            return None, 0.0
+        return m, (c.mag_chi2 if self._mag_rej_time < c.mag_reject_timeout else 0.0)
+
     # ---------------------------------------------------------------- one sample
     def step(self, t: float, gyro: Sequence[float], accel: Sequence[float] | None, mag: Sequence[float] | None) -> np.ndarray:
         """Process one sample at time ``t`` (s); returns the attitude quaternion (wxyz)."""
         c = self.config
-        info = self.info
-        info.correction, info.weight, info.triad_q, info.event = "none", 1.0, None, ""
+        self.info.clear()
         self.samples += 1
         g = _finite3(gyro)
         a = _finite3(accel)
@@ -276,7 +517,14 @@ class AttitudeEstimator:
         self.t_prev = t
 
         if not self.aligned:
-            if a is not None:
+            if a is not None and c.mode == "eskf":
+                self._n += 1
+                self._buf.append((dt, g, a, m))
+                if m is not None:
+                    self._nm += 1
+                    self._sum[1] += a
+                    self._sum[2] += m
+            elif a is not None:
                 self._n += 1
                 self._sum[0] += g
                 self._sum[1] += a
@@ -294,6 +542,8 @@ class AttitudeEstimator:
                     self.q = _enu_triad(self._sum[1] / self._n, self._sum[2] / self._nm, c)
             return self.q
 
+        if c.mode == "eskf":
+            return self._eskf_step(g, a, m, dt)
         b = self.bias
         u = (g[0] - b[0], g[1] - b[1], g[2] - b[2])
         flt = self.filter

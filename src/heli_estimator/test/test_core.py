@@ -119,7 +119,8 @@ def test_triad_exact_on_noise_free_vectors(variant: str) -> None:
         tr.update([0, 0, 0.0], [0, 1.0, 0])
 
 
-def test_sign_alignment_across_q_flip() -> None:
+@pytest.mark.parametrize("mode", ["cekf", "eskf"])
+def test_sign_alignment_across_q_flip(mode: str) -> None:
     """A rotation through 180 deg: TRIAD flips to w >= 0, the filter must follow smoothly."""
     g_ref, m_ref = np.array([0, 0, 9.80665]), np.array([0, 2e-5, -1e-5])
     n = 400
@@ -130,7 +131,7 @@ def test_sign_alignment_across_q_flip() -> None:
     w[1:, 2] = np.diff(ang) / DT
     Rt = np.transpose(quat.to_matrix(q_true), (0, 2, 1))
     acc, mag = Rt @ g_ref, Rt @ m_ref
-    q, _ = estimate(t, w, acc, mag, config={"alignment_samples": 1})
+    q, _ = estimate(t, w, acc, mag, config={"alignment_samples": 1, "mode": mode})
     steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
     assert steps.max() < 0.05  # no jump to -q
     assert np.max(quat.angle_between(q, q_true)) < 1e-3
@@ -145,7 +146,7 @@ def test_million_updates_p_spd_unit_q() -> None:
     n = 1_000_000
     rng = np.random.default_rng(3)
     g_ref, m_ref = np.array([0, 0, 9.80665]), np.array([0, 2.1e-5, -0.8e-5])
-    cfg = EstimatorConfig(alignment_samples=1)
+    cfg = EstimatorConfig(alignment_samples=1, mode="cekf")
     est = AttitudeEstimator(cfg)
     est.step(0.0, [0, 0, 0], g_ref.tolist(), m_ref.tolist())
     flt = est.filter
@@ -184,7 +185,7 @@ def test_million_updates_p_spd_unit_q() -> None:
 
 
 def test_estimator_input_faults_and_gates() -> None:
-    est = AttitudeEstimator(EstimatorConfig(alignment_samples=5))
+    est = AttitudeEstimator(EstimatorConfig(alignment_samples=5, mode="cekf"))
     g, m = [0.0, 0.0, 9.8], [0.0, 2e-5, -1e-5]
     for k in range(5):
         q = est.step(k * DT, [0, 0, 0], g, m)
@@ -216,7 +217,7 @@ def test_modes_and_enu_frame() -> None:
     acc = np.tile(R.T @ g_enu, (n, 1))
     mag = np.tile(R.T @ m_enu, (n, 1))
     gyro = np.tile([0.01, 0.0, 0.0], (n, 1))  # constant bias, removed by the alignment
-    for mode in ("cekf", "gyro_only", "triad_only"):
+    for mode in ("eskf", "cekf", "gyro_only", "triad_only"):
         q, P = estimate(t, gyro, acc, mag, mode=mode, config={"alignment_samples": 10, "reference_frame": "enu"})
         assert quat.angle_between(q[-1], q_true) < 1e-6, mode
         assert P.shape == (n, 4, 4)

@@ -1,0 +1,521 @@
+"""Error-state (multiplicative) Kalman filter: attitude, gyro bias, lever arm, gyro delay.
+
+Nominal state: ``q`` (wxyz, body FLU -> reference), gyro bias ``b`` (rad/s), optionally the
+IMU offset from the pivot ``r`` (m, body) and the gyro sample's delay ``tau`` (s). Error
+state ``dx = [dtheta, db, (dr), (dtau)]`` (6, 9 or 10) with ``q_true = q * Exp(dtheta)``
+(body-frame attitude error), ``b_true = b + db``, ``r_true = r + dr``, ``tau_true = tau + dtau``.
+P is the covariance of ``dx``.
+
+Time alignment: the gyro sample stamped t_k is the rate at ``t_k - tau`` (an interval mean:
+tau = dt/2; an instantaneous sample: 0; the ITG-3200's DLPF: ~5 ms), the accelerometer
+sample the specific force at ``t_k - accel_delay`` (its output filter). With ``w' `` the
+three-point backward derivative of the raw gyro (the bias cancels), the rate over the
+interval [t_k - dt, t_k] is ``w_int = w_m - b + (tau - dt/2) w'`` and at the accelerometer's
+instant ``w_a = w_m - b + (tau - accel_delay) w'``.
+
+Propagation (``phi = w_int dt``)::
+
+    q <- q * Exp(phi)
+    dtheta' = Exp(phi)^T dtheta + J_r(phi) (-dt db + dt w' dtau - dt n_g)
+    P <- Phi P Phi^T + Q,   Q_thth = s_g^2 dt^2 I + k_s^2 diag(phi_i^2),   Q_bb = s_bw^2 dt I
+
+(``k_s``: per-axis gyro scale uncertainty, a rate-proportional angle noise).
+
+Accelerometer (a body pivoting about a fixed point, IMU at ``r``)::
+
+    a_m = Exp(w_a T_a) g_b + w' x r + w_a x (w_a x r) + n_a,   g_b = g_norm R(q)^T up_ref
+    H   = [[g_b]x, -C, A, C w'],   A = [w']x + [w_a]x^2,   C = d(w x (w x r))/dw = w r^T + (w.r) I - 2 r w^T
+
+(``T_a`` = accel_delay, its small term left out of H). The noise R is the sensor's plus an
+adaptive part from the innovations themselves (EMA of ``nu_i^2`` minus ``(H P H^T)_ii``,
+covariance matching): vibration the accelerometer shows raises R, so it averages out instead
+of tilting the estimate or feeding the bias. A chi-square test rejects outliers (the EMA
+still sees them: a lasting change of the noise is followed, not locked out).
+
+Heading (magnetometer): ``m_n = R m_b`` in the reference frame, its heading
+``psi = atan2(m_n.e2, m_n.e1)`` about ``up_ref`` from the reference field's horizontal
+direction ``e1``; measurement ``psi = 0``. Only the rotation about the vertical is
+corrected: ``H = [up_b^T, 0...]``; the tilt coupling of ``dpsi/dtheta`` (``-z h/|h|^2`` in
+the reference frame) enters the noise instead, so the magnetometer never tilts the
+estimate. The ``vector`` variant (ablation) uses ``nu = m_b - R^T m_ref``, ``[m_pred]x``.
+
+Accel and heading rows are one update: one Cholesky solve (LAPACK ``dposv``) of
+``S = H P H^T + R``; the chi-square values come from the same factor (its leading 3x3 block
+is the Cholesky factor of the accel block). ``P <- P - K H P``, symmetrised.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.linalg.lapack import dposv as _posv
+
+Vec = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+SMALL_ANGLE = 1e-3  # rad: series below this in Exp / J_r coefficients
+SYMMETRISE_EVERY = 8  # corrections between symmetrisations of P
+
+
+def _cross(a: Sequence[float], b: Sequence[float]) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a: Sequence[float], b: Sequence[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def quat_mul(p: Sequence[float], q: Sequence[float]) -> Quat:
+    """Hamilton product p * q (wxyz)."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    )
+
+
+def exp_quat(phi: Sequence[float]) -> Quat:
+    """Exp(phi): the unit quaternion of the rotation vector ``phi`` (rad)."""
+    th = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
+    if th < SMALL_ANGLE:
+        s = 0.5 - th * th / 48.0
+        c = 1.0 - th * th / 8.0
+    else:
+        s = math.sin(0.5 * th) / th
+        c = math.cos(0.5 * th)
+    return (c, s * phi[0], s * phi[1], s * phi[2])
+
+
+def log_quat(q: Sequence[float]) -> Vec:
+    """Rotation vector of a unit quaternion (inverse of :func:`exp_quat`, shortest)."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0
+    return (k * x, k * y, k * z)
+
+
+def rotate(q: Sequence[float], v: Sequence[float]) -> Vec:
+    """R(q) v (body -> reference) for a unit q."""
+    w, x, y, z = q
+    tx, ty, tz = 2.0 * (y * v[2] - z * v[1]), 2.0 * (z * v[0] - x * v[2]), 2.0 * (x * v[1] - y * v[0])
+    return (v[0] + w * tx + y * tz - z * ty, v[1] + w * ty + z * tx - x * tz, v[2] + w * tz + x * ty - y * tx)
+
+
+def rotate_inv(q: Sequence[float], v: Sequence[float]) -> Vec:
+    """R(q)^T v (reference -> body) for a unit q."""
+    return rotate((q[0], -q[1], -q[2], -q[3]), v)
+
+
+def exp_coefficients(th: float) -> tuple[float, float, float]:
+    """(sin th/th, (1-cos th)/th^2, (th - sin th)/th^3), series near 0."""
+    if th < SMALL_ANGLE:
+        t2 = th * th
+        return 1.0 - t2 / 6.0, 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+    s, c = math.sin(th), math.cos(th)
+    return s / th, (1.0 - c) / (th * th), (th - s) / (th * th * th)
+
+
+def rodrigues(phi: Sequence[float], k1: float, k2: float) -> tuple[tuple[float, ...], ...]:
+    """I + k1 [phi]x + k2 [phi]x^2 as nested tuples ([phi]x^2 = phi phi^T - |phi|^2 I)."""
+    x, y, z = phi
+    n2 = x * x + y * y + z * z
+    return (
+        (1.0 + k2 * (x * x - n2), -k1 * z + k2 * x * y, k1 * y + k2 * x * z),
+        (k1 * z + k2 * x * y, 1.0 + k2 * (y * y - n2), -k1 * x + k2 * y * z),
+        (-k1 * y + k2 * x * z, k1 * x + k2 * y * z, 1.0 + k2 * (z * z - n2)),
+    )
+
+
+def rot_matrix_t(phi: Sequence[float]) -> np.ndarray:
+    """Exp(phi)^T (3x3): I - a [phi]x + b [phi]x^2."""
+    a, b, _ = exp_coefficients(math.sqrt(_dot(phi, phi)))
+    return np.array(rodrigues(phi, -a, b))
+
+
+def jac_right(phi: Sequence[float]) -> np.ndarray:
+    """Right Jacobian of SO(3), J_r(phi) = I - b [phi]x + c [phi]x^2 (3x3)."""
+    _, b, c = exp_coefficients(math.sqrt(_dot(phi, phi)))
+    return np.array(rodrigues(phi, -b, c))
+
+
+def lever_acceleration(w: Sequence[float], wd: Sequence[float], r: Sequence[float]) -> Vec:
+    """``w' x r + w x (w x r)`` (m/s^2): specific force of a point at ``r`` from a fixed pivot."""
+    a = _cross(wd, r)
+    c = _cross(w, _cross(w, r))
+    return (a[0] + c[0], a[1] + c[1], a[2] + c[2])
+
+
+def lever_jacobians(w: Sequence[float], wd: Sequence[float], r: Sequence[float]) -> tuple[tuple, tuple]:
+    """A = d/dr = [w']x + [w]x^2 and C = d/dw = w r^T + (w.r) I - 2 r w^T of :func:`lever_acceleration`."""
+    x, y, z = w
+    p, q, s = wd
+    n2 = x * x + y * y + z * z
+    A = ((x * x - n2, -s + x * y, q + x * z), (s + x * y, y * y - n2, -p + y * z), (-q + x * z, p + y * z, z * z - n2))
+    r0, r1, r2 = r
+    d = x * r0 + y * r1 + z * r2
+    C = (
+        (d - x * r0, x * r1 - 2.0 * r0 * y, x * r2 - 2.0 * r0 * z),
+        (y * r0 - 2.0 * r1 * x, d - y * r1, y * r2 - 2.0 * r1 * z),
+        (z * r0 - 2.0 * r2 * x, z * r1 - 2.0 * r2 * y, d - z * r2),
+    )
+    return A, C
+
+
+def accel_prediction(q: Sequence[float], w_a: Sequence[float], wd: Sequence[float], r: Sequence[float], up: Sequence[float],
+                     g_norm: float, accel_delay: float = 0.0) -> Vec:
+    """Predicted accelerometer sample: ``Exp(w_a T_a) g_b + lever_acceleration(w_a, w', r)``."""
+    g_b = rotate_inv(q, up)
+    g_b = (g_norm * g_b[0], g_norm * g_b[1], g_norm * g_b[2])
+    if accel_delay > 0.0:
+        c = _cross(w_a, g_b)
+        g_b = (g_b[0] + accel_delay * c[0], g_b[1] + accel_delay * c[1], g_b[2] + accel_delay * c[2])
+    lev = lever_acceleration(w_a, wd, r)
+    return (g_b[0] + lev[0], g_b[1] + lev[1], g_b[2] + lev[2])
+
+
+def heading(q: Sequence[float], m_b: Sequence[float], up: Sequence[float], e1: Sequence[float], e2: Sequence[float]) -> float:
+    """Heading (rad) of the body field ``m_b`` rotated into the reference frame, about ``up`` from ``e1``."""
+    m_n = rotate(q, m_b)
+    return math.atan2(_dot(m_n, e2), _dot(m_n, e1))
+
+
+def gyro_derivative(hist: Sequence[tuple[float, Sequence[float]]]) -> Vec:
+    """Three-point backward derivative at the last of (t, w) samples (non-uniform steps); two: difference."""
+    if len(hist) >= 3:
+        (t0, f0), (t1, f1), (t2, f2) = hist[-3:]
+        h1, h2 = t1 - t0, t2 - t1
+        c0, c1, c2 = h2 / (h1 * (h1 + h2)), -(h1 + h2) / (h1 * h2), (h1 + 2.0 * h2) / (h2 * (h1 + h2))
+        return (c0 * f0[0] + c1 * f1[0] + c2 * f2[0], c0 * f0[1] + c1 * f1[1] + c2 * f2[1], c0 * f0[2] + c1 * f1[2] + c2 * f2[2])
+    if len(hist) == 2:
+        (t0, f0), (t1, f1) = hist
+        h = t1 - t0
+        return ((f1[0] - f0[0]) / h, (f1[1] - f0[1]) / h, (f1[2] - f0[2]) / h)
+    return (0.0, 0.0, 0.0)
+
+
+class ESKF:
+    """The filter (see the module docstring). Noise parameters in SI, set by the owner."""
+
+    def __init__(
+        self,
+        q0: Sequence[float],
+        b0: Sequence[float],
+        P0: np.ndarray,
+        up_ref: Sequence[float],
+        m_ref: Sequence[float],
+        g_norm: float,
+        r0: Sequence[float] = (0.0, 0.0, 0.0),
+        tau0: float = 0.01,
+        lever_states: bool = False,
+        delay_state: bool = False,
+    ) -> None:
+        self.i_r = 6 if lever_states else -1
+        self.i_tau = (9 if lever_states else 6) if delay_state else -1
+        self.n = 6 + (3 if lever_states else 0) + (1 if delay_state else 0)
+        self.q: Quat = tuple(float(x) for x in q0)  # type: ignore[assignment]
+        self.b = [float(x) for x in b0]
+        self.r = [float(x) for x in r0]
+        self.tau = float(tau0)
+        self.P = np.array(P0, dtype=float).reshape(self.n, self.n)
+        up = np.asarray(up_ref, dtype=float)
+        up = up / np.linalg.norm(up)
+        m = np.asarray(m_ref, dtype=float)
+        m = m / np.linalg.norm(m)
+        h = m - (m @ up) * up
+        self.up: Vec = tuple(up.tolist())  # type: ignore[assignment]
+        self.m_ref: Vec = tuple(m.tolist())  # type: ignore[assignment]
+        self.e1: Vec = tuple((h / np.linalg.norm(h)).tolist())  # type: ignore[assignment]
+        self.e2 = _cross(self.up, self.e1)
+        self.g_norm = float(g_norm)
+        # noise model and options (defaults: SEN-10724 datasheet values)
+        self.gyro_var = 0.0066**2  # (rad/s)^2 per sample
+        self.gyro_scale_var = 0.01**2  # relative^2: rate-proportional angle noise
+        self.bias_walk_var = 1e-4**2  # (rad/s)^2/s
+        self.accel_var = 0.04**2  # (m/s^2)^2 per axis, floor of R
+        self.accel_tau = 1.0  # s, EMA of nu^2 (0: fixed R = accel_var)
+        self.accel_chi2 = 0.0  # gate (0: off)
+        self.mag_var = 3e-7**2  # T^2 per axis
+        self.accel_delay = 0.0  # s
+        self.bias_max = 0.05  # rad/s
+        self.lever_max = 0.2  # m
+        self.tau_range = (0.0, 0.05)  # s
+        self.use_lever = True
+        self.use_wdot = True
+        self.mag_vector = False  # ablation: whole field vector instead of the heading
+        # gyro history for the derivative
+        self._hist: list[tuple[float, Vec]] = []
+        self._t = 0.0
+        self.wdot: Vec = (0.0, 0.0, 0.0)
+        self.w_a: Vec = (0.0, 0.0, 0.0)
+        self.nu2 = [0.0, 0.0, 0.0]  # EMA of the accel innovation squared, per axis
+        self._nu2_init = False
+        self.accel_R = [self.accel_var] * 3
+        self.chi2_accel = 0.0
+        self.chi2_mag = 0.0
+        self.m_norm = 1.0  # |m_ref| in T, for the vector variant
+        self._phi = np.eye(self.n)
+        self._q_dt = -1.0  # dt of the cached constant part of Q (recomputed when dt or a noise changes)
+        self._q_const = np.zeros((self.n, self.n))
+        self._nsym = 0
+
+    # ------------------------------------------------------------ propagation
+    def propagation_rates(self, w_m: Sequence[float], dt: float) -> tuple[Vec, Vec]:
+        """(w_int, w_a): bias- and delay-corrected rates over the interval and at the accel instant."""
+        b, wd = self.b, self.wdot
+        d = self.tau - 0.5 * dt
+        w_int = (w_m[0] - b[0] + d * wd[0], w_m[1] - b[1] + d * wd[1], w_m[2] - b[2] + d * wd[2])
+        d = self.tau - self.accel_delay
+        w_a = (w_m[0] - b[0] + d * wd[0], w_m[1] - b[1] + d * wd[1], w_m[2] - b[2] + d * wd[2])
+        return w_int, w_a
+
+    def predict(self, w_m: Sequence[float], dt: float) -> None:
+        """Propagate q, P over ``dt`` (s) with the raw gyro sample ``w_m`` (rad/s)."""
+        self._t += dt
+        hist = self._hist
+        hist.append((self._t, w_m))
+        if len(hist) > 3:
+            del hist[0]
+        self.wdot = gyro_derivative(hist)
+        w, self.w_a = self.propagation_rates(w_m, dt)
+        phi = (w[0] * dt, w[1] * dt, w[2] * dt)
+        q = quat_mul(self.q, exp_quat(phi))
+        nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        self.q = (q[0] / nq, q[1] / nq, q[2] / nq, q[3] / nq)
+        # Phi = I except rows 0..2: [Exp(phi)^T, -dt J_r, 0, dt J_r w']; P' = Phi P Phi^T + Q
+        th = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
+        a, b, c = exp_coefficients(th)
+        Rt = rodrigues(phi, -a, b)
+        J = rodrigues(phi, -b, c)
+        rows = []
+        it = self.i_tau
+        wd = self.wdot
+        pad = [0.0, 0.0, 0.0] if self.i_r >= 0 else []
+        for i in range(3):
+            Ji = J[i]
+            row = [*Rt[i], -dt * Ji[0], -dt * Ji[1], -dt * Ji[2], *pad]
+            if it >= 0:
+                row.append(dt * (Ji[0] * wd[0] + Ji[1] * wd[1] + Ji[2] * wd[2]))
+            rows.append(row)
+        Phi = self._phi
+        Phi[0:3] = rows
+        P = Phi.dot(self.P).dot(Phi.T)
+        if abs(dt - self._q_dt) > 1e-9:  # (stamps differ by rounding from sample to sample)
+            qc = np.zeros((self.n, self.n))
+            qc[0:3, 0:3] = np.eye(3) * (self.gyro_var * dt * dt)
+            qc[3:6, 3:6] = np.eye(3) * (self.bias_walk_var * dt)
+            self._q_const, self._q_dt = qc, dt
+        P += self._q_const
+        ks = self.gyro_scale_var  # per-axis scale errors: angle noise (k_s phi_i)^2
+        P[0, 0] += ks * phi[0] * phi[0]
+        P[1, 1] += ks * phi[1] * phi[1]
+        P[2, 2] += ks * phi[2] * phi[2]
+        self.P = P
+
+    # ------------------------------------------------------------ corrections
+    def accel_rows(self, a_m: Sequence[float]) -> tuple[Vec, list[list[float]]]:
+        """Innovation (3) and H rows (3 x n) of an accelerometer sample (see :func:`accel_prediction`)."""
+        qw, qx, qy, qz = self.q
+        ux, uy, uz = self.up
+        # g_b = g R^T up (rotate by the conjugate, written out)
+        tx, ty, tz = 2.0 * (qz * uy - qy * uz), 2.0 * (qx * uz - qz * ux), 2.0 * (qy * ux - qx * uy)
+        g = self.g_norm
+        gx = g * (ux + qw * tx - qy * tz + qz * ty)
+        gy = g * (uy + qw * ty - qz * tx + qx * tz)
+        gz = g * (uz + qw * tz - qx * ty + qy * tx)
+        rows = [[0.0, -gz, gy], [gz, 0.0, -gx], [-gy, gx, 0.0]]  # [g_b]x
+        wx, wy, wz = self.w_a
+        td = self.accel_delay
+        px, py, pz = gx, gy, gz
+        if td > 0.0:  # Exp(w_a T_a) g_b
+            px, py, pz = gx + td * (wy * gz - wz * gy), gy + td * (wz * gx - wx * gz), gz + td * (wx * gy - wy * gx)
+        pad = self.n - 3
+        if self.use_lever:
+            p, q, s = self.wdot if self.use_wdot else (0.0, 0.0, 0.0)
+            r0, r1, r2 = self.r
+            n2 = wx * wx + wy * wy + wz * wz
+            d = wx * r0 + wy * r1 + wz * r2
+            # w' x r + w x (w x r) = w' x r + w (w.r) - r |w|^2
+            px += q * r2 - s * r1 + wx * d - r0 * n2
+            py += s * r0 - p * r2 + wy * d - r1 * n2
+            pz += p * r1 - q * r0 + wz * d - r2 * n2
+            C = ((d - wx * r0, wx * r1 - 2.0 * r0 * wy, wx * r2 - 2.0 * r0 * wz),
+                 (wy * r0 - 2.0 * r1 * wx, d - wy * r1, wy * r2 - 2.0 * r1 * wz),
+                 (wz * r0 - 2.0 * r2 * wx, wz * r1 - 2.0 * r2 * wy, d - wz * r2))
+            A = ((wx * wx - n2, -s + wx * wy, q + wx * wz), (s + wx * wy, wy * wy - n2, -p + wy * wz),
+                 (-q + wx * wz, p + wy * wz, wz * wz - n2))
+            lev, tau = self.i_r >= 0, self.i_tau >= 0
+            for i in range(3):
+                ci = C[i]
+                row = rows[i]
+                row += (-ci[0], -ci[1], -ci[2])
+                if lev:
+                    row += A[i]
+                if tau:
+                    row.append(ci[0] * p + ci[1] * q + ci[2] * s)
+        else:
+            for i in range(3):
+                rows[i] += [0.0] * pad
+        return (a_m[0] - px, a_m[1] - py, a_m[2] - pz), rows
+
+    def heading_parts(self, m_b: Sequence[float]) -> tuple[float, Vec, Vec, float]:
+        """Heading psi (rad) of ``m_b``, its Jacobian split into the vertical part ``up_b`` and the tilt
+        coupling ``c_b`` (dpsi/dtheta = up_b + c_b, body axes) and |horizontal field|^2 (T^2)."""
+        q = self.q
+        m_n = rotate(q, m_b)
+        e1, e2, up = self.e1, self.e2, self.up
+        x = m_n[0] * e1[0] + m_n[1] * e1[1] + m_n[2] * e1[2]
+        y = m_n[0] * e2[0] + m_n[1] * e2[1] + m_n[2] * e2[2]
+        zv = m_n[0] * up[0] + m_n[1] * up[1] + m_n[2] * up[2]
+        h2 = x * x + y * y
+        u = rotate_inv(q, up)
+        # dpsi/dphi_ref = up - z h/|h|^2; in body axes R^T: u + k (m_b - z u), k = -z/|h|^2 (R^T (m_n - z up) = m_b - z u)
+        k = -zv / h2
+        c = (k * (m_b[0] - zv * u[0]), k * (m_b[1] - zv * u[1]), k * (m_b[2] - zv * u[2]))
+        return math.atan2(y, x), u, c, h2
+
+    def heading_row(self, m_b: Sequence[float]) -> tuple[float, list[float], float]:
+        """Heading innovation (rad), H row (n: the vertical part only) and its noise variance (rad^2),
+        the field noise plus the tilt coupling ``c_b^T P_thth c_b``."""
+        psi, u, (c0, c1, c2), h2 = self.heading_parts(m_b)
+        (a00, a01, a02), (_, a11, a12), (_, _, a22) = self.P[0:3, 0:3].tolist()
+        tilt_var = a00 * c0 * c0 + a11 * c1 * c1 + a22 * c2 * c2 + 2.0 * (a01 * c0 * c1 + a02 * c0 * c2 + a12 * c1 * c2)
+        return -psi, [u[0], u[1], u[2], *([0.0] * (self.n - 3))], self.mag_var / h2 + tilt_var
+
+    def magvec_rows(self, m_b: Sequence[float]) -> tuple[Vec, list[list[float]]]:
+        """Ablation: innovation and H rows of the whole field vector."""
+        mp = rotate_inv(self.q, self.m_ref)
+        s = self.m_norm
+        mx, my, mz = mp[0] * s, mp[1] * s, mp[2] * s
+        z = [0.0] * (self.n - 3)
+        return (m_b[0] - mx, m_b[1] - my, m_b[2] - mz), [[0.0, -mz, my, *z], [mz, 0.0, -mx, *z], [-my, mx, 0.0, *z]]
+
+    def correct(self, a_m: Sequence[float] | None, m_b: Sequence[float] | None, dt: float, mag_chi2: float = 0.0) -> tuple[str, str]:
+        """One joint correction with the accelerometer and/or magnetometer sample.
+
+        Returns (accel result, mag result), each '' (not given), 'ok' or 'rejected'.
+        """
+        nus: list[float] = []
+        H: list[list[float]] = []
+        R: list[float] = []
+        na = 0
+        if a_m is not None:
+            nu_a, H = self.accel_rows(a_m)
+            nus = list(nu_a)
+            na = 3
+        nm_rows = 0
+        if m_b is not None:
+            if self.mag_vector:
+                nu_m, rows = self.magvec_rows(m_b)
+                nus += nu_m
+                H += rows
+                R = [self.mag_var] * 3
+                nm_rows = 3
+            else:
+                nu_h, row, r_h = self.heading_row(m_b)
+                nus.append(nu_h)
+                H.append(row)
+                R = [r_h]
+                nm_rows = 1
+        if not H:
+            return "", ""
+        Hm = np.array(H)
+        P = self.P
+        HP = Hm.dot(P)
+        S = HP.dot(Hm.T)
+        if na:
+            n0, n1, n2 = nus[0], nus[1], nus[2]
+            Ra = self.accel_R
+            if self.accel_tau > 0.0:
+                e = self.nu2
+                if not self._nu2_init:
+                    e[0], e[1], e[2] = n0 * n0, n1 * n1, n2 * n2
+                    self._nu2_init = True
+                k = min(1.0, dt / self.accel_tau)
+                e[0] += k * (n0 * n0 - e[0])
+                e[1] += k * (n1 * n1 - e[1])
+                e[2] += k * (n2 * n2 - e[2])
+                fl = self.accel_var
+                s0, s1, s2 = S[0, 0], S[1, 1], S[2, 2]
+                Ra = [max(fl, e[0] - s0), max(fl, e[1] - s1), max(fl, e[2] - s2)]
+                self.accel_R = Ra
+            R = Ra + R
+        m = na + nm_rows
+        for i in range(m):
+            S[i, i] += R[i]
+        U, X, info = _posv(S, HP)  # U^T U = S; X = S^-1 H P = K^T
+        if info != 0:
+            raise np.linalg.LinAlgError(f"innovation covariance not positive definite (posv info {info})")
+        res_a = "ok" if na else ""
+        res_m = "ok" if nm_rows else ""
+        lo, hi = 0, m
+        if na:  # chi2 of the accel block from its factor U[:3, :3] (leading block of the Cholesky factor)
+            (u00, u01, u02, *_), (_, u11, u12, *_), (_, _, u22, *_) = U[0:3].tolist()
+            y0 = n0 / u00
+            y1 = (n1 - u01 * y0) / u11
+            y2 = (n2 - u02 * y0 - u12 * y1) / u22
+            self.chi2_accel = y0 * y0 + y1 * y1 + y2 * y2
+            if 0.0 < self.accel_chi2 < self.chi2_accel:
+                res_a = "rejected"
+                lo = na
+        if nm_rows:
+            if nm_rows == 1:
+                self.chi2_mag = nus[na] * nus[na] / S[na, na]
+            else:
+                self.chi2_mag = float(np.dot(nus[na:], np.linalg.solve(S[na:, na:], nus[na:])))
+            if 0.0 < mag_chi2 < self.chi2_mag:
+                res_m = "rejected"
+                hi = na
+        if lo >= hi:
+            return res_a, res_m
+        if (lo, hi) != (0, m):  # rows rejected: solve again with the rest
+            HP = HP[lo:hi]
+            _, X, info = _posv(S[lo:hi, lo:hi], HP)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"innovation covariance not positive definite (posv info {info})")
+            nus = nus[lo:hi]
+        dx = np.dot(nus, X).tolist()  # K nu = (S^-1 H P)^T nu
+        P -= X.T.dot(HP)  # (I - K H) P
+        self._nsym += 1
+        if self._nsym >= SYMMETRISE_EVERY:  # rounding asymmetry of K H P, removed every few updates
+            self._nsym = 0
+            P += P.T
+            P *= 0.5
+        self._inject(dx)
+        return res_a, res_m
+
+    # ------------------------------------------------------------ helpers
+    def _inject(self, dx: list[float]) -> None:
+        """Fold the error estimate into the nominal state (q * Exp(dtheta), b + db, r + dr, tau + dtau)."""
+        q = quat_mul(self.q, exp_quat(dx[0:3]))
+        nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        self.q = (q[0] / nq, q[1] / nq, q[2] / nq, q[3] / nq)
+        lim = self.bias_max
+        b = self.b
+        for i in range(3):
+            b[i] = min(lim, max(-lim, b[i] + dx[3 + i]))
+        if self.i_r >= 0:
+            lim = self.lever_max
+            r = self.r
+            for i in range(3):
+                r[i] = min(lim, max(-lim, r[i] + dx[self.i_r + i]))
+        if self.i_tau >= 0:
+            lo, hi = self.tau_range
+            self.tau = min(hi, max(lo, self.tau + dx[self.i_tau]))
+
+    def up_body(self) -> Vec:
+        """Predicted unit 'up' (reference) in body axes."""
+        return rotate_inv(self.q, self.up)
+
+    def quaternion_covariance(self) -> np.ndarray:
+        """4x4 covariance of q (quaternion units^2): J P_thth J^T, J = 1/2 L3(q) (dq = 1/2 q * [0, dtheta])."""
+        w, x, y, z = self.q
+        J = np.array(((-x, -y, -z), (w, -z, y), (z, w, -x), (-y, x, w))) * 0.5
+        return J.dot(self.P[0:3, 0:3]).dot(J.T)
+
+

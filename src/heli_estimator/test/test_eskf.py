@@ -1,0 +1,334 @@
+"""ESKF core tests (no ROS): Jacobians vs central differences, SO(3) helpers vs scipy, filter behaviour."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from heli_estimator import eskf
+from heli_estimator.batch import estimate
+from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig
+from heli_msgs_py import quaternion as quat
+
+DT = 0.02
+G = 9.80665
+RNG = np.random.default_rng(21)
+UP = (0.0, 0.0, 1.0)
+M_ENU = 2.3e-5 * np.array([0.0, math.cos(0.35), math.sin(0.35)])  # dip -20 deg (points up)
+
+
+def central(fun, n: int, eps: float) -> np.ndarray:
+    """d fun(dx) / d dx at 0 (columns), dx of size n."""
+    cols = []
+    for i in range(n):
+        d = np.zeros(n)
+        d[i] = eps
+        cols.append((np.asarray(fun(d)) - np.asarray(fun(-d))) / (2 * eps))
+    return np.stack(cols, axis=-1)
+
+
+def make_filter(lever: bool = True, delay: bool = True, q=None) -> eskf.ESKF:
+    q = quat.normalize(RNG.normal(size=4)) if q is None else q
+    n = 6 + 3 * lever + delay
+    f = eskf.ESKF(q, RNG.normal(0, 0.01, 3), np.eye(n) * 1e-4, UP, M_ENU, G, r0=RNG.normal(0, 0.03, 3), tau0=0.004,
+                  lever_states=lever, delay_state=delay)
+    return f
+
+
+def boxplus(f: eskf.ESKF, dx: np.ndarray) -> tuple[tuple, np.ndarray, np.ndarray, float]:
+    """True state x_hat [+] dx: (q * Exp(dtheta), b + db, r + dr, tau + dtau)."""
+    q = eskf.quat_mul(f.q, eskf.exp_quat(dx[0:3]))
+    b = np.array(f.b) + dx[3:6]
+    r = np.array(f.r) + (dx[f.i_r:f.i_r + 3] if f.i_r >= 0 else 0.0)
+    tau = f.tau + (dx[f.i_tau] if f.i_tau >= 0 else 0.0)
+    return q, b, r, tau
+
+
+def test_so3_helpers_against_scipy() -> None:
+    for th in (2.0, 0.3, 1e-2, 1e-4, 0.0):
+        phi = th * quat.normalize(RNG.normal(size=3)) if th > 0 else np.zeros(3)
+        R = Rotation.from_rotvec(phi)
+        assert np.allclose(quat.canonical(np.array(eskf.exp_quat(phi))), quat.canonical(R.as_quat(scalar_first=True)), atol=1e-14)
+        assert np.allclose(eskf.rot_matrix_t(phi), R.as_matrix().T, atol=1e-14)
+        assert np.allclose(eskf.log_quat(eskf.exp_quat(phi)), phi, atol=1e-12)
+        # J_r: Exp(phi + d) ~ Exp(phi) Exp(J_r d)
+        d = 1e-7 * RNG.normal(size=3)
+        lhs = Rotation.from_rotvec(phi + d)
+        rhs = R * Rotation.from_rotvec(eskf.jac_right(phi) @ d)
+        assert (lhs.inv() * rhs).magnitude() < 1e-12
+    q = quat.normalize(RNG.normal(size=4))
+    v = RNG.normal(size=3)
+    assert np.allclose(eskf.rotate(q, v), quat.to_matrix(q) @ v)
+    assert np.allclose(eskf.rotate_inv(q, v), quat.to_matrix(q).T @ v)
+
+
+@pytest.mark.parametrize("rate", [6.0, 0.5, 1e-5, 0.0])
+@pytest.mark.parametrize("lever,delay", [(True, True), (False, False)])
+def test_propagation_jacobian_against_central_differences(rate: float, lever: bool, delay: bool) -> None:
+    f = make_filter(lever, delay)
+    w_hist = [rate * quat.normalize(RNG.normal(size=3)) if rate > 0 else np.zeros(3) for _ in range(3)]
+    for w in w_hist[:2]:
+        f.predict(w, DT)
+    x_hat = (f.q, np.array(f.b), f.tau)
+    f.predict(w_hist[2], DT)
+    phi_rows = f._phi[0:3].copy()
+    wd = np.array(f.wdot)
+
+    def err_next(dx: np.ndarray) -> np.ndarray:
+        # true state before the step, propagated with the same raw gyro, compared with the filter's nominal
+        q = eskf.quat_mul(x_hat[0], eskf.exp_quat(dx[0:3]))
+        b = x_hat[1] + dx[3:6]
+        tau = x_hat[2] + (dx[f.i_tau] if f.i_tau >= 0 else 0.0)
+        w = w_hist[2] - b + (tau - 0.5 * DT) * wd
+        q1 = eskf.quat_mul(q, eskf.exp_quat(w * DT))
+        return np.array(eskf.log_quat(eskf.quat_mul((f.q[0], -f.q[1], -f.q[2], -f.q[3]), q1)))
+
+    J = central(err_next, f.n, 1e-6)
+    assert np.max(np.abs(J - phi_rows)) < 1e-7, np.max(np.abs(J - phi_rows))
+    w_int = w_hist[2] - x_hat[1] + (x_hat[2] - 0.5 * DT) * wd
+    assert np.allclose(phi_rows[:, :3], Rotation.from_rotvec(w_int * DT).as_matrix().T, atol=1e-14)
+
+
+@pytest.mark.parametrize("lever,delay", [(True, True), (True, False), (False, False)])
+def test_accel_jacobian_against_central_differences(lever: bool, delay: bool) -> None:
+    f = make_filter(lever, delay)
+    for w in RNG.normal(0, 2.0, (3, 3)):
+        f.predict(w, DT)
+    w_m = np.array(f._hist[-1][1])
+    a_m = RNG.normal(0, 3, 3)
+    nu, rows = f.accel_rows(a_m)
+    H = np.array(rows)
+    wd = np.array(f.wdot)
+
+    def pred(dx: np.ndarray) -> np.ndarray:
+        q, b, r, tau = boxplus(f, dx)
+        w_a = w_m - b + (tau - f.accel_delay) * wd
+        return np.array(eskf.accel_prediction(q, w_a, wd, r, UP, G))  # r: fixed without the states
+
+    assert np.allclose(nu, a_m - pred(np.zeros(f.n)), atol=1e-12)
+    J = central(pred, f.n, 1e-6)
+    assert np.max(np.abs(J - H)) < 1e-6 * max(1.0, np.max(np.abs(H))), np.max(np.abs(J - H))
+    assert np.max(np.abs(H[:, 3:6])) > 1e-3  # the bias columns are exercised (lever-arm term)  # noqa: PLR2004
+    # the accelerometer's own delay: prediction = Exp(w_a T) g_b (+ lever), written out in accel_rows
+    f.accel_delay = 0.009
+    nu2, _ = f.accel_rows(a_m)
+    ref = eskf.accel_prediction(f.q, f.w_a, wd, f.r, UP, G, 0.009)
+    assert np.allclose(nu2, a_m - np.array(ref), atol=1e-12)
+
+
+def test_lever_jacobians_against_central_differences() -> None:
+    w, wd, r = RNG.normal(size=3) * 3, RNG.normal(size=3) * 20, RNG.normal(size=3) * 0.04
+    A, C = (np.array(x) for x in eskf.lever_jacobians(w, wd, r))
+    assert np.allclose(A, central(lambda d: eskf.lever_acceleration(w, wd, r + d), 3, 1e-7), atol=1e-7)
+    assert np.allclose(C, central(lambda d: eskf.lever_acceleration(w + d, wd, r), 3, 1e-7), atol=1e-7)
+    # fixed pivot: the specific force of a point on a spinning body is centripetal, -|w|^2 r_perp
+    wz = np.array([0.0, 0.0, 4.0])
+    assert np.allclose(eskf.lever_acceleration(wz, np.zeros(3), [0.05, 0.0, 0.1]), [-0.8, 0.0, 0.0])
+
+
+def test_heading_jacobian_against_central_differences() -> None:
+    f = make_filter(False, False, q=quat.from_euler_zyx(0.4, -0.6, 2.0))
+    m_b = np.array(eskf.rotate_inv(f.q, M_ENU)) + RNG.normal(0, 1e-6, 3)
+    psi, u, c, h2 = f.heading_parts(m_b)
+
+    def head(d: np.ndarray) -> float:
+        return eskf.heading(eskf.quat_mul(f.q, eskf.exp_quat(d)), m_b, f.up, f.e1, f.e2)
+
+    J = central(head, 3, 1e-7)
+    assert np.allclose(J, np.array(u) + np.array(c), atol=1e-7)
+    assert abs(psi - head(np.zeros(3))) < 1e-15
+    assert np.linalg.norm(c) > 0.05  # tilted, dipping field: the tilt coupling is there
+    # heading_row: only the vertical part in H, the coupling in the variance
+    f.P = np.diag([1e-4, 2e-4, 3e-4, 1e-6, 1e-6, 1e-6])
+    nu, row, var = f.heading_row(m_b)
+    assert nu == -psi and np.allclose(row[:3], u) and not any(row[3:])
+    c = np.array(c)
+    assert var == pytest.approx(f.mag_var / h2 + c @ f.P[:3, :3] @ c, rel=1e-12)
+    assert h2 == pytest.approx((M_ENU[0] ** 2 + M_ENU[1] ** 2), rel=1e-2)
+
+
+def _static_samples(q_true: np.ndarray, n: int, bias=(0.0, 0.0, 0.0), seed: int = 0):
+    rng = np.random.default_rng(seed)
+    R = quat.to_matrix(q_true)
+    t = np.arange(n) * DT
+    acc = np.tile(R.T @ [0, 0, G], (n, 1)) + rng.normal(0, 0.04, (n, 3))
+    mag = np.tile(R.T @ M_ENU, (n, 1)) + rng.normal(0, 3e-7, (n, 3))
+    gyro = np.asarray(bias) + rng.normal(0, 0.0066, (n, 3))
+    return t, gyro, acc, mag
+
+
+def test_fast_convergence_from_one_sample_and_bias_states() -> None:
+    """Tilted start, no static window (1 sample): attitude within 0.5 deg in 2 s, the bias learned."""
+    q_true = quat.from_euler_zyx(0.6, -0.5, 2.5)
+    bias = (0.02, -0.015, 0.01)
+    t, gyro, acc, mag = _static_samples(q_true, 3000, bias)
+    q, _, est = estimate(t, gyro, acc, mag, config={"reference_frame": "enu", "alignment_samples": 1}, return_estimator=True)
+    err = np.degrees(quat.angle_between(q, q_true))
+    assert np.max(err[100:]) < 0.5
+    assert np.allclose(est.bias, bias, atol=1.5e-3), est.bias
+    assert est.counters["alignment_not_static"] == 1  # one sample cannot give the bias: the prior was used
+    C = est.eskf.P
+    assert np.allclose(C, C.T, rtol=0, atol=1e-15 * np.max(np.abs(C))) and np.linalg.eigvalsh(C)[0] > 0
+
+
+def test_lever_arm_and_gyro_delay_states_learn_an_oscillation() -> None:
+    """IMU 4 cm off the pivot, instantaneous gyro samples: r and tau converge, the error stays small."""
+    n, sub = 3000, 20
+    tf = np.arange(n * sub) * (DT / sub)
+    roll, pitch = 0.5 * np.sin(2 * np.pi * 0.7 * tf), 0.4 * np.sin(2 * np.pi * 0.45 * tf + 1.0)
+    e = np.stack([roll, pitch, 0 * tf], axis=1)
+    de = np.gradient(e, tf, axis=0)
+    w = np.stack([de[:, 0] - de[:, 2] * np.sin(pitch), de[:, 1] * np.cos(roll), -de[:, 1] * np.sin(roll)], axis=1)
+    wd = np.gradient(w, tf, axis=0)
+    qf = quat.from_euler_zyx(roll, pitch, 0 * tf)
+    r = np.array([0.01, -0.02, 0.035])
+    Rt = np.transpose(quat.to_matrix(qf), (0, 2, 1))
+    f = Rt @ [0, 0, G] + np.cross(wd, r) + np.cross(w, np.cross(w, r))
+    k = np.arange(n) * sub
+    rng = np.random.default_rng(5)
+    acc = f[k] + rng.normal(0, 0.04, (n, 3))
+    mag = (Rt @ M_ENU)[k] + rng.normal(0, 3e-7, (n, 3))
+    gyro = w[k] + rng.normal(0, 0.0066, (n, 3))
+    t = np.arange(n) * DT
+    # the motion starts at once: the window sees it (bias prior) and its rest is replayed
+    cfg = {"reference_frame": "enu", "alignment_samples": 50}
+    q, _, est = estimate(t, gyro, acc, mag, config=cfg, return_estimator=True)
+    err = np.degrees(quat.angle_between(q[k * 0 + np.arange(n)], qf[k]))
+    assert np.sqrt(np.mean(err[1500:] ** 2)) < 0.25
+    assert np.allclose(est.eskf.r, r, atol=0.006), est.eskf.r
+    assert abs(est.eskf.tau) < 0.002
+    # without the lever-arm model the same data are much worse
+    q0, _ = estimate(t, gyro, acc, mag, config={**cfg, "lever_arm_compensation": False})
+    err0 = np.degrees(quat.angle_between(q0, qf[k]))
+    assert np.sqrt(np.mean(err0[1500:] ** 2)) > 2 * np.sqrt(np.mean(err[1500:] ** 2))
+
+
+def test_adaptive_accel_noise_and_chi2_gate() -> None:
+    """0.3 g aliased vibration: R follows it, the tilt stays within a degree; a 2 g knock is rejected."""
+    q_true = quat.from_euler_zyx(0.3, 0.2, 1.0)
+    t, gyro, acc, mag = _static_samples(q_true, 2500)
+    rng = np.random.default_rng(3)
+    vib = 0.3 * G * np.sqrt(2) * np.sin(2 * np.pi * 37.0 * t[:, None] + rng.uniform(0, 6, 3))  # aliased to 13 Hz
+    vib[:500] = 0.0
+    acc2 = acc + vib
+    acc2[1800] += [0.0, 2 * G, 0.0]  # a knock
+    q, _, est = estimate(t, gyro, acc2, mag, config={"reference_frame": "enu", "alignment_samples": 50}, return_estimator=True)
+    err = np.degrees(quat.angle_between(q, q_true))
+    assert np.max(err[50:]) < 1.0
+    assert np.sqrt(np.mean(err[600:] ** 2)) < 0.5
+    sd = np.sqrt(est.eskf.accel_R)
+    assert np.all(sd > 2.0) and np.all(sd < 4.0), sd  # 0.3 g rms = 2.9 m/s^2 per axis
+    assert est.counters["accel_rejected"] >= 1
+    # fixed noise (no adaptation): the same vibration tilts the estimate by much more
+    qf, _ = estimate(t, gyro, acc2, mag, config={"reference_frame": "enu", "alignment_samples": 50, "accel_adapt_tau": 0.0,
+                                                  "accel_chi2": 0.0})
+    errf = np.degrees(quat.angle_between(qf, q_true))
+    assert np.sqrt(np.mean(errf[600:] ** 2)) > 3 * np.sqrt(np.mean(err[600:] ** 2))
+
+
+def test_mag_disturbance_gated_and_recovered() -> None:
+    """A 60 % world-fixed disturbance for 5 s while yawing: heading held by the gyro, corrected again after."""
+    n = 2500
+    t = np.arange(n) * DT
+    yaw = 0.8 * np.sin(2 * np.pi * 0.2 * t)
+    q_true = quat.from_euler_zyx(0.2 + 0 * t, -0.1 + 0 * t, yaw)
+    rng = np.random.default_rng(9)
+    R = quat.to_matrix(q_true)
+    env = ((t > 15) & (t < 20)).astype(float)
+    m_world = M_ENU + env[:, None] * (0.6 * np.linalg.norm(M_ENU) * np.array([0.6, -0.48, 0.64]))
+    mag = np.einsum("nji,nj->ni", R, m_world) + rng.normal(0, 3e-7, (n, 3))
+    acc = np.einsum("nji,j->ni", R, [0, 0, G]) + rng.normal(0, 0.04, (n, 3))
+    dyaw = np.gradient(yaw, DT)  # body rates of a yaw about the vertical at roll 0.2, pitch -0.1
+    gyro = np.stack([-dyaw * math.sin(-0.1), dyaw * math.cos(-0.1) * math.sin(0.2), dyaw * math.cos(-0.1) * math.cos(0.2)], axis=1)
+    gyro += rng.normal(0, 0.0066, (n, 3))
+    q, _, est = estimate(t, gyro, acc, mag, config={"reference_frame": "enu", "alignment_samples": 50}, return_estimator=True)
+    err = np.degrees(quat.angle_between(q, q_true))
+    assert np.max(err[(t > 15) & (t < 22)]) < 1.0
+    assert np.max(err[t > 22]) < 0.6
+    assert est.counters["mag_gated"] > 200
+    qn, _ = estimate(t, gyro, acc, mag, config={"reference_frame": "enu", "alignment_samples": 50, "gates": False})
+    assert np.max(np.degrees(quat.angle_between(qn, q_true))[(t > 15) & (t < 20)]) > 10.0
+
+
+def test_eskf_input_faults_and_counters() -> None:
+    est = AttitudeEstimator(EstimatorConfig(alignment_samples=5))
+    g, m = [0.0, 0.0, 9.8], [0.0, 2e-5, -1e-5]
+    for k in range(5):
+        q = est.step(k * DT, [0, 0, 0], g, m)
+        assert np.allclose(q, [1, 0, 0, 0])  # output during alignment
+    assert est.aligned and est.eskf is not None
+    est.step(5 * DT, [np.nan, 0, 0], g, m)
+    est.step(6 * DT, [0, 0, 0], [np.inf, 0, 0], m)
+    est.step(7 * DT, [0, 0, 0], [0, 0, 0], m)
+    est.step(8 * DT, [0, 0, 0], g, [np.nan, 0, 0])
+    est.step(9 * DT, [0, 0, 0], g, None)
+    est.step(10 * DT, [0, 0, 0], g, [0, 4e-5, -2e-5])  # twice the field: gated
+    est.step(11 * DT, [0, 0, 0], [0, 0, 40.0], m)  # a 3 g knock: rejected
+    est.step(11 * DT, [0, 0, 0], g, m)  # stamp not advancing: dt_nominal, counted
+    c = est.counters
+    assert c["gyro_invalid"] == 1 and c["accel_invalid"] == 2 and c["mag_invalid"] == 1 and c["mag_missing"] == 1
+    assert c["mag_gated"] == 1 and c["accel_rejected"] == 1 and c["dt_invalid"] == 1
+    assert c["gravity_only"] >= 3 and c["heading_only"] >= 1
+    assert np.all(np.isfinite(est.q)) and abs(np.linalg.norm(est.q) - 1) < 1e-12
+    assert np.linalg.matrix_rank(est.P) == 3 and np.all(np.linalg.eigvalsh(est.P) > -1e-18)  # 4x4 of a 3-dof attitude
+    assert est.reconfigure({"accel_chi2": 20.0}) is False and est.eskf.accel_chi2 == 20.0
+    assert est.reconfigure({"mode": "cekf"}) is True and est.eskf is None and not est.aligned
+
+
+def test_rig_frame_and_modes_on_static_data() -> None:
+    q_true = quat.from_euler_zyx(0.1, -0.2, 0.8)
+    t, gyro, acc, mag = _static_samples(q_true, 300, bias=(0.01, 0.0, 0.0))
+    q, _ = estimate(t, gyro, acc, mag, config={"alignment_samples": 100})
+    assert np.max(np.degrees(quat.angle_between(q[100:], [1, 0, 0, 0]))) < 0.3  # rig: the start is the identity
+    q, _ = estimate(t, gyro, acc, mag, config={"alignment_samples": 100, "reference_frame": "enu"})
+    err = np.degrees(quat.angle_between(q[99:], q_true))  # from the TRIAD of the window's means on
+    assert np.max(err) < 0.4 and np.mean(err[-100:]) < 0.15
+
+
+@pytest.mark.slow
+def test_million_updates_eskf_p_spd_unit_q() -> None:
+    """10^6 predict + correct updates of the ESKF core (10 states) on noisy moving data: P symmetric
+    positive definite, |q| = 1, still on the truth (~60 s: the per-update core, not vectorised)."""
+    n = 1_000_000
+    rng = np.random.default_rng(13)
+    f = make_filter(True, True, q=np.array([1.0, 0, 0, 0]))
+    f.b = [0.0, 0.0, 0.0]
+    f.r = [0.0, 0.0, 0.0]
+    f.P = np.diag([1e-4] * 3 + [1e-6] * 3 + [1e-4] * 3 + [2.5e-5])
+    f.tau = 0.0
+    f.accel_chi2 = 16.3
+    t = np.arange(n) * DT
+    w = np.stack([0.8 * np.sin(0.5 * t), 0.6 * np.sin(0.31 * t + 1), 0.7 * np.sin(0.17 * t + 2)], axis=1)
+    gyro = (w + rng.normal(0, 0.0066, (n, 3))).tolist()
+    acc = np.empty((n, 3))
+    mag = np.empty((n, 3))
+    q = (1.0, 0.0, 0.0, 0.0)
+    for k0 in range(0, n, 1000):  # truth: the same exact integration in chunks (gyro sample = interval mean)
+        qs = []
+        for k in range(k0, k0 + 1000):
+            q = eskf.quat_mul(q, eskf.exp_quat(w[k] * DT))
+            qs.append(q)
+        Rt = np.transpose(quat.to_matrix(np.array(qs)), (0, 2, 1))
+        acc[k0:k0 + 1000] = Rt @ [0, 0, G]
+        mag[k0:k0 + 1000] = Rt @ M_ENU
+    acc += rng.normal(0, 0.04, acc.shape)
+    mag += rng.normal(0, 3e-7, mag.shape)
+    acc_l, mag_l = acc.tolist(), mag.tolist()
+    worst_norm, worst_asym, min_eig = 0.0, 0.0, np.inf
+    f.tau = 0.5 * DT
+    for k in range(n):
+        f.predict(gyro[k], DT)
+        f.correct(acc_l[k], mag_l[k] if k % 50 else None, DT, 10.8)  # every 50th without the field
+        if k % 97 == 0:
+            P = f.P
+            worst_asym = max(worst_asym, float(np.max(np.abs(P - P.T)) / np.max(np.abs(P))))
+            min_eig = min(min_eig, float(np.linalg.eigvalsh(0.5 * (P + P.T))[0]))
+        worst_norm = max(worst_norm, abs(math.sqrt(sum(x * x for x in f.q)) - 1.0))
+    assert worst_norm < 1e-12
+    assert worst_asym < 1e-13
+    assert min_eig > 0.0
+    assert np.all(np.isfinite(f.P))
+    assert quat.angle_between(np.array(f.q), np.array(q)) < 0.01
