@@ -11,9 +11,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from harness import executable, wait_for
+from heli_bringup import metrics, review
 
 FIGS = ["fig_4_13_references.png", "fig_4_14_response.png", "fig_4_15_rotor_state.png", "fig_4_16_commands.png",
         "fig_4_3_to_4_5_estimators.png", "latency.png"]
@@ -58,8 +60,13 @@ def test_hardware_graph_on_firmware_emulator(procs, tmp_path):
     wait_for(lambda: link.exists() or not emu.alive(), 30.0, "the emulator's pty link")
     assert emu.alive(), emu.log()
     out = tmp_path / "run"
+    # This VM's host stops both CPUs for up to ~160 ms at a time (bench/vcpu_stalls.py): every process,
+    # the emulator included, freezes, and a wall-clock watchdog then sees 100 ms without samples. The
+    # fail-safe timing itself is tested in tests/faults; this test checks the hardware graph's wiring,
+    # so it gives the interface's watchdog and pid's staleness 0.5 s instead of 0.1 / 0.06 s.
     p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--hardware", "--link", link, "--duration", "12",
-                                   "--out", out])
+                                   "--out", out, "--set", "interface:failsafe.timeout_samples:=25",
+                                   "--set", "pid:stale_samples:=25"])
     wait_for(lambda: not p.alive(), 180.0, "launch_rig --hardware to finish", poll=0.5)
     assert p.popen.returncode == 0, p.log()[-6000:]
     st = json.loads(stats.read_text())
@@ -69,6 +76,15 @@ def test_hardware_graph_on_firmware_emulator(procs, tmp_path):
     # DDS discovery (measured 0.5-2.7 s here under load), so the first samples may be missing.
     assert counts["/heli/imu/data_raw"] >= 0.6 * st["samples_sent"], (counts, st)
     assert counts["/heli/imu/data_raw"] >= 12 * 50 * 0.5, counts
-    assert counts["/heli/actuator_cmd"] >= 0.8 * counts["/heli/imu/data_raw"], counts
+    # while the controller runs (its first to its last command), it answers the samples: the interface
+    # streams before the controller is up and after it is stopped (first, at the end), so whole-bag
+    # counts say nothing about the loop
+    run = review.load(out / "bag", topics=["/heli/imu/data_raw", "/heli/actuator_cmd"])
+    imu = np.asarray(run.series["/heli/imu/data_raw"].stamp, dtype=np.int64)
+    cmd = np.asarray(run.series["/heli/actuator_cmd"].stamp, dtype=np.int64)
+    assert cmd.size >= 12 * 50 * 0.5, counts
+    during = imu[(imu >= cmd.min()) & (imu <= cmd.max())]
+    answered, _ = metrics.match_stamps(during, cmd)
+    assert answered.size >= 0.9 * during.size, (answered.size, during.size, counts)
     assert "/clock" not in counts and "/heli/ground_truth" not in counts
     assert (out / "report" / "summary.md").stat().st_size > 0
