@@ -96,6 +96,14 @@ def _live_view_status(msgs: list) -> dict[str, str] | None:
     return None
 
 
+def test_every_numeric_parameter_has_a_finite_range():
+    from heli_bringup.live_view_node import SPECS
+    from heli_msgs_py import params as P
+
+    assert P.missing_ranges(SPECS) == []
+    assert next(p for p in SPECS if p.name == "host").default == "127.0.0.1"  # loopback unless told otherwise
+
+
 def test_foxglove_client_sees_the_graph_sets_parameters_and_calls_services(procs, probe):
     attitude = probe.collect(QuaternionStamped, T.ATTITUDE, DEEP)
     url, ps = _graph(procs, probe)

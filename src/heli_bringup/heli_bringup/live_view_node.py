@@ -63,9 +63,13 @@ TRIGGER_TYPE = "std_srvs/srv/Trigger"
 SPECS = [
     P.Param("host", "127.0.0.1", "address the WebSocket server binds (loopback by default)", P.text(253), read_only=True),
     P.Param("port", 8765, "TCP port of the WebSocket server (0 = any free port, logged)", P.in_range(0, 65535), read_only=True),
-    P.Param("batch_period", 0.02, "wall s: wake at most once per period and take every queued message",
-            P.in_range(0.0, 0.1), read_only=True),
-    P.Param("queue_depth", 10, "keep-last depth of the bridge's (best-effort) subscriptions", P.in_range(1, 1000), read_only=True),
+    # one wake per batch: the WebSocket side costs ~130 us per wake-up with 1 message, ~15 us per
+    # message with 9, ~2 us with 90 (this machine); depth / period caps what a fast lockstep loop
+    # costs the bridge at 80 messages per topic per wall s (real time, 50 Hz: every sample)
+    P.Param("batch_period", 0.05, "wall s: wake at most once per period and take every queued message",
+            P.in_range(0.0, 0.2), read_only=True),
+    P.Param("queue_depth", 4, "keep-last depth of the bridge's (best-effort) subscriptions: at most this many "
+            "messages per topic per batch", P.in_range(1, 1000), read_only=True),
     P.Param("scene_rate", 30.0, "wall Hz at most of /live_view/tf updates", P.in_range(1.0, 100.0)),
     P.Param("discovery_period", 1.0, "wall s between graph scans (new topics, services, nodes)", P.in_range(0.1, 60.0),
             read_only=True),
@@ -160,10 +164,23 @@ class RpcBridge(BackgroundNode):
         self.param_clients: dict[str, tuple[Any, Any, Any]] = {}  # node -> (list, get, set) clients
         self.trigger_clients: dict[str, Any] = {}  # service name -> client
         self.limit = C.RateLimit(values["rpc_rate"], int(max(values["rpc_rate"], 5)))
+        self.limit_lock = threading.Lock()
         self.calls = 0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.node.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, qos_profile_parameter_events)
         self.node.create_timer(values["discovery_period"], self._discover, clock=steady)
+
+    def _spin(self) -> None:
+        """The executor turns only when there is work: requests arrive as tasks (their guard
+        condition wakes it), replies and parameter events as messages; the timeout only bounds
+        how long :meth:`close` waits (BackgroundNode's 50 ms turns cost ~1.5 % of a core idle)."""
+        while not self._stop and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.5)
+            except Exception:
+                if self._stop or not self.context.ok():
+                    return
+                raise
 
     def close(self) -> None:
         """Stop and shut down (SIGINT may have shut this context down already: rclpy's handler
@@ -211,12 +228,14 @@ class RpcBridge(BackgroundNode):
     # ---------------------------------------------------------- calls (server threads)
     def _run(self, coro: Coroutine[Any, Any, Any], what: str) -> Any:
         """Run ``coro`` as a task of the rpc thread's executor; its result, or RpcError."""
-        if not self.limit.allow(time.monotonic()):
+        with self.limit_lock:  # server threads call concurrently
+            allowed = self.limit.allow(time.monotonic())
+            self.calls += allowed
+        if not allowed:
             coro.close()
             with self.lock:
                 self.events.count("rpc_rate_limited", what)
             raise RpcError(f"{what}: too many requests (more than {self.values['rpc_rate']:g}/s): refused")
-        self.calls += 1
         done = threading.Event()
         task = self.executor.create_task(coro)
         task.add_done_callback(lambda _t: done.set())
