@@ -2,7 +2,7 @@
 
     ros2 launch heli_bringup rig.launch.py [hardware:=true link:=/dev/ttyUSB0] [duration:=60]
         [realtime:=true rtf:=1.0] [gains:=tuned|thesis] [profile:=fig_4_13] [out:=DIR] [live:=true]
-        [set:="pid:roll.p:=30 plant:pacing:=realtime"]
+        [excitation:=3211] [model_file:=FILE] [set:="pid:roll.p:=30 plant:pacing:=realtime"]
 
 The nodes are the launcher's own graph (heli_bringup.launcher.graph, what ``launch_rig`` starts):
 the same executables, node names, namespace /heli, params files in the same order, parameters and
@@ -38,6 +38,8 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "gains": ("tuned", "--gains", "PID gains: thesis = table 4.6, tuned = pid.yaml + pid_tuned.yaml"),
     "profile": ("", "--profile", "pid_node reference.profile (default from sim_pid.yaml: fig_4_13)"),
     "live": ("false", "--live", "true: also start live_view (Foxglove WebSocket on 127.0.0.1:8765)"),
+    "excitation": ("", "--excitation", "pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference"),
+    "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
     "set": ("", "--set", "extra parameters, space separated NODE:NAME:=VALUE items"),
 }
 FLAGS = frozenset({"hardware", "realtime", "live"})

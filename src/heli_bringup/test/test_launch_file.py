@@ -43,10 +43,12 @@ CASES = [
      ["--out", "/tmp/heli-run-c", "--hardware", "--link", "/dev/ttyUSB0", "--live"]),
     ({"out": "/tmp/heli-run-d", "set": "pid:roll.p:=30 plant:real_time_factor:=0.5"},
      ["--out", "/tmp/heli-run-d", "--set", "pid:roll.p:=30", "--set", "plant:real_time_factor:=0.5"]),
+    ({"out": "/tmp/heli-run-h", "excitation": "3211", "model_file": "/tmp/heli-model.yaml"},
+     ["--out", "/tmp/heli-run-h", "--excitation", "3211", "--model-file", "/tmp/heli-model.yaml"]),
 ]
 
 
-@pytest.mark.parametrize(("values", "argv"), CASES, ids=["sim", "sim-realtime-thesis", "hardware-live", "set"])
+@pytest.mark.parametrize(("values", "argv"), CASES, ids=["sim", "sim-realtime-thesis", "hardware-live", "set", "sysid"])
 def test_launch_file_starts_launch_rigs_graph(values, argv):
     a = launcher.parse(argv)
     nodes, src = launcher.graph(a, launcher.run_dir(a.out) / "bag")
