@@ -19,6 +19,8 @@ on a disjoint one (``split_seeds``). Per seed, for every condition class:
   (25-40 Hz with +-2 % speed wander: one rotating in the rotor plane, one along a random
   axis) and broadband, sampled at 50 Hz with or without the ADXL345's own output filter
   (2-pole low-pass at ODR/2 = 25 Hz, on the 1 kHz grid before sampling: else aliased);
+  the airframe rocks about the pivot with tone 1 (0-20 rad/s^2): the gyro sees the rate,
+  the accelerometer ``alpha x r`` at the board's offset;
 - magnetic disturbance class: 1-3 events of 20-80 % of the earth field, 1-10 s each,
   0.2-1 s ramps, world-fixed (steel) or body-fixed (current), random direction.
 
@@ -155,8 +157,10 @@ def _motion(cls: str, tf: np.ndarray, rng: np.random.Generator, cond: dict[str, 
     return e, rest
 
 
-def _vibration(tf: np.ndarray, rng: np.random.Generator, t_on: float, cond: dict[str, object]) -> np.ndarray:
-    """Accelerometer vibration (Nf, 3) m/s^2 on the fine grid: rotor tones + broadband."""
+def _vibration(tf: np.ndarray, rng: np.random.Generator, t_on: float, cond: dict[str, object]
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vibration on the fine grid: linear at the board (Nf, 3) m/s^2 (rotor tones + broadband), and
+    the airframe's angular vibration at tone 1 about the pivot, rate (rad/s) and acceleration (rad/s^2)."""
     sigma = float(rng.uniform(0.0, 0.5)) * G0  # rms per axis
     frac = float(rng.uniform(0.0, 1.0))  # share of the tones in the variance
     st, sb = sigma * math.sqrt(frac), sigma * math.sqrt(1.0 - frac)
@@ -174,10 +178,19 @@ def _vibration(tf: np.ndarray, rng: np.random.Generator, t_on: float, cond: dict
     v[:, 1] = a1 * np.sin(ph1)
     v += (a2 * np.sin(ph2))[:, None] * ax2[None, :]
     v += rng.normal(0.0, sb, v.shape)
+    # angular: the imbalance rocks the airframe about the pivot in the rotor plane, coherent with tone 1
+    alpha = float(rng.uniform(0.0, 20.0))  # rad/s^2 amplitude
+    acc = np.zeros((tf.size, 3))
+    rate = np.zeros((tf.size, 3))
+    acc[:, 0], acc[:, 1] = alpha * np.cos(ph1), alpha * np.sin(ph1)
+    w1 = 2 * np.pi * f1 * wander
+    rate[:, 0], rate[:, 1] = alpha / w1 * np.sin(ph1), -alpha / w1 * np.cos(ph1)
     cond["vib g rms"] = round(sigma / G0, 3)
     cond["tone share"] = round(frac, 2)
     cond["tones Hz"] = [round(float(f1), 1), round(float(f2), 1)]
-    return v * env[:, None]
+    cond["angular rad/s2"] = round(alpha, 1)
+    e = env[:, None]
+    return v * e, rate * e, acc * e
 
 
 def _disturbances(tf: np.ndarray, rng: np.random.Generator, t_from: float, t_end: float, b: float, cond: dict[str, object]
@@ -234,12 +247,14 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     m_enu = b_earth * np.array([0.0, math.cos(dip), -math.sin(dip)])
     mw = np.tile(m_enu, (tf.size, 1))
     mb_extra = np.zeros_like(mw)
+    w_gyro = w
     if cls == "vibration":
-        vib = _vibration(tf, rng, rest, cond)
+        vib, vib_rate, vib_acc = _vibration(tf, rng, rest, cond)
         filt = bool(rng.uniform() < 0.5)
         filt = bool(force.get("adxl_filter", filt))
         cond["adxl345 filter"] = filt
-        f = f + vib
+        f = f + vib + np.cross(vib_acc, r)  # (the attitude's own 0.03 deg of vibration is left out of the truth)
+        w_gyro = w + vib_rate
         if filt:
             b, a = signal.butter(2, 25.0, fs=1.0 / DTF)
             f = signal.lfilter(b, a, f - f[0], axis=0) + f[0]
@@ -252,7 +267,7 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     t_avg = float(rng.uniform(0.002, DT))
     t_avg = float(force.get("gyro_avg_s", t_avg))  # type: ignore[arg-type]
     m_avg = max(1, round(t_avg / DTF))
-    cw = np.vstack([np.zeros((1, 3)), np.cumsum(w, axis=0)])
+    cw = np.vstack([np.zeros((1, 3)), np.cumsum(w_gyro, axis=0)])
     lo = np.maximum(k - m_avg + 1, 0)
     gyro_true = (cw[k + 1] - cw[lo]) / (k + 1 - lo)[:, None]
     rel = rng.uniform(0.7, 1.3, 3)

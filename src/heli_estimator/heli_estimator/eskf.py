@@ -56,6 +56,7 @@ Vec = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 SMALL_ANGLE = 1e-3  # rad: series below this in Exp / J_r coefficients
 SYMMETRISE_EVERY = 8  # corrections between symmetrisations of P
+REGRESSOR_DEADZONE = 3.0  # x rms of the high-frequency w': below it the lever-arm / delay states see no motion
 
 
 def _cross(a: Sequence[float], b: Sequence[float]) -> Vec:
@@ -185,6 +186,20 @@ def heading(q: Sequence[float], m_b: Sequence[float], up: Sequence[float], e1: S
     return math.atan2(_dot(m_n, e2), _dot(m_n, e1))
 
 
+SG7 = (7.0 / 28.0, -2.0 / 28.0, -7.0 / 28.0, -8.0 / 28.0, -5.0 / 28.0, 2.0 / 28.0, 13.0 / 28.0)  # x 1/dt
+
+
+def smooth_derivative(ws: Sequence[Sequence[float]], dt: float) -> Vec:
+    """Savitzky-Golay derivative (7 samples, quadratic, at the last one, step ``dt``): within 5 % up to
+    1 Hz, 17 % / 6 deg lag at 2 Hz, and 0.1-0.2 of an aliased 13-25 Hz vibration (the 3-point: 1.3-1.5)."""
+    x = y = z = 0.0
+    for c, w in zip(SG7, ws, strict=True):
+        x += c * w[0]
+        y += c * w[1]
+        z += c * w[2]
+    return (x / dt, y / dt, z / dt)
+
+
 def gyro_derivative(hist: Sequence[tuple[float, Sequence[float]]]) -> Vec:
     """Three-point backward derivative at the last of (t, w) samples (non-uniform steps); two: difference."""
     if len(hist) >= 3:
@@ -251,7 +266,10 @@ class ESKF:
         # gyro history for the derivative
         self._hist: list[tuple[float, Vec]] = []
         self._t = 0.0
-        self.wdot: Vec = (0.0, 0.0, 0.0)
+        self.wdot: Vec = (0.0, 0.0, 0.0)  # three-point: the lever-arm compensation and the delay correction
+        self.wdot_lp: Vec = (0.0, 0.0, 0.0)  # smoothed: the regressors of the lever-arm and delay states
+        self._hist7: list[Sequence[float]] = []
+        self.wdot_hf2 = 0.0  # (rad/s^2)^2, EMA of the high-frequency part of w' (1 s)
         self.w_a: Vec = (0.0, 0.0, 0.0)
         self.nu2 = [0.0, 0.0, 0.0]  # EMA of the accel innovation squared, per axis
         self._nu2_init = False
@@ -282,6 +300,21 @@ class ESKF:
         if len(hist) > 3:
             del hist[0]
         self.wdot = gyro_derivative(hist)
+        h7 = self._hist7
+        h7.append(w_m)
+        if len(h7) > 7:
+            del h7[0]
+        # vibration the gyro and the accelerometer share (aliased tones) must not look like a lever arm or a
+        # delay: the states' regressors use a smoothed w', soft-thresholded by the high-frequency part of
+        # the three-point w' (what vibration and noise leak into it): the states learn from real motion only
+        wl = smooth_derivative(h7, dt) if len(h7) == 7 else self.wdot
+        wd3 = self.wdot
+        hx, hy, hz = wd3[0] - wl[0], wd3[1] - wl[1], wd3[2] - wl[2]
+        self.wdot_hf2 += min(1.0, dt / 1.0) * (hx * hx + hy * hy + hz * hz - self.wdot_hf2)
+        nl = math.sqrt(wl[0] * wl[0] + wl[1] * wl[1] + wl[2] * wl[2])
+        thr = REGRESSOR_DEADZONE * math.sqrt(self.wdot_hf2)
+        k = 1.0 - thr / nl if nl > thr else 0.0
+        self.wdot_lp = (k * wl[0], k * wl[1], k * wl[2])
         w, self.w_a = self.propagation_rates(w_m, dt)
         phi = (w[0] * dt, w[1] * dt, w[2] * dt)
         q = quat_mul(self.q, exp_quat(phi))
@@ -294,7 +327,7 @@ class ESKF:
         J = rodrigues(phi, -b, c)
         rows = []
         it = self.i_tau
-        wd = self.wdot
+        wd = self.wdot_lp
         pad = [0.0, 0.0, 0.0] if self.i_r >= 0 else []
         for i in range(3):
             Ji = J[i]
@@ -347,6 +380,8 @@ class ESKF:
             C = ((d - wx * r0, wx * r1 - 2.0 * r0 * wy, wx * r2 - 2.0 * r0 * wz),
                  (wy * r0 - 2.0 * r1 * wx, d - wy * r1, wy * r2 - 2.0 * r1 * wz),
                  (wz * r0 - 2.0 * r2 * wx, wz * r1 - 2.0 * r2 * wy, d - wz * r2))
+            # the states' regressors with the smoothed w' (see predict)
+            p, q, s = self.wdot_lp if self.use_wdot else (0.0, 0.0, 0.0)
             A = ((wx * wx - n2, -s + wx * wy, q + wx * wz), (s + wx * wy, wy * wy - n2, -p + wy * wz),
                  (-q + wx * wz, p + wy * wz, wz * wz - n2))
             lev, tau = self.i_r >= 0, self.i_tau >= 0

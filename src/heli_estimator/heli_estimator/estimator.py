@@ -349,14 +349,20 @@ class AttitudeEstimator:
         self.aligned = True
 
     def _static_prefix(self) -> int:
-        """Length of the window's static start: until a gyro sample leaves the running mean by 5 sigma."""
-        lim = 5.0 * self.config.gyro_std
-        s = np.zeros(3)
-        for k, (_, g, _, _) in enumerate(self._buf):
-            if k >= 10 and np.max(np.abs(np.asarray(g) - s / k)) > lim:
-                return max(k - 2, 0)
-            s += g
-        return len(self._buf)
+        """Length of the window's static start: until the 10-sample mean of the gyro leaves the mean of
+        the first 10 samples by 5 standard errors (their own spread: vibration is not motion), minus 10."""
+        G = np.array([b[1] for b in self._buf])
+        n = len(G)
+        if n < 20:
+            return n
+        sd = np.maximum(G[:10].std(axis=0), self.config.gyro_std)
+        mu = G[:10].mean(axis=0)
+        c = np.cumsum(G, axis=0)
+        m10 = (c[10:] - c[:-10]) / 10.0  # mean of samples k-9..k, k = 10..n-1
+        out = np.any(np.abs(m10 - mu) > 5.0 * sd / math.sqrt(10.0), axis=1)
+        if not np.any(out):
+            return n
+        return max(int(np.argmax(out)) + 10 - 10, 0)
 
     def _start_eskf(self) -> None:
         """ESKF from the alignment window (static start: bias and references), then the rest of the window replayed."""

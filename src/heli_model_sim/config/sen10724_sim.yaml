@@ -28,3 +28,23 @@ noise:
   mag_std: 3.0e-7          # T, HMC5843 datasheet noise floor ~0.4 LSB at 1300 LSB/Ga (~3 mGa)
   gyro_bias_walk: 1.0e-5   # rad/s/sqrt(s), slow bias drift; estimate (datasheet gives no random walk)
   gyro_bias: [0.0, 0.0, 0.0]   # rad/s, initial bias beyond the calibrated one (table 4.4 is in board.gyro.bias)
+
+# vibration: heli_model_sim.sensor.VibrationModel, while the rotor turns (plant_node passes the
+# model's rotor speed, belt_cpx.yaml main_rotor.speed = 230 rad/s = 36.6 Hz, 0 with rotors_on false).
+# Estimates for a small 2-blade heli on the rig (no measurement in the thesis): ~0.2 g rms per
+# axis at the board, as the benchmark family's mid range (bench/estimator_family.py: 0-0.5 g).
+# Read at 50 Hz, 1P aliases to 13.4 Hz and 2P (73.2 Hz) to 23.2 Hz. The board's offset from the
+# pivot is the model's imu_position (belt_cpx.yaml): the model adds w' x r + w x (w x r) to the
+# specific force and the angular part below gives alpha x r here.
+vibration:
+  tones:
+    - order: 1.0                 # 1P: rotor imbalance, rotating in the rotor plane (x, y in quadrature)
+      accel: [3.0, 3.0, 0.5]     # m/s^2 amplitude at the board
+      angular: [10.0, 10.0, 0.0] # rad/s^2 amplitude of the airframe about the pivot (gyro: 0.04 rad/s)
+      rotating: true
+    - order: 2.0                 # 2P: blade passage, mostly vertical
+      accel: [0.3, 0.3, 2.0]     # m/s^2
+  accel_broadband_std: 0.8       # m/s^2 per axis per sample (airframe, motor, gears)
+  gyro_broadband_std: 0.002      # rad/s per axis per sample
+  accel_bandwidth_hz: 50.0       # ADXL345 output filter = ODR/2 (BW_RATE 0x0A default: ODR 100 Hz)
+  gyro_bandwidth_hz: 42.0        # ITG-3200 DLPF_CFG 3 (erratum 14)

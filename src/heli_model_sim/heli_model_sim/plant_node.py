@@ -45,6 +45,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_srvs.srv import Trigger
 
+from heli_model_sim import zdown
 from heli_model_sim.model import MAX_DT, HeliModel
 from heli_model_sim.model_params import load_model_params
 from heli_model_sim.plant import PlantCore
@@ -117,7 +118,8 @@ class PlantNode(Node):
         self.core = PlantCore(model, self.limits, self.period_s, v["initial_rpy"], v["hold_s"], v["initial_command"])
         self.model = model
         board, noise = load_sensor_config(v["sensor_file"] or None)
-        self.sensor = SimulatedSen10724(board, noise, seed=v["seed"], noise_enabled=v["noise_enabled"])
+        self.sensor = SimulatedSen10724(board, noise, seed=v["seed"], noise_enabled=v["noise_enabled"],
+                                        imu_position=zdown.vec(model.params.imu_position))  # rotor vibration: sen10724_sim.yaml
         self.cal = Sen10724Calibration.load_yaml(v["calibration_file"]) if v["calibration_file"] else board
         self.gyro_cov, self.accel_cov, self.mag_cov = si_covariances(noise, self.cal)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -329,7 +331,8 @@ class PlantNode(Node):
         k = self.core.k
         stamp_ns = k * self.period_ns
         rates = m.rates
-        raw = self.sensor.sample(self.period_s, rates, m.specific_force, m.magnetic_field)
+        raw = self.sensor.sample(self.period_s, rates, m.specific_force, m.magnetic_field,
+                                 rotor_speed=m.params.rotor_speed if m.rotors_on else 0.0)
         gyro, accel, mag = self.cal.raw_to_si(raw)
         if k == 0:  # (re)start: /clock = 0 first, so sim-time nodes see the jump back before data stamped 0
             self.pub_clock.publish(self.t_clock.message(0))
