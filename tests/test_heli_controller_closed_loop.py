@@ -1,7 +1,7 @@
 """Closed loop on the plant core (no ROS): the PIDs + driver of pid_node on HeliModel,
 tracking the fig. 4.13 profile (reconstruction, profiles.py). Angles FLU.
 
-Run with -s to see the tables (same as `python -m heli_controller.closed_loop [--tuned]`).
+Run with -s to see the tables (same as `python -m heli_bringup.closed_loop [--tuned]`).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from heli_controller.closed_loop import coupling, simulate, slowest_mode, step_metrics, table
+from heli_bringup.closed_loop import coupling, simulate, slowest_mode, step_metrics, table
 from heli_controller.config import TABLE_4_6, driver_of, load_params, tuned_params
 from heli_controller.profiles import FIG_4_13
 

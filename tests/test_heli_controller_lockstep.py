@@ -1,6 +1,6 @@
 """pid_node in the loop over DDS: plant_node (lockstep, noise off) -> ground_truth -> pid_node
 (remapped as its `attitude`) -> actuator_cmd -> plant_node, fig. 4.13 on sim time, gains
-pid.yaml + pid_tuned.yaml. The node must reproduce the offline closed loop (closed_loop.py)."""
+pid.yaml + pid_tuned.yaml. The node must reproduce the offline closed loop (heli_bringup/closed_loop.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from harness import INSTALL, wait_for
-from heli_controller.closed_loop import Run, coupling, simulate, step_metrics, table
+from heli_bringup.closed_loop import Run, coupling, simulate, step_metrics, table
 from heli_controller.config import tuned_params
 from heli_controller.profiles import FIG_4_13
 from heli_msgs_py import topics

@@ -57,8 +57,6 @@ ROS_PACKAGES = frozenset({
 NOT_IMPORTED: dict[str, dict[str, str]] = {
     "heli_bringup": {
         "heli_interface": "launch_rig and rig.launch.py start interface_node",
-        "heli_model_sim": "launch_rig and rig.launch.py start plant_node",
-        "heli_controller": "launch_rig and rig.launch.py start pid_node",
     },
     "heli_msgs_py": {
         "rmw_fastrtps_cpp": "heli_msgs_py.dds sets RMW_IMPLEMENTATION=rmw_fastrtps_cpp for our processes",
@@ -93,8 +91,6 @@ LAYERS: dict[str, frozenset[str]] = {
 KNOWN_WRONG_DIRECTION: dict[tuple[str, str], str] = {
     # interface_node (backend.type sim) and firmware_emulator build their board from the simulated SEN-10724
     ("heli_interface", "heli_model_sim"): "heli_interface/interface_node.py, firmware_emulator.py; test/test_calibrate.py",
-    # the offline closed loop (plant core + PID) lives in the controller package
-    ("heli_controller", "heli_model_sim"): "heli_controller/closed_loop.py",
 }
 
 DEP_TAGS = ("depend", "build_depend", "build_export_depend", "exec_depend", "test_depend", "buildtool_depend")

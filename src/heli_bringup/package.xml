@@ -8,7 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>heli_msgs_py</exec_depend>
-  <!-- launch_rig starts interface_node, plant_node, cekf_node, pid_node (heli_estimator: review's batch estimate) -->
+  <!-- launch_rig starts interface_node, plant_node, cekf_node, pid_node (heli_estimator: review's batch estimate);
+       closed_loop.py (offline closed loop) imports heli_model_sim and heli_controller -->
   <exec_depend>heli_interface</exec_depend>
   <exec_depend>heli_estimator</exec_depend>
   <exec_depend>heli_model_sim</exec_depend>

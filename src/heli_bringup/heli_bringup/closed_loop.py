@@ -5,9 +5,11 @@ params file); the plant is heli_model_sim.model.HeliModel (fixed RK4 step, FLU a
 Timing as in the lockstep graph: attitude sample k -> command stamped k -> the plant
 integrates [k, k+1] with it (zero-order hold, Ts = 20 ms).
 
-    python -m heli_controller.closed_loop [--tuned | --params FILE ...] [--set roll.p=50.0 ...]
+    python -m heli_bringup.closed_loop [--tuned | --params FILE ...] [--set roll.p=50.0 ...]
 
-prints the per-step table (overshoot, 5 % settling time, steady-state error) of README.md.
+prints the per-step table (overshoot, 5 % settling time, steady-state error) of
+src/heli_controller/README.md. It lives in heli_bringup, the package that may import both
+the plant (heli_model_sim) and the controller (heli_controller).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from heli_controller.config import driver_of, gains_of, load_params, tuned_param
 from heli_controller.driver import drive
 from heli_controller.pid import Pid
 from heli_controller.profiles import FIG_4_13, StepProfile
+from heli_model_sim.model import HeliModel, load_model_params
 from heli_msgs_py.channels import AXES
 
 DEG = math.pi / 180.0
@@ -71,8 +74,6 @@ def simulate(
     model_params: Any = None,
 ) -> Run:
     """Run the PIDs + driver (params dict as pid_node's, default config/pid.yaml) on HeliModel."""
-    from heli_model_sim.model import HeliModel, load_model_params
-
     values = values if values is not None else load_params()
     drv = driver_of(values)
     pids = [Pid(gains_of(values, a, drv)) for a in AXES]
