@@ -8,6 +8,9 @@ and lets the run finish. Then it counts, per recorded topic with a fixed sample 
 the samples missing from the bag (stamp gaps of imu/data_raw, imu/mag, ground_truth,
 attitude, actuator_cmd, pid_state at 50 Hz of sim time) and prints the recorder's own
 loss report (bag sidecar) and the review's verdict. Goal (issue 11): 0 samples lost.
+``--synthetic-rate HZ``: the recorder alone under a source of three 50 Hz-stamped topics at
+HZ each (HZ / 50 = the lockstep speed it stands for), for speeds this machine's graph does
+not reach; lost = samples missing from the bag of the 4 * HZ published per topic.
 """
 
 from __future__ import annotations
@@ -91,6 +94,9 @@ def trial(out: Path, a: argparse.Namespace) -> dict:
         p.wait(120)
     bag = out / "run" / "bag"
     res = {"rc": p.returncode, "stalled": stalled, "gaps": gaps(bag)}
+    for line in log.read_text(errors="replace").splitlines():
+        if line.startswith("[launch_rig] loop speed"):
+            res["speed"] = line.rsplit(":", 1)[1].strip()
     side = bag / "recorder_health.json"
     if side.exists():
         h = json.loads(side.read_text())
@@ -103,8 +109,49 @@ def trial(out: Path, a: argparse.Namespace) -> dict:
     return res
 
 
+def synthetic_trial(out: Path, a: argparse.Namespace) -> dict:
+    """The recorder alone with tests/procs/stream_pub.py publishing imu_raw, attitude and
+    actuator_cmd at ``--synthetic-rate`` Hz each (a lockstep run at rate/50 x real time)."""
+    from heli_msgs_py import dds
+
+    out.mkdir(parents=True, exist_ok=True)
+    env = dds.ros_env(dds.free_domain_id())
+    rec_exe = ROOT / "install" / "heli_bringup" / "lib" / "heli_bringup" / "recorder"
+    bag = out / "bag"
+    n = int(a.synthetic_rate * 4)
+    with open(out / "recorder.log", "wb") as f:
+        rec = subprocess.Popen([str(rec_exe), "--ros-args", "-p", f"output:={bag}"], stdout=f, stderr=subprocess.STDOUT, env=env)
+    with open(out / "source.log", "wb") as f:
+        src = subprocess.Popen([sys.executable, str(ROOT / "tests" / "procs" / "stream_pub.py"), "--n", str(n), "--rate",
+                                str(a.synthetic_rate), "--topics", "imu_raw,attitude,actuator_cmd"], stdout=f, stderr=subprocess.STDOUT,
+                               env=env)
+    from heli_bringup import recorder_health
+
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        h = recorder_health.read(bag) or {}
+        if (h.get("topics", {}).get(PERIODIC[0], {}).get("received") or 0) >= a.synthetic_rate:
+            break
+        time.sleep(0.05)
+    os.kill(rec.pid, signal.SIGSTOP)
+    time.sleep(a.stall)
+    os.kill(rec.pid, signal.SIGCONT)
+    src.wait(120)
+    rec.send_signal(signal.SIGINT)
+    rec.wait(60)
+    g = {t: v for t, v in gaps(bag).items() if t in ("/heli/imu/data_raw", "/heli/attitude", "/heli/actuator_cmd")}
+    from heli_bringup import bagio
+
+    counts = {t: sum(1 for _ in bagio.iter_raw(bag, [t])) for t in g}
+    h = recorder_health.read(bag) or {}
+    return {"rc": rec.returncode, "gaps": {t: g[t] + (n - counts[t] - g[t]) for t in g}, "recorder_lost": h.get("lost_total"),
+            "recorder_level": h.get("level"), "speed": f"{a.synthetic_rate / 50:.0f}x (synthetic)"}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--synthetic-rate", type=float, default=0.0,
+                    help="instead of launch_rig: the recorder alone and a source of 3 topics at this rate (Hz; 750 = 15x)")
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--stall", type=float, default=1.0, help="wall s the recorder is stopped")
     ap.add_argument("--at", type=float, default=10.0, help="sim s at which the stall starts")
@@ -114,11 +161,11 @@ def main() -> int:
     base = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_recorder_stall_"))
     lost = []
     for i in range(a.trials):
-        r = trial(base / f"trial{i}", a)
+        r = synthetic_trial(base / f"trial{i}", a) if a.synthetic_rate > 0 else trial(base / f"trial{i}", a)
         n = sum(r["gaps"].values())
         lost.append(n)
-        print(f"trial {i}: rc {r['rc']}, samples lost {n} {r['gaps']}, recorder reported lost {r.get('recorder_lost')} "
-              f"({r.get('recorder_level')}), review {r.get('review')}", flush=True)
+        print(f"trial {i}: rc {r['rc']}, loop {r.get('speed')}, samples lost {n} {r['gaps']}, recorder reported lost "
+              f"{r.get('recorder_lost')} ({r.get('recorder_level')}), review {r.get('review')}", flush=True)
     print(f"\n=== bench_recorder_stall: {a.trials} trials, {a.stall} s stall ===")
     print(f"samples lost per trial (all periodic topics): {lost}   (goal 0) -> {'OK' if not any(lost) else 'LOSS'}")
     print(f"runs in {base}")

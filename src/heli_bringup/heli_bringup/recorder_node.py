@@ -166,6 +166,7 @@ class RecorderNode(Node):
         self.sidecar = H.Sidecar(out)
         self.sidecar.write(self.health.as_dict())
         self.exit_code = 0
+        self._events_reported: Counter = Counter()  # event counts at the last /diagnostics
         self.get_logger().info(f"recording to {out}")
         self._subs: dict[str, _Sub] = {}
         self._pinned: dict[str, str] = {}  # topic -> the one type it is recorded as
@@ -384,9 +385,12 @@ class RecorderNode(Node):
         total = sum(self.bag.counts.values())
         problems = self.health.problems()
         level = max((lv for lv, _ in problems), default=H.OK)
-        if level == H.OK and (self.events or total == 0):
+        fresh = [k for k, v in self.events.items() if v > self._events_reported.get(k, 0)]  # events in this period
+        self._events_reported = Counter(self.events)
+        if level == H.OK and (fresh or total == 0):
             level = H.WARN
-        message = problems[0][1] if problems else ("waiting for messages" if total == 0 else "recording")
+        message = (problems[0][1] if problems else "waiting for messages" if total == 0
+                   else f"recording; {', '.join(fresh)}: {self.events.last_reason.get(fresh[0], '')}" if fresh else "recording")
         values: dict[str, object] = {"bag": str(self.bag.path), "messages": total, "topics": len(self.bag.counts),
                                      "samples lost": self.health.lost_total, "flushed": sum(self.bag.flushed_counts.values())}
         values.update({f"count {k}": v for k, v in sorted(self.bag.counts.items())})
