@@ -63,8 +63,10 @@ def test_full_disk_stops_the_whole_run_with_a_clear_error(procs, tmp_path):
     wait_for(lambda: not lr.alive(), 300.0, "launch_rig to stop", poll=0.2)
     log = lr.log()
     assert lr.popen.returncode == 1, log[-4000:]
-    assert f"node recorder (heli_bringup/recorder) died with exit code {EXIT_WRITE_FAILED}" in log
-    assert "file size limit reached (EFBIG: File too large)" in log and "Traceback" not in log
+    # the launcher names the recorder and the cause (from its ERROR status or its exit), one line
+    [failed] = [x for x in log.splitlines() if x.startswith("[launch_rig] FAILED:")]
+    assert "recorder" in failed and "file size limit reached (EFBIG: File too large)" in failed, failed
+    assert f"exit code {EXIT_WRITE_FAILED}" in log and "Traceback" not in log
     assert "[review] FAIL  bag closed by the recorder: recorder: file size limit reached" in log
     assert "[review] FAIL  run covers its planned duration: run cut short" in log
     for f in (out / "logs").iterdir():
