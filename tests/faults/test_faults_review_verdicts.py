@@ -42,18 +42,19 @@ def _diag(st: int, name: str, level: int, message: str):
 
 
 def write_run(bag, seconds: float, nan_at: float | None = None, errors: tuple = (), planned: float = 0.0,
-              lost: int = 0, closed: bool = True):
+              lost: int = 0, closed: bool = True, stamp0: int = 0, cmd_until: float | None = None):
     """A run of ``seconds`` s (imu, commands answering each sample 1 ms later, attitude, one
     OK /diagnostics per s), with the recorder's health record. ``errors``: (t, name, message)
-    ERROR statuses; ``nan_at``: attitude and command non-finite from that time on."""
+    ERROR statuses; ``nan_at``: attitude and command non-finite from that time on; ``stamp0``:
+    first stamp (WALL0: a hardware run on the wall clock); ``cmd_until``: commands stop then."""
     bw = bagio.BagWriter(bag, sync=False, reserve_bytes=0)
     for t, ty in TYPES.items():
         bw.add_topic(t, ty, [bagio.QosSpec()])
     z9 = np.zeros(9)
     n = round(seconds * 50) + 1
     for k in range(n):
-        st, wall = k * DT, WALL0 + k * DT
-        bad = nan_at is not None and st >= nan_at * NS
+        st, wall = stamp0 + k * DT, WALL0 + k * DT
+        bad = nan_at is not None and k * DT >= nan_at * NS
         imu = Ty["sensor_msgs/msg/Imu"](header=_hdr(st), orientation=_quat(1, 0, 0, 0), orientation_covariance=z9,
                                         angular_velocity=_v3(0, 0, 0), angular_velocity_covariance=z9,
                                         linear_acceleration=_v3(0, 0, 9.81), linear_acceleration_covariance=z9)
@@ -63,11 +64,12 @@ def write_run(bag, seconds: float, nan_at: float | None = None, errors: tuple = 
         u = [math.inf if bad else 0.018315, 0.0, 0.0, 0.0]
         cmd = Ty["sensor_msgs/msg/JointState"](header=_hdr(st), name=list(ACTUATOR_CHANNELS), position=np.array(u),
                                                velocity=np.zeros(0), effort=np.zeros(0))
-        bw.write("/heli/actuator_cmd", wall + 1_000_000, bagio.serialize(cmd, TYPES["/heli/actuator_cmd"]))
+        if cmd_until is None or k * DT < cmd_until * NS:
+            bw.write("/heli/actuator_cmd", wall + 1_000_000, bagio.serialize(cmd, TYPES["/heli/actuator_cmd"]))
         if k % 50 == 25:
             bw.write("/diagnostics", wall + 2_000_000, bagio.serialize(_diag(st, "pid: controller", 0, "running"), TYPES["/diagnostics"]))
         for t_err, name, msg in errors:
-            if st == round(t_err * 50) * DT:
+            if k == round(t_err * 50):
                 bw.write("/diagnostics", wall + 3_000_000, bagio.serialize(_diag(st, name, 2, msg), TYPES["/diagnostics"]))
     bw.close()
     h = H.Health(single_writer={"/heli/imu/data_raw"})
@@ -140,6 +142,29 @@ def test_node_error_after_the_last_sample_is_not_a_failure(tmp_path):
                                                              "message": "no samples", "values": {}}]))
     res = review.analyse(run)
     assert res["integrity"]["diagnostics_errors"] == []
+
+
+def test_hardware_run_end_controller_stopped_first_then_failsafe_passes(tmp_path):
+    """launch_rig --hardware stops the controller first at the planned end; the interface samples
+    on and latches its fail-safe by design: neither the unanswered tail nor that ERROR fail the run."""
+    res = run_review(tmp_path, seconds=12.0, planned=10.0, stamp0=WALL0, cmd_until=10.0,
+                     errors=((10.2, "interface: fail-safe", "FAIL-SAFE latched: no valid command for 100 ms"),))
+    assert res["integrity"]["clock"] == "wall"
+    assert res["loop"]["unanswered_samples"] == 0 and res["loop"]["command_tail_s"] == pytest.approx(2.0, abs=0.03)
+    assert all(res["checks"].values()), res["failures"]
+
+
+def test_hardware_controller_stopping_early_fails(tmp_path):
+    res = run_review(tmp_path, seconds=12.0, planned=10.0, stamp0=WALL0, cmd_until=6.0,
+                     errors=((6.2, "interface: fail-safe", "FAIL-SAFE latched: no valid command for 100 ms"),))
+    assert res["checks"]["controller answered to the end"] is False
+    assert res["reasons"]["controller answered to the end"].startswith("last command 6.0 s after the first sample")
+
+
+def test_sim_controller_stopping_early_fails(tmp_path):
+    res = run_review(tmp_path, seconds=10.0, planned=10.0, cmd_until=7.0)
+    assert res["checks"]["controller answered to the end"] is False
+    assert res["reasons"]["controller answered to the end"].startswith("last command 3.0")
 
 
 def test_unreadable_bag_fails_without_a_traceback(tmp_path, capsys):

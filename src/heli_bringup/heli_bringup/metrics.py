@@ -173,13 +173,25 @@ def stamp_gaps(stamps: np.ndarray, period: float) -> int:
 
 
 def unanswered(sample_stamps: np.ndarray, cmd_stamps: np.ndarray) -> int:
-    """Samples (after the first answered one, excluding the last) with no command stamped with them."""
+    """Samples while the controller ran (from the first to the last sample it answered) with no
+    command stamped with them. Samples before it started and after it stopped are the loop's
+    ends, not misses: :func:`command_tail` measures the end."""
     s = np.unique(np.asarray(sample_stamps, dtype=np.int64))
     c = np.unique(np.asarray(cmd_stamps, dtype=np.int64))
     if c.size == 0 or s.size < 2:
         return 0
-    s = s[(s >= c[0]) & (s < s[-1])]
+    s = s[(s >= c[0]) & (s <= c[-1])]
     return int(np.sum(~np.isin(s, c)))
+
+
+def command_tail(sample_stamps: np.ndarray, cmd_stamps: np.ndarray) -> float:
+    """Time (s) from the last command's stamp to the last sample's: how long the source kept
+    sampling after the controller's last answer (0 when it answered the last sample)."""
+    s = np.asarray(sample_stamps, dtype=np.int64)
+    c = np.asarray(cmd_stamps, dtype=np.int64)
+    if s.size == 0 or c.size == 0:
+        return 0.0
+    return max(float(s.max() - c.max()) * 1e-9, 0.0)
 
 
 def late_commands(cmd_stamps: np.ndarray, cmd_log: np.ndarray, sample_stamps: np.ndarray, sample_log: np.ndarray) -> int:

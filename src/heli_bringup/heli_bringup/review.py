@@ -275,6 +275,7 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
                               "max": float(lat.max()) if lat.size else None}
         loop["late_commands"] = M.late_commands(cst, cl, sst, sl)
         loop["unanswered_samples"] = M.unanswered(sst, cst)
+        loop["command_tail_s"] = M.command_tail(sst, cst)
     if imu and len(imu):
         loop["sample_gaps"] = M.stamp_gaps(imu.arrays()[0], 1e9 / rate_hz)
     loop["reported_misses"] = reported_misses(run)
@@ -319,7 +320,15 @@ def integrity(run: Run, rate_hz: float = 50.0, planned_s: float | None = None) -
         out["duplicate_samples"] = 0
         t0, t1 = 0, -1
     # node ERRORs while samples flowed (before the first sample nodes wait, after the last
-    # the plant has stopped: a node then reporting its inputs gone is telling the truth)
+    # the plant has stopped: a node then reporting its inputs gone is telling the truth). On
+    # hardware (wall clock) the launcher stops the controller first at the planned end, and the
+    # interface then latches its fail-safe by design while it still samples: the loop's window
+    # ends at the last command there, and "controller answered to the end" checks that the last
+    # command came at the planned end (a controller that died early fails that check).
+    cmd = run.series.get(A(T.ACTUATOR_CMD))
+    if out["clock"] == "wall" and cmd and len(cmd) and t1 >= t0:
+        t1 = min(t1, int(max(cmd.log)))
+        out["answered_until_s"] = (t1 - t0) * 1e-9
     errs: dict[str, dict[str, Any]] = {}
     for log_ns, statuses in run.diagnostics:
         if not t0 <= log_ns <= t1:
@@ -335,6 +344,8 @@ def integrity(run: Run, rate_hz: float = 50.0, planned_s: float | None = None) -
 
 
 ERROR_LEVEL = 2  # diagnostic_msgs/DiagnosticStatus.ERROR (STALE = 3 counts too)
+HW_START_S = 1.0  # hardware: s of the planned run the bag may lack at the start (the recorder's discovery)
+TAIL_SAMPLES = 5  # simulation: samples after the controller's last answer still counted as the run's end
 
 
 def duration_tolerance(planned_s: float, clock: str, rate_hz: float) -> float:
@@ -536,6 +547,18 @@ def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float, rate_hz:
         check("zero missed samples", lp["missed_samples"] == 0,
               f"{lp['missed_samples']} missed: {lp.get('sample_gaps', 0)} stamp gaps, {lp.get('unanswered_samples', 0)} unanswered, "
               f"{lp.get('late_commands', 0)} late commands")
+        if ig.get("clock") == "wall" and ig.get("planned_s") and "answered_until_s" in ig:
+            # hardware: the launcher stops the controller first, --duration after the interface
+            # started publishing; the recorder may have missed the first samples (discovery)
+            need = ig["planned_s"] - HW_START_S
+            check("controller answered to the end", ig["answered_until_s"] >= need,
+                  f"last command {ig['answered_until_s']:.1f} s after the first sample (at least {need:.1f} s)")
+        if ig.get("clock") == "sim" and "command_tail_s" in lp:
+            # simulation: the plant stops at the scenario's end, so the controller answers up to
+            # the last samples; a controller that stopped early leaves samples unanswered at the end
+            tail_max = TAIL_SAMPLES / rate_hz
+            check("controller answered to the end", lp["command_tail_s"] <= tail_max + 1e-9,
+                  f"last command {lp['command_tail_s']:.2f} s before the last sample (at most {tail_max:.2f} s)")
     for name, ok in out.items():
         if not ok and name not in why:
             why[name] = "criterion not met (see the tables)"
