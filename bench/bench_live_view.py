@@ -48,7 +48,9 @@ def free_port() -> int:
 
 def one_run(variant: str, a: argparse.Namespace, out: Path) -> dict:
     """One launch_rig run of ``variant``; its figures."""
-    argv = [str(LAUNCH), "--duration", str(a.duration), "--out", str(out)]
+    # a node's ERROR (e.g. a stale attitude on a loaded machine) is reported, not a reason to stop:
+    # every variant runs its whole duration, so the counts compare
+    argv = [str(LAUNCH), "--duration", str(a.duration), "--out", str(out), "--on-error", "report"]
     if a.realtime:
         argv.append("--realtime")
     client = None
@@ -78,8 +80,11 @@ def one_run(variant: str, a: argparse.Namespace, out: Path) -> dict:
         res["latency_p99_ms"] = lp.get("latency_ms", {}).get("p99")
     cpu = re.search(r"CPU s per node: (.*)", p.stdout)
     res["cpu_s"] = cpu.group(1) if cpu else ""
+    ran = re.search(r"ran ([\d.]+) s of sim time", p.stdout)
+    res["sim_s"] = float(ran.group(1)) if ran else float("nan")
     if p.returncode != 0:
-        sys.stderr.write(p.stdout[-3000:] + p.stderr[-3000:])
+        fails = [ln for ln in p.stdout.splitlines() if ln.startswith("[review] FAIL") or "FAILED" in ln]
+        sys.stderr.write("\n".join(fails[-6:]) + "\n" + p.stderr[-2000:])
     return res
 
 
@@ -99,7 +104,8 @@ def main() -> int:
             r = one_run(v, a, base / f"{v}_{i}")
             runs.append(r)
             extra = f", client got {r.get('client_messages')} messages" if "client_messages" in r else ""
-            print(f"[bench_live_view] round {i} {v:12s}: loop {r['loop_speed']:.2f}x, missed {r.get('missed_samples')}, "
+            print(f"[bench_live_view] round {i} {v:12s}: {r['sim_s']:.1f} s sim, loop {r['loop_speed']:.2f}x, "
+                  f"missed {r.get('missed_samples')}, "
                   f"latency p99 {r.get('latency_p99_ms')} ms, rc {r['rc']}{extra}; CPU s {r['cpu_s']}", flush=True)
     mode = "real time" if a.realtime else "lockstep"
     print(f"\n=== bench_live_view: {mode}, {a.duration:g} s sim per run, {a.repeat} round(s) ===")
@@ -112,7 +118,9 @@ def main() -> int:
         missed = [r.get("missed_samples") for r in rs]
         print(f"{v:12s}: loop speed median {sp:.2f}x{rel}; per run {[round(r['loop_speed'], 2) for r in rs]}; "
               f"missed samples {missed}; latency p99 ms {[r.get('latency_p99_ms') for r in rs]}")
-    return 0 if all(r["rc"] == 0 for r in runs) else 1
+    # launch_rig exits 1 when the review fails a check (e.g. late commands on a loaded machine): the
+    # figures are still printed; a run that did not cover its duration is the bench's failure
+    return 0 if all(r["sim_s"] >= a.duration - 0.1 for r in runs) else 1
 
 
 if __name__ == "__main__":

@@ -485,6 +485,7 @@ class LiveViewNode(Node):
         log.setLevel(logging.INFO)
         log.propagate = False
         foxglove.set_log_level("INFO")
+        self._wake = self.create_guard_condition(self._apply_interest)  # before the server: a client may subscribe at once
         self.rpc = RpcBridge({self.get_fully_qualified_name()}, self.values, self.events, self.lock)
         try:
             self.server = foxglove.start_server(
@@ -499,7 +500,6 @@ class LiveViewNode(Node):
         self.url = f"ws://{self.values['host']}:{self.server.port}"
         self.get_logger().info(f"serving {self.url} (Foxglove: Open connection -> Foxglove WebSocket -> {self.url})")
         print(f"[live_view] serving {self.url}", flush=True)
-        self._wake = self.create_guard_condition(self._apply_interest)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, T.DIAGNOSTICS, PUBLISHER_QOS)
         self.create_timer(self.values["discovery_period"], self._discover, clock=steady)
