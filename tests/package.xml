@@ -7,13 +7,15 @@
   <maintainer email="heli-rig@example.com">heli rig developers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- the packages under test (their executables run as processes) -->
+  <!-- every package of the workspace: their executables run as processes, test_workspace checks
+       each install; colcon then runs these tests last, alone -->
   <test_depend>heli_msgs_py</test_depend>
   <test_depend>heli_interface</test_depend>
   <test_depend>heli_estimator</test_depend>
   <test_depend>heli_model_sim</test_depend>
   <test_depend>heli_controller</test_depend>
   <test_depend>heli_bringup</test_depend>
+  <test_depend>heli_sysid</test_depend>
 
   <test_depend>rclpy</test_depend>
   <test_depend>rmw_fastrtps_cpp</test_depend>

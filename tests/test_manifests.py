@@ -67,6 +67,7 @@ NOT_IMPORTED: dict[str, dict[str, str]] = {
         "heli_model_sim": "the tests run plant_node as a process",
         "heli_controller": "the tests run pid_node as a process",
         "rmw_fastrtps_cpp": "conftest.py sets RMW_IMPLEMENTATION=rmw_fastrtps_cpp",
+        "heli_sysid": "test_workspace checks its install layout and executables",
     },
 }
 
@@ -226,6 +227,14 @@ def test_test_only_imports_are_not_run_dependencies(pkg: Package):
     run_used = set(_used(pkg, pkg.run_files)) | set(NOT_IMPORTED.get(pkg.name, {}))
     test_only = sorted((pkg.run_keys - run_used) & set(_used(pkg, pkg.test_files)))
     assert not test_only, f"{pkg.name}: {test_only} are imported by tests only: <test_depend>, not <exec_depend>"
+
+
+def test_system_tests_depend_on_every_package():
+    """test_workspace checks every package's install, and colcon orders by dependencies: the
+    system tests (the node tests, CPU hungry) run after every package's own tests, alone."""
+    tests_pkg = next(p for p in PACKAGES if p.name == TESTS_PKG)
+    missing = sorted({p.name for p in PACKAGES} - {TESTS_PKG} - tests_pkg.test_keys)
+    assert not missing, f"tests/package.xml: add <test_depend> for {missing}"
 
 
 def test_workspace_imports_point_downwards():
