@@ -54,6 +54,7 @@ from heli_msgs_py.background import BackgroundNode
 from heli_msgs_py.executor import parent_env
 
 PKG = "heli_bringup"
+ERROR_EXIT_GRACE_S = 1.0  # wall s after a node's ERROR to see whether a node exits too (both are named)
 
 
 # ----------------------------------------------------------------------------- environment
@@ -589,7 +590,11 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
             if err in reported:
                 continue
             if a.on_error == "stop":
-                return err
+                # a node that reports ERROR and then exits (the recorder on a full disk): name both
+                t_err = time.monotonic()
+                while not (dead := _dead(running)) and time.monotonic() - t_err < ERROR_EXIT_GRACE_S:
+                    time.sleep(0.02)
+                return f"{err}; {dead}" if dead else err
             reported.append(err)
             print(f"[launch_rig] {err} (--on-error report: the run goes on, and fails)", flush=True)
         if a.hardware:
