@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import os
 import threading
 import time
 from collections.abc import Callable, Coroutine
@@ -79,6 +80,8 @@ SPECS = [
     P.Param("rpc_timeout", 2.0, "wall s to wait for a node's parameter or Trigger service", P.in_range(0.1, 30.0)),
     P.Param("rpc_rate", 20.0, "parameter/service requests per wall s from clients, on average (more are refused)",
             P.in_range(1.0, 1000.0), read_only=True),
+    P.Param("nice", 10, "scheduling niceness of every thread of the bridge (0 = the loop's own; higher = the loop's "
+            "processes get the CPU first)", P.in_range(0, 19), read_only=True),
     P.Param("message_backlog", 1024, "messages buffered per client (oldest dropped when full)", P.in_range(16, 100000),
             read_only=True),
 ]
@@ -136,6 +139,16 @@ def fox_parameter(full: str, t: int, v: Any) -> Parameter:
         return Parameter(full, value=bytes(v), type=ParameterType.ByteArray)
     value, hint = C.to_foxglove(t, v)
     return Parameter(full, value=value, type=_HINTS.get(hint) if hint else None)
+
+
+def lower_priority(nice: int) -> int:
+    """Set the niceness of every thread of this process (DDS, rclpy) to ``nice``; threads made
+    later (the rpc side, the WebSocket server's) inherit it. On a machine whose cores the loop
+    needs, the bridge then runs in the loop's idle time. Returns the niceness in force."""
+    for tid in os.listdir("/proc/self/task"):
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, int(tid), max(nice, os.getpriority(os.PRIO_PROCESS, int(tid))))
+    return os.getpriority(os.PRIO_PROCESS, 0)
 
 
 class RpcError(RuntimeError):
@@ -456,6 +469,7 @@ class LiveViewNode(Node):
         self.lock = threading.Lock()
         self.values = P.declare(self, SPECS)
         self.spin_batch_s = float(self.values["batch_period"])
+        self.nice = lower_priority(int(self.values["nice"]))
         self.geometry = self._geometry()
         self.ctx = foxglove.Context()
         self.channels: dict[str, tuple[C.ChannelSpec, Channel]] = {}
@@ -644,7 +658,7 @@ class LiveViewNode(Node):
         self._bad_seen = sum(bad.values())
         level = diag.WARN if recent > 0 else diag.OK
         message = f"serving {self.url}, {clients} client(s)" + (f", {recent} bad client request(s) in the last period" if recent else "")
-        values: dict[str, object] = {"url": self.url, "clients": clients, "channels": len(self.channels) + 2,
+        values: dict[str, object] = {"url": self.url, "clients": clients, "nice": self.nice, "channels": len(self.channels) + 2,
                                      "subscribed_topics": len(self.subs), "watched": " ".join(watched),
                                      "messages_forwarded": self.forwarded, "scene_updates": self.scene_updates,
                                      "rpc_calls": self.rpc.calls, "parameter_nodes": " ".join(self.rpc.nodes()),
