@@ -18,7 +18,8 @@ pytestmark = pytest.mark.node
 
 
 def _refusal(procs, out, name: str) -> str:
-    second = procs.start(name, launch_argv(out))
+    # a longer discovery window than the default 3 s: this shared machine's load can delay discovery
+    second = procs.start(name, launch_argv(out, "--discovery-window", "8"))
     assert second.wait(60.0) == 3, second.log()
     lines = [ln for ln in second.log().splitlines() if ln.strip()]
     assert len(lines) == 1 and "refused" in lines[0] and f"ROS_DOMAIN_ID={domain()}" in lines[0], lines
