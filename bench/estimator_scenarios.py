@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_model_sim.sensor import SensorNoise, SimulatedSen10724
 from heli_msgs_py import quaternion as quat
 from heli_msgs_py.sen10724 import Sen10724Calibration
+from heli_msgs_py.sen10724_sim import SensorNoise, SimulatedSen10724
 from heli_msgs_py.units import DEG, G0
 
 DT = 0.02  # 50 Hz (thesis)

@@ -20,11 +20,11 @@ from std_srvs.srv import Trigger
 from harness import executable, ros_env, wait_for
 from heli_interface import actuators as act
 from heli_interface import calibrate as cb
-from heli_model_sim.sensor import SimulatedSen10724
 from heli_msgs_py import actuator_limits, topics
 from heli_msgs_py.convert import command_msg, imu_to_numpy, mag_to_numpy
 from heli_msgs_py.diagnostics import values_of
 from heli_msgs_py.sen10724 import RAW_FIELDS, Sen10724Calibration
+from heli_msgs_py.sen10724_sim import SimulatedSen10724
 from heli_msgs_py.units import G0
 
 pytestmark = pytest.mark.node

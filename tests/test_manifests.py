@@ -7,8 +7,8 @@ Pure Python (no ROS): parses each manifest and the AST of each package's Python 
   every import is a ``depend``, ``exec_depend`` or ``test_depend``;
 - a declared library key that no file imports fails too, unless :data:`NOT_IMPORTED` says why
   it is needed (run time, not an import);
-- workspace packages import each other only downwards (:data:`LAYERS`); today's exceptions are
-  listed in :data:`KNOWN_WRONG_DIRECTION`, which must shrink as they are fixed.
+- workspace packages import each other only downwards (:data:`LAYERS`), with no exception
+  (issue 12 moved the simulated board to heli_msgs_py and the offline closed loop to heli_bringup).
 setup.py (setuptools: implied by build_type ament_python) and bench/ scripts (not installed,
 run by hand) are not checked.
 """
@@ -85,13 +85,6 @@ LAYERS: dict[str, frozenset[str]] = {
     "heli_sysid": frozenset({"heli_msgs_py", "heli_interface", "heli_estimator", "heli_model_sim", "heli_controller", "heli_bringup"}),
     TESTS_PKG: frozenset({"heli_msgs_py", "heli_interface", "heli_estimator", "heli_model_sim", "heli_controller", "heli_bringup",
                           "heli_sysid"}),
-}
-
-# Known wrong-direction imports (issue 12): declared honestly in package.xml for now. Moving the
-# simulated board and the offline closed-loop tool empties this list; a stale entry fails.
-KNOWN_WRONG_DIRECTION: dict[tuple[str, str], str] = {
-    # interface_node (backend.type sim) and firmware_emulator build their board from the simulated SEN-10724
-    ("heli_interface", "heli_model_sim"): "heli_interface/interface_node.py, firmware_emulator.py; test/test_calibrate.py",
 }
 
 DEP_TAGS = ("depend", "build_depend", "build_export_depend", "exec_depend", "test_depend", "buildtool_depend")
@@ -241,17 +234,18 @@ def test_workspace_imports_point_downwards():
     wrong: dict[tuple[str, str], list[str]] = {}
     for p in PACKAGES:
         for key, files in _used(p, p.run_files + p.test_files).items():
-            if key in WORKSPACE and key not in LAYERS[p.name] and (p.name, key) not in KNOWN_WRONG_DIRECTION:
+            if key in WORKSPACE and key not in LAYERS[p.name]:
                 wrong[(p.name, key)] = sorted(files)
     assert not wrong, f"imports against the package layering (LAYERS): {wrong}"
 
 
-def test_known_wrong_direction_list_is_not_stale():
-    """Once an import is moved the right way, its allow-list entry must go."""
-    by_name = {p.name: p for p in PACKAGES}
-    for pkg, dep in KNOWN_WRONG_DIRECTION:
-        p = by_name[pkg]
-        assert dep in _used(p, p.run_files + p.test_files), f"{pkg} no longer imports {dep}: remove it from KNOWN_WRONG_DIRECTION"
+def test_declared_workspace_dependencies_point_downwards():
+    """package.xml too: no package declares a workspace package above or beside it (e.g.
+    heli_interface or heli_controller on heli_model_sim), whatever the reason."""
+    wrong = {p.name: sorted(k for t in DEP_TAGS for k in p.deps[t] if k in WORKSPACE and k not in LAYERS[p.name])
+             for p in PACKAGES}
+    wrong = {k: v for k, v in wrong.items() if v}
+    assert not wrong, f"package.xml dependencies against the package layering (LAYERS): {wrong}"
 
 
 def test_import_scan_sees_lazy_and_nested_imports(tmp_path):

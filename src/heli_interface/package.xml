@@ -8,8 +8,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>heli_msgs_py</exec_depend>
-  <!-- wrong direction, to be moved (issue 12): interface_node's sim backend and firmware_emulator use heli_model_sim.sensor -->
-  <exec_depend>heli_model_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

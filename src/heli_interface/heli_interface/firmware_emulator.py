@@ -4,7 +4,7 @@
 (os.openpty), symlinks its slave to PATH and, while a host has the port open (like an
 Arduino that resets and boots when its USB port is opened: ``--boot-delay``), streams
 table 3.1 lines at ``--rate`` from a known trajectory (:mod:`heli_interface.trajectory`)
-through :class:`heli_model_sim.sensor.SimulatedSen10724` with the board calibration
+through :class:`heli_msgs_py.sen10724_sim.SimulatedSen10724` with the board calibration
 ``--board-cal`` (the board's "true" imperfections). Received table 3.2 command lines are
 validated and logged (``--log-commands``), with counts printed every second.
 
@@ -104,7 +104,7 @@ class Emulator:
     """Streams samples, receives commands, counts everything."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        from heli_model_sim.sensor import SensorNoise, SimulatedSen10724
+        from heli_msgs_py.sen10724_sim import SensorNoise, SimulatedSen10724
 
         self.args = args
         board = Sen10724Calibration.load_yaml(args.board_cal) if args.board_cal else Sen10724Calibration()

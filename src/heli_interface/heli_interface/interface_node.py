@@ -275,7 +275,7 @@ class InterfaceNode(Node):
         if bus_name == "fake":
             from heli_interface.i2c_fake import FakeSMBus
             from heli_interface.trajectory import Trajectory
-            from heli_model_sim.sensor import SimulatedSen10724
+            from heli_msgs_py.sen10724_sim import SimulatedSen10724
 
             sensor = SimulatedSen10724(self.cal, noise_enabled=False)
             traj = Trajectory()

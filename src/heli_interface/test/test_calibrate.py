@@ -5,8 +5,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from heli_interface import calibrate as cb
-from heli_model_sim.sensor import SimulatedSen10724
 from heli_msgs_py.sen10724 import MAG_SI_PER_COUNT, Sen10724Calibration, SensorCalibration
+from heli_msgs_py.sen10724_sim import SimulatedSen10724
 from heli_msgs_py.units import DEG, G0
 
 FIELD = np.array([1.9e-5, 0.0, -1.4e-5])  # T, |B| = 23.6 uT

@@ -1,5 +1,6 @@
 # Simulated SparkFun SEN-10724 (ADXL345 + ITG-3200 + HMC5843) used by plant_node.
-# Loaded by heli_model_sim.sensor.load_sensor_config (NOT a ROS params file).
+# Loaded by heli_msgs_py.sen10724_sim.load_sensor_config (NOT a ROS params file); plant_node's
+# default (sensor_file ''), heli_model_sim.model_params.default_sensor_file().
 #
 # board: the simulated board's TRUE imperfections, in the form read by
 #   heli_msgs_py.sen10724.Sen10724Calibration.from_dict (v_body = axis_map @ M @ (raw - bias)).
@@ -21,7 +22,7 @@ board:
              -0.0193070, -0.0228394, 0.992902]   # soft iron M_s, thesis eq. 4.3 (x datasheet 1300 LSB/Ga)
     axis_map: ["x", "y", "z"]
 
-# noise: heli_model_sim.sensor.SensorNoise (1-sigma per sample, SI)
+# noise: heli_msgs_py.sen10724_sim.SensorNoise (1-sigma per sample, SI)
 noise:
   accel_std: 0.04          # m/s^2, ADXL345 datasheet ~1 LSB rms at 256 LSB/g (3.9 mg) and 50 Hz
   gyro_std: 0.0066         # rad/s, ITG-3200 datasheet total rms noise 0.38 deg/s
@@ -29,7 +30,7 @@ noise:
   gyro_bias_walk: 1.0e-5   # rad/s/sqrt(s), slow bias drift; estimate (datasheet gives no random walk)
   gyro_bias: [0.0, 0.0, 0.0]   # rad/s, initial bias beyond the calibrated one (table 4.4 is in board.gyro.bias)
 
-# vibration: heli_model_sim.sensor.VibrationModel, while the rotor turns (plant_node passes the
+# vibration: heli_msgs_py.sen10724_sim.VibrationModel, while the rotor turns (plant_node passes the
 # model's rotor speed, belt_cpx.yaml main_rotor.speed = 230 rad/s = 36.6 Hz, 0 with rotors_on false).
 # Estimates for a small 2-blade heli on the rig (no measurement in the thesis): ~0.2 g rms per
 # axis at the board, as the benchmark family's mid range (bench/estimator_family.py: 0-0.5 g).

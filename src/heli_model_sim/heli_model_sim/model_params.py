@@ -202,6 +202,12 @@ def default_config_file(name: str) -> Path:
     return default_model_file().parent / name
 
 
+def default_sensor_file() -> Path:
+    """share/heli_model_sim/config/sen10724_sim.yaml: the simulated board's truth, noise and
+    vibration (read with heli_msgs_py.sen10724_sim.load_sensor_config)."""
+    return default_config_file("sen10724_sim.yaml")
+
+
 def load_model_params(path: str | os.PathLike | None = None) -> ModelParams:
     """Load the model parameters (default: the Belt CPX file of this package)."""
     import yaml

@@ -1,7 +1,7 @@
 """plant_node: the helicopter-on-gimbal plant, simulated SEN-10724 and the sim-time /clock.
 
 Thin ROS shell around :class:`heli_model_sim.plant.PlantCore` (HeliModel + actuator
-saturation + the non-finite guard) and :class:`heli_model_sim.sensor.SimulatedSen10724`
+saturation + the non-finite guard) and :class:`heli_msgs_py.sen10724_sim.SimulatedSen10724`
 (docs/INTERFACES.md, DESIGN.md Time and "Health, stamps and fail-safe").
 
 Per sample k (stamp t_k = k * sample_period, sim time starts at 0) it publishes, in this
@@ -47,14 +47,14 @@ from std_srvs.srv import Trigger
 
 from heli_model_sim import zdown
 from heli_model_sim.model import MAX_DT, HeliModel
-from heli_model_sim.model_params import load_model_params
+from heli_model_sim.model_params import default_sensor_file, load_model_params
 from heli_model_sim.plant import PlantCore
-from heli_model_sim.sensor import SimulatedSen10724, load_sensor_config, si_covariances
 from heli_msgs_py import actuator_limits, cdr, convert, diagnostics, executor, frames, topics
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, ROTOR_STATE_NAMES
 from heli_msgs_py.params import Param, declare, in_range, length, one_of, text
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import Sen10724Calibration
+from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config, si_covariances
 from heli_msgs_py.timeutil import NS_PER_S
 
 HOVER = 0.018315  # thesis 4.5.2
@@ -117,7 +117,7 @@ class PlantNode(Node):
         self.period_s = self.period_ns / NS_PER_S
         self.core = PlantCore(model, self.limits, self.period_s, v["initial_rpy"], v["hold_s"], v["initial_command"])
         self.model = model
-        board, noise = load_sensor_config(v["sensor_file"] or None)
+        board, noise = load_sensor_config(v["sensor_file"] or default_sensor_file())
         self.sensor = SimulatedSen10724(board, noise, seed=v["seed"], noise_enabled=v["noise_enabled"],
                                         imu_position=zdown.vec(model.params.imu_position))  # rotor vibration: sen10724_sim.yaml
         self.cal = Sen10724Calibration.load_yaml(v["calibration_file"]) if v["calibration_file"] else board

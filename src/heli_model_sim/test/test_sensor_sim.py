@@ -10,14 +10,14 @@ import pytest
 import yaml
 
 from heli_model_sim.model import HeliModel, load_model_params
-from heli_model_sim.model_params import default_config_file
-from heli_model_sim.sensor import SimulatedSen10724, load_sensor_config, si_covariances
+from heli_model_sim.model_params import default_config_file, default_sensor_file
 from heli_msgs_py.sen10724 import GYRO_SI_PER_COUNT, MAG_SI_PER_COUNT
+from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config, si_covariances
 from heli_msgs_py.units import G0
 
 N = 10_000
 P = load_model_params()
-BOARD, NOISE = load_sensor_config()
+BOARD, NOISE = load_sensor_config(default_sensor_file())
 with open(default_config_file("sen10724_sim.yaml"), encoding="utf-8") as _f:
     RAW_YAML = yaml.safe_load(_f)
 

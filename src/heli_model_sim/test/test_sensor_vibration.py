@@ -9,9 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from heli_model_sim.sensor import SimulatedSen10724, Tone, VibrationModel, load_sensor_config
+from heli_model_sim.model_params import default_sensor_file
+from heli_msgs_py.sen10724_sim import SimulatedSen10724, Tone, VibrationModel, load_sensor_config
 
-BOARD, NOISE = load_sensor_config()
+BOARD, NOISE = load_sensor_config(default_sensor_file())
 N = 4000
 DT = 0.02
 OMEGA = 230.0  # rad/s, belt_cpx.yaml main_rotor.speed (36.6 Hz)

@@ -60,16 +60,17 @@ def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, see
     from heli_controller.pid import Pid
     from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig
     from heli_model_sim.model import HeliModel
-    from heli_model_sim.sensor import SimulatedSen10724, load_sensor_config
+    from heli_model_sim.model_params import default_sensor_file
     from heli_msgs_py import actuator_limits
     from heli_msgs_py.channels import AXES
     from heli_msgs_py.quaternion import to_euler_zyx
+    from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config
 
     values = pid_values if pid_values is not None else tuned_params()
     drv = driver_of(values)
     pids = {a: Pid(gains_of(values, a, drv)) for a in AXES}
     lim = actuator_limits.load()
-    board, sn = load_sensor_config()
+    board, sn = load_sensor_config(default_sensor_file())
     sensor = SimulatedSen10724(board, sn, seed=seed, noise_enabled=noise)
     est = AttitudeEstimator(EstimatorConfig(alignment_samples=round(hold_s / ts)))
     m = HeliModel(truth)

@@ -7,6 +7,13 @@ drifting gyro bias, then quantised and clipped to int16. Converting the counts b
 with the same calibration (what interface_node and plant_node do, through
 ``Sen10724Calibration.raw_to_si``) returns the truth within noise and quantisation.
 
+It lives here, next to the calibration it inverts, so that the plant (heli_model_sim's
+plant_node) and the interface's stand-ins (the fake I2C bus of interface_node, the firmware
+emulator) share one board without the interface depending on the simulator. The board truth and
+noise file of the simulated rig, ``sen10724_sim.yaml``, stays in heli_model_sim (the plant loads
+it; :func:`heli_model_sim.model_params.default_sensor_file`); the interface's stand-ins use their
+own calibration and the :class:`SensorNoise` defaults, so they need no file.
+
 Rotor vibration (:class:`VibrationModel`, section ``vibration`` of sen10724_sim.yaml): while
 the rotor turns (``rotor_speed`` passed per sample, rad/s), tones at multiples of the rotor
 speed and a broadband part are added to the board's signals. A tone has a linear part at the
@@ -21,6 +28,7 @@ numbers (phases, broadband), so the noise stream is the same with and without it
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -251,8 +259,9 @@ class SimulatedSen10724:
         return self._quantise(self.board.si_to_raw(g, a, m))
 
 
-def load_sensor_config(path: str | None = None) -> tuple[Sen10724Calibration, SensorNoise]:
-    """Board truth and noise of the simulated board from ``config/sen10724_sim.yaml`` (or ``path``).
+def load_sensor_config(path: str | os.PathLike) -> tuple[Sen10724Calibration, SensorNoise]:
+    """Board truth and noise of a simulated board from the YAML file ``path`` (the plant's is
+    heli_model_sim's ``config/sen10724_sim.yaml``, ``default_sensor_file()`` there).
 
     The file has the mappings ``board`` (Sen10724Calibration.from_dict form: the board's
     true bias / scale / soft-iron / axis map), ``noise`` (SensorNoise fields) and ``vibration``
@@ -260,9 +269,7 @@ def load_sensor_config(path: str | None = None) -> tuple[Sen10724Calibration, Se
     """
     import yaml
 
-    from heli_model_sim.model_params import default_config_file
-
-    p = path or default_config_file("sen10724_sim.yaml")
+    p = path
     with open(p, encoding="utf-8") as f:
         data = yaml.safe_load(f) or {}
     unknown = set(data) - {"board", "noise", "vibration"}
