@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import time
 
@@ -23,6 +24,12 @@ pytestmark = pytest.mark.node
 
 TOPICS = ["/heli/imu/data_raw", "/heli/attitude", "/heli/actuator_cmd"]
 ERROR = 2
+
+
+def sim_s(log: str) -> float:
+    """The latest sim time (s) launch_rig reported ("t = <x> s sim"), -1.0 before the first."""
+    found = re.findall(r"t = ([0-9.]+) s sim", log)
+    return float(found[-1]) if found else -1.0
 
 
 def stall(proc, seconds: float) -> float:
@@ -90,7 +97,7 @@ def test_lockstep_graph_with_stalled_recorder_loses_nothing(procs, tmp_path):
     out = tmp_path / "run"
     lr = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--duration", "60", "--out", out, "--no-review"])
 
-    pid = wait_for(lambda: "t = 10.0 s sim" in lr.log() and child_pid(lr.popen.pid, "recorder"), 300.0,
+    pid = wait_for(lambda: sim_s(lr.log()) >= 10.0 and child_pid(lr.popen.pid, "recorder"), 300.0,
                    "launch_rig 10 s into the run", poll=0.02)
     os.kill(pid, signal.SIGSTOP)
     try:
