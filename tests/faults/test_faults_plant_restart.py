@@ -48,7 +48,7 @@ def test_faults_plant_restart_loop_resumes(procs, probe) -> None:
     with probe.lock:
         n_imu, n_cmd, n_clock = len(imus), len(cmds), len(clocks)
         t_before = max(imus)
-    assert t_before >= 150 * PERIOD_NS
+    assert t_before >= 149 * PERIOD_NS  # stamps 0 .. 149 answered: sim time ran on before the restart
 
     procs.node("heli_model_sim", "plant_node", *plant_args, name="plant_2")
     wait_for(lambda: len(imus) > n_imu and len(clocks) > n_clock, 30, "samples and /clock of the restarted plant")
