@@ -71,6 +71,14 @@ class SeqTracker:
         self.streams.clear()
 
 
+def gap_is_loss(matched_writers: int) -> bool:
+    """Whether a sequence gap on a single-writer topic counts as lost samples, given the
+    writers matched when it is taken: not with several (their numbers interleave; a second
+    source joining late starts past 1), yes with one and with none (a stalled recorder's last
+    batch is often taken after its one writer has left)."""
+    return matched_writers <= 1
+
+
 @dataclass
 class TopicHealth:
     """Counts of one recorded topic."""

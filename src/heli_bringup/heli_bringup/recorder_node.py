@@ -312,11 +312,8 @@ class RecorderNode(Node):
                 s = self._subs.get(topic)
                 if s is not None:
                     gap = s.seq.see(info.get("publication_sequence_number"))
-                    if gap and s.sub.get_publisher_count() > 1:
-                        # several writers matched (a second source joining late starts past 1):
-                        # their numbers interleave, so a gap proves nothing; DDS events still count.
-                        # Not "!= 1": a batch is often taken after its one writer has left (a
-                        # stalled recorder catching up), and 0 matched writers makes no gap doubtful
+                    if gap and not H.gap_is_loss(s.sub.get_publisher_count()):
+                        # several writers matched: a gap proves nothing; DDS events still count
                         s.seq.reset()
                         gap = 0
                     if gap:

@@ -20,6 +20,17 @@ def test_gaps_count_the_missing_samples():
     assert sum(t.see(s) for s in seqs) == 416 == t.lost
 
 
+def test_a_gap_taken_after_its_writer_left_is_a_loss():
+    """A stalled recorder takes the writer's resent last samples after the writer has exited
+    (0 matched): the gap before them is still a loss; with several writers it proves nothing."""
+    t = H.SeqTracker()
+    for s in range(1, 635):
+        t.see(s)
+    gap = t.see(1991)
+    assert gap == 1356 and H.gap_is_loss(0) and H.gap_is_loss(1)
+    assert not H.gap_is_loss(2)
+
+
 def test_a_late_joined_writer_is_not_a_loss():
     t = H.SeqTracker()
     assert t.see(57) == 0 and t.see(58) == 0  # the first sample the recorder got was the writer's 57th
