@@ -224,7 +224,8 @@ def fit_local(prob: Problem, g: np.ndarray, loc: np.ndarray, iters: int = 3) -> 
 
 def identifiability(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str], n_fit_global: int,
                     max_rel_ci: float = 0.5) -> dict:
-    """Pivoted-QR separability, covariance, correlations (see the module docstring); factors units."""
+    """Pivoted-QR separability, covariance, correlations (see the module docstring); factors units.
+    ``separable`` is in pivot order; ``cov`` rows/columns follow ``cov_keys`` (``keys`` order)."""
     s, m, p = jg.shape
     jp = np.empty_like(jg)
     for i in range(s):
@@ -246,7 +247,9 @@ def identifiability(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequen
     sep = [keys[piv[k]] for k in range(p) if 1.96 * cond_std[k] < max_rel_ci]
     held = {keys[piv[k]]: f"not separable: +-{min(196 * cond_std[k], 9999):.0f} % at 95 % given the others" for k in range(p)
             if keys[piv[k]] not in sep}
-    idx = [keys.index(k) for k in sep]
+    # cov rows/columns follow ``keys`` (the caller's order), not the pivot order of ``sep``
+    idx = sorted(keys.index(k) for k in sep)
+    cov_keys = [keys[i] for i in idx]
     cov = np.zeros((0, 0))
     if idx:
         a = jp[:, idx]
@@ -255,8 +258,8 @@ def identifiability(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequen
     if idx:
         for k in held:
             coef, *_ = np.linalg.lstsq(jp[:, idx], jp[:, keys.index(k)], rcond=None)
-            aliases[k] = sorted(((sep[j], float(c)) for j, c in enumerate(coef) if abs(c) > 0.1), key=lambda t: -abs(t[1]))
-    return {"separable": sep, "held": held, "cov": cov, "s2": s2, "rho": rho, "aliases": aliases}
+            aliases[k] = sorted(((cov_keys[j], float(c)) for j, c in enumerate(coef) if abs(c) > 0.1), key=lambda t: -abs(t[1]))
+    return {"separable": sep, "held": held, "cov": cov, "cov_keys": cov_keys, "s2": s2, "rho": rho, "aliases": aliases}
 
 
 def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_len: int = 50, skip_s: float = 3.0,
@@ -314,10 +317,16 @@ def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_l
     x = np.concatenate([np.array([values[k] / prior[k] for k in fitted]), loc.ravel()])
     r0, jg, jl = prob.jacobian_parts(x)
     fin = identifiability(r0, jg, jl, fitted, len(fitted), max_rel_ci=math.inf)
-    cov = fin["cov"]
+    # covariance in ``fitted`` order (FitResult.corr, report); a key without a finite precision: inf / nan
+    pos = {k: i for i, k in enumerate(fin["cov_keys"])}
+    cov = np.full((len(fitted), len(fitted)), np.nan)
+    for i, a in enumerate(fitted):
+        for j, b in enumerate(fitted):
+            if a in pos and b in pos:
+                cov[i, j] = fin["cov"][pos[a], pos[b]]
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0)) if cov.size else np.zeros(0)
     corr = cov / np.outer(sd, sd) if cov.size else cov
-    ci = {k: float(1.96 * sd[i] * abs(prior[k])) for i, k in enumerate(fitted)}
+    ci = {k: float(1.96 * sd[i] * abs(prior[k])) if k in pos else math.inf for i, k in enumerate(fitted)}
     rr = r0.reshape(-1, 6)
     return FitResult(keys, fitted, held, prior, values, ci, corr, info.get("aliases", {}), 0.5 * float(r0.ravel() @ r0.ravel()),
                      float(np.degrees(np.sqrt(np.mean((rr[:, :3] / prob.wa) ** 2)))), float(np.sqrt(np.mean((rr[:, 3:] / prob.wr) ** 2))),
