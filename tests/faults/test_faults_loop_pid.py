@@ -44,8 +44,13 @@ def test_future_attitude_stamp_does_not_stop_pid(procs, probe):
     # while it rejected, /diagnostics was not OK
     warn = loop.wait_diag(lambda st: "rejecting" in st.message, 10.0, "WARN while rejecting", tick=False)
     assert level(warn) == WARN and "future_stamp" in warn.message
-    # a window without rejections: OK again
-    ok = loop.wait_diag(lambda st: level(st) == OK and st.message == "running", 10.0, "OK running", tick=False) or None
+    # a window without rejections while attitudes flow: OK again (the samples keep coming, since a
+    # window with no attitude at all is WARN "waiting", not OK)
+    def ok_while_running():
+        loop.sample()
+        return next((st for st in reversed(loop.statuses()) if level(st) == OK and st.message == "running"), None)
+
+    ok = wait_for(ok_while_running, 10.0, "OK running while attitudes flow", poll=0.0)
     assert ok is not None
     assert node.alive()
 
