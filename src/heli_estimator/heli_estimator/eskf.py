@@ -264,11 +264,10 @@ class ESKF:
         self.use_wdot = True
         self.mag_vector = False  # ablation: whole field vector instead of the heading
         # gyro history for the derivative
-        self._hist: list[tuple[float, Vec]] = []
+        self._hist: list[tuple[float, Sequence[float]]] = []  # the last 7 (t, raw gyro)
         self._t = 0.0
         self.wdot: Vec = (0.0, 0.0, 0.0)  # three-point: the lever-arm compensation and the delay correction
         self.wdot_lp: Vec = (0.0, 0.0, 0.0)  # smoothed: the regressors of the lever-arm and delay states
-        self._hist7: list[Sequence[float]] = []
         self.wdot_hf2 = 0.0  # (rad/s^2)^2, EMA of the high-frequency part of w' (1 s)
         self.w_a: Vec = (0.0, 0.0, 0.0)
         self.nu2 = [0.0, 0.0, 0.0]  # EMA of the accel innovation squared, per axis
@@ -276,7 +275,10 @@ class ESKF:
         self.accel_R = [self.accel_var] * 3
         self.chi2_accel = 0.0
         self.chi2_mag = 0.0
-        self.m_norm = 1.0  # |m_ref| in T, for the vector variant
+        self.m_norm = 1.0  # T, |m| of the reference field (the vector variant, the norm gate)
+        self.dip_ref = 0.0  # rad, dip of the reference field (down positive)
+        self.field_gates: tuple[float, float] | None = None  # (norm tolerance, dip tolerance rad), None: no field check
+        self.field_err = (0.0, 0.0)  # last field_check
         self._phi = np.eye(self.n)
         self._q_dt = -1.0  # dt of the cached constant part of Q (recomputed when dt or a noise changes)
         self._q_const = np.zeros((self.n, self.n))
@@ -295,48 +297,86 @@ class ESKF:
     def predict(self, w_m: Sequence[float], dt: float) -> None:
         """Propagate q, P over ``dt`` (s) with the raw gyro sample ``w_m`` (rad/s)."""
         self._t += dt
-        hist = self._hist
-        hist.append((self._t, w_m))
-        if len(hist) > 3:
-            del hist[0]
-        self.wdot = gyro_derivative(hist)
-        h7 = self._hist7
-        h7.append(w_m)
-        if len(h7) > 7:
-            del h7[0]
+        t = self._t
+        h = self._hist
+        h.append((t, w_m))
+        if len(h) > 7:
+            del h[0]
+        nh = len(h)
+        if nh >= 3:  # three-point backward derivative, non-uniform steps (:func:`gyro_derivative`)
+            (t0, f0), (t1, f1) = h[-3], h[-2]
+            h1, h2 = t1 - t0, t - t1
+            c0, c1, c2 = h2 / (h1 * (h1 + h2)), -(h1 + h2) / (h1 * h2), (h1 + 2.0 * h2) / (h2 * (h1 + h2))
+            d3 = (c0 * f0[0] + c1 * f1[0] + c2 * w_m[0], c0 * f0[1] + c1 * f1[1] + c2 * w_m[1], c0 * f0[2] + c1 * f1[2] + c2 * w_m[2])
+        elif nh == 2:
+            f0 = h[0][1]
+            k = 1.0 / (t - h[0][0])
+            d3 = ((w_m[0] - f0[0]) * k, (w_m[1] - f0[1]) * k, (w_m[2] - f0[2]) * k)
+        else:
+            d3 = (0.0, 0.0, 0.0)
+        self.wdot = d3
         # vibration the gyro and the accelerometer share (aliased tones) must not look like a lever arm or a
-        # delay: the states' regressors use a smoothed w', soft-thresholded by the high-frequency part of
-        # the three-point w' (what vibration and noise leak into it): the states learn from real motion only
-        wl = smooth_derivative(h7, dt) if len(h7) == 7 else self.wdot
-        wd3 = self.wdot
-        hx, hy, hz = wd3[0] - wl[0], wd3[1] - wl[1], wd3[2] - wl[2]
-        self.wdot_hf2 += min(1.0, dt / 1.0) * (hx * hx + hy * hy + hz * hz - self.wdot_hf2)
+        # delay: the states' regressors use a smoothed w' (:func:`smooth_derivative`), soft-thresholded by
+        # the high-frequency part of the three-point w' (what vibration and noise leak into it)
+        if nh == 7:
+            (_, a0), (_, a1), (_, a2), (_, a3), (_, a4), (_, a5), _ = h
+            k = 1.0 / (28.0 * dt)
+            wl = ((7.0 * a0[0] - 2.0 * a1[0] - 7.0 * a2[0] - 8.0 * a3[0] - 5.0 * a4[0] + 2.0 * a5[0] + 13.0 * w_m[0]) * k,
+                  (7.0 * a0[1] - 2.0 * a1[1] - 7.0 * a2[1] - 8.0 * a3[1] - 5.0 * a4[1] + 2.0 * a5[1] + 13.0 * w_m[1]) * k,
+                  (7.0 * a0[2] - 2.0 * a1[2] - 7.0 * a2[2] - 8.0 * a3[2] - 5.0 * a4[2] + 2.0 * a5[2] + 13.0 * w_m[2]) * k)
+        else:
+            wl = d3
+        hx, hy, hz = d3[0] - wl[0], d3[1] - wl[1], d3[2] - wl[2]
+        self.wdot_hf2 += min(1.0, dt) * (hx * hx + hy * hy + hz * hz - self.wdot_hf2)  # EMA, 1 s
         nl = math.sqrt(wl[0] * wl[0] + wl[1] * wl[1] + wl[2] * wl[2])
         thr = REGRESSOR_DEADZONE * math.sqrt(self.wdot_hf2)
         k = 1.0 - thr / nl if nl > thr else 0.0
-        self.wdot_lp = (k * wl[0], k * wl[1], k * wl[2])
-        w, self.w_a = self.propagation_rates(w_m, dt)
-        phi = (w[0] * dt, w[1] * dt, w[2] * dt)
-        q = quat_mul(self.q, exp_quat(phi))
-        nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        self.q = (q[0] / nq, q[1] / nq, q[2] / nq, q[3] / nq)
+        wlx, wly, wlz = k * wl[0], k * wl[1], k * wl[2]
+        self.wdot_lp = (wlx, wly, wlz)
+        # rates over the interval and at the accelerometer's instant (:meth:`propagation_rates`)
+        b0, b1, b2 = self.b
+        d = self.tau - 0.5 * dt
+        wx, wy, wz = w_m[0] - b0 + d * d3[0], w_m[1] - b1 + d * d3[1], w_m[2] - b2 + d * d3[2]
+        d = self.tau - self.accel_delay
+        self.w_a = (w_m[0] - b0 + d * d3[0], w_m[1] - b1 + d * d3[1], w_m[2] - b2 + d * d3[2])
+        x, y, z = wx * dt, wy * dt, wz * dt  # phi
+        n2 = x * x + y * y + z * z
+        th = math.sqrt(n2)
+        if th < SMALL_ANGLE:
+            sa, sb, sc = 1.0 - n2 / 6.0, 0.5 - n2 / 24.0, 1.0 / 6.0 - n2 / 120.0
+            hs, hc = 0.5 - n2 / 48.0, 1.0 - n2 / 8.0
+        else:
+            sn, cs = math.sin(th), math.cos(th)
+            sa, sb, sc = sn / th, (1.0 - cs) / n2, (th - sn) / (n2 * th)
+            hs, hc = math.sin(0.5 * th) / th, math.cos(0.5 * th)
+        qw, qx, qy, qz = self.q  # q * Exp(phi)
+        ex, ey, ez = hs * x, hs * y, hs * z
+        q0 = qw * hc - qx * ex - qy * ey - qz * ez
+        q1 = qw * ex + qx * hc + qy * ez - qz * ey
+        q2 = qw * ey - qx * ez + qy * hc + qz * ex
+        q3 = qw * ez + qx * ey - qy * ex + qz * hc
+        nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        self.q = (q0 * nq, q1 * nq, q2 * nq, q3 * nq)
         # Phi = I except rows 0..2: [Exp(phi)^T, -dt J_r, 0, dt J_r w']; P' = Phi P Phi^T + Q
-        th = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
-        a, b, c = exp_coefficients(th)
-        Rt = rodrigues(phi, -a, b)
-        J = rodrigues(phi, -b, c)
-        rows = []
-        it = self.i_tau
-        wd = self.wdot_lp
-        pad = [0.0, 0.0, 0.0] if self.i_r >= 0 else []
-        for i in range(3):
-            Ji = J[i]
-            row = [*Rt[i], -dt * Ji[0], -dt * Ji[1], -dt * Ji[2], *pad]
-            if it >= 0:
-                row.append(dt * (Ji[0] * wd[0] + Ji[1] * wd[1] + Ji[2] * wd[2]))
-            rows.append(row)
+        # Exp(phi)^T = I - sa [phi]x + sb [phi]x^2,  J_r = I - sb [phi]x + sc [phi]x^2,  [phi]x^2 = phi phi^T - |phi|^2 I
+        xx, yy, zz, xy, xz, yz = x * x - n2, y * y - n2, z * z - n2, x * y, x * z, y * z
+        j00, j01, j02 = 1.0 + sc * xx, sb * z + sc * xy, -sb * y + sc * xz
+        j10, j11, j12 = -sb * z + sc * xy, 1.0 + sc * yy, sb * x + sc * yz
+        j20, j21, j22 = sb * y + sc * xz, -sb * x + sc * yz, 1.0 + sc * zz
+        m = -dt
+        r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m * j00, m * j01, m * j02]
+        r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m * j10, m * j11, m * j12]
+        r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m * j20, m * j21, m * j22]
+        if self.i_r >= 0:
+            r0 += (0.0, 0.0, 0.0)
+            r1 += (0.0, 0.0, 0.0)
+            r2 += (0.0, 0.0, 0.0)
+        if self.i_tau >= 0:
+            r0.append(dt * (j00 * wlx + j01 * wly + j02 * wlz))
+            r1.append(dt * (j10 * wlx + j11 * wly + j12 * wlz))
+            r2.append(dt * (j20 * wlx + j21 * wly + j22 * wlz))
         Phi = self._phi
-        Phi[0:3] = rows
+        Phi[0:3] = (r0, r1, r2)
         P = Phi.dot(self.P).dot(Phi.T)
         if abs(dt - self._q_dt) > 1e-9:  # (stamps differ by rounding from sample to sample)
             qc = np.zeros((self.n, self.n))
@@ -345,9 +385,9 @@ class ESKF:
             self._q_const, self._q_dt = qc, dt
         P += self._q_const
         ks = self.gyro_scale_var  # per-axis scale errors: angle noise (k_s phi_i)^2
-        P[0, 0] += ks * phi[0] * phi[0]
-        P[1, 1] += ks * phi[1] * phi[1]
-        P[2, 2] += ks * phi[2] * phi[2]
+        P[0, 0] += ks * x * x
+        P[1, 1] += ks * y * y
+        P[2, 2] += ks * z * z
         self.P = P
 
     # ------------------------------------------------------------ corrections
@@ -430,10 +470,23 @@ class ESKF:
         z = [0.0] * (self.n - 3)
         return (m_b[0] - mx, m_b[1] - my, m_b[2] - mz), [[0.0, -mz, my, *z], [mz, 0.0, -mx, *z], [-my, mx, 0.0, *z]]
 
-    def correct(self, a_m: Sequence[float] | None, m_b: Sequence[float] | None, dt: float, mag_chi2: float = 0.0) -> tuple[str, str]:
+    def field_check(self, m_b: Sequence[float]) -> tuple[float, float]:
+        """Disturbance measures of the body field: | |m|/m_norm - 1 | and |dip - dip_ref| (rad), the
+        dip against the filter's vertical (not the vibrating accelerometer)."""
+        mx, my, mz = m_b
+        nm = math.sqrt(mx * mx + my * my + mz * mz)
+        u = rotate_inv(self.q, self.up)
+        sd = -(u[0] * mx + u[1] * my + u[2] * mz) / nm
+        return abs(nm / self.m_norm - 1.0), abs(math.asin(-1.0 if sd < -1.0 else (1.0 if sd > 1.0 else sd)) - self.dip_ref)
+
+    def correct(self, a_m: Sequence[float] | None, m_b: Sequence[float] | None, dt: float, mag_chi2: float = 0.0,
+                use_heading: bool = True) -> tuple[str, str]:
         """One joint correction with the accelerometer and/or magnetometer sample.
 
-        Returns (accel result, mag result), each '' (not given), 'ok' or 'rejected'.
+        With ``field_gates`` set (norm tolerance, dip tolerance in rad; the tilt std from P is added
+        to the latter x 3) a field off the reference is 'gated'; an undisturbed one is corrected with
+        only if ``use_heading`` (else 'settling'). Returns (accel result, mag result), each '' (not
+        given), 'ok', 'rejected' (chi-square) or, for the field, 'gated' / 'settling'.
         """
         nus: list[float] = []
         H: list[list[float]] = []
@@ -441,9 +494,19 @@ class ESKF:
         na = 0
         if a_m is not None:
             nu_a, H = self.accel_rows(a_m)
-            nus = list(nu_a)
+            nus = [nu_a[0], nu_a[1], nu_a[2]]
             na = 3
         nm_rows = 0
+        res_m = ""
+        if m_b is not None and self.field_gates is not None:
+            en, ed = self.field_check(m_b)
+            self.field_err = (en, ed)
+            tn, td = self.field_gates
+            P = self.P
+            if en > tn or ed > td + 3.0 * math.sqrt(P[0, 0] + P[1, 1] + P[2, 2]):
+                res_m, m_b = "gated", None
+            elif not use_heading:
+                res_m, m_b = "settling", None
         if m_b is not None:
             if self.mag_vector:
                 nu_m, rows = self.magvec_rows(m_b)
@@ -458,7 +521,7 @@ class ESKF:
                 R = [r_h]
                 nm_rows = 1
         if not H:
-            return "", ""
+            return "", res_m
         Hm = np.array(H)
         P = self.P
         HP = Hm.dot(P)
@@ -487,7 +550,8 @@ class ESKF:
         if info != 0:
             raise np.linalg.LinAlgError(f"innovation covariance not positive definite (posv info {info})")
         res_a = "ok" if na else ""
-        res_m = "ok" if nm_rows else ""
+        if nm_rows:
+            res_m = "ok"
         lo, hi = 0, m
         if na:  # chi2 of the accel block from its factor U[:3, :3] (leading block of the Cholesky factor)
             (u00, u01, u02, *_), (_, u11, u12, *_), (_, _, u22, *_) = U[0:3].tolist()
@@ -527,21 +591,38 @@ class ESKF:
     # ------------------------------------------------------------ helpers
     def _inject(self, dx: list[float]) -> None:
         """Fold the error estimate into the nominal state (q * Exp(dtheta), b + db, r + dr, tau + dtau)."""
-        q = quat_mul(self.q, exp_quat(dx[0:3]))
-        nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        self.q = (q[0] / nq, q[1] / nq, q[2] / nq, q[3] / nq)
+        x, y, z = dx[0], dx[1], dx[2]
+        n2 = x * x + y * y + z * z
+        if n2 < SMALL_ANGLE * SMALL_ANGLE:
+            hs, hc = 0.5 - n2 / 48.0, 1.0 - n2 / 8.0
+        else:
+            th = math.sqrt(n2)
+            hs, hc = math.sin(0.5 * th) / th, math.cos(0.5 * th)
+        qw, qx, qy, qz = self.q
+        ex, ey, ez = hs * x, hs * y, hs * z
+        q0 = qw * hc - qx * ex - qy * ey - qz * ez
+        q1 = qw * ex + qx * hc + qy * ez - qz * ey
+        q2 = qw * ey - qx * ez + qy * hc + qz * ex
+        q3 = qw * ez + qx * ey - qy * ex + qz * hc
+        nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        self.q = (q0 * nq, q1 * nq, q2 * nq, q3 * nq)
         lim = self.bias_max
         b = self.b
-        for i in range(3):
-            b[i] = min(lim, max(-lim, b[i] + dx[3 + i]))
+        b0, b1, b2 = b[0] + dx[3], b[1] + dx[4], b[2] + dx[5]
+        b[0] = lim if b0 > lim else (-lim if b0 < -lim else b0)
+        b[1] = lim if b1 > lim else (-lim if b1 < -lim else b1)
+        b[2] = lim if b2 > lim else (-lim if b2 < -lim else b2)
         if self.i_r >= 0:
             lim = self.lever_max
             r = self.r
-            for i in range(3):
-                r[i] = min(lim, max(-lim, r[i] + dx[self.i_r + i]))
+            i = self.i_r
+            for j in range(3):
+                v = r[j] + dx[i + j]
+                r[j] = lim if v > lim else (-lim if v < -lim else v)
         if self.i_tau >= 0:
             lo, hi = self.tau_range
-            self.tau = min(hi, max(lo, self.tau + dx[self.i_tau]))
+            v = self.tau + dx[self.i_tau]
+            self.tau = hi if v > hi else (lo if v < lo else v)
 
     def up_body(self) -> Vec:
         """Predicted unit 'up' (reference) in body axes."""

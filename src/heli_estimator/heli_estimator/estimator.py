@@ -281,6 +281,7 @@ class AttitudeEstimator:
         f.use_lever = c.lever_arm_compensation
         f.use_wdot = c.lever_arm_wdot
         f.mag_vector = c.mag_update == "vector"
+        f.field_gates = (c.mag_norm_gate, c.mag_dip_gate) if c.gates else None
 
     def _load_matrices(self, flt: CEKF) -> None:
         c = self.config
@@ -400,10 +401,10 @@ class AttitudeEstimator:
         if delay:
             P0[-1, -1] = c.gyro_delay_std**2
         f = ESKF(q0, b0, P0, g_ref, m_ref, self.g_norm, c.imu_position, c.gyro_delay, lever, delay)
-        f.m_norm = self.m_norm
+        f.m_norm, f.dip_ref = self.m_norm, self.dip_ref
         self._load_eskf(f)
         self.eskf = f
-        self.bias = f.b
+        self.bias = f.b  # the same list: the node's diagnostics see the filter's bias
         self._mag_ok_time = c.mag_trust_delay  # the alignment field is the reference: trusted
         self._mag_rej_time = 0.0
         self.q = np.array(f.q)
@@ -419,37 +420,49 @@ class AttitudeEstimator:
         f = self.eskf
         assert f is not None
         f.predict(g, dt)
-        m_use, gate = (self._mag_trusted(f, m, dt) if m is not None and self.mag_ref_ok else (None, 0.0))
-        res_a, res_m = "", ""
+        if m is not None and not self.mag_ref_ok:
+            m = None
+        gate = c.mag_chi2 if c.gates and self._mag_rej_time < c.mag_reject_timeout else 0.0
         try:
-            res_a, res_m = f.correct(a, m_use, dt, gate)
+            res_a, res_m = f.correct(a, m, dt, gate, self._mag_ok_time >= c.mag_trust_delay)
         except np.linalg.LinAlgError as e:
             self._count("correction_failed", str(e))
+            res_a = res_m = ""
         cnt = self.counters
+        info = self.info
         if res_a == "ok":  # same names as the cekf mode's corrections
             if res_m == "ok":
-                self.info.correction = "full"
+                info.correction = "full"
                 cnt["full"] += 1
             else:
-                self.info.correction = "gravity_only"
+                info.correction = "gravity_only"
                 cnt["gravity_only"] += 1
         elif res_m == "ok":
-            self.info.correction = "heading_only"
+            info.correction = "heading_only"
             cnt["heading_only"] += 1
         if res_a == "rejected":
             self._count("accel_rejected", f"innovation chi2 {f.chi2_accel:.1f} > {c.accel_chi2}")
-        if res_m == "ok":
-            if gate == 0.0 and c.gates:
-                self._count("mag_reject_timeout", f"field undisturbed, innovation rejected for {self._mag_rej_time:.1f} s: accepted")
-            self._mag_rej_time = 0.0
-        elif res_m == "rejected":
-            self._mag_rej_time += dt
-            self._count("mag_rejected", f"heading innovation chi2 {f.chi2_mag:.1f} > {gate}")
+        if res_m:
+            if res_m == "gated":
+                self._mag_ok_time = 0.0
+                en, ed = f.field_err
+                self._count("mag_gated", f"|m| {100 * en:.1f} % from the reference, dip off by {math.degrees(ed):.2f} deg")
+            else:
+                self._mag_ok_time += dt
+                if res_m == "ok":
+                    if gate == 0.0 and c.gates:
+                        self._count("mag_reject_timeout",
+                                    f"field undisturbed, innovation rejected for {self._mag_rej_time:.1f} s: accepted")
+                    self._mag_rej_time = 0.0
+                elif res_m == "rejected":
+                    self._mag_rej_time += dt
+                    self._count("mag_rejected", f"heading innovation chi2 {f.chi2_mag:.1f} > {gate}")
+                else:
+                    cnt["mag_settling"] += 1
         if a is not None and m is not None:
-            self.info._lazy = (self.triad, a, m)  # type: ignore[assignment]
+            info._lazy = (self.triad, a, m)  # type: ignore[assignment]
         self.q = np.array(f.q)
         self._P = None  # computed when read (the output covariance, not needed by the filter)
-        self.bias = f.b
         return self.q
 
     @property
@@ -463,28 +476,6 @@ class AttitudeEstimator:
     @P.setter
     def P(self, value: np.ndarray) -> None:
         self._P = value
-
-    def _mag_trusted(self, f: ESKF, m: tuple[float, float, float], dt: float) -> tuple[tuple[float, float, float] | None, float]:
-        """The field if trustworthy (norm and dip near the reference for mag_trust_delay), and its chi2 gate."""
-        c = self.config
-        if not c.gates:
-            return m, 0.0
-        nm = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
-        en = abs(nm / self.m_norm - 1.0)
-        u = f.up_body()  # the filter's vertical, not the (vibrating) accelerometer
-        sin_dip = -(u[0] * m[0] + u[1] * m[1] + u[2] * m[2]) / nm
-        edip = abs(math.asin(max(-1.0, min(1.0, sin_dip))) - self.dip_ref)
-        P = f.P
-        tilt_sd = math.sqrt(max(P[0, 0] + P[1, 1] + P[2, 2], 0.0))
-        if en > c.mag_norm_gate or edip > c.mag_dip_gate + 3.0 * tilt_sd:
-            self._mag_ok_time = 0.0
-            self._count("mag_gated", f"|m| {100 * en:.1f} % from the reference, dip off by {math.degrees(edip):.2f} deg")
-            return None, 0.0
-        self._mag_ok_time += dt
-        if self._mag_ok_time < c.mag_trust_delay:
-            self.counters["mag_settling"] += 1
-            return None, 0.0
-        return m, (c.mag_chi2 if self._mag_rej_time < c.mag_reject_timeout else 0.0)
 
     # ---------------------------------------------------------------- one sample
     def step(self, t: float, gyro: Sequence[float], accel: Sequence[float] | None, mag: Sequence[float] | None) -> np.ndarray:

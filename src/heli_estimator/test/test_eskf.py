@@ -92,6 +92,24 @@ def test_propagation_jacobian_against_central_differences(rate: float, lever: bo
     assert np.allclose(phi_rows[:, :3], Rotation.from_rotvec(w_int * DT).as_matrix().T, atol=1e-14)
 
 
+def test_predict_derivatives_match_the_reference_functions() -> None:
+    """predict's in-line three-point and Savitzky-Golay derivatives == gyro_derivative / smooth_derivative."""
+    f = make_filter()
+    ws = [tuple(RNG.normal(0, 1, 3)) for _ in range(9)]
+    ts = []
+    for w in ws:
+        f.predict(w, DT)
+        ts.append(f._t)
+    assert np.allclose(f.wdot, eskf.gyro_derivative(list(zip(ts[-3:], ws[-3:], strict=True))), rtol=1e-12)
+    wl = np.array(eskf.smooth_derivative(ws[-7:], DT))
+    k = max(0.0, 1.0 - eskf.REGRESSOR_DEADZONE * math.sqrt(f.wdot_hf2) / np.linalg.norm(wl))
+    assert np.allclose(f.wdot_lp, k * wl, rtol=1e-12)
+    # the smoothed derivative is exact on a quadratic, the three-point one too
+    t = np.arange(7) * DT
+    quad = [tuple(np.array([1.0, -2.0, 0.5]) * (3.0 + 2.0 * tt + 5.0 * tt * tt)) for tt in t]
+    assert np.allclose(eskf.smooth_derivative(quad, DT), np.array([1.0, -2.0, 0.5]) * (2.0 + 10.0 * t[-1]), rtol=1e-9)
+
+
 @pytest.mark.parametrize("lever,delay", [(True, True), (True, False), (False, False)])
 def test_accel_jacobian_against_central_differences(lever: bool, delay: bool) -> None:
     f = make_filter(lever, delay)
