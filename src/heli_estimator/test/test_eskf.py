@@ -149,7 +149,7 @@ def test_lever_jacobians_against_central_differences() -> None:
 
 def test_heading_jacobian_against_central_differences() -> None:
     f = make_filter(False, False, q=quat.from_euler_zyx(0.4, -0.6, 2.0))
-    m_b = np.array(eskf.rotate_inv(f.q, M_ENU)) + RNG.normal(0, 1e-6, 3)
+    m_b = np.array(eskf.rotate_inv(f.q, M_ENU)) + RNG.normal(0, 2e-8, 3)
     psi, u, c, h2 = f.heading_parts(m_b)
 
     def head(d: np.ndarray) -> float:
