@@ -106,7 +106,8 @@ def sq_errors(c: fam.Case, q: np.ndarray) -> dict[str, np.ndarray]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--split", choices=("tune", "heldout"), default="heldout")
+    ap.add_argument("--split", choices=("tune", "heldout", "issue"), default="heldout",
+                    help="issue: the five scenarios of issue 14's table rebuilt from their description (seeds 0..n-1; report only)")
     ap.add_argument("--n", type=int, default=20, help="seeds per class")
     ap.add_argument("--classes", default=",".join(fam.CLASSES))
     ap.add_argument("--ablation", action="store_true", help="also the rows without each new part")
@@ -116,7 +117,8 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="extra ours row with these config overrides (YAML values), e.g. --set lever_arm_std=0.05")
     args = ap.parse_args()
-    seeds = fam.split_seeds(args.split, args.n)
+    seeds = fam.split_seeds(args.split, args.n) if args.split != "issue" else list(range(args.n))
+    make = fam.make if args.split != "issue" else fam.make_issue
     rows = ours_rows(args.ablation)
     if args.set:
         import yaml
@@ -133,7 +135,7 @@ def main() -> None:
         seed_rms: dict[str, list[float]] = {lab: [] for lab in labels}
         us: dict[str, list[float]] = {lab: [] for lab in labels}
         for i, seed in enumerate(seeds):
-            c = fam.make(cls, seed)
+            c = make(cls, seed)
             results: dict[str, np.ndarray] = {}
             for lab, over in rows:
                 ov = over(c)

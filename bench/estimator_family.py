@@ -113,10 +113,11 @@ def _random_unit(rng: np.random.Generator) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _perturbed_calibration(rng: np.random.Generator) -> Sen10724Calibration:
-    """The board truth off by a few percent and a few counts (what a real calibration leaves)."""
+def _perturbed_calibration(rng: np.random.Generator, k: float = 1.0) -> Sen10724Calibration:
+    """The board truth off by a few percent and a few counts (what a real calibration leaves), x ``k``."""
 
     def off(sc: SensorCalibration, scale: float, cross: float, counts: float) -> SensorCalibration:
+        scale, cross, counts = k * scale, k * cross, k * counts
         e = np.diag(1.0 + rng.uniform(-scale, scale, 3)) + (rng.uniform(-cross, cross, (3, 3)) * (1 - np.eye(3)))
         return SensorCalibration(bias=sc.bias + rng.uniform(-counts, counts, 3), matrix=sc.matrix @ e, axis_map=sc.axis_map)
 
@@ -157,12 +158,16 @@ def _motion(cls: str, tf: np.ndarray, rng: np.random.Generator, cond: dict[str, 
     return e, rest
 
 
-def _vibration(tf: np.ndarray, rng: np.random.Generator, t_on: float, cond: dict[str, object]
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _vibration(tf: np.ndarray, rng: np.random.Generator, t_on: float, cond: dict[str, object],
+               force: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vibration on the fine grid: linear at the board (Nf, 3) m/s^2 (rotor tones + broadband), and
-    the airframe's angular vibration at tone 1 about the pivot, rate (rad/s) and acceleration (rad/s^2)."""
+    the airframe's angular vibration at tone 1 about the pivot, rate (rad/s) and acceleration (rad/s^2).
+    ``force``: ``g_rms``, ``tone_share``, ``angular`` instead of the draws."""
+    force = force or {}
     sigma = float(rng.uniform(0.0, 0.5)) * G0  # rms per axis
     frac = float(rng.uniform(0.0, 1.0))  # share of the tones in the variance
+    sigma = float(force.get("g_rms", sigma / G0)) * G0
+    frac = float(force.get("tone_share", frac))
     st, sb = sigma * math.sqrt(frac), sigma * math.sqrt(1.0 - frac)
     env = _smooth((tf - t_on) / 0.5)  # rotors spin up at the end of the rest
     f1, f2 = rng.uniform(25.0, 40.0, 2)
@@ -180,6 +185,7 @@ def _vibration(tf: np.ndarray, rng: np.random.Generator, t_on: float, cond: dict
     v += rng.normal(0.0, sb, v.shape)
     # angular: the imbalance rocks the airframe about the pivot in the rotor plane, coherent with tone 1
     alpha = float(rng.uniform(0.0, 20.0))  # rad/s^2 amplitude
+    alpha = float(force.get("angular", alpha))
     acc = np.zeros((tf.size, 3))
     rate = np.zeros((tf.size, 3))
     acc[:, 0], acc[:, 1] = alpha * np.cos(ph1), alpha * np.sin(ph1)
@@ -216,8 +222,11 @@ def _disturbances(tf: np.ndarray, rng: np.random.Generator, t_from: float, t_end
 def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     """Case of condition class ``cls`` for ``seed`` (deterministic).
 
-    ``force`` (diagnostics only) overrides drawn conditions: ``gyro_avg_s``, ``adxl_filter``,
-    ``lever_m`` (3-vector), ``calibration_exact`` (bool).
+    ``force`` overrides drawn conditions (diagnostics, :func:`make_issue`): ``gyro_avg_s``,
+    ``adxl_filter``, ``lever_m`` (3-vector), ``calibration_exact`` (bool), ``calibration_scale``
+    (x the calibration errors), ``motion`` (tf -> (euler (Nf, 3), rest s)), ``rpy0_deg``,
+    ``field`` ((T, dip rad)), ``vibration`` (dict of _vibration's draws), ``mag_events``
+    (list of (t0, dur, ramp, world vector T)).
     """
     force = force or {}
     if cls not in CLASSES:
@@ -230,9 +239,15 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     n = round(dur / DT) + 1
     tf = np.arange((n - 1) * SUB + 1) * DTF
     e, rest = _motion(cls, tf, rng, cond)
+    if "motion" in force:
+        e, rest = force["motion"](tf)  # type: ignore[operator]
+        for key in ("osc amp deg", "osc f Hz", "moves (axis, deg, s)"):
+            cond.pop(key, None)
     de = np.gradient(e, DTF, axis=0)
     q_rel = quat.from_euler_zyx(e[:, 0], e[:, 1], e[:, 2])
     rpy0 = np.array([rng.uniform(-40, 40), rng.uniform(-40, 40), rng.uniform(-180, 180)]) * DEG
+    if "rpy0_deg" in force:
+        rpy0 = np.asarray(force["rpy0_deg"], dtype=float) * DEG
     q0 = quat.from_euler_zyx(*rpy0)
     qf = quat.multiply(q0[None, :], q_rel)
     w = _euler_rates_to_body(e, de)  # q0 constant: body rates of the relative motion
@@ -244,12 +259,14 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     f = Rt @ np.array([0.0, 0.0, G0]) + np.cross(wd, r) + np.cross(w, np.cross(w, r))
     b_earth = float(rng.uniform(20e-6, 60e-6))
     dip = float(rng.uniform(-70.0, 70.0)) * DEG  # NED inclination: > 0 points down
+    if "field" in force:
+        b_earth, dip = force["field"]  # type: ignore[misc]
     m_enu = b_earth * np.array([0.0, math.cos(dip), -math.sin(dip)])
     mw = np.tile(m_enu, (tf.size, 1))
     mb_extra = np.zeros_like(mw)
     w_gyro = w
     if cls == "vibration":
-        vib, vib_rate, vib_acc = _vibration(tf, rng, rest, cond)
+        vib, vib_rate, vib_acc = _vibration(tf, rng, rest, cond, force.get("vibration"))  # type: ignore[arg-type]
         filt = bool(rng.uniform() < 0.5)
         filt = bool(force.get("adxl_filter", filt))
         cond["adxl345 filter"] = filt
@@ -260,6 +277,13 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
             f = signal.lfilter(b, a, f - f[0], axis=0) + f[0]
     if cls == "mag_disturbance":
         dw, mb_extra = _disturbances(tf, rng, rest + 3.0, dur - 2.0, b_earth, cond)
+        if "mag_events" in force:
+            dw, mb_extra = np.zeros_like(dw), np.zeros_like(dw)
+            for t0, dlen, ramp, vec in force["mag_events"]:  # type: ignore[attr-defined]
+                env = _smooth((tf - t0) / ramp) - _smooth((tf - t0 - dlen - ramp) / ramp)
+                dw += env[:, None] * np.asarray(vec)[None, :]
+            cond["mag events (t, s, frac, frame)"] = [(t0, dlen, round(float(np.linalg.norm(v)) / b_earth, 2), "world")
+                                                      for t0, dlen, _, v in force["mag_events"]]  # type: ignore[attr-defined]
         mw = mw + dw
     mb = np.einsum("nij,nj->ni", Rt, mw) + mb_extra
     # samples at t_k; gyro = mean rate over the last t_avg (DLPF-like .. interval mean)
@@ -275,7 +299,7 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
                         gyro_bias_walk=float(np.exp(rng.uniform(np.log(1e-5), np.log(2e-4)))))
     sensor = SimulatedSen10724(BOARD, noise, seed=int(rng.integers(2**31)))
     raw = sensor.sample_batch(DT, gyro_true, f[k], mb[k])
-    cal = _perturbed_calibration(rng)
+    cal = _perturbed_calibration(rng, float(force.get("calibration_scale", 1.0)))  # type: ignore[arg-type]
     if force.get("calibration_exact"):
         cal = BOARD
     gyro, accel, mag = cal.raw_to_si(raw)
@@ -283,3 +307,47 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
                  "B uT": round(b_earth * 1e6, 1), "dip deg": round(dip / DEG, 1), "gyro avg ms": round(m_avg * DTF * 1e3, 1),
                  "bias walk": float(f"{noise.gyro_bias_walk:.2g}"), "rest s": round(rest, 2)})
     return Case(cls, seed, np.arange(n) * DT, gyro, accel, mag, qf[k], m_enu, r, cond)
+
+
+ISSUE_CASES = ("static", "procedure1", "oscillation", "vibration", "mag_disturbance")
+
+
+def make_issue(name: str, seed: int) -> Case:
+    """The five scenarios of issue 14's table, rebuilt from their description (for the report only,
+    never for tuning): generic tilted start, IMU 3.7 cm from the pivot in the moving ones, calibration
+    slightly off (half the family's errors), bias walk, interval-mean gyro, field 23 uT dip -20 deg."""
+    rest = 1.0
+
+    def osc(tf: np.ndarray) -> tuple[np.ndarray, float]:
+        env = _smooth((tf - rest) / 2.0)
+        a, tt = 30.0 * DEG * env, tf - rest
+        return np.stack([a * np.sin(2 * np.pi * 1.0 * tt), a * np.sin(2 * np.pi * 0.5 * tt + 0.7),
+                         a * np.sin(2 * np.pi * 0.2 * tt + 1.3)], axis=1), rest
+
+    def proc1(tf: np.ndarray) -> tuple[np.ndarray, float]:
+        e = np.zeros((tf.size, 3))
+        t0, move, hold = 10.0, 3.0, 4.0
+        for ax, sign in ((1, 1.0), (2, -1.0), (0, -1.0)):
+            e[:, ax] += sign * 90.0 * DEG * (_smooth((tf - t0) / move) - _smooth((tf - t0 - move - hold) / move))
+            t0 += 2 * (move + hold)
+        return e, 10.0
+
+    rng = np.random.default_rng([seed, 14])
+    force: dict[str, object] = {"gyro_avg_s": DT, "calibration_scale": 0.5, "field": (23e-6, -20.0 * DEG),
+                                "rpy0_deg": [float(rng.uniform(-30, 30)), float(rng.uniform(-30, 30)), float(rng.uniform(-180, 180))],
+                                "lever_m": _random_unit(rng) * 0.037}
+    if name == "procedure1":
+        force["motion"] = proc1
+    elif name != "static":
+        force["motion"] = osc
+    if name == "vibration":
+        force["vibration"] = {"g_rms": 0.3, "tone_share": 0.8, "angular": 0.0}
+        force["adxl_filter"] = False
+    if name == "mag_disturbance":
+        force["mag_events"] = [(26.0, 5.0, 0.5, 11.5e-6 * _random_unit(rng))]
+    cls = {"static": "static", "procedure1": "procedure1"}.get(name, name)
+    c = make(cls, 20_000 + seed, force)
+    c.cls = f"issue:{name}"
+    c.conditions["motion"] = {"static": "none", "procedure1": "+90 pitch, -90 yaw, -90 roll and back, 10 s rest"}.get(
+        name, "roll/pitch/yaw 30 deg at 1.0/0.5/0.2 Hz")
+    return c

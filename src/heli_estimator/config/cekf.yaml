@@ -41,6 +41,7 @@
     accel_delay: 0.0                # s, accelerometer output-filter lag (ADXL345 at ODR 50 Hz: ~0.009)
     gyro_std: 0.0066                # rad/s per sample (ITG-3200 datasheet, 0.38 deg/s rms)
     gyro_scale_std: 0.01            # per-axis gyro scale uncertainty (rate-proportional angle noise)
+    gyro_scale_state_std: 0.0       # prior std of per-axis gyro scale-error states (0: none; 0.01 worse on the tuning seeds)
     gyro_bias_walk: 1.0e-4          # rad/s/sqrt(s), bias random walk of the bias states
     gyro_bias_std0: 0.01            # rad/s, bias prior when the alignment window is not static
     attitude_std0: 0.002            # rad, floor of the initial attitude std

@@ -79,6 +79,7 @@ _RANGES: dict[str, tuple[float, float]] = {
     "accel_delay": (0.0, 0.1),  # s
     "gyro_std": (1e-6, 1.0),  # rad/s per sample
     "gyro_scale_std": (0.0, 0.5),
+    "gyro_scale_state_std": (0.0, 0.5),
     "gyro_bias_walk": (0.0, 0.1),  # rad/s/sqrt(s)
     "gyro_bias_std0": (0.0, 1.0),  # rad/s
     "attitude_std0": (0.0, 1.0),  # rad

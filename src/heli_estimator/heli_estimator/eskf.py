@@ -1,9 +1,9 @@
 """Error-state (multiplicative) Kalman filter: attitude, gyro bias, lever arm, gyro delay.
 
 Nominal state: ``q`` (wxyz, body FLU -> reference), gyro bias ``b`` (rad/s), optionally the
-IMU offset from the pivot ``r`` (m, body) and the gyro sample's delay ``tau`` (s). Error
-state ``dx = [dtheta, db, (dr), (dtau)]`` (6, 9 or 10) with ``q_true = q * Exp(dtheta)``
-(body-frame attitude error), ``b_true = b + db``, ``r_true = r + dr``, ``tau_true = tau + dtau``.
+IMU offset from the pivot ``r`` (m, body), per-axis gyro scale errors ``s`` and the gyro
+sample's delay ``tau`` (s). Error state ``dx = [dtheta, db, (dr), (ds), (dtau)]`` (6 to 13)
+with ``q_true = q * Exp(dtheta)`` (body-frame attitude error), ``b_true = b + db``, etc.
 P is the covariance of ``dx``.
 
 Time alignment: the gyro sample stamped t_k is the rate at ``t_k - tau`` (an interval mean:
@@ -11,12 +11,12 @@ tau = dt/2; an instantaneous sample: 0; the ITG-3200's DLPF: ~5 ms), the acceler
 sample the specific force at ``t_k - accel_delay`` (its output filter). With ``w' `` the
 three-point backward derivative of the raw gyro (the bias cancels), the rate over the
 interval [t_k - dt, t_k] is ``w_int = w_m - b + (tau - dt/2) w'`` and at the accelerometer's
-instant ``w_a = w_m - b + (tau - accel_delay) w'``.
+instant ``w_a = w_m - b + (tau - accel_delay) w'``, each times ``(1 + s)`` per axis.
 
 Propagation (``phi = w_int dt``)::
 
     q <- q * Exp(phi)
-    dtheta' = Exp(phi)^T dtheta + J_r(phi) (-dt db + dt w' dtau - dt n_g)
+    dtheta' = Exp(phi)^T dtheta + J_r(phi) dt (-(1+s) db + u ds + (1+s) w' dtau - n_g),  u = w_int / (1+s)
     P <- Phi P Phi^T + Q,   Q_thth = s_g^2 dt^2 I + k_s^2 diag(phi_i^2),   Q_bb = s_bw^2 dt I
 
 (``k_s``: per-axis gyro scale uncertainty, a rate-proportional angle noise).
@@ -229,10 +229,16 @@ class ESKF:
         tau0: float = 0.01,
         lever_states: bool = False,
         delay_state: bool = False,
+        scale_states: bool = False,
     ) -> None:
-        self.i_r = 6 if lever_states else -1
-        self.i_tau = (9 if lever_states else 6) if delay_state else -1
-        self.n = 6 + (3 if lever_states else 0) + (1 if delay_state else 0)
+        i = 6
+        self.i_r = i if lever_states else -1
+        i += 3 if lever_states else 0
+        self.i_s = i if scale_states else -1
+        i += 3 if scale_states else 0
+        self.i_tau = i if delay_state else -1
+        self.n = i + (1 if delay_state else 0)
+        self.s = [0.0, 0.0, 0.0]  # gyro scale errors (per axis, relative): w = (1 + s) w_m
         self.q: Quat = tuple(float(x) for x in q0)  # type: ignore[assignment]
         self.b = [float(x) for x in b0]
         self.r = [float(x) for x in r0]
@@ -259,6 +265,7 @@ class ESKF:
         self.accel_delay = 0.0  # s
         self.bias_max = 0.05  # rad/s
         self.lever_max = 0.2  # m
+        self.scale_max = 0.1  # relative
         self.tau_range = (0.0, 0.05)  # s
         self.use_lever = True
         self.use_wdot = True
@@ -286,13 +293,14 @@ class ESKF:
 
     # ------------------------------------------------------------ propagation
     def propagation_rates(self, w_m: Sequence[float], dt: float) -> tuple[Vec, Vec]:
-        """(w_int, w_a): bias- and delay-corrected rates over the interval and at the accel instant."""
-        b, wd = self.b, self.wdot
+        """(w_int, w_a): bias-, scale- and delay-corrected rates over the interval and at the accel instant
+        (the reference form of what :meth:`predict` computes in line)."""
+        b, wd, k = self.b, self.wdot, self.s
         d = self.tau - 0.5 * dt
-        w_int = (w_m[0] - b[0] + d * wd[0], w_m[1] - b[1] + d * wd[1], w_m[2] - b[2] + d * wd[2])
+        w_int = tuple((1.0 + k[i]) * (w_m[i] - b[i] + d * wd[i]) for i in range(3))
         d = self.tau - self.accel_delay
-        w_a = (w_m[0] - b[0] + d * wd[0], w_m[1] - b[1] + d * wd[1], w_m[2] - b[2] + d * wd[2])
-        return w_int, w_a
+        w_a = tuple((1.0 + k[i]) * (w_m[i] - b[i] + d * wd[i]) for i in range(3))
+        return w_int, w_a  # type: ignore[return-value]
 
     def predict(self, w_m: Sequence[float], dt: float) -> None:
         """Propagate q, P over ``dt`` (s) with the raw gyro sample ``w_m`` (rad/s)."""
@@ -335,10 +343,12 @@ class ESKF:
         self.wdot_lp = (wlx, wly, wlz)
         # rates over the interval and at the accelerometer's instant (:meth:`propagation_rates`)
         b0, b1, b2 = self.b
+        s0, s1, s2 = 1.0 + self.s[0], 1.0 + self.s[1], 1.0 + self.s[2]
         d = self.tau - 0.5 * dt
-        wx, wy, wz = w_m[0] - b0 + d * d3[0], w_m[1] - b1 + d * d3[1], w_m[2] - b2 + d * d3[2]
+        ux, uy, uz = w_m[0] - b0 + d * d3[0], w_m[1] - b1 + d * d3[1], w_m[2] - b2 + d * d3[2]  # before the scale
+        wx, wy, wz = s0 * ux, s1 * uy, s2 * uz
         d = self.tau - self.accel_delay
-        self.w_a = (w_m[0] - b0 + d * d3[0], w_m[1] - b1 + d * d3[1], w_m[2] - b2 + d * d3[2])
+        self.w_a = (s0 * (w_m[0] - b0 + d * d3[0]), s1 * (w_m[1] - b1 + d * d3[1]), s2 * (w_m[2] - b2 + d * d3[2]))
         x, y, z = wx * dt, wy * dt, wz * dt  # phi
         n2 = x * x + y * y + z * z
         th = math.sqrt(n2)
@@ -363,18 +373,24 @@ class ESKF:
         j00, j01, j02 = 1.0 + sc * xx, sb * z + sc * xy, -sb * y + sc * xz
         j10, j11, j12 = -sb * z + sc * xy, 1.0 + sc * yy, sb * x + sc * yz
         j20, j21, j22 = sb * y + sc * xz, -sb * x + sc * yz, 1.0 + sc * zz
-        m = -dt
-        r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m * j00, m * j01, m * j02]
-        r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m * j10, m * j11, m * j12]
-        r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m * j20, m * j21, m * j22]
+        m0, m1, m2 = -dt * s0, -dt * s1, -dt * s2  # d phi / d b = -dt diag(1 + s)
+        r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m0 * j00, m1 * j01, m2 * j02]
+        r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m0 * j10, m1 * j11, m2 * j12]
+        r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m0 * j20, m1 * j21, m2 * j22]
         if self.i_r >= 0:
             r0 += (0.0, 0.0, 0.0)
             r1 += (0.0, 0.0, 0.0)
             r2 += (0.0, 0.0, 0.0)
-        if self.i_tau >= 0:
-            r0.append(dt * (j00 * wlx + j01 * wly + j02 * wlz))
-            r1.append(dt * (j10 * wlx + j11 * wly + j12 * wlz))
-            r2.append(dt * (j20 * wlx + j21 * wly + j22 * wlz))
+        if self.i_s >= 0:  # d phi / d s = dt diag(u)
+            vx, vy, vz = dt * ux, dt * uy, dt * uz
+            r0 += (j00 * vx, j01 * vy, j02 * vz)
+            r1 += (j10 * vx, j11 * vy, j12 * vz)
+            r2 += (j20 * vx, j21 * vy, j22 * vz)
+        if self.i_tau >= 0:  # d phi / d tau = dt diag(1 + s) w'
+            ax_, ay_, az_ = dt * s0 * wlx, dt * s1 * wly, dt * s2 * wlz
+            r0.append(j00 * ax_ + j01 * ay_ + j02 * az_)
+            r1.append(j10 * ax_ + j11 * ay_ + j12 * az_)
+            r2.append(j20 * ax_ + j21 * ay_ + j22 * az_)
         Phi = self._phi
         Phi[0:3] = (r0, r1, r2)
         P = Phi.dot(self.P).dot(Phi.T)
@@ -424,15 +440,21 @@ class ESKF:
             p, q, s = self.wdot_lp if self.use_wdot else (0.0, 0.0, 0.0)
             A = ((wx * wx - n2, -s + wx * wy, q + wx * wz), (s + wx * wy, wy * wy - n2, -p + wy * wz),
                  (-q + wx * wz, p + wy * wz, wz * wz - n2))
-            lev, tau = self.i_r >= 0, self.i_tau >= 0
+            lev, sc, tau = self.i_r >= 0, self.i_s >= 0, self.i_tau >= 0
+            ks = self.s
+            g0, g1, g2 = 1.0 + ks[0], 1.0 + ks[1], 1.0 + ks[2]
+            if sc:  # d w_a / d s = diag(w_a / (1 + s))
+                vx, vy, vz = wx / g0, wy / g1, wz / g2
             for i in range(3):
                 ci = C[i]
                 row = rows[i]
-                row += (-ci[0], -ci[1], -ci[2])
+                row += (-ci[0] * g0, -ci[1] * g1, -ci[2] * g2)
                 if lev:
                     row += A[i]
+                if sc:
+                    row += (ci[0] * vx, ci[1] * vy, ci[2] * vz)
                 if tau:
-                    row.append(ci[0] * p + ci[1] * q + ci[2] * s)
+                    row.append(ci[0] * g0 * p + ci[1] * g1 * q + ci[2] * g2 * s)
         else:
             for i in range(3):
                 rows[i] += [0.0] * pad
@@ -619,6 +641,13 @@ class ESKF:
             for j in range(3):
                 v = r[j] + dx[i + j]
                 r[j] = lim if v > lim else (-lim if v < -lim else v)
+        if self.i_s >= 0:
+            lim = self.scale_max
+            sv = self.s
+            i = self.i_s
+            for j in range(3):
+                v = sv[j] + dx[i + j]
+                sv[j] = lim if v > lim else (-lim if v < -lim else v)
         if self.i_tau >= 0:
             lo, hi = self.tau_range
             v = self.tau + dx[self.i_tau]

@@ -76,6 +76,7 @@ class EstimatorConfig:
     accel_delay: float = 0.0  # s, the accelerometer sample lags its stamp by this much (its output filter)
     gyro_std: float = 0.0066  # rad/s per sample (ITG-3200)
     gyro_scale_std: float = 0.01  # relative gyro scale uncertainty (rate-proportional angle noise)
+    gyro_scale_state_std: float = 0.0  # prior std of per-axis gyro scale-error states (0: no states; worse on the tuning seeds)
     gyro_bias_walk: float = 1e-4  # rad/s/sqrt(s), bias random walk of the bias states
     gyro_bias_std0: float = 0.01  # rad/s, prior bias std when the alignment window cannot give the bias
     attitude_std0: float = 0.002  # rad, floor of the initial attitude std (plus the window's noise)
@@ -144,7 +145,8 @@ class EstimatorConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 return f"{name} must be finite and > 0, got {v}"
-        for name in ("lever_arm_std", "gyro_delay", "gyro_delay_std", "accel_delay", "gyro_scale_std", "gyro_bias_walk",
+        for name in ("lever_arm_std", "gyro_delay", "gyro_delay_std", "accel_delay", "gyro_scale_std", "gyro_scale_state_std",
+                     "gyro_bias_walk",
                      "gyro_bias_std0", "attitude_std0",
                      "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_trust_delay", "mag_reject_timeout"):
             v = getattr(self, name)
@@ -392,15 +394,19 @@ class AttitudeEstimator:
         var_att = c.attitude_std0**2 + max(float(np.sum(A.var(axis=0))), 3.0 * c.accel_std**2) / (n * self.g_norm**2)
         lever = c.lever_arm_std > 0.0 and c.lever_arm_compensation
         delay = c.gyro_delay_std > 0.0
-        nst = 6 + (3 if lever else 0) + (1 if delay else 0)
+        scale = c.gyro_scale_state_std > 0.0
+        nst = 6 + (3 if lever else 0) + (3 if scale else 0) + (1 if delay else 0)
         P0 = np.zeros((nst, nst))
         P0[0:3, 0:3] = np.eye(3) * var_att
         P0[3:6, 3:6] = np.eye(3) * (var_b if c.gyro_bias_online else 0.0)
         if lever:
             P0[6:9, 6:9] = np.eye(3) * c.lever_arm_std**2
+        if scale:
+            i = 9 if lever else 6
+            P0[i:i + 3, i:i + 3] = np.eye(3) * c.gyro_scale_state_std**2
         if delay:
             P0[-1, -1] = c.gyro_delay_std**2
-        f = ESKF(q0, b0, P0, g_ref, m_ref, self.g_norm, c.imu_position, c.gyro_delay, lever, delay)
+        f = ESKF(q0, b0, P0, g_ref, m_ref, self.g_norm, c.imu_position, c.gyro_delay, lever, delay, scale)
         f.m_norm, f.dip_ref = self.m_norm, self.dip_ref
         self._load_eskf(f)
         self.eskf = f

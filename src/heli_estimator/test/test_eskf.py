@@ -30,21 +30,25 @@ def central(fun, n: int, eps: float) -> np.ndarray:
     return np.stack(cols, axis=-1)
 
 
-def make_filter(lever: bool = True, delay: bool = True, q=None) -> eskf.ESKF:
+def make_filter(lever: bool = True, delay: bool = True, q=None, scale: bool | None = None) -> eskf.ESKF:
     q = quat.normalize(RNG.normal(size=4)) if q is None else q
-    n = 6 + 3 * lever + delay
+    scale = lever if scale is None else scale
+    n = 6 + 3 * lever + 3 * scale + delay
     f = eskf.ESKF(q, RNG.normal(0, 0.01, 3), np.eye(n) * 1e-4, UP, M_ENU, G, r0=RNG.normal(0, 0.03, 3), tau0=0.004,
-                  lever_states=lever, delay_state=delay)
+                  lever_states=lever, delay_state=delay, scale_states=scale)
+    if scale:
+        f.s = list(RNG.normal(0, 0.01, 3))
     return f
 
 
-def boxplus(f: eskf.ESKF, dx: np.ndarray) -> tuple[tuple, np.ndarray, np.ndarray, float]:
-    """True state x_hat [+] dx: (q * Exp(dtheta), b + db, r + dr, tau + dtau)."""
+def boxplus(f: eskf.ESKF, dx: np.ndarray) -> tuple[tuple, np.ndarray, np.ndarray, np.ndarray, float]:
+    """True state x_hat [+] dx: (q * Exp(dtheta), b + db, r + dr, s + ds, tau + dtau)."""
     q = eskf.quat_mul(f.q, eskf.exp_quat(dx[0:3]))
     b = np.array(f.b) + dx[3:6]
     r = np.array(f.r) + (dx[f.i_r:f.i_r + 3] if f.i_r >= 0 else 0.0)
+    s = np.array(f.s) + (dx[f.i_s:f.i_s + 3] if f.i_s >= 0 else 0.0)
     tau = f.tau + (dx[f.i_tau] if f.i_tau >= 0 else 0.0)
-    return q, b, r, tau
+    return q, b, r, s, tau
 
 
 def test_so3_helpers_against_scipy() -> None:
@@ -72,7 +76,7 @@ def test_propagation_jacobian_against_central_differences(rate: float, lever: bo
     w_hist = [rate * quat.normalize(RNG.normal(size=3)) if rate > 0 else np.zeros(3) for _ in range(3)]
     for w in w_hist[:2]:
         f.predict(w, DT)
-    x_hat = (f.q, np.array(f.b), f.tau)
+    x_hat = (f.q, np.array(f.b), f.tau, np.array(f.s))
     f.predict(w_hist[2], DT)
     phi_rows = f._phi[0:3].copy()
     wd = np.array(f.wdot)
@@ -82,14 +86,16 @@ def test_propagation_jacobian_against_central_differences(rate: float, lever: bo
         q = eskf.quat_mul(x_hat[0], eskf.exp_quat(dx[0:3]))
         b = x_hat[1] + dx[3:6]
         tau = x_hat[2] + (dx[f.i_tau] if f.i_tau >= 0 else 0.0)
-        w = w_hist[2] - b + (tau - 0.5 * DT) * wd
+        sc = x_hat[3] + (dx[f.i_s:f.i_s + 3] if f.i_s >= 0 else 0.0)
+        w = (1.0 + sc) * (w_hist[2] - b + (tau - 0.5 * DT) * wd)
         q1 = eskf.quat_mul(q, eskf.exp_quat(w * DT))
         return np.array(eskf.log_quat(eskf.quat_mul((f.q[0], -f.q[1], -f.q[2], -f.q[3]), q1)))
 
     J = central(err_next, f.n, 1e-6)
     assert np.max(np.abs(J - phi_rows)) < 1e-7, np.max(np.abs(J - phi_rows))
-    w_int = w_hist[2] - x_hat[1] + (x_hat[2] - 0.5 * DT) * wd
+    w_int = (1.0 + x_hat[3]) * (w_hist[2] - x_hat[1] + (x_hat[2] - 0.5 * DT) * wd)
     assert np.allclose(phi_rows[:, :3], Rotation.from_rotvec(w_int * DT).as_matrix().T, atol=1e-14)
+    assert np.allclose(f.propagation_rates(w_hist[2], DT)[0], w_int, rtol=1e-12)
 
 
 def test_predict_derivatives_match_the_reference_functions() -> None:
@@ -122,8 +128,8 @@ def test_accel_jacobian_against_central_differences(lever: bool, delay: bool) ->
     wd = np.array(f.wdot)
 
     def pred(dx: np.ndarray) -> np.ndarray:
-        q, b, r, tau = boxplus(f, dx)
-        w_a = w_m - b + (tau - f.accel_delay) * wd
+        q, b, r, sc, tau = boxplus(f, dx)
+        w_a = (1.0 + sc) * (w_m - b + (tau - f.accel_delay) * wd)
         return np.array(eskf.accel_prediction(q, w_a, wd, r, UP, G))  # r: fixed without the states
 
     assert np.allclose(nu, a_m - pred(np.zeros(f.n)), atol=1e-12)
