@@ -1,13 +1,14 @@
-"""Estimator benchmark: CEKF (tuned, thesis settings, gyro-only, TRIAD-only) vs ahrs / imufusion.
+"""Estimator benchmark, five fixed scenarios: ours (eskf), CEKF (tuned, thesis), gyro-only, TRIAD-only vs ahrs / imufusion.
 
     python bench/bench_estimator.py [--ablation] [--scenarios a,b]
 
 Same deterministic synthetic SEN-10724 samples for every filter (bench/estimator_scenarios.py).
 Errors (deg) scored after the 20 s alignment window: total = quaternion angle, rp =
 tilt (angle between true and estimated vertical), yaw = rotation about the vertical.
-CEKF rows in the rig frame are scored against the truth relative to the initial
-attitude; ENU rows (CEKF enu and every peer) against the ENU truth. us = median
-wall time of one update call (after alignment), this machine, this run.
+Rows in the rig frame are scored against the truth relative to the initial attitude;
+ENU rows (ours/CEKF enu and every peer) against the ENU truth. us = median wall time of
+one update call (after alignment), this machine, this run. The randomised family with
+held-out seeds is bench/bench_estimator_family.py.
 """
 
 from __future__ import annotations
@@ -54,9 +55,12 @@ def score(s: sc.Scenario, q: np.ndarray, cost: np.ndarray, frame: str) -> dict[s
 
 
 def filters(ablation: bool) -> list[tuple[str, str, object]]:
-    default = load_profile(os.path.join(CONFIG_DIR, "cekf.yaml"))
+    ours = load_profile(os.path.join(CONFIG_DIR, "cekf.yaml"))  # mode eskf
+    default = replace(ours, mode="cekf")
     thesis = load_profile(os.path.join(CONFIG_DIR, "thesis.yaml"))
     rows: list[tuple[str, str, object]] = [
+        ("ours default (rig)", "rig", ours),
+        ("ours default (enu)", "enu", replace(ours, reference_frame="enu")),
         ("CEKF default (rig)", "rig", default),
         ("CEKF default (enu)", "enu", replace(default, reference_frame="enu")),
         ("CEKF thesis annex III", "rig", thesis),
@@ -108,13 +112,14 @@ def main() -> None:
         print("\nstatic convergence check (mean error of the last 10 s, deg; < 2 deg = converged, frames right):")
         for label, r in summary["static"].items():
             print(f"  {label:28s} {r['final']:7.3f}  {'ok' if r['final'] < 2.0 else 'NOT CONVERGED'}")
-    print("\nCEKF default vs best peer (RMS deg) and cost ratio to ahrs EKF:")
+    print("\nours (eskf) and CEKF default vs best peer (RMS deg) and cost ratio to ahrs EKF:")
     peer_labels = ("ahrs EKF", "ahrs Madgwick", "ahrs Mahony", "imufusion (rejection)", "imufusion (default)")
     for name, rows in summary.items():
         best = min(peer_labels, key=lambda p: rows[p]["rms"])
-        c = rows["CEKF default (rig)"]
-        print(f"  {name:16s} CEKF {c['rms']:.3f} (enu {rows['CEKF default (enu)']['rms']:.3f}) | best peer {best} {rows[best]['rms']:.3f} | "  # noqa: E501
-              f"thesis settings {rows['CEKF thesis annex III']['rms']:.3f} | us CEKF/EKF {c['us']:.1f}/{rows['ahrs EKF']['us']:.1f} = {c['us'] / rows['ahrs EKF']['us']:.2f}")  # noqa: E501
+        o, c = rows["ours default (rig)"], rows["CEKF default (rig)"]
+        print(f"  {name:16s} ours {o['rms']:.3f} (enu {rows['ours default (enu)']['rms']:.3f}) | CEKF {c['rms']:.3f} | best peer {best} "
+              f"{rows[best]['rms']:.3f} | thesis settings {rows['CEKF thesis annex III']['rms']:.3f} | us ours/EKF "
+              f"{o['us']:.1f}/{rows['ahrs EKF']['us']:.1f} = {o['us'] / rows['ahrs EKF']['us']:.2f}")
 
 
 if __name__ == "__main__":

@@ -42,7 +42,22 @@ def ours_rows(ablation: bool) -> list[tuple[str, Callable[[fam.Case], dict[str, 
     """(label, case -> config overrides) of our filter's rows."""
     rows: list[tuple[str, Callable[[fam.Case], dict[str, Any]]]] = [("ours (default)", lambda c: {})]
     if ablation:
-        rows += []
+        rows += [
+            ("ours, r known (imu_position)", lambda c: {"imu_position": c.imu_position.tolist()}),
+            ("- lever-arm compensation", lambda c: {"lever_arm_compensation": False}),
+            ("- lever-arm states (r = 0 fixed)", lambda c: {"lever_arm_std": 0.0}),
+            ("- w' x r term", lambda c: {"lever_arm_wdot": False}),
+            ("- gyro-delay state (5 ms fixed)", lambda c: {"gyro_delay_std": 0.0}),
+            ("- adaptive accel noise", lambda c: {"accel_adapt_tau": 0.0}),
+            ("- chi-square gates", lambda c: {"accel_chi2": 0.0, "mag_chi2": 0.0}),
+            ("- field norm/dip gates", lambda c: {"mag_norm_gate": 10.0, "mag_dip_gate": 3.0}),
+            ("- all gates", lambda c: {"gates": False}),
+            ("- bias states (alignment bias)", lambda c: {"gyro_bias_online": False}),
+            ("- rate-proportional gyro noise", lambda c: {"gyro_scale_std": 0.0}),
+            ("mag as a vector (tilt too)", lambda c: {"mag_update": "vector"}),
+            ("+ gyro scale states", lambda c: {"gyro_scale_state_std": 0.01}),
+            ("CEKF (mode cekf, as on main 5c779a6)", lambda c: {"mode": "cekf"}),
+        ]
     return rows
 
 
@@ -99,9 +114,39 @@ def time_ours(c: fam.Case, overrides: Mapping[str, Any]) -> tuple[float, np.ndar
     return float(np.median(cost[c.t >= c.score_from])) / 1000.0, out
 
 
+def cpu_cost(c: fam.Case, repeats: int = 3) -> tuple[float, float]:
+    """CPU time per update (us) of ours (AttitudeEstimator.step) and of ahrs EKF on ``c``, interleaved,
+    best of ``repeats`` each: the cost ratio in one process, less sensitive to other load than wall time."""
+    t, g, a, m = c.t.tolist(), c.gyro.tolist(), c.accel.tolist(), c.mag.tolist()
+    ours, ekf = [], []
+    for _ in range(repeats):
+        est = AttitudeEstimator(EstimatorConfig.from_dict(dict(OURS_BASE)))
+        t0 = time.process_time_ns()
+        for k in range(len(t)):
+            est.step(t[k], g[k], a[k], m[k])
+        ours.append((time.process_time_ns() - t0) / len(t) / 1000.0)
+        t0 = time.process_time_ns()
+        peers.run_ahrs_ekf(fam.DT, c.gyro, c.accel, c.mag, c.m_enu)
+        ekf.append((time.process_time_ns() - t0) / len(t) / 1000.0)
+    return min(ours), min(ekf)
+
+
 def sq_errors(c: fam.Case, q: np.ndarray) -> dict[str, np.ndarray]:
     k = c.t >= c.score_from
     return {key: np.degrees(v) ** 2 for key, v in sc.errors(q[k], c.q_true[k]).items()}
+
+
+def _value(text: str) -> Any:
+    """A YAML value; numbers like 3e-5 (YAML 1.1 strings) as floats."""
+    import yaml
+
+    v = yaml.safe_load(text)
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            return v
+    return v
 
 
 def main() -> None:
@@ -113,6 +158,7 @@ def main() -> None:
     ap.add_argument("--ablation", action="store_true", help="also the rows without each new part")
     ap.add_argument("--per-seed", action="store_true", help="print every seed's RMS and conditions")
     ap.add_argument("--no-peers", action="store_true", help="ours only (tuning runs)")
+    ap.add_argument("--cost", action="store_true", help="also CPU time per update, ours vs ahrs EKF, interleaved (first seed)")
     ap.add_argument("--cache", default="/tmp/heli_estimator_family_cache", help="peer output cache dir ('' = none)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="extra ours row with these config overrides (YAML values), e.g. --set lever_arm_std=0.05")
@@ -121,15 +167,15 @@ def main() -> None:
     make = fam.make if args.split != "issue" else fam.make_issue
     rows = ours_rows(args.ablation)
     if args.set:
-        import yaml
 
-        extra = {kv.split("=", 1)[0]: yaml.safe_load(kv.split("=", 1)[1]) for kv in args.set}
+        extra = {kv.split("=", 1)[0]: _value(kv.split("=", 1)[1]) for kv in args.set}
         rows.append(("ours " + " ".join(args.set), lambda c, extra=extra: dict(extra)))
     labels = [r[0] for r in rows] + ([] if args.no_peers else list(PEERS))
     print(f"split {args.split}: seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per class)")
     print("| class | filter | RMS | tilt RMS | yaw RMS | median seed RMS | worst seed RMS | us/update |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
     summary: dict[str, dict[str, dict[str, float]]] = {}
+    cpu: dict[str, tuple[float, float]] = {}
     for cls in args.classes.split(","):
         acc: dict[str, dict[str, list[np.ndarray]]] = {lab: {"total": [], "rp": [], "yaw": []} for lab in labels}
         seed_rms: dict[str, list[float]] = {lab: [] for lab in labels}
@@ -146,6 +192,8 @@ def main() -> None:
                 if i == 0:
                     assert np.array_equal(q, q_t), "batch.estimate differs from the step loop"
                 results[lab] = q
+            if i == 0 and args.cost:
+                cpu[cls] = cpu_cost(c)
             if not args.no_peers:
                 for p in PEERS:
                     q, u = cached_peer(p, c, args.cache or None)
@@ -173,13 +221,21 @@ def main() -> None:
                   f"{r['us']:.1f} |", flush=True)
     if args.no_peers:
         return
+    if args.ablation:
+        print("\nablation (pooled RMS deg; each row = the default without / with one part):")
+        classes = list(summary)
+        print("| variant | " + " | ".join(classes) + " |")
+        print("|---|" + "---:|" * len(classes))
+        for lab, _ in rows:
+            print(f"| {lab} | " + " | ".join(f"{summary[c][lab]['total']:.2f}" for c in classes) + " |")
     print("\nours (default) vs the best peer per class (pooled RMS deg), cost ratio to ahrs EKF:")
     for cls, rs in summary.items():
         best = min(PEERS, key=lambda p: rs[p]["total"])
         o = rs["ours (default)"]
         ok = "ok" if o["total"] <= rs[best]["total"] else "WORSE"
+        cpu_s = f" | CPU us ours/EKF {cpu[cls][0]:.1f}/{cpu[cls][1]:.1f} = {cpu[cls][0] / cpu[cls][1]:.2f}" if cls in cpu else ""
         print(f"  {cls:16s} ours {o['total']:.3f} | best peer {best} {rs[best]['total']:.3f} | {ok} | "
-              f"us ours/EKF {o['us']:.1f}/{rs['ahrs EKF']['us']:.1f} = {o['us'] / rs['ahrs EKF']['us']:.2f}")
+              f"wall us ours/EKF {o['us']:.1f}/{rs['ahrs EKF']['us']:.1f} = {o['us'] / rs['ahrs EKF']['us']:.2f}{cpu_s}")
 
 
 if __name__ == "__main__":

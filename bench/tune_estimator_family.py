@@ -34,6 +34,18 @@ def evaluate(cases: list[fam.Case], cfg: dict[str, Any]) -> dict[str, float]:
     return {k: float(np.sqrt(np.mean(np.concatenate(v)))) for k, v in acc.items()}
 
 
+def _value(text: str) -> Any:
+    """A YAML value; numbers like 3e-5 (YAML 1.1 strings) as floats."""
+
+    v = yaml.safe_load(text)
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            return v
+    return v
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=8, help="tuning seeds per class")
@@ -41,7 +53,7 @@ def main() -> None:
     ap.add_argument("--base", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...")
     args = ap.parse_args()
-    base = {kv.split("=", 1)[0]: yaml.safe_load(kv.split("=", 1)[1]) for kv in args.base}
+    base = {kv.split("=", 1)[0]: _value(kv.split("=", 1)[1]) for kv in args.base}
     cases = [fam.make(cls, s) for cls in args.classes.split(",") for s in fam.split_seeds("tune", args.n)]
     classes = args.classes.split(",")
     print("| config | " + " | ".join(classes) + " | mean |")
@@ -55,7 +67,7 @@ def main() -> None:
     for sw in args.sweep:
         key, vals = sw.split("=", 1)
         for v in vals.split(","):
-            row(f"{key}={v}", {**base, key: yaml.safe_load(v)})
+            row(f"{key}={v}", {**base, key: _value(v)})
 
 
 if __name__ == "__main__":
