@@ -407,16 +407,12 @@ class ESKF:
         self.P = P
 
     # ------------------------------------------------------------ corrections
-    def accel_rows(self, a_m: Sequence[float]) -> tuple[Vec, list[list[float]]]:
-        """Innovation (3) and H rows (3 x n) of an accelerometer sample (see :func:`accel_prediction`)."""
-        qw, qx, qy, qz = self.q
-        ux, uy, uz = self.up
-        # g_b = g R^T up (rotate by the conjugate, written out)
-        tx, ty, tz = 2.0 * (qz * uy - qy * uz), 2.0 * (qx * uz - qz * ux), 2.0 * (qy * ux - qx * uy)
+    def accel_rows(self, a_m: Sequence[float], u: Sequence[float] | None = None) -> tuple[Vec, list[list[float]]]:
+        """Innovation (3) and H rows (3 x n) of an accelerometer sample (see :func:`accel_prediction`);
+        ``u``: :meth:`up_body` if already at hand."""
         g = self.g_norm
-        gx = g * (ux + qw * tx - qy * tz + qz * ty)
-        gy = g * (uy + qw * ty - qz * tx + qx * tz)
-        gz = g * (uz + qw * tz - qx * ty + qy * tx)
+        ux, uy, uz = self.up_body() if u is None else u
+        gx, gy, gz = g * ux, g * uy, g * uz  # g_b
         rows = [[0.0, -gz, gy], [gz, 0.0, -gx], [-gy, gx, 0.0]]  # [g_b]x
         wx, wy, wz = self.w_a
         td = self.accel_delay
@@ -460,7 +456,7 @@ class ESKF:
                 rows[i] += [0.0] * pad
         return (a_m[0] - px, a_m[1] - py, a_m[2] - pz), rows
 
-    def heading_parts(self, m_b: Sequence[float]) -> tuple[float, Vec, Vec, float]:
+    def heading_parts(self, m_b: Sequence[float], u: Sequence[float] | None = None) -> tuple[float, Vec, Vec, float]:
         """Heading psi (rad) of ``m_b``, its Jacobian split into the vertical part ``up_b`` and the tilt
         coupling ``c_b`` (dpsi/dtheta = up_b + c_b, body axes) and |horizontal field|^2 (T^2)."""
         q = self.q
@@ -470,16 +466,17 @@ class ESKF:
         y = m_n[0] * e2[0] + m_n[1] * e2[1] + m_n[2] * e2[2]
         zv = m_n[0] * up[0] + m_n[1] * up[1] + m_n[2] * up[2]
         h2 = x * x + y * y
-        u = rotate_inv(q, up)
+        if u is None:
+            u = rotate_inv(q, up)
         # dpsi/dphi_ref = up - z h/|h|^2; in body axes R^T: u + k (m_b - z u), k = -z/|h|^2 (R^T (m_n - z up) = m_b - z u)
         k = -zv / h2
         c = (k * (m_b[0] - zv * u[0]), k * (m_b[1] - zv * u[1]), k * (m_b[2] - zv * u[2]))
         return math.atan2(y, x), u, c, h2
 
-    def heading_row(self, m_b: Sequence[float]) -> tuple[float, list[float], float]:
+    def heading_row(self, m_b: Sequence[float], u: Sequence[float] | None = None) -> tuple[float, list[float], float]:
         """Heading innovation (rad), H row (n: the vertical part only) and its noise variance (rad^2),
         the field noise plus the tilt coupling ``c_b^T P_thth c_b``."""
-        psi, u, (c0, c1, c2), h2 = self.heading_parts(m_b)
+        psi, u, (c0, c1, c2), h2 = self.heading_parts(m_b, u)
         (a00, a01, a02), (_, a11, a12), (_, _, a22) = self.P[0:3, 0:3].tolist()
         tilt_var = a00 * c0 * c0 + a11 * c1 * c1 + a22 * c2 * c2 + 2.0 * (a01 * c0 * c1 + a02 * c0 * c2 + a12 * c1 * c2)
         return -psi, [u[0], u[1], u[2], *([0.0] * (self.n - 3))], self.mag_var / h2 + tilt_var
@@ -492,12 +489,13 @@ class ESKF:
         z = [0.0] * (self.n - 3)
         return (m_b[0] - mx, m_b[1] - my, m_b[2] - mz), [[0.0, -mz, my, *z], [mz, 0.0, -mx, *z], [-my, mx, 0.0, *z]]
 
-    def field_check(self, m_b: Sequence[float]) -> tuple[float, float]:
+    def field_check(self, m_b: Sequence[float], u: Sequence[float] | None = None) -> tuple[float, float]:
         """Disturbance measures of the body field: | |m|/m_norm - 1 | and |dip - dip_ref| (rad), the
         dip against the filter's vertical (not the vibrating accelerometer)."""
         mx, my, mz = m_b
         nm = math.sqrt(mx * mx + my * my + mz * mz)
-        u = rotate_inv(self.q, self.up)
+        if u is None:
+            u = rotate_inv(self.q, self.up)
         sd = -(u[0] * mx + u[1] * my + u[2] * mz) / nm
         return abs(nm / self.m_norm - 1.0), abs(math.asin(-1.0 if sd < -1.0 else (1.0 if sd > 1.0 else sd)) - self.dip_ref)
 
@@ -514,14 +512,15 @@ class ESKF:
         H: list[list[float]] = []
         R: list[float] = []
         na = 0
+        u = rotate_inv(self.q, self.up)  # the predicted vertical in body axes, for all rows
         if a_m is not None:
-            nu_a, H = self.accel_rows(a_m)
+            nu_a, H = self.accel_rows(a_m, u)
             nus = [nu_a[0], nu_a[1], nu_a[2]]
             na = 3
         nm_rows = 0
         res_m = ""
         if m_b is not None and self.field_gates is not None:
-            en, ed = self.field_check(m_b)
+            en, ed = self.field_check(m_b, u)
             self.field_err = (en, ed)
             tn, td = self.field_gates
             P = self.P
@@ -537,7 +536,7 @@ class ESKF:
                 R = [self.mag_var] * 3
                 nm_rows = 3
             else:
-                nu_h, row, r_h = self.heading_row(m_b)
+                nu_h, row, r_h = self.heading_row(m_b, u)
                 nus.append(nu_h)
                 H.append(row)
                 R = [r_h]

@@ -187,6 +187,8 @@ class StepInfo:
     (the imu/rpy/raw debug output; in eskf mode computed only when read).
     """
 
+    __slots__ = ("_lazy", "_triad_q", "correction", "event", "weight")
+
     def __init__(self, correction: str = "none") -> None:
         self.correction = correction
         self.weight = 1.0
@@ -487,7 +489,8 @@ class AttitudeEstimator:
     def step(self, t: float, gyro: Sequence[float], accel: Sequence[float] | None, mag: Sequence[float] | None) -> np.ndarray:
         """Process one sample at time ``t`` (s); returns the attitude quaternion (wxyz)."""
         c = self.config
-        self.info.clear()
+        info = self.info
+        info.correction, info.weight, info.event, info._triad_q, info._lazy = "none", 1.0, "", None, None
         self.samples += 1
         g = _finite3(gyro)
         a = _finite3(accel)
