@@ -429,28 +429,35 @@ class ESKF:
             px += q * r2 - s * r1 + wx * d - r0 * n2
             py += s * r0 - p * r2 + wy * d - r1 * n2
             pz += p * r1 - q * r0 + wz * d - r2 * n2
-            C = ((d - wx * r0, wx * r1 - 2.0 * r0 * wy, wx * r2 - 2.0 * r0 * wz),
-                 (wy * r0 - 2.0 * r1 * wx, d - wy * r1, wy * r2 - 2.0 * r1 * wz),
-                 (wz * r0 - 2.0 * r2 * wx, wz * r1 - 2.0 * r2 * wy, d - wz * r2))
-            # the states' regressors with the smoothed w' (see predict)
-            p, q, s = self.wdot_lp if self.use_wdot else (0.0, 0.0, 0.0)
-            A = ((wx * wx - n2, -s + wx * wy, q + wx * wz), (s + wx * wy, wy * wy - n2, -p + wy * wz),
-                 (-q + wx * wz, p + wy * wz, wz * wz - n2))
-            lev, sc, tau = self.i_r >= 0, self.i_s >= 0, self.i_tau >= 0
+            c00, c01, c02 = d - wx * r0, wx * r1 - 2.0 * r0 * wy, wx * r2 - 2.0 * r0 * wz  # C = d(w x (w x r))/dw
+            c10, c11, c12 = wy * r0 - 2.0 * r1 * wx, d - wy * r1, wy * r2 - 2.0 * r1 * wz
+            c20, c21, c22 = wz * r0 - 2.0 * r2 * wx, wz * r1 - 2.0 * r2 * wy, d - wz * r2
             ks = self.s
             g0, g1, g2 = 1.0 + ks[0], 1.0 + ks[1], 1.0 + ks[2]
-            if sc:  # d w_a / d s = diag(w_a / (1 + s))
-                vx, vy, vz = wx / g0, wy / g1, wz / g2
-            for i in range(3):
-                ci = C[i]
-                row = rows[i]
-                row += (-ci[0] * g0, -ci[1] * g1, -ci[2] * g2)
-                if lev:
-                    row += A[i]
-                if sc:
-                    row += (ci[0] * vx, ci[1] * vy, ci[2] * vz)
-                if tau:
-                    row.append(ci[0] * g0 * p + ci[1] * g1 * q + ci[2] * g2 * s)
+            if g0 != 1.0 or g1 != 1.0 or g2 != 1.0:  # C diag(1 + s): d w_a / d(b, tau) carry the scale
+                c00, c10, c20, c01, c11, c21, c02, c12, c22 = (c00 * g0, c10 * g0, c20 * g0, c01 * g1, c11 * g1, c21 * g1,
+                                                               c02 * g2, c12 * g2, c22 * g2)
+            r_0 = rows[0]
+            r_1 = rows[1]
+            r_2 = rows[2]
+            r_0 += (-c00, -c01, -c02)
+            r_1 += (-c10, -c11, -c12)
+            r_2 += (-c20, -c21, -c22)
+            # the states' regressors with the smoothed w' (see predict)
+            p, q, s = self.wdot_lp if self.use_wdot else (0.0, 0.0, 0.0)
+            if self.i_r >= 0:  # A = [w']x + [w]x^2
+                r_0 += (wx * wx - n2, -s + wx * wy, q + wx * wz)
+                r_1 += (s + wx * wy, wy * wy - n2, -p + wy * wz)
+                r_2 += (-q + wx * wz, p + wy * wz, wz * wz - n2)
+            if self.i_s >= 0:  # d w_a / d s = diag(w_a / (1 + s))
+                vx, vy, vz = wx / (g0 * g0), wy / (g1 * g1), wz / (g2 * g2)  # (C here carries one 1 + s)
+                r_0 += (c00 * vx, c01 * vy, c02 * vz)
+                r_1 += (c10 * vx, c11 * vy, c12 * vz)
+                r_2 += (c20 * vx, c21 * vy, c22 * vz)
+            if self.i_tau >= 0:
+                r_0.append(c00 * p + c01 * q + c02 * s)
+                r_1.append(c10 * p + c11 * q + c12 * s)
+                r_2.append(c20 * p + c21 * q + c22 * s)
         else:
             for i in range(3):
                 rows[i] += [0.0] * pad

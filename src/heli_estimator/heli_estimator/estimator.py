@@ -176,6 +176,8 @@ def _finite3(v: Sequence[float] | None) -> tuple[float, float, float] | None:
     s = a + b + c
     if s - s != 0.0:  # NaN or inf in any component (or a sum overflowing to inf)
         return None
+    if type(a) is float and type(b) is float and type(c) is float:
+        return a, b, c
     return float(a), float(b), float(c)
 
 
@@ -508,7 +510,8 @@ class AttitudeEstimator:
                 self._count("mag_invalid", "non-finite magnetometer vector")
             else:
                 b = c.mag_bias
-                m = (m[0] - b[0], m[1] - b[1], m[2] - b[2])
+                if b[0] or b[1] or b[2]:
+                    m = (m[0] - b[0], m[1] - b[1], m[2] - b[2])
                 if m[0] * m[0] + m[1] * m[1] + m[2] * m[2] < 1e-24:
                     m = None
                     self._count("mag_invalid", "zero-norm magnetometer vector")
