@@ -318,7 +318,7 @@ def test_million_updates_eskf_p_spd_unit_q() -> None:
     positive definite, |q| = 1, still on the truth (~60 s: the per-update core, not vectorised)."""
     n = 1_000_000
     rng = np.random.default_rng(13)
-    f = make_filter(True, True, q=np.array([1.0, 0, 0, 0]))
+    f = make_filter(True, True, q=np.array([1.0, 0, 0, 0]), scale=False)  # the default: 10 states
     f.b = [0.0, 0.0, 0.0]
     f.r = [0.0, 0.0, 0.0]
     f.P = np.diag([1e-4] * 3 + [1e-6] * 3 + [1e-4] * 3 + [2.5e-5])
