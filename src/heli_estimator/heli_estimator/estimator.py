@@ -529,10 +529,13 @@ class AttitudeEstimator:
             if a is not None and c.mode == "eskf":
                 self._n += 1
                 self._buf.append((dt, g, a, m))
-                if m is not None:
-                    self._nm += 1
+                if c.reference_frame == "enu":  # running means for the output while aligning
                     self._sum[1] += a
-                    self._sum[2] += m
+                    if m is not None:
+                        self._nm += 1
+                        self._sum[2] += m
+                elif m is not None:
+                    self._nm += 1
             elif a is not None:
                 self._n += 1
                 self._sum[0] += g
