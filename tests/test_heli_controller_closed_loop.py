@@ -1,5 +1,7 @@
-"""Closed loop on the plant core (no ROS): the PIDs + driver of pid_node on HeliModel,
-tracking the fig. 4.13 profile (reconstruction, profiles.py). Angles FLU.
+"""Closed loop on the plant core (no ROS): the PID controller of pid_node (controller.type pid)
+on HeliModel, tracking the fig. 4.13 profile (reconstruction, profiles.py). Angles FLU. The
+criteria are heli_bringup.metrics' (thesis 2.7: e_ss = ref - mean output over the last second,
+overshoot and 5 % settling about that steady state), the review's.
 
 Run with -s to see the tables (same as `python -m heli_bringup.closed_loop [--tuned]`).
 """
@@ -11,11 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from heli_bringup.closed_loop import coupling, simulate, slowest_mode, step_metrics, table
+from heli_bringup.closed_loop import SS_LIMIT_DEG, coupling, simulate, slowest_mode, step_metrics, table
 from heli_controller.config import TABLE_4_6, driver_of, load_params, tuned_params
 from heli_controller.profiles import FIG_4_13
-
-SS_LIMIT_DEG = 0.5
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +34,9 @@ def test_tuned_gains_track_fig_4_13(tuned_run):
     assert len(ms) == sum(len(FIG_4_13.step_times(i)) for i in range(3)) == 9
     assert np.all(np.isfinite(tuned_run.rpy))
     for m in ms:
-        assert m.settled, f"{m.axis} step at {m.t_step} s not settled in 5 % (settling {m.settling_s} s, window {m.window_s} s)"
-        assert m.ss_error < SS_LIMIT_DEG, f"{m.axis} step at {m.t_step} s: steady-state error {m.ss_error:.3f} deg"
+        assert m.settled, f"{m.axis} step at {m.t_start} s not settled in 5 % (segment {m.t_start}-{m.t_end} s)"
+        assert abs(m.ess) < SS_LIMIT_DEG, f"{m.axis} step at {m.t_start} s: steady-state error {m.ess:.3f} deg"
+        assert m.effort_rms > 0.0 and m.effort_tv > 0.0  # the driven input moved
     # the yaw step at t = 10 s disturbs roll (tail rotor thrust), and the roll PID corrects it
     ts, peak, final = coupling(tuned_run)
     print(f"yaw step at {ts:.0f} s -> roll: peak {peak:.4f} deg, last second {final:.4f} deg")
@@ -54,19 +55,20 @@ def test_table_4_6_gains_diagnosis(table_run):
     ms = step_metrics(table_run)
     print("\nconfig/pid.yaml (table 4.6) on HeliModel, fig. 4.13:\n" + table(ms))
     roll = [m for m in ms if m.axis == "roll"]
-    assert all(m.settled and m.ss_error < SS_LIMIT_DEG for m in roll)
+    assert all(m.meets(SS_LIMIT_DEG) for m in roll)
     # pitch, Ki = 0.01: the holding command away from level is carried by the P term alone
     # (integral < 10 % of the P term at the end of each non-zero pitch step) -> a P-only offset
     t = table_run.t
     for m in ms:
-        if m.axis == "pitch" and m.ref_to != 0.0:
-            k = np.searchsorted(t, m.t_step + m.window_s) - 1
+        if m.axis == "pitch" and m.ref != 0.0:
+            k = np.searchsorted(t, m.t_end) - 1
             p_term, i_term, _ = table_run.terms[k, 1]
-            assert abs(i_term) < 0.1 * abs(p_term), (m.t_step, p_term, i_term)
+            assert abs(i_term) < 0.1 * abs(p_term), (m.t_start, p_term, i_term)
             drv = driver_of(values)
             u_hold = table_run.u[k, 2]
-            assert m.ss_error == pytest.approx(abs(u_hold / drv.longitudinal.gain) / values["pitch.p"] / (math.pi / 180), rel=0.25)
-    worst = {a: max(m.ss_error for m in ms if m.axis == a) for a in ("pitch", "yaw")}
+            assert abs(m.ess) == pytest.approx(abs(u_hold / drv.longitudinal.gain) / values["pitch.p"] / (math.pi / 180), rel=0.25)
+    worst = {a: max(abs(m.ess) for m in ms if m.axis == a) for a in ("pitch", "yaw")}
+    assert worst["pitch"] > SS_LIMIT_DEG and worst["yaw"] > SS_LIMIT_DEG
     print(f"worst steady-state error with table 4.6: {worst}")
 
 

@@ -1,6 +1,8 @@
-"""pid_node in the loop over DDS: plant_node (lockstep, noise off) -> ground_truth -> pid_node
-(remapped as its `attitude`) -> actuator_cmd -> plant_node, fig. 4.13 on sim time, gains
-pid.yaml + pid_tuned.yaml. The node must reproduce the offline closed loop (heli_bringup/closed_loop.py)."""
+"""The controller node in the loop over DDS: plant_node (lockstep, noise off) -> ground_truth (+
+ground_truth/rates) -> pid_node (remapped as its `attitude`; rates.source vector3) -> actuator_cmd
+-> plant_node, fig. 4.13 on sim time. For every controller.type the node must reproduce the
+offline closed loop (heli_bringup/closed_loop.py) on the same parameters: the thesis 2.7
+criteria of heli_bringup.metrics per step, and the control effort from actuator_cmd."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from harness import INSTALL, wait_for
-from heli_bringup.closed_loop import Run, coupling, simulate, step_metrics, table
+from heli_bringup.closed_loop import SS_LIMIT_DEG, Run, coupling, simulate, step_metrics, table
 from heli_controller.config import tuned_params
 from heli_controller.profiles import FIG_4_13
 from heli_msgs_py import topics
@@ -21,37 +23,53 @@ pytestmark = pytest.mark.node
 
 CONFIG = INSTALL / "heli_controller" / "share" / "heli_controller" / "config"
 DEEP = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5000)
+CONTROLLERS = ["pid"]
 
 
-def test_node_in_lockstep_loop_matches_offline_closed_loop(procs, probe):
+def lockstep_run(procs, probe, controller: str) -> Run:
+    """fig. 4.13 through plant_node + pid_node (controller.type ``controller``) over DDS."""
     states = probe.collect(JointState, topics.PID_STATE, DEEP)
+    cmds = probe.collect(JointState, topics.ACTUATOR_CMD, DEEP)
     n = round(FIG_4_13.duration / 0.02) + 1
     pid = procs.node(
         "heli_controller", "pid_node",
         "--params-file", str(CONFIG / "pid.yaml"), "--params-file", str(CONFIG / "pid_tuned.yaml"),
-        "-p", "use_sim_time:=true", "-p", "reference.profile:=fig_4_13", "-r", f"{topics.ATTITUDE}:={topics.GROUND_TRUTH}",
+        "-p", "use_sim_time:=true", "-p", "reference.profile:=fig_4_13", "-p", f"controller.type:={controller}",
+        "-p", "rates.source:=vector3", "-r", f"{topics.ATTITUDE}:={topics.GROUND_TRUTH}",
     )  # fmt: skip
     wait_for(lambda: probe.node.count_subscribers(topics.absolute(topics.GROUND_TRUTH)) > 0, 20.0, "pid_node subscribed")
     wait_for(lambda: probe.node.count_publishers(topics.absolute(topics.PID_STATE)) > 0, 20.0, "pid_state publisher")
     procs.node("heli_model_sim", "plant_node", "-p", "pacing:=lockstep", "-p", "noise_enabled:=false")
-    wait_for(lambda: len(states) >= n, 240.0, f"{n} pid_state samples", poll=0.2)
+    wait_for(lambda: len(states) >= n and len(cmds) >= n, 240.0, f"{n} pid_state and actuator_cmd samples", poll=0.2)
     assert pid.alive()
     with probe.lock:
         msgs = list(states)[:n]
+        cmd = {stamp_to_ns(m.header.stamp): list(m.position) for m in list(cmds)}
     names = list(msgs[0].name)
     t_ns = np.array([stamp_to_ns(m.header.stamp) for m in msgs])
     assert np.all(np.diff(t_ns) > 0)
     t = (t_ns - t_ns[0]) * 1e-9
     ref = np.array([[m.position[names.index(f"{a}.reference")] for a in AXES] for m in msgs])
     y = np.array([[m.position[names.index(f"{a}.measurement")] for a in AXES] for m in msgs])
-    run = Run(t, ref, y, np.zeros((n, 4)), np.zeros((n, 3), bool), np.zeros((n, 3, 3)), 0.0)
+    u = np.array([cmd[s] for s in t_ns])  # the command answering each sample, same stamp
+    return Run(t, ref, y, u, np.zeros((n, 3), bool), np.zeros((n, 3, 3)), 0.0)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_node_in_lockstep_loop_matches_offline_closed_loop(procs, probe, controller):
+    run = lockstep_run(procs, probe, controller)
     node_ms = step_metrics(run)
-    print("\npid_node + plant_node (lockstep, DDS), fig. 4.13:\n" + table(node_ms))
-    offline = step_metrics(simulate(tuned_params()))
+    print(f"\npid_node (controller.type {controller}) + plant_node (lockstep, DDS), fig. 4.13:\n" + table(node_ms))
+    values = tuned_params()
+    values["controller.type"] = controller
+    off = simulate(values)
+    offline = step_metrics(off)
+    assert len(node_ms) == len(offline) == 9
     for a, b in zip(node_ms, offline, strict=True):
-        assert (a.axis, a.t_step) == (b.axis, b.t_step)
-        assert a.settled and a.ss_error < 0.5, a
-        assert a.ss_error == pytest.approx(b.ss_error, abs=0.05), (a, b)
+        assert (a.axis, a.t_start) == (b.axis, pytest.approx(b.t_start, abs=1e-6))
+        assert a.meets(SS_LIMIT_DEG), a
+        assert a.ess == pytest.approx(b.ess, abs=0.05), (a, b)
         assert a.overshoot_pct == pytest.approx(b.overshoot_pct, abs=2.0), (a, b)
+        assert a.effort_rms == pytest.approx(b.effort_rms, rel=0.02, abs=1e-4), (a, b)
     _, peak, final = coupling(run)
     assert final < 0.5 * peak

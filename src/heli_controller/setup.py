@@ -25,7 +25,8 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "pid_node = heli_controller.pid_node:main"
+            "pid_node = heli_controller.pid_node:main",
+            "controller_node = heli_controller.controller_node:main",
         ],
     },
 )

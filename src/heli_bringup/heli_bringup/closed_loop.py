@@ -1,14 +1,16 @@
 """Closed loop on the plant core (thesis section 4.6, fig. 4.11), no ROS.
 
-The controller side is exactly what pid_node runs (same Pid, driver, profile and the same
-params file); the plant is heli_model_sim.model.HeliModel (fixed RK4 step, FLU attitude).
-Timing as in the lockstep graph: attitude sample k -> command stamped k -> the plant
+The controller side is exactly what pid_node runs: any controller.type
+(heli_controller.controller.make_controller on the same params files: PID, LQR), fed the
+true FLU attitude and body rates; the plant is heli_model_sim.model.HeliModel (fixed RK4
+step). Timing as in the lockstep graph: attitude sample k -> command stamped k -> the plant
 integrates [k, k+1] with it (zero-order hold, Ts = 20 ms).
 
-    python -m heli_bringup.closed_loop [--tuned | --params FILE ...] [--set roll.p=50.0 ...]
+    python -m heli_bringup.closed_loop [--tuned | --params FILE ...] [--controller lqr] [--set roll.p=50.0 ...]
 
-prints the per-step table (overshoot, 5 % settling time, steady-state error) of
-src/heli_controller/README.md. It lives in heli_bringup, the package that may import both
+prints the per-step table (thesis 2.7 criteria of heli_bringup.metrics, the same the review
+computes: e_ss, overshoot, 5 % settling time, control effort) of src/heli_controller/README.md.
+It lives in heli_bringup, the package that may import both
 the plant (heli_model_sim) and the controller (heli_controller).
 """
 
@@ -22,15 +24,17 @@ from typing import Any
 
 import numpy as np
 
-from heli_controller.config import driver_of, gains_of, load_params, tuned_params
-from heli_controller.driver import drive
-from heli_controller.pid import Pid
+from heli_bringup import metrics as M
+from heli_controller.config import load_params, tuned_params
+from heli_controller.controller import make_controller
+from heli_controller.driver import AXIS_CHANNEL
 from heli_controller.profiles import FIG_4_13, StepProfile
 from heli_model_sim.model import HeliModel, load_model_params
 from heli_msgs_py.channels import AXES
 
 DEG = math.pi / 180.0
-SS_WINDOW = 1.0  # s: steady-state error = max |error| over the last second before the next step
+SS_WINDOW = 1.0  # s: the steady state is the last second of a step's window (metrics.step_metrics)
+SS_LIMIT_DEG = 0.5  # the closed-loop criterion: every step settled and |e_ss| < 0.5 deg
 
 
 @dataclass
@@ -42,27 +46,9 @@ class Run:
     rpy: np.ndarray  # (N, 3)
     u: np.ndarray  # (N, 4)
     saturated: np.ndarray  # (N, 3) bool
-    terms: np.ndarray  # (N, 3, 3): axis x (P, I, D) terms of the PID output
+    terms: np.ndarray  # (N, 3, 3): axis x (p, i, d) fields of the controller state (PID terms; LQR parts)
     wall_s: float
-
-
-@dataclass(frozen=True)
-class StepMetric:
-    """Response of one axis to one reference step (angles in deg, times in s)."""
-
-    axis: str
-    t_step: float
-    ref_from: float
-    ref_to: float
-    overshoot_pct: float  # peak beyond the new reference, % of the step size
-    settling_s: float  # 5 % band (of the step size) entered for good; inf if never in the window
-    ss_error: float  # max |ref - y| over the last SS_WINDOW s of the window
-    window_s: float
-
-    @property
-    def settled(self) -> bool:
-        """Inside the 5 % band for good before the steady-state second of the window."""
-        return self.settling_s <= self.window_s - SS_WINDOW
+    rates: np.ndarray | None = None  # (N, 3) FLU body rates fed to the controller, rad/s
 
 
 def simulate(
@@ -73,10 +59,10 @@ def simulate(
     t_end: float | None = None,
     model_params: Any = None,
 ) -> Run:
-    """Run the PIDs + driver (params dict as pid_node's, default config/pid.yaml) on HeliModel."""
+    """Run the controller of ``values`` (pid_node's parameter dict, default config/pid.yaml;
+    ``controller.type`` picks the implementation) on HeliModel."""
     values = values if values is not None else load_params()
-    drv = driver_of(values)
-    pids = [Pid(gains_of(values, a, drv)) for a in AXES]
+    ctl = make_controller(values)
     m = HeliModel(model_params if model_params is not None else load_model_params(), dt=dt)
     m.reset(rpy=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0))
     n = round((t_end if t_end is not None else profile.duration) / ts) + 1
@@ -86,54 +72,39 @@ def simulate(
     u = np.zeros((n, 4))
     sat = np.zeros((n, 3), dtype=bool)
     terms = np.zeros((n, 3, 3))
+    rates = np.zeros((n, 3))
     w0 = time.perf_counter()
     for k in range(n):
         y = np.asarray(m.rpy, dtype=float)
+        w = np.asarray(m.rates, dtype=float)
         r = profile.at(t[k])
-        outs = [pid.update(float(r[i]), float(y[i]), ts) for i, pid in enumerate(pids)]
-        uk, lim = drive(drv, *(o.output for o in outs))
-        ref[k], rpy[k], u[k] = r, y, uk
-        sat[k] = [o.saturated or li for o, li in zip(outs, lim, strict=True)]
-        terms[k] = [(o.p, o.i, o.d) for o in outs]
+        if not np.all(np.isfinite(y)):
+            rpy[k:] = np.nan  # diverged: every later metric is NaN and fails
+            break
+        uk = ctl.update(r, y, w, ts)
+        st = np.asarray(ctl.state_values(), dtype=float).reshape(len(AXES), -1)  # PID_STATE_FIELDS per axis
+        ref[k], rpy[k], u[k], rates[k] = r, y, uk, w
+        sat[k] = st[:, 7] != 0.0
+        terms[k] = st[:, 3:6]
         if not np.all(np.isfinite(y)):
             rpy[k:] = np.nan  # diverged: every later metric is NaN and fails
             break
         if k < n - 1:
             m.step(uk, duration=ts)
-    return Run(t, ref, rpy, u, sat, terms, time.perf_counter() - w0)
+    return Run(t, ref, rpy, u, sat, terms, time.perf_counter() - w0, rates)
 
 
-def step_metrics(run: Run, profile: StepProfile = FIG_4_13, band: float = 0.05) -> list[StepMetric]:
-    """Overshoot, 5 % settling and steady-state error of every reference step of every axis.
-
-    The window of a step ends at the next change of the same axis' reference (or at the end
-    of the run); steps of the other axes inside it are disturbances the loop must reject.
-    Yaw errors are wrapped.
-    """
-    t_end = float(run.t[-1])
+def step_metrics(run: Run, profile: StepProfile = FIG_4_13, band: float = 0.05) -> list[M.StepMetrics]:
+    """The thesis 2.7 criteria (heli_bringup.metrics.axis_steps, as the review) of every
+    reference step of every axis, in time order; the first, zero-size segment of each axis
+    is not a step. ``profile`` is not needed (the steps are the reference changes); kept for
+    callers that pass it."""
     out = []
     for i, axis in enumerate(AXES):
-        for ts in profile.step_times(i):
-            later = [c for c in profile.step_times(i) if c > ts]
-            te = later[0] if later else t_end
-            sel = (run.t >= ts) & (run.t < te)
-            r0 = profile.at(ts - 1e-9)[i]
-            r1 = profile.at(ts)[i]
-            e = np.angle(np.exp(1j * (run.rpy[sel, i] - r1)))  # y - r1, wrapped
-            step = r1 - r0
-            over = max(0.0, float(np.max(e * np.sign(step)))) / abs(step) * 100.0
-            outside = np.nonzero(np.abs(e) > band * abs(step))[0]
-            tt = run.t[sel]
-            if outside.size == 0:
-                settle = 0.0
-            elif outside[-1] == e.size - 1:
-                settle = math.inf
-            else:
-                settle = float(tt[outside[-1] + 1] - ts)
-            last = tt >= te - SS_WINDOW
-            ss = float(np.max(np.abs(e[last]))) / DEG
-            out.append(StepMetric(axis, ts, r0 / DEG, r1 / DEG, over, settle, ss, te - ts))
-    return sorted(out, key=lambda s: (s.t_step, AXES.index(s.axis)))
+        u = run.u[:, AXIS_CHANNEL[axis]] if run.u is not None else None
+        out += [s for s in M.axis_steps(axis, run.t, run.ref[:, i], run.rpy[:, i], u, ss_window=SS_WINDOW, band=band)
+                if math.isfinite(s.overshoot)]
+    return sorted(out, key=lambda s: (s.t_start, AXES.index(s.axis)))
 
 
 def coupling(run: Run, profile: StepProfile = FIG_4_13, cause: str = "yaw", effect: str = "roll") -> tuple[float, float, float]:
@@ -158,16 +129,17 @@ def slowest_mode(kp: float, ki: float, kd: float, k: float, a: float = 0.0) -> c
     return complex(r[np.argmax(r.real)])
 
 
-def table(metrics: list[StepMetric]) -> str:
-    """Markdown table of the step metrics."""
+def table(metrics: list[M.StepMetrics], max_ess: float = SS_LIMIT_DEG) -> str:
+    """Markdown table of the step metrics (deg, s; effort in model-input units)."""
     lines = [
-        "| axis | t step (s) | ref FLU (deg) | overshoot (%) | settling 5 % (s) | ss error (deg) | settled, < 0.5 deg |",
-        "|---|---|---|---|---|---|---|",
+        "| axis | t step (s) | ref FLU (deg) | e_ss (deg) | overshoot (%) | settling 5 % (s) | effort RMS | effort TV | "
+        f"settled, abs(e_ss) < {max_ess:g} deg |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in metrics:
         lines.append(
-            f"| {s.axis} | {s.t_step:.1f} | {s.ref_from:+.1f} -> {s.ref_to:+.1f} | {s.overshoot_pct:.1f} | "
-            f"{s.settling_s:.2f} | {s.ss_error:.3f} | {'yes' if s.settled and s.ss_error < 0.5 else 'NO'} |"
+            f"| {s.axis} | {s.t_start:.1f} | {s.ref_before:+.1f} -> {s.ref:+.1f} | {s.ess:+.3f} | {s.overshoot_pct:.1f} | "
+            f"{s.settling_time:.2f} | {s.effort_rms:.4f} | {s.effort_tv:.3f} | {'yes' if s.meets(max_ess) else 'NO'} |"
         )
     return "\n".join(lines)
 
@@ -187,12 +159,17 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", nargs="+", default=[], help="params files, later override earlier (default: config/pid.yaml)")
     ap.add_argument("--tuned", action="store_true", help="config/pid.yaml + config/pid_tuned.yaml")
+    ap.add_argument("--controller", default="", help="controller.type (pid, lqr; default: the params files')")
     ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="override parameters")
     a = ap.parse_args(argv)
     values = tuned_params() if a.tuned else load_params(*a.params)
+    if a.controller:
+        values["controller.type"] = a.controller
     values = _parse_set(a.set, values)
     run = simulate(values)
-    print(table(step_metrics(run)))
+    ms = step_metrics(run)
+    print(table(ms))
+    print(f"\nall {len(ms)} steps settled with abs(e_ss) < {SS_LIMIT_DEG} deg: {all(s.meets(SS_LIMIT_DEG) for s in ms)}")
     ts, peak, final = coupling(run)
     print(f"\nyaw step at t = {ts:.0f} s -> roll: peak |error| {peak:.3f} deg, last-second |error| {final:.3f} deg")
     umax = np.max(np.abs(run.u[:, 1:]), axis=0)

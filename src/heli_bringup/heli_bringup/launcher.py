@@ -339,6 +339,8 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
     if sim:
         cekf.params_files.append(cfg / "sim_cekf.yaml")
         pid.params_files.append(cfg / "sim_pid.yaml")
+    if a.controller:  # controller.type of pid_node (heli_controller README, "Controllers")
+        pid.params["controller.type"] = a.controller
     if a.profile:
         pid.params["reference.profile"] = a.profile
     if a.excitation:  # identification (heli_sysid README): hover reference + excitation at the actuator
@@ -390,6 +392,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--rtf", type=float, default=1.0, help="real-time factor with --realtime")
     ap.add_argument("--gains", choices=("tuned", "thesis"), default="tuned",
                     help="PID gains: thesis = table 4.6 (heli_controller pid.yaml); tuned = pid.yaml + pid_tuned.yaml (default)")
+    ap.add_argument("--controller", default="", help="pid_node controller.type (pid, lqr; default from pid.yaml: pid)")
     ap.add_argument("--profile", default="", help="pid_node reference.profile (default from sim_pid.yaml: fig_4_13)")
     ap.add_argument("--excitation", default="", help="pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference")
     ap.add_argument("--model-file", default="", help="simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)")

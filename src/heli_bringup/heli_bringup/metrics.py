@@ -8,9 +8,12 @@ Step criteria of the thesis, section 2.7 (fig. 2.5):
 - settling time (5 %) = time from the step until the output stays within
   +-``band`` * |A| of y_ss for the rest of the segment (nan unless it stays there for
   at least ``ss_window`` before the segment ends).
+- control effort of a segment: RMS of the input that axis drives (U_lat roll, U_lon pitch,
+  U_ped yaw; model units) and its total variation sum |u[k] - u[k-1]| (servo travel).
 A *segment* of an axis runs from one change of its reference to the next (or to the
 end of the run); its step is A = r_new - r_old (for the first segment, r - y(t0)).
-Angles in, angles out (the caller picks rad or deg); times in s.
+Angles in, angles out (the caller picks rad or deg); times in s. :func:`axis_steps` is the
+one call of the offline closed loop (heli_bringup.closed_loop) and the review: rad in, deg out.
 """
 
 from __future__ import annotations
@@ -44,6 +47,17 @@ class StepMetrics:
     overshoot_pct: float  # 100 * overshoot / |A|; nan when |A| < min_step
     settling_time: float  # s after t_start; nan if never settled or |A| < min_step
     steady: bool  # True if the segment is longer than ss_window (y_ss is meaningful)
+    effort_rms: float = float("nan")  # RMS of the driven input over the segment (nan: no input given)
+    effort_tv: float = float("nan")  # sum |u[k] - u[k-1]| over the segment
+
+    @property
+    def settled(self) -> bool:
+        """Inside the band around y_ss for good, for at least ss_window before the segment ends."""
+        return math.isfinite(self.settling_time)
+
+    def meets(self, max_ess: float) -> bool:
+        """The closed-loop criterion of a real step: settled and |e_ss| < max_ess."""
+        return self.settled and abs(self.ess) < max_ess
 
     def as_dict(self) -> dict:
         """Plain dict (JSON-ready: nan -> None)."""
@@ -80,11 +94,13 @@ def step_metrics(
     band: float = 0.05,
     ref_tol: float = 1e-6,
     min_step: float | None = None,
+    u: np.ndarray | None = None,
 ) -> list[StepMetrics]:
     """Per-segment criteria for reference ``r`` and output ``y`` sampled at times ``t`` (s).
 
     ``ref_tol``: reference changes smaller than this are not steps. ``min_step``: steps
-    smaller than this get no overshoot / settling time (default 10 * ref_tol).
+    smaller than this get no overshoot / settling time (default 10 * ref_tol). ``u``: the
+    input this axis drives, same samples (control effort).
     """
     t = np.asarray(t, dtype=float)
     r = np.asarray(r, dtype=float)
@@ -110,8 +126,32 @@ def step_metrics(
                 st = float("nan")  # not shown to stay in the band for ss_window before the segment ends
         else:
             ov = pct = st = float("nan")
-        out.append(StepMetrics(axis, idx, float(ts[0]), t_end, ref_before, ref, A, y_ss, ref - y_ss, ov, pct, st, steady))
+        eff = control_effort(u[i0:i1]) if u is not None else (float("nan"), float("nan"))
+        out.append(StepMetrics(axis, idx, float(ts[0]), t_end, ref_before, ref, A, y_ss, ref - y_ss, ov, pct, st, steady, *eff))
     return out
+
+
+def control_effort(u: np.ndarray) -> tuple[float, float]:
+    """(RMS of u, total variation sum |u[k] - u[k-1]|) of one segment's input samples (nan = no command recorded: skipped)."""
+    u = np.asarray(u, dtype=float)
+    u = u[np.isfinite(u)]
+    if u.size == 0:
+        return float("nan"), float("nan")
+    return float(np.sqrt(np.mean(u**2))), float(np.sum(np.abs(np.diff(u))))
+
+
+REF_TOL_DEG = 1e-3  # reference changes below this (deg) are not steps
+
+
+def axis_steps(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray | None = None, ss_window: float = 1.0,
+               band: float = 0.05) -> list[StepMetrics]:
+    """:func:`step_metrics` of one attitude axis from radians (yaw unwrapped onto the
+    reference: no 2 pi jumps), reported in degrees; the one definition of the closed-loop
+    criteria for the offline loop and the review."""
+    r = np.asarray(r, dtype=float)
+    y = r + wrap_pi(np.asarray(y, dtype=float) - r)
+    deg = 180.0 / math.pi
+    return step_metrics(axis, t, r * deg, y * deg, ss_window=ss_window, band=band, ref_tol=REF_TOL_DEG, u=u)
 
 
 @dataclass(frozen=True)

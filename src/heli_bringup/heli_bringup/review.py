@@ -33,6 +33,7 @@ import numpy as np
 from heli_bringup import bagio, recorder_health
 from heli_bringup import metrics as M
 from heli_bringup.graph import SINGLE_SOURCE
+from heli_controller.driver import AXIS_CHANNEL
 from heli_msgs_py import topics as T
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, AXES
 from heli_msgs_py.quaternion import to_euler_zyx
@@ -216,20 +217,20 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
                 keep = ia
                 ytrue = tr[1][ib]
                 source = "ground_truth"
+        sel = keep if ytrue is not None else np.arange(pst.size)
+        u_cmd = _commands_at(run, pst[sel])  # (n, 4) actuator_cmd answering each sample (nan: none recorded)
         for k, axis in enumerate(AXES):
             rname, mname = f"{axis}.reference", f"{axis}.measurement"
             if rname not in idx:
                 continue
             if ytrue is not None:
-                r = pv[keep, idx[rname]]
                 y = ytrue[:, k]
-                tt = t[keep]
             elif mname in idx:
-                r, y, tt = pv[:, idx[rname]], pv[:, idx[mname]], t
+                y = pv[:, idx[mname]]
             else:
                 continue
-            y = r + M.wrap_pi(y - r)  # no 2 pi jumps in yaw
-            for sm in M.step_metrics(axis, tt, r * DEG, y * DEG, ss_window=ss_window, band=band, ref_tol=1e-3):
+            u = u_cmd[:, AXIS_CHANNEL[axis]] if u_cmd is not None else None
+            for sm in M.axis_steps(axis, t[sel], pv[sel, idx[rname]], y, u, ss_window=ss_window, band=band):
                 steps.append(sm.as_dict())
         out["response_source"] = source
     out["steps"] = steps
@@ -286,6 +287,19 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
     loop["missed_samples"] = int(loop.get("sample_gaps", 0) + loop.get("unanswered_samples", 0) + loop.get("late_commands", 0))
     out["loop"] = loop
     out["integrity"] = integrity(run, rate_hz, planned_s)
+    return out
+
+
+def _commands_at(run: Run, stamps_ns: np.ndarray) -> np.ndarray | None:
+    """actuator_cmd positions (U_col, U_lat, U_lon, U_ped) stamped with each of ``stamps_ns``
+    (the command answering that sample; nan where none was recorded), or None without commands."""
+    cmd = run.series.get(A(T.ACTUATOR_CMD))
+    if not cmd or not len(cmd):
+        return None
+    cst, _, cv = cmd.arrays()
+    out = np.full((len(stamps_ns), len(ACTUATOR_CHANNELS)), np.nan)
+    ia, ib = M.match_stamps(stamps_ns, cst)
+    out[ia] = cv[ib, : len(ACTUATOR_CHANNELS)]
     return out
 
 
@@ -586,12 +600,13 @@ def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool], reason
     L += ["", "## Checks", "", "| criterion | result | reason |", "|---|---|---|"]
     L += [f"| {k} | {'PASS' if v else 'FAIL'} | {'' if v else reasons.get(k, '').replace('|', '/')} |" for k, v in ok.items()]
     L += ["", "## Reference steps (thesis 2.7)", "",
-          "| axis | # | t (s) | ref before → ref (deg) | e_ss (deg) | overshoot (deg) | overshoot (%) | settling 5 % (s) |",
-          "|---|---|---|---|---|---|---|---|"]
+          "| axis | # | t (s) | ref before → ref (deg) | e_ss (deg) | overshoot (deg) | overshoot (%) | settling 5 % (s) | "
+          "effort RMS | effort TV |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
     for s in res["steps"]:
         L.append(f"| {s['axis']} | {s['index']} | {_f(s['t_start'], '.2f')} | {_f(s['ref_before'], '.2f')} → {_f(s['ref'], '.2f')} | "
                  f"{_f(s['ess'])}{'' if s['steady'] else ' (short)'} | {_f(s['overshoot'])} | {_f(s['overshoot_pct'], '.1f')} | "
-                 f"{_f(s['settling_time'], '.2f')} |")
+                 f"{_f(s['settling_time'], '.2f')} | {_f(s.get('effort_rms'), '.4f')} | {_f(s.get('effort_tv'))} |")
     L += ["", "## Estimators vs ground truth (deg)", "", "| estimator | quantity | RMS | max | n |", "|---|---|---|---|---|"]
     for name, d in res["estimator"].items():
         for q, st in d.items():

@@ -123,3 +123,22 @@ def test_match_stamps_and_wrap():
     ia, ib = M.match_stamps(np.array([5, 1, 7, 3]), np.array([3, 4, 5, 6]))
     assert list(ia) == [0, 3] and list(ib) == [2, 0]
     np.testing.assert_allclose(M.wrap_pi([np.pi + 0.1, -np.pi - 0.1, 0.2]), [-np.pi + 0.1, np.pi - 0.1, 0.2])
+
+
+def test_axis_steps_effort_and_yaw_wrap():
+    """axis_steps (the closed loop's and the review's one definition): rad in, deg out, yaw
+    unwrapped onto the reference, control effort of the driven input per segment."""
+    from heli_bringup.metrics import axis_steps, control_effort
+
+    t = np.arange(0, 10, 0.02)
+    r = np.where(t >= 2.0, np.pi - 0.01, 0.0)  # step to near +pi
+    y = np.where(t >= 2.5, -np.pi + 0.01, 0.0)  # arrives at the same heading, wrapped to -pi side: error 0.02 rad
+    u = np.where(t >= 2.0, 0.5, 0.0)
+    s = axis_steps("yaw", t, r, y, u)
+    step = next(m for m in s if np.isfinite(m.overshoot))
+    assert step.ess == pytest.approx(np.degrees(-0.02), abs=1e-9)  # not 360 deg off
+    assert step.settled and step.meets(1.2) and not step.meets(1.0)
+    assert step.effort_rms == pytest.approx(0.5) and step.effort_tv == pytest.approx(0.0)
+    assert s[0].effort_tv == pytest.approx(0.0) and s[0].effort_rms == 0.0
+    rms, tv = control_effort(np.array([0.0, 1.0, np.nan, -1.0]))
+    assert rms == pytest.approx(np.sqrt(2 / 3)) and tv == pytest.approx(3.0)

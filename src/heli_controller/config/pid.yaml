@@ -11,6 +11,8 @@
 # conversion (see src/heli_controller/README.md, 'Signs').
 /**:
   ros__parameters:
+    controller.type: pid   # pid | lqr (heli_controller.controller.REGISTRY); read-only: set at start
+    rates.source: imu      # body rates for controllers that use them: imu (imu/data, sensor_msgs/Imu) | vector3 (ground_truth/rates)
     # roll: table 4.6 (Kp, Ki, Kd) = (50, 40, 10); error in rad
     roll.p: 50.0
     roll.i: 40.0

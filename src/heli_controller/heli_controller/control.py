@@ -9,13 +9,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
+from heli_controller.controller import NonFiniteOutput
 from heli_controller.driver import DriverConfig, drive
 from heli_controller.pid import Pid
 from heli_msgs_py.channels import AXES
 
-
-class NonFiniteOutput(ArithmeticError):
-    """A command or PID state value of this sample is NaN or infinite (nothing may be published)."""
+__all__ = ["NonFiniteOutput", "control_step"]
 
 
 def control_step(

@@ -1,0 +1,108 @@
+"""controller.type 'pid': three discrete PIDs (eq. 2.21) + the output driver (fig. 4.12); no ROS.
+
+Config block: ``<axis>.*`` gains and options (roll, pitch, yaw) and ``driver.*`` (config/pid.yaml,
+README "Parameters"). The PIDs use attitude only: body rates are ignored (uses_rates = False).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from heli_controller.config import (
+    CLAMP_LIMIT,
+    DRIVER_GAIN_MAX,
+    GAIN_MAX,
+    TABLE_4_6,
+    TIME_CONSTANT_MAX,
+    cross_check,
+    driver_of,
+    gains_of,
+)
+from heli_controller.control import control_step
+from heli_controller.controller import Outputs, Spec
+from heli_controller.driver import DRIVEN_CHANNELS, HOVER_COLLECTIVE, Channel
+from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, Pid
+from heli_msgs_py import actuator_limits
+from heli_msgs_py.channels import AXES, PID_STATE_FIELDS
+
+# driver defaults (config/pid.yaml): signs FLU -> thesis input conventions, see README.md
+DRIVER_DEFAULTS: dict[str, Channel] = {
+    "lateral": Channel(gain=0.3, offset=0.0, min=-1.0, max=1.0),
+    "longitudinal": Channel(gain=-0.2, offset=0.0, min=-1.0, max=1.0),
+    "pedal": Channel(gain=0.02, offset=0.0, min=-1.0, max=1.0),
+}
+
+
+class PidController:
+    """Pid x3 (roll <- U_lat, pitch <- U_lon, yaw <- U_ped) + driver; U_col constant."""
+
+    uses_rates = False
+
+    def __init__(self, values: dict[str, Any]) -> None:
+        self.driver = driver_of(values)
+        self.pids = {a: Pid(gains_of(values, a, self.driver)) for a in AXES}
+        self._state = [0.0] * (len(AXES) * len(PID_STATE_FIELDS))
+
+    @staticmethod
+    def specs() -> list[Spec]:
+        """The PID and driver parameters with their defaults (= config/pid.yaml) and finite ranges."""
+        g, tc, c = (0.0, GAIN_MAX), (0.0, TIME_CONSTANT_MAX), (-CLAMP_LIMIT, CLAMP_LIMIT)
+        out: list[Spec] = []
+        for a in AXES:
+            kp, ki, kd = TABLE_4_6[a]
+            out += [
+                Spec(f"{a}.p", kp, f"{a} Kp (PID units / rad)", *g),
+                Spec(f"{a}.i", ki, f"{a} Ki (PID units / (rad s))", *g),
+                Spec(f"{a}.d", kd, f"{a} Kd (PID units s / rad)", *g),
+                Spec(f"{a}.i_clamp_max", CLAMP_LIMIT, f"{a} upper bound of the integral term (PID units; {CLAMP_LIMIT:g} = none)", *c),
+                Spec(f"{a}.i_clamp_min", -CLAMP_LIMIT, f"{a} lower bound of the integral term ({-CLAMP_LIMIT:g} = none)", *c),
+                Spec(f"{a}.u_clamp_max", CLAMP_LIMIT, f"{a} upper bound of the PID output (also limited by the driver)", *c),
+                Spec(f"{a}.u_clamp_min", -CLAMP_LIMIT, f"{a} lower bound of the PID output", *c),
+                Spec(f"{a}.antiwindup_strategy", "back_calculation", f"{a}: one of {list(ANTIWINDUP_STRATEGIES)}",
+                     choices=ANTIWINDUP_STRATEGIES),
+                Spec(f"{a}.tracking_time_constant", 0.0, f"{a} back-calculation Tt, s (0 = sqrt(Kd/Ki))", *tc),
+                Spec(f"{a}.error_deadband", 0.0, f"{a}: |error| <= this (rad) does not integrate", 0.0, math.pi),
+                Spec(f"{a}.derivative_filter_time_constant", 0.0, f"{a} first-order D filter tau, s (0 = eq. 2.21 difference)", *tc),
+                Spec(f"{a}.derivative_on", "measurement", f"{a}: one of {list(DERIVATIVE_MODES)}", choices=DERIVATIVE_MODES),
+            ]  # fmt: skip
+        # model-input ranges: the servo travel (heli_msgs_py.actuator_limits, share/heli_msgs_py/config/actuator_limits.yaml)
+        lim = actuator_limits.load().as_dict()
+        out.append(Spec("driver.collective", HOVER_COLLECTIVE, f"U_col held constant (hover 0.018315; servo travel {lim['collective']})",
+                        *lim["collective"]))
+        for ch in DRIVEN_CHANNELS:
+            d = DRIVER_DEFAULTS[ch]
+            out += [
+                Spec(f"driver.{ch}.gain", d.gain, f"{ch}: model input per PID output unit (sign = frame convention)",
+                     -DRIVER_GAIN_MAX, DRIVER_GAIN_MAX),
+                Spec(f"driver.{ch}.offset", d.offset, f"{ch}: offset added after the gain (c[0] of eq. 2.21)", *lim[ch]),
+                Spec(f"driver.{ch}.min", d.min, f"{ch}: lower limit of the model input", *lim[ch]),
+                Spec(f"driver.{ch}.max", d.max, f"{ch}: upper limit of the model input", *lim[ch]),
+            ]  # fmt: skip
+        return out
+
+    @staticmethod
+    def check(values: dict[str, Any]) -> str | None:
+        """Driver limits, clamp ordering, modes (config.cross_check)."""
+        return cross_check(values)
+
+    def configure(self, values: dict[str, Any]) -> None:
+        """New gains/driver before the next sample, bumpless (Pid.set_gains keeps the integral term)."""
+        self.driver = driver_of(values)
+        for a in AXES:
+            self.pids[a].set_gains(gains_of(values, a, self.driver))
+
+    def reset(self) -> None:
+        """Integrators and derivative histories to zero."""
+        for p in self.pids.values():
+            p.reset()
+
+    def update(self, ref_rpy: Sequence[float], rpy: Sequence[float], rates: Sequence[float], dt: float) -> Outputs:
+        """control_step: PIDs on the FLU angles -> driver -> (U_col, U_lat, U_lon, U_ped)."""
+        u, self._state = control_step(self.pids, self.driver, ref_rpy, rpy, dt)
+        return (u[0], u[1], u[2], u[3])
+
+    def state_values(self) -> list[float]:
+        """pid_state values of the last sample."""
+        return self._state
