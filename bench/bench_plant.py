@@ -61,12 +61,15 @@ def echo(n: int) -> None:
     rclpy.init()
     node = rclpy.create_node("bench_echo", namespace=topics.NAMESPACE)
     pub = node.create_publisher(JointState, topics.ACTUATOR_CMD, PUBLISHER_QOS)
+    from heli_model_sim.model_params import load_model_params
+
+    hover = [load_model_params().hover_collective, 0.0, 0.0, 0.0]
     state = {"k": 0, "t0": 0.0, "s0": 0}
     warm = 100
 
     def on_imu(m: Imu) -> None:
         st = stamp_to_ns(m.header.stamp)
-        pub.publish(convert.command_msg(st, [0.018315, 0.0, 0.0, 0.0]))
+        pub.publish(convert.command_msg(st, hover))
         state["k"] += 1
         if state["k"] == warm:
             state["t0"], state["s0"] = time.perf_counter(), st

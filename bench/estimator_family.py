@@ -41,7 +41,7 @@ from scipy import signal
 from heli_msgs_py import quaternion as quat
 from heli_msgs_py.sen10724 import Sen10724Calibration, SensorCalibration
 from heli_msgs_py.sen10724_sim import SensorNoise, SimulatedSen10724
-from heli_msgs_py.units import DEG, G0
+from heli_msgs_py.units import G0, RAD_PER_DEG
 
 DT = 0.02  # s, 50 Hz sensor
 SUB = 20  # fine steps per sample (1 kHz truth grid)
@@ -137,10 +137,10 @@ def _motion(cls: str, tf: np.ndarray, rng: np.random.Generator, cond: dict[str, 
         order = rng.permutation(3)
         moves = []
         for ax in order:
-            amp = float(rng.uniform(45.0, 90.0)) * float(rng.choice([-1.0, 1.0])) * DEG
+            amp = float(rng.uniform(45.0, 90.0)) * float(rng.choice([-1.0, 1.0])) * RAD_PER_DEG
             move, hold = float(rng.uniform(1.5, 4.0)), float(rng.uniform(2.0, 5.0))
             e[:, ax] += amp * (_smooth((tf - t0) / move) - _smooth((tf - t0 - move - hold) / move))
-            moves.append((int(ax), round(amp / DEG, 1), round(move, 2)))
+            moves.append((int(ax), round(amp / RAD_PER_DEG, 1), round(move, 2)))
             t0 += 2 * move + hold + float(rng.uniform(0.5, 2.0))
         cond["moves (axis, deg, s)"] = moves
         return e, rest
@@ -152,7 +152,7 @@ def _motion(cls: str, tf: np.ndarray, rng: np.random.Generator, cond: dict[str, 
     freqs = np.exp(rng.uniform(np.log(0.1), np.log(2.0), 3))
     ph = rng.uniform(0, 2 * np.pi, 3)
     for i in range(3):
-        e[:, i] = amps[i] * DEG * env * np.sin(2 * np.pi * freqs[i] * (tf - rest) + ph[i])
+        e[:, i] = amps[i] * RAD_PER_DEG * env * np.sin(2 * np.pi * freqs[i] * (tf - rest) + ph[i])
     cond["osc amp deg"] = np.round(amps, 1).tolist()
     cond["osc f Hz"] = np.round(freqs, 2).tolist()
     return e, rest
@@ -245,9 +245,9 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
             cond.pop(key, None)
     de = np.gradient(e, DTF, axis=0)
     q_rel = quat.from_euler_zyx(e[:, 0], e[:, 1], e[:, 2])
-    rpy0 = np.array([rng.uniform(-40, 40), rng.uniform(-40, 40), rng.uniform(-180, 180)]) * DEG
+    rpy0 = np.array([rng.uniform(-40, 40), rng.uniform(-40, 40), rng.uniform(-180, 180)]) * RAD_PER_DEG
     if "rpy0_deg" in force:
-        rpy0 = np.asarray(force["rpy0_deg"], dtype=float) * DEG
+        rpy0 = np.asarray(force["rpy0_deg"], dtype=float) * RAD_PER_DEG
     q0 = quat.from_euler_zyx(*rpy0)
     qf = quat.multiply(q0[None, :], q_rel)
     w = _euler_rates_to_body(e, de)  # q0 constant: body rates of the relative motion
@@ -258,7 +258,7 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     Rt = np.transpose(quat.to_matrix(qf), (0, 2, 1))  # ENU -> body
     f = Rt @ np.array([0.0, 0.0, G0]) + np.cross(wd, r) + np.cross(w, np.cross(w, r))
     b_earth = float(rng.uniform(20e-6, 60e-6))
-    dip = float(rng.uniform(-70.0, 70.0)) * DEG  # NED inclination: > 0 points down
+    dip = float(rng.uniform(-70.0, 70.0)) * RAD_PER_DEG  # NED inclination: > 0 points down
     if "field" in force:
         b_earth, dip = force["field"]  # type: ignore[misc]
     m_enu = b_earth * np.array([0.0, math.cos(dip), -math.sin(dip)])
@@ -303,8 +303,8 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     if force.get("calibration_exact"):
         cal = BOARD
     gyro, accel, mag = cal.raw_to_si(raw)
-    cond.update({"rpy0 deg": np.round(rpy0 / DEG, 1).tolist(), "lever cm": round(float(np.linalg.norm(r)) * 100, 2),
-                 "B uT": round(b_earth * 1e6, 1), "dip deg": round(dip / DEG, 1), "gyro avg ms": round(m_avg * DTF * 1e3, 1),
+    cond.update({"rpy0 deg": np.round(rpy0 / RAD_PER_DEG, 1).tolist(), "lever cm": round(float(np.linalg.norm(r)) * 100, 2),
+                 "B uT": round(b_earth * 1e6, 1), "dip deg": round(dip / RAD_PER_DEG, 1), "gyro avg ms": round(m_avg * DTF * 1e3, 1),
                  "bias walk": float(f"{noise.gyro_bias_walk:.2g}"), "rest s": round(rest, 2)})
     return Case(cls, seed, np.arange(n) * DT, gyro, accel, mag, qf[k], m_enu, r, cond)
 
@@ -320,7 +320,7 @@ def make_issue(name: str, seed: int) -> Case:
 
     def osc(tf: np.ndarray) -> tuple[np.ndarray, float]:
         env = _smooth((tf - rest) / 2.0)
-        a, tt = 30.0 * DEG * env, tf - rest
+        a, tt = 30.0 * RAD_PER_DEG * env, tf - rest
         return np.stack([a * np.sin(2 * np.pi * 1.0 * tt), a * np.sin(2 * np.pi * 0.5 * tt + 0.7),
                          a * np.sin(2 * np.pi * 0.2 * tt + 1.3)], axis=1), rest
 
@@ -328,12 +328,12 @@ def make_issue(name: str, seed: int) -> Case:
         e = np.zeros((tf.size, 3))
         t0, move, hold = 10.0, 3.0, 4.0
         for ax, sign in ((1, 1.0), (2, -1.0), (0, -1.0)):
-            e[:, ax] += sign * 90.0 * DEG * (_smooth((tf - t0) / move) - _smooth((tf - t0 - move - hold) / move))
+            e[:, ax] += sign * 90.0 * RAD_PER_DEG * (_smooth((tf - t0) / move) - _smooth((tf - t0 - move - hold) / move))
             t0 += 2 * (move + hold)
         return e, 10.0
 
     rng = np.random.default_rng([seed, 14])
-    force: dict[str, object] = {"gyro_avg_s": DT, "calibration_scale": 0.5, "field": (23e-6, -20.0 * DEG),
+    force: dict[str, object] = {"gyro_avg_s": DT, "calibration_scale": 0.5, "field": (23e-6, -20.0 * RAD_PER_DEG),
                                 "rpy0_deg": [float(rng.uniform(-30, 30)), float(rng.uniform(-30, 30)), float(rng.uniform(-180, 180))],
                                 "lever_m": _random_unit(rng) * 0.037}
     if name == "procedure1":

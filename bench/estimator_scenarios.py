@@ -19,13 +19,13 @@ import numpy as np
 from heli_msgs_py import quaternion as quat
 from heli_msgs_py.sen10724 import Sen10724Calibration
 from heli_msgs_py.sen10724_sim import SensorNoise, SimulatedSen10724
-from heli_msgs_py.units import DEG, G0
+from heli_msgs_py.units import G0, RAD_PER_DEG
 
 DT = 0.02  # 50 Hz (thesis)
 ALIGN_S = 20.0  # 1000 samples = alignment_samples default
-YAW0 = 30.0 * DEG  # initial heading of the rig in ENU (not north: exercises the frames)
+YAW0 = 30.0 * RAD_PER_DEG  # initial heading of the rig in ENU (not north: exercises the frames)
 B_EARTH = 23e-6  # T, Brasilia-like total field
-DIP = -20.0 * DEG  # inclination (negative: field points up, southern hemisphere)
+DIP = -20.0 * RAD_PER_DEG  # inclination (negative: field points up, southern hemisphere)
 M_ENU = B_EARTH * np.array([0.0, math.cos(DIP), -math.sin(DIP)])  # declination 0
 G_ENU = np.array([0.0, 0.0, G0])  # specific force of a static body, ENU
 
@@ -86,7 +86,7 @@ def _procedure1(t: np.ndarray) -> np.ndarray:
     t0 = ALIGN_S + 2.0
     move, hold = 3.0, 4.0
     for axis, sign in ((1, +1.0), (2, -1.0), (0, -1.0)):  # FLU pitch+, yaw-, roll-
-        ang = sign * 90.0 * DEG * (_smooth((t - t0) / move) - _smooth((t - t0 - move - hold) / move))
+        ang = sign * 90.0 * RAD_PER_DEG * (_smooth((t - t0) / move) - _smooth((t - t0 - move - hold) / move))
         half = 0.5 * ang
         qa = np.zeros((t.size, 4))
         qa[:, 0] = np.cos(half)
@@ -99,7 +99,7 @@ def _procedure1(t: np.ndarray) -> np.ndarray:
 def _oscillation(t: np.ndarray) -> np.ndarray:
     """Coupled roll/pitch/yaw oscillation +-30 deg at 1.0 / 0.5 / 0.2 Hz (ramped in over 2 s)."""
     env = _smooth((t - ALIGN_S) / 2.0)
-    a = 30.0 * DEG * env
+    a = 30.0 * RAD_PER_DEG * env
     tt = t - ALIGN_S
     roll = a * np.sin(2 * np.pi * 1.0 * tt)
     pitch = a * np.sin(2 * np.pi * 0.5 * tt + 0.7)

@@ -16,6 +16,7 @@ import pytest
 from heli_bringup.closed_loop import SS_LIMIT_DEG, coupling, simulate, slowest_mode, step_metrics, table
 from heli_controller.config import TABLE_4_6, driver_of, load_params, tuned_params
 from heli_controller.profiles import FIG_4_13
+from heli_model_sim.model_params import load_model_params
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +44,7 @@ def test_tuned_gains_track_fig_4_13(tuned_run):
     assert ts == 10.0
     assert peak > 0.0 and final < 0.5 * peak and final < SS_LIMIT_DEG
     # U_col held at hover; inputs within the driver limits
-    assert np.all(tuned_run.u[:, 0] == 0.018315)
+    assert np.all(tuned_run.u[:, 0] == load_model_params().hover_collective)
     assert np.max(np.abs(tuned_run.u[:, 1:])) <= 1.0
 
 

@@ -21,7 +21,7 @@ def test_yaml_matches_declared_defaults_and_table_4_6():
         assert r is None, (name, r)
     for a in AXES:
         assert (values[f"{a}.p"], values[f"{a}.i"], values[f"{a}.d"]) == TABLE_4_6[a]
-    assert values["driver.collective"] == 0.018315
+    assert values["driver.collective"] == 0.0  # launch_rig and closed_loop set the model's hover_collective
     assert cross_check(values) is None
     drv = driver_of(values)
     g = gains_of(values, "yaw", drv)

@@ -15,6 +15,7 @@ from harness import INSTALL, wait_for
 from heli_bringup.closed_loop import SS_LIMIT_DEG, Run, coupling, simulate, step_metrics, table
 from heli_controller.config import tuned_params
 from heli_controller.profiles import FIG_4_13
+from heli_model_sim.model_params import load_model_params
 from heli_msgs_py import topics
 from heli_msgs_py.channels import AXES
 from heli_msgs_py.timeutil import stamp_to_ns
@@ -23,6 +24,7 @@ pytestmark = pytest.mark.node
 
 CONFIG = INSTALL / "heli_controller" / "share" / "heli_controller" / "config"
 DEEP = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5000)
+HOVER = load_model_params().hover_collective  # U_col: launch_rig passes the model's hover collective too
 CONTROLLERS = ["pid"]
 
 
@@ -35,7 +37,7 @@ def lockstep_run(procs, probe, controller: str) -> Run:
         "heli_controller", "pid_node",
         "--params-file", str(CONFIG / "pid.yaml"), "--params-file", str(CONFIG / "pid_tuned.yaml"),
         "-p", "use_sim_time:=true", "-p", "reference.profile:=fig_4_13", "-p", f"controller.type:={controller}",
-        "-p", "rates.source:=vector3", "-r", f"{topics.ATTITUDE}:={topics.GROUND_TRUTH}",
+        "-p", "rates.source:=vector3", "-p", f"driver.collective:={HOVER!r}", "-r", f"{topics.ATTITUDE}:={topics.GROUND_TRUTH}",
     )  # fmt: skip
     wait_for(lambda: probe.node.count_subscribers(topics.absolute(topics.GROUND_TRUTH)) > 0, 20.0, "pid_node subscribed")
     wait_for(lambda: probe.node.count_publishers(topics.absolute(topics.PID_STATE)) > 0, 20.0, "pid_state publisher")

@@ -15,6 +15,7 @@ from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_srvs.srv import Trigger
 
 from harness import wait_for
+from heli_model_sim.model_params import load_model_params
 from heli_msgs_py import convert, topics
 from heli_msgs_py.channels import ACTUATOR_CHANNELS
 from heli_msgs_py.diagnostics import values_of
@@ -23,7 +24,7 @@ from heli_msgs_py.timeutil import stamp_to_ns
 
 pytestmark = pytest.mark.node
 PERIOD_NS = 20_000_000
-HOVER = [0.018315, 0.0, 0.0, 0.0]
+HOVER = [load_model_params().hover_collective, 0.0, 0.0, 0.0]
 
 
 def plant_diag(diags: list, lock: threading.Lock) -> dict[str, str]:
@@ -90,7 +91,7 @@ def test_lockstep_clock_steps_20ms_per_answered_sample_and_bad_commands_are_coun
     wait_for(lambda: int(plant_diag(diags, probe.lock).get("rejected_commands", 0)) >= 2, 5, "2 rejected commands")
     d2 = plant_diag(diags, probe.lock)
     assert "unknown channel" in d2.get("last_rejected_commands_reason", "") or "non-finite" in d2.get("last_rejected_commands_reason", "")
-    assert d2["last_command"] == str([0.018315, 0.0, 0.0, 0.0])
+    assert d2["last_command"] == str(HOVER)
 
     # no commands: the plant reports misses and keeps running
     echo["on"] = False

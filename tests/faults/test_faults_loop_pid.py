@@ -185,4 +185,4 @@ def test_killer_parameters_rejected_live_and_live_diagnostics_period(procs, prob
         loop.sample()
     assert node.alive()
     p = probe.get_parameters(NODE, ["sample_period", "diagnostics_period", "roll.i_clamp_max", "driver.collective"])
-    assert p == {"sample_period": 0.04, "diagnostics_period": 0.1, "roll.i_clamp_max": 1000.0, "driver.collective": 0.018315}
+    assert p == {"sample_period": 0.04, "diagnostics_period": 0.1, "roll.i_clamp_max": 1000.0, "driver.collective": 0.0}

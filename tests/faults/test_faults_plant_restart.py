@@ -10,6 +10,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from harness import INSTALL, wait_for
+from heli_model_sim.model_params import load_model_params
 from heli_msgs_py import topics
 from heli_msgs_py.timeutil import stamp_to_ns
 
@@ -39,7 +40,8 @@ def test_faults_plant_restart_loop_resumes(procs, probe) -> None:
     cekf = procs.node("heli_estimator", "cekf_node", "--params-file", str(EST / "cekf.yaml"),
                       "-p", "use_sim_time:=true", "-p", "alignment_samples:=50")
     pid = procs.node("heli_controller", "pid_node", "--params-file", str(CTRL / "pid.yaml"),
-                     "-p", "use_sim_time:=true", "-p", "reference.profile:=zero")
+                     "-p", "use_sim_time:=true", "-p", "reference.profile:=zero",
+                     "-p", f"driver.collective:={load_model_params().hover_collective!r}")
     # imu readers: cekf + probe; /clock readers: cekf, pid, probe (they see the jump before the data)
     plant_args = ("-p", "start_subscribers:=2", "-p", "start_clock_subscribers:=3", "-p", "hold_s:=0.5", "-p", "diagnostics_period:=0.5")
     plant = procs.node("heli_model_sim", "plant_node", *plant_args, name="plant_1")

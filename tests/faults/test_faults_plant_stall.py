@@ -12,12 +12,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import Imu, JointState
 
 from harness import wait_for
+from heli_model_sim.model_params import load_model_params
 from heli_msgs_py import convert, topics
 from heli_msgs_py.diagnostics import values_of
 from heli_msgs_py.timeutil import stamp_to_ns
 
 pytestmark = pytest.mark.node
-HOVER = [0.018315, 0.0, 0.0, 0.0]
+HOVER = [load_model_params().hover_collective, 0.0, 0.0, 0.0]
 
 
 def plant_reports(diags: list, lock) -> list[DiagnosticStatus]:

@@ -31,8 +31,8 @@ from heli_controller.driver import AXIS_CHANNEL
 from heli_controller.profiles import FIG_4_13, StepProfile
 from heli_model_sim.model import HeliModel, load_model_params
 from heli_msgs_py.channels import AXES
+from heli_msgs_py.units import RAD_PER_DEG
 
-DEG = math.pi / 180.0
 SS_WINDOW = 1.0  # s: the steady state is the last second of a step's window (metrics.step_metrics)
 SS_LIMIT_DEG = 0.5  # the closed-loop criterion: every step settled and |e_ss| < 0.5 deg
 
@@ -58,12 +58,16 @@ def simulate(
     dt: float = 0.002,
     t_end: float | None = None,
     model_params: Any = None,
+    collective: float | None = None,
 ) -> Run:
     """Run the controller of ``values`` (pid_node's parameter dict, default config/pid.yaml;
-    ``controller.type`` picks the implementation) on HeliModel."""
-    values = values if values is not None else load_params()
+    ``controller.type`` picks the implementation) on HeliModel; U_col held at ``collective``
+    (None: the model's hover_collective, as launch_rig sets it)."""
+    mp = model_params if model_params is not None else load_model_params()
+    values = {**(values if values is not None else load_params()),
+              "driver.collective": mp.hover_collective if collective is None else float(collective)}
     ctl = make_controller(values)
-    m = HeliModel(model_params if model_params is not None else load_model_params(), dt=dt)
+    m = HeliModel(mp, dt=dt)
     m.reset(rpy=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0))
     n = round((t_end if t_end is not None else profile.duration) / ts) + 1
     t = np.arange(n) * ts
@@ -114,7 +118,7 @@ def coupling(run: Run, profile: StepProfile = FIG_4_13, cause: str = "yaw", effe
     changes = sorted({c for i in range(3) for c in profile.step_times(i) if c > ts})
     te = changes[0] if changes else float(run.t[-1])
     sel = (run.t >= ts) & (run.t < te)
-    e = np.abs(run.ref[sel, ie] - run.rpy[sel, ie]) / DEG
+    e = np.abs(run.ref[sel, ie] - run.rpy[sel, ie]) / RAD_PER_DEG
     last = run.t[sel] >= te - SS_WINDOW
     return ts, float(np.max(e)), float(np.max(e[last]))
 
@@ -166,7 +170,8 @@ def main(argv: list[str] | None = None) -> None:
     if a.controller:
         values["controller.type"] = a.controller
     values = _parse_set(a.set, values)
-    run = simulate(values)
+    given = any(s.partition("=")[0] == "driver.collective" for s in a.set)  # else the model's hover
+    run = simulate(values, collective=values["driver.collective"] if given else None)
     ms = step_metrics(run)
     print(table(ms))
     print(f"\nall {len(ms)} steps settled with abs(e_ss) < {SS_LIMIT_DEG} deg: {all(s.meets(SS_LIMIT_DEG) for s in ms)}")

@@ -48,6 +48,7 @@ from heli_bringup.graph import GRAPH_NODES
 from heli_bringup.pm_qos import DEVICE as PM_QOS_DEVICE
 from heli_bringup.pm_qos import CpuLatencyRequest
 from heli_bringup.process_guard import DomainLock, die_with_parent, participants_in_domain
+from heli_model_sim.model_params import load_model_params
 from heli_msgs_py import dds
 from heli_msgs_py import topics as T
 from heli_msgs_py.background import BackgroundNode
@@ -363,6 +364,11 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
             src.params_files.append(cfg / "hw_interface.yaml")
         if a.link:
             src.params[a.link_param] = a.link
+    # U_col held by the controller: the hover collective of the plant model (the one source, belt_cpx.yaml)
+    try:
+        pid.params["driver.collective"] = repr(load_model_params(a.model_file or None).hover_collective)
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"--model-file {a.model_file!r}: {e}") from None
     nodes = [rec, cekf, pid]
     if a.live:  # Foxglove bridge: it only listens, never on the loop's path (heli_bringup README, "Live view")
         nodes.append(NodeSpec(T.LIVE_VIEW_NODE, PKG, "live_view", [cfg / "live_view.yaml"], dict(sim_time)))

@@ -24,10 +24,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-
-def wrap_pi(a: np.ndarray | float) -> np.ndarray:
-    """Angle(s) wrapped to [-pi, pi) rad."""
-    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+from heli_msgs_py.units import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -149,7 +146,7 @@ def axis_steps(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.nda
     reference: no 2 pi jumps), reported in degrees; the one definition of the closed-loop
     criteria for the offline loop and the review."""
     r = np.asarray(r, dtype=float)
-    y = r + wrap_pi(np.asarray(y, dtype=float) - r)
+    y = r + wrap_angle(np.asarray(y, dtype=float) - r)
     deg = 180.0 / math.pi
     return step_metrics(axis, t, r * deg, y * deg, ss_window=ss_window, band=band, ref_tol=REF_TOL_DEG, u=u)
 
@@ -187,12 +184,6 @@ def match_stamps(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ok = ub[pos] == a
     ia = np.flatnonzero(ok)
     return ia, first[pos[ia]]
-
-
-def quat_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Rotation angle (rad) between unit quaternions (N,4) wxyz, sign-invariant."""
-    d = np.abs(np.sum(np.asarray(q1) * np.asarray(q2), axis=-1))
-    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
 
 
 def latencies(cmd_stamps: np.ndarray, cmd_log: np.ndarray, sample_stamps: np.ndarray, sample_log: np.ndarray) -> np.ndarray:

@@ -36,9 +36,9 @@ from heli_bringup.graph import SINGLE_SOURCE
 from heli_controller.driver import AXIS_CHANNEL
 from heli_msgs_py import topics as T
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, AXES
-from heli_msgs_py.quaternion import to_euler_zyx
+from heli_msgs_py.quaternion import angle_between, to_euler_zyx
+from heli_msgs_py.units import DEG_PER_RAD, wrap_angle
 
-DEG = 180.0 / math.pi
 A = T.absolute
 
 
@@ -248,8 +248,8 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
             ok = ast[ia] >= t0
             ia, ib = ia[ok], ib[ok]
             aqn = aq[ia] / np.linalg.norm(aq[ia], axis=1, keepdims=True)
-            ang = M.quat_angle(aqn, gq[ib]) * DEG
-            e_rpy = M.wrap_pi(to_euler_zyx(aqn, check=False) - tr[1][ib]) * DEG
+            ang = angle_between(aqn, gq[ib]) * DEG_PER_RAD
+            e_rpy = wrap_angle(to_euler_zyx(aqn, check=False) - tr[1][ib]) * DEG_PER_RAD
             est["cekf"] = {"angle": M.error_stats(ang).as_dict(),
                            **{axis: M.error_stats(e_rpy[:, k]).as_dict() for k, axis in enumerate(AXES)}}
         for name, topic in (("cekf_rpy", T.ATTITUDE_RPY), ("triad", T.TRIAD_RPY), ("gyro_only", T.GYRO_RPY)):
@@ -259,7 +259,7 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
             sst, _, sv = s.arrays()
             ia, ib = M.match_stamps(sst, gst)
             ok = sst[ia] >= t0
-            e = M.wrap_pi(sv[ia[ok]] - tr[1][ib[ok]]) * DEG
+            e = wrap_angle(sv[ia[ok]] - tr[1][ib[ok]]) * DEG_PER_RAD
             est[name] = {axis: M.error_stats(e[:, k]).as_dict() for k, axis in enumerate(AXES)}
             est[name]["all_axes_rms"] = float(np.sqrt(np.mean(e**2))) if e.size else None
     out["estimator"] = est
@@ -422,7 +422,7 @@ def plots(run: Run, out_dir: Path) -> list[str]:
     if refs is not None:  # fig. 4.13
         fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
         for k, a in enumerate(AXES):
-            axs[k].plot(refs[0], refs[1][:, k] * DEG, "k")
+            axs[k].plot(refs[0], refs[1][:, k] * DEG_PER_RAD, "k")
             axs[k].set_ylabel(f"{a} ref (deg)")
             axs[k].grid(True)
         axs[-1].set_xlabel("t (s)")
@@ -433,12 +433,12 @@ def plots(run: Run, out_dir: Path) -> list[str]:
         fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
         for k, a in enumerate(AXES):
             if refs is not None:
-                axs[k].plot(refs[0], refs[1][:, k] * DEG, "k--", label="reference")
+                axs[k].plot(refs[0], refs[1][:, k] * DEG_PER_RAD, "k--", label="reference")
             if tr is not None:
-                axs[k].plot(_t(tr[0]), tr[1][:, k] * DEG, "b", label="ground truth")
+                axs[k].plot(_t(tr[0]), tr[1][:, k] * DEG_PER_RAD, "b", label="ground truth")
             if att and len(att):
                 s, _, v = att.arrays()
-                axs[k].plot(_t(s), v[:, k] * DEG, "r", lw=0.8, label="CEKF")
+                axs[k].plot(_t(s), v[:, k] * DEG_PER_RAD, "r", lw=0.8, label="CEKF")
             axs[k].set_ylabel(f"{a} (deg)")
             axs[k].grid(True)
         axs[0].legend(loc="best", fontsize=8)
@@ -480,9 +480,9 @@ def plots(run: Run, out_dir: Path) -> list[str]:
         for k, a in enumerate(AXES):
             for tp, lab, c in present:
                 s, _, v = run.series[tp].arrays()
-                axs[k].plot(_t(s), v[:, k] * DEG, c, lw=0.8, label=lab)
+                axs[k].plot(_t(s), v[:, k] * DEG_PER_RAD, c, lw=0.8, label=lab)
             if tr is not None:
-                axs[k].plot(_t(tr[0]), tr[1][:, k] * DEG, "k", lw=1.0, label="ground truth")
+                axs[k].plot(_t(tr[0]), tr[1][:, k] * DEG_PER_RAD, "k", lw=1.0, label="ground truth")
             axs[k].set_ylabel(f"{a} (deg)")
             axs[k].grid(True)
         axs[0].legend(loc="best", fontsize=7)

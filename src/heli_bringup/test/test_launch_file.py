@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from heli_bringup import launcher
+from heli_model_sim.model_params import default_model_file, load_model_params
 from heli_msgs_py import topics as T
 
 LAUNCH_FILE = Path(__file__).resolve().parents[1] / "launch" / "rig.launch.py"
@@ -33,6 +34,7 @@ def _load():
 
 
 rig = _load()
+MODEL = str(default_model_file())  # a model file that exists (launch_rig reads its hover_collective)
 
 # (launch arguments, the launch_rig command line a user types for the same run)
 CASES = [
@@ -43,8 +45,8 @@ CASES = [
      ["--out", "/tmp/heli-run-c", "--hardware", "--link", "/dev/ttyUSB0", "--live"]),
     ({"out": "/tmp/heli-run-d", "set": "pid:roll.p:=30 plant:real_time_factor:=0.5"},
      ["--out", "/tmp/heli-run-d", "--set", "pid:roll.p:=30", "--set", "plant:real_time_factor:=0.5"]),
-    ({"out": "/tmp/heli-run-h", "excitation": "3211", "model_file": "/tmp/heli-model.yaml"},
-     ["--out", "/tmp/heli-run-h", "--excitation", "3211", "--model-file", "/tmp/heli-model.yaml"]),
+    ({"out": "/tmp/heli-run-h", "excitation": "3211", "model_file": MODEL},
+     ["--out", "/tmp/heli-run-h", "--excitation", "3211", "--model-file", MODEL]),
 ]
 
 
@@ -127,3 +129,11 @@ def test_launch_part_hands_every_description_to_node():
 def test_launch_file_is_installed():
     share = launcher.share_dir("heli_bringup")
     assert share is not None and (share / "launch" / "rig.launch.py").is_file()
+
+
+@pytest.mark.parametrize("argv", [["--out", "/tmp/heli-run-i"], ["--out", "/tmp/heli-run-j", "--hardware"]])
+def test_controller_holds_the_model_hover_collective(argv):
+    """U_col of the controller comes from the plant model (belt_cpx.yaml), the one source."""
+    nodes, _ = launcher.graph(launcher.parse(argv), Path("/tmp/heli-run-i/bag"))
+    pid = next(n for n in nodes if n.name == T.CONTROLLER_NODE)
+    assert float(pid.params["driver.collective"]) == load_model_params().hover_collective > 0.0

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from heli_bringup import metrics as M
 
@@ -83,15 +82,6 @@ def test_never_settling_output_has_nan_settling_time_and_small_steps_none():
     assert first.as_dict()["overshoot"] is None
 
 
-def test_quat_angle_agrees_with_scipy():
-    rng = np.random.default_rng(1)
-    r1 = Rotation.random(50, random_state=rng)
-    r2 = Rotation.random(50, random_state=rng)
-    q1 = np.roll(r1.as_quat(), 1, axis=1)  # xyzw -> wxyz
-    q2 = -np.roll(r2.as_quat(), 1, axis=1)  # sign must not matter
-    np.testing.assert_allclose(M.quat_angle(q1, q2), (r1.inv() * r2).magnitude(), atol=1e-7)
-
-
 def test_error_stats():
     e = np.array([3.0, -4.0, np.nan])
     s = M.error_stats(e)
@@ -119,10 +109,9 @@ def test_latency_gaps_unanswered_and_late_commands():
     assert M.late_commands(c_st[drop], c_log[drop], s_st, s_log) == 1
 
 
-def test_match_stamps_and_wrap():
+def test_match_stamps():
     ia, ib = M.match_stamps(np.array([5, 1, 7, 3]), np.array([3, 4, 5, 6]))
     assert list(ia) == [0, 3] and list(ib) == [2, 0]
-    np.testing.assert_allclose(M.wrap_pi([np.pi + 0.1, -np.pi - 0.1, 0.2]), [-np.pi + 0.1, np.pi - 0.1, 0.2])
 
 
 def test_axis_steps_effort_and_yaw_wrap():

@@ -1,7 +1,7 @@
 """Output driver of the controllers (thesis fig. 4.12), no ROS.
 
 Each PID output goes through its own gain (and offset, = c[0] of eq. 2.21) to one model
-input and is limited there; U_col is held constant (hover 0.018315, DESIGN.md erratum 12)::
+input and is limited there; U_col is held constant (the graph sets the plant model's hover_collective, erratum 12)::
 
     U_col = collective
     U_lat = clamp(lateral.gain      * c_roll  + lateral.offset,      lateral.min,      lateral.max)
@@ -21,8 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, COLLECTIVE, LATERAL, LONGITUDINAL, PEDAL
-
-HOVER_COLLECTIVE = 0.018315  # U_col balancing gravity torque (thesis 4.5.2)
 
 # attitude axis -> actuator channel it drives (fig. 4.12)
 AXIS_CHANNEL: dict[str, int] = {"roll": LATERAL, "pitch": LONGITUDINAL, "yaw": PEDAL}
@@ -66,7 +64,7 @@ class Channel:
 class DriverConfig:
     """U_col and the three driven channels."""
 
-    collective: float = HOVER_COLLECTIVE
+    collective: float = 0.0  # U_col held; launch_rig and closed_loop set the plant model's hover_collective
     lateral: Channel = Channel()
     longitudinal: Channel = Channel()
     pedal: Channel = Channel()

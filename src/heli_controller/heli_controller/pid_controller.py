@@ -22,7 +22,7 @@ from heli_controller.config import (
 )
 from heli_controller.control import control_step
 from heli_controller.controller import Outputs, Spec
-from heli_controller.driver import DRIVEN_CHANNELS, HOVER_COLLECTIVE, Channel
+from heli_controller.driver import DRIVEN_CHANNELS, Channel
 from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, Pid
 from heli_msgs_py import actuator_limits
 from heli_msgs_py.channels import AXES, PID_STATE_FIELDS
@@ -69,7 +69,8 @@ class PidController:
             ]  # fmt: skip
         # model-input ranges: the servo travel (heli_msgs_py.actuator_limits, share/heli_msgs_py/config/actuator_limits.yaml)
         lim = actuator_limits.load().as_dict()
-        out.append(Spec("driver.collective", HOVER_COLLECTIVE, f"U_col held constant (hover 0.018315; servo travel {lim['collective']})",
+        out.append(Spec("driver.collective", 0.0,
+                        f"U_col held constant (launch_rig: the model's hover_collective; servo travel {lim['collective']})",
                         *lim["collective"]))
         for ch in DRIVEN_CHANNELS:
             d = DRIVER_DEFAULTS[ch]

@@ -12,13 +12,12 @@ yaw change sign).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-DEG = math.pi / 180.0
+from heli_msgs_py.units import RAD_PER_DEG
 
 
 @dataclass(frozen=True)
@@ -55,7 +54,8 @@ class StepProfile:
 def from_thesis_deg(steps: Sequence[tuple[float, float, float, float]], duration: float) -> StepProfile:
     """Steps given as (t, phi, theta, psi) in the thesis' z-down degrees -> FLU radians."""
     # (+ 0.0 turns -0.0 into 0.0)
-    return StepProfile(tuple((float(t), r * DEG + 0.0, -p * DEG + 0.0, -y * DEG + 0.0) for t, r, p, y in steps), float(duration))
+    k = RAD_PER_DEG
+    return StepProfile(tuple((float(t), r * k + 0.0, -p * k + 0.0, -y * k + 0.0) for t, r, p, y in steps), float(duration))
 
 
 # (t [s], phi, theta, psi [deg, thesis z-down]) -- reconstruction of fig. 4.13 (see module doc)

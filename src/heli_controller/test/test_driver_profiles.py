@@ -7,23 +7,24 @@ import math
 import numpy as np
 import pytest
 
-from heli_controller.driver import HOVER_COLLECTIVE, Channel, DriverConfig, drive
+from heli_controller.driver import Channel, DriverConfig, drive
 from heli_controller.profiles import FIG_4_13, ZERO, from_thesis_deg, timed
 from heli_msgs_py.channels import ACTUATOR_CHANNELS
 
 
 def test_driver_maps_axes_to_inputs_with_gain_offset_limits():
     cfg = DriverConfig(
+        collective=0.02,
         lateral=Channel(gain=0.1, offset=0.01, min=-0.2, max=0.2),
         longitudinal=Channel(gain=-0.5, offset=0.0, min=-0.3, max=0.3),
         pedal=Channel(gain=2.0, offset=-0.1, min=-1.0, max=1.0),
     )
     u, lim = drive(cfg, 1.0, 0.2, 0.3)
     assert ACTUATOR_CHANNELS == ("collective", "lateral", "longitudinal", "pedal")
-    assert u == pytest.approx([HOVER_COLLECTIVE, 0.11, -0.1, 0.5])
+    assert u == pytest.approx([0.02, 0.11, -0.1, 0.5])
     assert lim == [False, False, False]
     u, lim = drive(cfg, 10.0, 1.0, -1.0)
-    assert u == pytest.approx([HOVER_COLLECTIVE, 0.2, -0.3, -1.0])
+    assert u == pytest.approx([0.02, 0.2, -0.3, -1.0])
     assert lim == [True, True, True]
 
 

@@ -133,16 +133,6 @@ def phi_jacobians(
     return j1, j2
 
 
-def _normaliser(v: Sequence[float]) -> list[list[float]]:
-    """d(v/|v|)/dv = (I - u u^T)/|v|."""
-    u, n = _unit(v, "vector")
-    return [[((1.0 if i == k else 0.0) - u[i] * u[k]) / n for k in range(3)] for i in range(3)]
-
-
-def _mm3(a: list[list[float]], b: list[list[float]]) -> list[list[float]]:
-    return [[a[i][0] * b[0][k] + a[i][1] * b[1][k] + a[i][2] * b[2][k] for k in range(3)] for i in range(3)]
-
-
 class Triad:
     """TRIAD estimator with fixed reference vectors (``update()`` like the ``ahrs`` package).
 
@@ -247,8 +237,3 @@ class Triad:
         q = quat_from_triads(self.tn_black, basis[:3])
         j1, j2 = phi_jacobians(basis, acc, m_pred)
         return q, j1, j2, basis[0]
-
-
-def dcm_to_quat(r: np.ndarray) -> np.ndarray:
-    """numpy 3x3 rotation matrix -> quaternion (w >= 0)."""
-    return np.array(quat_from_matrix(np.asarray(r, dtype=float).tolist()))

@@ -13,14 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from heli_msgs_py import quaternion as qt
-from heli_msgs_py.units import DEG, G0
+from heli_msgs_py.units import G0, RAD_PER_DEG
 
 
 @dataclass(frozen=True)
 class Trajectory:
     """Sinusoidal roll/pitch/yaw about the pivot."""
 
-    amp_rad: tuple[float, float, float] = (30 * DEG, 20 * DEG, 45 * DEG)
+    amp_rad: tuple[float, float, float] = (30 * RAD_PER_DEG, 20 * RAD_PER_DEG, 45 * RAD_PER_DEG)
     freq_hz: tuple[float, float, float] = (0.13, 0.21, 0.07)
     phase_rad: tuple[float, float, float] = (0.0, 0.7, 1.9)
     field_ref_t: tuple[float, float, float] = (1.9e-5, 0.0, -1.4e-5)  # reference frame, tesla

@@ -1,5 +1,7 @@
 """Calibration fits on synthetic SEN-10724 data with known bias, scale and soft iron."""
 
+import math
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -7,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from heli_interface import calibrate as cb
 from heli_msgs_py.sen10724 import MAG_SI_PER_COUNT, Sen10724Calibration, SensorCalibration
 from heli_msgs_py.sen10724_sim import SimulatedSen10724
-from heli_msgs_py.units import DEG, G0
+from heli_msgs_py.units import G0, RAD_PER_DEG
 
 FIELD = np.array([1.9e-5, 0.0, -1.4e-5])  # T, |B| = 23.6 uT
 SOFT = np.array([[0.83181, 0.00763019, -0.0193070], [0.00763019, 0.884438, -0.0228394], [-0.0193070, -0.0228394, 0.992902]])  # eq. 4.3
@@ -49,7 +51,7 @@ def sweeps(n_per: int = 720) -> np.ndarray:
     ang = np.linspace(0, 2 * np.pi, n_per, endpoint=False)
     rots = [
         Rotation.from_rotvec(np.outer(ang, ax)) * Rotation.from_rotvec(start)
-        for ax, start in (([0, 1, 0], [0, 90 * DEG, 0]), ([1, 0, 0], [90 * DEG, 0, 0]), ([0, 0, 1], [90 * DEG, 0, 0]))
+        for ax, start in (([0, 1, 0], [0, math.pi / 2, 0]), ([1, 0, 0], [math.pi / 2, 0, 0]), ([0, 0, 1], [math.pi / 2, 0, 0]))
     ]
     r = Rotation.concatenate(rots)
     f = r.inv().apply([0, 0, G0])
@@ -73,8 +75,8 @@ def test_gyro_static_bias_rejects_motion():
     n_static, n_move = 500, 250
     t = np.arange(n_move) * 0.02
     rates = np.zeros((n_static + n_move, 3))
-    rates[n_static:, 2] = 10 * DEG  # slow constant-rate sweep: small std, shifted mean
-    yaw = np.concatenate([np.zeros(n_static), 10 * DEG * t])
+    rates[n_static:, 2] = 10 * RAD_PER_DEG  # slow constant-rate sweep: small std, shifted mean
+    yaw = np.concatenate([np.zeros(n_static), 10 * RAD_PER_DEG * t])
     rot = Rotation.from_euler("z", yaw[:, None])
     f, m = rot.inv().apply([0, 0, G0]), rot.inv().apply(FIELD)
     raw = s.sample_batch(0.02, rates, f, m)

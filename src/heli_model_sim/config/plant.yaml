@@ -14,5 +14,5 @@
     rotors_on: true             # main + tail rotor spinning (thesis 4.5.1 runs with both stopped)
     dt: 0.002                   # s, internal RK4 step (<= 2 ms)
     sample_period: 0.02         # s, sensor / command period (50 Hz, thesis 4.2)
-    initial_command: [0.018315, 0.0, 0.0, 0.0]   # U_col, U_lat, U_lon, U_ped used until the first good command
+    # initial_command (U_col, U_lat, U_lon, U_ped until the first good command): default [hover_collective of belt_cpx.yaml, 0, 0, 0]
     diagnostics_period: 1.0     # wall s between /diagnostics messages

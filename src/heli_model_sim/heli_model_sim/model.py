@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from heli_model_sim import zdown
-from heli_model_sim.dynamics import N_STATE, State, cyclic_limit, inertia_about_pivot, make_derivative, make_stepper, rotor_thrust
+from heli_model_sim.dynamics import State, cyclic_limit, inertia_about_pivot, make_derivative, make_stepper, rotor_thrust
 from heli_model_sim.model_params import ModelParams, load_model_params
 from heli_msgs_py.channels import ROTOR_STATE_NAMES
 from heli_msgs_py.quaternion import from_euler_zyx, to_euler_zyx
@@ -94,16 +94,6 @@ class HeliModel:
         w = zdown.vec(rates)
         self._s: State = (*q, *w, 0.0, 0.0, 0.0, 0.0)  # type: ignore[assignment]
         self.time = float(time)
-        self._update_outputs()
-
-    def set_state_zdown(self, state: Sequence[float]) -> None:
-        """Set the full internal state (z-down): q0..q3, p, q, r, beta_1c, beta_1s, c, d."""
-        if len(state) != N_STATE or not all(math.isfinite(float(x)) for x in state):
-            raise ValueError(f"state must be {N_STATE} finite floats")
-        s = [float(x) for x in state]
-        n = math.sqrt(sum(x * x for x in s[:4]))
-        s[:4] = [x / n for x in s[:4]]
-        self._s = tuple(s)  # type: ignore[assignment]
         self._update_outputs()
 
     @property

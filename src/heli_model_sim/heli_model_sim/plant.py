@@ -1,7 +1,7 @@
 """Plant stepping of plant_node without ROS: input saturation, hold, the non-finite guard, sim time.
 
     core = PlantCore(HeliModel(p), actuator_limits.load(), period_s=0.02,
-                     initial_rpy=(0, 0, 0), hold_s=2.0, initial_command=(0.018315, 0, 0, 0))
+                     initial_rpy=(0, 0, 0), hold_s=2.0, initial_command=(p.hover_collective, 0, 0, 0))
     hit = core.set_command(u)     # saturated at the actuators' limits; names of clipped channels
     core.advance()                # one sample period with the held command; k += 1
     core.reset()                  # sim time back to 0, initial attitude and command (plant restart)

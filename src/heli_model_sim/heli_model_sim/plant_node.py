@@ -57,7 +57,7 @@ from heli_msgs_py.sen10724 import Sen10724Calibration
 from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config, si_covariances
 from heli_msgs_py.timeutil import NS_PER_S
 
-HOVER = 0.018315  # thesis 4.5.2
+HOVER = load_model_params().hover_collective  # U_col of the default model (belt_cpx.yaml, thesis 4.5.2)
 MAX_CATCH_UP = 25  # samples (0.5 s at 50 Hz) a late real-time tick may publish at once
 LIMITS = actuator_limits.load()  # the default limits (initial_command's published range); the node loads its file
 _U_LO, _U_HI = min(LIMITS.lo), max(LIMITS.hi)

@@ -90,8 +90,8 @@ def test_inputs_beyond_the_core_bounds_have_no_further_effect() -> None:
 def test_a_step_that_would_end_non_finite_raises_and_keeps_the_last_finite_state() -> None:
     m = HeliModel(P)
     m.step([P.hover_collective, 0.0, 0.0, 0.0], 0.02)
-    bad = (*m.state_zdown[:4], 1e300, -1e300, 1e300, *m.state_zdown[7:])
-    m.set_state_zdown(bad)  # finite, but a spin no integrator survives
+    m.reset(rpy=m.rpy, rates=(1e300, 1e300, 1e300), time=m.time)  # finite, but a spin no integrator survives
+    bad = m.state_zdown
     t, u = m.time, m.inputs
     with pytest.raises(NonFiniteStateError, match="non-finite"):
         m.step([0.5, 0.0, 0.0, 0.0], 0.02)

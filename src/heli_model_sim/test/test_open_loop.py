@@ -14,8 +14,8 @@ import pytest
 
 from heli_model_sim.model import HeliModel, load_model_params
 from heli_msgs_py.quaternion import angle_between, from_euler_zyx
+from heli_msgs_py.units import RAD_PER_DEG
 
-DEG = math.pi / 180.0
 P = load_model_params()
 HOVER = P.hover_collective
 
@@ -66,7 +66,7 @@ def test_zero_controls_damped_pendulum_in_pitch_settles_at_minus_90_minus_alpha_
     assert first_pitch is not None and first_pitch < 0  # falls nose down (thesis sign)
     assert all(a > b for a, b in itertools.pairwise(energies))  # damped
     q_star = from_euler_zyx(0.0, theta_star, 0.0)
-    assert angle_between(m.quaternion_zdown, q_star) < 2 * DEG
+    assert angle_between(m.quaternion_zdown, q_star) < 2 * RAD_PER_DEG
     assert np.all(np.abs(m.rates) < 0.02)
 
 
@@ -74,9 +74,9 @@ def test_hover_near_still_first_second_then_roll_and_pitch_diverge_by_3s() -> No
     """4.5.2: U_col = 0.018315, cyclic and pedal 0."""
     ts, a, _ = run([HOVER, 0, 0, 0], 3.0)
     first = a[ts <= 1.0 + 1e-9]
-    assert np.max(np.abs(first[:, :2])) < 1.5 * DEG
+    assert np.max(np.abs(first[:, :2])) < 1.5 * RAD_PER_DEG
     r1, r3 = np.abs(at(ts, a, 1.0)), np.abs(at(ts, a, 3.0))
-    assert max(r3[0], r3[1]) > 5 * DEG
+    assert max(r3[0], r3[1]) > 5 * RAD_PER_DEG
     assert r3[0] > 3 * r1[0] and r3[1] > 3 * r1[1]  # both roll and pitch grow (unstable)
 
 
@@ -84,8 +84,8 @@ def test_pedal_gives_negative_yaw_thesis_sign_and_less_roll_pitch_than_hover() -
     """4.5.3: U_ped = 0.01 with U_lat = 0.0075 trimming the tail-rotor roll."""
     _ts, a, m = run([HOVER, 0.0075, 0, 0.01], 3.0)
     _, a_hover, _ = run([HOVER, 0, 0, 0], 3.0)
-    assert a[-1, 2] < -20 * DEG  # thesis z-down yaw goes negative
-    assert m.rpy[2] > 20 * DEG  # = positive FLU yaw
+    assert a[-1, 2] < -20 * RAD_PER_DEG  # thesis z-down yaw goes negative
+    assert m.rpy[2] > 20 * RAD_PER_DEG  # = positive FLU yaw
     assert np.all(np.diff(a[5:, 2]) < 0)  # monotonic
     assert np.max(np.abs(a[-1, :2])) < np.max(np.abs(a_hover[-1, :2]))
 
@@ -97,10 +97,10 @@ def test_cyclic_mostly_moves_its_own_axis_and_yaw_stays_near_zero(u_lat: float, 
     main, other = (0, 1) if u_lat else (1, 0)
     for t in (1.0, 2.0, 3.0):
         v = at(ts, a, t)
-        assert abs(v[main]) > abs(v[other]), f"t={t}: {v / DEG} deg"
-    assert a[-1, main] > 10 * DEG  # positive thesis roll / pitch for a positive cyclic
+        assert abs(v[main]) > abs(v[other]), f"t={t}: {v / RAD_PER_DEG} deg"
+    assert a[-1, main] > 10 * RAD_PER_DEG  # positive thesis roll / pitch for a positive cyclic
     if u_lon:
         assert m.rpy[1] < 0  # U_lon > 0 raises the thesis pitch = negative FLU pitch
     early = ts <= 2.0 + 1e-9
     yaw, tilt = np.abs(a[early, 2]), np.max(np.abs(a[early, :2]), axis=1)
-    assert np.all(yaw <= 0.2 * tilt + 1e-6) and np.all(yaw < 3 * DEG)
+    assert np.all(yaw <= 0.2 * tilt + 1e-6) and np.all(yaw < 3 * RAD_PER_DEG)

@@ -62,8 +62,7 @@ def test_a_non_finite_step_is_counted_reset_and_never_returned() -> None:
     c = core(initial_rpy=(0.0, 0.2, 0.0))
     for _ in range(10):
         c.advance()
-    s = c.model.state_zdown
-    c.model.set_state_zdown((*s[:4], 1e300, -1e300, 1e300, *s[7:]))  # no integrator survives this spin
+    c.model.reset(rpy=c.model.rpy, rates=(1e300, 1e300, 1e300), time=c.model.time)  # no integrator survives this spin
     c.set_command([0.5, 0.0, 0.0, 0.0])
     assert c.advance() is False
     assert c.counts["nonfinite_resets"] == 1 and "non-finite" in c.last_reason["nonfinite_resets"]

@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from heli_msgs_py.units import wrap_angle
+
 NORM_TOL = 1e-6  # accepted | |q| - 1 | for "unit" input
 
 
@@ -173,7 +175,7 @@ def to_euler_zyx(q: np.ndarray, check: bool = True) -> np.ndarray:
         # R = Rz(yaw) Ry(+-90): only yaw -+ roll is defined; take roll = 0.
         yaw_lock = -2.0 * np.sign(s) * np.arctan2(x, w)
         roll = np.where(lock, 0.0, roll)
-        yaw = np.where(lock, np.arctan2(np.sin(yaw_lock), np.cos(yaw_lock)), yaw)
+        yaw = np.where(lock, wrap_angle(yaw_lock), yaw)
         pitch = np.where(lock, np.sign(s) * np.pi / 2.0, pitch)
     return np.stack([roll, pitch, yaw], axis=-1)
 
@@ -183,7 +185,7 @@ def _euler_zyx_one(w: float, x: float, y: float, z: float) -> tuple[float, float
     s = min(max(2.0 * (w * y - x * z), -1.0), 1.0)
     if abs(s) > 1.0 - 1e-12:
         yaw = -2.0 * math.copysign(1.0, s) * math.atan2(x, w)
-        return 0.0, math.copysign(math.pi / 2.0, s), math.atan2(math.sin(yaw), math.cos(yaw))
+        return 0.0, math.copysign(math.pi / 2.0, s), wrap_angle(yaw)
     return (math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)), math.asin(s),
             math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from heli_msgs_py.units import DEG, G0, TESLA_PER_GAUSS
+from heli_msgs_py.units import G0, RAD_PER_DEG, TESLA_PER_GAUSS
 
 RAW_FIELDS: tuple[str, ...] = ("ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz")
 SENSORS: tuple[str, ...] = ("accel", "gyro", "mag")
@@ -38,7 +38,7 @@ ITG3200_LSB_PER_DPS = 14.375  # FS_SEL = 3
 HMC5843_LSB_PER_GAUSS = 1300.0  # gain setting 1 (+-1.0 Ga), default
 
 ACCEL_SI_PER_COUNT = G0 / ADXL345_LSB_PER_G  # m/s^2 per count
-GYRO_SI_PER_COUNT = DEG / ITG3200_LSB_PER_DPS  # rad/s per count
+GYRO_SI_PER_COUNT = RAD_PER_DEG / ITG3200_LSB_PER_DPS  # rad/s per count
 MAG_SI_PER_COUNT = TESLA_PER_GAUSS / HMC5843_LSB_PER_GAUSS  # T per count
 
 NOMINAL_SI_PER_COUNT = {"accel": ACCEL_SI_PER_COUNT, "gyro": GYRO_SI_PER_COUNT, "mag": MAG_SI_PER_COUNT}

@@ -16,8 +16,3 @@ def ns_to_stamp(ns: int) -> Time:
     """Integer nanoseconds -> header stamp."""
     ns = int(ns)
     return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
-
-
-def stamp_to_s(stamp: Time) -> float:
-    """Header stamp -> float seconds."""
-    return stamp_to_ns(stamp) / NS_PER_S

@@ -9,7 +9,8 @@ import numpy as np
 G0 = 9.80665  # standard gravity, m/s^2
 TESLA_PER_MICROTESLA = 1e-6
 TESLA_PER_GAUSS = 1e-4
-DEG = math.pi / 180.0  # radians per degree
+RAD_PER_DEG = math.pi / 180.0  # rad per degree (x_rad = x_deg * RAD_PER_DEG)
+DEG_PER_RAD = 180.0 / math.pi  # degrees per rad (x_deg = x_rad * DEG_PER_RAD)
 
 
 def ut_to_tesla(x: np.ndarray | float) -> np.ndarray | float:
@@ -20,11 +21,6 @@ def ut_to_tesla(x: np.ndarray | float) -> np.ndarray | float:
 def tesla_to_ut(x: np.ndarray | float) -> np.ndarray | float:
     """Tesla -> microtesla."""
     return np.asarray(x, dtype=float) / TESLA_PER_MICROTESLA
-
-
-def gauss_to_tesla(x: np.ndarray | float) -> np.ndarray | float:
-    """Gauss -> tesla."""
-    return np.asarray(x, dtype=float) * TESLA_PER_GAUSS
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:

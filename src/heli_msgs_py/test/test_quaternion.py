@@ -99,3 +99,11 @@ def test_euler_of_one_quaternion_equals_the_batch_form_incl_gimbal_lock():
     one = np.array([hq.to_euler_zyx(q, check=False) for q in qs])
     assert np.abs(one - batch).max() < 1e-12
     assert abs(one[0, 1] - np.pi / 2) < 1e-12 and one[0, 0] == 0.0
+
+
+def test_angle_between_agrees_with_scipy():
+    r1 = Rotation.random(50, random_state=np.random.default_rng(1))
+    r2 = Rotation.random(50, random_state=np.random.default_rng(2))
+    q1 = r1.as_quat(scalar_first=True)
+    q2 = -r2.as_quat(scalar_first=True)  # the sign of q must not matter
+    np.testing.assert_allclose(hq.angle_between(q1, q2), (r1.inv() * r2).magnitude(), atol=1e-7)

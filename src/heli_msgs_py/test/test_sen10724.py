@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from heli_msgs_py import sen10724 as s
-from heli_msgs_py.units import DEG, G0
+from heli_msgs_py.units import G0, RAD_PER_DEG
 
 
 def test_signed_and_unsigned_counts():
@@ -23,7 +23,7 @@ def test_datasheet_defaults():
     cal = s.Sen10724Calibration()
     gyro, accel, mag = cal.raw_to_si([0, 0, 256, 14, 0, 0, 0, 0, 1300])
     assert accel[2] == pytest.approx(G0)
-    assert gyro[0] == pytest.approx(14 / 14.375 * DEG)
+    assert gyro[0] == pytest.approx(14 / 14.375 * RAD_PER_DEG)
     assert mag[2] == pytest.approx(1e-4)
 
 
@@ -45,7 +45,7 @@ def test_thesis_tables_4_3_to_4_5():
     # accel: (raw - bias) * scale g, then axis map [-x, y, z]
     gyro, accel, mag = cal.raw_to_si([-5.5 + 100, -39.0, -9.5 + 1 / 0.0038, -22.07, 44.913 + 14.375, -4.195, 77.3798, 161.385, -144.782])
     assert accel == pytest.approx([-100 * 0.0034 * G0, 0.0, G0])
-    assert gyro == pytest.approx([0.0, -DEG, 0.0])
+    assert gyro == pytest.approx([0.0, -RAD_PER_DEG, 0.0])
     assert mag == pytest.approx([0.0, 0.0, 0.0], abs=1e-15)
 
 
