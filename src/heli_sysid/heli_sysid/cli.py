@@ -1,6 +1,6 @@
 """sysid: fit the plant model to recorded runs -> a twin model YAML and a report.
 
-    sysid --bag B [--bag B2 ...] --model-file BASE.yaml --out DIR [--fit k1,k2 ...] [--seg-len 50]
+    sysid --bag B [--bag B2 ...] --model-file BASE.yaml --out DIR [--held-out H ...] [--fit k1,k2 ...]
 
 DIR/model.yaml (belt_cpx.yaml's schema, loadable by plant_node / launch_rig --model-file),
 DIR/report.md with plots. Everything is written to a temporary folder beside DIR and renamed
@@ -10,12 +10,14 @@ at the end: a failed run (bad bag, bad model file) writes nothing and exits 2 wi
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
@@ -23,23 +25,29 @@ from heli_model_sim.model_params import ModelParamsError, load_model_params
 from heli_sysid import parameters as P
 from heli_sysid.bags import BagInputError, load
 
+if TYPE_CHECKING:
+    from heli_sysid.fit import FitResult
+
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="sysid", description="Fit the heli rig model to recorded bags (output error, multiple shooting).")
     ap.add_argument("--bag", action="append", required=True, help="rosbag2 folder (repeatable)")
+    ap.add_argument("--held-out", action="append", default=[], help="bag scored but not fitted (repeatable)")
     ap.add_argument("--model-file", required=True, help="prior model YAML (belt_cpx.yaml schema)")
     ap.add_argument("--out", required=True, help="output folder (model.yaml, report.md, plots)")
     ap.add_argument("--fit", default=",".join(P.DEFAULT_SET), help="comma list of candidate parameters to consider")
     ap.add_argument("--seg-len", type=int, default=50, help="samples per shooting segment (50 = 1 s)")
     ap.add_argument("--skip", type=float, default=3.0, help="s skipped at the start of each bag (hold, alignment)")
     ap.add_argument("--max-rel-ci", type=float, default=0.5, help="separable: 95 %% half-width below this fraction of the value")
-    ap.add_argument("--max-nfev", type=int, default=30, help="least_squares evaluations per round")
+    ap.add_argument("--max-nfev", type=int, default=20, help="Levenberg-Marquardt iterations per round")
+    ap.add_argument("--prior-uncertainty", type=float, default=0.3,
+                    help="held parameters: prior right within +-this fraction (uniform)")
     ap.add_argument("--no-progress", action="store_true")
     return ap.parse_args(argv)
 
 
-def run(a: argparse.Namespace) -> Path:
-    """Fit and write; raise BagInputError / ModelParamsError / ValueError on bad input."""
+def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
+    """Fit and write; -> (output folder, fit). Raises BagInputError / ModelParamsError / ValueError on bad input."""
     from tqdm import tqdm
 
     from heli_sysid.fit import fit
@@ -51,16 +59,22 @@ def run(a: argparse.Namespace) -> Path:
     keys = [k.strip() for k in a.fit.split(",") if k.strip()]
     P.check_keys(keys)
     recs = [load(b) for b in a.bag]
+    held_out = [(b, load(b)) for b in a.held_out]
     out = Path(a.out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
+    if not (0.0 < a.prior_uncertainty < 1.0):
+        raise ValueError(f"--prior-uncertainty must be in (0, 1), got {a.prior_uncertainty}")
     bar = tqdm(total=a.max_nfev * 3, desc="sysid", unit="jac", disable=a.no_progress, file=sys.stderr)
 
     def progress(stage: str, i: int, n: int) -> None:
         bar.set_postfix_str(stage)
         bar.update(1)
 
-    res = fit(base, recs, keys, seg_len=a.seg_len, skip_s=a.skip, max_rel_ci=a.max_rel_ci, max_nfev=a.max_nfev, progress=progress)
+    res = fit(base, recs, keys, seg_len=a.seg_len, skip_s=a.skip, max_rel_ci=a.max_rel_ci, max_nfev=a.max_nfev,
+              prior_sd=a.prior_uncertainty / math.sqrt(3.0), progress=progress)
     bar.close()
+    print(f"sysid: fit of {len(recs)} bag(s), {sum(r.meta.get('duration_s', len(r) * 0.02) for r in recs):.0f} s of data, "
+          f"in {res.wall_s:.1f} s ({res.iterations} batched evaluations)", file=sys.stderr)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         doc = yaml.safe_load(base_path.read_text())
@@ -69,7 +83,8 @@ def run(a: argparse.Namespace) -> Path:
                   f"# Fitted: {', '.join(res.fitted)}. Held at prior: {', '.join(res.held) or 'none'}. See report.md.\n")
         (tmp / "model.yaml").write_text(header + yaml.safe_dump(new, sort_keys=False))
         load_model_params(tmp / "model.yaml")  # loadable by the plant
-        write_report(tmp, res, base, recs, [str(b) for b in a.bag], str(base_path), time.perf_counter() - w0)
+        write_report(tmp, res, base, recs, [str(b) for b in a.bag], str(base_path), time.perf_counter() - w0,
+                     held_out=[(str(b), r) for b, r in held_out])
         if out.exists():
             old = out.with_name(f".{out.name}.old.{os.getpid()}")
             out.rename(old)
@@ -80,7 +95,7 @@ def run(a: argparse.Namespace) -> Path:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return out
+    return out, res
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     a = parse(argv)
     t0 = time.perf_counter()
     try:
-        out = run(a)
+        out, _ = run(a)
     except (BagInputError, ModelParamsError, ValueError, OSError) as e:
         print(f"sysid: error: {e}", file=sys.stderr)
         return 2

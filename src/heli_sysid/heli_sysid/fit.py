@@ -1,4 +1,4 @@
-"""Output-error fit of the plant core to recorded runs: short segments, scipy least_squares; no ROS.
+"""Output-error fit of the plant core to recorded runs: short segments, Levenberg-Marquardt; no ROS.
 
 Multiple shooting without continuity constraints: every run is cut into segments of
 ``seg_len`` samples (1 s by default: the open loop is unstable, a long simulation diverges).
@@ -9,13 +9,21 @@ prior, bounded, :mod:`heli_sysid.parameters`). Residuals: attitude (rotation ang
 the estimator's attitude and the prediction, rad / ``sigma_att``) and body rates (gyro minus
 prediction, rad/s / ``sigma_rate``) at every sample.
 
-Identifiability (:func:`identifiability`): the Jacobian of the global parameters with the
-segments' initial states projected out, columns normalised, pivoted QR. A parameter is
-separable when its precision *given the parameters picked before it* (|R_kk| of the pivoted
-QR) gives a 95 % half-width below ``max_rel_ci`` of its value; the others are held at their
-prior, reported, never fitted. Covariance of the fitted set = s^2 (J^T J)^-1, inflated by
-(1 + rho) / (1 - rho) for the lag-1 autocorrelation rho of the residuals (the CEKF's errors
-are not white), 95 % intervals = 1.96 sigma, correlations from it.
+Solver (:func:`solve`): bounded Levenberg-Marquardt whose normal equations are reduced by the
+Schur complement of the block-diagonal segment part (the Jacobian's sparsity: each segment's
+residuals depend on its own 10 states and the P globals), so each iteration solves one P x P
+and S 10 x 10 systems; the Jacobian is forward differences of every segment and perturbation
+in one vectorised batch (:class:`heli_sysid.batch_model.BatchModel`).
+
+Identifiability (:func:`select`, :func:`uncertainty`): the global Jacobian with the segments'
+states projected out; a parameter is held at its prior when it correlates above ``max_corr``
+(0.95) with another (the worse-determined of the pair is held) or when its 95 % half-width
+exceeds ``max_rel_ci`` (50 %). The covariance of the fitted set is a segment-cluster sandwich
+(honest for coloured residuals), never below the white-noise bound inflated for the lag-1
+autocorrelation, *plus* the held parameters' prior uncertainty (+-30 % uniform, sd 17 %)
+propagated through the Jacobian ("consider" parameters): a parameter fitted against a wrongly
+held one gets the wide interval it deserves, not a narrow one. Condition number and numerical
+rank of the normalised Jacobian are reported.
 """
 
 from __future__ import annotations
@@ -26,9 +34,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
-import scipy.optimize
-import scipy.sparse
 
 from heli_model_sim.model_params import ModelParams
 from heli_sysid.batch_model import BatchModel
@@ -91,32 +96,6 @@ def cut(recs: Sequence[Recording], seg_len: int = 50, skip_s: float = 3.0, ts: f
     if not us:
         raise ValueError(f"no {seg_len}-sample segment after the first {skip_s} s: the runs are too short")
     return Segments(np.array(us), np.array(qs), np.array(ws), org)
-
-
-@dataclass
-class FitResult:
-    """Outcome of :func:`fit` (values in SI; factors = value / prior)."""
-
-    keys: list[str]  # candidates considered
-    fitted: list[str]  # fitted (separable)
-    held: dict[str, str]  # held at prior -> reason
-    prior: dict[str, float]
-    value: dict[str, float]
-    ci95: dict[str, float]  # half-width, SI, fitted parameters only
-    corr: np.ndarray  # correlations among the fitted set (fitted order)
-    aliases: dict[str, list[tuple[str, float]]]  # held -> fitted parameters it would move (coefficient)
-    cost: float
-    rms_att_deg: float
-    rms_rate: float
-    iterations: int
-    wall_s: float
-    rounds: list[dict] = field(default_factory=list)
-
-    def params(self, base: ModelParams) -> ModelParams:
-        """``base`` with the fitted values."""
-        from heli_sysid.parameters import with_values
-
-        return with_values(base, {k: self.value[k] for k in self.fitted})
 
 
 class Problem:
@@ -197,19 +176,6 @@ class Problem:
         jl = ((r[1 + p:] - r0) / h).transpose(1, 2, 0)
         return r0, jg, jl
 
-    def jacobian(self, x: np.ndarray) -> scipy.sparse.csr_matrix:
-        _, jg, jl = self.jacobian_parts(x)
-        s, m, p = jg.shape
-        dense = scipy.sparse.csr_matrix(jg.reshape(s * m, p))
-        local = scipy.sparse.block_diag([jl[i] for i in range(s)], format="csr")
-        return scipy.sparse.hstack([dense, local], format="csr")
-
-    def sparsity(self) -> scipy.sparse.csr_matrix:
-        s, m = self.segs.count, self.segs.u.shape[1] + 1
-        dense = scipy.sparse.csr_matrix(np.ones((s * m * 6, self.n_global)))
-        local = scipy.sparse.block_diag([np.ones((m * 6, N_LOCAL))] * s, format="csr")
-        return scipy.sparse.hstack([dense, local], format="csr")
-
 
 def fit_local(prob: Problem, g: np.ndarray, loc: np.ndarray, iters: int = 3) -> np.ndarray:
     """Gauss-Newton on the segments' initial states alone (model parameters fixed): a good start."""
@@ -222,50 +188,231 @@ def fit_local(prob: Problem, g: np.ndarray, loc: np.ndarray, iters: int = 3) -> 
     return loc
 
 
-def identifiability(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str], n_fit_global: int,
-                    max_rel_ci: float = 0.5) -> dict:
-    """Pivoted-QR separability, covariance, correlations (see the module docstring); factors units.
-    ``separable`` is in pivot order; ``cov`` rows/columns follow ``cov_keys`` (``keys`` order)."""
-    s, m, p = jg.shape
-    jp = np.empty_like(jg)
-    for i in range(s):
+def _normal_blocks(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Blocks of the Gauss-Newton normal equations: A (P, P), B (S, P, 10), D (S, 10, 10), gradient parts."""
+    return (np.einsum("smp,smq->pq", jg, jg), np.einsum("smp,smk->spk", jg, jl), np.einsum("smk,sml->skl", jl, jl),
+            np.einsum("smp,sm->p", jg, r0), np.einsum("smk,sm->sk", jl, r0))
+
+
+def _lm_step(blocks: tuple[np.ndarray, ...], lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Levenberg-Marquardt step (Marquardt diagonal damping ``lam``) by the Schur complement of the
+    block-diagonal segment part: only a P x P system is solved, plus S independent 10 x 10 ones."""
+    a, b, d, gg, gl = blocks
+    p = a.shape[0]
+    eye = np.eye(d.shape[1])
+    dd = d + (lam * np.diagonal(d, axis1=1, axis2=2)[..., None] + 1e-12) * eye
+    x = np.linalg.solve(dd, np.concatenate([b.transpose(0, 2, 1), gl[..., None]], axis=2))  # D^-1 [B^T, g_l]
+    if p:
+        sc = a + lam * np.diag(np.diag(a)) - np.einsum("spk,skq->pq", b, x[:, :, :p])
+        rhs = -(gg - np.einsum("spk,sk->p", b, x[:, :, p]))
+        dg = np.linalg.lstsq(sc, rhs, rcond=1e-12)[0]
+    else:
+        dg = np.zeros(0)
+    dl = -x[:, :, p] - np.einsum("skp,p->sk", x[:, :, :p], dg)
+    return dg, dl
+
+
+def solve(prob: Problem, g: np.ndarray, loc: np.ndarray, lb: np.ndarray, ub: np.ndarray, max_iter: int = 20,
+          ftol: float = 1e-5, tick: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """Bounded Levenberg-Marquardt on (factors ``g``, segment states ``loc``); factors clipped to [lb, ub].
+    One batched Jacobian per iteration, one batched simulation per trial step. -> (g, loc, evaluations, cost)."""
+    g, loc = g.copy(), loc.copy()
+    x = np.concatenate([g, loc.ravel()])
+    r0, jg, jl = prob.jacobian_parts(x)
+    cost = 0.5 * float(r0.ravel() @ r0.ravel())
+    lam, nev = 1e-3, 1
+    for _ in range(max_iter):
+        if tick:
+            tick()
+        blocks = _normal_blocks(r0, jg, jl)
+        improved = False
+        while lam < 1e8:
+            dg, dl = _lm_step(blocks, lam)
+            g_new = np.clip(g + dg, lb, ub)
+            loc_new = loc + dl
+            r = prob.residuals(np.concatenate([g_new, loc_new.ravel()]))
+            nev += 1
+            c_new = 0.5 * float(r @ r)
+            if c_new < cost:
+                improved = True
+                break
+            lam *= 4.0
+        if not improved:
+            break
+        gain = cost - c_new
+        g, loc, cost, lam = g_new, loc_new, c_new, max(lam / 3.0, 1e-7)
+        if gain < ftol * cost:
+            break
+        r0, jg, jl = prob.jacobian_parts(np.concatenate([g, loc.ravel()]))
+        nev += 1
+    return g, loc, nev, cost
+
+
+def project_segments(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals and global Jacobian with each segment's own initial states projected out, (S, M), (S, M, P)."""
+    jp, rp = np.empty_like(jg), np.empty_like(r0)
+    for i in range(jg.shape[0]):
         q, _ = np.linalg.qr(jl[i])
         jp[i] = jg[i] - q @ (q.T @ jg[i])
-    jp = jp.reshape(s * m, p)
-    r = r0.ravel()
-    dof = max(r.size - n_fit_global - N_LOCAL * s, 1)
-    s2 = float(r @ r) / dof
-    rr = r0.reshape(s, -1, 6)
-    rho = float(np.clip(np.mean([np.corrcoef(rr[:, :-1, c].ravel(), rr[:, 1:, c].ravel())[0, 1] for c in range(6)]), 0.0, 0.99))
-    s2 *= (1 + rho) / (1 - rho)
-    norms = np.linalg.norm(jp, axis=0)
-    norms = np.where(norms > 0, norms, 1e-300)
-    jn = jp / norms
-    _, rq, piv = scipy.linalg.qr(jn, mode="economic", pivoting=True)
-    d = np.abs(np.diag(rq))
-    cond_std = math.sqrt(s2) / (d * norms[piv])  # factor std given the columns before it
-    sep = [keys[piv[k]] for k in range(p) if 1.96 * cond_std[k] < max_rel_ci]
-    held = {keys[piv[k]]: f"not separable: +-{min(196 * cond_std[k], 9999):.0f} % at 95 % given the others" for k in range(p)
-            if keys[piv[k]] not in sep}
-    # cov rows/columns follow ``keys`` (the caller's order), not the pivot order of ``sep``
-    idx = sorted(keys.index(k) for k in sep)
-    cov_keys = [keys[i] for i in idx]
-    cov = np.zeros((0, 0))
-    if idx:
-        a = jp[:, idx]
-        cov = s2 * np.linalg.pinv(a.T @ a)
-    aliases: dict[str, list[tuple[str, float]]] = {}
-    if idx:
-        for k in held:
-            coef, *_ = np.linalg.lstsq(jp[:, idx], jp[:, keys.index(k)], rcond=None)
-            aliases[k] = sorted(((cov_keys[j], float(c)) for j, c in enumerate(coef) if abs(c) > 0.1), key=lambda t: -abs(t[1]))
-    return {"separable": sep, "held": held, "cov": cov, "cov_keys": cov_keys, "s2": s2, "rho": rho, "aliases": aliases}
+        rp[i] = r0[i] - q @ (q.T @ r0[i])
+    return rp, jp
+
+
+@dataclass
+class Uncertainty:
+    """Covariance of the fitted factors (fitted order): data part (segment-cluster sandwich) + held-prior part."""
+
+    fitted: list[str]
+    held: list[str]
+    cov: np.ndarray  # total (data + consider)
+    cov_data: np.ndarray
+    alias: np.ndarray  # (F, H): d fitted factor / d held factor
+    inflation: float  # sandwich / white-noise variance, median over the fitted set
+    rho: float  # lag-1 autocorrelation of the residuals (mean over the 6 channels)
+    cond: float  # condition number of the column-normalised projected Jacobian (all candidates)
+    rank: int  # its numerical rank (singular values > 1e-6 x largest)
+
+    def ci95(self) -> np.ndarray:
+        """95 % half-widths in factor units (relative to the prior)."""
+        return 1.96 * np.sqrt(np.maximum(np.diag(self.cov), 0.0))
+
+    def corr(self) -> np.ndarray:
+        sd = np.sqrt(np.maximum(np.diag(self.cov_data), 1e-300))
+        return self.cov_data / np.outer(sd, sd)
+
+
+def uncertainty(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str], fitted: Sequence[str],
+                cluster: int = 3, prior_sd: float = 0.3 / math.sqrt(3.0), nominal: bool = False) -> Uncertainty:
+    """Covariance of the ``fitted`` subset of ``keys`` (columns of ``jg``) at the residuals ``r0``.
+
+    Data part: the sandwich H^-1 (sum_c g_c g_c^T) H^-1 over clusters c of ``cluster`` consecutive
+    segments (g_c = the cluster's score J_c^T r_c, segments' own states projected out): honest for
+    coloured and uneven residuals (the CEKF's attitude errors are neither white nor independent of
+    the motion); never below the white-noise s^2 H^-1 inflated for the lag-1 autocorrelation.
+    Held part ("consider" parameters): a held factor is only known to its prior, +-``prior_sd``
+    (1 sigma, relative); its effect on the fitted set, alias = H_FF^-1 H_FH, adds alias sd^2 alias^T.
+    ``nominal``: data part = H^-1 alone (residuals at their stated sigmas: for the prior, whose residuals
+    are model error, not noise).
+    """
+    keys = list(keys)
+    rp, jp = project_segments(r0, jg, jl)
+    s_count, m, p = jp.shape
+    fi = [keys.index(k) for k in fitted]
+    hi = [i for i in range(p) if i not in fi]
+    flat = jp.reshape(s_count * m, p)
+    norms = np.linalg.norm(flat, axis=0)
+    sv = np.linalg.svd(flat / np.where(norms > 0, norms, 1.0), compute_uv=False) if p else np.ones(1)
+    cond = float(sv[0] / max(sv[-1], 1e-300))
+    rank = int(np.sum(sv > 1e-6 * sv[0]))
+    rr = r0.reshape(s_count, -1, 6)
+    rho = float(np.clip(np.nanmean([np.corrcoef(rr[:, :-1, c].ravel(), rr[:, 1:, c].ravel())[0, 1] for c in range(6)]), 0.0, 0.99))
+    h = flat.T @ flat
+    f = len(fi)
+    if not f:
+        z = np.zeros((0, 0))
+        return Uncertainty([], [keys[i] for i in hi], z, z, np.zeros((0, len(hi))), 1.0, rho, cond, rank)
+    hff = h[np.ix_(fi, fi)]
+    hinv = np.linalg.pinv(hff)
+    dof = max(rp.size - f - N_LOCAL * s_count, 1)
+    s2 = float(rp.ravel() @ rp.ravel()) / dof
+    white = s2 * (1 + rho) / (1 - rho) * hinv
+    score = np.einsum("smp,sm->sp", jp[:, :, fi], rp)  # (S, F) per-segment scores
+    n_cl = max(s_count // cluster, 1)
+    sc = np.add.reduceat(score, np.arange(0, n_cl * cluster, cluster), axis=0) if n_cl > 1 else score.sum(axis=0, keepdims=True)
+    meat = sc.T @ sc * (n_cl / max(n_cl - 1, 1))
+    sand = hinv @ meat @ hinv
+    dw, ds = np.diag(white), np.diag(sand)
+    inflation = float(np.median(ds / np.where(dw > 0, dw, 1e-300)))
+    # never claim less than the white-noise bound: scale the sandwich up where it is below it
+    k = np.sqrt(np.maximum(dw / np.where(ds > 0, ds, 1e-300), 1.0))
+    cov_data = hinv if nominal else sand * np.outer(k, k)
+    alias = hinv @ h[np.ix_(fi, hi)] if hi else np.zeros((f, 0))
+    cov = cov_data + prior_sd**2 * alias @ alias.T
+    return Uncertainty([keys[i] for i in fi], [keys[i] for i in hi], cov, cov_data, alias, inflation, rho, cond, rank)
+
+
+def select(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str], max_rel_ci: float = 0.5,
+           max_corr: float = 0.95, prior_sd: float = 0.3 / math.sqrt(3.0), nominal: bool = False
+           ) -> tuple[list[str], dict[str, str], Uncertainty]:
+    """The separable subset: starting from every key, hold (one at a time) the worst-determined member of
+    the most correlated pair while |r| > ``max_corr``, then the widest interval while its 95 % half-width
+    (data + held priors) exceeds ``max_rel_ci``. -> (fitted, held -> reason, final Uncertainty)."""
+    keys = list(keys)
+    fitted = list(keys)
+    held: dict[str, str] = {}
+    while True:
+        u = uncertainty(r0, jg, jl, keys, fitted, prior_sd=prior_sd, nominal=nominal)
+        if not fitted:
+            return fitted, held, u
+        ci = u.ci95()
+        c = np.abs(u.corr()) - np.eye(len(fitted))
+        i, j = np.unravel_index(int(np.argmax(c)), c.shape) if len(fitted) > 1 else (0, 0)
+        if len(fitted) > 1 and c[i, j] > max_corr:
+            drop = i if ci[i] >= ci[j] else j
+            other = j if drop == i else i
+            held[fitted[drop]] = f"not separable from {fitted[other]} (r = {u.corr()[drop, other]:+.3f})"
+        elif float(ci.max()) > max_rel_ci:
+            drop = int(np.argmax(ci))
+            held[fitted[drop]] = f"not separable: +-{min(100 * ci[drop], 9999):.0f} % at 95 % given the others"
+        else:
+            return fitted, held, u
+        fitted.pop(drop)
+
+
+@dataclass
+class FitResult:
+    """Outcome of :func:`fit` (values in SI; factors = value / prior)."""
+
+    keys: list[str]  # candidates considered
+    fitted: list[str]  # fitted (separable)
+    held: dict[str, str]  # held at prior -> reason
+    prior: dict[str, float]
+    value: dict[str, float]
+    ci95: dict[str, float]  # half-width, SI, fitted parameters only (data + held priors)
+    ci95_data: dict[str, float]  # the data part alone
+    corr: np.ndarray  # correlations among the fitted set (fitted order), data part
+    aliases: dict[str, list[tuple[str, float]]]  # held -> fitted parameters it moves (d fitted / d held, factors, > 0.1)
+    cost: float
+    rms_att_deg: float
+    rms_rate: float
+    iterations: int
+    wall_s: float
+    rounds: list[dict] = field(default_factory=list)
+    combos: list[tuple[str, str, float, float, float]] = field(default_factory=list)  # see _combos
+    inflation: float = 1.0
+    rho: float = 0.0
+    cond: float = 1.0
+    rank: int = 0
+    prior_sd: float = 0.3 / math.sqrt(3.0)
+
+    def params(self, base: ModelParams) -> ModelParams:
+        """``base`` with the fitted values."""
+        from heli_sysid.parameters import with_values
+
+        return with_values(base, {k: self.value[k] for k in self.fitted})
+
+
+def _combos(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str], prior_sd: float, max_corr: float = 0.95
+            ) -> list[tuple[str, str, float, float, float]]:
+    """Pairs the data tie together (|r| > ``max_corr`` with every key fitted): for (a, b) the data fix
+    a / b^beta (beta = cov_ab / var_b, factor units ~ relative changes) far better than a or b alone.
+    -> (a, b, beta, 95 % half-width of a given b (relative), r)."""
+    u = uncertainty(r0, jg, jl, keys, keys, prior_sd=prior_sd)
+    c, cv = u.corr(), u.cov_data
+    out = []
+    for i in range(len(keys)):
+        for j in range(len(keys)):
+            if i != j and abs(c[i, j]) > max_corr and cv[i, i] >= cv[j, j]:
+                beta = cv[i, j] / cv[j, j]
+                out.append((keys[i], keys[j], float(beta), float(1.96 * math.sqrt(max(cv[i, i] - cv[i, j] * beta, 0.0))), float(c[i, j])))
+    return sorted(out, key=lambda t: -abs(t[4]))
 
 
 def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_len: int = 50, skip_s: float = 3.0,
-        dt: float = 0.004, max_rel_ci: float = 0.5, rounds: int = 3, max_nfev: int = 40,
-        progress: Callable[[str, int, int], None] | None = None) -> FitResult:
-    """Fit ``keys`` of ``base`` to ``recs``; non-separable keys held at prior (see the module docstring)."""
+        dt: float = 0.004, max_rel_ci: float = 0.5, rounds: int = 3, max_nfev: int = 20, max_corr: float = 0.95,
+        prior_sd: float = 0.3 / math.sqrt(3.0), progress: Callable[[str, int, int], None] | None = None) -> FitResult:
+    """Fit ``keys`` of ``base`` to ``recs``; non-separable keys held at prior (see the module docstring).
+    ``max_nfev``: Levenberg-Marquardt iterations (one Jacobian each) per round."""
     w0 = time.perf_counter()
     check_keys(keys)
     keys = list(keys)
@@ -275,59 +422,44 @@ def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_l
     loc = np.zeros((segs.count, N_LOCAL))
     fitted: list[str] = []
     held: dict[str, str] = {}
-    info: dict = {}
     history: list[dict] = []
     iters = 0
     tick = progress or (lambda stage, i, n: None)
+    allp = Problem(base, segs, keys, dt=dt)
     for rnd in range(rounds):
-        # identifiability of every candidate at the current estimate (held ones at prior)
-        allp = Problem(base, segs, keys, dt=dt)
+        # separability of every candidate at the current estimate (held ones at their prior)
         xg = np.array([values[k] / prior[k] for k in keys])
         loc = fit_local(allp, xg, loc, iters=2 if rnd == 0 else 1)
         tick("identifiability", rnd, rounds)
         r0, jg, jl = allp.jacobian_parts(np.concatenate([xg, loc.ravel()]))
-        info = identifiability(r0, jg, jl, keys, len(fitted), max_rel_ci)
-        new = info["separable"]
-        history.append({"round": rnd, "separable": list(new), "held": dict(info["held"]), "cost": 0.5 * float(r0.ravel() @ r0.ravel())})
+        new, new_held, _ = select(r0, jg, jl, keys, max_rel_ci, max_corr, prior_sd, nominal=rnd == 0)
+        history.append({"round": rnd, "separable": list(new), "held": dict(new_held), "cost": 0.5 * float(r0.ravel() @ r0.ravel())})
         if rnd > 0 and set(new) == set(fitted):
             break
-        fitted, held = list(new), dict(info["held"])
+        fitted, held = list(new), dict(new_held)
         for k in held:
             values[k] = prior[k]
         prob = Problem(base, segs, fitted, fixed={k: prior[k] for k in held}, dt=dt)
-        x0 = np.concatenate([np.array([values[k] / prior[k] for k in fitted]), loc.ravel()])
-        lb = np.concatenate([[BY_KEY[k].lo for k in fitted], np.full(loc.size, -np.inf)])
-        ub = np.concatenate([[BY_KEY[k].hi for k in fitted], np.full(loc.size, np.inf)])
-        x0 = np.clip(x0, lb + 1e-9, ub - 1e-9)
-
-        def jac(x: np.ndarray, prob: Problem = prob, rnd: int = rnd) -> scipy.sparse.csr_matrix:
-            tick(f"fit round {rnd + 1}", prob.nfev, max_nfev)
-            return prob.jacobian(x)
-
-        sol = scipy.optimize.least_squares(prob.residuals, x0, jac=jac, bounds=(lb, ub), method="trf", tr_solver="lsmr",
-                                           x_scale=np.concatenate([np.full(len(fitted), 0.05), np.full(loc.size, 0.01)]),
-                                           max_nfev=max_nfev, xtol=1e-8, ftol=1e-8)
-        iters += int(sol.nfev)
-        g, loc = prob.split(sol.x)
-        loc = loc.copy()
+        g0 = np.array([values[k] / prior[k] for k in fitted])
+        lb = np.array([BY_KEY[k].lo for k in fitted])
+        ub = np.array([BY_KEY[k].hi for k in fitted])
+        g, loc, nev, _ = solve(prob, np.clip(g0, lb, ub), loc, lb, ub, max_iter=max_nfev,
+                               tick=lambda rnd=rnd, prob=prob: tick(f"fit round {rnd + 1}", prob.nfev, max_nfev))
+        iters += nev
         for i, k in enumerate(fitted):
             values[k] = float(g[i] * prior[k])
-    # final covariance of the fitted set at the solution
-    prob = Problem(base, segs, fitted, fixed={k: prior[k] for k in held}, dt=dt)
-    x = np.concatenate([np.array([values[k] / prior[k] for k in fitted]), loc.ravel()])
-    r0, jg, jl = prob.jacobian_parts(x)
-    fin = identifiability(r0, jg, jl, fitted, len(fitted), max_rel_ci=math.inf)
-    # covariance in ``fitted`` order (FitResult.corr, report); a key without a finite precision: inf / nan
-    pos = {k: i for i, k in enumerate(fin["cov_keys"])}
-    cov = np.full((len(fitted), len(fitted)), np.nan)
-    for i, a in enumerate(fitted):
-        for j, b in enumerate(fitted):
-            if a in pos and b in pos:
-                cov[i, j] = fin["cov"][pos[a], pos[b]]
-    sd = np.sqrt(np.maximum(np.diag(cov), 0.0)) if cov.size else np.zeros(0)
-    corr = cov / np.outer(sd, sd) if cov.size else cov
-    ci = {k: float(1.96 * sd[i] * abs(prior[k])) if k in pos else math.inf for i, k in enumerate(fitted)}
+    # final uncertainty at the solution: every candidate's column (held ones as consider parameters)
+    xg = np.array([values[k] / prior[k] for k in keys])
+    r0, jg, jl = allp.jacobian_parts(np.concatenate([xg, loc.ravel()]))
+    u = uncertainty(r0, jg, jl, keys, fitted, prior_sd=prior_sd)
+    ci_f, cid = u.ci95(), 1.96 * np.sqrt(np.maximum(np.diag(u.cov_data), 0.0))
+    ci = {k: float(ci_f[i] * abs(prior[k])) for i, k in enumerate(fitted)}
+    ci_data = {k: float(cid[i] * abs(prior[k])) for i, k in enumerate(fitted)}
+    # a held factor off by d moves the least-squares fit by -alias d (the fitted set compensates)
+    aliases = {h: sorted(((fitted[i], -float(u.alias[i, j])) for i in range(len(fitted)) if abs(u.alias[i, j]) > 0.1),
+                         key=lambda t: -abs(t[1])) for j, h in enumerate(u.held)}
+    combos = _combos(r0, jg, jl, keys, prior_sd) if len(keys) > 1 else []
     rr = r0.reshape(-1, 6)
-    return FitResult(keys, fitted, held, prior, values, ci, corr, info.get("aliases", {}), 0.5 * float(r0.ravel() @ r0.ravel()),
-                     float(np.degrees(np.sqrt(np.mean((rr[:, :3] / prob.wa) ** 2)))), float(np.sqrt(np.mean((rr[:, 3:] / prob.wr) ** 2))),
-                     iters, time.perf_counter() - w0, history)
+    return FitResult(keys, fitted, held, prior, values, ci, ci_data, u.corr(), aliases, 0.5 * float(r0.ravel() @ r0.ravel()),
+                     float(np.degrees(np.sqrt(np.mean((rr[:, :3] / allp.wa) ** 2)))), float(np.sqrt(np.mean((rr[:, 3:] / allp.wr) ** 2))),
+                     iters, time.perf_counter() - w0, history, combos, u.inflation, u.rho, u.cond, u.rank, prior_sd)

@@ -1,9 +1,22 @@
-"""Twin predictions of a run: open-loop from the measured state over windows of ``horizon`` s; no ROS.
+"""Twin prediction of a whole run (the held-out metric); no ROS.
 
-The open loop is unstable, so a whole run cannot be replayed open loop; instead every window
-starts from the measured attitude and gyro rates (flapping at rest) and is driven by the
-recorded commands. The RMS of (prediction - reference) per Euler axis over all windows is the
-twin's prediction error (reference: ground truth when recorded, else the estimator's attitude).
+Definition (report.md, README): the run's recorded commands drive the model from the measured
+state (estimator attitude, gyro rates, flapping at its
+quasi-steady value for the previous command), re-initialised only every ``reinit_s``
+(10 s) s. The rig is unstable open loop (CG above the pivot), so a pure open-loop replay of
+10 s diverges for any model, the true one included; a weak stabilising *output injection*,
+the same fixed gains for every model (:data:`INJECTION`), adds to the recorded command
+
+    u_lat += kp_roll e_roll + kd_roll (p_meas - p_pred),  u_lon likewise for pitch,
+    u_ped -= kp_yaw e_yaw + kd_yaw (r_meas - r_pred)      (thesis z-down axes; U_ped > 0 yaws -z; 0 here)
+
+with e the rotation vector from the predicted to the measured attitude (body axes). Measured =
+what the rig has (the estimator's attitude and the gyro), so it works on hardware bags. The gains
+are far below the rig's own PIDs (roll Kp 50): just enough to hold the unstable roll/pitch modes,
+so a wrong model drifts by degrees between re-initialisations while the true one follows within
+the estimator's error.
+The score is the RMS over the run (after ``skip_s``) of (predicted - reference) per Euler angle,
+reference = ground truth when recorded, else the estimator's attitude.
 """
 
 from __future__ import annotations
@@ -11,37 +24,77 @@ from __future__ import annotations
 import numpy as np
 
 from heli_model_sim.model_params import ModelParams
+from heli_msgs_py import actuator_limits
 from heli_msgs_py.quaternion import to_euler_zyx
 from heli_sysid.batch_model import BatchModel
+from heli_sysid.fit import FLIP, FLIPV, attitude_error
 from heli_sysid.recording import Recording
 
-FLIP = np.array([1.0, 1.0, -1.0, -1.0])
+# output-injection gains (z-down body axes): kp unit/rad, kd unit/(rad/s) for U_lat (roll),
+# U_lon (pitch); N/rad, N/(rad/s) for U_ped (yaw). Fixed constants: the same for every model.
+# Chosen once, on truth seed 0 of bench_sysid.py, as the weakest gains at which the TRUE model's replay
+# stays below ~0.7 deg (roll, pitch); yaw needs none (friction-damped, neutrally stable). Not re-tuned.
+INJECTION = {"kp": (1.4, 1.7, 0.0), "kd": (0.24, 0.38, 0.0)}
+REINIT_S = 10.0
 
 
-def windows(rec: Recording, p: ModelParams, horizon: float = 2.0, skip_s: float = 3.0, ts: float = 0.02, dt: float = 0.004
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t (W, H+1), predicted FLU quaternions (W, H+1, 4), predicted FLU rates (W, H+1, 3))."""
-    h = round(horizon / ts)
-    k0 = np.arange(int(np.searchsorted(rec.t, rec.t[0] + skip_s - 1e-9)), len(rec) - h, h)
+def quasi_steady_flapping(bm: BatchModel, w: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(4, B) flapping state [b1c, b1s, c, d] at rest for rates ``w`` (3, B) z-down and command ``u`` (4, B)
+    (the flapping equations of erratum 7 with the derivatives set to zero): a window's start."""
+    c = bm.c
+    fc = -c["tau_s"] * w[1] + c["c_lon"] * u[2]
+    fd = -c["tau_s"] * w[0] + c["d_lat"] * u[1]
+    b1c = -c["tau_f"] * w[1] + c["a_lon"] * u[2] + c["a_c"] * fc
+    b1s = -c["tau_f"] * w[0] + c["b_lat"] * u[1] + c["b_d"] * fd
+    return np.stack([b1c, b1s, fc, fd])
+
+
+def replay(rec: Recording, p: ModelParams, reinit_s: float = REINIT_S, skip_s: float = 3.0, ts: float = 0.02, dt: float = 0.004,
+           injection: dict[str, tuple[float, float, float]] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(sample indices (N,), predicted FLU quaternions (N, 4), predicted FLU rates (N, 3), window start flags (N,))."""
+    inj = INJECTION if injection is None else injection
+    kp, kd = np.array(inj["kp"])[:, None], np.array(inj["kd"])[:, None]
+    sign = np.array([1.0, 1.0, -1.0])[:, None]
+    lim = actuator_limits.load()
+    lo, hi = np.array(lim.lo)[:, None], np.array(lim.hi)[:, None]
+    h = max(round(reinit_s / ts), 1)
+    first = int(np.searchsorted(rec.t, rec.t[0] + skip_s - 1e-9))
+    k0 = np.arange(first, len(rec) - 1, h)
     b = k0.size
     bm = BatchModel(p, {}, b, dt)
-    q = rec.attitude[k0] * FLIP
-    w = rec.gyro[k0] * np.array([1.0, -1.0, -1.0])
-    s = np.concatenate([q.T, w.T, np.zeros((4, b))])
-    qs, ws = [s[:4].T.copy()], [s[4:7].T.copy()]
+    qm = rec.attitude * FLIP  # measured, z-down
+    wm = rec.gyro * FLIPV
+    s = np.concatenate([qm[k0].T, wm[k0].T, quasi_steady_flapping(bm, wm[k0].T, rec.u[np.maximum(k0 - 1, 0)].T)])
+    n = len(rec)
+    qs, ws, idx = [], [], []
     for j in range(h):
-        s = bm.step(s, rec.u[k0 + j].T, ts)
+        k = k0 + j
+        ok = k < n
+        kc = np.minimum(k, n - 1)
         qs.append(s[:4].T.copy())
         ws.append(s[4:7].T.copy())
-    t = rec.t[k0[:, None] + np.arange(h + 1)[None]]
-    return t, np.stack(qs, axis=1) * FLIP, np.stack(ws, axis=1) * np.array([1.0, -1.0, -1.0])
+        idx.append(np.where(ok, kc, -1))
+        if j == h - 1 or not ok.any():
+            break
+        e = attitude_error(s[:4].T, qm[kc]).T  # (3, B) predicted -> measured
+        ew = wm[kc].T - s[4:7]
+        corr = sign * (kp * e + kd * ew)
+        u = rec.u[kc].T.copy()
+        u[1:4] += corr
+        s = bm.step(s, np.clip(u, lo, hi), ts)
+    idx_a = np.array(idx).T.ravel()  # window-major
+    q = np.stack(qs, axis=1).reshape(-1, 4)
+    w = np.stack(ws, axis=1).reshape(-1, 3)
+    start = np.zeros((b, len(idx)), bool)
+    start[:, 0] = True
+    keep = idx_a >= 0
+    return idx_a[keep], q[keep] * FLIP, w[keep] * FLIPV, start.ravel()[keep]
 
 
-def rms_deg(rec: Recording, p: ModelParams, horizon: float = 2.0, skip_s: float = 3.0) -> np.ndarray:
-    """(3,) RMS prediction error roll/pitch/yaw (deg) over the windows, vs truth if present else attitude."""
-    t, qp, _ = windows(rec, p, horizon, skip_s)
-    idx = np.round((t - rec.t[0]) / 0.02).astype(int)
+def rms_deg(rec: Recording, p: ModelParams, reinit_s: float = REINIT_S, skip_s: float = 3.0) -> np.ndarray:
+    """(3,) RMS prediction error roll/pitch/yaw (deg) of :func:`replay`, vs truth if present else the attitude."""
+    idx, qp, _, _ = replay(rec, p, reinit_s, skip_s)
     ref = rec.truth_q if rec.truth_q is not None else rec.attitude
-    e = to_euler_zyx(qp.reshape(-1, 4), check=False) - to_euler_zyx(ref[idx.ravel()], check=False)
+    e = to_euler_zyx(qp, check=False) - to_euler_zyx(ref[idx], check=False)
     e = np.angle(np.exp(1j * e))
     return np.degrees(np.sqrt(np.mean(e**2, axis=0)))

@@ -47,12 +47,13 @@ class Recording:
 
 def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, seed: int = 0, hold_s: float = 2.0,
                 delay_s: float = 3.0, ts: float = 0.02, pid_values: dict[str, Any] | None = None,
-                noise: bool = True) -> Recording:
+                noise: bool = True, reference: Any = None) -> Recording:
     """Closed-loop run of ``duration`` s on the plant core with ``truth`` parameters.
 
     The gimbal is held for ``hold_s`` s (the estimator aligns, as sim_plant.yaml / sim_cekf.yaml),
     the reference is hover (zero), the ``excitation`` (heli_controller.excitation.Excitation) starts
-    ``delay_s`` s after the first sample. ``seed``: sensor noise sequence.
+    ``delay_s`` s after the first sample. ``seed``: sensor noise sequence. ``reference``: None (hover) or
+    a function t (s) -> [roll, pitch, yaw] (rad, FLU ZYX), e.g. :func:`steps`.
     """
     from heli_controller.config import driver_of, gains_of, tuned_params
     from heli_controller.control import control_step
@@ -91,6 +92,8 @@ def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, see
         gyro[k] = g
         q = est.step(float(t[k]), g.tolist(), a.tolist(), mg.tolist())
         att[k] = q
+        if reference is not None:
+            ref = np.asarray(reference(float(t[k])), dtype=float)
         uk, _ = control_step(pids, drv, ref, to_euler_zyx(q, check=False), ts)
         du = excitation.at(t[k] - delay_s)
         uk, _ = add_and_saturate(uk, du, lim.lo, lim.hi)
@@ -98,3 +101,13 @@ def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, see
         m.step(uk, ts)
     return Recording(t, u, gyro, att, tq, tw, source=f"closed_loop(seed={seed})",
                      meta={"hold_s": hold_s, "excitation": getattr(excitation, "profile", "")})
+
+
+def steps(t: float, start: float = 5.0, dwell: float = 4.0, amp_deg: tuple[float, float, float] = (8.0, 8.0, 15.0)) -> list[float]:
+    """Stepped attitude references (as the thesis' closed-loop runs, 4.6): from ``start`` s, every ``dwell`` s
+    the next of +a, 0, -a, 0 per axis, the three axes a quarter cycle apart; rad, FLU [roll, pitch, yaw]."""
+    if t < start:
+        return [0.0, 0.0, 0.0]
+    k = int((t - start) // dwell)
+    pattern = (1.0, 0.0, -1.0, 0.0)
+    return [float(np.radians(amp_deg[i]) * pattern[(k + i) % 4]) for i in range(3)]

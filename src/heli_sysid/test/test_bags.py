@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -32,9 +34,16 @@ def _bad(tmp_path, kind: str):
     rec = _rec()
     if kind == "no_cmd":
         return bags.write(rec, tmp_path / kind, topics=(A(T.IMU_RAW), A(T.ATTITUDE))), "no /heli/actuator_cmd"
+    if kind == "no_imu":
+        return bags.write(rec, tmp_path / kind, topics=(A(T.ACTUATOR_CMD), A(T.ATTITUDE))), "no /heli/imu/data_raw (the gyro rates)"
+    if kind == "no_att":
+        return bags.write(rec, tmp_path / kind, topics=(A(T.ACTUATOR_CMD), A(T.IMU_RAW))), "no /heli/attitude (the estimator's attitude)"
     if kind == "nan":
         rec.u[100, 1] = np.nan
-        return bags.write(rec, tmp_path / kind), "non-finite"
+        return bags.write(rec, tmp_path / kind), "non-finite (NaN/inf) samples in /heli/actuator_cmd"
+    if kind == "nan_gyro":
+        rec.gyro[50, 2] = np.inf
+        return bags.write(rec, tmp_path / kind), "non-finite (NaN/inf) samples in /heli/imu/data_raw"
     if kind == "gap":
         keep = np.r_[0:120, 170:300]
         r = Recording(rec.t[keep], rec.u[keep], rec.gyro[keep], rec.attitude[keep])
@@ -47,13 +56,30 @@ def _bad(tmp_path, kind: str):
     raise AssertionError(kind)
 
 
-@pytest.mark.parametrize("kind", ["no_cmd", "nan", "gap", "rig", "rate"])
+@pytest.mark.parametrize("kind", ["no_cmd", "no_imu", "no_att", "nan", "nan_gyro", "gap", "rig", "rate"])
 def test_bad_bag_one_line_error_nothing_written(tmp_path, capsys, kind):
     bag, expect = _bad(tmp_path, kind)
-    with pytest.raises(bags.BagInputError, match=expect.replace(".", r"\.")):
+    with pytest.raises(bags.BagInputError, match=re.escape(expect)):
         bags.load(bag)
     out = tmp_path / "out"
     rc = cli.main(["--bag", str(bag), "--model-file", str(default_model_file()), "--out", str(out), "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and expect in err[0] and str(bag) in err[0]
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == [kind]  # no temp folder left either
+
+
+def test_bad_held_out_bag_or_model_file_nothing_written(tmp_path, capsys):
+    """A good fitting bag with a bad --held-out bag, or a model file of another schema: one line naming it,
+    exit 2, nothing written (checked before any fitting)."""
+    good = bags.write(_rec(), tmp_path / "good")
+    bad, expect = _bad(tmp_path, "no_cmd")
+    other = tmp_path / "other_rig.yaml"
+    other.write_text("body: {mass: 0.67}\nrotor: {blades: 3}\n")
+    cases = [(["--held-out", str(bad), "--model-file", str(default_model_file())], f"{bad}: {expect}"),
+             (["--model-file", str(other)], str(other))]
+    for extra, name in cases:
+        out = tmp_path / "out"
+        rc = cli.main(["--bag", str(good), *extra, "--out", str(out), "--no-progress"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and name in err[0], err
+        assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["good", "no_cmd", "other_rig.yaml"]

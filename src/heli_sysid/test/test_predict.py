@@ -1,0 +1,31 @@
+"""The held-out metric discriminates: the true model replays a run within its noise, a wrong one does not."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from heli_controller.excitation import Excitation
+from heli_model_sim.model import load_model_params
+from heli_sysid import parameters as P
+from heli_sysid.predict import replay, rms_deg
+from heli_sysid.recording import closed_loop, steps
+
+ALL = ("collective", "lateral", "longitudinal", "pedal")
+
+
+def test_true_model_follows_a_wrong_one_drifts():
+    truth = load_model_params()
+    rec = closed_loop(truth, Excitation("doublet", channels=ALL, pulse=0.4), duration=25.0, seed=5, reference=steps)
+    wrong = P.with_values(truth, {"b_lat": 0.75 * truth.b_lat, "a_lon": 1.25 * truth.a_lon,
+                                  "inertia_cg.0": 1.3 * truth.inertia_cg[0], "inertia_cg.2": 0.75 * truth.inertia_cg[2]})
+    good, bad = rms_deg(rec, truth), rms_deg(rec, wrong)
+    assert np.all(good < 1.0), good
+    assert np.all(bad > 2.0 * good) and bad.max() > 2.0, (good, bad)
+
+
+def test_replay_reinitialises_every_10_s_only():
+    rec = closed_loop(load_model_params(), Excitation("doublet", channels=ALL), duration=25.0, seed=6)
+    idx, q, w, start = replay(rec, load_model_params())
+    assert idx[0] == round(3.0 / 0.02) and np.all(np.diff(idx) == 1)  # the whole run after the skip, in order
+    assert np.flatnonzero(start).tolist() == [0, 500, 1000] and len(idx) == len(rec) - 150
+    assert np.allclose(np.linalg.norm(q, axis=1), 1.0) and np.isfinite(w).all()
