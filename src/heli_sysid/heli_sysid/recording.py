@@ -67,7 +67,8 @@ def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, see
     from heli_msgs_py.quaternion import to_euler_zyx
     from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config
 
-    values = pid_values if pid_values is not None else tuned_params()
+    # U_col held at the model's hover collective, as launch_rig sets pid_node's driver.collective
+    values = {**(pid_values if pid_values is not None else tuned_params()), "driver.collective": truth.hover_collective}
     drv = driver_of(values)
     pids = {a: Pid(gains_of(values, a, drv)) for a in AXES}
     lim = actuator_limits.load()
