@@ -1,11 +1,13 @@
 """rosbag2 (MCAP) writing and reading with `rosbags` — no rclpy, usable offline.
 
-Writing: :class:`BagWriter` wraps ``rosbags.rosbag2.Writer`` (metadata version 9 =
-Jazzy, storage MCAP) and adds what the recorder needs:
+Writing: :class:`BagWriter` writes the MCAP file through the public ``mcap`` Writer API
+(``add_message(channel, log_time, data, publish_time)``) in rosbag2_storage_mcap's layout,
+and metadata.yaml (version 9 = Jazzy) as rosbag2 writes it; with what the recorder needs:
 
 - message definitions and RIHS01 hashes from the Jazzy typestore of ``rosbags``;
 - offered QoS profiles per topic (rosbags stores none unless given; ``ros2 bag play``
   then has to guess them), in the Jazzy v9 YAML form (``reliability: reliable``, ...);
+- MCAP log_time = receive time, publish_time = send time (DDS source timestamp);
 - :meth:`BagWriter.flush`: closes the pending MCAP chunk and flushes the file, so that
   after a SIGKILL everything written up to the last flush is still readable
   (the file then has no summary/footer and the bag no metadata.yaml).
@@ -27,10 +29,12 @@ from io import BytesIO
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 METADATA_VERSION = 9  # rosbag2 metadata version written by Jazzy
+ROS_DISTRO = "jazzy"  # metadata.yaml ros_distro (what rosbag2 of Jazzy writes)
+CHUNK_BYTES = 2**20  # MCAP chunk size (rosbag2_storage_mcap's default: 1 MiB, uncompressed)
+LIBRARY = "heli_bringup.bagio (mcap Writer)"  # MCAP header library string
 NS_PER_S = 1_000_000_000
 INFINITE_NS = 2**63 - 1  # rmw RMW_DURATION_INFINITE = {9223372036 s, 854775807 ns}
 
@@ -123,6 +127,11 @@ def describe_os_error(e: OSError) -> str:
 class BagWriter:
     """A rosbag2 MCAP bag being written: topics are added lazily, data is raw CDR.
 
+    The file is written with the public ``mcap`` Writer (profile ``ros2``, uncompressed 1 MiB
+    chunks, schemas ``ros2msg`` from the Jazzy typestore, channel metadata
+    ``offered_qos_profiles`` and ``topic_type_hash`` as rosbag2_storage_mcap writes them, the
+    ``rosbag2`` metadata record); ``close()`` writes metadata.yaml (v9) next to it.
+
     ``flush()`` puts every message written so far on disk (closed chunk, fsync) and
     remembers the file size and the per-topic counts there (``flushed_offset``,
     ``flushed_counts``). Any OSError while writing (disk full, RLIMIT_FSIZE, I/O error)
@@ -132,18 +141,29 @@ class BagWriter:
     """
 
     def __init__(self, path: str | Path, sync: bool = True, reserve_bytes: int = RESERVE_BYTES) -> None:
+        from mcap.writer import CompressionType
+        from mcap.writer import Writer as McapWriter
+
         self.path = Path(path)
+        if self.path.exists():
+            raise FileExistsError(f"{self.path} exists already: a bag is never overwritten")
+        self.path.mkdir(mode=0o755, parents=True)
         self.sync = sync
-        self._w = Writer(self.path, version=METADATA_VERSION, storage_plugin=StoragePlugin.MCAP)
-        self._w.open()
+        self._fh = open(self.mcap_path, "xb")  # noqa: SIM115 - closed by close() or _fail()
+        self._w: McapWriter | None = McapWriter(self._fh, chunk_size=CHUNK_BYTES, compression=CompressionType.NONE)
+        self._w.start(profile="ros2", library=LIBRARY)
         self.reserved = reserve_space(self.path, reserve_bytes)
-        self._conns: dict[str, object] = {}
+        self._schemas: dict[str, int] = {}  # msgtype -> schema id
+        self._topics: dict[str, _Topic] = {}
         self.counts: dict[str, int] = {}
+        self.custom_data: dict[str, str] = {}
+        self.start_ns: int | None = None  # first / last log time written (metadata.yaml)
+        self.end_ns = 0
         self.closed = False
         self.failed = ""  # reason of the first write failure
         self.flushed_counts: dict[str, int] = {}
-        self._w.storage.bio.flush()
-        self.flushed_offset = self._w.storage.bio.tell()  # magic + header
+        self._fh.flush()
+        self.flushed_offset = self._fh.tell()  # magic + header
 
     @property
     def mcap_path(self) -> Path:
@@ -151,8 +171,8 @@ class BagWriter:
         return self.path / f"{self.path.name}.mcap"
 
     def has_topic(self, topic: str) -> bool:
-        """True once ``topic`` has a connection in the bag."""
-        return topic in self._conns
+        """True once ``topic`` has a channel in the bag."""
+        return topic in self._topics
 
     def _check(self) -> None:
         if self.failed:
@@ -161,116 +181,151 @@ class BagWriter:
     def add_topic(self, topic: str, msgtype: str, offered_qos: Iterable[QosSpec]) -> None:
         """Register ``topic`` with its type's definition (Jazzy typestore) and offered QoS profiles."""
         self._check()
-        if topic in self._conns:
+        if topic in self._topics:
             return
-        conn = self._w.add_connection(
-            topic,
-            msgtype,
-            typestore=typestore(),
-            serialization_format="cdr",
-            offered_qos_profiles=[to_rosbags_qos(q) for q in offered_qos],
-        )
-        self._conns[topic] = conn
+        qos = qos_v9([to_rosbags_qos(q) for q in offered_qos])
+        try:
+            sid = self._schemas.get(msgtype)
+            if sid is None:
+                msgdef, _ = typestore().generate_msgdef(msgtype, ros_version=2)
+                sid = self._schemas[msgtype] = self._w.register_schema(msgtype, "ros2msg", msgdef.encode())
+            meta = {"offered_qos_profiles": _yaml(qos), "topic_type_hash": type_hash(msgtype)}
+            cid = self._w.register_channel(topic, "cdr", sid, meta)
+        except OSError as e:
+            raise self._fail(e) from None
+        self._topics[topic] = _Topic(cid, msgtype, qos)
         self.counts[topic] = 0
 
     def set_custom_data(self, key: str, value: str) -> None:
         """A metadata.yaml ``custom_data`` entry (written at close)."""
-        self._w.set_custom_data(key, value)
+        self.custom_data[str(key)] = str(value)
 
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview, publish_time_ns: int | None = None) -> None:
         """Append one serialized (CDR) message of a registered topic.
 
-        ``log_time_ns``: when it was received (rosbag2's recv_timestamp); ``publish_time_ns``:
-        when it was sent (the DDS source timestamp, rosbag2's send_timestamp), default = log time.
+        ``log_time_ns``: when it was received (rosbag2's recv_timestamp, MCAP log_time);
+        ``publish_time_ns``: when it was sent (the DDS source timestamp, rosbag2's
+        send_timestamp, MCAP publish_time), default = log time.
         Raises :class:`BagWriteError` once writing failed.
         """
         self._check()
-        conn = self._conns[topic]
+        t = self._topics[topic]
+        log = int(log_time_ns)
+        pub = log if publish_time_ns is None else int(publish_time_ns)
         try:
-            if publish_time_ns is None or publish_time_ns == log_time_ns:
-                self._w.write(conn, int(log_time_ns), data)
-            else:
-                self._write_mcap(conn, int(log_time_ns), int(publish_time_ns), data)
+            self._w.add_message(t.channel_id, log_time=log, data=bytes(data), publish_time=pub, sequence=self.counts[topic])
         except OSError as e:
             raise self._fail(e) from None
         self.counts[topic] += 1
-
-    def _write_mcap(self, conn, log_ns: int, pub_ns: int, data: bytes | memoryview) -> None:
-        """rosbags' McapWriter.write with a distinct MCAP publish_time (its own writes log = publish)."""
-        from rosbags.rosbag2.storage_mcap import write_record, write_uint16, write_uint32, write_uint64
-
-        w, st = self._w, self._w.storage
-        st.message_start_time = min(log_ns, st.message_start_time)
-        st.message_end_time = max(log_ns, st.message_end_time)
-        st.channel_stats[conn.id] += 1
-        st.chunk.message_start_time = min(log_ns, st.chunk.message_start_time)
-        st.chunk.message_end_time = max(log_ns, st.chunk.message_end_time)
-        st.chunk.msgs[conn.id].append((log_ns, st.chunk.bio.tell()))
-        rec = BytesIO()
-        write_uint16(rec, conn.id)
-        write_uint32(rec, 0)  # sequence
-        write_uint64(rec, log_ns)
-        write_uint64(rec, pub_ns)
-        rec.write(data)
-        write_record(st.chunk.bio, 0x05, rec)
-        if st.chunk.bio.tell() > 2**20:
-            st.close_chunk()
-        w.counts[conn.id] += 1
-        w.min_timestamp = min(log_ns, w.min_timestamp)
-        w.max_timestamp = max(log_ns, w.max_timestamp)
+        self.start_ns = log if self.start_ns is None else min(self.start_ns, log)
+        self.end_ns = max(self.end_ns, log)
 
     def flush(self) -> None:
         """Close the pending MCAP chunk (if it holds messages), flush and fsync the file;
         remember the file size and per-topic counts at this point.
-
-        Uses the rosbags McapWriter's chunk API (rosbags pinned in requirements.txt).
-        Raises :class:`BagWriteError` on failure (the writer is then failed).
-        """
+        Raises :class:`BagWriteError` on failure (the writer is then failed)."""
         self._check()
-        st = self._w.storage
-        if st is None:
+        if self._w is None:
             return
         try:
-            if getattr(st, "chunk", None) is not None and st.chunk.msgs:
-                st.close_chunk()
-            st.bio.flush()
+            self._w.flush()  # mcap: finishes the chunk in progress and flushes the stream
             if self.sync:
-                os.fsync(st.bio.fileno())
+                os.fsync(self._fh.fileno())
         except OSError as e:
             raise self._fail(e) from None
-        self.flushed_offset = st.bio.tell()
+        self.flushed_offset = self._fh.tell()
         self.flushed_counts = dict(self.counts)
+
+    def metadata(self) -> dict:
+        """rosbag2 metadata (v9) of what was written so far (metadata.yaml's content)."""
+        topics = [(name, t.msgtype, t.qos, self.counts[name]) for name, t in self._topics.items()]
+        return rosbag2_metadata(topics, self.start_ns or 0, self.end_ns, self.mcap_path.name, self.custom_data)
 
     def _fail(self, e: OSError) -> BagWriteError:
         """Stop writing: cut the file back to the last flush, close it if there is room (the
         space reserve is freed for that)."""
         self.failed = f"{describe_os_error(e)} writing {self.mcap_path}"
         release_space(self.path)
-        st = self._w.storage
-        self._w.storage = None
-        if st is not None:
-            with contextlib.suppress(OSError, ValueError):
-                st.bio.close()  # its buffered tail may not fit either: the raw file is closed anyway
+        self._w = None
+        with contextlib.suppress(OSError, ValueError):
+            self._fh.close()  # its buffered tail may not fit either: the raw file is closed anyway
         with contextlib.suppress(OSError):
             os.truncate(self.mcap_path, self.flushed_offset)
         with contextlib.suppress(OSError, BagError):
-            repair(self.path)
+            repair(self.path, self.custom_data)
         self.closed = True
         return BagWriteError(self.failed)
 
     def close(self) -> None:
-        """Finish the MCAP file (summary, footer) and write metadata.yaml. After a failure:
-        nothing more (the file was cut back to the last flush). Raises BagWriteError when
-        closing fails (the flushed data is kept)."""
+        """Finish the MCAP file (rosbag2 metadata record, summary, footer) and write
+        metadata.yaml. After a failure: nothing more (the file was cut back to the last
+        flush). Raises BagWriteError when closing fails (the flushed data is kept)."""
         if self.closed:
             return
         self.flush()  # everything on disk first: a failing summary then loses nothing
         release_space(self.path)  # room for the summary on a nearly full disk
+        info = self.metadata()
         try:
-            self._w.close()
+            self._w.add_metadata("rosbag2", {"serialized_metadata": _yaml(info["rosbag2_bagfile_information"])})
+            self._w.finish()
+            self._fh.flush()
+            if self.sync:
+                os.fsync(self._fh.fileno())
+            self._fh.close()
+            write_metadata_yaml(self.path, info)
         except OSError as e:
             raise self._fail(e) from None
+        self._w = None
         self.closed = True
+
+
+@dataclass(frozen=True)
+class _Topic:
+    """A topic of a bag being written."""
+
+    channel_id: int
+    msgtype: str
+    qos: list[dict]  # offered QoS profiles in the v9 metadata form
+
+
+def qos_v9(profiles: list[Qos]) -> list[dict]:
+    """Offered QoS profiles in the rosbag2 v9 metadata form (``reliability: reliable``, ...)."""
+    from rosbags.rosbag2.metadata import dump_qos_v9
+
+    return [dict(q) for q in dump_qos_v9(profiles)]
+
+
+def _yaml(obj) -> str:
+    import yaml
+
+    return yaml.safe_dump(obj, default_flow_style=False, sort_keys=False).strip()
+
+
+def rosbag2_metadata(topics: Iterable[tuple[str, str, list[dict], int]], start_ns: int, end_ns: int, mcap_name: str,
+                     custom_data: dict[str, str] | None) -> dict:
+    """metadata.yaml content (rosbag2 v9, storage mcap) of one .mcap file; ``topics`` =
+    (name, type, offered QoS in the v9 form, message count) per topic."""
+    rows = [{"topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr", "offered_qos_profiles": qos,
+                                "type_description_hash": type_hash(msgtype) if known_type(msgtype) else ""},
+             "message_count": int(n)} for name, msgtype, qos, n in topics]
+    count = sum(r["message_count"] for r in rows)
+    duration = max(0, end_ns - start_ns)
+    return {"rosbag2_bagfile_information": {
+        "version": METADATA_VERSION, "storage_identifier": "mcap", "relative_file_paths": [mcap_name],
+        "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start_ns}, "message_count": count,
+        "topics_with_message_count": rows, "compression_format": "", "compression_mode": "",
+        "files": [{"path": mcap_name, "starting_time": {"nanoseconds_since_epoch": start_ns}, "duration": {"nanoseconds": duration},
+                   "message_count": count}],
+        "custom_data": dict(custom_data) if custom_data else None, "ros_distro": ROS_DISTRO}}
+
+
+def write_metadata_yaml(bag: Path, info: dict) -> None:
+    """Write ``bag``/metadata.yaml atomically (a temporary file renamed over it)."""
+    import yaml
+
+    tmp = bag / "metadata.yaml.tmp"
+    tmp.write_text(yaml.safe_dump(info, default_flow_style=False, sort_keys=False), encoding="utf-8")
+    tmp.replace(bag / "metadata.yaml")
 
 
 def reserve_space(bag: Path, nbytes: int) -> bool:
@@ -523,8 +578,8 @@ def _topic_counts(scan: _McapScan) -> dict[str, int]:
 
 
 def _metadata(scan: _McapScan, mcap_name: str, custom_data: dict[str, str] | None) -> dict:
-    """rosbag2 metadata (v9, the form rosbags' Writer writes) of the scanned file."""
-    from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
+    """rosbag2 metadata (v9, as :meth:`BagWriter.close` writes it) of the scanned file."""
+    from rosbags.rosbag2.metadata import parse_qos
 
     per_channel: dict[int, int] = {}
     for ch in scan.chunks:
@@ -532,27 +587,15 @@ def _metadata(scan: _McapScan, mcap_name: str, custom_data: dict[str, str] | Non
             per_channel[cid] = per_channel.get(cid, 0) + len(msgs)
     start = min((c.start_time for c in scan.chunks if c.msgs), default=0)
     end = max((c.end_time for c in scan.chunks if c.msgs), default=0)
-    count = sum(per_channel.values())
     topics = []
     for cid, c in sorted(scan.channels.items()):
         sc = scan.schemas.get(c.schema_id)
-        msgtype = sc.name if sc is not None else ""
         try:
-            qos = dump_qos_v9(parse_qos(c.metadata.get("offered_qos_profiles", "")))
+            qos = qos_v9(parse_qos(c.metadata.get("offered_qos_profiles", "")))
         except Exception:
             qos = []
-        topics.append({"topic_metadata": {"name": c.topic, "type": msgtype, "serialization_format": c.message_encoding,
-                                          "offered_qos_profiles": qos,
-                                          "type_description_hash": type_hash(msgtype) if known_type(msgtype) else ""},
-                       "message_count": per_channel.get(cid, 0)})
-    duration = max(0, end - start)
-    return {"rosbag2_bagfile_information": {
-        "version": METADATA_VERSION, "storage_identifier": "mcap", "relative_file_paths": [mcap_name],
-        "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start}, "message_count": count,
-        "topics_with_message_count": topics, "compression_format": "", "compression_mode": "",
-        "files": [{"path": mcap_name, "starting_time": {"nanoseconds_since_epoch": start}, "duration": {"nanoseconds": duration},
-                   "message_count": count}],
-        "custom_data": custom_data or None, "ros_distro": "rosbags"}}
+        topics.append((c.topic, sc.name if sc is not None else "", qos, per_channel.get(cid, 0)))
+    return rosbag2_metadata(topics, start, end, mcap_name, custom_data)
 
 
 def _summary_bytes(scan: _McapScan, base: int, metadata_text: str) -> bytes:
@@ -630,8 +673,6 @@ def repair(bag: str | Path, custom_data: dict[str, str] | None = None) -> list[R
     ``custom_data`` goes into a new metadata.yaml. Raises BagError for a non-MCAP file,
     OSError when the file cannot be written.
     """
-    import yaml
-
     p = Path(bag)
     if p.is_dir():
         release_space(p)  # a killed recorder's reserve: room for the summary
@@ -645,14 +686,11 @@ def repair(bag: str | Path, custom_data: dict[str, str] | None = None) -> list[R
             continue
         cut = scan.chunks[-1].start + scan.chunks[-1].length if scan.chunks else _first_record_end(f)
         info = _metadata(scan, f.name, custom_data)["rosbag2_bagfile_information"]
-        tail = _summary_bytes(scan, cut, yaml.safe_dump(info, default_flow_style=False, sort_keys=False).strip())
+        tail = _summary_bytes(scan, cut, _yaml(info))
         _write_tail(f, cut, tail)
         results.append(RepairResult(f, "repaired", _topic_counts(scan), len(scan.chunks), max(0, scan.size - scan.good_end), False))
     if p.is_dir() and len(results) == 1 and not has_metadata(p):
-        meta = _metadata(scans[0], results[0].mcap.name, custom_data)
-        tmp = p / "metadata.yaml.tmp"
-        tmp.write_text(yaml.safe_dump(meta, default_flow_style=False, sort_keys=False))
-        tmp.replace(p / "metadata.yaml")
+        write_metadata_yaml(p, _metadata(scans[0], results[0].mcap.name, custom_data))
         results[0].metadata_written = True
     return results
 
