@@ -18,6 +18,7 @@ params file or ``-p``) raises ValueError with the reason, which executor.run pri
 
 from __future__ import annotations
 
+import array
 import math
 import re
 from collections.abc import Callable, Iterable, Sequence
@@ -30,6 +31,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 Check = Callable[[Any], "str | None"]  # returns a reason when the value is bad
+SEQUENCES = (list, tuple, array.array)  # array values: rclpy hands a live-set DOUBLE_ARRAY as array('d')
 
 
 @dataclass(frozen=True)
@@ -45,7 +47,7 @@ class Param:
 
 def finite(v: Any) -> str | None:
     """Reject NaN/inf (in scalars and lists)."""
-    vals = v if isinstance(v, (list, tuple)) else [v]
+    vals = v if isinstance(v, SEQUENCES) else [v]
     for x in vals:
         if isinstance(x, float) and not math.isfinite(x):
             return f"must be finite, got {x}"
@@ -73,7 +75,7 @@ class Range:
         self.hi = hi
 
     def __call__(self, v: Any) -> str | None:
-        vals = v if isinstance(v, (list, tuple)) else [v]
+        vals = v if isinstance(v, SEQUENCES) else [v]
         for x in vals:
             r = finite(x)
             if r:

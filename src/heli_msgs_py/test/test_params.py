@@ -145,3 +145,16 @@ def test_missing_ranges_finds_numeric_specs_without_a_finite_range() -> None:
     assert prm.missing_ranges(specs) == ["a", "c", "g"]
     with pytest.raises(ValueError):
         prm.in_range(0.0, math.inf)
+
+
+def test_array_values_checked_element_wise():
+    """rclpy hands a live-set double array as array('d'): ranges and finiteness apply per element."""
+    import array
+    import math as _m
+
+    from heli_msgs_py.params import finite, in_range
+
+    r = in_range(0.0, 10.0)
+    assert r(array.array("d", [1.0, 2.0])) is None
+    assert "must be in" in r(array.array("d", [1.0, 20.0]))
+    assert "finite" in finite(array.array("d", [1.0, _m.nan]))
