@@ -37,4 +37,5 @@ def test_every_numeric_parameter_has_a_finite_range():
     for p in specs:
         r = range_of(p)
         if r is not None:
-            assert math.isfinite(r.lo) and math.isfinite(r.hi) and r.lo <= p.default <= r.hi, p.name
+            vals = p.default if isinstance(p.default, list) else [p.default]  # (lists: every element, e.g. lqr.q_rates)
+            assert math.isfinite(r.lo) and math.isfinite(r.hi) and all(r.lo <= v <= r.hi for v in vals), p.name

@@ -25,7 +25,7 @@ pytestmark = pytest.mark.node
 CONFIG = INSTALL / "heli_controller" / "share" / "heli_controller" / "config"
 DEEP = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5000)
 HOVER = load_model_params().hover_collective  # U_col: launch_rig passes the model's hover collective too
-CONTROLLERS = ["pid"]
+CONTROLLERS = ["pid", "lqr"]
 
 
 def lockstep_run(procs, probe, controller: str) -> Run:

@@ -70,6 +70,16 @@
     driver.pedal.offset: 0.0
     driver.pedal.min: -1.0
     driver.pedal.max: 1.0
+    # controller.type lqr (heli_controller/lqr.py, README "LQR"): weights of the 50 Hz design on
+    # config/lqr_plant.yaml; every change recomputes the gain. Q entries [0, 1e6], R entries [1e-3, 1e6].
+    lqr.q_attitude: [1000.0, 1000.0, 1000.0]   # roll, pitch, yaw error, 1/rad^2
+    lqr.q_rates: [20.0, 20.0, 20.0]         # p, q, r, s^2/rad^2
+    lqr.q_flapping: 0.0                     # each of the 4 flapping angles, 1/rad^2
+    lqr.q_integral: [3000.0, 3000.0, 3000.0]   # integral of the roll, pitch, yaw error, 1/(rad s)^2
+    lqr.r: [3.0, 3.0, 1000.0]               # U_lat, U_lon, U_ped, 1/input^2
+    lqr.rate_filter_time_constant: 0.05     # s, low-pass of the measured body rates (gyro vibration; 0 = none); [0, 1]
+    lqr.integral_limit: 1.0                 # rad s per axis, anti-windup bound; [0, 100]
+    lqr.plant_file: ""                      # '' = share/heli_controller/config/lqr_plant.yaml (read-only)
     reference.profile: zero   # topic | zero | fig_4_13
     reference.start_time: -1.0   # ROS time s; < 0 = first attitude after selecting the profile
     sample_period: 0.02   # s, 50 Hz; range [0.001, 1]

@@ -68,6 +68,7 @@ class ControllerClass(Protocol):
 # controller.type -> (module, class). Imported on first use (the LQR pulls in scipy).
 REGISTRY: dict[str, tuple[str, str]] = {
     "pid": ("heli_controller.pid_controller", "PidController"),
+    "lqr": ("heli_controller.lqr", "LqrController"),
 }
 CONTROLLER_TYPES: tuple[str, ...] = tuple(REGISTRY)
 

@@ -1,0 +1,281 @@
+"""controller.type 'lqr': discrete LQR with integral action on the attitude error; no ROS.
+
+Plant: the hover linear model of the plant core (config/lqr_plant.yaml, written by
+``python -m heli_model_sim.linearize`` from belt_cpx.yaml; states FLU roll, pitch, yaw, p, q, r
+and the four flapping angles, inputs U_lat, U_lon, U_ped; U_col held at the model's
+hover_collective, the file's ``collective``). Design, at Ts = sample_period (50 Hz)::
+
+    Ad, Bd = zero-order-hold discretisation (expm of [[A, B], [0, 0]] Ts)
+    xi[k+1] = xi[k] + Ts (y[k] - r[k])           integral of the attitude error (3 states)
+    Aa = [[Ad, 0], [Ts C, I]], Ba = [[Bd], [0]]  C picks roll, pitch, yaw
+    P = solve_discrete_are(Aa, Ba, Q, R), K = (R + Ba' P Ba)^-1 Ba' P Aa   (3 x 13)
+    u[k] = sat(-K [wrap(y - r), w, z_hat, xi])   U_col = collective
+
+Q = diag(q_attitude (3), q_rates (3), q_flapping x 4, q_integral (3)), R = diag(r (3)): ROS
+parameters ``lqr.*``; a change redesigns K (configure, called from the node's post-set callback).
+The integral removes the steady-state error the gravity torque (and the Coulomb friction the
+linear model leaves out) would leave away from hover.
+
+Flapping states are not measured. Their rows of the model depend only on the body rates, the
+flapping angles themselves and the inputs (Mettler's form, erratum 7: tau_f beta' = -tau_f q -
+beta + A_lon U_lon + A_c c, ...), all known here, and they are fast and stable (poles -20 and
+-3.3 1/s on belt_cpx.yaml): a model-driven reduced observer z_hat[k+1] = Ad_zz z_hat + Ad_zm x_m
++ Bd_z u (x_m = measured attitude and rates, u the saturated command) converges at the rotor's
+own time constants with no output-injection gain to tune, and the LQR keeps its full-state
+design. (An excitation added after the controller is not in u: z_hat then lags by that part.)
+
+Measured rates may be low-pass filtered first (lqr.rate_filter_time_constant, tau; the design
+does not model that lag, so keep tau well below the closed-loop time constants).
+
+Anti-windup: conditional integration per axis (xi_j does not integrate while input j is
+at its limit and the integration would push it further), and |xi| <= integral_limit per axis.
+Yaw errors are wrapped to (-pi, pi], as the PID's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import yaml
+
+from heli_controller.config import default_params_file
+from heli_controller.controller import NonFiniteOutput, Outputs, Spec
+from heli_msgs_py import actuator_limits
+from heli_msgs_py.channels import AXES, LATERAL, LONGITUDINAL, PEDAL
+from heli_msgs_py.units import wrap_angle
+
+PLANT_FILE = "lqr_plant.yaml"
+N_MEASURED = 6  # roll, pitch, yaw, p, q, r
+N_INT = 3  # integral states (roll, pitch, yaw error)
+WEIGHT_RANGE = (0.0, 1.0e6)  # Q entries (1/rad^2, s^2/rad^2, 1/(rad s)^2)
+R_RANGE = (1.0e-3, 1.0e6)  # R entries (1/input^2): > 0, R must be positive definite
+INTEGRAL_LIMIT_RANGE = (0.0, 100.0)  # rad s
+RATE_FILTER_RANGE = (0.0, 1.0)  # s
+DRIVEN = (LATERAL, LONGITUDINAL, PEDAL)  # actuator channel of input j (= of axis j: roll, pitch, yaw)
+
+
+@dataclass(frozen=True)
+class LinearPlant:
+    """x' = A x + B u about hover (continuous time), u = (U_lat, U_lon, U_ped), U_col = collective."""
+
+    a: np.ndarray
+    b: np.ndarray
+    collective: float
+    states: tuple[str, ...]
+
+    @property
+    def n(self) -> int:
+        """State dimension (measured + flapping)."""
+        return self.a.shape[0]
+
+
+def load_plant(path: str | Path | None = None) -> LinearPlant:
+    """The plant file (default: config/lqr_plant.yaml of this package); ValueError if malformed."""
+    p = Path(path) if path else default_params_file(PLANT_FILE)
+    doc = yaml.safe_load(p.read_text())
+    try:
+        a = np.array(doc["A"], dtype=float)
+        b = np.array(doc["B"], dtype=float)
+        states = tuple(doc["states"])
+        col = float(doc["collective"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{p}: not a linear plant file ({e!r})") from None
+    n = a.shape[0] if a.ndim == 2 else 0
+    if n <= N_MEASURED or a.shape != (n, n) or b.shape != (n, 3) or len(states) != n or tuple(states[:3]) != AXES:
+        raise ValueError(f"{p}: A {a.shape}, B {b.shape}, states {states}: need n > 6 states starting {AXES}, p, q, r and 3 inputs")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and math.isfinite(col)):
+        raise ValueError(f"{p}: non-finite entries")
+    return LinearPlant(a, b, col, states)
+
+
+def discretize(a: np.ndarray, b: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold (Ad, Bd) at sample time ``ts`` s: expm([[A, B], [0, 0]] ts)."""
+    n, m = b.shape
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n], blk[:n, n:] = a, b
+    e = scipy.linalg.expm(blk * ts)
+    return e[:n, :n], e[:n, n:]
+
+
+def augment(ad: np.ndarray, bd: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Aa, Ba) with the integral states xi[k+1] = xi[k] + ts (roll, pitch, yaw)[k] appended."""
+    n, m = bd.shape
+    aa = np.eye(n + N_INT)
+    aa[:n, :n] = ad
+    aa[n:, :N_INT] = ts * np.eye(N_INT)
+    ba = np.zeros((n + N_INT, m))
+    ba[:n] = bd
+    return aa, ba
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Diagonal LQR weights."""
+
+    q_attitude: tuple[float, float, float]
+    q_rates: tuple[float, float, float]
+    q_flapping: float
+    q_integral: tuple[float, float, float]
+    r: tuple[float, float, float]
+
+    def q_diag(self, n_flap: int) -> np.ndarray:
+        """diag(Q) over [attitude, rates, flapping, integral]."""
+        return np.array([*self.q_attitude, *self.q_rates, *([self.q_flapping] * n_flap), *self.q_integral], dtype=float)
+
+
+@dataclass(frozen=True)
+class Design:
+    """A gain and the discrete model it was designed on."""
+
+    k: np.ndarray  # (3, n + 3)
+    ad: np.ndarray  # (n, n)
+    bd: np.ndarray  # (n, 3)
+    ts: float
+    spectral_radius: float  # of Aa - Ba K (< 1: stable)
+
+
+def design(plant: LinearPlant, ts: float, w: Weights) -> Design:
+    """DARE design on the augmented 50 Hz model; ValueError if no stabilising gain results."""
+    ad, bd = discretize(plant.a, plant.b, ts)
+    aa, ba = augment(ad, bd, ts)
+    q = np.diag(w.q_diag(plant.n - N_MEASURED))
+    r = np.diag(np.asarray(w.r, dtype=float))
+    try:
+        p = scipy.linalg.solve_discrete_are(aa, ba, q, r)
+    except (np.linalg.LinAlgError, ValueError) as e:
+        raise ValueError(f"lqr: no solution of the Riccati equation for these weights ({e})") from None
+    k = np.linalg.solve(r + ba.T @ p @ ba, ba.T @ p @ aa)
+    rho = float(np.max(np.abs(np.linalg.eigvals(aa - ba @ k)))) if np.all(np.isfinite(k)) else math.inf
+    if not rho < 1.0:
+        raise ValueError(f"lqr: the gain for these weights does not stabilise the model (spectral radius {rho:.4g})")
+    return Design(k, ad, bd, ts, rho)
+
+
+def weights_of(values: dict[str, Any]) -> Weights:
+    """Weights from the lqr.* parameters."""
+    return Weights(tuple(values["lqr.q_attitude"]), tuple(values["lqr.q_rates"]), float(values["lqr.q_flapping"]),
+                   tuple(values["lqr.q_integral"]), tuple(values["lqr.r"]))  # type: ignore[arg-type]
+
+
+_plants: dict[str, LinearPlant] = {}
+
+
+def _plant(values: dict[str, Any]) -> LinearPlant:
+    key = str(values.get("lqr.plant_file", ""))
+    if key not in _plants:
+        _plants[key] = load_plant(key or None)
+    return _plants[key]
+
+
+class LqrController:
+    """LQR + integral action + flapping observer (module docstring)."""
+
+    uses_rates = True
+
+    def __init__(self, values: dict[str, Any]) -> None:
+        self.plant = _plant(values)
+        lim = actuator_limits.load()
+        self.lo = np.array([lim.lo[c] for c in DRIVEN])
+        self.hi = np.array([lim.hi[c] for c in DRIVEN])
+        self._key: tuple | None = None
+        self.configure(values)
+        self.reset()
+
+    @staticmethod
+    def specs() -> list[Spec]:
+        """The lqr.* parameters (defaults = config/pid.yaml's lqr block)."""
+        q, r = WEIGHT_RANGE, R_RANGE
+        return [
+            Spec("lqr.q_attitude", [1000.0, 1000.0, 1000.0], "Q of the roll, pitch, yaw errors (1/rad^2)", *q),
+            Spec("lqr.q_rates", [20.0, 20.0, 20.0], "Q of the body rates p, q, r (s^2/rad^2)", *q),
+            Spec("lqr.q_flapping", 0.0, "Q of each flapping angle (1/rad^2)", *q),
+            Spec("lqr.q_integral", [3000.0, 3000.0, 3000.0], "Q of the integrals of the roll, pitch, yaw errors (1/(rad s)^2)", *q),
+            Spec("lqr.r", [3.0, 3.0, 1000.0], "R of U_lat, U_lon, U_ped (1/input^2, > 0)", *r),
+            Spec("lqr.rate_filter_time_constant", 0.05, "first-order low-pass of the measured body rates, s (0 = none; "
+                 "the gyro carries rotor vibration the PID, on the estimated attitude, does not see)", *RATE_FILTER_RANGE),
+            Spec("lqr.integral_limit", 1.0, "|integral of each attitude error| <= this (rad s): anti-windup bound", *INTEGRAL_LIMIT_RANGE),
+            Spec("lqr.plant_file", "", f"linear plant YAML ('' = share/heli_controller/config/{PLANT_FILE})", read_only=True),
+        ]
+
+    @staticmethod
+    def check(values: dict[str, Any]) -> str | None:
+        """A reason if the weights give no stabilising gain, the plant file is bad or the lists have the wrong length."""
+        for k, n in (("lqr.q_attitude", 3), ("lqr.q_rates", 3), ("lqr.q_integral", 3), ("lqr.r", 3)):
+            if len(values[k]) != n:
+                return f"{k} must have {n} values, got {len(values[k])}"
+        try:
+            design(_plant(values), float(values["sample_period"]), weights_of(values))
+        except OSError as e:
+            return f"lqr.plant_file: {e}"
+        except ValueError as e:
+            return str(e)
+        return None
+
+    def configure(self, values: dict[str, Any]) -> None:
+        """Redesign K when the weights or the sample period changed (the integral and observer states are kept)."""
+        w, ts = weights_of(values), float(values["sample_period"])
+        self.integral_limit = float(values["lqr.integral_limit"])
+        self.rate_tau = float(values["lqr.rate_filter_time_constant"])
+        if (w, ts) != self._key:
+            self.design = design(self.plant, ts, w)
+            self._key = (w, ts)
+        if hasattr(self, "xi"):
+            self.xi = np.clip(self.xi, -self.integral_limit, self.integral_limit)
+
+    @property
+    def gain(self) -> np.ndarray:
+        """K (3 x (n + 3)) in use."""
+        return self.design.k
+
+    def reset(self) -> None:
+        """Integrals and the flapping estimate to zero."""
+        self.xi = np.zeros(N_INT)
+        self.z_hat = np.zeros(self.plant.n - N_MEASURED)
+        self.w_f: np.ndarray | None = None  # filtered body rates (None: take the next sample as it is)
+        self._state = [0.0] * (len(AXES) * 8)
+
+    def update(self, ref_rpy: Sequence[float], rpy: Sequence[float], rates: Sequence[float], dt: float) -> Outputs:
+        """u = sat(-K [wrap(y - r), w, z_hat, xi]); then xi and z_hat advance one sample."""
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be finite and > 0, got {dt}")
+        r = np.asarray(ref_rpy, dtype=float)
+        y = np.asarray(rpy, dtype=float)
+        w = np.asarray(rates, dtype=float)
+        if self.w_f is not None and self.rate_tau > 0:  # backward-Euler first-order low-pass
+            w = self.w_f + dt / (self.rate_tau + dt) * (w - self.w_f)
+        self.w_f = w
+        xm = np.concatenate([y, w])
+        e = wrap_angle(y - r)
+        k = self.design.k
+        n = self.plant.n
+        x = np.concatenate([e, xm[3:], self.z_hat, self.xi])
+        u_lin = -k @ x
+        u = np.clip(u_lin, self.lo, self.hi)
+        sat = u != u_lin
+        if not np.all(np.isfinite(u)):
+            raise NonFiniteOutput(f"non-finite LQR output {u_lin.tolist()} (x = {x.tolist()})")
+        # conditional integration per axis: no integration that would push an input further into its limit
+        n_i = k[np.arange(N_INT), n + np.arange(N_INT)]  # dU_j / dxi_j
+        push = sat & (-n_i * e * (u_lin - u) > 0)
+        self.xi = np.clip(self.xi + dt * np.where(push, 0.0, e), -self.integral_limit, self.integral_limit)
+        d = self.design
+        self.z_hat = d.ad[N_MEASURED:, :N_MEASURED] @ xm + d.ad[N_MEASURED:, N_MEASURED:] @ self.z_hat + d.bd[N_MEASURED:] @ u
+        p_part = -k[:, :3] @ e
+        d_part = -k[:, 3:n] @ x[3:n]
+        i_part = -k[:, n:] @ x[n:]
+        st: list[float] = []
+        for j in range(len(AXES)):
+            st += [float(r[j]), float(y[j]), float(-e[j]), float(p_part[j]), float(i_part[j]), float(d_part[j]), float(u[j]), float(sat[j])]
+        self._state = st
+        return (self.plant.collective, float(u[0]), float(u[1]), float(u[2]))
+
+    def state_values(self) -> list[float]:
+        """pid_state values: per axis reference, measurement, error (r - y), p = attitude feedback,
+        i = integral feedback, d = rate + flapping feedback (the parts of the axis' input), output, saturated."""
+        return self._state

@@ -1,0 +1,134 @@
+"""LQR (controller.type lqr) on its own linear plant, no ROS: the 50 Hz gain stabilises the
+augmented discrete model, the integral action removes a constant input disturbance (the
+gravity torque's role), the flapping observer converges, weights are checked and redesign live."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from heli_controller import lqr
+from heli_controller.config import load_params
+from heli_controller.controller import make_controller
+
+TS = 0.02
+
+
+@pytest.fixture
+def values():
+    v = load_params()
+    v["controller.type"] = "lqr"
+    v["lqr.rate_filter_time_constant"] = 0.0  # the pure-math loops below measure the rates exactly
+    return v
+
+
+def test_plant_file_and_discretisation():
+    p = lqr.load_plant()
+    assert p.n == 10 and p.states[:6] == ("roll", "pitch", "yaw", "p", "q", "r")
+    assert p.collective == pytest.approx(0.018315)  # the model's hover_collective (belt_cpx.yaml)
+    ad, bd = lqr.discretize(p.a, p.b, TS)
+    assert ad == pytest.approx(scipy.linalg.expm(p.a * TS))
+    # ZOH input matrix = int_0^Ts expm(A s) ds B (trapezoid on a fine grid)
+    s = np.linspace(0.0, TS, 401)
+    integ = np.trapezoid([scipy.linalg.expm(p.a * x) for x in s], s, axis=0)
+    assert bd == pytest.approx(integ @ p.b, rel=1e-5, abs=1e-10)
+    assert np.max(np.abs(np.linalg.eigvals(ad))) > 1.0  # the hover is unstable open loop (CG above the pivot)
+
+
+def test_gain_stabilises_the_augmented_discrete_model(values):
+    c = make_controller(values)
+    p = c.plant
+    ad, bd = lqr.discretize(p.a, p.b, TS)
+    aa, ba = lqr.augment(ad, bd, TS)
+    rho = np.max(np.abs(np.linalg.eigvals(aa - ba @ c.gain)))
+    assert rho < 1.0 and rho == pytest.approx(c.design.spectral_radius)
+    assert c.gain.shape == (3, p.n + 3)
+
+
+def _linear_loop(c: lqr.LqrController, ref: np.ndarray, d: np.ndarray, n: int, x0: np.ndarray | None = None):
+    """The controller on its own discrete linear plant with a constant input disturbance d."""
+    ad, bd = c.design.ad, c.design.bd
+    x = np.zeros(c.plant.n) if x0 is None else x0.copy()
+    us = []
+    for _ in range(n):
+        u = np.array(c.update(ref, x[:3], x[3:6], TS)[1:])
+        x = ad @ x + bd @ (u + d)
+        us.append(u)
+    return x, np.array(us)
+
+
+def test_integral_action_removes_a_constant_disturbance(values):
+    d = np.array([0.05, -0.08, 0.002])  # constant input disturbance (model units)
+    c = make_controller(values)
+    x, us = _linear_loop(c, np.zeros(3), d, 1500)  # 30 s at hover
+    assert x[:3] == pytest.approx(0.0, abs=1e-6)  # no steady-state error
+    assert us[-1] == pytest.approx(-d, abs=1e-6)  # the integral supplies the input that cancels d
+    c = make_controller(values)
+    ref = np.array([0.1, -0.05, 0.2])
+    x, us = _linear_loop(c, ref, d, 1500)  # away from hover the gravity stiffness adds to d
+    assert x[:3] == pytest.approx(ref, abs=1e-6)
+    assert c.design.ad @ x + c.design.bd @ (us[-1] + d) == pytest.approx(x, abs=1e-8)  # at rest there
+
+
+def test_flapping_observer_converges(values):
+    c = make_controller(values)
+    x0 = np.zeros(c.plant.n)
+    x0[6:] = [0.02, -0.01, 0.03, 0.01]  # unknown initial flapping; the observer starts at zero
+    x, _ = _linear_loop(c, np.zeros(3), np.zeros(3), 100, x0)  # 2 s: > 6 flybar time constants (0.3 s)
+    # estimation error e[k+1] = Ad_zz e[k]: the flapping's own (stable) dynamics, no injection gain
+    azz = c.design.ad[6:, 6:]
+    assert x[6:] - c.z_hat == pytest.approx(np.linalg.matrix_power(azz, 100) @ x0[6:], abs=1e-12)
+    assert np.max(np.abs(np.linalg.eigvals(azz))) < 0.95
+    assert np.max(np.abs(x[6:] - c.z_hat)) < 0.01 * np.max(np.abs(x0[6:]))
+
+
+def test_without_integral_weight_a_disturbance_leaves_an_error(values):
+    values["lqr.q_integral"] = [1e-9, 1e-9, 1e-9]
+    c = make_controller(values)
+    x, _ = _linear_loop(c, np.zeros(3), np.array([0.05, -0.08, 0.0]), 1500)
+    assert np.max(np.abs(x[:2])) > 1e-3  # the integral is what removes it above
+
+
+def test_weights_checked_and_gain_recomputed_on_configure(values):
+    c = make_controller(values)
+    k0 = c.gain.copy()
+    new = dict(values, **{"lqr.q_attitude": [4000.0, 4000.0, 1000.0]})
+    assert lqr.LqrController.check(new) is None
+    c.configure(new)
+    assert not np.allclose(c.gain, k0)
+    assert np.allclose(c.gain, make_controller(new).gain)
+    assert "must have 3 values" in lqr.LqrController.check(dict(values, **{"lqr.r": [1.0, 1.0]}))
+    reason = lqr.LqrController.check(dict(values, **{"lqr.q_integral": [0.0, 0.0, 0.0]}))  # integrators unobservable in J
+    assert reason and reason.startswith("lqr:"), reason
+    assert "lqr.plant_file" in lqr.LqrController.check(dict(values, **{"lqr.plant_file": "/nonexistent/plant.yaml"}))
+
+
+def test_saturation_and_antiwindup(values):
+    c = make_controller(values)
+    for _ in range(500):  # a huge error: inputs at their limits, integral must not wind up
+        u = c.update([1.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], TS)
+    assert max(abs(u[1]), abs(u[2])) == pytest.approx(1.0)
+    assert np.all(np.abs(c.xi) <= values["lqr.integral_limit"])
+    st = np.array(c.state_values()).reshape(3, 8)
+    assert st[0, 7] == 1.0 and st[1, 7] == 1.0  # saturated flags
+    assert st[:, 6] == pytest.approx(u[1:])  # output field = the command
+
+
+def test_yaw_error_wrapped_like_the_pid(values):
+    c = make_controller(values)
+    u1 = c.update([0.0, 0.0, np.pi - 0.01], [0.0, 0.0, -np.pi + 0.01], [0.0, 0.0, 0.0], TS)  # 0.02 rad apart
+    c.reset()
+    u2 = c.update([0.0, 0.0, 0.0], [0.0, 0.0, 0.02], [0.0, 0.0, 0.0], TS)  # y - r = +0.02 both times
+    assert u1 == pytest.approx(u2)
+
+
+def test_rate_filter_first_order(values):
+    """lqr.rate_filter_time_constant tau: the rates the law sees follow a rate step as 1 - (tau/(tau+Ts))^k."""
+    values["lqr.rate_filter_time_constant"] = 0.1
+    values["lqr.q_integral"] = [3000.0, 3000.0, 3000.0]
+    c = make_controller(values)
+    c.update([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], TS)
+    for k in range(1, 6):
+        c.update([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], TS)
+        assert c.w_f[0] == pytest.approx(1.0 - (0.1 / 0.12) ** k)
