@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import yaml
 
 from heli_bringup import metrics as M
 from heli_controller.config import load_params, tuned_params
@@ -154,7 +155,12 @@ def _parse_set(items: list[str], values: dict[str, Any]) -> dict[str, Any]:
         k, _, s = it.partition("=")
         if k not in v:
             raise SystemExit(f"unknown parameter {k!r}")
-        v[k] = type(v[k])(s) if not isinstance(v[k], str) else s
+        if isinstance(v[k], str):
+            v[k] = s
+        elif isinstance(v[k], list):  # e.g. lqr.q_rates=[20.0,20.0,20.0]
+            v[k] = [float(x) for x in yaml.safe_load(s)]
+        else:
+            v[k] = type(v[k])(s)
     return v
 
 
@@ -165,8 +171,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--tuned", action="store_true", help="config/pid.yaml + config/pid_tuned.yaml")
     ap.add_argument("--controller", default="", help="controller.type (pid, lqr; default: the params files')")
     ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="override parameters")
+    ap.add_argument("--compare", default="", metavar="TYPE,TYPE", help="side-by-side table of these controller types (e.g. pid,lqr)")
     a = ap.parse_args(argv)
     values = tuned_params() if a.tuned else load_params(*a.params)
+    if a.compare:
+        runs = {}
+        for name in a.compare.split(","):
+            v = _parse_set(a.set, {**values, "controller.type": name})
+            runs[name] = [s.as_dict() for s in step_metrics(simulate(v))]
+        print(M.compare_table(runs, SS_LIMIT_DEG))
+        return
     if a.controller:
         values["controller.type"] = a.controller
     values = _parse_set(a.set, values)

@@ -239,3 +239,34 @@ def percentile(x: np.ndarray, q: float) -> float:
     """np.percentile that returns nan on empty input."""
     x = np.asarray(x, dtype=float)
     return float(np.percentile(x, q)) if x.size else float("nan")
+
+
+def compare_table(runs: dict[str, list[dict]], max_ess: float = 0.5) -> str:
+    """Markdown table of the real steps (``StepMetrics.as_dict()`` rows, overshoot not None) of
+    several runs side by side, matched by (axis, step time to 0.1 s): per run e_ss, overshoot %,
+    5 % settling, effort RMS / TV; then a line per run: every step settled with |e_ss| < max_ess?"""
+    labels = list(runs)
+    keyed = {lab: {(s["axis"], round(s["t_start"], 1)): s for s in rows if s.get("overshoot") is not None} for lab, rows in runs.items()}
+    keys = sorted({k for d in keyed.values() for k in d}, key=lambda k: (k[1], k[0]))
+
+    def f(v, fmt):
+        return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+    head = "| axis | t (s) | ref (deg) | " + " | ".join(f"{lab} e_ss (deg) | {lab} OS (%) | {lab} settling (s) | {lab} effort RMS / TV"
+                                                     for lab in labels) + " |"
+    lines = [head, "|" + "---|" * (3 + 4 * len(labels))]
+    for k in keys:
+        any_row = next(d[k] for d in keyed.values() if k in d)
+        cells = [k[0], f"{k[1]:.1f}", f"{any_row['ref_before']:+.1f} -> {any_row['ref']:+.1f}"]
+        for lab in labels:
+            s = keyed[lab].get(k)
+            cells += (["—"] * 4 if s is None else [f(s["ess"], "+.3f"), f(s["overshoot_pct"], ".1f"), f(s["settling_time"], ".2f"),
+                                                  f"{f(s.get('effort_rms'), '.4f')} / {f(s.get('effort_tv'), '.2f')}"])
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    for lab in labels:
+        rows = list(keyed[lab].values())
+        ok = bool(rows) and all(s["settling_time"] is not None and math.isfinite(s["settling_time"]) and abs(s["ess"]) < max_ess
+                                for s in rows)
+        lines.append(f"- {lab}: {len(rows)} steps, all settled with abs(e_ss) < {max_ess:g} deg: {'yes' if ok else 'NO'}")
+    return "\n".join(lines)

@@ -662,10 +662,13 @@ def add_offline_gyro_only(run: Run, alignment_samples: int) -> bool:
 
 def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0,
            skip_s: float = 0.0, max_ess_deg: float = 1.0, max_rms_deg: float = 2.0, progress: bool | None = None,
-           gyro_alignment: int = 100, planned_s: float | None = None) -> dict[str, Any]:
+           gyro_alignment: int = 100, planned_s: float | None = None, compare: dict[str, str | Path] | None = None,
+           label: str = "this run") -> dict[str, Any]:
     """Load, analyse, plot, write the report folder; return the results dict (``checks``:
     name -> pass, ``reasons``: name -> why it failed). ``planned_s``: the run's planned
-    length (default: from the recorder's health record in the bag)."""
+    length (default: from the recorder's health record in the bag). ``compare``: label -> other
+    bag: their reference steps side by side with this run's (``label``) in the report
+    (controllers compared on one profile)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     run = load(bag, progress)
@@ -678,8 +681,15 @@ def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: f
     res["reasons"] = why
     res["failures"] = [f"{k}: {v}" for k, v in why.items()]
     res["figures"] = figs
+    md = summary_md(res, figs, ok, why)
+    if compare:
+        runs = {label: _clean(res["steps"])}
+        for lab, other in compare.items():
+            runs[lab] = _clean(analyse(load(other, progress), ss_window=ss_window, band=band, rate_hz=rate_hz)["steps"])
+        res["compare"] = {lab: str(b) for lab, b in compare.items()}
+        md += "\n## Reference steps compared (thesis 2.7, heli_bringup.metrics)\n\n" + M.compare_table(runs) + "\n"
     (out / "metrics.json").write_text(json.dumps(_clean(res), indent=1))
-    (out / "summary.md").write_text(summary_md(res, figs, ok, why))
+    (out / "summary.md").write_text(md)
     return res
 
 
@@ -698,14 +708,23 @@ def main(argv: list[str] | None = None) -> int:
                     help="samples the offline gyro-only estimate aligns on when imu/rpy/gyro is not recorded (0: none)")
     ap.add_argument("--duration", type=float, default=0.0,
                     help="planned run length, s (default: the recorder's planned_duration stored in the bag; 0 = unknown)")
+    ap.add_argument("--label", default="this run", help="name of this run in the --compare table (e.g. lqr)")
+    ap.add_argument("--compare", action="append", default=[], metavar="LABEL=BAG",
+                    help="another run's bag whose reference steps go side by side with this run's (repeatable)")
     ap.add_argument("--check", action="store_true", help="exit 1 if a check fails")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
     g.add_argument("--no-progress", dest="progress", action="store_false", help="never show it")
     a = ap.parse_args(argv)
     out = Path(a.out) if a.out else Path(str(Path(a.bag).resolve()).rstrip("/") + "_report")
+    compare = {}
+    for c in a.compare:
+        lab, sep, path = c.partition("=")
+        if not sep:
+            ap.error(f"--compare {c!r}: expected LABEL=BAG")
+        compare[lab] = path
     res = review(a.bag, out, a.ss_window, a.band, a.rate, a.skip, a.max_ess, a.max_rms, a.progress, a.gyro_alignment,
-                 a.duration if a.duration > 0 else None)
+                 a.duration if a.duration > 0 else None, compare or None, a.label)
     for line in verdict_lines(res):
         print(line)
     print(f"[review] report: {out / 'summary.md'}")

@@ -131,3 +131,17 @@ def test_axis_steps_effort_and_yaw_wrap():
     assert s[0].effort_tv == pytest.approx(0.0) and s[0].effort_rms == 0.0
     rms, tv = control_effort(np.array([0.0, 1.0, np.nan, -1.0]))
     assert rms == pytest.approx(np.sqrt(2 / 3)) and tv == pytest.approx(3.0)
+
+
+def test_compare_table_matches_steps_by_axis_and_time():
+    from heli_bringup.metrics import axis_steps, compare_table
+
+    t = np.arange(0, 10, 0.02)
+    r = np.where(t >= 2.0, 0.1, 0.0)
+    fast = [s.as_dict() for s in axis_steps("roll", t, r, np.where(t >= 2.1, 0.1, 0.0))]
+    slow = [s.as_dict() for s in axis_steps("roll", t, r, np.where(t >= 2.0, 0.1 * (1 - np.exp(-(t - 2.0) / 6.0)), 0.0))]
+    md = compare_table({"a": fast, "b": slow})
+    rows = [ln for ln in md.splitlines() if ln.startswith("| roll")]
+    assert len(rows) == 1 and "| 2.0 |" in rows[0]  # the zero-size first segment is not a step
+    assert "- a: 1 steps, all settled with abs(e_ss) < 0.5 deg: yes" in md
+    assert "- b: 1 steps, all settled with abs(e_ss) < 0.5 deg: NO" in md  # still 5 % off at the end: e_ss > 0.5 deg
