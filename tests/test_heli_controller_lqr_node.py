@@ -16,6 +16,8 @@ from std_srvs.srv import Trigger
 from harness import INSTALL, wait_for
 from heli_controller.config import load_params
 from heli_controller.controller import make_controller
+from heli_controller.lqr import load_plant
+from heli_model_sim.model import load_model_params
 from heli_msgs_py import topics
 from heli_msgs_py.convert import command_to_numpy, quaternion_stamped, rpy_stamped
 from heli_msgs_py.quaternion import from_euler_zyx
@@ -28,6 +30,7 @@ PARAMS = INSTALL / "heli_controller" / "share" / "heli_controller" / "config" / 
 TS = 20_000_000  # ns
 RPY = np.array([0.03, -0.02, 0.05])
 RATES = np.array([0.1, -0.2, 0.05])
+HOVER = load_model_params().hover_collective  # launch_rig sets driver.collective to it
 
 
 class Loop:
@@ -67,7 +70,7 @@ def offline(values: dict, n: int) -> list[np.ndarray]:
 
 def test_lqr_node_rates_pairing_and_live_gain(procs, probe):
     node = procs.node("heli_controller", "pid_node", "--params-file", str(PARAMS), "-p", "use_sim_time:=true",
-                      "-p", "controller.type:=lqr", "-p", "rates.source:=vector3")
+                      "-p", "controller.type:=lqr", "-p", "rates.source:=vector3", "-p", f"driver.collective:={HOVER!r}")
     loop = Loop(probe)
     wait_for(lambda: loop.att.get_subscription_count() > 0 and loop.rates.get_subscription_count() > 0
              and probe.node.count_publishers(topics.absolute(topics.ACTUATOR_CMD)) > 0, 20.0, "pid_node (lqr) up")
@@ -78,7 +81,7 @@ def test_lqr_node_rates_pairing_and_live_gain(procs, probe):
 
     wait_for(warm, 20.0, "first actuator_cmd")
     values = load_params(PARAMS)
-    values["controller.type"] = "lqr"
+    values.update({"controller.type": "lqr", "driver.collective": HOVER})
 
     def fresh_pair() -> list[np.ndarray]:
         assert probe.call(Trigger, f"{NODE}/reset", Trigger.Request()).success  # integral, observer and stamp state
@@ -88,7 +91,7 @@ def test_lqr_node_rates_pairing_and_live_gain(procs, probe):
     want = offline(values, 2)
     for g, w in zip(got, want, strict=True):
         assert g == pytest.approx(w, abs=1e-12)  # both arrival orders answered with the rates of the same stamp
-    assert got[0][0] == pytest.approx(0.018315)  # U_col = the model's hover collective (lqr_plant.yaml)
+    assert got[0][0] == HOVER == load_plant().collective  # U_col held = the linearisation's (the model's hover)
 
     # live weight change: the gain is recomputed after the change is accepted
     new = {"lqr.q_attitude": [4000.0, 4000.0, 2000.0]}

@@ -72,6 +72,7 @@
     driver.pedal.max: 1.0
     # controller.type lqr (heli_controller/lqr.py, README "LQR"): weights of the 50 Hz design on
     # config/lqr_plant.yaml; every change recomputes the gain. Q entries [0, 1e6], R entries [1e-3, 1e6].
+    # U_col: driver.collective above, as for the PID.
     lqr.q_attitude: [1000.0, 1000.0, 1000.0]   # roll, pitch, yaw error, 1/rad^2
     lqr.q_rates: [20.0, 20.0, 20.0]         # p, q, r, s^2/rad^2
     lqr.q_flapping: 0.0                     # each of the 4 flapping angles, 1/rad^2

@@ -2,14 +2,16 @@
 
 Plant: the hover linear model of the plant core (config/lqr_plant.yaml, written by
 ``python -m heli_model_sim.linearize`` from belt_cpx.yaml; states FLU roll, pitch, yaw, p, q, r
-and the four flapping angles, inputs U_lat, U_lon, U_ped; U_col held at the model's
-hover_collective, the file's ``collective``). Design, at Ts = sample_period (50 Hz)::
+and the four flapping angles, inputs U_lat, U_lon, U_ped, about U_col = the model's
+hover_collective, the file's ``collective``). U_col is held at ``driver.collective``, the one
+held-collective parameter of the node for every controller (launch_rig and the offline closed
+loop set it from the model YAML, as for the PID). Design, at Ts = sample_period (50 Hz)::
 
     Ad, Bd = zero-order-hold discretisation (expm of [[A, B], [0, 0]] Ts)
     xi[k+1] = xi[k] + Ts (y[k] - r[k])           integral of the attitude error (3 states)
     Aa = [[Ad, 0], [Ts C, I]], Ba = [[Bd], [0]]  C picks roll, pitch, yaw
     P = solve_discrete_are(Aa, Ba, Q, R), K = (R + Ba' P Ba)^-1 Ba' P Aa   (3 x 13)
-    u[k] = sat(-K [wrap(y - r), w, z_hat, xi])   U_col = collective
+    u[k] = sat(-K [wrap(y - r), w, z_hat, xi])   U_col = driver.collective
 
 Q = diag(q_attitude (3), q_rates (3), q_flapping x 4, q_integral (3)), R = diag(r (3)): ROS
 parameters ``lqr.*``; a change redesigns K (configure, called from the node's post-set callback).
@@ -221,6 +223,7 @@ class LqrController:
         """Redesign K when the weights or the sample period changed (the integral and observer states are kept)."""
         w, ts = weights_of(values), float(values["sample_period"])
         self.integral_limit = float(values["lqr.integral_limit"])
+        self.collective = float(values["driver.collective"])
         self.rate_tau = float(values["lqr.rate_filter_time_constant"])
         if (w, ts) != self._key:
             self.design = design(self.plant, ts, w)
@@ -273,7 +276,7 @@ class LqrController:
         for j in range(len(AXES)):
             st += [float(r[j]), float(y[j]), float(-e[j]), float(p_part[j]), float(i_part[j]), float(d_part[j]), float(u[j]), float(sat[j])]
         self._state = st
-        return (self.plant.collective, float(u[0]), float(u[1]), float(u[2]))
+        return (self.collective, float(u[0]), float(u[1]), float(u[2]))
 
     def state_values(self) -> list[float]:
         """pid_state values: per axis reference, measurement, error (r - y), p = attitude feedback,

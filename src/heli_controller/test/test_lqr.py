@@ -26,7 +26,7 @@ def values():
 def test_plant_file_and_discretisation():
     p = lqr.load_plant()
     assert p.n == 10 and p.states[:6] == ("roll", "pitch", "yaw", "p", "q", "r")
-    assert p.collective == pytest.approx(0.018315)  # the model's hover_collective (belt_cpx.yaml)
+    assert 0.0 < p.collective < 0.1  # the model's hover_collective (tests/test_heli_controller_lqr_plant.py: equal)
     ad, bd = lqr.discretize(p.a, p.b, TS)
     assert ad == pytest.approx(scipy.linalg.expm(p.a * TS))
     # ZOH input matrix = int_0^Ts expm(A s) ds B (trapezoid on a fine grid)
