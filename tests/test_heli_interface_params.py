@@ -48,7 +48,8 @@ def test_every_numeric_interface_parameter_has_a_finite_range():
 
 
 def test_bad_parameter_on_the_command_line_exits_2_with_the_reason(tmp_path):
-    for arg, why in [("failsafe.timeout_samples:=1", "timeout_samples"), ('serial.separator:="\\n"', "serial.separator")]:
+    for arg, why in [("failsafe.timeout_samples:=1", "timeout_samples"), ('serial.separator:="\\n"', "serial.separator"),
+                     ("backend.type:=can_bus", "backend.type")]:
         p = subprocess.run(
             [executable("heli_interface", "interface_node"), "--ros-args", "-p", f"serial.port:={tmp_path / 'none'}", "-p", arg],
             env=ros_env(0), capture_output=True, text=True, timeout=60,

@@ -31,7 +31,7 @@ def _nodes(tmp: Path) -> dict[str, tuple[str, str, list[str]]]:
         "/heli/cekf": ("heli_estimator", "cekf_node", []),
         "/heli/pid": ("heli_controller", "pid_node", []),
         "/heli/recorder": ("heli_bringup", "recorder", ["-p", f"output:={tmp / 'bag'}"]),
-        "/heli/interface": ("heli_interface", "interface_node", ["-p", "backend:=i2c", "-p", "i2c.bus:=fake"]),
+        "/heli/interface": ("heli_interface", "interface_node", ["-p", "backend.type:=i2c", "-p", "i2c.bus:=fake"]),
     }
 
 

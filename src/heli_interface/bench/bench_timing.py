@@ -46,7 +46,7 @@ def main() -> int:
             wait_for(lambda: (tmp / "tty").exists(), 10, "pty")
             args += ["-p", f"serial.port:={tmp / 'tty'}"]
         else:
-            args += ["-p", "backend:=i2c", "-p", "i2c.bus:=fake"]
+            args += ["-p", "backend.type:=i2c", "-p", "i2c.bus:=fake"]
         procs.append(
             subprocess.Popen(
                 [executable("heli_interface", "interface_node"), "--ros-args", *args],

@@ -209,11 +209,19 @@ class ActuatorMapper:
         """Fail-safe frame: every servo at its centre (U = 0), ESC at idle."""
         return self.frame({n: s.centre_deg for n, s in self.servos.items()}, self.esc.idle_throttle)
 
+    def pca9685_channels(self) -> dict[str, int]:
+        """Output channel -> PCA9685 output."""
+        return {**{n: s.pca9685_channel for n, s in self.servos.items()}, ESC_CHANNEL: self.esc.pca9685_channel}
+
     def pca9685_pulses(self, out: Outputs) -> dict[int, float]:
         """PCA9685 channel -> pulse width (us) for a frame."""
-        m = {s.pca9685_channel: out.pulse_us[n] for n, s in self.servos.items()}
-        m[self.esc.pca9685_channel] = out.pulse_us[ESC_CHANNEL]
-        return m
+        return pca9685_pulses(out, self.pca9685_channels())
+
+
+def pca9685_pulses(out: Outputs, channels: Mapping[str, int]) -> dict[int, float]:
+    """PCA9685 output -> pulse width (us) of every output channel of a frame (``channels``:
+    output channel -> PCA9685 output, the ``<channel>.pca9685_channel`` parameters)."""
+    return {int(channels[n]): us for n, us in out.pulse_us.items()}
 
 
 SERVO_PARAM_FIELDS = ("pulse_min_us", "pulse_max_us", "pca9685_channel")  # per servo, the rest is the travel

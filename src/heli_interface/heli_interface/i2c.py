@@ -25,13 +25,17 @@ samples). The annex's per-axis register swaps are an axis map in the calibration
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 
-from heli_msgs_py.sen10724 import to_signed16
+from heli_interface.actuators import OUTPUT_CHANNELS, Outputs, pca9685_pulses
+from heli_interface.backend import BackendStatus, Sample
+from heli_msgs_py.diagnostics import EventCounter
+from heli_msgs_py.sen10724 import Sen10724Calibration, to_signed16
 
 ADXL345_ADDR, ITG3200_ADDR, HMC5843_ADDR, PCA9685_ADDR = 0x53, 0x68, 0x1E, 0x40
 
@@ -146,3 +150,152 @@ class I2CBackend:
         close = getattr(self.bus, "close", None)
         if close:
             close()
+
+
+class PiI2CBackend:
+    """The ``i2c`` rig backend (heli_interface.backend.RigBackend): this host is the Raspberry
+    Pi; :class:`I2CBackend` on /dev/i2c-N (or the register-level fake bus) reads the SEN-10724
+    and drives the PCA9685. The host paces the reads at ``rate_hz`` (the sensors free-run).
+
+    The devices are (re)initialised with backoff (50 ms doubling to 1 s) at start, after an
+    init failure and after every 5th read error. Parameters: ``i2c.bus``, ``i2c.pca9685_address``,
+    ``i2c.pwm_hz``, ``i2c.osc_hz`` (at start), ``i2c.block_read``, ``rate_hz``,
+    ``<output>.pca9685_channel`` (live)."""
+
+    type_name = "i2c"
+    REINIT_EVERY = 5  # read errors between device re-inits
+    BACKOFF_S = (0.05, 1.0)  # init retry backoff: first, max
+
+    def __init__(self, dev: I2CBackend, bus_name: str, neutral_frame: Callable[[], Outputs], period_s: float = 0.02) -> None:
+        self.dev = dev
+        self.bus_name = bus_name
+        self.neutral_frame = neutral_frame
+        self.period_s = period_s
+        self.channels: dict[str, int] = {}  # output channel -> PCA9685 output
+        self.events = EventCounter()  # i2c_read_errors, i2c_init_failures, output_errors
+        self.on_up: Callable[[], None] | None = None
+        self.on_error: Callable[[str], None] | None = None
+        self._lock = threading.Lock()  # one bus transaction at a time (reader and writers)
+        self._closed = threading.Event()
+        self._up = False
+        self._next_init = 0.0  # monotonic s of the next init attempt
+        self._backoff = self.BACKOFF_S[0]
+        self._next_read = 0.0  # monotonic s of the next paced read
+
+    @classmethod
+    def from_params(cls, values: Mapping[str, Any], cal: Sen10724Calibration, neutral_frame: Callable[[], Outputs]) -> PiI2CBackend:
+        """From interface_node's parameter dict; ``i2c.bus: fake`` simulates the board
+        (heli_msgs_py.sen10724_sim through the calibration ``cal``, the rig moving along
+        heli_interface.trajectory)."""
+        period = 1.0 / float(values["rate_hz"])
+        name = str(values["i2c.bus"])
+        if name == "fake":
+            from heli_interface.i2c_fake import FakeSMBus
+            from heli_interface.trajectory import Trajectory
+            from heli_msgs_py.sen10724_sim import SimulatedSen10724
+
+            sensor, traj, t0 = SimulatedSen10724(cal, noise_enabled=False), Trajectory(), time.monotonic()
+            holder: list[PiI2CBackend] = []
+            bus = FakeSMBus(lambda: sensor.sample(holder[0].period_s, *traj.truth(time.monotonic() - t0)))
+        else:
+            from smbus2 import SMBus
+
+            bus = SMBus(int(name))
+        dev = I2CBackend(bus, bool(values["i2c.block_read"]), int(values["i2c.pca9685_address"]), float(values["i2c.pwm_hz"]),
+                         float(values["i2c.osc_hz"]))
+        b = cls(dev, f"i2c-{name}", neutral_frame, period)
+        if name == "fake":
+            holder.append(b)
+        return b
+
+    @property
+    def is_up(self) -> bool:
+        """True once the devices are initialised (until the next re-init)."""
+        return self._up
+
+    def open(self) -> bool:
+        """Initialise the devices if the backoff allows."""
+        if self._up:
+            return True
+        now = time.monotonic()
+        if now < self._next_init or self._closed.is_set():
+            return False
+        try:
+            with self._lock:
+                self.dev.init()
+        except (OSError, RuntimeError) as e:  # I2CDeviceError is a RuntimeError
+            self.events.count("i2c_init_failures", str(e))
+            self._next_init = now + self._backoff
+            self._backoff = min(self._backoff * 2.0, self.BACKOFF_S[1])
+            return False
+        self._up, self._backoff, self._next_read = True, self.BACKOFF_S[0], time.monotonic()
+        if self.on_up:
+            self.on_up()
+        return True
+
+    def configure(self, values: Mapping[str, Any]) -> None:
+        """Live: sample period (``rate_hz``), block or byte reads, PCA9685 outputs."""
+        if "rate_hz" in values:
+            self.period_s = 1.0 / float(values["rate_hz"])
+        if "i2c.block_read" in values:
+            self.dev.block_read = bool(values["i2c.block_read"])
+        for ch in OUTPUT_CHANNELS:
+            if f"{ch}.pca9685_channel" in values:
+                self.channels[ch] = int(values[f"{ch}.pca9685_channel"])
+
+    def read(self) -> Sample | None:
+        """Wait for the next sample period, then read the three sensors (None on an error)."""
+        if not self._up and not self.open():
+            self._closed.wait(min(self.period_s, max(0.001, self._next_init - time.monotonic())))
+            return None
+        wait = self._next_read - time.monotonic()
+        if wait > 0 and self._closed.wait(wait):
+            return None
+        now = time.monotonic()
+        self._next_read = max(self._next_read + self.period_s, now)  # periodic; no burst after a late wake-up
+        t0 = time.monotonic_ns()
+        try:
+            with self._lock:
+                raw = self.dev.read()
+        except OSError as e:
+            self.events.count("i2c_read_errors", str(e))
+            if self.on_error:
+                self.on_error(f"I2C read failed: {e}")
+            if self.events["i2c_read_errors"] % self.REINIT_EVERY == 0:
+                self._up, self._next_init = False, now  # several errors: re-init the devices
+            return None
+        return Sample(raw, time.monotonic_ns() - t0)
+
+    def write(self, out: Outputs) -> bool:
+        """Pulse widths of the frame to the PCA9685 outputs; False if not initialised or failed."""
+        if not self._up:
+            return False
+        try:
+            pulses = pca9685_pulses(out, self.channels)
+            with self._lock:
+                self.dev.write_pulses(pulses)
+            return True
+        except (OSError, ValueError, KeyError) as e:
+            self.events.count("output_errors", str(e))
+            if self.on_error:
+                self.on_error(f"PCA9685 write failed: {e}")
+            return False
+
+    def neutral(self) -> bool:
+        """The fail-safe frame."""
+        return self.write(self.neutral_frame())
+
+    def diagnostics(self) -> BackendStatus:
+        """Init / read / write error counts."""
+        ev = self.events
+        vals: dict[str, Any] = {k: v for k, v in ev.items() if k.startswith("i2c_")}
+        vals["output_errors"] = ev["output_errors"]
+        drops = ev["i2c_read_errors"] + ev["i2c_init_failures"] + ev["output_errors"]
+        return BackendStatus(self.bus_name, self._up, "I2C devices not initialised (retrying)", drops, ev["i2c_read_errors"], vals)
+
+    def close(self) -> None:
+        """Stop reading, close the bus."""
+        self._closed.set()
+        self._up = False
+        with self._lock:
+            self.dev.close()

@@ -1,8 +1,12 @@
 """interface_node: the real rig in place of plant_node (same topics, DESIGN.md).
 
-Backends (param ``backend``): ``serial`` (Arduino / Raspberry Pi firmware speaking tables
-3.1 / 3.2 over a serial port) or ``i2c`` (this host is the Raspberry Pi: SEN-10724 and a
-PCA9685 on /dev/i2c-N; ``i2c.bus: fake`` runs a register-level simulation).
+The node is the shell of the rig backend role (heli_interface.backend): topics, stamps,
+calibration to SI, the fail-safe watchdog and its supervisor, reconnect handling,
+diagnostics levels and live parameters, once for every backend. Backends (parameter
+``backend.type``; the legacy ``backend`` still selects one): ``serial`` (Arduino / Raspberry
+Pi firmware speaking tables 3.1 / 3.2 over a serial port) or ``i2c`` (this host is the
+Raspberry Pi: SEN-10724 and a PCA9685 on /dev/i2c-N; ``i2c.bus: fake`` runs a register-level
+simulation).
 
 Publishes imu/data_raw, imu/mag (same stamp), imu/raw_counts, /diagnostics; subscribes
 actuator_cmd; service ~/clear_failsafe. See src/heli_interface/README.md.
@@ -15,13 +19,14 @@ import time
 from typing import Any
 
 import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_msgs.msg import Int32MultiArray, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import Trigger
 
 from heli_interface import actuators as act
-from heli_interface.protocol import CommandFormat, ParseError, parse_sample
+from heli_interface.backend import BACKENDS, backend_type, make_backend
 from heli_interface.timing import TimingStats
 from heli_interface.watchdog import CLEARED, TRIPPED, WAITING, Watchdog, stamp_verdict
 from heli_msgs_py import actuator_limits, executor, topics
@@ -67,13 +72,14 @@ def _bus_check(v: str) -> str | None:
     return None if v == "fake" or (v.isdigit() and 0 <= int(v) <= 255) else f"must be a bus number 0..255 or 'fake', got {v[:32]!r}"
 
 
-def _specs() -> list[Param]:
+def _specs(backend_default: str = "serial") -> list[Param]:
     s = [
         Param(
-            "backend",
-            "serial",
-            "serial (Arduino / Pi firmware, tables 3.1-3.2) or i2c (SEN-10724 + PCA9685 on this host)",
-            one_of("serial", "i2c"),
+            "backend.type",
+            backend_default,
+            "rig backend: serial (Arduino / Pi firmware, tables 3.1-3.2) or i2c (SEN-10724 + PCA9685 on this host); "
+            "an old params file's 'backend' still selects it",
+            one_of(*BACKENDS),
             read_only=True,
         ),
         Param("frame_id", IMU_FRAME, "header.frame_id of imu/data_raw and imu/mag (REP-145)", frame_id),
@@ -88,7 +94,7 @@ def _specs() -> list[Param]:
             _limits_check,
             read_only=True,
         ),
-        Param("rate_hz", 50.0, "sample rate, Hz: i2c read timer; serial nominal period (jitter, fail-safe timeout)", in_range(1.0, 500.0)),
+        Param("rate_hz", 50.0, "sample rate, Hz: i2c read pacing; serial nominal period (jitter, fail-safe timeout)", in_range(1.0, 500.0)),
         Param("publish_raw_counts", True, "publish imu/raw_counts (std_msgs/Int32MultiArray) for calibrate"),
         Param("diagnostics_period_s", 1.0, "s between /diagnostics messages", in_range(0.05, 60.0)),
         Param(
@@ -169,12 +175,12 @@ def _act_values(values: dict[str, Any]) -> dict[str, Any]:
 
 
 class InterfaceNode(Node):
-    """Thin ROS shell around the protocol / actuator / watchdog / timing cores.
+    """Thin ROS shell around a rig backend and the actuator / watchdog / timing cores.
 
-    Threads: the executor (actuator_cmd, ~/clear_failsafe, parameters, /diagnostics timer,
-    the i2c read timer), the serial reader (samples), and the supervisor, which trips the
-    fail-safe at its deadline even when no sample comes, keeps a neutral line per period on
-    the wire while the outputs are not live, and sends the neutral line first on shutdown.
+    Threads: the executor (actuator_cmd, ~/clear_failsafe, parameters, /diagnostics timer),
+    the reader (``backend.read()`` in a loop: samples), and the supervisor, which trips the
+    fail-safe at its deadline even when no sample comes, keeps a neutral frame per period on
+    the wire while the outputs are not live, and sends the neutral frame first on shutdown.
     ``self.lock`` (re-entrant) guards the watchdog, the ESC, the mapper and every write.
     """
 
@@ -186,12 +192,12 @@ class InterfaceNode(Node):
         self._running = True
         self._wake = threading.Event()
         self._diag_now = False
-        self.p = declare(self, _specs(), on_change=self._on_params, cross_check=_mapper_check)
+        legacy = self._legacy_backend()
+        self.p = declare(self, _specs(legacy or "serial"), on_change=self._on_params, cross_check=_mapper_check)
         self.cal = Sen10724Calibration.load_yaml(self.p["calibration_file"]) if self.p["calibration_file"] else Sen10724Calibration()
         self.limits = _limits(self.p["actuator_limits_file"])
         self.mapper = act.from_params(_act_values(self.p), self.limits)
         self.esc = act.EscArming(self.mapper.esc)
-        self.cmd_fmt = CommandFormat(tuple(self.p["serial.channel_order"]), self.p["serial.separator"])
         self.period_s = 1.0 / float(self.p["rate_hz"])
         self.watchdog = Watchdog(int(self.p["failsafe.timeout_samples"]), self.period_s, bool(self.p["failsafe.start_latched"]))
         self.timing = TimingStats(int(self.period_s * 1e9))
@@ -213,35 +219,30 @@ class InterfaceNode(Node):
         self.create_service(Trigger, topics.CLEAR_FAILSAFE, self._on_clear)
         self.raw_layout = MultiArrayLayout(dim=[MultiArrayDimension(label=",".join(RAW_FIELDS), size=9, stride=9)], data_offset=0)
 
-        self.backend = self.p["backend"]
-        self.link = None
-        self.i2c = None
-        self.reader: threading.Thread | None = None
-        self._i2c_timer = None
-        self._i2c_next_init = 0.0
-        self._i2c_backoff = 0.05
-        if self.backend == "serial":
-            from heli_interface.serial_backend import SerialLink
-
-            self.link = SerialLink(
-                self.p["serial.port"], int(self.p["serial.baud"]), backoff_max_s=float(self.p["serial.reconnect_backoff_max_s"])
-            )
-            self.link.on_reopen = self._on_reopen
-            self.link.on_error = self._link_error
-            self.reader = threading.Thread(target=self._serial_loop, name="serial_reader", daemon=True)
-            self.reader.start()
-        else:
-            self.i2c = self._make_i2c()
-            self._i2c_timer = self.create_timer(self.period_s, self._i2c_tick)
+        self.kind = backend_type(self.p["backend.type"], legacy)  # BackendTypeError (a ValueError): one clear line, exit 2
+        self.backend = make_backend(self.kind, self.p, self.cal, lambda: self.mapper.neutral())
+        self.backend.on_up = self._on_link_up
+        self.backend.on_error = self._link_error
+        self.backend.open()
+        self.reader = threading.Thread(target=self._read_loop, name="backend_reader", daemon=True)
+        self.reader.start()
         self._diag_timer = self.create_timer(float(self.p["diagnostics_period_s"]), self._publish_diagnostics)
         self.supervisor = threading.Thread(target=self._supervise, name="failsafe_supervisor", daemon=True)
         self.supervisor.start()
         self.get_logger().info(
-            f"interface ({self.backend}) up; calibration: {self.p['calibration_file'] or 'datasheet defaults'}; "
+            f"interface ({self.kind}) up; calibration: {self.p['calibration_file'] or 'datasheet defaults'}; "
             f"fail-safe after {self.watchdog.timeout_samples} periods ({self.watchdog.timeout_ns / 1e6:.0f} ms)"
         )
 
     # --- parameters -----------------------------------------------------------------------
+    def _legacy_backend(self) -> str:
+        """The value of the old selector ``backend`` (params files before backend.type), '' if not
+        given: read once, then undeclared (a name next to backend.type would not nest in a dump)."""
+        d = ParameterDescriptor(description="legacy name of backend.type", dynamic_typing=True)
+        v = self.declare_parameter("backend", "", d).value
+        self.undeclare_parameter("backend")
+        return "" if v is None else str(v)
+
     def _on_params(self, changed: dict[str, Any]) -> None:
         """Accepted changes act at once (post-set callback, executor thread)."""
         with self.lock:
@@ -251,55 +252,22 @@ class InterfaceNode(Node):
             if any(k.startswith(tuple(c + "." for c in act.OUTPUT_CHANNELS)) for k in changed):
                 self.mapper = act.from_params(_act_values(self.p), self.limits)
                 self.esc.cfg = self.mapper.esc
-            if "serial.channel_order" in changed or "serial.separator" in changed:
-                self.cmd_fmt = CommandFormat(tuple(self.p["serial.channel_order"]), self.p["serial.separator"])
             if "rate_hz" in changed or "failsafe.timeout_samples" in changed:
                 self.period_s = 1.0 / float(self.p["rate_hz"])
                 self.watchdog.set_timing(int(self.p["failsafe.timeout_samples"]), self.period_s)
                 self.timing.nominal = int(self.period_s * 1e9)
-                if self._i2c_timer is not None:
-                    self._i2c_timer.timer_period_ns = int(self.period_s * 1e9)
-                    self._i2c_timer.reset()
-            if "i2c.block_read" in changed and self.i2c is not None:
-                self.i2c.block_read = bool(changed["i2c.block_read"])
+            self.backend.configure(self.p)  # the backend takes its live keys (rate, wire format, ...)
         if "diagnostics_period_s" in changed:
             self._diag_timer.timer_period_ns = int(float(changed["diagnostics_period_s"]) * 1e9)
             self._diag_timer.reset()
         self._wake.set()  # the supervisor re-reads the deadlines
 
-    # --- backends ---------------------------------------------------------------------------
-    def _make_i2c(self) -> Any:
-        from heli_interface.i2c import I2CBackend
-
-        bus_name = str(self.p["i2c.bus"])
-        if bus_name == "fake":
-            from heli_interface.i2c_fake import FakeSMBus
-            from heli_interface.trajectory import Trajectory
-            from heli_msgs_py.sen10724_sim import SimulatedSen10724
-
-            sensor = SimulatedSen10724(self.cal, noise_enabled=False)
-            traj = Trajectory()
-            t0 = time.monotonic()
-            bus = FakeSMBus(lambda: sensor.sample(self.period_s, *traj.truth(time.monotonic() - t0)))
-        else:
-            from smbus2 import SMBus
-
-            bus = SMBus(int(bus_name))
-        return I2CBackend(
-            bus,
-            bool(self.p["i2c.block_read"]),
-            int(self.p["i2c.pca9685_address"]),
-            float(self.p["i2c.pwm_hz"]),
-            float(self.p["i2c.osc_hz"]),
-        )
-
+    # --- backend ---------------------------------------------------------------------------
     def _link_up(self) -> bool:
-        if self.link is not None:
-            return self.link.is_open
-        return self._i2c_next_init < 0
+        return self.backend.is_up
 
-    def _on_reopen(self) -> None:
-        """The port is back (reader thread): stay latched, put the neutral line on the wire at once."""
+    def _on_link_up(self) -> None:
+        """The link (re)opened (reader thread): stay latched, put the neutral frame on the wire at once."""
         self.timing.reset_period()
         with self.lock:
             self._up_since_ns = time.monotonic_ns()
@@ -312,55 +280,15 @@ class InterfaceNode(Node):
             if self.watchdog.on_link_error(time.monotonic_ns(), why):
                 self._tripped()
 
-    def _serial_loop(self) -> None:
-        assert self.link is not None
+    def _read_loop(self) -> None:
+        """Reader thread: the backend's samples (it paces itself and reconnects) until shutdown."""
         while self._running:
-            lines = self.link.poll()
+            sample = self.backend.read()
             if self._stopping():
                 self._go_final()  # SIGINT / SIGTERM: neutral first, before anything else
                 return
-            for ln in lines:
-                try:
-                    raw = parse_sample(ln.data)
-                except ParseError as e:
-                    self.events.count("parse_errors", e.reason)
-                    self.events.count(f"parse_error.{e.kind}", e.reason)
-                    continue
-                self._on_sample(raw, ln.t_done_ns - ln.t_first_ns)
-            overlong = self.link.framer.overlong
-            if overlong > self.events["parse_error.overlong_unframed"]:
-                n = overlong - self.events["parse_error.overlong_unframed"]
-                self.events.count("parse_error.overlong_unframed", "line longer than the framing buffer", n)
-                self.events.count("parse_errors", "overlong line", n)
-
-    def _i2c_tick(self) -> None:
-        assert self.i2c is not None
-        now = time.monotonic()
-        if self._i2c_next_init >= 0 and now >= self._i2c_next_init:
-            try:
-                self.i2c.init()
-                with self.lock:
-                    self._i2c_next_init = -1.0
-                    self._i2c_backoff = 0.05
-                    self._up_since_ns = time.monotonic_ns()
-                    self._send(self.mapper.neutral(), neutral=True)
-            except (OSError, RuntimeError) as e:
-                self.events.count("i2c_init_failures", str(e))
-                self._i2c_next_init = now + self._i2c_backoff
-                self._i2c_backoff = min(self._i2c_backoff * 2, 1.0)
-                return
-        if self._i2c_next_init >= 0:
-            return
-        t0 = time.monotonic_ns()
-        try:
-            raw = self.i2c.read()
-        except OSError as e:
-            self.events.count("i2c_read_errors", str(e))
-            self._link_error(f"I2C read failed: {e}")
-            if self.events["i2c_read_errors"] % 5 == 0:
-                self._i2c_next_init = now  # several errors: re-init the devices
-            return
-        self._on_sample(raw, time.monotonic_ns() - t0)
+            if sample is not None:
+                self._on_sample(sample.raw, sample.read_ns)
 
     def _send(self, out: act.Outputs, neutral: bool = False) -> bool:
         """Send one actuator frame to the device (caller holds the lock); after shutdown
@@ -368,21 +296,7 @@ class InterfaceNode(Node):
         if self._final and not neutral:
             return False
         self.last_outputs = out
-        ok = False
-        if self.link is not None:
-            try:
-                line = self.cmd_fmt.format(out.percent)
-            except (KeyError, ValueError) as e:
-                self.events.count("output_errors", str(e))
-                return False
-            ok = self.link.write_line(line)  # a failure calls _link_error (re-entrant lock)
-        elif self.i2c is not None and self._i2c_next_init < 0:
-            try:
-                self.i2c.write_pulses(self.mapper.pca9685_pulses(out))
-                ok = True
-            except (OSError, ValueError) as e:
-                self.events.count("output_errors", str(e))
-                self._link_error(f"PCA9685 write failed: {e}")
+        ok = self.backend.neutral() if neutral else self.backend.write(out)  # a failure calls _link_error (re-entrant lock)
         if ok:
             self.frames_sent += 1
             self._last_tx_ns = time.monotonic_ns()
@@ -523,7 +437,7 @@ class InterfaceNode(Node):
         return res
 
     # --- diagnostics -------------------------------------------------------------------------
-    _DROPS = ("parse_errors", "publish_errors", "output_errors", "link_errors", "i2c_read_errors", "i2c_init_failures")
+    _DROPS = ("publish_errors", "link_errors", "backend.drops")
     _REJECTS = ("bad_commands", "commands_rejected_stamp", "commands_ignored_latched", "commands_not_live")
 
     def _publish_diagnostics(self) -> None:
@@ -533,47 +447,34 @@ class InterfaceNode(Node):
         with self.lock:
             now = time.monotonic_ns()
             wd = self.watchdog
-            ev = dict(self.events)
-            if self.link is not None:
-                ev.update({f"link.{k}": v for k, v in self.link.events.items()})
+            st = self.backend.diagnostics()
+            ev = {**self.events, "backend.drops": st.drops, "backend.dropped_inputs": st.dropped_inputs}
             delta = {k: v - self._diag_prev.get(k, 0) for k, v in ev.items()}
             self._diag_prev = ev
             t = self.timing.summary()
             link_up = self._link_up()
             age_ms = None if wd.last_sample_ns is None else (now - wd.last_sample_ns) / 1e6
             link_vals: dict[str, object] = {
-                "backend": self.backend,
+                "backend": self.kind,
                 "samples_ok": self.samples_ok,
-                "parse_errors": ev.get("parse_errors", 0),
                 "last_valid_sample_age_ms": -1.0 if age_ms is None else age_ms,
                 "link_errors": ev.get("link_errors", 0),
                 "publish_errors": ev.get("publish_errors", 0),
-                "output_errors": ev.get("output_errors", 0),
+                **st.values,
             }
-            for k, v in ev.items():
-                if k.startswith("parse_error.") or k.startswith("i2c_"):
-                    link_vals[k] = v
-            if self.link is not None:
-                link_vals.update(
-                    port=self.link.port,
-                    open=self.link.is_open,
-                    **{k: self.link.events[k] for k in ("disconnects", "reopens", "open_failures", "tx_dropped", "tx_errors")},
-                )
-            for k in ("parse_errors", "link_errors"):
-                if k in self.events.last_reason:
-                    link_vals[f"last_{k[:-1]}"] = self.events.last_reason[k]
-            drops = sum(delta.get(k, 0) for k in (*self._DROPS, "link.tx_dropped", "link.tx_errors"))
+            if "link_errors" in self.events.last_reason:
+                link_vals["last_link_error"] = self.events.last_reason["link_errors"]
+            drops = sum(delta.get(k, 0) for k in self._DROPS)
             timeout_ms = wd.timeout_ns / 1e6
             if not link_up:
-                level = diag.ERROR
-                msg = f"port {self.link.port} not open (reconnecting)" if self.link else "I2C devices not initialised (retrying)"
+                level, msg = diag.ERROR, st.down_message
             elif age_ms is None:
                 since_ms = (now - self._up_since_ns) / 1e6
                 level = diag.ERROR if since_ms > timeout_ms else diag.WARN
-                msg = f"no valid sample in {since_ms:.0f} ms since the link came up ({ev.get('parse_errors', 0)} lines dropped)"
+                msg = f"no valid sample in {since_ms:.0f} ms since the link came up ({st.dropped_inputs} lines dropped)"
             elif age_ms > timeout_ms:
                 level = diag.ERROR
-                msg = f"no valid sample for {age_ms:.0f} ms ({delta.get('parse_errors', 0)} lines dropped in the last period)"
+                msg = f"no valid sample for {age_ms:.0f} ms ({delta.get('backend.dropped_inputs', 0)} lines dropped in the last period)"
             elif drops:
                 level, msg = diag.WARN, f"streaming, {drops} lines/writes dropped in the last period"
             else:
@@ -617,7 +518,7 @@ class InterfaceNode(Node):
             else:
                 fs_level, fs_msg = diag.OK, "commands flowing"
         name = self.get_name()
-        hw = self.link.port if self.link is not None else f"i2c-{self.p['i2c.bus']}"
+        hw = st.hardware_id
         self._publish(
             self.pub_diag,
             diag.array(
@@ -639,10 +540,7 @@ class InterfaceNode(Node):
         for th in (self.reader, self.supervisor):
             if th is not None and th.is_alive():
                 th.join(timeout=1.0)
-        if self.link is not None:
-            self.link.close()
-        if self.i2c is not None:
-            self.i2c.close()
+        self.backend.close()
 
 
 def _failsafe_on_exit(node: InterfaceNode) -> None:

@@ -12,11 +12,14 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from heli_interface.protocol import LineFramer
+from heli_interface.actuators import DEFAULT_WIRE_ORDER, Outputs
+from heli_interface.backend import BackendStatus, Sample
+from heli_interface.protocol import CommandFormat, LineFramer, ParseError, parse_sample
 from heli_msgs_py.diagnostics import EventCounter
 
 
@@ -156,3 +159,108 @@ class SerialLink:
             with contextlib.suppress(Exception):
                 ser.flush()
             ser.close()
+
+
+class SerialBackend:
+    """The ``serial`` rig backend (heli_interface.backend.RigBackend): table 3.1 sample lines
+    in, table 3.2 command lines out over a :class:`SerialLink`; the firmware paces the samples.
+
+    Parameters: ``serial.port``, ``serial.baud``, ``serial.reconnect_backoff_max_s`` (at start),
+    ``serial.channel_order``, ``serial.separator`` (live)."""
+
+    type_name = "serial"
+
+    def __init__(self, link: SerialLink, neutral_frame: Callable[[], Outputs]) -> None:
+        self.link = link
+        self.neutral_frame = neutral_frame
+        self.fmt = CommandFormat(tuple(DEFAULT_WIRE_ORDER))
+        self.events = EventCounter()  # parse_errors, parse_error.<kind>, output_errors
+        self.on_up: Callable[[], None] | None = None
+        self.on_error: Callable[[str], None] | None = None
+        self._queue: deque[Sample] = deque()
+        link.on_reopen = self._up
+        link.on_error = self._error
+
+    @classmethod
+    def from_params(cls, values: Mapping[str, Any], neutral_frame: Callable[[], Outputs]) -> SerialBackend:
+        """From interface_node's parameter dict."""
+        link = SerialLink(str(values["serial.port"]), int(values["serial.baud"]),
+                          backoff_max_s=float(values["serial.reconnect_backoff_max_s"]))
+        return cls(link, neutral_frame)
+
+    def _up(self) -> None:
+        if self.on_up:
+            self.on_up()
+
+    def _error(self, why: str) -> None:
+        if self.on_error:
+            self.on_error(why)
+
+    @property
+    def is_up(self) -> bool:
+        """True while the port is open."""
+        return self.link.is_open
+
+    def open(self) -> bool:
+        """Open the port if the backoff allows (the first open counts as the link coming up)."""
+        first = not self.link.opened_once
+        ok = self.link.try_open()
+        if ok and first and self.link.opened_once:
+            self._up()
+        return ok
+
+    def configure(self, values: Mapping[str, Any]) -> None:
+        """Live: the command line's channel order and separator."""
+        if "serial.channel_order" in values or "serial.separator" in values:
+            self.fmt = CommandFormat(tuple(values.get("serial.channel_order", self.fmt.order)),
+                                     str(values.get("serial.separator", self.fmt.separator)))
+
+    def read(self) -> Sample | None:
+        """Poll the port once (blocks up to its read timeout) and return the next parsed sample."""
+        if not self._queue:
+            if not self.link.opened_once:
+                self.open()
+            for ln in self.link.poll():
+                try:
+                    raw = parse_sample(ln.data)
+                except ParseError as e:
+                    self.events.count("parse_errors", e.reason)
+                    self.events.count(f"parse_error.{e.kind}", e.reason)
+                    continue
+                self._queue.append(Sample(raw, ln.t_done_ns - ln.t_first_ns))
+            overlong = self.link.framer.overlong
+            if overlong > self.events["parse_error.overlong_unframed"]:
+                n = overlong - self.events["parse_error.overlong_unframed"]
+                self.events.count("parse_error.overlong_unframed", "line longer than the framing buffer", n)
+                self.events.count("parse_errors", "overlong line", n)
+        return self._queue.popleft() if self._queue else None
+
+    def write(self, out: Outputs) -> bool:
+        """One table 3.2 command line (wire percents in ``serial.channel_order``)."""
+        try:
+            line = self.fmt.format(out.percent)
+        except (KeyError, ValueError) as e:
+            self.events.count("output_errors", str(e))
+            return False
+        return self.link.write_line(line)  # a failed write reports to on_error
+
+    def neutral(self) -> bool:
+        """The fail-safe line."""
+        return self.write(self.neutral_frame())
+
+    def diagnostics(self) -> BackendStatus:
+        """Port state, reconnects, parse errors by kind."""
+        ev, lk = self.events, self.link.events
+        vals: dict[str, Any] = {"port": self.link.port, "open": self.link.is_open, "parse_errors": ev["parse_errors"],
+                                "output_errors": ev["output_errors"]}
+        vals.update({k: v for k, v in ev.items() if k.startswith("parse_error.")})
+        vals.update({k: lk[k] for k in ("disconnects", "reopens", "open_failures", "tx_dropped", "tx_errors")})
+        if "parse_errors" in ev.last_reason:
+            vals["last_parse_error"] = ev.last_reason["parse_errors"]
+        drops = ev["parse_errors"] + ev["output_errors"] + lk["tx_dropped"] + lk["tx_errors"]
+        return BackendStatus(self.link.port, self.link.is_open, f"port {self.link.port} not open (reconnecting)", drops,
+                             ev["parse_errors"], vals)
+
+    def close(self) -> None:
+        """Close the port for good."""
+        self.link.close()

@@ -1,0 +1,177 @@
+"""The rig backend role (heli_interface.backend): registry and backend.type, and one contract
+run on every implementation (serial on a fake port, i2c on the register-level fake bus), no ROS."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from heli_interface import actuators as act
+from heli_interface.backend import BACKENDS, BackendTypeError, RigBackend, Sample, backend_type, make_backend
+from heli_interface.i2c import PCA9685_ADDR, PCA9685_LED0_ON_L, PiI2CBackend
+from heli_interface.protocol import CommandFormat, format_sample
+from heli_interface.serial_backend import SerialBackend, SerialLink
+from heli_msgs_py import actuator_limits
+from heli_msgs_py.sen10724 import Sen10724Calibration
+
+MAPPER = act.from_params({}, actuator_limits.load())
+RAW = np.array([-300, 5, 260, 1234, -2, -32768, 400, -7, 32767])
+I2C_VALUES = {"rate_hz": 200.0, "i2c.bus": "fake", "i2c.block_read": True, "i2c.pca9685_address": PCA9685_ADDR,
+              "i2c.pwm_hz": 50.0, "i2c.osc_hz": 25e6,
+              **{f"{ch}.pca9685_channel": i for i, ch in enumerate(act.OUTPUT_CHANNELS)}}
+
+
+class FakePort:
+    """pyserial look-alike: queued sample lines in, written command lines kept."""
+
+    def __init__(self) -> None:
+        self.rx = bytearray()
+        self.written: list[bytes] = []
+        self.fail_read = False
+
+    def reset_input_buffer(self) -> None:
+        pass
+
+    @property
+    def in_waiting(self) -> int:
+        if self.fail_read:
+            raise OSError(5, "Input/output error")
+        return len(self.rx)
+
+    def read(self, n: int) -> bytes:
+        out, self.rx[:] = bytes(self.rx[:n]), self.rx[n:]
+        return out
+
+    def write(self, b: bytes) -> int:
+        self.written.append(bytes(b))
+        return len(b)
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def serial_rig() -> tuple[SerialBackend, FakePort]:
+    port = FakePort()
+    return SerialBackend(SerialLink("/dev/fake", factory=lambda *_: port), MAPPER.neutral), port
+
+
+def i2c_rig() -> tuple[PiI2CBackend, object]:
+    b = make_backend("i2c", I2C_VALUES, Sen10724Calibration(), MAPPER.neutral)
+    b.dev.bus.source = lambda: RAW  # the fake board's next sample
+    return b, b.dev.bus
+
+
+def feed(kind: str, dev) -> None:
+    """One raw sample available at the device."""
+    if kind == "serial":
+        dev.rx += format_sample(RAW)
+
+
+def sent(kind: str, dev) -> dict[str, float]:
+    """The last frame the device got: wire percent (serial) or PCA9685 OFF ticks (i2c) per output channel."""
+    if kind == "serial":
+        return CommandFormat(tuple(act.DEFAULT_WIRE_ORDER)).parse(dev.written[-1])
+    regs = dev.regs[PCA9685_ADDR]
+    return {ch: (regs[PCA9685_LED0_ON_L + 4 * i + 2] | regs[PCA9685_LED0_ON_L + 4 * i + 3] << 8)
+            for i, ch in enumerate(act.OUTPUT_CHANNELS)}
+
+
+RIGS = {"serial": serial_rig, "i2c": i2c_rig}
+
+
+def test_registry_and_backend_type():
+    assert set(BACKENDS) == {"serial", "i2c"} == set(RIGS)  # every implementation runs the contract below
+    assert backend_type("i2c") == "i2c" and backend_type("serial") == "serial"
+    assert backend_type("i2c", legacy="i2c") == "i2c"  # old params files: backend: i2c (the default of backend.type then)
+    with pytest.raises(BackendTypeError, match=r"unknown backend\.type 'can'"):
+        backend_type("can")
+    with pytest.raises(BackendTypeError, match="legacy name"):
+        backend_type("serial", legacy="can")
+    with pytest.raises(BackendTypeError, match="disagree"):
+        backend_type("i2c", legacy="serial")
+    with pytest.raises(BackendTypeError, match="known: \\['i2c', 'serial'\\]"):
+        make_backend("spi", {}, Sen10724Calibration(), MAPPER.neutral)
+
+
+@pytest.mark.parametrize("kind", sorted(RIGS))
+def test_backend_contract(kind):
+    b, dev = RIGS[kind]()
+    assert isinstance(b, RigBackend) and b.type_name == kind
+    ups: list[bool] = []
+    errors: list[str] = []
+    b.on_up, b.on_error = lambda: ups.append(True), errors.append
+    assert not b.is_up and b.diagnostics().up is False
+    assert b.open() and b.is_up and ups == [True]  # on_up once, before the first sample
+    feed(kind, dev)
+    s = None
+    deadline = time.monotonic() + 5.0
+    while s is None and time.monotonic() < deadline:
+        s = b.read()
+    assert isinstance(s, Sample) and np.array_equal(s.raw, RAW) and s.read_ns >= 0
+    frame = MAPPER.map([0.01, 0.3, -0.2, 0.1], 0.5)
+    for send, want in ((lambda: b.write(frame), frame), (b.neutral, MAPPER.neutral())):
+        assert send()
+        got = sent(kind, dev)
+        if kind == "serial":
+            assert got == pytest.approx(want.percent, abs=0.006)  # dd.dd fields
+        else:
+            tick_us = 1e6 / (b.dev.pwm_hz_actual * 4096.0)
+            assert all(abs(got[ch] * tick_us - want.pulse_us[ch]) <= tick_us for ch in act.OUTPUT_CHANNELS)
+    st = b.diagnostics()
+    assert st.up and st.hardware_id in ("/dev/fake", "i2c-fake") and st.drops == 0 and errors == []
+    b.close()
+    assert not b.is_up and b.read() is None
+
+
+def test_serial_bad_lines_are_counted_and_skipped():
+    b, port = serial_rig()
+    b.open()
+    port.rx += b"garbage\n" + format_sample(RAW)
+    got = [b.read() for _ in range(3)]
+    samples = [s for s in got if s is not None]
+    assert len(samples) == 1 and np.array_equal(samples[0].raw, RAW)
+    st = b.diagnostics()
+    assert st.dropped_inputs == 1 and st.values["parse_errors"] == 1 and st.drops == 1 and "last_parse_error" in st.values
+
+
+def test_serial_channel_order_acts_live():
+    b, port = serial_rig()
+    b.open()
+    order = list(reversed(act.DEFAULT_WIRE_ORDER))
+    b.configure({"serial.channel_order": order, "serial.separator": ";"})
+    frame = MAPPER.map([0.0, 0.3, 0.0, 0.0], 0.25)
+    assert b.write(frame)
+    assert CommandFormat(tuple(order), ";").parse(port.written[-1]) == pytest.approx(frame.percent, abs=0.006)
+
+
+def test_i2c_paces_reads_at_rate_hz_and_reinits_after_read_errors():
+    b, bus = i2c_rig()
+    errors: list[str] = []
+    ups: list[bool] = []
+    b.on_error, b.on_up = errors.append, lambda: ups.append(True)
+    b.configure({"rate_hz": 100.0})
+    assert b.open()
+    t0 = time.monotonic()
+    n = sum(b.read() is not None for _ in range(6))
+    assert n == 6 and time.monotonic() - t0 >= 5 * 0.01 * 0.9  # host-paced: one read per 10 ms period
+
+    def broken(*_a):
+        raise OSError(121, "Remote I/O error")
+
+    bus.read_i2c_block_data = broken
+    for _ in range(b.REINIT_EVERY):
+        assert b.read() is None
+    assert len(errors) == b.REINIT_EVERY and "I2C read failed" in errors[0]
+    assert not b.is_up and b.diagnostics().values["i2c_read_errors"] == b.REINIT_EVERY
+    assert "not initialised" in b.diagnostics().down_message
+    del bus.read_i2c_block_data  # the bus answers again: the next read re-inits (on_up again) and reads
+    s = None
+    deadline = time.monotonic() + 5.0
+    while s is None and time.monotonic() < deadline:
+        s = b.read()
+    assert s is not None and b.is_up and len(ups) == 2
