@@ -19,7 +19,18 @@ from std_msgs.msg import Int64
 from std_srvs.srv import Trigger
 
 from harness import wait_for
-from heli_msgs_py.executor import LeanExecutor, StopRequest, parent_alive, parent_env, proc_start_time
+from heli_msgs_py import executor as executor_mod
+from heli_msgs_py.executor import (
+    EXECUTOR_ENV,
+    LeanExecutor,
+    StopRequest,
+    UnsupportedRclpy,
+    lean_problem,
+    parent_alive,
+    parent_env,
+    proc_start_time,
+    spin,
+)
 from heli_msgs_py.qos import PUBLISHER_QOS
 
 PROCS = Path(__file__).resolve().parent / "procs"
@@ -173,3 +184,94 @@ def test_run_stops_when_the_parent_is_killed(procs, probe):
     assert p.wait(20.0) == 0, p.log()
     log = p.log()
     assert f"parent process {parent.popen.pid} is gone" in log and "finalized after" in log and "Traceback" not in log, log
+
+
+def _affine_node(ctx: rclpy.Context, name: str):
+    """A node with what our nodes use: a subscription answering on a topic (out = gain * in + 1,
+    gain a live parameter), a timer, a service; returns (node, ticks)."""
+    node = rclpy.create_node(name, namespace="/heli", context=ctx)
+    node.declare_parameter("gain", 3)
+    pub = node.create_publisher(Int64, f"{name}_out", PUBLISHER_QOS)
+    seen: list[int] = []
+    ticks: list[int] = []
+
+    def on_msg(m: Int64) -> None:
+        seen.append(m.data)
+        pub.publish(Int64(data=node.get_parameter("gain").value * m.data + 1))
+
+    def on_trigger(_req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success, res.message = True, f"{len(seen)} seen, sum {sum(seen)}"
+        return res
+
+    node.create_subscription(Int64, f"{name}_in", on_msg, PUBLISHER_QOS)
+    node.create_timer(0.01, lambda: ticks.append(1))
+    node.create_service(Trigger, "~/trigger", on_trigger)
+    return node, ticks
+
+
+def _run_under(kind: str, probe, monkeypatch) -> tuple[list[int], str, int]:
+    """One node spun by executor.spin with HELI_EXECUTOR=kind: (answers, service reply, timer ticks > 0)."""
+    monkeypatch.setenv(EXECUTOR_ENV, kind)
+    name = f"ab_{kind}"
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node, ticks = _affine_node(ctx, name)
+    stop = StopRequest()
+    th = threading.Thread(target=spin, args=(node, stop), daemon=True)
+    th.start()
+    try:
+        out = probe.collect(Int64, f"{name}_out")
+        pub = probe.publisher(Int64, f"{name}_in")
+        wait_for(lambda: pub.get_subscription_count() > 0 and probe.node.count_publishers(f"/heli/{name}_out") > 0, 20, f"{kind}: matched")
+        for k in range(40):
+            if k == 20:  # the parameter acts live under either executor
+                assert probe.set_parameters(f"/heli/{name}", {"gain": 5})[0].successful
+            pub.publish(Int64(data=k))
+            wait_for(lambda k=k: len(out) == k + 1, 10, f"{kind}: answer {k}")
+        res = probe.call(Trigger, f"/heli/{name}/trigger", Trigger.Request())
+        wait_for(lambda: len(ticks) >= 3, 10, f"{kind}: timer callbacks")
+        with probe.lock:
+            answers = [m.data for m in out]
+        return answers, res.message, len(ticks) > 0
+    finally:
+        stop.request("test")
+        th.join(10.0)
+        assert not th.is_alive(), f"{kind}: spin did not return after the stop request"
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def test_one_node_gives_the_same_results_under_both_executors(probe, monkeypatch):
+    """The A/B pair of bench/bench_executor.py: LeanExecutor and rclpy's SingleThreadedExecutor
+    (HELI_EXECUTOR=rclpy, also the fallback of the version guard) serve one node alike."""
+    lean = _run_under("lean", probe, monkeypatch)
+    stock = _run_under("rclpy", probe, monkeypatch)
+    expected = [3 * k + 1 for k in range(20)] + [5 * k + 1 for k in range(20, 40)]
+    assert lean == stock == (expected, f"40 seen, sum {sum(range(40))}", True)
+
+
+def test_version_guard_refuses_or_falls_back(monkeypatch, capsys):
+    """LeanExecutor on an rclpy it was not written for: a clear error; spin: rclpy's executor
+    with one warning."""
+    assert lean_problem() == ""  # the pinned rclpy is a supported one
+    assert "not one LeanExecutor was written for" in lean_problem("8.0.2")
+    monkeypatch.setattr(executor_mod, "rclpy_version", lambda: "99.0.0")
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = rclpy.create_node("guard", namespace="/heli", context=ctx)
+    try:
+        with pytest.raises(UnsupportedRclpy, match=r"rclpy 99\.0\.0"):
+            LeanExecutor(node)
+        stop = StopRequest()
+        ticks: list[int] = []
+        node.create_timer(0.01, lambda: ticks.append(1))
+        th = threading.Thread(target=spin, args=(node, stop), daemon=True)
+        th.start()
+        wait_for(lambda: len(ticks) >= 3, 10, "timer served by the fallback executor")
+        stop.request("test")
+        th.join(10.0)
+        assert not th.is_alive()
+        assert "rclpy 99.0.0" in capsys.readouterr().err
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)

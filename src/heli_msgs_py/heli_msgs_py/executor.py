@@ -21,6 +21,13 @@ shuts the context down from its signal thread while a callback may be publishing
 process is gone (also when killed with SIGKILL; grandchildren through wrappers included),
 exiting hard if its orderly stop takes longer than ``HELI_PARENT_GRACE`` s.
 
+Version guard: the loop uses rclpy internals (``_rclpy.WaitSet``, ``take_message``,
+``call_timer``, ``Subscription.CallbackType``, the waitable API) as they are in rclpy
+:data:`SUPPORTED_RCLPY` (Jazzy). With another rclpy (or one missing these), :class:`LeanExecutor`
+raises :class:`UnsupportedRclpy` and :func:`spin` falls back to rclpy's
+``SingleThreadedExecutor`` with one warning on stderr. ``HELI_EXECUTOR=rclpy`` forces that
+fallback (A/B runs: bench/bench_executor.py, tests/test_executor.py).
+
 Batching (for nodes that take many messages and answer none, e.g. the recorder): a node
 with an attribute ``spin_batch_s > 0`` has every ready subscription drained at each wake,
 then its ``on_spin_batch()`` (if any) called, then the loop sleeps out the rest of
@@ -51,6 +58,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
+SUPPORTED_RCLPY = ("7.1",)  # rclpy major.minor the lean loop was written and tested against (ROS 2 Jazzy)
+EXECUTOR_ENV = "HELI_EXECUTOR"  # 'lean' (default) or 'rclpy' (rclpy's SingleThreadedExecutor)
 _POLL_NS = 200_000_000  # re-check context.ok() and the stop request at least every 0.2 s
 WAITABLE_EVERY = 16  # waits between looks at the QoS event handlers
 PARENT_PID_ENV = "HELI_PARENT_PID"  # pid of the launcher whose death stops this process
@@ -60,6 +69,49 @@ PARENT_POLL_S = 0.2  # s between looks at the parent
 FLUSH_S = 1.0  # s at most for the publishers' acknowledgements after finalize
 # what rclpy raises when an entity or its context went away under a call (shutdown boundary)
 SHUTDOWN_ERRORS: tuple[type[BaseException], ...] = (_rclpy.RCLError, InvalidHandle, ExternalShutdownException)
+
+
+class UnsupportedRclpy(RuntimeError):
+    """The installed rclpy is not one the lean loop was written for."""
+
+
+def rclpy_version() -> str:
+    """Version of the installed rclpy ('' if unknown): the pip distribution, else the ROS
+    package.xml next to the rclpy of an apt install (/opt/ros/<distro>/share/rclpy)."""
+    from importlib import metadata
+
+    for dist in ("rclpy", "ros-jazzy-rclpy"):
+        with contextlib.suppress(metadata.PackageNotFoundError):
+            return metadata.version(dist)
+    import re
+
+    for parent in Path(rclpy.__file__).resolve().parents:
+        xml = parent / "share" / "rclpy" / "package.xml"
+        if xml.is_file():
+            m = re.search(r"<version>([^<]+)</version>", xml.read_text())
+            return m.group(1).strip() if m else ""
+    return ""
+
+
+def lean_problem(version: str | None = None) -> str:
+    """Why the lean loop must not run on this rclpy ('' = it may): an rclpy version outside
+    :data:`SUPPORTED_RCLPY`, or an internal it uses that is missing."""
+    v = rclpy_version() if version is None else version
+    if ".".join(v.split(".")[:2]) not in SUPPORTED_RCLPY:
+        return f"rclpy {v or '(version unknown)'} is not one LeanExecutor was written for ({', '.join(SUPPORTED_RCLPY)}.x)"
+    missing = [n for n, ok in (("_rclpy.WaitSet", hasattr(_rclpy, "WaitSet")),
+                               ("Subscription.CallbackType", hasattr(Subscription, "CallbackType")))
+               if not ok]
+    return f"rclpy {v} lacks {missing}" if missing else ""
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_once(msg: str) -> None:
+    if msg not in _WARNED:
+        _WARNED.add(msg)
+        print(f"[{_prog()}] warning: {msg}", file=sys.stderr, flush=True)
 
 
 class StopRequest:
@@ -105,7 +157,11 @@ class LeanExecutor:
                  stop: StopRequest | None = None) -> None:
         """``batch_s`` > 0: drain subscriptions and coalesce wake-ups (module docstring);
         ``on_batch`` runs after the callbacks of each wake; ``stop``: :meth:`spin` also returns
-        when it is requested (else only when the context shuts down)."""
+        when it is requested (else only when the context shuts down). Raises
+        :class:`UnsupportedRclpy` on an rclpy it was not written for (:func:`lean_problem`)."""
+        why = lean_problem()
+        if why:
+            raise UnsupportedRclpy(why + "; use rclpy's SingleThreadedExecutor (heli_msgs_py.executor.spin falls back to it)")
         self.node = node
         self.batch_ns = max(int(batch_s * 1e9), 0)
         self.on_batch = on_batch
@@ -263,24 +319,45 @@ def spin(node: Node, stop: StopRequest = STOP) -> None:
     ExternalShutdownException, so a node's ``finalize`` (fail-safe, closing a bag) always runs
     on a live context.
     """
-    if list(node.clients):
-        ex = SingleThreadedExecutor(context=node.context)
-        ex.add_node(node)
-        stop.attach(ex.wake)
-        try:
-            while not stop and node.context.ok():
-                ex.spin_once(timeout_sec=_POLL_NS * 1e-9)
-        except ExternalShutdownException:
-            pass
-        finally:
-            stop.detach(ex.wake)
-            ex.shutdown()
+    batch_s, on_batch = float(getattr(node, "spin_batch_s", 0.0)), getattr(node, "on_spin_batch", None)
+    choice = os.environ.get(EXECUTOR_ENV, "lean") or "lean"
+    if choice not in ("lean", "rclpy"):
+        _warn_once(f"{EXECUTOR_ENV}={choice!r} is neither 'lean' nor 'rclpy': using the lean loop")
+    why = lean_problem()
+    if why:
+        _warn_once(why + ": spinning with rclpy's SingleThreadedExecutor")
+    if why or choice == "rclpy" or list(node.clients):
+        spin_rclpy(node, stop, batch_s, on_batch)
         return
-    ex = LeanExecutor(node, float(getattr(node, "spin_batch_s", 0.0)), getattr(node, "on_spin_batch", None), stop)
+    ex = LeanExecutor(node, batch_s, on_batch, stop)
     try:
         ex.spin()
     finally:
         ex.destroy()
+
+
+def spin_rclpy(node: Node, stop: StopRequest = STOP, batch_s: float = 0.0, on_batch: Callable[[], None] | None = None) -> None:
+    """:func:`spin` with rclpy's SingleThreadedExecutor (same stop contract; batching: callbacks
+    as they come, ``on_batch`` once per ``batch_s``): the fallback and the B side of the A/B
+    benchmark (bench/bench_executor.py)."""
+    ex = SingleThreadedExecutor(context=node.context)
+    ex.add_node(node)
+    stop.attach(ex.wake)
+    batch_ns = max(int(batch_s * 1e9), 0)
+    timeout_s = (min(batch_ns, _POLL_NS) if batch_ns else _POLL_NS) * 1e-9
+    t_batch = time.monotonic_ns()
+    try:
+        while not stop and node.context.ok():
+            ex.spin_once(timeout_sec=timeout_s)
+            if batch_ns and time.monotonic_ns() - t_batch >= batch_ns:
+                t_batch = time.monotonic_ns()
+                if on_batch is not None and not stop:
+                    on_batch()
+    except ExternalShutdownException:
+        pass
+    finally:
+        stop.detach(ex.wake)
+        ex.shutdown()
 
 
 # ----------------------------------------------------------------------------- signals, parent watch
