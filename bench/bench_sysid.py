@@ -3,8 +3,9 @@
 For each seed: "true" parameters = belt_cpx.yaml with every candidate of the default set
 multiplied by U(0.7, 1.3) (rng seed 100 + seed); three 60 s closed-loop runs on the plant core
 with the simulated SEN-10724 noise, the CEKF and the tuned PIDs (heli_sysid.recording.closed_loop)
-with multisine / 3211 / chirp excitation on all four inputs, hover reference; a held-out run with
-another excitation (doublets) on stepped references (+-8 / 8 / 15 deg, thesis 4.6 style) and
+with multisine / 3211 / chirp excitation on all four inputs on stepped references (+-10 / 10 / 20 deg
+roll / pitch / yaw, 5 s dwell, thesis 4.6 style: large angles separate gravity from rotor torques);
+a held-out run with another excitation (doublets) on other steps (+-8 / 8 / 30 deg, 4 s dwell) and
 another noise seed. All four are written as rosbag2 MCAP bags and fitted by the sysid CLI
 (``sysid --bag x3 --held-out H --model-file belt_cpx.yaml``, timed end to end: bag reading,
 fit, report) from the nominal file. Prints per parameter: truth, fit, error, 95 % interval,
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +36,8 @@ from heli_sysid.recording import closed_loop, steps
 from heli_sysid.report import identified, status
 
 ALL = ("collective", "lateral", "longitudinal", "pedal")
+TRAIN_STEPS = [partial(steps, amp_deg=(10.0, 10.0, 20.0), dwell=5.0, start=4.0 + i) for i in range(3)]
+HELD_OUT_STEPS = partial(steps, amp_deg=(8.0, 8.0, 30.0), dwell=4.0, start=5.0)
 
 
 def load() -> str:
@@ -59,13 +63,13 @@ def main() -> None:
         d.mkdir(parents=True, exist_ok=True)
         paths = []
         for i, prof in enumerate(("multisine", "3211", "chirp")):
-            rec = closed_loop(truth, Excitation(prof, channels=ALL), a.duration, seed=10 * seed + i)
+            rec = closed_loop(truth, Excitation(prof, channels=ALL), a.duration, seed=10 * seed + i, reference=TRAIN_STEPS[i])
             paths.append(str(bags.write(rec, d / f"bag_{prof}", t0_ns=1_000_000_000)) if not (d / f"bag_{prof}").exists()
                          else str(d / f"bag_{prof}"))
         held = d / "bag_heldout"
         if not held.exists():
             bags.write(closed_loop(truth, Excitation("doublet", channels=ALL, pulse=0.4), a.duration, seed=10 * seed + 7,
-                                   reference=steps), held, t0_ns=1_000_000_000)
+                                   reference=HELD_OUT_STEPS), held, t0_ns=1_000_000_000)
         argv = [x for p in paths for x in ("--bag", p)] + ["--held-out", str(held), "--model-file", str(default_model_file()),
                                                           "--out", str(d / "twin"), "--no-progress", "--max-nfev", str(a.max_nfev)]
         ld0 = load()
@@ -90,7 +94,7 @@ def main() -> None:
                 n_off += abs(err) >= 5
                 st += "  ok" if ok else "  <-- FAILS 5 % / interval"
             print(f"{k:15s} {tv[k]:+11.4g} {res.value[k]:+11.4g} {err:+7.1f} {ci:7.1f}  {st}")
-        print(f"held-out run (doublets on stepped references), RMS roll/pitch/yaw deg: twin {np.round(rt, 2)}, "
+        print(f"held-out run (doublets on +-8/8/30 deg steps), RMS roll/pitch/yaw deg: twin {np.round(rt, 2)}, "
               f"prior {np.round(rp, 2)}, true model {np.round(rtr, 2)}")
         summary.append((seed, wall, ld0, len(identified(res)), n_off, ok_all, rt, rp, rtr))
     print("\n| truth seed | sysid wall s (3 x 60 s bags) | load before | identified | of them off > 5 % | all identified pass | "

@@ -23,7 +23,8 @@ exceeds ``max_rel_ci`` (50 %). The covariance of the fitted set is a segment-clu
 autocorrelation, *plus* the held parameters' prior uncertainty (+-30 % uniform, sd 17 %)
 propagated through the Jacobian ("consider" parameters): a parameter fitted against a wrongly
 held one gets the wide interval it deserves, not a narrow one. Condition number and numerical
-rank of the normalised Jacobian are reported.
+rank of the normalised Jacobian are reported. The separability test runs at the estimate of a
+pilot fit with every candidate free (never reported), then at each round's estimate.
 """
 
 from __future__ import annotations
@@ -336,7 +337,8 @@ def select(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str], 
            ) -> tuple[list[str], dict[str, str], Uncertainty]:
     """The separable subset: starting from every key, hold (one at a time) the worst-determined member of
     the most correlated pair while |r| > ``max_corr``, then the widest interval while its 95 % half-width
-    (data + held priors) exceeds ``max_rel_ci``. -> (fitted, held -> reason, final Uncertainty)."""
+    from the data (given the fitted others, not counting the held priors) exceeds ``max_rel_ci``.
+    -> (fitted, held -> reason, final Uncertainty)."""
     keys = list(keys)
     fitted = list(keys)
     held: dict[str, str] = {}
@@ -344,7 +346,7 @@ def select(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str], 
         u = uncertainty(r0, jg, jl, keys, fitted, prior_sd=prior_sd, nominal=nominal)
         if not fitted:
             return fitted, held, u
-        ci = u.ci95()
+        ci = 1.96 * np.sqrt(np.maximum(np.diag(u.cov_data), 0.0))  # data part: holding one never cascades
         c = np.abs(u.corr()) - np.eye(len(fitted))
         i, j = np.unravel_index(int(np.argmax(c)), c.shape) if len(fitted) > 1 else (0, 0)
         if len(fitted) > 1 and c[i, j] > max_corr:
@@ -410,9 +412,11 @@ def _combos(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str],
 
 def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_len: int = 50, skip_s: float = 3.0,
         dt: float = 0.004, max_rel_ci: float = 0.5, rounds: int = 3, max_nfev: int = 20, max_corr: float = 0.95,
-        prior_sd: float = 0.3 / math.sqrt(3.0), progress: Callable[[str, int, int], None] | None = None) -> FitResult:
+        prior_sd: float = 0.3 / math.sqrt(3.0), pilot: bool = True, progress: Callable[[str, int, int], None] | None = None
+        ) -> FitResult:
     """Fit ``keys`` of ``base`` to ``recs``; non-separable keys held at prior (see the module docstring).
-    ``max_nfev``: Levenberg-Marquardt iterations (one Jacobian each) per round."""
+    ``max_nfev``: Levenberg-Marquardt iterations (one Jacobian each) per round; ``pilot``: select at the
+    estimate of a pilot fit of every key (else at the prior, from the Jacobian at the stated sigmas)."""
     w0 = time.perf_counter()
     check_keys(keys)
     keys = list(keys)
@@ -426,13 +430,25 @@ def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_l
     iters = 0
     tick = progress or (lambda stage, i, n: None)
     allp = Problem(base, segs, keys, dt=dt)
+    loc = fit_local(allp, np.ones(len(keys)), loc, iters=2)
+    if pilot:
+        # pilot fit with every candidate free (the damping keeps unseparable directions near the prior):
+        # only a linearisation point near the data for the separability test, never the reported fit
+        lb = np.array([BY_KEY[k].lo for k in keys])
+        ub = np.array([BY_KEY[k].hi for k in keys])
+        g, loc, nev, cost = solve(allp, np.ones(len(keys)), loc, lb, ub, max_iter=max_nfev,
+                                  tick=lambda: tick("pilot fit", allp.nfev, max_nfev))
+        iters += nev
+        values = {k: float(g[i] * prior[k]) for i, k in enumerate(keys)}
+        history.append({"round": "pilot (all free)", "cost": cost})
     for rnd in range(rounds):
-        # separability of every candidate at the current estimate (held ones at their prior)
+        # separability of every candidate at the current estimate
         xg = np.array([values[k] / prior[k] for k in keys])
-        loc = fit_local(allp, xg, loc, iters=2 if rnd == 0 else 1)
+        if rnd > 0:
+            loc = fit_local(allp, xg, loc, iters=1)
         tick("identifiability", rnd, rounds)
         r0, jg, jl = allp.jacobian_parts(np.concatenate([xg, loc.ravel()]))
-        new, new_held, _ = select(r0, jg, jl, keys, max_rel_ci, max_corr, prior_sd, nominal=rnd == 0)
+        new, new_held, _ = select(r0, jg, jl, keys, max_rel_ci, max_corr, prior_sd, nominal=rnd == 0 and not pilot)
         history.append({"round": rnd, "separable": list(new), "held": dict(new_held), "cost": 0.5 * float(r0.ravel() @ r0.ravel())})
         if rnd > 0 and set(new) == set(fitted):
             break

@@ -1,8 +1,8 @@
 """Twin prediction of a whole run (the held-out metric); no ROS.
 
 Definition (report.md, README): the run's recorded commands drive the model from the measured
-state (estimator attitude, gyro rates, flapping at its
-quasi-steady value for the previous command), re-initialised only every ``reinit_s``
+state (estimator attitude, gyro rates, and the flapping
+state from the recorded commands and rates of the 1.5 s before), re-initialised only every ``reinit_s``
 (10 s) s. The rig is unstable open loop (CG above the pivot), so a pure open-loop replay of
 10 s diverges for any model, the true one included; a weak stabilising *output injection*,
 the same fixed gains for every model (:data:`INJECTION`), adds to the recorded command
@@ -34,19 +34,35 @@ from heli_sysid.recording import Recording
 # U_lon (pitch); N/rad, N/(rad/s) for U_ped (yaw). Fixed constants: the same for every model.
 # Chosen once, on truth seed 0 of bench_sysid.py, as the weakest gains at which the TRUE model's replay
 # stays below ~0.7 deg (roll, pitch); yaw needs none (friction-damped, neutrally stable). Not re-tuned.
-INJECTION = {"kp": (1.4, 1.7, 0.0), "kd": (0.24, 0.38, 0.0)}
+INJECTION = {"kp": (1.0, 1.2, 0.0), "kd": (0.17, 0.27, 0.0)}
 REINIT_S = 10.0
 
 
-def quasi_steady_flapping(bm: BatchModel, w: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """(4, B) flapping state [b1c, b1s, c, d] at rest for rates ``w`` (3, B) z-down and command ``u`` (4, B)
-    (the flapping equations of erratum 7 with the derivatives set to zero): a window's start."""
+def flapping_from_history(bm: BatchModel, rec: Recording, k0: np.ndarray, history_s: float = 1.5, ts: float = 0.02,
+                          sub: int = 10) -> np.ndarray:
+    """(4, B) flapping state [b1c, b1s, c, d] at samples ``k0``: the flapping equations (erratum 7, each
+    model's own gains and time constants) integrated from rest over the ``history_s`` before each start,
+    driven by the recorded commands and the gyro rates (z-down); 1.5 s = 5 flybar time constants."""
     c = bm.c
-    fc = -c["tau_s"] * w[1] + c["c_lon"] * u[2]
-    fd = -c["tau_s"] * w[0] + c["d_lat"] * u[1]
-    b1c = -c["tau_f"] * w[1] + c["a_lon"] * u[2] + c["a_c"] * fc
-    b1s = -c["tau_f"] * w[0] + c["b_lat"] * u[1] + c["b_d"] * fd
-    return np.stack([b1c, b1s, fc, fd])
+    n = round(history_s / ts)
+    h = ts / sub
+    x = np.zeros((4, k0.size))
+    for j in range(-n, 0):
+        k = k0 + j
+        ok = k >= 0
+        kc = np.maximum(k, 0)
+        u = rec.u[kc].T
+        u_lat = np.clip(u[1], -bm.lat_max, bm.lat_max)
+        u_lon = np.clip(u[2], -bm.lon_max, bm.lon_max)
+        wp, wq = rec.gyro[kc, 0], -rec.gyro[kc, 1]  # FLU -> z-down p, q
+        for _ in range(sub):
+            b1c, b1s, fc, fd = x
+            d = np.stack([-wq + (c["a_lon"] * u_lon + c["a_c"] * fc - b1c) / c["tau_f"],
+                          -wp + (c["b_lat"] * u_lat + c["b_d"] * fd - b1s) / c["tau_f"],
+                          -wq + (c["c_lon"] * u_lon - fc) / c["tau_s"],
+                          -wp + (c["d_lat"] * u_lat - fd) / c["tau_s"]])
+            x = np.where(ok, x + h * d, x)
+    return x
 
 
 def replay(rec: Recording, p: ModelParams, reinit_s: float = REINIT_S, skip_s: float = 3.0, ts: float = 0.02, dt: float = 0.004,
@@ -64,7 +80,7 @@ def replay(rec: Recording, p: ModelParams, reinit_s: float = REINIT_S, skip_s: f
     bm = BatchModel(p, {}, b, dt)
     qm = rec.attitude * FLIP  # measured, z-down
     wm = rec.gyro * FLIPV
-    s = np.concatenate([qm[k0].T, wm[k0].T, quasi_steady_flapping(bm, wm[k0].T, rec.u[np.maximum(k0 - 1, 0)].T)])
+    s = np.concatenate([qm[k0].T, wm[k0].T, flapping_from_history(bm, rec, k0)])
     n = len(rec)
     qs, ws, idx = [], [], []
     for j in range(h):

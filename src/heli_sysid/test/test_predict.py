@@ -8,7 +8,7 @@ from heli_controller.excitation import Excitation
 from heli_model_sim.model import load_model_params
 from heli_sysid import parameters as P
 from heli_sysid.predict import replay, rms_deg
-from heli_sysid.recording import closed_loop, steps
+from heli_sysid.recording import Recording, closed_loop, steps
 
 ALL = ("collective", "lateral", "longitudinal", "pedal")
 
@@ -21,6 +21,15 @@ def test_true_model_follows_a_wrong_one_drifts():
     good, bad = rms_deg(rec, truth), rms_deg(rec, wrong)
     assert np.all(good < 1.0), good
     assert np.all(bad > 2.0 * good) and bad.max() > 2.0, (good, bad)
+
+
+def test_replay_from_perfect_measurements_is_exact():
+    """Fed the true attitude and rates, the true model replays the run to within its integration error: the
+    window starts (attitude, rates, flapping from the 1.5 s of recorded commands and rates before) are right."""
+    truth = load_model_params()
+    rec = closed_loop(truth, Excitation("3211", channels=ALL), duration=25.0, seed=2, reference=steps)
+    perfect = Recording(rec.t, rec.u, rec.truth_w, rec.truth_q, rec.truth_q, rec.truth_w)
+    assert np.all(rms_deg(perfect, truth) < 0.1), rms_deg(perfect, truth)
 
 
 def test_replay_reinitialises_every_10_s_only():
