@@ -17,7 +17,6 @@ import argparse
 import os
 import sys
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -26,20 +25,21 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import estimator_peers as peers  # noqa: E402
 import estimator_scenarios as sc  # noqa: E402
 
-from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig, load_profile  # noqa: E402
+from heli_estimator.registry import load_profile, make_estimator  # noqa: E402
 
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src", "heli_estimator", "config")
 
 
-def run_cekf(s: sc.Scenario, cfg: EstimatorConfig) -> tuple[np.ndarray, np.ndarray]:
-    est = AttitudeEstimator(cfg)
+def run_ours(s: sc.Scenario, cfg: dict[str, object]) -> tuple[np.ndarray, np.ndarray]:
+    """Our estimator (any estimator.type) through Estimator.step, timed per update (step returns q and P)."""
+    est = make_estimator(cfg)
     n = len(s.t)
     out = np.empty((n, 4))
     cost = np.empty(n)
     t, g, a, m = s.t.tolist(), s.gyro.tolist(), s.accel.tolist(), s.mag.tolist()
     for k in range(n):
         t0 = time.perf_counter_ns()
-        out[k] = est.step(t[k], g[k], a[k], m[k])
+        out[k] = est.step(t[k], g[k], a[k], m[k])[0]
         cost[k] = time.perf_counter_ns() - t0
     return out, cost / 1000.0
 
@@ -55,27 +55,27 @@ def score(s: sc.Scenario, q: np.ndarray, cost: np.ndarray, frame: str) -> dict[s
 
 
 def filters(ablation: bool) -> list[tuple[str, str, object]]:
-    ours = load_profile(os.path.join(CONFIG_DIR, "cekf.yaml"))  # mode eskf
-    default = replace(ours, mode="cekf")
-    thesis = load_profile(os.path.join(CONFIG_DIR, "thesis.yaml"))
+    ours = load_profile(os.path.join(CONFIG_DIR, "cekf.yaml")).to_params()  # estimator.type eskf
+    default = {**ours, "estimator.type": "cekf"}
+    thesis = load_profile(os.path.join(CONFIG_DIR, "thesis.yaml")).to_params()
     rows: list[tuple[str, str, object]] = [
         ("ours default (rig)", "rig", ours),
-        ("ours default (enu)", "enu", replace(ours, reference_frame="enu")),
+        ("ours default (enu)", "enu", {**ours, "reference_frame": "enu"}),
         ("CEKF default (rig)", "rig", default),
-        ("CEKF default (enu)", "enu", replace(default, reference_frame="enu")),
+        ("CEKF default (enu)", "enu", {**default, "reference_frame": "enu"}),
         ("CEKF thesis annex III", "rig", thesis),
-        ("gyro_only", "rig", replace(default, mode="gyro_only")),
-        ("triad_only", "rig", replace(default, mode="triad_only")),
+        ("gyro_only", "rig", {**ours, "estimator.type": "gyro_only"}),
+        ("triad_only", "rig", {**ours, "estimator.type": "triad_only"}),
     ]
     if ablation:
         rows += [
-            ("- no gates, no vib. model", "rig", replace(default, gates=False, accel_noise_tau=0.0)),
-            ("- no gates", "rig", replace(default, gates=False)),
-            ("- no vibration model", "rig", replace(default, accel_noise_tau=0.0)),
-            ("- S = 0 (use_s false)", "rig", replace(default, use_s=False)),
-            ("- no online gyro bias", "rig", replace(default, gyro_bias_online=False)),
-            ("+ Black TRIAD", "rig", replace(default, triad_variant="black")),
-            ("thesis + gates + vib.", "rig", replace(thesis, gates=True, accel_noise_tau=1.0)),
+            ("- no gates, no vib. model", "rig", {**default, "cekf.gates": False, "cekf.accel_noise_tau": 0.0}),
+            ("- no gates", "rig", {**default, "cekf.gates": False}),
+            ("- no vibration model", "rig", {**default, "cekf.accel_noise_tau": 0.0}),
+            ("- S = 0 (use_s false)", "rig", {**default, "cekf.use_s": False}),
+            ("- no online gyro bias", "rig", {**default, "cekf.gyro_bias_online": False}),
+            ("+ Black TRIAD", "rig", {**default, "triad_variant": "black"}),
+            ("thesis + gates + vib.", "rig", {**thesis, "cekf.gates": True, "cekf.accel_noise_tau": 1.0}),
         ]
     rows += [("ahrs EKF", "enu", "ekf"), ("ahrs Madgwick", "enu", "madgwick"), ("ahrs Mahony", "enu", "mahony"),
              ("imufusion (rejection)", "enu", "fusion"), ("imufusion (default)", "enu", "fusion_default")]
@@ -94,8 +94,8 @@ def main() -> None:
         s = sc.make(name)
         summary[name] = {}
         for label, frame, f in filters(args.ablation):
-            if isinstance(f, EstimatorConfig):
-                q, cost = run_cekf(s, f)
+            if isinstance(f, dict):
+                q, cost = run_ours(s, f)
             elif f == "ekf":
                 q, cost = peers.run_ahrs_ekf(sc.DT, s.gyro, s.accel, s.mag, sc.M_ENU)
             elif f == "madgwick":

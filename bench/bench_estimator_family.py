@@ -32,7 +32,7 @@ import estimator_peers as peers  # noqa: E402
 import estimator_scenarios as sc  # noqa: E402
 
 from heli_estimator.batch import estimate  # noqa: E402
-from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig  # noqa: E402
+from heli_estimator.registry import make_estimator  # noqa: E402
 
 PEERS = ("ahrs EKF", "ahrs Madgwick", "ahrs Mahony", "imufusion (rejection)", "imufusion (default)")
 OURS_BASE = {"reference_frame": "enu", "alignment_samples": fam.ALIGN_SAMPLES}
@@ -43,20 +43,20 @@ def ours_rows(ablation: bool) -> list[tuple[str, Callable[[fam.Case], dict[str, 
     rows: list[tuple[str, Callable[[fam.Case], dict[str, Any]]]] = [("ours (default)", lambda c: {})]
     if ablation:
         rows += [
-            ("ours, r known (imu_position)", lambda c: {"imu_position": c.imu_position.tolist()}),
-            ("- lever-arm compensation", lambda c: {"lever_arm_compensation": False}),
-            ("- lever-arm states (r = 0 fixed)", lambda c: {"lever_arm_std": 0.0}),
-            ("- w' x r term", lambda c: {"lever_arm_wdot": False}),
-            ("- gyro-delay state (5 ms fixed)", lambda c: {"gyro_delay_std": 0.0}),
-            ("- adaptive accel noise", lambda c: {"accel_adapt_tau": 0.0}),
-            ("- chi-square gates", lambda c: {"accel_chi2": 0.0, "mag_chi2": 0.0}),
-            ("- field norm/dip gates", lambda c: {"mag_norm_gate": 10.0, "mag_dip_gate": 3.0}),
-            ("- all gates", lambda c: {"gates": False}),
-            ("- bias states (alignment bias)", lambda c: {"gyro_bias_online": False}),
-            ("- rate-proportional gyro noise", lambda c: {"gyro_scale_std": 0.0}),
-            ("mag as a vector (tilt too)", lambda c: {"mag_update": "vector"}),
-            ("+ gyro scale states", lambda c: {"gyro_scale_state_std": 0.01}),
-            ("CEKF (mode cekf, as on main 5c779a6)", lambda c: {"mode": "cekf"}),
+            ("ours, r known (imu_position)", lambda c: {"eskf.imu_position": c.imu_position.tolist()}),
+            ("- lever-arm compensation", lambda c: {"eskf.lever_arm_compensation": False}),
+            ("- lever-arm states (r = 0 fixed)", lambda c: {"eskf.lever_arm_std": 0.0}),
+            ("- w' x r term", lambda c: {"eskf.lever_arm_wdot": False}),
+            ("- gyro-delay state (5 ms fixed)", lambda c: {"eskf.gyro_delay_std": 0.0}),
+            ("- adaptive accel noise", lambda c: {"eskf.accel_adapt_tau": 0.0}),
+            ("- chi-square gates", lambda c: {"eskf.accel_chi2": 0.0, "eskf.mag_chi2": 0.0}),
+            ("- field norm/dip gates", lambda c: {"eskf.mag_norm_gate": 10.0, "eskf.mag_dip_gate": 3.0}),
+            ("- all gates", lambda c: {"eskf.gates": False}),
+            ("- bias states (alignment bias)", lambda c: {"eskf.gyro_bias_online": False}),
+            ("- rate-proportional gyro noise", lambda c: {"eskf.gyro_scale_std": 0.0}),
+            ("mag as a vector (tilt too)", lambda c: {"eskf.mag_update": "vector"}),
+            ("+ gyro scale states", lambda c: {"eskf.gyro_scale_state_std": 0.01}),
+            ("CEKF (mode cekf, as on main 5c779a6)", lambda c: {"estimator.type": "cekf"}),
         ]
     return rows
 
@@ -102,25 +102,25 @@ def run_ours(c: fam.Case, overrides: Mapping[str, Any]) -> np.ndarray:
 
 
 def time_ours(c: fam.Case, overrides: Mapping[str, Any]) -> tuple[float, np.ndarray]:
-    """Median us per AttitudeEstimator.step (the update the batch API and the node call)."""
-    est = AttitudeEstimator(EstimatorConfig.from_dict({**OURS_BASE, **overrides}))
+    """Median us per Estimator.step (the update the batch API and the node call: q and P)."""
+    est = make_estimator({**OURS_BASE, **overrides})
     t, g, a, m = c.t.tolist(), c.gyro.tolist(), c.accel.tolist(), c.mag.tolist()
     out = np.empty((len(t), 4))
     cost = np.empty(len(t))
     for k in range(len(t)):
         t0 = time.perf_counter_ns()
-        out[k] = est.step(t[k], g[k], a[k], m[k])
+        out[k] = est.step(t[k], g[k], a[k], m[k])[0]
         cost[k] = time.perf_counter_ns() - t0
     return float(np.median(cost[c.t >= c.score_from])) / 1000.0, out
 
 
 def cpu_cost(c: fam.Case, repeats: int = 3) -> tuple[float, float]:
-    """CPU time per update (us) of ours (AttitudeEstimator.step) and of ahrs EKF on ``c``, interleaved,
+    """CPU time per update (us) of ours (Estimator.step) and of ahrs EKF on ``c``, interleaved,
     best of ``repeats`` each: the cost ratio in one process, less sensitive to other load than wall time."""
     t, g, a, m = c.t.tolist(), c.gyro.tolist(), c.accel.tolist(), c.mag.tolist()
     ours, ekf = [], []
     for _ in range(repeats):
-        est = AttitudeEstimator(EstimatorConfig.from_dict(dict(OURS_BASE)))
+        est = make_estimator(dict(OURS_BASE))
         t0 = time.process_time_ns()
         for k in range(len(t)):
             est.step(t[k], g[k], a[k], m[k])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+import pytest
 
 N = 260
 ALIGN = 60
@@ -97,12 +98,15 @@ def feed(n: int) -> None:
     rclpy.shutdown()
 
 
-def test_cekf_node_matches_batch(procs, probe) -> None:
+@pytest.mark.parametrize("est_type", ["eskf", "cekf", "triad_only", "gyro_only"])
+def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
+    """Every estimator.type: the node publishes what heli_estimator.batch.estimate computes."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import QuaternionStamped
     from sensor_msgs.msg import Imu
 
     from harness import wait_for
+    from heli_estimator.base import orientation_covariance
     from heli_estimator.batch import estimate
     from heli_msgs_py import convert, diagnostics
 
@@ -110,12 +114,13 @@ def test_cekf_node_matches_batch(procs, probe) -> None:
     imu = probe.collect(Imu, "imu/data")
     diag = probe.collect(DiagnosticArray, "/diagnostics")
     procs.node("heli_estimator", "cekf_node", "-p", "use_sim_time:=true", "-p", f"alignment_samples:={ALIGN}", "-p", "mag_wait:=0.05",
-               "-p", "diagnostics_period:=0.5")
+               "-p", "diagnostics_period:=0.5", "-p", f"estimator.type:={est_type}")
     wait_for(lambda: probe.node.count_subscribers("/heli/imu/data_raw") > 0, 20, "cekf_node subscription")
     # a bad parameter is rejected with a reason, a good one accepted live
-    res = probe.set_parameters("/heli/cekf", {"accel_gate": -1.0})
-    assert not res[0].successful and "accel_gate" in res[0].reason
-    assert probe.set_parameters("/heli/cekf", {"mag_norm_gate": 0.05})[0].successful
+    res = probe.set_parameters("/heli/cekf", {"cekf.accel_gate": -1.0})
+    assert not res[0].successful and "cekf.accel_gate" in res[0].reason
+    assert probe.set_parameters("/heli/cekf", {f"{est_type}.p0" if est_type != "eskf" else "eskf.mag_norm_gate":
+                                               [1e-6, 0.0] if est_type != "eskf" else 0.05})[0].successful
 
     def cekf_reaches_probe() -> bool:
         # cekf's writers match the probe's readers (created before cekf started, announced
@@ -132,9 +137,10 @@ def test_cekf_node_matches_batch(procs, probe) -> None:
     for k in range(N):
         if missing(k) or k % 13 == 7:
             m_in[k] = np.nan
-    q_ref, _ = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN})
+    q_ref, p_ref = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type})
     with probe.lock:
         got = {convert.quaternion_stamped_to_numpy(m)[0]: convert.quaternion_stamped_to_numpy(m)[1] for m in att}
+        cov = {round(m.header.stamp.sec * 1e9) + m.header.stamp.nanosec: np.array(m.orientation_covariance) for m in imu}
         n_imu = len(imu)
     stamps = [round(x * 1e9) for x in t]
     assert len(got) == N and set(got) == set(stamps)  # one attitude per imu sample, also while aligning
@@ -144,6 +150,9 @@ def test_cekf_node_matches_batch(procs, probe) -> None:
     assert np.all(err > 1 - 1e-12), f"max deviation {np.max(1 - err)}"
     assert abs(q_node[-1][1]) > 0.01  # the attitude moved (roll), so matching is not trivial
     assert n_imu == N
+    c_ref = np.array([orientation_covariance(q_ref[k], p_ref[k]).reshape(9) for k in range(N)])
+    c_node = np.array([cov[s] for s in stamps])
+    assert np.allclose(c_node, c_ref, rtol=1e-9, atol=1e-18), np.max(np.abs(c_node - c_ref))
 
     def counts():
         with probe.lock:
@@ -156,7 +165,9 @@ def test_cekf_node_matches_batch(procs, probe) -> None:
 
     v = wait_for(counts, 10, "diagnostics after all samples")
     assert int(v["mag_missing"]) + int(v["mag_invalid"]) == sum(1 for k in range(N) if missing(k) or k % 13 == 7)
-    assert v["aligning"] == "False" and int(v["gravity_only"]) > 0
+    assert v["aligning"] == "False" and v["estimator.type"] == est_type
+    if est_type != "gyro_only":  # the others correct: gravity-only where the mag was missing
+        assert int(v["gravity_only"]) > 0
 
 
 def test_every_numeric_parameter_has_a_finite_range() -> None:
@@ -171,11 +182,15 @@ def test_every_numeric_parameter_has_a_finite_range() -> None:
 
     specs = _specs()
     assert missing_ranges(specs) == []
+    from heli_estimator.registry import flatten, load_profile
+
     profiles = []
     for name in ("cekf.yaml", "thesis.yaml"):  # every shipped profile loads
         cfg = Path(__file__).resolve().parents[1] / "src" / "heli_estimator" / "config" / name
+        load_profile(str(cfg))
         (section,) = yaml.safe_load(cfg.read_text()).values()
-        profiles.append(section["ros__parameters"])
+        profiles.append(flatten(section["ros__parameters"]))
+        assert set(profiles[-1]) <= {p.name for p in specs}, name
     for p in specs:
         r = range_of(p)
         if r is None:

@@ -111,6 +111,10 @@ def test_backward_time_jump_resets_cekf_and_it_resumes_within_one_second(procs, 
         ("frame_id:=''", "frame_id: must not be empty"),
         ("stamp_window:=.inf", "stamp_window"),
         ("alignment_samples:=-1", "alignment_samples"),
+        ("estimator.type:=kalman", "estimator.type"),
+        ("cekf.q0:=[-1.0, 0.0]", "cekf.q0"),
+        ("mode:=cekf", "'mode' was renamed (issue 13: one config block per estimator): use 'estimator.type'"),
+        ("gyro_std:=0.01", "use 'eskf.gyro_std'"),
     ],
 )
 def test_killer_parameters_are_rejected_at_startup(procs, param, reason):

@@ -8,16 +8,18 @@
 # thesis had none. Errata 1-6 are still applied (the update is not discarded, etc.).
 /**:
   ros__parameters:
-    mode: cekf
+    estimator:
+      type: cekf
     triad_variant: symmetric
     reference_frame: rig
     alignment_samples: 1000
-    p0: [5.0e-2, 5.0e-3]
-    q0: [5.0e-1, 5.0e-3]
-    r0: [50.0, 1.0]
-    eta_u: [1.0, 0.1]           # (rad/s)^2
-    eta_accel: [1.1e-3, 1.1e-4] # (m/s^2)^2  (1 count^2, 0.1 count^2)
-    eta_mag: [5.9e-15, 5.9e-16] # T^2
-    gates: false
-    accel_noise_tau: 0.0
-    gyro_bias_online: false
+    cekf:
+      p0: [5.0e-2, 5.0e-3]
+      q0: [5.0e-1, 5.0e-3]
+      r0: [50.0, 1.0]
+      eta_u: [1.0, 0.1]           # (rad/s)^2
+      eta_accel: [1.1e-3, 1.1e-4] # (m/s^2)^2  (1 count^2, 0.1 count^2)
+      eta_mag: [5.9e-15, 5.9e-16] # T^2
+      gates: false
+      accel_noise_tau: 0.0
+      gyro_bias_online: false

@@ -1,4 +1,4 @@
-"""Batch API on the same core as cekf_node: ``estimate(t, gyro, accel, mag, mode=...)``."""
+"""Batch API on the same core as cekf_node: ``estimate(t, gyro, accel, mag, config=...)``."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig
+from heli_estimator.interface import Estimator
+from heli_estimator.registry import TYPE_PARAM, EstimatorSettings, make_estimator
 
 
 def estimate(
@@ -17,20 +18,33 @@ def estimate(
     accel: np.ndarray,
     mag: np.ndarray | None,
     mode: str | None = None,
-    config: EstimatorConfig | Mapping[str, Any] | None = None,
+    config: EstimatorSettings | Mapping[str, Any] | None = None,
     return_estimator: bool = False,
-) -> tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, AttitudeEstimator]:
-    """Run the estimator over N samples.
+    estimator: Estimator | None = None,
+) -> tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, Estimator]:
+    """Run an estimator over N samples.
 
-    ``t`` (N,) s; ``gyro`` (N, 3) rad/s; ``accel`` (N, 3) m/s^2 specific force; ``mag``
-    (N, 3) T or None; a row of NaN in ``mag`` means "missing" (gravity-only correction).
-    ``mode`` overrides ``config.mode``. Returns quaternions (N, 4) wxyz and covariances
-    (N, 4, 4) -- the same numbers cekf_node publishes for the same samples.
+    ``t`` (N,) s; ``gyro`` (N, 3) rad/s; ``accel`` (N, 3) m/s^2 specific force; ``mag`` (N, 3) T
+    or None; a row of NaN in ``mag`` means "missing" (gravity-only correction). ``config``: an
+    EstimatorSettings or a mapping of parameter names (``estimator.type``, the common fields,
+    ``<type>.<field>``; the flat names before issue 13 are translated, registry.translate_legacy).
+    ``mode`` overrides ``estimator.type``; ``estimator``: run this object instead (any
+    implementation of heli_estimator.interface.Estimator; it is reset first). Returns quaternions
+    (N, 4) wxyz (body FLU -> reference) and covariances (N, 4, 4): the numbers cekf_node publishes.
     """
-    cfg = config if isinstance(config, EstimatorConfig) else EstimatorConfig.from_dict(dict(config or {}))
-    if mode is not None:
-        cfg = replace(cfg, mode=mode)
-    est = AttitudeEstimator(cfg)
+    if estimator is None:
+        if isinstance(config, EstimatorSettings):
+            s = config if mode is None else replace(config, type=mode)
+        else:
+            d = dict(config or {})
+            if mode is not None:
+                d.pop("mode", None)
+                d[TYPE_PARAM] = mode
+            s = EstimatorSettings.from_params(d, legacy=True)
+        est = make_estimator(s)
+    else:
+        est = estimator
+        est.reset()
     t = np.asarray(t, dtype=float)
     g = np.asarray(gyro, dtype=float).tolist()
     a = np.asarray(accel, dtype=float).tolist()
@@ -40,9 +54,9 @@ def estimate(
     q_out = np.empty((n, 4))
     p_out = np.empty((n, 4, 4))
     tl = t.tolist()
+    step = est.step
     for k in range(n):
-        q_out[k] = est.step(tl[k], g[k], a[k], None if mrows is None else mrows[k])
-        p_out[k] = est.P
+        q_out[k], p_out[k], _ = step(tl[k], g[k], a[k], None if mrows is None else mrows[k])
     if return_estimator:
         return q_out, p_out, est
     return q_out, p_out

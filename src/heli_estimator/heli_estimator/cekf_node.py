@@ -1,4 +1,4 @@
-"""cekf_node: the thin ROS shell around heli_estimator.estimator.AttitudeEstimator.
+"""cekf_node: the thin ROS shell around any heli_estimator Estimator (``estimator.type``, heli_estimator.registry).
 
 Subscribes imu/data_raw + imu/mag (paired by header stamp), publishes attitude,
 imu/data, attitude_rpy, imu/rpy/raw (TRIAD debug) and /diagnostics. One output per
@@ -28,8 +28,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
 
-from heli_estimator.estimator import FRAMES, MAG_UPDATES, MODES, AttitudeEstimator, EstimatorConfig, orientation_covariance
-from heli_estimator.triad import VARIANTS
+from heli_estimator.base import CommonConfig, orientation_covariance
+from heli_estimator.registry import LEGACY, REGISTRY, TYPE_PARAM, TYPES, EstimatorSettings, legacy_error, make_estimator
 from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, stamps, topics
 from heli_msgs_py import quaternion as quat
 from heli_msgs_py.timeutil import NS_PER_S
@@ -40,65 +40,35 @@ MAG_WAIT_MAX = 0.5  # s (wall): a mag later than this is useless at 50 Hz
 DIAGNOSTICS_PERIOD_RANGE = (0.05, 60.0)  # s, steady clock
 RESTARTS = ("time_jump", stamps.REGRESSION)
 
-_CHECKS: dict[str, params.Check] = {
-    "mode": params.one_of(*MODES),
-    "triad_variant": params.one_of(*VARIANTS),
-    "reference_frame": params.one_of(*FRAMES),
-    "mag_update": params.one_of(*MAG_UPDATES),
-}
-# Finite physical ranges of the EstimatorConfig fields (DESIGN.md: no accepted value may kill the
-# node or make its output non-finite); [a, b] matrix pairs (eye*a + ones*b) per element, the
-# positive-definiteness is EstimatorConfig.check's. A new numeric field needs its range here
-# (tests/test_heli_estimator_node.py asserts none is missing).
-_RANGES: dict[str, tuple[float, float]] = {
-    "alignment_samples": (0, 100_000),  # samples: up to 2000 s at 50 Hz
-    "magnetic_declination": (-math.pi, math.pi),  # rad
-    "mag_bias": (-1e-3, 1e-3),  # T per axis (the HMC5843 reads +-4 G = 4e-4 T)
-    "p0": (-1e3, 1e3),  # quaternion units^2 (config/thesis.yaml, annex III: R0 = eye*50 + ones)
-    "p_align": (1e-9, 10.0),
-    "q0": (-1e3, 1e3),
-    "r0": (-1e3, 1e3),
-    "eta_u": (-100.0, 100.0),  # (rad/s)^2
-    "eta_accel": (-100.0, 100.0),  # (m/s^2)^2
-    "eta_mag": (-1e-8, 1e-8),  # T^2 (100 uT std)
-    "accel_gate": (1e-3, 10.0),  # | |a|/g - 1 |
-    "accel_soft": (0.0, 10.0),
-    "mag_norm_gate": (0.0, 10.0),
-    "mag_dip_gate": (0.0, math.pi),  # rad
-    "accel_noise_tau": (0.0, 1000.0),  # s
-    "heading_std": (1e-6, 10.0),  # rad
-    "gyro_bias_gain": (0.0, 0.5),  # per sample
-    "gyro_bias_max": (1e-6, 10.0),  # rad/s
-    "dt_nominal": (1e-4, 1.0),  # s
-    "dt_max": (1e-4, 10.0),  # s
-    # eskf mode
-    "imu_position": (-0.5, 0.5),  # m per axis from the pivot (the rig's stage is 15 cm across)
-    "lever_arm_std": (0.0, 0.5),  # m
-    "gyro_delay": (0.0, 0.1),  # s (5 samples)
-    "gyro_delay_std": (0.0, 0.05),  # s
-    "accel_delay": (0.0, 0.1),  # s
-    "gyro_std": (1e-6, 1.0),  # rad/s per sample
-    "gyro_scale_std": (0.0, 0.5),
-    "gyro_scale_state_std": (0.0, 0.5),
-    "gyro_bias_walk": (0.0, 0.1),  # rad/s/sqrt(s)
-    "gyro_bias_std0": (0.0, 1.0),  # rad/s
-    "attitude_std0": (0.0, 1.0),  # rad
-    "accel_std": (1e-6, 100.0),  # m/s^2 per axis
-    "accel_adapt_tau": (0.0, 1000.0),  # s
-    "accel_chi2": (0.0, 1e6),
-    "mag_std": (1e-12, 1e-4),  # T per axis
-    "mag_chi2": (0.0, 1e6),
-    "mag_trust_delay": (0.0, 60.0),  # s
-    "mag_reject_timeout": (0.0, 3600.0),  # s
-}
-_DESCR = {
-    "p0": "P after alignment: eye(4)*a + ones(4)*b, quaternion units^2",
-    "q0": "Q0 per prediction: eye(4)*a + ones(4)*b",
-    "r0": "R0: eye(5)*a + ones(5)*b",
-    "eta_u": "gyro covariance eye(3)*a + ones(3)*b, (rad/s)^2",
-    "eta_accel": "accel covariance, (m/s^2)^2",
-    "eta_mag": "mag covariance, T^2",
-}
+def _ranges() -> dict[str, tuple[float, float]]:
+    """Finite physical range of every numeric estimator parameter (from the config blocks' RANGES)."""
+    out = dict(CommonConfig.RANGES)
+    for t, cls in REGISTRY.items():
+        out.update({f"{t}.{k}": r for k, r in type(cls.default_config()).RANGES.items()})
+    return out
+
+
+def _choices() -> dict[str, tuple[str, ...]]:
+    out: dict[str, tuple[str, ...]] = {TYPE_PARAM: TYPES, **CommonConfig.CHOICES}
+    for t, cls in REGISTRY.items():
+        out.update({f"{t}.{k}": c for k, c in type(cls.default_config()).CHOICES.items()})
+    return out
+
+
+# DESIGN.md: no accepted value may kill the node or make its output non-finite. A new numeric
+# config field needs its range in its block's RANGES (tests/test_heli_estimator_node.py asserts
+# none is missing); [a, b] matrix pairs (eye*a + ones*b) per element, their positive
+# definiteness is the block's check().
+_RANGES = _ranges()
+_CHECKS = {k: params.one_of(*c) for k, c in _choices().items()}
+
+
+def _descr(name: str) -> str:
+    if name == TYPE_PARAM:
+        return f"estimator implementation, one of {list(TYPES)} (a switch starts a new alignment)"
+    t, _, f = name.rpartition(".")
+    d = type(REGISTRY[t].default_config()).DESCR if t in REGISTRY else {}
+    return (f"{t}: " if t else "") + d.get(f, f.replace("_", " "))
 
 
 def _check_of(name: str, default: Any) -> params.Check | None:
@@ -113,9 +83,9 @@ def _check_of(name: str, default: Any) -> params.Check | None:
 
 def _specs() -> list[params.Param]:
     out = []
-    for k, v in EstimatorConfig().to_dict().items():
+    for k, v in EstimatorSettings().to_params().items():
         default = [float(x) for x in v] if isinstance(v, list) else v
-        out.append(params.Param(k, default, _DESCR.get(k, k.replace("_", " ")), _check_of(k, default)))
+        out.append(params.Param(k, default, _descr(k), _check_of(k, default)))
     out += [
         params.Param("mag_wait", 0.01, "s (wall): longest wait for the imu/mag sample of an imu stamp", params.in_range(0.0, MAG_WAIT_MAX)),
         params.Param("stamp_window", STAMP_WINDOW, "s: imu/mag stamps further than this ahead of or behind the node clock are rejected",
@@ -127,10 +97,16 @@ def _specs() -> list[params.Param]:
     return out
 
 
+_EST_PARAMS = frozenset(EstimatorSettings().to_params())
+
+
+def _settings(values: dict[str, Any]) -> EstimatorSettings:
+    return EstimatorSettings.from_params({k: v for k, v in values.items() if k in _EST_PARAMS})
+
+
 def _cross_check(values: dict[str, Any]) -> str | None:
-    cfg = {k: v for k, v in values.items() if k in EstimatorConfig.__dataclass_fields__}
     try:
-        EstimatorConfig.from_dict(cfg)
+        _settings(values)
     except (TypeError, ValueError) as e:
         return str(e)
     return None
@@ -147,8 +123,12 @@ class CekfNode(Node):
 
     def __init__(self) -> None:
         super().__init__(topics.ESTIMATOR_NODE, namespace=topics.NAMESPACE)
+        old = sorted(k for k in self._parameter_overrides if k in LEGACY)
+        if old:  # a params file of the single flat config before issue 13
+            raise ValueError("; ".join(legacy_error(k) for k in old))
         self.values = params.declare(self, _specs(), self._on_change, _cross_check)
-        self.est = AttitudeEstimator(self._config())
+        self.settings = _settings(self.values)
+        self.est = make_estimator(self.settings)
         self.gate = stamps.StampGate(round(self.values["stamp_window"] * 1e9))
         self.mags: dict[int, np.ndarray] = {}  # stamp ns -> field (T), recent only
         self.pending: tuple[int, np.ndarray, np.ndarray, float] | None = None  # imu waiting for its mag
@@ -179,15 +159,14 @@ class CekfNode(Node):
         self._jump = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=BACKWARD_JUMP, on_clock_change=True), post_callback=self._on_time_jump
         )
-        self.get_logger().info(f"cekf_node: mode {self.est.config.mode}, frame {self.est.config.reference_frame}, aligning on {self.est.config.alignment_samples} samples")  # noqa: E501
+        c = self.settings.common
+        self.get_logger().info(f"cekf_node: {TYPE_PARAM} {self.settings.type}, frame {c.reference_frame}, "
+                               f"aligning on {c.alignment_samples} samples")
 
     def destroy_node(self) -> None:
         """Unregister the jump callback, then the usual."""
         self._jump.unregister()
         super().destroy_node()
-
-    def _config(self) -> EstimatorConfig:
-        return EstimatorConfig.from_dict({k: v for k, v in self.values.items() if k in EstimatorConfig.__dataclass_fields__})
 
     def _on_change(self, changes: dict[str, Any]) -> None:
         """Accepted changes (post-set): every parameter acts live."""
@@ -200,10 +179,16 @@ class CekfNode(Node):
             self.gate.window_ns = round(changes["stamp_window"] * 1e9)
         if "frame_id" in changes:
             self._templates = {k: t for k, t in self._templates.items() if k[0] != "imu"}
-        est_changes = {k: v for k, v in changes.items() if k in EstimatorConfig.__dataclass_fields__}
+        est_changes = sorted(k for k in changes if k in _EST_PARAMS)
         if est_changes:
-            realigned = self.est.reconfigure(est_changes)
-            self.get_logger().info(f"parameters changed {sorted(est_changes)}" + (": re-aligning" if realigned else ""))
+            new = _settings(self.values)
+            if new.type != self.settings.type:  # another implementation: a new alignment
+                self.est = make_estimator(new)
+                realigned = True
+            else:
+                realigned = self.est.reconfigure(new.common, new.block)
+            self.settings = new
+            self.get_logger().info(f"parameters changed {est_changes}" + (": re-aligning" if realigned else ""))
 
     # ------------------------------------------------------------ inputs
     def _decode(self, what: str, decode: Any, data: bytes) -> Any:
@@ -310,16 +295,16 @@ class CekfNode(Node):
     def _process(self, stamp: int, g: np.ndarray, a: np.ndarray, m: np.ndarray | None) -> None:
         t0 = time.perf_counter_ns()
         try:
-            q = self.est.step(stamp / NS_PER_S, g.tolist(), a.tolist(), None if m is None else m.tolist())
+            q, P, info = self.est.step(stamp / NS_PER_S, g.tolist(), a.tolist(), None if m is None else m.tolist())
         except Exception as e:  # noqa: BLE001 - never die on one sample
             self.node_events.count("estimator_exception", repr(e))
-            q = self.est.q
+            q, P, info = self.est.q, self.est.P, self.est.info
         self.cost_ns.append(time.perf_counter_ns() - t0)
         if len(self.cost_ns) > 2000:
             del self.cost_ns[:1000]
         for k in [k for k in self.mags if k <= stamp]:
             del self.mags[k]
-        cov = orientation_covariance(q, self.est.P).reshape(9).tolist()
+        cov = orientation_covariance(q, P).reshape(9).tolist()
         if not (math.isfinite(sum(q)) and math.isfinite(sum(cov))):  # never published: a new alignment
             self.est.reset()
             self.node_events.count("state_nonfinite", f"estimate {np.asarray(q).tolist()} not finite at stamp {stamp}: not published, "
@@ -327,14 +312,14 @@ class CekfNode(Node):
             self.get_logger().error(f"non-finite estimate at stamp {stamp}: not published, estimator reset")
             return
         # the attitude first (the controller waits for it), then the debug outputs
-        ref = frames.REFERENCE_FRAME if self.est.config.reference_frame == "rig" else frames.WORLD_ENU
+        ref = frames.REFERENCE_FRAME if self.est.common.reference_frame == "rig" else frames.WORLD_ENU
         q_xyzw = cdr.xyzw(q)
         self.pub_att.publish(self._template("attitude", ref, cdr.quaternion_stamped_template).message(stamp, quaternion=q_xyzw))
         t = self._template("imu", self.values["frame_id"], _imu_data_template)
         self.pub_imu.publish(t.message(stamp, orientation=q_xyzw, orientation_covariance=cov, angular_velocity=g.tolist(),
                                        linear_acceleration=a.tolist()))
         self._publish_rpy(self.pub_rpy, "rpy", stamp, ref, q)
-        tq = self.est.info.triad_q
+        tq = info.triad_q
         if tq is not None:
             self._publish_rpy(self.pub_triad, "triad", stamp, ref, tq / np.linalg.norm(tq))
         self.n_out += 1
@@ -384,8 +369,8 @@ class CekfNode(Node):
         el = max(now_wall - self.t_start, 1e-9)
         vals: dict[str, object] = {
             "aligning": not est.aligned,
-            "mode": est.config.mode,
-            "reference_frame": est.config.reference_frame,
+            TYPE_PARAM: est.type_name,
+            "reference_frame": est.common.reference_frame,
             "received": self.received,
             "samples": est.samples,
             "published": self.n_out,

@@ -9,8 +9,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from heli_estimator import cekf
+from heli_estimator.base import orientation_covariance
 from heli_estimator.batch import estimate
-from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig, orientation_covariance
+from heli_estimator.registry import EstimatorSettings, make_estimator
 from heli_estimator.triad import Triad, TriadError, l3
 from heli_msgs_py import quaternion as quat
 
@@ -146,8 +147,7 @@ def test_million_updates_p_spd_unit_q() -> None:
     n = 1_000_000
     rng = np.random.default_rng(3)
     g_ref, m_ref = np.array([0, 0, 9.80665]), np.array([0, 2.1e-5, -0.8e-5])
-    cfg = EstimatorConfig(alignment_samples=1, mode="cekf")
-    est = AttitudeEstimator(cfg)
+    est = make_estimator({"alignment_samples": 1, "estimator.type": "cekf"})
     est.step(0.0, [0, 0, 0], g_ref.tolist(), m_ref.tolist())
     flt = est.filter
     t = np.arange(n) * DT
@@ -185,10 +185,10 @@ def test_million_updates_p_spd_unit_q() -> None:
 
 
 def test_estimator_input_faults_and_gates() -> None:
-    est = AttitudeEstimator(EstimatorConfig(alignment_samples=5, mode="cekf"))
+    est = make_estimator({"alignment_samples": 5, "estimator.type": "cekf"})
     g, m = [0.0, 0.0, 9.8], [0.0, 2e-5, -1e-5]
     for k in range(5):
-        q = est.step(k * DT, [0, 0, 0], g, m)
+        q, _, _ = est.step(k * DT, [0, 0, 0], g, m)
         assert np.allclose(q, [1, 0, 0, 0])  # output during alignment
     assert est.aligned
     est.step(5 * DT, [np.nan, 0, 0], g, m)
@@ -228,16 +228,57 @@ def test_modes_and_enu_frame() -> None:
 def test_config_validation_and_profiles() -> None:
     import os
 
-    from heli_estimator.estimator import load_profile
+    from heli_estimator.registry import LEGACY, load_profile
 
     here = os.path.join(os.path.dirname(__file__), "..", "config")
     d = load_profile(os.path.join(here, "cekf.yaml"))
     t = load_profile(os.path.join(here, "thesis.yaml"))
-    assert d.gates and not t.gates and t.r0 == (50.0, 1.0) and t.q0 == (0.5, 5e-3)
-    for bad in ({"mode": "kalman"}, {"r0": [-1.0, 0.0]}, {"accel_gate": float("nan")}, {"nope": 1}):
+    assert d == EstimatorSettings()  # the shipped default profile = the dataclass defaults
+    assert d.type == "eskf" and t.type == "cekf"
+    assert d.block.gates and not t.block.gates and t.block.r0 == (50.0, 1.0) and t.block.q0 == (0.5, 5e-3)
+    for bad in ({"estimator.type": "kalman"}, {"cekf.r0": [-1.0, 0.0]}, {"cekf.accel_gate": float("nan")}, {"nope": 1},
+                {"eskf.nope": 1}, {"alignment_samples": -1}):
         with pytest.raises(ValueError):
-            EstimatorConfig.from_dict(bad)
-    est = AttitudeEstimator(EstimatorConfig(alignment_samples=1))
+            EstimatorSettings.from_params(bad)
+    # the flat names before issue 13: an error naming the new key, or (legacy=True, the batch API) translated
+    with pytest.raises(ValueError, match=r"'cekf\.accel_gate' or 'triad_only\.accel_gate'"):
+        EstimatorSettings.from_params({"accel_gate": 0.2})
+    with pytest.raises(ValueError, match=r"'estimator\.type'"):
+        EstimatorSettings.from_params({"mode": "cekf"})
+    s = EstimatorSettings.from_params({"mode": "cekf", "gates": False, "cekf.accel_gate": 0.3, "accel_gate": 0.2}, legacy=True)
+    assert s.type == "cekf" and not s.block.gates and not s.blocks["eskf"].gates and not s.blocks["triad_only"].gates
+    assert s.block.accel_gate == 0.3 and s.blocks["triad_only"].accel_gate == 0.2  # the new name wins
+    assert set(LEGACY["gates"]) == {"eskf.gates", "cekf.gates", "triad_only.gates"}
+    est = make_estimator({"alignment_samples": 1, "estimator.type": "cekf"})
     est.step(0, [0, 0, 0], [0, 0, 9.8], [0, 2e-5, -1e-5])
-    assert est.reconfigure({"q0": [1e-8, 0.0]}) is False and est.aligned
-    assert est.reconfigure({"alignment_samples": 3}) is True and not est.aligned
+    s = EstimatorSettings.from_params({"alignment_samples": 1, "estimator.type": "cekf", "cekf.q0": [1e-8, 0.0]})
+    assert est.reconfigure(s.common, s.block) is False and est.aligned and est.filter.q0[0, 0] == 1e-8
+    s = EstimatorSettings.from_params({"alignment_samples": 3, "estimator.type": "cekf"})
+    assert est.reconfigure(s.common, s.block) is True and not est.aligned
+
+
+def test_every_implementation_is_an_estimator_with_its_own_block() -> None:
+    """The registry: each estimator.type satisfies the Estimator protocol, has its block, runs through batch."""
+    from heli_estimator.batch import estimate
+    from heli_estimator.interface import Estimator, StepInfo
+    from heli_estimator.registry import REGISTRY, block_fields
+
+    assert set(REGISTRY) == {"eskf", "cekf", "triad_only", "gyro_only"}
+    assert "gyro_std" in block_fields("eskf") and "gyro_std" not in block_fields("cekf")
+    assert block_fields("gyro_only") == ("p0", "q0", "eta_u")
+    g_enu, m_enu = np.array([0, 0, 9.80665]), 2.3e-5 * np.array([0, math.cos(0.35), math.sin(0.35)])
+    q_true = quat.from_euler_zyx(0.1, -0.2, 0.8)
+    R = quat.to_matrix(q_true)
+    t = np.arange(60) * DT
+    acc, mag = np.tile(R.T @ g_enu, (60, 1)), np.tile(R.T @ m_enu, (60, 1))
+    gyro = np.tile([0.01, 0.0, 0.0], (60, 1))  # constant bias, removed by the alignment
+    for name in REGISTRY:
+        est = make_estimator({"estimator.type": name, "alignment_samples": 10, "reference_frame": "enu"})
+        assert isinstance(est, Estimator) and est.type_name == name
+        q, P, info = est.step(0.0, gyro[0].tolist(), acc[0].tolist(), mag[0].tolist())
+        assert q.shape == (4,) and P.shape == (4, 4) and isinstance(info, StepInfo) and info.correction == "aligning"
+        # batch.estimate takes the object itself (reset first): same numbers as built from the config
+        q1, P1 = estimate(t, gyro, acc, mag, estimator=est)
+        q2, P2 = estimate(t, gyro, acc, mag, config={"estimator.type": name, "alignment_samples": 10, "reference_frame": "enu"})
+        assert np.array_equal(q1, q2) and np.array_equal(P1, P2), name
+        assert quat.angle_between(q1[-1], q_true) < 1e-6, name

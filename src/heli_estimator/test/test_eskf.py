@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from heli_estimator import eskf
 from heli_estimator.batch import estimate
-from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig
+from heli_estimator.registry import EstimatorSettings, make_estimator
 from heli_msgs_py import quaternion as quat
 
 DT = 0.02
@@ -278,10 +278,10 @@ def test_mag_disturbance_gated_and_recovered() -> None:
 
 
 def test_eskf_input_faults_and_counters() -> None:
-    est = AttitudeEstimator(EstimatorConfig(alignment_samples=5))
+    est = make_estimator({"alignment_samples": 5})
     g, m = [0.0, 0.0, 9.8], [0.0, 2e-5, -1e-5]
     for k in range(5):
-        q = est.step(k * DT, [0, 0, 0], g, m)
+        q, _, _ = est.step(k * DT, [0, 0, 0], g, m)
         assert np.allclose(q, [1, 0, 0, 0])  # output during alignment
     assert est.aligned and est.eskf is not None
     est.step(5 * DT, [np.nan, 0, 0], g, m)
@@ -298,8 +298,10 @@ def test_eskf_input_faults_and_counters() -> None:
     assert c["gravity_only"] >= 3 and c["heading_only"] >= 1
     assert np.all(np.isfinite(est.q)) and abs(np.linalg.norm(est.q) - 1) < 1e-12
     assert np.linalg.matrix_rank(est.P) == 3 and np.all(np.linalg.eigvalsh(est.P) > -1e-18)  # 4x4 of a 3-dof attitude
-    assert est.reconfigure({"accel_chi2": 20.0}) is False and est.eskf.accel_chi2 == 20.0
-    assert est.reconfigure({"mode": "cekf"}) is True and est.eskf is None and not est.aligned
+    s = EstimatorSettings.from_params({"alignment_samples": 5, "eskf.accel_chi2": 20.0})
+    assert est.reconfigure(s.common, s.block) is False and est.eskf.accel_chi2 == 20.0
+    s = EstimatorSettings.from_params({"alignment_samples": 5, "eskf.imu_position": [0.0, 0.0, 0.02]})
+    assert est.reconfigure(s.common, s.block) is True and est.eskf is None and not est.aligned  # a prior: new alignment
 
 
 def test_rig_frame_and_modes_on_static_data() -> None:

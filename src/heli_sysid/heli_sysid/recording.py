@@ -5,8 +5,8 @@ held over [t_k, t_k+1]), the gyro (imu/data_raw), the estimator's attitude (atti
 when the source is the simulator, the ground truth (used only for scoring).
 
 :func:`closed_loop` produces a Recording without ROS, as the lockstep graph does: plant core
-(HeliModel) -> simulated SEN-10724 -> calibration raw_to_si -> CEKF (heli_estimator's
-AttitudeEstimator, the core of cekf_node) -> PIDs + driver (control_step, the core of pid_node)
+(HeliModel) -> simulated SEN-10724 -> calibration raw_to_si -> attitude estimator (heli_estimator's
+default Estimator, eskf, the core of cekf_node) -> PIDs + driver (control_step, the core of pid_node)
 + excitation (heli_controller.excitation, as pid_node injects it) -> actuator limits -> plant.
 """
 
@@ -59,7 +59,7 @@ def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, see
     from heli_controller.control import control_step
     from heli_controller.excitation import add_and_saturate
     from heli_controller.pid import Pid
-    from heli_estimator.estimator import AttitudeEstimator, EstimatorConfig
+    from heli_estimator.registry import make_estimator
     from heli_model_sim.model import HeliModel
     from heli_model_sim.model_params import default_sensor_file
     from heli_msgs_py import actuator_limits
@@ -74,7 +74,7 @@ def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, see
     lim = actuator_limits.load()
     board, sn = load_sensor_config(default_sensor_file())
     sensor = SimulatedSen10724(board, sn, seed=seed, noise_enabled=noise)
-    est = AttitudeEstimator(EstimatorConfig(alignment_samples=round(hold_s / ts)))
+    est = make_estimator({"alignment_samples": round(hold_s / ts)})
     m = HeliModel(truth)
     m.reset()
     n = round(duration / ts)
@@ -91,7 +91,7 @@ def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, see
         raw = sensor.sample(ts, m.rates, m.specific_force, m.magnetic_field)
         g, a, mg = board.raw_to_si(raw)
         gyro[k] = g
-        q = est.step(float(t[k]), g.tolist(), a.tolist(), mg.tolist())
+        q, _, _ = est.step(float(t[k]), g.tolist(), a.tolist(), mg.tolist())
         att[k] = q
         if reference is not None:
             ref = np.asarray(reference(float(t[k])), dtype=float)

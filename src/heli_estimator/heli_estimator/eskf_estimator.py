@@ -1,0 +1,264 @@
+"""``estimator.type: eskf`` (default, issue 14): the error-state filter of heli_estimator.eskf as an Estimator.
+
+Gyro-bias, lever-arm and gyro-delay states, adaptive accelerometer noise, chi-square gates,
+heading-only magnetometer with disturbance detection (norm, dip, innovation). The alignment window
+is cut at its static start (bias and references from it), the rest replayed through the filter.
+Config block ``eskf.*`` (:class:`EskfConfig`); README.md "eskf: the filter".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from heli_estimator.base import ConfigBlock, EstimatorBase, Vec3, check_values
+from heli_estimator.eskf import ESKF
+from heli_estimator.triad import Triad
+
+MAG_UPDATES = ("heading", "vector")
+
+
+@dataclass
+class EskfConfig(ConfigBlock):
+    """Parameters ``eskf.<field>`` of cekf_node."""
+
+    gates: bool = True  # chi-square innovation gates and the field norm / dip gates
+    mag_norm_gate: float = 0.05  # | |m|/|m_ref| - 1 | above this: no heading correction
+    mag_dip_gate: float = 0.035  # rad, |dip - dip_ref| above this (+ 3 tilt sigma): no heading correction
+    gyro_bias_online: bool = True  # gyro-bias states (False: the alignment's bias, fixed)
+    gyro_bias_max: float = 0.05  # rad/s, clamp of the bias states
+    imu_position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, IMU offset from the pivot, body FLU (plant: imu_position)
+    lever_arm_compensation: bool = True  # remove w' x r + w x (w x r) from the specific force
+    lever_arm_wdot: bool = True  # include the w' x r term (gyro derivative)
+    lever_arm_std: float = 0.05  # m, prior std of online lever-arm states around imu_position (0: r fixed, 6 states)
+    gyro_delay: float = 0.005  # s, the gyro sample is the rate this long before its stamp (interval mean dt/2; plant 0)
+    gyro_delay_std: float = 0.005  # s, prior std of an online gyro-delay state around gyro_delay (0: fixed)
+    accel_delay: float = 0.0  # s, the accelerometer sample lags its stamp by this much (its output filter)
+    gyro_std: float = 0.0066  # rad/s per sample (ITG-3200)
+    gyro_scale_std: float = 0.01  # relative gyro scale uncertainty (rate-proportional angle noise)
+    gyro_scale_state_std: float = 0.0  # prior std of per-axis gyro scale-error states (0: no states; worse on the tuning seeds)
+    gyro_bias_walk: float = 1e-4  # rad/s/sqrt(s), bias random walk of the bias states
+    gyro_bias_std0: float = 0.01  # rad/s, prior bias std when the alignment window cannot give the bias
+    attitude_std0: float = 0.002  # rad, floor of the initial attitude std (plus the window's noise)
+    accel_std: float = 0.04  # m/s^2 per axis, floor of the accelerometer noise
+    accel_adapt_tau: float = 1.0  # s, EMA of the innovation^2 for the adaptive accel noise (0: fixed noise)
+    accel_chi2: float = 16.3  # chi-square gate of the accel innovation (3 dof; 0: off)
+    mag_std: float = 3e-7  # T per axis
+    mag_update: str = "heading"  # heading (rotation about the vertical only) | vector (ablation)
+    mag_chi2: float = 10.8  # chi-square gate of the heading innovation (1 dof; 0: off)
+    mag_trust_delay: float = 0.5  # s of an undisturbed field (norm, dip) before the heading is corrected again
+    mag_reject_timeout: float = 10.0  # s of innovation-only rejections with an undisturbed field: accept again
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "mag_norm_gate": (0.0, 10.0),
+        "mag_dip_gate": (0.0, math.pi),  # rad
+        "gyro_bias_max": (1e-6, 10.0),  # rad/s
+        "imu_position": (-0.5, 0.5),  # m per axis from the pivot (the rig's stage is 15 cm across)
+        "lever_arm_std": (0.0, 0.5),  # m
+        "gyro_delay": (0.0, 0.1),  # s (5 samples)
+        "gyro_delay_std": (0.0, 0.05),  # s
+        "accel_delay": (0.0, 0.1),  # s
+        "gyro_std": (1e-6, 1.0),  # rad/s per sample
+        "gyro_scale_std": (0.0, 0.5),
+        "gyro_scale_state_std": (0.0, 0.5),
+        "gyro_bias_walk": (0.0, 0.1),  # rad/s/sqrt(s)
+        "gyro_bias_std0": (0.0, 1.0),  # rad/s
+        "attitude_std0": (0.0, 1.0),  # rad
+        "accel_std": (1e-6, 100.0),  # m/s^2 per axis
+        "accel_adapt_tau": (0.0, 1000.0),  # s
+        "accel_chi2": (0.0, 1e6),
+        "mag_std": (1e-12, 1e-4),  # T per axis
+        "mag_chi2": (0.0, 1e6),
+        "mag_trust_delay": (0.0, 60.0),  # s
+        "mag_reject_timeout": (0.0, 3600.0),  # s
+    }
+    CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {"mag_update": MAG_UPDATES}
+    LIVE: ClassVar[frozenset[str]] = frozenset(
+        {"gates", "mag_norm_gate", "mag_dip_gate", "gyro_bias_online", "gyro_bias_max", "gyro_std", "gyro_scale_std",
+         "gyro_bias_walk", "accel_std", "accel_adapt_tau", "accel_chi2", "mag_std", "mag_update", "mag_chi2",
+         "mag_trust_delay", "mag_reject_timeout", "accel_delay", "lever_arm_compensation", "lever_arm_wdot"}
+    )
+
+    def _check(self) -> str | None:
+        if len(self.imu_position) != 3 or not all(math.isfinite(x) for x in self.imu_position):
+            return "imu_position must be 3 finite values (m)"
+        return check_values(
+            self, positive=("gyro_bias_max", "gyro_std", "accel_std", "mag_std"),
+            nonneg=("mag_norm_gate", "mag_dip_gate", "lever_arm_std", "gyro_delay", "gyro_delay_std", "accel_delay",
+                    "gyro_scale_std", "gyro_scale_state_std", "gyro_bias_walk", "gyro_bias_std0", "attitude_std0",
+                    "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_trust_delay", "mag_reject_timeout"))
+
+
+class EskfEstimator(EstimatorBase):
+    """heli_estimator.eskf.ESKF behind the Estimator role (the filter object: ``self.eskf``)."""
+
+    type_name: ClassVar[str] = "eskf"
+    config: EskfConfig
+
+    @classmethod
+    def default_config(cls) -> EskfConfig:
+        return EskfConfig()
+
+    def _reset_filter(self) -> None:
+        self.eskf: ESKF | None = None
+        self._buf: list[tuple[float, Vec3, Vec3, Vec3 | None]] = []
+        self._mag_ok_time = 0.0  # s the field has looked undisturbed (norm, dip)
+        self._mag_rej_time = 0.0  # s of consecutive innovation rejections
+
+    def _load(self) -> None:
+        f = self.eskf
+        if f is None:
+            return
+        c = self.config
+        f._q_dt = -1.0  # noise changed: rebuild the cached part of Q
+        f.gyro_var = c.gyro_std**2
+        f.gyro_scale_var = c.gyro_scale_std**2
+        f.bias_walk_var = c.gyro_bias_walk**2 if c.gyro_bias_online else 0.0
+        f.accel_var = c.accel_std**2
+        f.accel_tau = c.accel_adapt_tau
+        if c.accel_adapt_tau <= 0.0:
+            f.accel_R = [f.accel_var] * 3
+        f.accel_chi2 = c.accel_chi2 if c.gates else 0.0
+        f.mag_var = c.mag_std**2
+        f.accel_delay = c.accel_delay
+        f.bias_max = c.gyro_bias_max
+        f.use_lever = c.lever_arm_compensation
+        f.use_wdot = c.lever_arm_wdot
+        f.mag_vector = c.mag_update == "vector"
+        f.field_gates = (c.mag_norm_gate, c.mag_dip_gate) if c.gates else None
+
+    def _align_sample(self, g: Vec3, a: Vec3, m: Vec3 | None, dt: float) -> None:
+        self._n += 1
+        self._buf.append((dt, g, a, m))
+        if self.common.reference_frame == "enu":  # running means for the output while aligning
+            self._sum[1] += a
+            if m is not None:
+                self._nm += 1
+                self._sum[2] += m
+        elif m is not None:
+            self._nm += 1
+
+    def _static_prefix(self) -> int:
+        """Length of the window's static start: until the 10-sample mean of the gyro leaves the mean of
+        the first 10 samples by 5 standard errors (their own spread: vibration is not motion), minus 10."""
+        G = np.array([b[1] for b in self._buf])
+        n = len(G)
+        if n < 20:
+            return n
+        sd = np.maximum(G[:10].std(axis=0), self.config.gyro_std)
+        mu = G[:10].mean(axis=0)
+        c = np.cumsum(G, axis=0)
+        m10 = (c[10:] - c[:-10]) / 10.0  # mean of samples k-9..k, k = 10..n-1
+        out = np.any(np.abs(m10 - mu) > 5.0 * sd / math.sqrt(10.0), axis=1)
+        if not np.any(out):
+            return n
+        return max(int(np.argmax(out)), 0)
+
+    def _finish_alignment(self) -> None:
+        """ESKF from the alignment window (static start: bias and references), then the rest of the window replayed."""
+        c = self.config
+        buf = self._buf
+        ns = self._static_prefix()
+        static = ns >= 10
+        if not static:
+            self._count("alignment_not_static", f"gyro moved after {ns} samples of the window: bias prior instead of its mean")
+        use = buf[: max(ns, 1)]
+        G = np.array([s[1] for s in use])
+        A = np.array([s[2] for s in use])
+        Ms = [s[3] for s in use if s[3] is not None]
+        g = A.mean(axis=0)
+        m = np.mean(Ms, axis=0) if Ms else None
+        g_ref, m_ref, m = self._references(g, m)
+        black = Triad(g_ref, m_ref, "black")  # gravity exact, the field only for the heading
+        q0 = (1.0, 0.0, 0.0, 0.0) if self.common.reference_frame == "rig" else tuple(black.update(g, m))
+        n = len(use)
+        if static:  # the static start's mean rate is the bias, to its standard error (+ the walk over it)
+            b0 = G.mean(axis=0).tolist()
+            var_b = c.gyro_std**2 / n + c.gyro_bias_walk**2 * n * self.common.dt_nominal
+        else:
+            b0 = [0.0, 0.0, 0.0]
+            var_b = c.gyro_bias_std0**2
+        var_att = c.attitude_std0**2 + max(float(np.sum(A.var(axis=0))), 3.0 * c.accel_std**2) / (n * self.g_norm**2)
+        lever = c.lever_arm_std > 0.0 and c.lever_arm_compensation
+        delay = c.gyro_delay_std > 0.0
+        scale = c.gyro_scale_state_std > 0.0
+        nst = 6 + (3 if lever else 0) + (3 if scale else 0) + (1 if delay else 0)
+        P0 = np.zeros((nst, nst))
+        P0[0:3, 0:3] = np.eye(3) * var_att
+        P0[3:6, 3:6] = np.eye(3) * (var_b if c.gyro_bias_online else 0.0)
+        if lever:
+            P0[6:9, 6:9] = np.eye(3) * c.lever_arm_std**2
+        if scale:
+            i = 9 if lever else 6
+            P0[i:i + 3, i:i + 3] = np.eye(3) * c.gyro_scale_state_std**2
+        if delay:
+            P0[-1, -1] = c.gyro_delay_std**2
+        f = ESKF(q0, b0, P0, g_ref, m_ref, self.g_norm, c.imu_position, c.gyro_delay, lever, delay, scale)
+        f.m_norm, f.dip_ref = self.m_norm, self.dip_ref
+        self.eskf = f
+        self._load()
+        self.bias = f.b  # the same list: the node's diagnostics see the filter's bias
+        self._mag_ok_time = c.mag_trust_delay  # the alignment field is the reference: trusted
+        self._mag_rej_time = 0.0
+        self.q = np.array(f.q)
+        self._P = None
+        self.aligned = True
+        for dt, gs, a_s, m_s in buf[max(ns, 1):]:  # the moving rest of the window, through the filter
+            self._update(gs, a_s, m_s, dt)
+        self._buf = []
+
+    def _update(self, g: Vec3, a: Vec3 | None, m: Vec3 | None, dt: float) -> None:
+        c = self.config
+        f = self.eskf
+        assert f is not None
+        f.predict(g, dt)
+        if m is not None and not self.mag_ref_ok:
+            m = None
+        gate = c.mag_chi2 if c.gates and self._mag_rej_time < c.mag_reject_timeout else 0.0
+        try:
+            res_a, res_m = f.correct(a, m, dt, gate, self._mag_ok_time >= c.mag_trust_delay)
+        except np.linalg.LinAlgError as e:
+            self._count("correction_failed", str(e))
+            res_a = res_m = ""
+        cnt = self.counters
+        info = self.info
+        if res_a == "ok":  # same names as the cekf's corrections
+            if res_m == "ok":
+                info.correction = "full"
+                cnt["full"] += 1
+            else:
+                info.correction = "gravity_only"
+                cnt["gravity_only"] += 1
+        elif res_m == "ok":
+            info.correction = "heading_only"
+            cnt["heading_only"] += 1
+        if res_a == "rejected":
+            self._count("accel_rejected", f"innovation chi2 {f.chi2_accel:.1f} > {c.accel_chi2}")
+        if res_m:
+            if res_m == "gated":
+                self._mag_ok_time = 0.0
+                en, ed = f.field_err
+                self._count("mag_gated", f"|m| {100 * en:.1f} % from the reference, dip off by {math.degrees(ed):.2f} deg")
+            else:
+                self._mag_ok_time += dt
+                if res_m == "ok":
+                    if gate == 0.0 and c.gates:
+                        self._count("mag_reject_timeout",
+                                    f"field undisturbed, innovation rejected for {self._mag_rej_time:.1f} s: accepted")
+                    self._mag_rej_time = 0.0
+                elif res_m == "rejected":
+                    self._mag_rej_time += dt
+                    self._count("mag_rejected", f"heading innovation chi2 {f.chi2_mag:.1f} > {gate}")
+                else:
+                    cnt["mag_settling"] += 1
+        if a is not None and m is not None:
+            info._lazy = (self.triad, a, m)  # type: ignore[assignment]
+        self.q = np.array(f.q)
+        self._P = None  # computed when read (the output covariance, not needed by the filter)
+
+    def _covariance(self) -> np.ndarray:
+        assert self.eskf is not None
+        return self.eskf.quaternion_covariance()

@@ -1,0 +1,149 @@
+"""Estimator registry and settings: ``estimator.type`` picks the implementation, each has its own block.
+
+Parameter names (cekf_node's ROS parameters, the batch API's ``config`` keys, config/*.yaml):
+``estimator.type`` (a REGISTRY key), the role-independent ``CommonConfig`` fields at the top level
+(``alignment_samples``, ``reference_frame``, ...), and ``<type>.<field>`` for each implementation's
+block (``eskf.gyro_std``, ``cekf.q0``, ``triad_only.accel_gate``, ``gyro_only.eta_u``). Every block is
+declared, so a live switch of ``estimator.type`` (a new alignment) finds its settings.
+
+The flat names of the single config before issue 13 (``mode``, ``accel_gate``, ``gyro_std``, ...)
+are translated by :func:`translate_legacy` (a flat field goes to every block that has it) where
+``legacy=True`` (the batch API); cekf_node and :func:`load_profile` reject them naming the new key.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from heli_estimator.base import CommonConfig, ConfigBlock, EstimatorBase
+from heli_estimator.cekf_estimator import CekfEstimator
+from heli_estimator.eskf_estimator import EskfEstimator
+from heli_estimator.gyro_estimator import GyroOnlyEstimator
+from heli_estimator.interface import Estimator
+from heli_estimator.triad_estimator import TriadOnlyEstimator
+
+TYPE_PARAM = "estimator.type"
+DEFAULT_TYPE = "eskf"
+# estimator.type -> implementation (a class whose default_config() gives its block)
+REGISTRY: dict[str, type[EstimatorBase]] = {
+    "eskf": EskfEstimator,
+    "cekf": CekfEstimator,
+    "triad_only": TriadOnlyEstimator,
+    "gyro_only": GyroOnlyEstimator,
+}
+TYPES = tuple(REGISTRY)
+COMMON_FIELDS = tuple(f.name for f in fields(CommonConfig))
+NODE_ONLY_PARAMS = frozenset({"mag_wait", "diagnostics_period", "frame_id", "stamp_window"})
+
+
+def block_fields(type_name: str) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(REGISTRY[type_name].default_config()))
+
+
+def legacy_names() -> dict[str, list[str]]:
+    """Flat name before issue 13 -> the new parameter names it maps to."""
+    out: dict[str, list[str]] = {"mode": [TYPE_PARAM]}
+    for t in TYPES:
+        for f in block_fields(t):
+            out.setdefault(f, []).append(f"{t}.{f}")
+    return out
+
+
+LEGACY = legacy_names()
+
+
+def legacy_error(name: str) -> str:
+    new = LEGACY[name]
+    return (f"parameter {name!r} was renamed (issue 13: one config block per estimator): use "
+            + " or ".join(repr(n) for n in new))
+
+
+@dataclass
+class EstimatorSettings:
+    """``estimator.type``, the common config and every implementation's block."""
+
+    type: str = DEFAULT_TYPE
+    common: CommonConfig = field(default_factory=CommonConfig)
+    blocks: dict[str, ConfigBlock] = field(default_factory=lambda: {t: c.default_config() for t, c in REGISTRY.items()})
+
+    @property
+    def block(self) -> Any:
+        """The config block of the selected implementation."""
+        return self.blocks[self.type]
+
+    def to_params(self) -> dict[str, Any]:
+        """Flat parameter name -> value (lists for tuples)."""
+        out: dict[str, Any] = {TYPE_PARAM: self.type, **self.common.to_dict()}
+        for t, b in self.blocks.items():
+            out.update({f"{t}.{k}": v for k, v in b.to_dict().items()})
+        return out
+
+    @classmethod
+    def from_params(cls, values: Mapping[str, Any], legacy: bool = False) -> EstimatorSettings:
+        """From flat parameter names (defaults for the rest); ValueError with the reason if unusable."""
+        d = dict(translate_legacy(values) if legacy else values)
+        for k in d:
+            if k in LEGACY and k not in COMMON_FIELDS:
+                raise ValueError(legacy_error(k))
+        t = d.pop(TYPE_PARAM, DEFAULT_TYPE)
+        if t not in REGISTRY:
+            raise ValueError(f"{TYPE_PARAM} must be one of {TYPES}, got {t!r}")
+        common = {k: d.pop(k) for k in list(d) if k in COMMON_FIELDS}
+        per: dict[str, dict[str, Any]] = {n: {} for n in TYPES}
+        for k in list(d):
+            prefix, _, name = k.partition(".")
+            if prefix in per and name:
+                per[prefix][name] = d.pop(k)
+        if d:
+            raise ValueError(f"unknown estimator parameter(s) {sorted(d)}")
+        blocks: dict[str, ConfigBlock] = {}
+        for n, kw in per.items():
+            try:
+                blocks[n] = type(REGISTRY[n].default_config()).from_dict(kw)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{n}: {e}") from None
+        return cls(t, CommonConfig.from_dict(common), blocks)
+
+
+def translate_legacy(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Flat pre-issue-13 names -> new names (a shared flat field to every block that has it); new names win."""
+    out: dict[str, Any] = {}
+    for k, v in values.items():
+        if k in LEGACY and k not in COMMON_FIELDS:
+            for n in LEGACY[k]:
+                out.setdefault(n, v)
+    for k, v in values.items():
+        if not (k in LEGACY and k not in COMMON_FIELDS):
+            out[k] = v
+    return out
+
+
+def make_estimator(settings: EstimatorSettings | Mapping[str, Any] | None = None, legacy: bool = True) -> Estimator:
+    """A new estimator of ``settings.type`` (a mapping is read by EstimatorSettings.from_params)."""
+    s = settings if isinstance(settings, EstimatorSettings) else EstimatorSettings.from_params(settings or {}, legacy=legacy)
+    return REGISTRY[s.type](s.common, s.block)
+
+
+def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested YAML mappings -> dotted names (as rcl reads a params file)."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(flatten(v, name + "."))
+        else:
+            out[name] = v
+    return out
+
+
+def load_profile(path: str) -> EstimatorSettings:
+    """EstimatorSettings from a ``/**: ros__parameters:`` YAML file (node-only keys ignored)."""
+    import yaml
+
+    with open(path, encoding="utf-8") as f:
+        data = yaml.safe_load(f) or {}
+    block = next(iter(data.values())) if data else {}
+    values = flatten(block.get("ros__parameters", {}))
+    return EstimatorSettings.from_params({k: v for k, v in values.items() if k not in NODE_ONLY_PARAMS})
