@@ -138,7 +138,7 @@ def test_parameters_live_and_diagnostics_without_input(procs, probe):
     assert probe.set_parameters(NODE, {"diagnostics_period": 0.1})[0].successful
     wait_for(lambda: len(loop.statuses()) >= n0 + 5, 1.9, "5 statuses within 1.9 s after diagnostics_period 2 -> 0.1")
     for change in [{"mag_wait": 1e308}, {"diagnostics_period": 1e308}, {"frame_id": ""}, {"frame_id": "x" * 100_000},
-                   {"frame_id": "imu link"}, {"eta_mag": [1.0, 0.0]}, {"stamp_window": 0.0}]:
+                   {"frame_id": "imu link"}, {"cekf.eta_mag": [1.0, 0.0]}, {"stamp_window": 0.0}]:
         res = probe.set_parameters(NODE, change)[0]
         assert not res.successful and next(iter(change)) in res.reason, (change, res.reason)
         assert len(res.reason.splitlines()) == 1

@@ -666,7 +666,11 @@ class ESKF:
     def quaternion_covariance(self) -> np.ndarray:
         """4x4 covariance of q (quaternion units^2): J P_thth J^T, J = 1/2 L3(q) (dq = 1/2 q * [0, dtheta])."""
         w, x, y, z = self.q
-        J = np.array(((-x, -y, -z), (w, -z, y), (z, w, -x), (-y, x, w))) * 0.5
-        return J.dot(self.P[0:3, 0:3]).dot(J.T)
+        w *= 0.5
+        x *= 0.5
+        y *= 0.5
+        z *= 0.5
+        J = np.array(((-x, -y, -z), (w, -z, y), (z, w, -x), (-y, x, w)))
+        return J.dot(self.P[0:3, 0:3].dot(J.T))
 
 

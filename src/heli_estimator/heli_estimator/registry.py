@@ -94,7 +94,7 @@ class EstimatorSettings:
         per: dict[str, dict[str, Any]] = {n: {} for n in TYPES}
         for k in list(d):
             prefix, _, name = k.partition(".")
-            if prefix in per and name:
+            if prefix in per and name in block_fields(prefix):
                 per[prefix][name] = d.pop(k)
         if d:
             raise ValueError(f"unknown estimator parameter(s) {sorted(d)}")
@@ -102,8 +102,8 @@ class EstimatorSettings:
         for n, kw in per.items():
             try:
                 blocks[n] = type(REGISTRY[n].default_config()).from_dict(kw)
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"{n}: {e}") from None
+            except (TypeError, ValueError) as e:  # the reason starts with the field name
+                raise ValueError(f"{n}.{e}") from None
         return cls(t, CommonConfig.from_dict(common), blocks)
 
 
