@@ -103,6 +103,7 @@ def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
     """Every estimator.type: the node publishes what heli_estimator.batch.estimate computes."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import QuaternionStamped
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
 
     from harness import wait_for
@@ -110,10 +111,13 @@ def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
     from heli_estimator.batch import estimate
     from heli_msgs_py import convert, diagnostics
 
-    att = probe.collect(QuaternionStamped, "attitude")
-    imu = probe.collect(Imu, "imu/data")
+    # every message of the run: a reader deeper than the run, so a probe that lags on a loaded machine
+    # loses none from its own history (the writers keep PUBLISHER_DEPTH for the resends)
+    deep = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=2 * N)
+    att = probe.collect(QuaternionStamped, "attitude", deep)
+    imu = probe.collect(Imu, "imu/data", deep)
     diag = probe.collect(DiagnosticArray, "/diagnostics")
-    procs.node("heli_estimator", "cekf_node", "-p", "use_sim_time:=true", "-p", f"alignment_samples:={ALIGN}", "-p", "mag_wait:=0.05",
+    procs.node("heli_estimator", "cekf_node", "-p", "use_sim_time:=true", "-p", f"alignment_samples:={ALIGN}", "-p", "mag_wait:=0.2",
                "-p", "diagnostics_period:=0.5", "-p", f"estimator.type:={est_type}")
     wait_for(lambda: probe.node.count_subscribers("/heli/imu/data_raw") > 0, 20, "cekf_node subscription")
     # a bad parameter is rejected with a reason, a good one accepted live
@@ -147,7 +151,9 @@ def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
     q_node = np.array([got[s] for s in stamps])
     assert np.allclose(q_node[:ALIGN - 1], [1, 0, 0, 0])
     err = np.abs(np.sum(q_node * q_ref, axis=1))
-    assert np.all(err > 1 - 1e-12), f"max deviation {np.max(1 - err)}"
+    # (mag_wait 0.2 s wall: a mag sent right after its imu sample but later than that under load would
+    # be a gravity-only correction in the node, counted as mag_late, and a mismatch here)
+    assert np.all(err > 1 - 1e-12), f"max deviation {np.max(1 - err)} from sample {int(np.argmax(err < 1 - 1e-12))}"
     assert abs(q_node[-1][1]) > 0.01  # the attitude moved (roll), so matching is not trivial
     assert n_imu == N
     c_ref = np.array([orientation_covariance(q_ref[k], p_ref[k]).reshape(9) for k in range(N)])
