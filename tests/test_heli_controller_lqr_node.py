@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -20,6 +21,7 @@ from heli_controller.lqr import load_plant
 from heli_model_sim.model import load_model_params
 from heli_msgs_py import topics
 from heli_msgs_py.convert import command_to_numpy, quaternion_stamped, rpy_stamped
+from heli_msgs_py.diagnostics import values_of
 from heli_msgs_py.quaternion import from_euler_zyx
 from heli_msgs_py.timeutil import ns_to_stamp, stamp_to_ns
 
@@ -62,6 +64,12 @@ class Loop:
         return command_to_numpy(wait_for(lambda: self.cmd_for(t), 10.0, f"actuator_cmd stamped {t}"))[1]
 
 
+def values_of_last(diags: list) -> dict[str, str]:
+    """The key/values of the controller's last /diagnostics status."""
+    st = [m.status[0] for m in list(diags) if m.status and "controller" in m.status[0].name]
+    return values_of(st[-1]) if st else {}
+
+
 def offline(values: dict, n: int) -> list[np.ndarray]:
     """The pure controller's first n commands for the same inputs (reference zero, dt = Ts)."""
     c = make_controller(values)
@@ -70,8 +78,10 @@ def offline(values: dict, n: int) -> list[np.ndarray]:
 
 def test_lqr_node_rates_pairing_and_live_gain(procs, probe):
     node = procs.node("heli_controller", "pid_node", "--params-file", str(PARAMS), "-p", "use_sim_time:=true",
+                      "-p", "diagnostics_period:=0.1",
                       "-p", "controller.type:=lqr", "-p", "rates.source:=vector3", "-p", f"driver.collective:={HOVER!r}")
     loop = Loop(probe)
+    diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
     wait_for(lambda: loop.att.get_subscription_count() > 0 and loop.rates.get_subscription_count() > 0
              and probe.node.count_publishers(topics.absolute(topics.ACTUATOR_CMD)) > 0, 20.0, "pid_node (lqr) up")
 
@@ -115,6 +125,17 @@ def test_lqr_node_rates_pairing_and_live_gain(procs, probe):
     got3 = fresh_pair()
     for g, w in zip(got3, want2, strict=True):
         assert g == pytest.approx(w, abs=1e-12)
+
+    # an attitude whose rates never come: answered (with the latest earlier rates) when the next
+    # attitude arrives, counted as rates_missing in /diagnostics; the loop goes on
+    loop.t += TS
+    lone = loop.t
+    loop.clock.publish(Clock(clock=ns_to_stamp(lone)))
+    loop.att.publish(quaternion_stamped(lone, from_euler_zyx(*RPY), "rig_initial"))
+    loop.sample()
+    assert loop.cmd_for(lone) is not None
+    wait_for(lambda: loop.clock.publish(Clock(clock=ns_to_stamp(loop.t))) or int(values_of_last(diags).get("rates_missing", 0)) == 1,
+             10.0, "rates_missing counted")
     assert node.alive()
 
 
