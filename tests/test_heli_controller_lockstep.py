@@ -42,16 +42,26 @@ def lockstep_run(procs, probe, controller: str) -> Run:
     wait_for(lambda: probe.node.count_subscribers(topics.absolute(topics.GROUND_TRUTH)) > 0, 20.0, "pid_node subscribed")
     wait_for(lambda: probe.node.count_publishers(topics.absolute(topics.PID_STATE)) > 0, 20.0, "pid_state publisher")
     procs.node("heli_model_sim", "plant_node", "-p", "pacing:=lockstep", "-p", "noise_enabled:=false")
+    n += 250  # 5 s more: the profile may start some samples after the plant (see below)
     wait_for(lambda: len(states) >= n and len(cmds) >= n, 240.0, f"{n} pid_state and actuator_cmd samples", poll=0.2)
     assert pid.alive()
     with probe.lock:
-        msgs = list(states)[:n]
+        msgs = list(states)
         cmd = {stamp_to_ns(m.header.stamp): list(m.position) for m in list(cmds)}
     names = list(msgs[0].name)
     t_ns = np.array([stamp_to_ns(m.header.stamp) for m in msgs])
     assert np.all(np.diff(t_ns) > 0)
-    t = (t_ns - t_ns[0]) * 1e-9
+    # profile time: the profile starts at the first attitude pid_node answers, which under load may
+    # come after the plant's first samples (lockstep timeouts while discovery finishes) and before
+    # the probe's first pid_state: align on the first reference step (yaw at t = 10 s, FIG_4_13)
     ref = np.array([[m.position[names.index(f"{a}.reference")] for a in AXES] for m in msgs])
+    t_yaw = FIG_4_13.step_times(AXES.index("yaw"))[0]
+    k0 = int(np.flatnonzero(ref[:, 2] != 0.0)[0])
+    t = (t_ns - t_ns[k0]) * 1e-9 + t_yaw
+    keep = (t > -1e-9) & (t < FIG_4_13.duration + 1e-6)
+    assert t[keep][0] < 5.0  # at most the start of the hover hold is missing
+    msgs, t_ns, t, ref = [m for m, k in zip(msgs, keep, strict=True) if k], t_ns[keep], t[keep], ref[keep]
+    n = len(msgs)
     y = np.array([[m.position[names.index(f"{a}.measurement")] for a in AXES] for m in msgs])
     u = np.array([cmd[s] for s in t_ns])  # the command answering each sample, same stamp
     return Run(t, ref, y, u, np.zeros((n, 3), bool), np.zeros((n, 3, 3)), 0.0)

@@ -101,14 +101,14 @@ def simulate(
 
 def step_metrics(run: Run, profile: StepProfile = FIG_4_13, band: float = 0.05) -> list[M.StepMetrics]:
     """The thesis 2.7 criteria (heli_bringup.metrics.axis_steps, as the review) of every
-    reference step of every axis, in time order; the first, zero-size segment of each axis
-    is not a step. ``profile`` is not needed (the steps are the reference changes); kept for
+    reference step of every axis, in time order; the first segment of each axis (from the
+    run's start, no reference change) is not a step. ``profile`` is not needed (the steps are the reference changes); kept for
     callers that pass it."""
     out = []
     for i, axis in enumerate(AXES):
         u = run.u[:, AXIS_CHANNEL[axis]] if run.u is not None else None
         out += [s for s in M.axis_steps(axis, run.t, run.ref[:, i], run.rpy[:, i], u, ss_window=SS_WINDOW, band=band)
-                if math.isfinite(s.overshoot)]
+                if s.index > 0 and math.isfinite(s.overshoot)]
     return sorted(out, key=lambda s: (s.t_start, AXES.index(s.axis)))
 
 
