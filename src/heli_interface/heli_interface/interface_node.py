@@ -241,7 +241,10 @@ class InterfaceNode(Node):
         d = ParameterDescriptor(description="legacy name of backend.type", dynamic_typing=True)
         v = self.declare_parameter("backend", "", d).value
         self.undeclare_parameter("backend")
-        return "" if v is None else str(v)
+        v = "" if v is None else str(v)
+        if v:
+            backend_type(v, v)  # an unknown legacy value: BackendTypeError naming the old parameter
+        return v
 
     def _on_params(self, changed: dict[str, Any]) -> None:
         """Accepted changes act at once (post-set callback, executor thread)."""
