@@ -355,6 +355,9 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
             src.params["model_file"] = str(Path(a.model_file).resolve())
         src.params["end_time"] = str(float(a.duration))  # sim time stops exactly at the scenario's end
         src.params["start_subscribers"] = "2"  # cekf and recorder matched on imu/data_raw before sample 0
+        # and the recorder, cekf and the controller (sim time) on /clock: endpoints match one by one, so
+        # a recorder matched on imu/data_raw may not be on /clock yet (the bag would miss the first ticks)
+        src.params["start_clock_subscribers"] = "3"
         if a.realtime:
             src.params["real_time_factor"] = str(a.rtf)
     else:
