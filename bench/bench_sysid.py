@@ -13,7 +13,10 @@ status and whether an *identified* one passes (within 5 %, or within its interva
 interval < 10 %); the held-out prediction RMS (heli_sysid.predict: recorded commands + the fixed
 output injection, re-initialised every 10 s) of the twin, the prior and the true model.
 
-    python bench/bench_sysid.py [--seeds 0 1 2] [--duration 60] [--out /tmp/bench_sysid]
+    python bench/bench_sysid.py [--seeds 0 1 2] [--duration 60] [--out /tmp/bench_sysid] [--vibration]
+
+``--vibration``: the rotor's vibration on the simulated board, as plant_node has it (1P/2P tones,
+broadband; the CEKF's attitude then carries 0.3-0.7 deg biases): see the README for what it does.
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--max-nfev", type=int, default=20)
     ap.add_argument("--out", default="/tmp/bench_sysid", help="bags and sysid outputs go here")
+    ap.add_argument("--vibration", action="store_true", help="rotor vibration on the simulated board, as plant_node (default off)")
     a = ap.parse_args()
     base = load_model_params()
     keys = list(P.DEFAULT_SET)
@@ -63,13 +67,14 @@ def main() -> None:
         d.mkdir(parents=True, exist_ok=True)
         paths = []
         for i, prof in enumerate(("multisine", "3211", "chirp")):
-            rec = closed_loop(truth, Excitation(prof, channels=ALL), a.duration, seed=10 * seed + i, reference=TRAIN_STEPS[i])
+            rec = closed_loop(truth, Excitation(prof, channels=ALL), a.duration, seed=10 * seed + i, reference=TRAIN_STEPS[i],
+                              vibration=a.vibration)
             paths.append(str(bags.write(rec, d / f"bag_{prof}", t0_ns=1_000_000_000)) if not (d / f"bag_{prof}").exists()
                          else str(d / f"bag_{prof}"))
         held = d / "bag_heldout"
         if not held.exists():
             bags.write(closed_loop(truth, Excitation("doublet", channels=ALL, pulse=0.4), a.duration, seed=10 * seed + 7,
-                                   reference=HELD_OUT_STEPS), held, t0_ns=1_000_000_000)
+                                   reference=HELD_OUT_STEPS, vibration=a.vibration), held, t0_ns=1_000_000_000)
         argv = [x for p in paths for x in ("--bag", p)] + ["--held-out", str(held), "--model-file", str(default_model_file()),
                                                           "--out", str(d / "twin"), "--no-progress", "--max-nfev", str(a.max_nfev)]
         ld0 = load()

@@ -42,6 +42,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--max-nfev", type=int, default=20, help="Levenberg-Marquardt iterations per round")
     ap.add_argument("--prior-uncertainty", type=float, default=0.3,
                     help="held parameters: prior right within +-this fraction (uniform)")
+    ap.add_argument("--sigma-att", type=float, default=2.0, help="deg, weight of the estimator's attitude residuals (gyro: 0.0066 rad/s)")
     ap.add_argument("--no-progress", action="store_true")
     return ap.parse_args(argv)
 
@@ -62,6 +63,8 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
     held_out = [(b, load(b)) for b in a.held_out]
     out = Path(a.out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
+    if not (0.01 <= a.sigma_att <= 30.0):
+        raise ValueError(f"--sigma-att must be in [0.01, 30] deg, got {a.sigma_att}")
     if not (0.0 < a.prior_uncertainty < 1.0):
         raise ValueError(f"--prior-uncertainty must be in (0, 1), got {a.prior_uncertainty}")
     bar = tqdm(total=a.max_nfev * 3, desc="sysid", unit="jac", disable=a.no_progress, file=sys.stderr)
@@ -71,7 +74,7 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
         bar.update(1)
 
     res = fit(base, recs, keys, seg_len=a.seg_len, skip_s=a.skip, max_rel_ci=a.max_rel_ci, max_nfev=a.max_nfev,
-              prior_sd=a.prior_uncertainty / math.sqrt(3.0), progress=progress)
+              prior_sd=a.prior_uncertainty / math.sqrt(3.0), sigma_att_deg=a.sigma_att, progress=progress)
     bar.close()
     print(f"sysid: fit of {len(recs)} bag(s), {sum(r.meta.get('duration_s', len(r) * 0.02) for r in recs):.0f} s of data, "
           f"in {res.wall_s:.1f} s ({res.iterations} batched evaluations)", file=sys.stderr)

@@ -6,8 +6,8 @@ Each segment starts from its own initial state (attitude = the measured attitude
 fitted small angle, rates = gyro + fitted offset, the four flapping states fitted from 0): 10
 local unknowns per segment, beside the global model parameters (fitted as factors of their
 prior, bounded, :mod:`heli_sysid.parameters`). Residuals: attitude (rotation angle between
-the estimator's attitude and the prediction, rad / ``sigma_att``) and body rates (gyro minus
-prediction, rad/s / ``sigma_rate``) at every sample.
+the estimator's attitude and the prediction, rad / ``sigma_att``, 2 deg) and body rates (gyro minus
+prediction, rad/s / ``sigma_rate``, 0.0066) at every sample.
 
 Solver (:func:`solve`): bounded Levenberg-Marquardt whose normal equations are reduced by the
 Schur complement of the block-diagonal segment part (the Jacobian's sparsity: each segment's
@@ -412,11 +412,15 @@ def _combos(r0: np.ndarray, jg: np.ndarray, jl: np.ndarray, keys: Sequence[str],
 
 def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_len: int = 50, skip_s: float = 3.0,
         dt: float = 0.004, max_rel_ci: float = 0.5, rounds: int = 3, max_nfev: int = 20, max_corr: float = 0.95,
-        prior_sd: float = 0.3 / math.sqrt(3.0), pilot: bool = True, progress: Callable[[str, int, int], None] | None = None
+        prior_sd: float = 0.3 / math.sqrt(3.0), pilot: bool = True, sigma_att_deg: float = 2.0,
+        progress: Callable[[str, int, int], None] | None = None
         ) -> FitResult:
     """Fit ``keys`` of ``base`` to ``recs``; non-separable keys held at prior (see the module docstring).
     ``max_nfev``: Levenberg-Marquardt iterations (one Jacobian each) per round; ``pilot``: select at the
-    estimate of a pilot fit of every key (else at the prior, from the Jacobian at the stated sigmas)."""
+    estimate of a pilot fit of every key (else at the prior, from the Jacobian at the stated sigmas);
+    ``sigma_att_deg``: weight of the estimator's attitude (2 deg: under rotor vibration the CEKF's
+    attitude carries 0.3-0.7 deg biases that bent the flapping parameters by ~20 % at 0.3 deg; the
+    gyro rates, unbiased, then carry the fit)."""
     w0 = time.perf_counter()
     check_keys(keys)
     keys = list(keys)
@@ -429,7 +433,7 @@ def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_l
     history: list[dict] = []
     iters = 0
     tick = progress or (lambda stage, i, n: None)
-    allp = Problem(base, segs, keys, dt=dt)
+    allp = Problem(base, segs, keys, dt=dt, sigma_att=math.radians(sigma_att_deg))
     loc = fit_local(allp, np.ones(len(keys)), loc, iters=2)
     if pilot:
         # pilot fit with every candidate free (the damping keeps unseparable directions near the prior):
@@ -455,7 +459,7 @@ def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_l
         fitted, held = list(new), dict(new_held)
         for k in held:
             values[k] = prior[k]
-        prob = Problem(base, segs, fitted, fixed={k: prior[k] for k in held}, dt=dt)
+        prob = Problem(base, segs, fitted, fixed={k: prior[k] for k in held}, dt=dt, sigma_att=math.radians(sigma_att_deg))
         g0 = np.array([values[k] / prior[k] for k in fitted])
         lb = np.array([BY_KEY[k].lo for k in fitted])
         ub = np.array([BY_KEY[k].hi for k in fitted])

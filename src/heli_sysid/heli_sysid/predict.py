@@ -70,6 +70,7 @@ def replay(rec: Recording, p: ModelParams, reinit_s: float = REINIT_S, skip_s: f
     """(sample indices (N,), predicted FLU quaternions (N, 4), predicted FLU rates (N, 3), window start flags (N,))."""
     inj = INJECTION if injection is None else injection
     kp, kd = np.array(inj["kp"])[:, None], np.array(inj["kd"])[:, None]
+    ki = np.array(inj.get("ki", (0.0, 0.0, 0.0)))[:, None]
     sign = np.array([1.0, 1.0, -1.0])[:, None]
     lim = actuator_limits.load()
     lo, hi = np.array(lim.lo)[:, None], np.array(lim.hi)[:, None]
@@ -83,6 +84,7 @@ def replay(rec: Recording, p: ModelParams, reinit_s: float = REINIT_S, skip_s: f
     s = np.concatenate([qm[k0].T, wm[k0].T, flapping_from_history(bm, rec, k0)])
     n = len(rec)
     qs, ws, idx = [], [], []
+    acc = np.zeros((3, b))  # integral of the attitude error (rad s)
     for j in range(h):
         k = k0 + j
         ok = k < n
@@ -94,7 +96,8 @@ def replay(rec: Recording, p: ModelParams, reinit_s: float = REINIT_S, skip_s: f
             break
         e = attitude_error(s[:4].T, qm[kc]).T  # (3, B) predicted -> measured
         ew = wm[kc].T - s[4:7]
-        corr = sign * (kp * e + kd * ew)
+        acc += e * ts
+        corr = sign * (kp * e + kd * ew + ki * acc)
         u = rec.u[kc].T.copy()
         u[1:4] += corr
         s = bm.step(s, np.clip(u, lo, hi), ts)

@@ -47,13 +47,14 @@ class Recording:
 
 def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, seed: int = 0, hold_s: float = 2.0,
                 delay_s: float = 3.0, ts: float = 0.02, pid_values: dict[str, Any] | None = None,
-                noise: bool = True, reference: Any = None) -> Recording:
+                noise: bool = True, reference: Any = None, vibration: bool = False) -> Recording:
     """Closed-loop run of ``duration`` s on the plant core with ``truth`` parameters.
 
     The gimbal is held for ``hold_s`` s (the estimator aligns, as sim_plant.yaml / sim_cekf.yaml),
     the reference is hover (zero), the ``excitation`` (heli_controller.excitation.Excitation) starts
     ``delay_s`` s after the first sample. ``seed``: sensor noise sequence. ``reference``: None (hover) or
-    a function t (s) -> [roll, pitch, yaw] (rad, FLU ZYX), e.g. :func:`steps`.
+    a function t (s) -> [roll, pitch, yaw] (rad, FLU ZYX), e.g. :func:`steps`. ``vibration``: the rotor's
+    vibration on the simulated board, as plant_node does (rotor speed passed to the sensor model).
     """
     from heli_controller.config import driver_of, gains_of, tuned_params
     from heli_controller.control import control_step
@@ -88,7 +89,7 @@ def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, see
     for k in range(n):
         m.held = t[k] < hold_s - 1e-9
         tq[k], tw[k] = m.quaternion, m.rates
-        raw = sensor.sample(ts, m.rates, m.specific_force, m.magnetic_field)
+        raw = sensor.sample(ts, m.rates, m.specific_force, m.magnetic_field, rotor_speed=truth.rotor_speed if vibration else 0.0)
         g, a, mg = board.raw_to_si(raw)
         gyro[k] = g
         q, _, _ = est.step(float(t[k]), g.tolist(), a.tolist(), mg.tolist())
