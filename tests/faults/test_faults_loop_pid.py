@@ -13,6 +13,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from harness import Timeout, wait_for
+from heli_model_sim.model_params import load_model_params
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import topics
 from heli_msgs_py.timeutil import stamp_to_ns
@@ -185,4 +186,5 @@ def test_killer_parameters_rejected_live_and_live_diagnostics_period(procs, prob
         loop.sample()
     assert node.alive()
     p = probe.get_parameters(NODE, ["sample_period", "diagnostics_period", "roll.i_clamp_max", "driver.collective"])
-    assert p == {"sample_period": 0.04, "diagnostics_period": 0.1, "roll.i_clamp_max": 1000.0, "driver.collective": 0.0}
+    assert p == {"sample_period": 0.04, "diagnostics_period": 0.1, "roll.i_clamp_max": 1000.0,
+                 "driver.collective": load_model_params().hover_collective}

@@ -53,7 +53,8 @@
     yaw.derivative_filter_time_constant: 0.0   # s; 0 = eq. 2.21 difference
     yaw.derivative_on: measurement   # measurement | error (eq. 2.21)
     # output driver (fig. 4.12): roll -> lateral, pitch -> longitudinal, yaw -> pedal
-    driver.collective: 0.0   # U_col held; launch_rig and closed_loop set the plant model's hover_collective (belt_cpx.yaml)
+    # driver.collective (U_col held): not set here; its default is the plant model's hover_collective
+    # (config/lqr_plant.yaml's collective, from belt_cpx.yaml); launch_rig and closed_loop set the model file's.
     # Driver gains: model input per PID output unit (PID error in rad). Magnitudes chosen on the
     # heli_model_sim plant (closed-loop sweep, README.md); signs from the plant's input conventions:
     # U_lat > 0 -> +roll (same in FLU); U_lon > 0 -> +thesis pitch = -FLU pitch (gain < 0);

@@ -109,8 +109,9 @@ def default_params_file(name: str = "pid.yaml") -> Path:
 
 def load_params(*paths: str | Path) -> dict[str, Any]:
     """Flat parameter dict of ROS params files (``/**: ros__parameters:``), later files override
-    earlier ones as with repeated ``--params-file``. No path: config/pid.yaml."""
-    values: dict[str, Any] = {}
+    earlier ones as with repeated ``--params-file``. No path: config/pid.yaml. ``driver.collective``
+    starts at its node default (the model's hover collective), which the files may override."""
+    values: dict[str, Any] = {"driver.collective": hover_collective()}
     for path in paths or (default_params_file(),):
         doc = yaml.safe_load(Path(path).read_text())
         (section,) = doc.values()
@@ -121,3 +122,14 @@ def load_params(*paths: str | Path) -> dict[str, Any]:
 def tuned_params() -> dict[str, Any]:
     """config/pid.yaml + config/pid_tuned.yaml (the gains that meet the closed-loop criterion)."""
     return load_params(default_params_file(), default_params_file("pid_tuned.yaml"))
+
+
+PLANT_FILE = "lqr_plant.yaml"  # heli_controller/config: the plant model's hover linearisation (heli_model_sim.linearize)
+
+
+def hover_collective() -> float:
+    """U_col of the plant model's hover (the ``collective`` that heli_model_sim.linearize copied from
+    belt_cpx.yaml's hover_collective into config/lqr_plant.yaml; a test keeps the file current), so a
+    pid_node started by hand holds hover collective, not 0."""
+    doc = yaml.safe_load(default_params_file(PLANT_FILE).read_text())
+    return float(doc["collective"])

@@ -43,7 +43,7 @@ from heli_msgs_py import params as prm
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, pid_state_names
 from heli_msgs_py.convert import rpy_stamped_to_numpy
 from heli_msgs_py.diagnostics import EventCounter
-from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS, SENSOR_SUB_QOS
+from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.quaternion import to_euler_zyx
 
 QUAT_NORM_TOL = 1e-3  # |q| within 1 +- this is renormalised; further off is rejected
@@ -153,7 +153,7 @@ class ControllerNode(Node):
         if self.controller.uses_rates:
             src = self.values["rates.source"]
             mtype = Imu if src == "imu" else Vector3Stamped
-            self.create_subscription(mtype, RATE_SOURCES[src], self._on_rates, SENSOR_SUB_QOS, raw=True)
+            self.create_subscription(mtype, RATE_SOURCES[src], self._on_rates, RELIABLE_SUB_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._stale_timer = self.create_timer(self.values["sample_period"], self._check_stale)  # node (sim) clock

@@ -46,13 +46,12 @@ import numpy as np
 import scipy.linalg
 import yaml
 
-from heli_controller.config import default_params_file
+from heli_controller.config import PLANT_FILE, default_params_file
 from heli_controller.controller import NonFiniteOutput, Outputs, Spec
 from heli_msgs_py import actuator_limits
 from heli_msgs_py.channels import AXES, LATERAL, LONGITUDINAL, PEDAL
 from heli_msgs_py.units import wrap_angle
 
-PLANT_FILE = "lqr_plant.yaml"
 N_MEASURED = 6  # roll, pitch, yaw, p, q, r
 N_INT = 3  # integral states (roll, pitch, yaw error)
 WEIGHT_RANGE = (0.0, 1.0e6)  # Q entries (1/rad^2, s^2/rad^2, 1/(rad s)^2)

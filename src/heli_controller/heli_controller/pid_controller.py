@@ -14,11 +14,13 @@ from heli_controller.config import (
     CLAMP_LIMIT,
     DRIVER_GAIN_MAX,
     GAIN_MAX,
+    PLANT_FILE,
     TABLE_4_6,
     TIME_CONSTANT_MAX,
     cross_check,
     driver_of,
     gains_of,
+    hover_collective,
 )
 from heli_controller.control import control_step
 from heli_controller.controller import Outputs, Spec
@@ -69,9 +71,9 @@ class PidController:
             ]  # fmt: skip
         # model-input ranges: the servo travel (heli_msgs_py.actuator_limits, share/heli_msgs_py/config/actuator_limits.yaml)
         lim = actuator_limits.load().as_dict()
-        out.append(Spec("driver.collective", 0.0,
-                        f"U_col held constant (launch_rig: the model's hover_collective; servo travel {lim['collective']})",
-                        *lim["collective"]))
+        out.append(Spec("driver.collective", hover_collective(),
+                        f"U_col held constant (default: the model's hover_collective, from config/{PLANT_FILE}; launch_rig "
+                        f"sets the --model-file's; servo travel {lim['collective']})", *lim["collective"]))
         for ch in DRIVEN_CHANNELS:
             d = DRIVER_DEFAULTS[ch]
             out += [

@@ -147,8 +147,10 @@ class CekfNode(Node):
         # serialized in and out (heli_msgs_py.cdr): the lockstep loop's per-message cost;
         # templates per (topic, frame_id): both frames are parameters that may change live
         self._templates: dict[tuple[str, str], cdr.Template] = {}
-        self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.SENSOR_SUB_QOS, raw=True)
-        self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.SENSOR_SUB_QOS, raw=True)
+        # reliable readers (the contract's writers are reliable): a sample dropped on the way (a
+        # transport short of buffers while another reader is stalled) is resent, not a lockstep miss
+        self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.RELIABLE_SUB_QOS, raw=True)
+        self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.RELIABLE_SUB_QOS, raw=True)
         # one-shot wall-clock timer, armed only while an imu sample waits for its mag: on the
         # steady clock because in lockstep sim time stands still until this node answers
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
