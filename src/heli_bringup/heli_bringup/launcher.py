@@ -353,6 +353,8 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
         src.params["pacing"] = "realtime" if a.realtime else "lockstep"
         if a.model_file:
             src.params["model_file"] = str(Path(a.model_file).resolve())
+            # until the first command, the plant holds that model's hover collective (not the default model's)
+            src.params["initial_command"] = repr([load_model_params(a.model_file).hover_collective, 0.0, 0.0, 0.0])
         src.params["end_time"] = str(float(a.duration))  # sim time stops exactly at the scenario's end
         src.params["start_subscribers"] = "2"  # cekf and recorder matched on imu/data_raw before sample 0
         # and the recorder, cekf and the controller (sim time) on /clock: endpoints match one by one, so

@@ -10,6 +10,7 @@ import inspect
 from pathlib import Path
 
 import pytest
+import yaml
 
 from heli_bringup import launcher
 from heli_model_sim.model_params import default_model_file, load_model_params
@@ -137,3 +138,16 @@ def test_controller_holds_the_model_hover_collective(argv):
     nodes, _ = launcher.graph(launcher.parse(argv), Path("/tmp/heli-run-i/bag"))
     pid = next(n for n in nodes if n.name == T.CONTROLLER_NODE)
     assert float(pid.params["driver.collective"]) == load_model_params().hover_collective > 0.0
+
+
+def test_model_file_sets_controller_and_plant_hover_collective(tmp_path):
+    """--model-file: the controller holds that model's hover collective and the plant starts at it."""
+    doc = yaml.safe_load(Path(MODEL).read_text())
+    (block,) = [b for b in doc.values() if isinstance(b, dict) and "hover_collective" in b]
+    block["hover_collective"] = 0.0251
+    other = tmp_path / "other.yaml"
+    other.write_text(yaml.safe_dump(doc))
+    nodes, src = launcher.graph(launcher.parse(["--out", str(tmp_path / "run"), "--model-file", str(other)]), tmp_path / "bag")
+    pid = next(n for n in nodes if n.name == T.CONTROLLER_NODE)
+    assert float(pid.params["driver.collective"]) == 0.0251
+    assert yaml.safe_load(src.params["initial_command"]) == [0.0251, 0.0, 0.0, 0.0]
