@@ -12,7 +12,7 @@ from heli_msgs_py.channels import AXES
 from heli_msgs_py.quaternion import to_euler_zyx
 from heli_sysid import parameters as P
 from heli_sysid.fit import FitResult
-from heli_sysid.predict import REINIT_S, replay, rms_deg
+from heli_sysid.predict import OFFSET_MAX, REINIT_S, corrected_attitude, replay, rms_deg
 from heli_sysid.recording import Recording
 
 IDENTIFIED_REL_CI = 0.10  # "identified": fitted and the 95 % interval within +-10 % of the value
@@ -48,11 +48,11 @@ def _plots(out: Path, rec: Recording, twin: ModelParams, prior: ModelParams) -> 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    idx, qp, wp, start = replay(rec, twin)
-    _, q0, _, _ = replay(rec, prior)
+    idx, qp, wp, start, off = replay(rec, twin)
+    _, q0, _, _, _ = replay(rec, prior)
     tt = rec.t[idx]
-    ref = rec.truth_q if rec.truth_q is not None else rec.attitude
-    meas = np.degrees(to_euler_zyx(ref[idx], check=False))
+    ref = rec.truth_q[idx] if rec.truth_q is not None else corrected_attitude(rec, idx, start, off)
+    meas = np.degrees(to_euler_zyx(ref, check=False))
     pred = np.degrees(to_euler_zyx(qp, check=False))
     pri = np.degrees(to_euler_zyx(q0, check=False))
     cuts = np.r_[np.nonzero(start)[0], len(idx)]
@@ -92,10 +92,15 @@ def _plots(out: Path, rec: Recording, twin: ModelParams, prior: ModelParams) -> 
 
 
 PREDICTION_DEFINITION = (f"Prediction RMS: the bag's recorded commands drive the model from the measured state (estimator "
-                         f"attitude, gyro, quasi-steady flapping), re-initialised only every {REINIT_S:.0f} s; a fixed output "
-                         "injection, the same for every model (heli_sysid.predict.INJECTION: roll/pitch PD on measured - "
-                         "predicted, far weaker than the rig's PIDs; none in yaw), keeps the unstable roll/pitch modes bounded. "
-                         "RMS per Euler angle over the run vs ground truth when recorded, else the estimator's attitude.")
+                         f"attitude, gyro, flapping from the 1.5 s of commands and rates before), re-initialised only every "
+                         f"{REINIT_S:.0f} s; a fixed output injection, the same for every model (heli_sysid.predict.INJECTION: "
+                         "roll/pitch PD on measured - predicted, far weaker than the rig's PIDs; none in yaw), keeps the unstable "
+                         "roll/pitch modes bounded. The measured attitude carries a slowly varying bias (the estimator under "
+                         "rotor vibration: 0.3-1.3 deg), so each 10 s window has a nuisance roll/pitch offset of the "
+                         "measurement, estimated for each model by least squares on that window's replay (2 parameters, "
+                         f"|offset| <= {np.degrees(OFFSET_MAX):.1f} deg) and removed from the measurement before the start "
+                         "state, the injection and the score. RMS per Euler angle over the run vs ground truth when recorded, "
+                         "else the offset-corrected estimator attitude.")
 
 
 def write_report(out: Path, res: FitResult, base: ModelParams, recs: Sequence[Recording], bags: Sequence[str], model_file: str,

@@ -6,8 +6,9 @@ import numpy as np
 
 from heli_controller.excitation import Excitation
 from heli_model_sim.model import load_model_params
+from heli_msgs_py.quaternion import from_rotvec, multiply
 from heli_sysid import parameters as P
-from heli_sysid.predict import replay, rms_deg
+from heli_sysid.predict import OFFSET_MAX, replay, rms_deg
 from heli_sysid.recording import Recording, closed_loop, steps
 
 ALL = ("collective", "lateral", "longitudinal", "pedal")
@@ -34,7 +35,24 @@ def test_replay_from_perfect_measurements_is_exact():
 
 def test_replay_reinitialises_every_10_s_only():
     rec = closed_loop(load_model_params(), Excitation("doublet", channels=ALL), duration=25.0, seed=6)
-    idx, q, w, start = replay(rec, load_model_params())
+    idx, q, w, start, off = replay(rec, load_model_params())
     assert idx[0] == round(3.0 / 0.02) and np.all(np.diff(idx) == 1)  # the whole run after the skip, in order
     assert np.flatnonzero(start).tolist() == [0, 500, 1000] and len(idx) == len(rec) - 150
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0) and np.isfinite(w).all()
+    assert off.shape == (3, 2) and np.all(np.abs(off) <= OFFSET_MAX + 1e-12)
+
+
+def test_known_measurement_offset_is_removed():
+    """A constant roll/pitch bias on the measured attitude (body axes, as the vibrating board's estimator has)
+    is estimated per window and removed: the true model's score vs ground truth stays small, while the same
+    metric without the offsets is pulled degrees off by the weak injection toward the biased attitude."""
+    truth = load_model_params()
+    rec = closed_loop(truth, Excitation("doublet", channels=ALL, pulse=0.4), duration=25.0, seed=5, reference=steps)
+    bias = np.radians([0.8, -0.6, 0.0])  # FLU body rotation vector
+    biased = Recording(rec.t, rec.u, rec.gyro, multiply(rec.attitude, from_rotvec(bias)), rec.truth_q, rec.truth_w)
+    with_offsets, without = rms_deg(biased, truth), rms_deg(biased, truth, offsets=False)
+    assert np.all(with_offsets[:2] < 0.5), with_offsets
+    assert np.all(without[:2] > 2.0 * with_offsets[:2]) and without[:2].max() > 1.0, (with_offsets, without)
+    _, _, _, _, off = replay(biased, truth)
+    # the offsets are in z-down body axes (roll same sign, pitch flipped); within 0.25 deg of the bias
+    assert np.all(np.abs(np.degrees(off) - np.degrees([bias[0], -bias[1]])) < 0.25), np.degrees(off)
