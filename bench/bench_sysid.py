@@ -11,7 +11,8 @@ another noise seed. All four are written as rosbag2 MCAP bags and fitted by the 
 fit, report) from the nominal file. Prints per parameter: truth, fit, error, 95 % interval,
 status and whether an *identified* one passes (within 5 %, or within its interval and the
 interval < 10 %); the held-out prediction RMS (heli_sysid.predict: recorded commands + the fixed
-output injection, re-initialised every 10 s) of the twin, the prior and the true model.
+output injection and the per-window offsets of the measured roll/pitch, re-initialised every 10 s) of the
+twin, the prior and the true model, and the true model's without the offsets (ground truth scoring alone).
 
     python bench/bench_sysid.py [--seeds 0 1 2] [--duration 60] [--out /tmp/bench_sysid] [--vibration]
 
@@ -84,6 +85,7 @@ def main() -> None:
         ho = bags.load(held)
         twin = res.params(base)
         rt, rp, rtr = rms_deg(ho, twin), rms_deg(ho, base), rms_deg(ho, truth)
+        rtr0 = rms_deg(ho, truth, offsets=False)  # candidate (b): ground truth scores, no offsets
         print(f"\n== truth seed {seed}: sysid on 3 x {a.duration:.0f} s bags: {wall:.1f} s end to end (fit {res.wall_s:.1f} s, "
               f"{res.iterations} batched evaluations; {ld0} before, {load()} after); residual attitude {res.rms_att_deg:.3f} deg; "
               f"report {out}/report.md")
@@ -100,14 +102,15 @@ def main() -> None:
                 st += "  ok" if ok else "  <-- FAILS 5 % / interval"
             print(f"{k:15s} {tv[k]:+11.4g} {res.value[k]:+11.4g} {err:+7.1f} {ci:7.1f}  {st}")
         print(f"held-out run (doublets on +-8/8/30 deg steps), RMS roll/pitch/yaw deg: twin {np.round(rt, 2)}, "
-              f"prior {np.round(rp, 2)}, true model {np.round(rtr, 2)}")
-        summary.append((seed, wall, ld0, len(identified(res)), n_off, ok_all, rt, rp, rtr))
+              f"prior {np.round(rp, 2)}, true model {np.round(rtr, 2)}; true model without the window offsets {np.round(rtr0, 2)}")
+        summary.append((seed, wall, ld0, len(identified(res)), n_off, ok_all, rt, rp, rtr, rtr0))
     print("\n| truth seed | sysid wall s (3 x 60 s bags) | load before | identified | of them off > 5 % | all identified pass | "
-          "held-out twin RMS deg r/p/y | prior | true model |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for seed, wall, ld0, n, n_off, ok, rt, rp, rtr in summary:
+          "held-out twin RMS deg r/p/y | prior | true model | true model, no offsets |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for seed, wall, ld0, n, n_off, ok, rt, rp, rtr, rtr0 in summary:
         f = lambda v: " / ".join(f"{x:.2f}" for x in v)  # noqa: E731
-        print(f"| {seed} | {wall:.1f} | {ld0[5:]} | {n} | {n_off} | {ok} | {f(rt)} | {f(rp)} | {f(rtr)} |")
+        print(f"| {seed} | {wall:.1f} | {ld0[5:]} | {n} | {n_off} | {ok} | {f(rt)} | {f(rp)} | {f(rtr)} | {f(rtr0)} |")
+    print(f"uptime: {os.popen('uptime').read().strip()}")
 
 
 if __name__ == "__main__":
