@@ -6,6 +6,7 @@ import math
 
 from heli_controller.config import TABLE_4_6, cross_check, driver_of, gains_of, load_params
 from heli_controller.pid_node import param_specs
+from heli_model_sim.model_params import load_model_params
 from heli_msgs_py.channels import AXES
 
 
@@ -21,7 +22,8 @@ def test_yaml_matches_declared_defaults_and_table_4_6():
         assert r is None, (name, r)
     for a in AXES:
         assert (values[f"{a}.p"], values[f"{a}.i"], values[f"{a}.d"]) == TABLE_4_6[a]
-    assert values["driver.collective"] == 0.0  # launch_rig and closed_loop set the model's hover_collective
+    # U_col held: the plant model's hover collective by default (launch_rig and closed_loop set the --model-file's)
+    assert values["driver.collective"] == load_model_params().hover_collective > 0.0
     assert cross_check(values) is None
     drv = driver_of(values)
     g = gains_of(values, "yaw", drv)

@@ -49,8 +49,16 @@ def test_faults_launcher_error_in_diagnostics_fails_the_run(procs, probe, tmp_pa
     rig = _running(procs, probe, tmp_path / "run")
     pub = probe.publisher(DiagnosticArray, T.DIAGNOSTICS)
     st = diag.status("rogue: controller", "test", diag.ERROR, "output stopped (injected)", {})
-    pub.publish(diag.array(0, [st]))
-    assert rig.wait(60.0) == 1, rig.log()
+
+    def injected_and_stopped() -> bool:
+        # volatile topic: one message sent before the launcher's reader matched this new writer is
+        # lost, so send it again until the launcher acts on it
+        if rig.alive():
+            pub.publish(diag.array(0, [st]))
+        return not rig.alive()
+
+    wait_until(injected_and_stopped, 60.0, "launch_rig to stop on the injected ERROR", poll=0.5)
+    assert rig.wait(10.0) == 1, rig.log()
     log = rig.log()
     assert "FAILED: rogue: controller reported ERROR: output stopped (injected)" in log, log
     assert _stopped(log) == [(n, "0") for n in ORDER], log

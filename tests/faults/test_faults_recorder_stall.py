@@ -81,8 +81,9 @@ def test_lost_samples_are_counted_reported_and_fail_the_review(procs, probe, tmp
     h = health(bag)
     missing = {t: n - len(stamps(bag, t)) for t in TOPICS}
     assert sum(missing.values()) > 0, "a 1.5 s stall should outrun a 10-sample writer history"
-    for t in TOPICS:
-        assert h["topics"][t]["seq_lost"] == missing[t], (t, h["topics"][t], missing)
+    for t in TOPICS:  # lost = max(sequence gaps, DDS sample-lost events): a lost sample with no later one shows no gap
+        assert h["topics"][t]["lost"] == missing[t], (t, h["topics"][t], missing)
+        assert missing[t] - 1 <= h["topics"][t]["seq_lost"] <= missing[t], (t, h["topics"][t], missing)
     assert h["lost_total"] == sum(missing.values()) and h["level"] == "ERROR"
     assert "LOST" in rec.log()
     res = review.review(bag, tmp_path / "report", progress=False)
