@@ -59,6 +59,16 @@ SYMMETRISE_EVERY = 8  # corrections between symmetrisations of P
 REGRESSOR_DEADZONE = 3.0  # x rms of the high-frequency w': below it the lever-arm / delay states see no motion
 
 
+
+# J of quaternion_covariance as a linear map of q = (w, x, y, z): J.flat = _QCOV_J q (one small
+# matrix product instead of building J from 12 floats: ~2 us less per update)
+_QCOV_J = 0.5 * np.array([
+    [0, -1, 0, 0], [0, 0, -1, 0], [0, 0, 0, -1],
+    [1, 0, 0, 0], [0, 0, 0, -1], [0, 0, 1, 0],
+    [0, 0, 0, 1], [1, 0, 0, 0], [0, -1, 0, 0],
+    [0, 0, -1, 0], [0, 1, 0, 0], [1, 0, 0, 0],
+], dtype=float)
+
 def _cross(a: Sequence[float], b: Sequence[float]) -> Vec:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
@@ -665,12 +675,7 @@ class ESKF:
 
     def quaternion_covariance(self) -> np.ndarray:
         """4x4 covariance of q (quaternion units^2): J P_thth J^T, J = 1/2 L3(q) (dq = 1/2 q * [0, dtheta])."""
-        w, x, y, z = self.q
-        w *= 0.5
-        x *= 0.5
-        y *= 0.5
-        z *= 0.5
-        J = np.array(((-x, -y, -z), (w, -z, y), (z, w, -x), (-y, x, w)))
-        return J.dot(self.P[0:3, 0:3].dot(J.T))
+        J = _QCOV_J.dot(self.q).reshape(4, 3)  # ((-x, -y, -z), (w, -z, y), (z, w, -x), (-y, x, w)) / 2
+        return J.dot(self.P[0:3, 0:3]).dot(J.T)
 
 
