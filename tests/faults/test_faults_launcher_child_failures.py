@@ -5,6 +5,7 @@ rest in order; SIGTERM to the launcher -> the graph stops in order, exit 0."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 
 import pytest
@@ -48,19 +49,22 @@ def test_faults_launcher_error_in_diagnostics_fails_the_run(procs, probe, tmp_pa
     publisher) stops the run: named, exit 1, the graph stopped in order."""
     rig = _running(procs, probe, tmp_path / "run")
     pub = probe.publisher(DiagnosticArray, T.DIAGNOSTICS)
-    st = diag.status("rogue: controller", "test", diag.ERROR, "output stopped (injected)", {})
+    sent = [0]
 
     def injected_and_stopped() -> bool:
-        # volatile topic: one message sent before the launcher's reader matched this new writer is
-        # lost, so send it again until the launcher acts on it
+        # sent again, under a new status name each time, until the launcher acts: one message could
+        # precede the launcher's match of this writer, or its first /clock (an ERROR counts from the
+        # loop's start, once per status name and episode)
         if rig.alive():
+            sent[0] += 1
+            st = diag.status(f"rogue: controller {sent[0]}", "test", diag.ERROR, "output stopped (injected)", {})
             pub.publish(diag.array(0, [st]))
         return not rig.alive()
 
     wait_until(injected_and_stopped, 60.0, "launch_rig to stop on the injected ERROR", poll=0.5)
     assert rig.wait(10.0) == 1, rig.log()
     log = rig.log()
-    assert "FAILED: rogue: controller reported ERROR: output stopped (injected)" in log, log
+    assert re.search(r"FAILED: rogue: controller \d+ reported ERROR: output stopped \(injected\)", log), log
     assert _stopped(log) == [(n, "0") for n in ORDER], log
 
 
