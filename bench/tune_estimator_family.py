@@ -15,12 +15,11 @@ import sys
 from typing import Any
 
 import numpy as np
-import yaml
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import estimator_family as fam  # noqa: E402
-from bench_estimator_family import OURS_BASE, sq_errors  # noqa: E402
+from bench_estimator_family import OURS_BASE, _value, sq_errors  # noqa: E402
 
 from heli_estimator.batch import estimate  # noqa: E402
 
@@ -32,18 +31,6 @@ def evaluate(cases: list[fam.Case], cfg: dict[str, Any]) -> dict[str, float]:
         q, _ = estimate(c.t, c.gyro, c.accel, c.mag, config={**OURS_BASE, **cfg})
         acc.setdefault(c.cls, []).append(sq_errors(c, q)["total"])
     return {k: float(np.sqrt(np.mean(np.concatenate(v)))) for k, v in acc.items()}
-
-
-def _value(text: str) -> Any:
-    """A YAML value; numbers like 3e-5 (YAML 1.1 strings) as floats."""
-
-    v = yaml.safe_load(text)
-    if isinstance(v, str):
-        try:
-            return float(v)
-        except ValueError:
-            return v
-    return v
 
 
 def main() -> None:

@@ -10,6 +10,8 @@ from typing import Any
 
 import yaml
 
+from heli_msgs_py.param_tree import flatten
+
 
 def nest(values: dict[str, Any]) -> dict[str, Any]:
     """{'roll.p': 1.0, 'rate_hz': 50.0} -> {'roll': {'p': 1.0}, 'rate_hz': 50.0}."""
@@ -20,18 +22,6 @@ def nest(values: dict[str, Any]) -> dict[str, Any]:
         for h in head:
             d = d.setdefault(h, {})
         d[last] = values[name]
-    return out
-
-
-def flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Inverse of :func:`nest`."""
-    out: dict[str, Any] = {}
-    for k, v in tree.items():
-        name = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(flatten(v, name + "."))
-        else:
-            out[name] = v
     return out
 
 

@@ -23,6 +23,7 @@ from heli_estimator.eskf_estimator import EskfEstimator
 from heli_estimator.gyro_estimator import GyroOnlyEstimator
 from heli_estimator.interface import Estimator
 from heli_estimator.triad_estimator import TriadOnlyEstimator
+from heli_msgs_py.param_tree import flatten
 
 TYPE_PARAM = "estimator.type"
 DEFAULT_TYPE = "eskf"
@@ -124,18 +125,6 @@ def make_estimator(settings: EstimatorSettings | Mapping[str, Any] | None = None
     """A new estimator of ``settings.type`` (a mapping is read by EstimatorSettings.from_params)."""
     s = settings if isinstance(settings, EstimatorSettings) else EstimatorSettings.from_params(settings or {}, legacy=legacy)
     return REGISTRY[s.type](s.common, s.block)
-
-
-def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested YAML mappings -> dotted names (as rcl reads a params file)."""
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        name = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(flatten(v, name + "."))
-        else:
-            out[name] = v
-    return out
 
 
 def load_profile(path: str) -> EstimatorSettings:
