@@ -14,8 +14,9 @@ The run ends after ``--duration`` s of sim time (watching /clock; wall time on h
 or on Ctrl-C. Stop order: in simulation the plant first (time stops, no lockstep misses),
 on hardware the controller first (the interface's watchdog puts the rig in fail-safe);
 the recorder always last so the bag is closed. A node that dies, exits non-zero when
-stopped or reports ERROR in /diagnostics while the loop runs is named (with the end of
-its log) and the run exits 1; SIGINT/SIGTERM to the launcher stops the graph in that
+stopped or reports ERROR in /diagnostics while the loop runs (or was in ERROR before it
+started and still is ``STARTUP_ERROR_GRACE_S`` after: heli_bringup.error_watch) is named
+(with the end of its log) and the run exits 1; SIGINT/SIGTERM to the launcher stops the graph in that
 order and exits 0. Then the review writes DIR/report/.
 Process hygiene (heli_bringup.process_guard): children die with the launcher, even on
 SIGKILL (PR_SET_PDEATHSIG = SIGTERM, and ``HELI_PARENT_PID`` for the nodes' own parent
@@ -44,6 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from heli_bringup.bagio import finish_after_recorder
+from heli_bringup.error_watch import STARTUP_ERROR_GRACE_S, ErrorEpisodes
 from heli_bringup.graph import GRAPH_NODES
 from heli_bringup.pm_qos import DEVICE as PM_QOS_DEVICE
 from heli_bringup.pm_qos import CpuLatencyRequest
@@ -217,8 +219,7 @@ class Watcher(BackgroundNode):
         self.loop_wall: float | None = None  # wall time sim time was first seen (either way)
         # /clock comes at 50 Hz x the loop's speed; the watcher only needs the latest one,
         # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
-        self.errors: list[tuple[float, str, str]] = []  # (monotonic s, status name, message) of ERROR statuses
-        self._in_error: set[str] = set()
+        self.errors = ErrorEpisodes()  # ERROR episodes per status name (heli_bringup.error_watch)
         super().__init__("launch_rig", T.NAMESPACE, poll_period=0.02)
         try:
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -229,17 +230,12 @@ class Watcher(BackgroundNode):
             raise
 
     def _on_diagnostics(self, m) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus
-
+        now = time.monotonic()
         for st in m.status:
             if st.hardware_id.startswith("heli_model_sim"):
                 self._plant_sim_time(st)
-            if st.level == DiagnosticStatus.ERROR:
-                if st.name not in self._in_error:
-                    self._in_error.add(st.name)
-                    self.errors.append((time.monotonic(), st.name, st.message))
-            else:
-                self._in_error.discard(st.name)
+            level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)  # a byte field
+            self.errors.add(now, st.name, level, st.message)
 
     def _plant_sim_time(self, st) -> None:
         v = next((kv.value for kv in st.values if kv.key == "sim_time"), None)
@@ -252,10 +248,6 @@ class Watcher(BackgroundNode):
             self.clock_wall = time.monotonic()
             if self.loop_wall is None:
                 self.loop_wall = self.clock_wall
-
-    def errors_since(self, t: float) -> list[str]:
-        """'NAME reported ERROR: MESSAGE' of each ERROR status that arrived since monotonic time ``t``."""
-        return [f"{name} reported ERROR: {msg}" for tm, name, msg in list(self.errors) if tm >= t]
 
     def _on_clock(self, m) -> None:
         ns = int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec)
@@ -416,7 +408,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
                     help="wall s to look for another graph's nodes in the domain before starting, when other DDS "
                          "participants run in it (refuse if one answers)")
     ap.add_argument("--on-error", choices=("stop", "report"), default="stop",
-                    help="a node's ERROR in /diagnostics while the loop runs: stop the run (default) or report it and go "
+                    help="a node's ERROR in /diagnostics while the loop runs (or from before it, still there "
+                         f"{STARTUP_ERROR_GRACE_S:g} s after its start): stop the run (default) or report it and go "
                          "on; either way the run exits 1")
     ap.add_argument("--cpu-latency-us", type=int, default=0, metavar="US",
                     help="hold a PM QoS CPU wake-up latency request of US microseconds for the run (/dev/cpu_dma_latency; "
@@ -588,19 +581,34 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
     holds the whole duration.
 
     A node's ERROR in /diagnostics counts from when the loop runs (first /clock; on hardware
-    the interface's publisher): ``--on-error stop`` returns it at once, ``report`` prints it
-    and returns it at the scenario's end (an interrupted run too)."""
+    the interface's publisher); an ERROR from before then counts if it lasts
+    ``STARTUP_ERROR_GRACE_S`` past it (heli_bringup.error_watch; the scenario's end waits for
+    that): ``--on-error stop`` returns it at once, ``report`` prints it and returns it at the
+    scenario's end (an interrupted run too)."""
     t0 = time.monotonic()
     t_hw: float | None = None
     next_report = 10.0
     reported: list[str] = []
+    said_waiting = False
+
+    def end() -> str | None:
+        """At the scenario's end: the result, or None while a start-up ERROR may still clear."""
+        nonlocal said_waiting
+        if w.errors.pending(loop_t0, now):
+            if not said_waiting:
+                said_waiting = True
+                print(f"[launch_rig] scenario ended with a status in ERROR since before the loop started: waiting up to "
+                      f"{STARTUP_ERROR_GRACE_S:g} s after loop start for it to clear", flush=True)
+            return None
+        return "; ".join(reported)
+
     while not interrupted():
         dead = _dead(running)
         if dead:
             return dead
         now = time.monotonic()
         loop_t0 = t_hw if a.hardware else w.loop_wall
-        for err in w.errors_since(loop_t0) if loop_t0 is not None else ():
+        for err in w.errors.due(loop_t0, now) if loop_t0 is not None else ():
             if err in reported:
                 continue
             if a.on_error == "stop":
@@ -618,8 +626,8 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
                     print(f"[launch_rig] interface publishing after {now - t0:.1f} s: {a.duration:.0f} s run starts", flush=True)
                 elif now - t0 > a.startup_timeout:
                     return f"no imu/data_raw publisher from {T.INTERFACE_NODE} after {a.startup_timeout:.0f} s"
-            elif now - t_hw >= a.duration:
-                return "; ".join(reported)
+            elif now - t_hw >= a.duration and (res := end()) is not None:
+                return res
         else:
             el = w.sim_elapsed()
             if el is None:
@@ -627,8 +635,9 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
                     return f"no /clock from the plant after {a.startup_timeout:.0f} s"
             else:
                 if el >= a.duration:
-                    return "; ".join(reported)
-                if now - w.clock_wall > a.stall_timeout:
+                    if (res := end()) is not None:
+                        return res
+                elif now - w.clock_wall > a.stall_timeout:
                     return f"sim time stalled at {el:.2f} s for {a.stall_timeout:.0f} s"
                 if el >= next_report:
                     print(f"[launch_rig] t = {el:.1f} s sim ({el / max(now - t0, 1e-9):.1f}x real time)", flush=True)
