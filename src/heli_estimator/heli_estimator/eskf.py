@@ -69,6 +69,15 @@ _QCOV_J = 0.5 * np.array([
     [0, 0, -1, 0], [0, 1, 0, 0], [1, 0, 0, 0],
 ], dtype=float)
 
+def _clamp3(v: list[float], dx: list[float], i: int, lim: float) -> list[float]:
+    """``v`` (3, in place) += dx[i:i+3], each clamped to [-lim, lim]; returns ``v``."""
+    a, b, c = v[0] + dx[i], v[1] + dx[i + 1], v[2] + dx[i + 2]
+    v[0] = lim if a > lim else (-lim if a < -lim else a)
+    v[1] = lim if b > lim else (-lim if b < -lim else b)
+    v[2] = lim if c > lim else (-lim if c < -lim else c)
+    return v
+
+
 def _cross(a: Sequence[float], b: Sequence[float]) -> Vec:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
@@ -297,8 +306,11 @@ class ESKF:
         self.field_gates: tuple[float, float] | None = None  # (norm tolerance, dip tolerance rad), None: no field check
         self.field_err = (0.0, 0.0)  # last field_check
         self._phi = np.eye(self.n)
+        self._phi_top = self._phi[0:3].reshape(-1)  # a view: rows 0..2, the only ones that change
         self._q_dt = -1.0  # dt of the cached constant part of Q (recomputed when dt or a noise changes)
-        self._q_const = np.zeros((self.n, self.n))
+        self._q_const = np.zeros((self.n, self.n))  # Q: the constant part, and the angle noise set per step
+        self._q_gyro = 0.0
+        self._h_buf: dict[int, np.ndarray] = {}  # H of m rows, filled in place by correct
         self._nsym = 0
 
     # ------------------------------------------------------------ propagation
@@ -318,57 +330,72 @@ class ESKF:
         t = self._t
         h = self._hist
         h.append((t, w_m))
-        if len(h) > 7:
-            del h[0]
         nh = len(h)
+        if nh > 7:
+            del h[0]
+            nh = 7
+        gx, gy, gz = w_m
         if nh >= 3:  # three-point backward derivative, non-uniform steps (:func:`gyro_derivative`)
             (t0, f0), (t1, f1) = h[-3], h[-2]
             h1, h2 = t1 - t0, t - t1
-            c0, c1, c2 = h2 / (h1 * (h1 + h2)), -(h1 + h2) / (h1 * h2), (h1 + 2.0 * h2) / (h2 * (h1 + h2))
-            d3 = (c0 * f0[0] + c1 * f1[0] + c2 * w_m[0], c0 * f0[1] + c1 * f1[1] + c2 * w_m[1], c0 * f0[2] + c1 * f1[2] + c2 * w_m[2])
+            h12 = h1 + h2
+            c0, c1, c2 = h2 / (h1 * h12), -h12 / (h1 * h2), (h1 + 2.0 * h2) / (h2 * h12)
+            d3x, d3y, d3z = c0 * f0[0] + c1 * f1[0] + c2 * gx, c0 * f0[1] + c1 * f1[1] + c2 * gy, c0 * f0[2] + c1 * f1[2] + c2 * gz
         elif nh == 2:
             f0 = h[0][1]
             k = 1.0 / (t - h[0][0])
-            d3 = ((w_m[0] - f0[0]) * k, (w_m[1] - f0[1]) * k, (w_m[2] - f0[2]) * k)
+            d3x, d3y, d3z = (gx - f0[0]) * k, (gy - f0[1]) * k, (gz - f0[2]) * k
         else:
-            d3 = (0.0, 0.0, 0.0)
-        self.wdot = d3
+            d3x = d3y = d3z = 0.0
+        self.wdot = (d3x, d3y, d3z)
         # vibration the gyro and the accelerometer share (aliased tones) must not look like a lever arm or a
         # delay: the states' regressors use a smoothed w' (:func:`smooth_derivative`), soft-thresholded by
         # the high-frequency part of the three-point w' (what vibration and noise leak into it)
         if nh == 7:
             (_, a0), (_, a1), (_, a2), (_, a3), (_, a4), (_, a5), _ = h
             k = 1.0 / (28.0 * dt)
-            wl = ((7.0 * a0[0] - 2.0 * a1[0] - 7.0 * a2[0] - 8.0 * a3[0] - 5.0 * a4[0] + 2.0 * a5[0] + 13.0 * w_m[0]) * k,
-                  (7.0 * a0[1] - 2.0 * a1[1] - 7.0 * a2[1] - 8.0 * a3[1] - 5.0 * a4[1] + 2.0 * a5[1] + 13.0 * w_m[1]) * k,
-                  (7.0 * a0[2] - 2.0 * a1[2] - 7.0 * a2[2] - 8.0 * a3[2] - 5.0 * a4[2] + 2.0 * a5[2] + 13.0 * w_m[2]) * k)
+            wlx = (7.0 * a0[0] - 2.0 * a1[0] - 7.0 * a2[0] - 8.0 * a3[0] - 5.0 * a4[0] + 2.0 * a5[0] + 13.0 * gx) * k
+            wly = (7.0 * a0[1] - 2.0 * a1[1] - 7.0 * a2[1] - 8.0 * a3[1] - 5.0 * a4[1] + 2.0 * a5[1] + 13.0 * gy) * k
+            wlz = (7.0 * a0[2] - 2.0 * a1[2] - 7.0 * a2[2] - 8.0 * a3[2] - 5.0 * a4[2] + 2.0 * a5[2] + 13.0 * gz) * k
         else:
-            wl = d3
-        hx, hy, hz = d3[0] - wl[0], d3[1] - wl[1], d3[2] - wl[2]
-        self.wdot_hf2 += min(1.0, dt) * (hx * hx + hy * hy + hz * hz - self.wdot_hf2)  # EMA, 1 s
-        nl = math.sqrt(wl[0] * wl[0] + wl[1] * wl[1] + wl[2] * wl[2])
-        thr = REGRESSOR_DEADZONE * math.sqrt(self.wdot_hf2)
-        k = 1.0 - thr / nl if nl > thr else 0.0
-        wlx, wly, wlz = k * wl[0], k * wl[1], k * wl[2]
+            wlx, wly, wlz = d3x, d3y, d3z
+        hx, hy, hz = d3x - wlx, d3y - wly, d3z - wlz
+        hf2 = self.wdot_hf2
+        hf2 += (dt if dt < 1.0 else 1.0) * (hx * hx + hy * hy + hz * hz - hf2)  # EMA, 1 s
+        self.wdot_hf2 = hf2
+        nl2 = wlx * wlx + wly * wly + wlz * wlz
+        thr2 = REGRESSOR_DEADZONE * REGRESSOR_DEADZONE * hf2
+        if nl2 > thr2:
+            k = 1.0 - math.sqrt(thr2 / nl2)
+            wlx, wly, wlz = k * wlx, k * wly, k * wlz
+        else:
+            wlx = wly = wlz = 0.0
         self.wdot_lp = (wlx, wly, wlz)
         # rates over the interval and at the accelerometer's instant (:meth:`propagation_rates`)
         b0, b1, b2 = self.b
-        s0, s1, s2 = 1.0 + self.s[0], 1.0 + self.s[1], 1.0 + self.s[2]
         d = self.tau - 0.5 * dt
-        ux, uy, uz = w_m[0] - b0 + d * d3[0], w_m[1] - b1 + d * d3[1], w_m[2] - b2 + d * d3[2]  # before the scale
-        wx, wy, wz = s0 * ux, s1 * uy, s2 * uz
+        ux, uy, uz = gx - b0 + d * d3x, gy - b1 + d * d3y, gz - b2 + d * d3z  # before the scale
         d = self.tau - self.accel_delay
-        self.w_a = (s0 * (w_m[0] - b0 + d * d3[0]), s1 * (w_m[1] - b1 + d * d3[1]), s2 * (w_m[2] - b2 + d * d3[2]))
+        scaled = self.i_s >= 0
+        if scaled:
+            s0, s1, s2 = 1.0 + self.s[0], 1.0 + self.s[1], 1.0 + self.s[2]
+            wx, wy, wz = s0 * ux, s1 * uy, s2 * uz
+            self.w_a = (s0 * (gx - b0 + d * d3x), s1 * (gy - b1 + d * d3y), s2 * (gz - b2 + d * d3z))
+        else:  # no scale states: s = 0
+            s0 = s1 = s2 = 1.0
+            wx, wy, wz = ux, uy, uz
+            self.w_a = (gx - b0 + d * d3x, gy - b1 + d * d3y, gz - b2 + d * d3z)
         x, y, z = wx * dt, wy * dt, wz * dt  # phi
         n2 = x * x + y * y + z * z
-        th = math.sqrt(n2)
-        if th < SMALL_ANGLE:
+        if n2 < SMALL_ANGLE * SMALL_ANGLE:
             sa, sb, sc = 1.0 - n2 / 6.0, 0.5 - n2 / 24.0, 1.0 / 6.0 - n2 / 120.0
             hs, hc = 0.5 - n2 / 48.0, 1.0 - n2 / 8.0
         else:
-            sn, cs = math.sin(th), math.cos(th)
-            sa, sb, sc = sn / th, (1.0 - cs) / n2, (th - sn) / (n2 * th)
-            hs, hc = math.sin(0.5 * th) / th, math.cos(0.5 * th)
+            th = math.sqrt(n2)
+            hn, hc = math.sin(0.5 * th), math.cos(0.5 * th)
+            sn = 2.0 * hn * hc  # sin th, and 1 - cos th = 2 sin^2(th/2), from the half angle
+            sa, sb, sc = sn / th, 2.0 * hn * hn / n2, (th - sn) / (n2 * th)
+            hs = hn / th
         qw, qx, qy, qz = self.q  # q * Exp(phi)
         ex, ey, ez = hs * x, hs * y, hs * z
         q0 = qw * hc - qx * ex - qy * ey - qz * ez
@@ -383,15 +410,21 @@ class ESKF:
         j00, j01, j02 = 1.0 + sc * xx, sb * z + sc * xy, -sb * y + sc * xz
         j10, j11, j12 = -sb * z + sc * xy, 1.0 + sc * yy, sb * x + sc * yz
         j20, j21, j22 = sb * y + sc * xz, -sb * x + sc * yz, 1.0 + sc * zz
-        m0, m1, m2 = -dt * s0, -dt * s1, -dt * s2  # d phi / d b = -dt diag(1 + s)
-        r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m0 * j00, m1 * j01, m2 * j02]
-        r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m0 * j10, m1 * j11, m2 * j12]
-        r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m0 * j20, m1 * j21, m2 * j22]
+        if scaled:  # d phi / d b = -dt diag(1 + s)
+            m0, m1, m2 = -dt * s0, -dt * s1, -dt * s2
+            r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m0 * j00, m1 * j01, m2 * j02]
+            r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m0 * j10, m1 * j11, m2 * j12]
+            r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m0 * j20, m1 * j21, m2 * j22]
+        else:
+            m0 = -dt
+            r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m0 * j00, m0 * j01, m0 * j02]
+            r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m0 * j10, m0 * j11, m0 * j12]
+            r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m0 * j20, m0 * j21, m0 * j22]
         if self.i_r >= 0:
             r0 += (0.0, 0.0, 0.0)
             r1 += (0.0, 0.0, 0.0)
             r2 += (0.0, 0.0, 0.0)
-        if self.i_s >= 0:  # d phi / d s = dt diag(u)
+        if scaled:  # d phi / d s = dt diag(u)
             vx, vy, vz = dt * ux, dt * uy, dt * uz
             r0 += (j00 * vx, j01 * vy, j02 * vz)
             r1 += (j10 * vx, j11 * vy, j12 * vz)
@@ -401,19 +434,19 @@ class ESKF:
             r0.append(j00 * ax_ + j01 * ay_ + j02 * az_)
             r1.append(j10 * ax_ + j11 * ay_ + j12 * az_)
             r2.append(j20 * ax_ + j21 * ay_ + j22 * az_)
+        self._phi_top[:] = r0 + r1 + r2  # rows 0..2 of Phi (a view)
         Phi = self._phi
-        Phi[0:3] = (r0, r1, r2)
         P = Phi.dot(self.P).dot(Phi.T)
+        qc = self._q_const
         if abs(dt - self._q_dt) > 1e-9:  # (stamps differ by rounding from sample to sample)
-            qc = np.zeros((self.n, self.n))
-            qc[0:3, 0:3] = np.eye(3) * (self.gyro_var * dt * dt)
+            qc[:] = 0.0
             qc[3:6, 3:6] = np.eye(3) * (self.bias_walk_var * dt)
-            self._q_const, self._q_dt = qc, dt
-        P += self._q_const
-        ks = self.gyro_scale_var  # per-axis scale errors: angle noise (k_s phi_i)^2
-        P[0, 0] += ks * x * x
-        P[1, 1] += ks * y * y
-        P[2, 2] += ks * z * z
+            self._q_gyro, self._q_dt = self.gyro_var * dt * dt, dt
+        qg, ks = self._q_gyro, self.gyro_scale_var  # per-axis scale errors: angle noise (k_s phi_i)^2
+        qc[0, 0] = qg + ks * x * x
+        qc[1, 1] = qg + ks * y * y
+        qc[2, 2] = qg + ks * z * z
+        P += qc
         self.P = P
 
     # ------------------------------------------------------------ corrections
@@ -442,9 +475,10 @@ class ESKF:
             c00, c01, c02 = d - wx * r0, wx * r1 - 2.0 * r0 * wy, wx * r2 - 2.0 * r0 * wz  # C = d(w x (w x r))/dw
             c10, c11, c12 = wy * r0 - 2.0 * r1 * wx, d - wy * r1, wy * r2 - 2.0 * r1 * wz
             c20, c21, c22 = wz * r0 - 2.0 * r2 * wx, wz * r1 - 2.0 * r2 * wy, d - wz * r2
-            ks = self.s
-            g0, g1, g2 = 1.0 + ks[0], 1.0 + ks[1], 1.0 + ks[2]
-            if g0 != 1.0 or g1 != 1.0 or g2 != 1.0:  # C diag(1 + s): d w_a / d(b, tau) carry the scale
+            g0 = g1 = g2 = 1.0
+            if self.i_s >= 0:  # C diag(1 + s): d w_a / d(b, tau) carry the scale
+                ks = self.s
+                g0, g1, g2 = 1.0 + ks[0], 1.0 + ks[1], 1.0 + ks[2]
                 c00, c10, c20, c01, c11, c21, c02, c12, c22 = (c00 * g0, c10 * g0, c20 * g0, c01 * g1, c11 * g1, c21 * g1,
                                                                c02 * g2, c12 * g2, c22 * g2)
             r_0 = rows[0]
@@ -492,11 +526,26 @@ class ESKF:
 
     def heading_row(self, m_b: Sequence[float], u: Sequence[float] | None = None) -> tuple[float, list[float], float]:
         """Heading innovation (rad), H row (n: the vertical part only) and its noise variance (rad^2),
-        the field noise plus the tilt coupling ``c_b^T P_thth c_b``."""
-        psi, u, (c0, c1, c2), h2 = self.heading_parts(m_b, u)
+        the field noise plus the tilt coupling ``c_b^T P_thth c_b`` (:meth:`heading_parts` written out)."""
+        if u is None:
+            u = rotate_inv(self.q, self.up)
+        w, qx, qy, qz = self.q  # m_n = R(q) m_b (:func:`rotate`)
+        mx, my, mz = m_b
+        tx, ty, tz = 2.0 * (qy * mz - qz * my), 2.0 * (qz * mx - qx * mz), 2.0 * (qx * my - qy * mx)
+        nx, ny, nz = mx + w * tx + qy * tz - qz * ty, my + w * ty + qz * tx - qx * tz, mz + w * tz + qx * ty - qy * tx
+        e1, e2, up = self.e1, self.e2, self.up
+        x = nx * e1[0] + ny * e1[1] + nz * e1[2]
+        y = nx * e2[0] + ny * e2[1] + nz * e2[2]
+        zv = nx * up[0] + ny * up[1] + nz * up[2]
+        h2 = x * x + y * y
+        u0, u1, u2 = u
+        k = -zv / h2
+        c0, c1, c2 = k * (mx - zv * u0), k * (my - zv * u1), k * (mz - zv * u2)
         (a00, a01, a02), (_, a11, a12), (_, _, a22) = self.P[0:3, 0:3].tolist()
         tilt_var = a00 * c0 * c0 + a11 * c1 * c1 + a22 * c2 * c2 + 2.0 * (a01 * c0 * c1 + a02 * c0 * c2 + a12 * c1 * c2)
-        return -psi, [u[0], u[1], u[2], *([0.0] * (self.n - 3))], self.mag_var / h2 + tilt_var
+        row = [0.0] * self.n
+        row[0], row[1], row[2] = u0, u1, u2
+        return -math.atan2(y, x), row, self.mag_var / h2 + tilt_var
 
     def magvec_rows(self, m_b: Sequence[float]) -> tuple[Vec, list[list[float]]]:
         """Ablation: innovation and H rows of the whole field vector."""
@@ -525,14 +574,14 @@ class ESKF:
         only if ``use_heading`` (else 'settling'). Returns (accel result, mag result), each '' (not
         given), 'ok', 'rejected' (chi-square) or, for the field, 'gated' / 'settling'.
         """
+        flat: list[float] = []  # H, row after row
         nus: list[float] = []
-        H: list[list[float]] = []
         R: list[float] = []
         na = 0
         u = rotate_inv(self.q, self.up)  # the predicted vertical in body axes, for all rows
         if a_m is not None:
-            nu_a, H = self.accel_rows(a_m, u)
-            nus = [nu_a[0], nu_a[1], nu_a[2]]
+            nus, rows = self.accel_rows(a_m, u)
+            flat = rows[0] + rows[1] + rows[2]
             na = 3
         nm_rows = 0
         res_m = ""
@@ -548,22 +597,27 @@ class ESKF:
         if m_b is not None:
             if self.mag_vector:
                 nu_m, rows = self.magvec_rows(m_b)
-                nus += nu_m
-                H += rows
+                nus = [*nus, *nu_m]
+                flat += rows[0] + rows[1] + rows[2]
                 R = [self.mag_var] * 3
                 nm_rows = 3
             else:
                 nu_h, row, r_h = self.heading_row(m_b, u)
-                nus.append(nu_h)
-                H.append(row)
+                nus = [*nus, nu_h]
+                flat += row
                 R = [r_h]
                 nm_rows = 1
-        if not H:
+        m = na + nm_rows
+        if not m:
             return "", res_m
-        Hm = np.array(H)
+        Hm = self._h_buf.get(m)
+        if Hm is None:
+            Hm = self._h_buf[m] = np.empty((m, self.n))
+        Hm.reshape(-1)[:] = flat
         P = self.P
         HP = Hm.dot(P)
         S = HP.dot(Hm.T)
+        sd = S.diagonal().tolist()  # H P H^T, the diagonal
         if na:
             n0, n1, n2 = nus[0], nus[1], nus[2]
             Ra = self.accel_R
@@ -572,18 +626,20 @@ class ESKF:
                 if not self._nu2_init:
                     e[0], e[1], e[2] = n0 * n0, n1 * n1, n2 * n2
                     self._nu2_init = True
-                k = min(1.0, dt / self.accel_tau)
-                e[0] += k * (n0 * n0 - e[0])
-                e[1] += k * (n1 * n1 - e[1])
-                e[2] += k * (n2 * n2 - e[2])
+                k = dt / self.accel_tau
+                if k > 1.0:
+                    k = 1.0
+                e0 = e[0] + k * (n0 * n0 - e[0])
+                e1 = e[1] + k * (n1 * n1 - e[1])
+                e2 = e[2] + k * (n2 * n2 - e[2])
+                e[0], e[1], e[2] = e0, e1, e2
                 fl = self.accel_var
-                s0, s1, s2 = S[0, 0], S[1, 1], S[2, 2]
-                Ra = [max(fl, e[0] - s0), max(fl, e[1] - s1), max(fl, e[2] - s2)]
+                e0, e1, e2 = e0 - sd[0], e1 - sd[1], e2 - sd[2]
+                Ra = [e0 if e0 > fl else fl, e1 if e1 > fl else fl, e2 if e2 > fl else fl]
                 self.accel_R = Ra
             R = Ra + R
-        m = na + nm_rows
         for i in range(m):
-            S[i, i] += R[i]
+            S[i, i] = sd[i] + R[i]
         U, X, info = _posv(S, HP)  # U^T U = S; X = S^-1 H P = K^T
         if info != 0:
             raise np.linalg.LinAlgError(f"innovation covariance not positive definite (posv info {info})")
@@ -592,7 +648,7 @@ class ESKF:
             res_m = "ok"
         lo, hi = 0, m
         if na:  # chi2 of the accel block from its factor U[:3, :3] (leading block of the Cholesky factor)
-            (u00, u01, u02, *_), (_, u11, u12, *_), (_, _, u22, *_) = U[0:3].tolist()
+            (u00, u01, u02), (_, u11, u12), (_, _, u22) = U[0:3, 0:3].tolist()
             y0 = n0 / u00
             y1 = (n1 - u01 * y0) / u11
             y2 = (n2 - u02 * y0 - u12 * y1) / u22
@@ -602,7 +658,7 @@ class ESKF:
                 lo = na
         if nm_rows:
             if nm_rows == 1:
-                self.chi2_mag = nus[na] * nus[na] / S[na, na]
+                self.chi2_mag = nus[na] * nus[na] / (sd[na] + R[na])
             else:
                 self.chi2_mag = float(np.dot(nus[na:], np.linalg.solve(S[na:, na:], nus[na:])))
             if 0.0 < mag_chi2 < self.chi2_mag:
@@ -616,7 +672,7 @@ class ESKF:
             if info != 0:
                 raise np.linalg.LinAlgError(f"innovation covariance not positive definite (posv info {info})")
             nus = nus[lo:hi]
-        dx = np.dot(nus, X).tolist()  # K nu = (S^-1 H P)^T nu
+        dx = X.T.dot(nus).tolist()  # K nu = (S^-1 H P)^T nu
         P -= X.T.dot(HP)  # (I - K H) P
         self._nsym += 1
         if self._nsym >= SYMMETRISE_EVERY:  # rounding asymmetry of K H P, removed every few updates
@@ -644,26 +700,11 @@ class ESKF:
         q3 = qw * ez + qx * ey - qy * ex + qz * hc
         nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
         self.q = (q0 * nq, q1 * nq, q2 * nq, q3 * nq)
-        lim = self.bias_max
-        b = self.b
-        b0, b1, b2 = b[0] + dx[3], b[1] + dx[4], b[2] + dx[5]
-        b[0] = lim if b0 > lim else (-lim if b0 < -lim else b0)
-        b[1] = lim if b1 > lim else (-lim if b1 < -lim else b1)
-        b[2] = lim if b2 > lim else (-lim if b2 < -lim else b2)
+        self.b = _clamp3(self.b, dx, 3, self.bias_max)
         if self.i_r >= 0:
-            lim = self.lever_max
-            r = self.r
-            i = self.i_r
-            for j in range(3):
-                v = r[j] + dx[i + j]
-                r[j] = lim if v > lim else (-lim if v < -lim else v)
+            self.r = _clamp3(self.r, dx, self.i_r, self.lever_max)
         if self.i_s >= 0:
-            lim = self.scale_max
-            sv = self.s
-            i = self.i_s
-            for j in range(3):
-                v = sv[j] + dx[i + j]
-                sv[j] = lim if v > lim else (-lim if v < -lim else v)
+            self.s = _clamp3(self.s, dx, self.i_s, self.scale_max)
         if self.i_tau >= 0:
             lo, hi = self.tau_range
             v = self.tau + dx[self.i_tau]
