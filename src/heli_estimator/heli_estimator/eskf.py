@@ -78,6 +78,17 @@ def _clamp3(v: list[float], dx: list[float], i: int, lim: float) -> list[float]:
     return v
 
 
+def _times_exp(q: Quat, ex: float, ey: float, ez: float, hc: float) -> Quat:
+    """q * (hc, ex, ey, ez), renormalised: q * Exp(phi) with ``e = sin(|phi|/2) phi/|phi|``, ``hc = cos(|phi|/2)``."""
+    qw, qx, qy, qz = q
+    q0 = qw * hc - qx * ex - qy * ey - qz * ez
+    q1 = qw * ex + qx * hc + qy * ez - qz * ey
+    q2 = qw * ey - qx * ez + qy * hc + qz * ex
+    q3 = qw * ez + qx * ey - qy * ex + qz * hc
+    nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    return (q0 * nq, q1 * nq, q2 * nq, q3 * nq)
+
+
 def _cross(a: Sequence[float], b: Sequence[float]) -> Vec:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
@@ -396,14 +407,7 @@ class ESKF:
             sn = 2.0 * hn * hc  # sin th, and 1 - cos th = 2 sin^2(th/2), from the half angle
             sa, sb, sc = sn / th, 2.0 * hn * hn / n2, (th - sn) / (n2 * th)
             hs = hn / th
-        qw, qx, qy, qz = self.q  # q * Exp(phi)
-        ex, ey, ez = hs * x, hs * y, hs * z
-        q0 = qw * hc - qx * ex - qy * ey - qz * ez
-        q1 = qw * ex + qx * hc + qy * ez - qz * ey
-        q2 = qw * ey - qx * ez + qy * hc + qz * ex
-        q3 = qw * ez + qx * ey - qy * ex + qz * hc
-        nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-        self.q = (q0 * nq, q1 * nq, q2 * nq, q3 * nq)
+        self.q = _times_exp(self.q, hs * x, hs * y, hs * z, hc)  # q * Exp(phi)
         # Phi = I except rows 0..2: [Exp(phi)^T, -dt J_r, 0, dt J_r w']; P' = Phi P Phi^T + Q
         # Exp(phi)^T = I - sa [phi]x + sb [phi]x^2,  J_r = I - sb [phi]x + sc [phi]x^2,  [phi]x^2 = phi phi^T - |phi|^2 I
         xx, yy, zz, xy, xz, yz = x * x - n2, y * y - n2, z * z - n2, x * y, x * z, y * z
@@ -692,14 +696,7 @@ class ESKF:
         else:
             th = math.sqrt(n2)
             hs, hc = math.sin(0.5 * th) / th, math.cos(0.5 * th)
-        qw, qx, qy, qz = self.q
-        ex, ey, ez = hs * x, hs * y, hs * z
-        q0 = qw * hc - qx * ex - qy * ey - qz * ez
-        q1 = qw * ex + qx * hc + qy * ez - qz * ey
-        q2 = qw * ey - qx * ez + qy * hc + qz * ex
-        q3 = qw * ez + qx * ey - qy * ex + qz * hc
-        nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-        self.q = (q0 * nq, q1 * nq, q2 * nq, q3 * nq)
+        self.q = _times_exp(self.q, hs * x, hs * y, hs * z, hc)
         self.b = _clamp3(self.b, dx, 3, self.bias_max)
         if self.i_r >= 0:
             self.r = _clamp3(self.r, dx, self.i_r, self.lever_max)
