@@ -20,11 +20,12 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- heli_msgs_py.lint runs ruff for every package's lint test (as ament_flake8 runs flake8) -->
+  <exec_depend>python3-ruff-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <!-- test_cdr checks the Clock template against rclpy's serializer -->
   <test_depend>rosgraph_msgs</test_depend>
-  <test_depend>python3-ruff-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
