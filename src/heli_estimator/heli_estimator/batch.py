@@ -49,7 +49,11 @@ def estimate(
     g = np.asarray(gyro, dtype=float).tolist()
     a = np.asarray(accel, dtype=float).tolist()
     m = None if mag is None else np.asarray(mag, dtype=float)
-    mrows = None if m is None else [None if np.all(np.isnan(r)) else r.tolist() for r in m]
+    mrows = None
+    if m is not None:
+        mrows = m.tolist()
+        for k in np.flatnonzero(np.all(np.isnan(m), axis=1)).tolist():  # a row of NaN: no sample
+            mrows[k] = None
     n = t.shape[0]
     q_out = np.empty((n, 4))
     p_out = np.empty((n, 4, 4))
