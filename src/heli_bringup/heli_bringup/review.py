@@ -234,6 +234,7 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
                 steps.append(sm.as_dict())
         out["response_source"] = source
     out["steps"] = steps
+    out["ss_window_s"], out["settling_band"] = ss_window, band
 
     # --- estimators vs truth
     est: dict[str, Any] = {}
@@ -263,6 +264,7 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
             est[name] = {axis: M.error_stats(e[:, k]).as_dict() for k, axis in enumerate(AXES)}
             est[name]["all_axes_rms"] = float(np.sqrt(np.mean(e**2))) if e.size else None
     out["estimator"] = est
+    out["estimator_type"] = estimator_type(run)
 
     # --- loop: latency, misses
     loop: dict[str, Any] = {}
@@ -370,6 +372,16 @@ def duration_tolerance(planned_s: float, clock: str, rate_hz: float) -> float:
     if clock == "wall":
         tol += max(3.0, 0.05 * planned_s)
     return tol
+
+
+def estimator_type(run: Run) -> str | None:
+    """The estimator node's ``estimator.type`` (eskf, cekf, ...) from its /diagnostics, or None
+    (the 'cekf' rows of the report are that node's attitude, whatever filter it ran)."""
+    for _log, statuses in run.diagnostics:
+        for st in statuses:
+            if "estimator.type" in st["values"]:
+                return str(st["values"]["estimator.type"])
+    return None
 
 
 def reported_misses(run: Run) -> dict[str, int]:
@@ -600,14 +612,28 @@ def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool], reason
     L += ["", "## Checks", "", "| criterion | result | reason |", "|---|---|---|"]
     L += [f"| {k} | {'PASS' if v else 'FAIL'} | {'' if v else reasons.get(k, '').replace('|', '/')} |" for k, v in ok.items()]
     L += ["", "## Reference steps (thesis 2.7)", "",
-          "| axis | # | t (s) | ref before → ref (deg) | e_ss (deg) | overshoot (deg) | overshoot (%) | settling 5 % (s) | "
-          "effort RMS | effort TV |",
+          "| axis | # | t (s) | ref before → ref (deg) | e_ss (deg) | overshoot (deg) | overshoot (%) | "
+          f"settling {_f(100 * res.get('settling_band', 0.05), 'g')} % (s) | "
+          "effort RMS (U) | effort TV (U) |",
           "|---|---|---|---|---|---|---|---|---|---|"]
     for s in res["steps"]:
         L.append(f"| {s['axis']} | {s['index']} | {_f(s['t_start'], '.2f')} | {_f(s['ref_before'], '.2f')} → {_f(s['ref'], '.2f')} | "
                  f"{_f(s['ess'])}{'' if s['steady'] else ' (short)'} | {_f(s['overshoot'])} | {_f(s['overshoot_pct'], '.1f')} | "
                  f"{_f(s['settling_time'], '.2f')} | {_f(s.get('effort_rms'), '.4f')} | {_f(s.get('effort_tv'))} |")
-    L += ["", "## Estimators vs ground truth (deg)", "", "| estimator | quantity | RMS | max | n |", "|---|---|---|---|---|"]
+    L += ["", "Row 0 of each axis is the hold from the start to its first reference change (no step: e_ss only). "
+          f"e_ss = ref - y_ss, y_ss the mean of the segment's last {_f(res.get('ss_window_s'), 'g')} s; overshoot "
+          f"beyond y_ss; settling into +-{_f(100 * res.get('settling_band', 0.05), 'g')} % of the step. "
+          "Effort: the input the axis drives "
+          "(roll U_lat, pitch U_lon, yaw U_ped: the dimensionless model input U, limits in "
+          "heli_msgs_py/config/actuator_limits.yaml): "
+          "RMS over the segment and total variation sum |u[k] - u[k-1]| (servo travel)."]
+    L += ["", "## Estimators vs ground truth (deg)", ""]
+    et = res.get("estimator_type")
+    L += [f"cekf: the estimator node's attitude ({A(T.ATTITUDE)}; estimator.type {et or 'not in /diagnostics'}), "
+          f"cekf_rpy: its roll/pitch/yaw ({A(T.ATTITUDE_RPY)}), triad: accelerometer + magnetometer only "
+          f"({A(T.TRIAD_RPY)}), gyro_only: integrated rates ({A(T.GYRO_RPY)}, or computed here from "
+          f"{A(T.IMU_RAW)} when not recorded). angle: the rotation between estimate and truth; n: samples compared.", ""]
+    L += ["| estimator | quantity | RMS (deg) | max (deg) | n |", "|---|---|---|---|---|"]
     for name, d in res["estimator"].items():
         for q, st in d.items():
             if isinstance(st, dict):
@@ -620,12 +646,23 @@ def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool], reason
                  f"max {_f(la['max'])} ms over {la['n']} commands")
         L.append(f"- commands sent after the next sample: {lp['late_commands']}; samples never answered: {lp['unanswered_samples']}")
     L.append(f"- sensor stamp gaps (missing samples): {lp.get('sample_gaps', '—')}; misses reported in /diagnostics: "
-             f"{lp['reported_misses'] or 'none reported'}")
+             f"{format_misses(lp['reported_misses'])}")
     L.append(f"- missed samples (gaps + unanswered + late, from the loop's first answered sample): {lp['missed_samples']}")
     L += ["", "## Messages", "", "| topic | messages |", "|---|---|"]
     L += [f"| {k} | {v} |" for k, v in res["message_counts"].items()]
     L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figs]
     return "\n".join(L) + "\n"
+
+
+def format_misses(misses: dict[str, int]) -> str:
+    """'plant: plant: misses' -> 'misses 0 (plant: plant)', joined; 'none reported' when empty."""
+    if not misses:
+        return "none reported"
+    parts = []
+    for key, n in misses.items():
+        who, _, what = key.rpartition(": ")
+        parts.append(f"{what} {n}" + (f" ({who})" if who else ""))
+    return ", ".join(parts)
 
 
 def _clean(x: Any) -> Any:

@@ -52,8 +52,12 @@ def _diag(stamp, missed):
     KV = Ty["diagnostic_msgs/msg/KeyValue"]
     st = Ty["diagnostic_msgs/msg/DiagnosticStatus"](level=0, name="plant: loop", message="", hardware_id="plant",
                                                     values=[KV(key="missed samples", value=str(missed)), KV(key="rate", value="50")])
-    return Ty["diagnostic_msgs/msg/DiagnosticArray"](header=_hdr(stamp), status=[st])
+    est = Ty["diagnostic_msgs/msg/DiagnosticStatus"](level=0, name="cekf: attitude estimator", message="", hardware_id="heli_estimator",
+                                                     values=[KV(key="estimator.type", value=ESTIMATOR_TYPE)])
+    return Ty["diagnostic_msgs/msg/DiagnosticArray"](header=_hdr(stamp), status=[st, est])
 
+
+ESTIMATOR_TYPE = "eskf"  # what the estimator node reports in /diagnostics
 
 # scenario: 20 s; pitch reference 0 -> 10 deg at 4 s, -> 0 at 12 s; roll 0 -> -5 deg at 8 s;
 # responses are first-order (tau 0.4 s) with a known steady-state offset
@@ -175,6 +179,18 @@ def test_estimator_latency_and_misses(report):
         assert (d / "report" / f).stat().st_size > 0, f
     assert json.loads((d / "report" / "metrics.json").read_text())["loop"]["sample_gaps"] == len(DROPPED)
     assert "| pitch |" in (d / "report" / "summary.md").read_text()
+
+
+def test_summary_gives_units_the_estimator_type_and_readable_misses(report):
+    d, res, _n = report
+    text = (d / "report" / "summary.md").read_text()
+    assert res["estimator_type"] == ESTIMATOR_TYPE
+    assert f"estimator.type {ESTIMATOR_TYPE}" in text
+    assert "| effort RMS (U) | effort TV (U) |" in text and "| RMS (deg) | max (deg) |" in text
+    assert f"missed samples {MISSED_DIAG} (plant: loop)" in text
+    assert "{'" not in text  # no Python dict repr
+    assert review.format_misses({}) == "none reported"
+    assert review.format_misses({"a: b: misses": 3, "misses": 1}) == "misses 3 (a: b), misses 1"
 
 
 def test_review_reads_a_bag_without_metadata_cut_mid_record(tmp_path):
