@@ -90,7 +90,32 @@ class CekfConfig(ConfigBlock):
         return None
 
 
-class CekfEstimator(EstimatorBase):
+class CekfBase(EstimatorBase):
+    """The estimators on the CEKF (``self.filter``: cekf, triad_only, gyro_only): their alignment end.
+    The config block has ``p0``; :meth:`_load` sets the filter's other matrices."""
+
+    def _reset_filter(self) -> None:
+        self.filter: CEKF | None = None
+
+    def _finish_alignment(self) -> None:
+        """The window's mean rate is the gyro bias (rad/s), its mean specific force and field the
+        references; the CEKF starts at their TRIAD (enu) or the identity (rig), P = p0."""
+        n = max(self._n, 1)
+        self.bias = (self._sum[0] / n).tolist()
+        g = self._sum[1] / n
+        m = self._sum[2] / self._nm if self._nm > 0 else None
+        _, _, m = self._references(g, m)
+        assert self.triad is not None
+        x0 = (1.0, 0.0, 0.0, 0.0) if self.common.reference_frame == "rig" else tuple(self.triad.update(g, m))
+        flt = CEKF(self.triad, eye_plus_ones(4, *self.config.p0), np.eye(4), np.eye(5), np.eye(3), np.eye(3), np.eye(3), x0=x0)
+        self.filter = flt
+        self._load()
+        self.q = flt.x.copy()
+        self.P = flt.P.copy()
+        self.aligned = True
+
+
+class CekfEstimator(CekfBase):
     """The CEKF (``self.filter``) with the gates of :meth:`_gate`; also the base of ``triad_only``."""
 
     type_name: ClassVar[str] = "cekf"
@@ -100,7 +125,7 @@ class CekfEstimator(EstimatorBase):
         return CekfConfig()
 
     def _reset_filter(self) -> None:
-        self.filter: CEKF | None = None
+        super()._reset_filter()
         self._sum_na = [0.0, 0.0]  # sum |a|, sum |a|^2 (vibration variance of the window)
         self.vib_var = 0.0  # (m/s^2)^2, EMA of (|a| - g)^2
 
@@ -111,22 +136,10 @@ class CekfEstimator(EstimatorBase):
         self._sum_na[1] += na2
 
     def _finish_alignment(self) -> None:
-        c = self.config
         n = max(self._n, 1)
-        self.bias = (self._sum[0] / n).tolist()
-        g = self._sum[1] / n
-        m = self._sum[2] / self._nm if self._nm > 0 else None
         mean_na = self._sum_na[0] / n
-        self.vib_var = max(0.0, self._sum_na[1] / n - mean_na * mean_na) if c.accel_noise_tau > 0.0 else 0.0
-        _, _, m = self._references(g, m)
-        assert self.triad is not None
-        x0 = (1.0, 0.0, 0.0, 0.0) if self.common.reference_frame == "rig" else tuple(self.triad.update(g, m))
-        flt = CEKF(self.triad, eye_plus_ones(4, *c.p0), np.eye(4), np.eye(5), np.eye(3), np.eye(3), np.eye(3), x0=x0)
-        self.filter = flt
-        self._load()
-        self.q = flt.x.copy()
-        self.P = flt.P.copy()
-        self.aligned = True
+        self.vib_var = max(0.0, self._sum_na[1] / n - mean_na * mean_na) if self.config.accel_noise_tau > 0.0 else 0.0
+        super()._finish_alignment()
 
     def _load(self) -> None:
         flt = self.filter

@@ -12,11 +12,9 @@ import contextlib
 from dataclasses import dataclass
 from typing import ClassVar
 
-import numpy as np
-
-from heli_estimator.base import ConfigBlock, EstimatorBase, Vec3, check_pairs
-from heli_estimator.cekf import CEKF, eye_plus_ones
-from heli_estimator.cekf_estimator import PAIR_DESCR, PAIR_RANGES
+from heli_estimator.base import ConfigBlock, Vec3, check_pairs
+from heli_estimator.cekf import eye_plus_ones
+from heli_estimator.cekf_estimator import PAIR_DESCR, PAIR_RANGES, CekfBase
 from heli_estimator.triad import TriadError
 
 
@@ -36,7 +34,7 @@ class GyroOnlyConfig(ConfigBlock):
         return check_pairs(self, {"p0": 4, "q0": 4, "eta_u": 3})
 
 
-class GyroOnlyEstimator(EstimatorBase):
+class GyroOnlyEstimator(CekfBase):
     """Integration of the bias-corrected gyro (``self.filter``: the CEKF's prediction only)."""
 
     type_name: ClassVar[str] = "gyro_only"
@@ -44,25 +42,6 @@ class GyroOnlyEstimator(EstimatorBase):
     @classmethod
     def default_config(cls) -> GyroOnlyConfig:
         return GyroOnlyConfig()
-
-    def _reset_filter(self) -> None:
-        self.filter: CEKF | None = None
-
-    def _finish_alignment(self) -> None:
-        c = self.config
-        n = max(self._n, 1)
-        self.bias = (self._sum[0] / n).tolist()
-        g = self._sum[1] / n
-        m = self._sum[2] / self._nm if self._nm > 0 else None
-        _, _, m = self._references(g, m)
-        assert self.triad is not None
-        x0 = (1.0, 0.0, 0.0, 0.0) if self.common.reference_frame == "rig" else tuple(self.triad.update(g, m))
-        flt = CEKF(self.triad, eye_plus_ones(4, *c.p0), np.eye(4), np.eye(5), np.eye(3), np.eye(3), np.eye(3), x0=x0)
-        self.filter = flt
-        self._load()
-        self.q = flt.x.copy()
-        self.P = flt.P.copy()
-        self.aligned = True
 
     def _load(self) -> None:
         if self.filter is not None:
