@@ -1,5 +1,6 @@
 """The rig backend role (heli_interface.backend): registry and backend.type, and one contract
-run on every implementation (serial on a fake port, i2c on the register-level fake bus), no ROS."""
+run on every implementation (serial on a fake port, i2c on the register-level fake bus); the
+serial link's error reports and reopen with backoff. No ROS."""
 
 from __future__ import annotations
 
@@ -23,13 +24,15 @@ I2C_VALUES = {"rate_hz": 200.0, "i2c.bus": "fake", "i2c.block_read": True, "i2c.
               **{f"{ch}.pca9685_channel": i for i, ch in enumerate(act.OUTPUT_CHANNELS)}}
 
 
-class FakePort:
-    """pyserial look-alike: queued sample lines in, written command lines kept."""
+class FakeSerial:
+    """pyserial look-alike: queued sample lines in, written command lines kept; reads / writes fail on demand."""
 
-    def __init__(self) -> None:
-        self.rx = bytearray()
-        self.written: list[bytes] = []
+    def __init__(self, data: bytes = b"") -> None:
+        self.data = bytearray(data)
         self.fail_read = False
+        self.fail_write = False
+        self.written: list[bytes] = []
+        self.closed = False
 
     def reset_input_buffer(self) -> None:
         pass
@@ -38,13 +41,15 @@ class FakePort:
     def in_waiting(self) -> int:
         if self.fail_read:
             raise OSError(5, "Input/output error")
-        return len(self.rx)
+        return len(self.data)
 
     def read(self, n: int) -> bytes:
-        out, self.rx[:] = bytes(self.rx[:n]), self.rx[n:]
+        out, self.data[:] = bytes(self.data[:n]), self.data[n:]
         return out
 
     def write(self, b: bytes) -> int:
+        if self.fail_write:
+            raise OSError(5, "write failed")
         self.written.append(bytes(b))
         return len(b)
 
@@ -52,11 +57,11 @@ class FakePort:
         pass
 
     def close(self) -> None:
-        pass
+        self.closed = True
 
 
-def serial_rig() -> tuple[SerialBackend, FakePort]:
-    port = FakePort()
+def serial_rig() -> tuple[SerialBackend, FakeSerial]:
+    port = FakeSerial()
     return SerialBackend(SerialLink("/dev/fake", factory=lambda *_: port), MAPPER.neutral), port
 
 
@@ -69,7 +74,7 @@ def i2c_rig() -> tuple[PiI2CBackend, object]:
 def feed(kind: str, dev) -> None:
     """One raw sample available at the device."""
     if kind == "serial":
-        dev.rx += format_sample(RAW)
+        dev.data += format_sample(RAW)
 
 
 def sent(kind: str, dev) -> dict[str, float]:
@@ -131,7 +136,7 @@ def test_backend_contract(kind):
 def test_serial_bad_lines_are_counted_and_skipped():
     b, port = serial_rig()
     b.open()
-    port.rx += b"garbage\n" + format_sample(RAW)
+    port.data += b"garbage\n" + format_sample(RAW)
     got = [b.read() for _ in range(3)]
     samples = [s for s in got if s is not None]
     assert len(samples) == 1 and np.array_equal(samples[0].raw, RAW)
@@ -175,3 +180,40 @@ def test_i2c_paces_reads_at_rate_hz_and_reinits_after_read_errors():
     while s is None and time.monotonic() < deadline:
         s = b.read()
     assert s is not None and b.is_up and len(ups) == 2
+
+
+# SerialLink: read and write errors reach on_error (the fail-safe's link-error trigger), reopen with backoff
+def make(ports: list[FakeSerial], t: list[int]) -> tuple[SerialLink, list[str]]:
+    errors: list[str] = []
+    link = SerialLink("/dev/fake", factory=lambda *_: ports.pop(0), clock=lambda: t[0])
+    link.on_error = errors.append
+    return link, errors
+
+
+def test_read_error_reports_once_then_reopens_after_backoff():
+    p1, p2 = FakeSerial(b"1,2,3,4,5,6,7,8,9\n"), FakeSerial(b"9,8,7,6,5,4,3,2,1\n")
+    t = [0]
+    link, errors = make([p1, p2], t)
+    reopened: list[bool] = []
+    link.on_reopen = lambda: reopened.append(True)
+    assert [ln.data for ln in link.poll()] == [b"1,2,3,4,5,6,7,8,9"]
+    p1.fail_read = True
+    assert link.poll() == [] and not link.is_open and p1.closed
+    assert len(errors) == 1 and "lost" in errors[0] and link.events["disconnects"] == 1
+    assert link.poll() == [] and not link.is_open  # backoff not over: no reopen, no second error
+    t[0] += int(0.06e9)
+    assert [ln.data for ln in link.poll()] == [b"9,8,7,6,5,4,3,2,1"] and reopened == [True]
+    assert len(errors) == 1
+
+
+def test_write_error_is_reported_and_a_closed_port_drops_the_line():
+    p = FakeSerial()
+    t = [0]
+    link, errors = make([p], t)
+    assert link.try_open()
+    assert link.write_line(b"00.0050.0050.0050.0050.00\n") and p.written
+    p.fail_write = True
+    assert not link.write_line(b"x\n")
+    assert link.events["tx_errors"] == 1 and len(errors) == 1 and "write failed" in errors[0]
+    link.close()
+    assert not link.write_line(b"y\n") and link.events["tx_dropped"] == 1 and len(errors) == 1
