@@ -425,6 +425,19 @@ def plots(run: Run, out_dir: Path) -> list[str]:
         plt.close(fig)
         written.append(name)
 
+    def stacked(n: int, height: float = 6.0):
+        """``n`` panels one above the other on a shared t axis."""
+        fig, axs = plt.subplots(n, 1, sharex=True, figsize=(8, height))
+        return fig, np.atleast_1d(axs)
+
+    def save_stacked(fig, axs, title: str, name: str) -> None:
+        """A grid on every panel, t (s) under the last one, the title; written as ``name``."""
+        for ax in axs:
+            ax.grid(True)
+        axs[-1].set_xlabel("t (s)")
+        fig.suptitle(title)
+        save(fig, name)
+
     refs = None
     if ps and len(ps):
         pst, _, pv = ps.arrays()
@@ -432,17 +445,14 @@ def plots(run: Run, out_dir: Path) -> list[str]:
         if all(f"{a}.reference" in idx for a in AXES):
             refs = (_t(pst), np.stack([pv[:, idx[f"{a}.reference"]] for a in AXES], axis=1))
     if refs is not None:  # fig. 4.13
-        fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+        fig, axs = stacked(3)
         for k, a in enumerate(AXES):
             axs[k].plot(refs[0], refs[1][:, k] * DEG_PER_RAD, "k")
             axs[k].set_ylabel(f"{a} ref (deg)")
-            axs[k].grid(True)
-        axs[-1].set_xlabel("t (s)")
-        fig.suptitle("Attitude references (cf. fig. 4.13)")
-        save(fig, "fig_4_13_references.png")
+        save_stacked(fig, axs, "Attitude references (cf. fig. 4.13)", "fig_4_13_references.png")
     att = run.series.get(A(T.ATTITUDE_RPY))
     if refs is not None or tr is not None:  # fig. 4.14
-        fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+        fig, axs = stacked(3)
         for k, a in enumerate(AXES):
             if refs is not None:
                 axs[k].plot(refs[0], refs[1][:, k] * DEG_PER_RAD, "k--", label="reference")
@@ -452,43 +462,32 @@ def plots(run: Run, out_dir: Path) -> list[str]:
                 s, _, v = att.arrays()
                 axs[k].plot(_t(s), v[:, k] * DEG_PER_RAD, "r", lw=0.8, label="CEKF")
             axs[k].set_ylabel(f"{a} (deg)")
-            axs[k].grid(True)
         axs[0].legend(loc="best", fontsize=8)
-        axs[-1].set_xlabel("t (s)")
-        fig.suptitle("Closed-loop response (cf. fig. 4.14)")
-        save(fig, "fig_4_14_response.png")
+        save_stacked(fig, axs, "Closed-loop response (cf. fig. 4.14)", "fig_4_14_response.png")
     rs = run.series.get(A(T.ROTOR_STATE))
     if rs and len(rs):  # fig. 4.15
         s, _, v = rs.arrays()
         n = v.shape[1]
-        fig, axs = plt.subplots(n, 1, sharex=True, figsize=(8, 1.6 * n + 1))
-        axs = np.atleast_1d(axs)
+        fig, axs = stacked(n, 1.6 * n + 1)
         for k in range(n):
             axs[k].plot(_t(s), v[:, k])
             axs[k].set_ylabel(rs.names[k] if k < len(rs.names) else str(k), fontsize=8)
-            axs[k].grid(True)
-        axs[-1].set_xlabel("t (s)")
-        fig.suptitle("Rotor state (cf. fig. 4.15)")
-        save(fig, "fig_4_15_rotor_state.png")
+        save_stacked(fig, axs, "Rotor state (cf. fig. 4.15)", "fig_4_15_rotor_state.png")
     cmd = run.series.get(A(T.ACTUATOR_CMD))
     if cmd and len(cmd):  # fig. 4.16
         s, _, v = cmd.arrays()
-        fig, axs = plt.subplots(v.shape[1], 1, sharex=True, figsize=(8, 6))
-        axs = np.atleast_1d(axs)
+        fig, axs = stacked(v.shape[1])
         labels = {"collective": "U_col", "lateral": "U_lat", "longitudinal": "U_lon", "pedal": "U_ped"}
         for k in range(v.shape[1]):
             name = cmd.names[k] if k < len(cmd.names) else ACTUATOR_CHANNELS[k]
             axs[k].plot(_t(s), v[:, k])
             axs[k].set_ylabel(labels.get(name, name))
-            axs[k].grid(True)
-        axs[-1].set_xlabel("t (s)")
-        fig.suptitle("Controller commands (cf. fig. 4.16)")
-        save(fig, "fig_4_16_commands.png")
+        save_stacked(fig, axs, "Controller commands (cf. fig. 4.16)", "fig_4_16_commands.png")
     sources = [(T.GYRO_RPY, "gyro only (cf. fig. 4.3)", "g"), (T.TRIAD_RPY, "TRIAD (cf. fig. 4.4)", "m"),
                (T.ATTITUDE_RPY, "CEKF (cf. fig. 4.5)", "r")]
     present = [(A(tp), lab, c) for tp, lab, c in sources if run.series.get(A(tp)) and len(run.series[A(tp)])]
     if present:  # figs. 4.3-4.5
-        fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6))
+        fig, axs = stacked(3)
         for k, a in enumerate(AXES):
             for tp, lab, c in present:
                 s, _, v = run.series[tp].arrays()
@@ -496,11 +495,8 @@ def plots(run: Run, out_dir: Path) -> list[str]:
             if tr is not None:
                 axs[k].plot(_t(tr[0]), tr[1][:, k] * DEG_PER_RAD, "k", lw=1.0, label="ground truth")
             axs[k].set_ylabel(f"{a} (deg)")
-            axs[k].grid(True)
         axs[0].legend(loc="best", fontsize=7)
-        axs[-1].set_xlabel("t (s)")
-        fig.suptitle("Attitude estimators vs truth (cf. figs. 4.3-4.5)")
-        save(fig, "fig_4_3_to_4_5_estimators.png")
+        save_stacked(fig, axs, "Attitude estimators vs truth (cf. figs. 4.3-4.5)", "fig_4_3_to_4_5_estimators.png")
     imu = run.series.get(A(T.IMU_RAW))
     if imu and len(imu) and cmd and len(cmd):
         sst, sl, _ = imu.arrays()
