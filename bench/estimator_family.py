@@ -36,6 +36,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from estimator_scenarios import BOARD, smooth  # the board truth (thesis annex III), the raised cosine
 from scipy import signal
 
 from heli_msgs_py import quaternion as quat
@@ -50,18 +51,6 @@ SCORE_FROM = 1.0  # s: errors after the 50-sample alignment window
 ALIGN_SAMPLES = 50
 CLASSES = ("static", "procedure1", "oscillation", "vibration", "mag_disturbance")
 TUNE_BASE, HELDOUT_BASE = 0, 10_000  # tuning seeds 0.., held-out seeds 10000.. (disjoint)
-
-# Board truth (thesis annex III numbers, counts): the raw counts are generated with it.
-BOARD = Sen10724Calibration.from_dict(
-    {
-        "accel": {"bias": [-5.5, -39.0, -9.5], "scale": [0.0034, 0.0036, 0.0038]},
-        "gyro": {"bias": [12.0, -7.0, 4.0]},
-        "mag": {
-            "bias": [-77.3798, -161.385, 144.782],
-            "matrix": [0.831816, 0.00763019, -0.0193070, 0.00763019, 0.884438, -0.0228394, -0.0193070, -0.0228394, 0.992902],
-        },
-    }
-)
 
 
 def split_seeds(split: str, n: int) -> list[int]:
@@ -87,11 +76,6 @@ class Case:
     imu_position: np.ndarray  # (3,) m, IMU offset from the pivot (body FLU)
     conditions: dict[str, object] = field(default_factory=dict)
     score_from: float = SCORE_FROM
-
-
-def _smooth(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return 0.5 - 0.5 * np.cos(np.pi * x)
 
 
 def _euler_rates_to_body(e: np.ndarray, de: np.ndarray) -> np.ndarray:
@@ -139,14 +123,14 @@ def _motion(cls: str, tf: np.ndarray, rng: np.random.Generator, cond: dict[str, 
         for ax in order:
             amp = float(rng.uniform(45.0, 90.0)) * float(rng.choice([-1.0, 1.0])) * RAD_PER_DEG
             move, hold = float(rng.uniform(1.5, 4.0)), float(rng.uniform(2.0, 5.0))
-            e[:, ax] += amp * (_smooth((tf - t0) / move) - _smooth((tf - t0 - move - hold) / move))
+            e[:, ax] += amp * (smooth((tf - t0) / move) - smooth((tf - t0 - move - hold) / move))
             moves.append((int(ax), round(amp / RAD_PER_DEG, 1), round(move, 2)))
             t0 += 2 * move + hold + float(rng.uniform(0.5, 2.0))
         cond["moves (axis, deg, s)"] = moves
         return e, rest
     rest = float(rng.uniform(0.9, 1.3))
     ramp = float(rng.uniform(1.0, 3.0))
-    env = _smooth((tf - rest) / ramp)
+    env = smooth((tf - rest) / ramp)
     amps = rng.uniform(0.0, 45.0, 3)
     amps[rng.integers(3)] = rng.uniform(15.0, 45.0)  # at least one axis clearly moving
     freqs = np.exp(rng.uniform(np.log(0.1), np.log(2.0), 3))
@@ -169,7 +153,7 @@ def _vibration(tf: np.ndarray, rng: np.random.Generator, t_on: float, cond: dict
     sigma = float(force.get("g_rms", sigma / G0)) * G0
     frac = float(force.get("tone_share", frac))
     st, sb = sigma * math.sqrt(frac), sigma * math.sqrt(1.0 - frac)
-    env = _smooth((tf - t_on) / 0.5)  # rotors spin up at the end of the rest
+    env = smooth((tf - t_on) / 0.5)  # rotors spin up at the end of the rest
     f1, f2 = rng.uniform(25.0, 40.0, 2)
     wander = 1.0 + 0.02 * np.sin(2 * np.pi * tf / float(rng.uniform(5.0, 20.0)) + rng.uniform(0, 2 * np.pi))
     ph1 = 2 * np.pi * np.cumsum(f1 * wander) * DTF + rng.uniform(0, 2 * np.pi)
@@ -211,7 +195,7 @@ def _disturbances(tf: np.ndarray, rng: np.random.Generator, t_from: float, t_end
         dur, ramp = float(rng.uniform(1.0, 10.0)), float(rng.uniform(0.2, 1.0))
         t0 = t_from + i * span + float(rng.uniform(0.0, max(span - dur - 2 * ramp - 3.0, 0.1)))
         frac = float(rng.uniform(0.2, 0.8))
-        env = _smooth((tf - t0) / ramp) - _smooth((tf - t0 - dur - ramp) / ramp)
+        env = smooth((tf - t0) / ramp) - smooth((tf - t0 - dur - ramp) / ramp)
         body = bool(rng.uniform() < 0.3)
         (db if body else dw)[:] += env[:, None] * (frac * b * _random_unit(rng))[None, :]
         ev.append((round(t0, 1), round(dur, 1), round(frac, 2), "body" if body else "world"))
@@ -280,7 +264,7 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
         if "mag_events" in force:
             dw, mb_extra = np.zeros_like(dw), np.zeros_like(dw)
             for t0, dlen, ramp, vec in force["mag_events"]:  # type: ignore[attr-defined]
-                env = _smooth((tf - t0) / ramp) - _smooth((tf - t0 - dlen - ramp) / ramp)
+                env = smooth((tf - t0) / ramp) - smooth((tf - t0 - dlen - ramp) / ramp)
                 dw += env[:, None] * np.asarray(vec)[None, :]
             cond["mag events (t, s, frac, frame)"] = [(t0, dlen, round(float(np.linalg.norm(v)) / b_earth, 2), "world")
                                                       for t0, dlen, _, v in force["mag_events"]]  # type: ignore[attr-defined]
@@ -319,7 +303,7 @@ def make_issue(name: str, seed: int) -> Case:
     rest = 1.0
 
     def osc(tf: np.ndarray) -> tuple[np.ndarray, float]:
-        env = _smooth((tf - rest) / 2.0)
+        env = smooth((tf - rest) / 2.0)
         a, tt = 30.0 * RAD_PER_DEG * env, tf - rest
         return np.stack([a * np.sin(2 * np.pi * 1.0 * tt), a * np.sin(2 * np.pi * 0.5 * tt + 0.7),
                          a * np.sin(2 * np.pi * 0.2 * tt + 1.3)], axis=1), rest
@@ -328,7 +312,7 @@ def make_issue(name: str, seed: int) -> Case:
         e = np.zeros((tf.size, 3))
         t0, move, hold = 10.0, 3.0, 4.0
         for ax, sign in ((1, 1.0), (2, -1.0), (0, -1.0)):
-            e[:, ax] += sign * 90.0 * RAD_PER_DEG * (_smooth((tf - t0) / move) - _smooth((tf - t0 - move - hold) / move))
+            e[:, ax] += sign * 90.0 * RAD_PER_DEG * (smooth((tf - t0) / move) - smooth((tf - t0 - move - hold) / move))
             t0 += 2 * (move + hold)
         return e, 10.0
 

@@ -29,7 +29,7 @@ DIP = -20.0 * RAD_PER_DEG  # inclination (negative: field points up, southern he
 M_ENU = B_EARTH * np.array([0.0, math.cos(DIP), -math.sin(DIP)])  # declination 0
 G_ENU = np.array([0.0, 0.0, G0])  # specific force of a static body, ENU
 
-# Board "truth" = the calibration the rig uses (thesis annex III numbers, counts).
+# Board "truth" = the calibration the rig uses (thesis annex III numbers, counts); estimator_family uses it too.
 BOARD = Sen10724Calibration.from_dict(
     {
         "accel": {"bias": [-5.5, -39.0, -9.5], "scale": [0.0034, 0.0036, 0.0038]},
@@ -62,7 +62,7 @@ class Scenario:
         return quat.multiply(q0[None, :], self.q_true)
 
 
-def _smooth(x: np.ndarray) -> np.ndarray:
+def smooth(x: np.ndarray) -> np.ndarray:
     """0 -> 1 raised cosine on x in [0, 1]."""
     x = np.clip(x, 0.0, 1.0)
     return 0.5 - 0.5 * np.cos(np.pi * x)
@@ -86,7 +86,7 @@ def _procedure1(t: np.ndarray) -> np.ndarray:
     t0 = ALIGN_S + 2.0
     move, hold = 3.0, 4.0
     for axis, sign in ((1, +1.0), (2, -1.0), (0, -1.0)):  # FLU pitch+, yaw-, roll-
-        ang = sign * 90.0 * RAD_PER_DEG * (_smooth((t - t0) / move) - _smooth((t - t0 - move - hold) / move))
+        ang = sign * 90.0 * RAD_PER_DEG * (smooth((t - t0) / move) - smooth((t - t0 - move - hold) / move))
         half = 0.5 * ang
         qa = np.zeros((t.size, 4))
         qa[:, 0] = np.cos(half)
@@ -98,7 +98,7 @@ def _procedure1(t: np.ndarray) -> np.ndarray:
 
 def _oscillation(t: np.ndarray) -> np.ndarray:
     """Coupled roll/pitch/yaw oscillation +-30 deg at 1.0 / 0.5 / 0.2 Hz (ramped in over 2 s)."""
-    env = _smooth((t - ALIGN_S) / 2.0)
+    env = smooth((t - ALIGN_S) / 2.0)
     a = 30.0 * RAD_PER_DEG * env
     tt = t - ALIGN_S
     roll = a * np.sin(2 * np.pi * 1.0 * tt)
@@ -135,7 +135,7 @@ def make(name: str, seed: int = 0) -> Scenario:
         f = f + vib + rng.normal(0.0, 0.3, f.shape)
     if name == "mag_disturbance":  # steel near the sensor for 5 s (world-fixed extra field, 0.5 s ramps)
         t1 = ALIGN_S + 25.0
-        env = _smooth((t - t1) / 0.5) - _smooth((t - t1 - 5.0) / 0.5)
+        env = smooth((t - t1) / 0.5) - smooth((t - t1 - 5.0) / 0.5)
         m_world = m_world + env[:, None] * np.array([12e-6, -8e-6, 10e-6])
     mb = np.einsum("nij,nj->ni", Rt, m_world)
     sensor = SimulatedSen10724(BOARD, NOISE, seed=seed)
