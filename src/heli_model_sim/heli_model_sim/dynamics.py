@@ -1,4 +1,4 @@
-"""Equations of motion of the helicopter on the 3-DOF gimbal (pure Python floats).
+"""Equations of motion of the helicopter on the 3-DOF gimbal (pure Python floats; numpy columns for sysid).
 
 Internal frames are the thesis' (section 3.6): rig frame O_0 x forward, y right,
 z DOWN (gravity +z); body frame at the pivot with the same axes at level.
@@ -6,7 +6,10 @@ State (11 floats): quaternion q0..q3 (body -> O_0, scalar first), body rates p, 
 (rad/s), main-rotor flapping beta_1c, beta_1s (rad), flybar flapping c, d (rad).
 
 Written with plain floats and the math module on purpose: a 3-vector numpy call
-costs more than the whole scalar expression (see bench/bench_plant.py).
+costs more than the whole scalar expression (see bench/bench_plant.py). The same code runs
+vectorised for system identification: :func:`rotor_thrust` and :func:`make_derivative` take
+``ops`` (:data:`SCALAR_OPS`, or numpy) and parameters holding (B,) arrays
+(heli_sysid.batch_model), so the fitted model and the plant cannot drift apart.
 """
 
 from __future__ import annotations
@@ -14,11 +17,22 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any
 
 from heli_model_sim.model_params import ModelParams
 
 State = tuple[float, float, float, float, float, float, float, float, float, float, float]
 N_STATE = 11
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+# The elementwise functions the equations use: math's on floats (numpy's have the same names).
+SCALAR_OPS = SimpleNamespace(sin=math.sin, cos=math.cos, tanh=math.tanh, sqrt=math.sqrt, copysign=math.copysign,
+                             clip=_clip, any=bool)
 
 
 @dataclass(frozen=True)
@@ -30,7 +44,7 @@ class RotorOutput:
     drag_torque: float  # Q_MR, N m (>= 0, opposes the rotor's rotation)
 
 
-def rotor_thrust(p: ModelParams, u_col: float, rotor_on: bool = True) -> RotorOutput:
+def rotor_thrust(p: ModelParams, u_col: float, rotor_on: bool = True, ops: Any = SCALAR_OPS) -> RotorOutput:
     """Solve thrust and induced inflow of eqs. 3.15a/3.16 (erratum 9: the implicit pair).
 
     T = K (w_b - v_i), v_i = sqrt(|T| / (2 rho pi R^2)) sign(T), w_b = 2/3 Omega R U_col,
@@ -42,20 +56,24 @@ def rotor_thrust(p: ModelParams, u_col: float, rotor_on: bool = True) -> RotorOu
     Blade stall: the collective pitch is held inside +-``stall_pitch`` (rad), so the thrust,
     inflow and drag are bounded for any finite U_col (no overflow, no NaN). Non-finite
     U_col raises ValueError.
+
+    ``ops=numpy``: ``p``'s fields and ``u_col`` may be (B,) arrays (rotor on, rotor_speed != 0,
+    finite U_col: the caller's to ensure); thrust, inflow and drag are then (B,) arrays.
     """
-    if not math.isfinite(u_col):
-        raise ValueError(f"U_col must be finite, got {u_col}")
-    if not rotor_on or p.rotor_speed == 0.0:
-        return RotorOutput(0.0, 0.0, 0.0)
-    pitch = min(max(u_col, -p.stall_pitch), p.stall_pitch)
+    if ops is SCALAR_OPS:
+        if not math.isfinite(u_col):
+            raise ValueError(f"U_col must be finite, got {u_col}")
+        if not rotor_on or p.rotor_speed == 0.0:
+            return RotorOutput(0.0, 0.0, 0.0)
+    pitch = ops.clip(u_col, -p.stall_pitch, p.stall_pitch)
     area = math.pi * p.rotor_radius**2
     k = p.air_density * p.rotor_speed * p.rotor_radius**2 * p.lift_slope * p.blades * p.blade_chord / 4.0
     w_b = 2.0 / 3.0 * p.rotor_speed * p.rotor_radius * pitch
-    b = k / math.sqrt(2.0 * p.air_density * area)
+    b = k / ops.sqrt(2.0 * p.air_density * area)
     c = k * abs(w_b)
-    s = 2.0 * c / (b + math.sqrt(b * b + 4.0 * c))
-    t = math.copysign(s * s, w_b)
-    v_i = math.copysign(math.sqrt(abs(t) / (2.0 * p.air_density * area)), w_b)
+    s = 2.0 * c / (b + ops.sqrt(b * b + 4.0 * c))
+    t = ops.copysign(s * s, w_b)
+    v_i = ops.copysign(ops.sqrt(abs(t) / (2.0 * p.air_density * area)), w_b)
     q = p.drag_a * abs(t) ** 1.5 + p.drag_b
     return RotorOutput(t, v_i, q)
 
@@ -75,9 +93,9 @@ def inertia_about_pivot(p: ModelParams) -> tuple[tuple[float, float, float], ...
     j = [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]
     r = (x, y, z)
     for i in range(3):
-        for k in range(3):
-            j[i][k] += m * ((r2 if i == k else 0.0) - r[i] * r[k])
-        j[i][i] += p.rig_inertia[i]
+        for k in range(3):  # not +=: with (B,) arrays (heli_sysid.batch_model) ixy stands in two places
+            j[i][k] = j[i][k] + m * ((r2 if i == k else 0.0) - r[i] * r[k])
+        j[i][i] = j[i][i] + p.rig_inertia[i]
     return tuple(tuple(row) for row in j)
 
 
@@ -99,7 +117,7 @@ def _inv3(a: tuple[tuple[float, float, float], ...]) -> tuple[tuple[float, float
 Deriv = Callable[..., tuple[float, ...]]
 
 
-def make_derivative(p: ModelParams) -> Deriv:
+def make_derivative(p: ModelParams, ops: Any = SCALAR_OPS, inverse: Callable[..., Any] = _inv3) -> Deriv:
     """Return ``f(state, T, Q, u_lat, u_lon, u_ped, rotor_on, friction_on) -> (dstate, T_tr)``.
 
     Torques about the pivot in body axes (erratum 8), summed as in eq. 3.36:
@@ -107,9 +125,12 @@ def make_derivative(p: ModelParams) -> Deriv:
     -Q along the tip-path-plane axis (3.26-3.28), hub spring K_beta beta, gravity
     r_cg x m g_body (3.30-3.32), friction per body axis (3.33, erratum 11), tail rotor
     (3.19-3.25) as a heading hold, and J w' = tau - w x (J w + h_rotor).
+
+    ``ops=numpy`` with ``p``'s fields (B,) arrays: states, inputs and outputs are (B,) arrays,
+    ``inverse`` inverts the 3x3 rows of (B,) arrays of J.
     """
     j = inertia_about_pivot(p)
-    ji = _inv3(j)
+    ji = inverse(j)
     (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = j
     (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = ji
     xc, yc, zc = p.cg
@@ -121,7 +142,7 @@ def make_derivative(p: ModelParams) -> Deriv:
     bx = i00 * tux + i01 * tuy + i02 * tuz
     by = i10 * tux + i11 * tuy + i12 * tuz
     bz = i20 * tux + i21 * tuy + i22 * tuz
-    if abs(bz) < 1e-12:
+    if ops.any(abs(bz) < 1e-12):
         raise ValueError("tail rotor has no yaw authority (tail hub x = 0)")
     kb = p.hub_stiffness
     t_tr_max = p.tail_thrust_max
@@ -132,7 +153,7 @@ def make_derivative(p: ModelParams) -> Deriv:
     kx, ky, kz = p.coulomb
     mux, muy, muz = p.viscous
     eps_inv = 1.0 / p.coulomb_smoothing
-    sin, cos, tanh, sqrt = math.sin, math.cos, math.tanh, math.sqrt
+    sin, cos, tanh, sqrt, clip = ops.sin, ops.cos, ops.tanh, ops.sqrt, ops.clip
 
     def f(
         s: State, thrust: float, drag: float, u_lat: float, u_lon: float, u_ped: float, rotor_on: bool, friction_on: bool
@@ -182,10 +203,7 @@ def make_derivative(p: ModelParams) -> Deriv:
             # torques except the pivot friction, plus the pedal thrust U_ped (N)
             t_tr = -az / bz + u_ped
             # the tail blades have pitch stops: the heading hold cannot ask for more thrust
-            if t_tr > t_tr_max:
-                t_tr = t_tr_max
-            elif t_tr < -t_tr_max:
-                t_tr = -t_tr_max
+            t_tr = clip(t_tr, -t_tr_max, t_tr_max)
             ax += t_tr * bx
             ay += t_tr * by
             az += t_tr * bz
