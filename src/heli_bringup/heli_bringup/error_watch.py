@@ -98,6 +98,12 @@ class ErrorEpisodes:
                                f"still {self.grace_s:g} s after: {ep.message}")
         return out
 
+    def open_now(self) -> str:
+        """'; in ERROR now: NAME: MSG, ...' of the open episodes ('' if none): why a loop may never start."""
+        with self._lock:
+            eps = [f"{ep.name}: {ep.message}" for ep in self._open.values()]
+        return "; in ERROR now: " + ", ".join(eps) if eps else ""
+
     def pending(self, loop_t0: float, now: float) -> bool:
         """True while an episode from before ``loop_t0`` is open and its grace is not over:
         the run's end waits for it (a short lockstep run may end within the grace)."""

@@ -625,14 +625,14 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
                     t_hw = now
                     print(f"[launch_rig] interface publishing after {now - t0:.1f} s: {a.duration:.0f} s run starts", flush=True)
                 elif now - t0 > a.startup_timeout:
-                    return f"no imu/data_raw publisher from {T.INTERFACE_NODE} after {a.startup_timeout:.0f} s"
+                    return f"no imu/data_raw publisher from {T.INTERFACE_NODE} after {a.startup_timeout:.0f} s{w.errors.open_now()}"
             elif now - t_hw >= a.duration and (res := end()) is not None:
                 return res
         else:
             el = w.sim_elapsed()
             if el is None:
                 if now - t0 > a.startup_timeout:
-                    return f"no /clock from the plant after {a.startup_timeout:.0f} s"
+                    return f"no /clock from the plant after {a.startup_timeout:.0f} s{w.errors.open_now()}"
             else:
                 if el >= a.duration:
                     if (res := end()) is not None:

@@ -81,3 +81,11 @@ def test_names_are_independent() -> None:
     _feed(w, [(T0 - 1.0, "a", ERROR, "a bad"), (T0 - 1.0, "b", ERROR, "b bad"), (T0 + 0.5, "b", OK, "fine")])
     got = w.due(T0, T0 + 1.0)
     assert len(got) == 1 and got[0].startswith("a has been in ERROR since before the loop started"), got
+
+
+def test_open_episodes_are_named_when_the_loop_never_starts() -> None:
+    w = ErrorEpisodes()
+    assert w.open_now() == ""
+    _feed(w, [(T0 - 3.0, "interface: link", ERROR, "port /dev/ttyUSB9 not open"),
+              (T0 - 2.0, "pid: controller", ERROR, "x"), (T0 - 1.0, "pid: controller", OK, "running")])
+    assert w.open_now() == "; in ERROR now: interface: link: port /dev/ttyUSB9 not open"  # the closed one is not named
