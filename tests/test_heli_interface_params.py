@@ -9,8 +9,7 @@ import subprocess
 import time
 
 import pytest
-from faults.interface_pty import PtyDevice, Streamer
-from faults.interface_rig import NODE, Diags, EchoController, first_neutral_after, go_live, start_interface
+from faults.interface_rig import NODE, first_neutral_after, go_live, interface_on_pty
 from rcl_interfaces.srv import DescribeParameters
 
 from harness import executable, ros_env, wait_for
@@ -61,13 +60,8 @@ def test_bad_parameter_on_the_command_line_exits_2_with_the_reason(tmp_path):
 
 
 def test_bad_values_rejected_ranges_published_and_live_parameters_act(procs, probe, tmp_path):
-    link = tmp_path / "tty"
-    dev = PtyDevice(link)
-    st = Streamer(dev, 0.02)
-    diags = Diags(probe)
-    EchoController(probe)
-    node = start_interface(procs, link, "esc.arm_s:=0.0", "diagnostics_period_s:=1.0")
-    try:
+    with interface_on_pty(procs, probe, tmp_path, "esc.arm_s:=0.0", "diagnostics_period_s:=1.0") as rig:
+        _, dev, st, diags, _, node = rig
         go_live(dev, diags, probe)
         # 0. the servo travel is the actuator limits file the plant uses (one source)
         lim = actuator_limits.load().as_dict()
@@ -111,6 +105,3 @@ def test_bad_values_rejected_ranges_published_and_live_parameters_act(procs, pro
         lat = (hit[0] - st.last_valid_ns) / 1e6
         print(f"fail-safe after {lat:.1f} ms with rate_hz 25, timeout_samples 10")
         assert 395.0 <= lat <= 400.0 + 150.0
-    finally:
-        st.stop()
-        dev.close()

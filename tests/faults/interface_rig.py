@@ -5,12 +5,13 @@ bench/bench_failsafe.py."""
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from faults.interface_pty import NEUTRAL, PtyDevice
+from faults.interface_pty import NEUTRAL, PtyDevice, Streamer
 from sensor_msgs.msg import Imu, JointState
 
 from harness import Procs, RosProbe, wait_for
@@ -127,3 +128,31 @@ def go_live(dev: PtyDevice, diags: Diags, probe: RosProbe, after: int = 0, esc_a
 def first_neutral_after(dev: PtyDevice, t_ns: int) -> tuple[int, str] | None:
     """The first neutral line that arrived after ``t_ns``."""
     return next(((t, ln) for t, ln in dev.lines() if t > t_ns and ln == NEUTRAL), None)
+
+
+class PtyRig(NamedTuple):
+    """What :func:`interface_on_pty` starts: the pty's link path, the device and its streamer, the
+    /diagnostics view, the echo controller and the interface_node process."""
+
+    link: Path
+    dev: PtyDevice
+    st: Streamer
+    diags: Diags
+    ctl: EchoController
+    node: Any
+
+
+@contextmanager
+def interface_on_pty(procs: Procs, probe: RosProbe, tmp_path: Path, *params: str, period_s: float = 0.02) -> Iterator[PtyRig]:
+    """interface_node (``params``: extra ``key:=value``) on a new pty streaming a valid sample every
+    ``period_s`` s, with the echo controller answering; the streamer and the pty stop on the way out."""
+    link = tmp_path / "tty"
+    dev = PtyDevice(link)
+    st = Streamer(dev, period_s)
+    try:
+        diags = Diags(probe)
+        ctl = EchoController(probe)
+        yield PtyRig(link, dev, st, diags, ctl, start_interface(procs, link, *params))
+    finally:
+        st.stop()
+        dev.close()

@@ -16,10 +16,10 @@ from faults.interface_rig import (
     ERROR,
     WARN,
     Diags,
-    EchoController,
     esc_percent,
     first_neutral_after,
     go_live,
+    interface_on_pty,
     is_live,
     start_interface,
 )
@@ -66,13 +66,8 @@ def _clear_and_rearm(probe, dev: PtyDevice, diags: Diags, arm_s: float) -> None:
 
 
 def test_faults_interface_silence_and_garbage_only_lines_latch_failsafe(procs, probe, tmp_path):
-    link = tmp_path / "tty"
-    dev = PtyDevice(link)
-    st = Streamer(dev, PERIOD_S)
-    diags = Diags(probe)
-    EchoController(probe)
-    start_interface(procs, link, "esc.arm_s:=0.3", "esc.ramp_per_s:=5.0")
-    try:
+    with interface_on_pty(procs, probe, tmp_path, "esc.arm_s:=0.3", "esc.ramp_per_s:=5.0", period_s=PERIOD_S) as rig:
+        _, dev, st, diags, _, _ = rig
         go_live(dev, diags, probe, esc_at_least=50.0)
         lv, msg, _ = diags.wait(": fail-safe", lambda lv, m, v: v["state"] == "active" and lv == 0, 10, "OK while live")
 
@@ -106,20 +101,11 @@ def test_faults_interface_silence_and_garbage_only_lines_latch_failsafe(procs, p
         t_trip = first_neutral_after(dev, st.last_valid_ns)[0]
         wait_for(lambda: len([1 for t, _ in dev.lines() if t >= t_trip]) >= 5, 5, "neutral lines keep coming")
         assert all(ln == NEUTRAL for t, ln in dev.lines() if t >= t_trip)
-    finally:
-        st.stop()
-        dev.close()
 
 
 def test_faults_interface_vanished_port_latches_and_reconnect_never_resumes_throttle(procs, probe, tmp_path):
-    link = tmp_path / "tty"
-    dev = PtyDevice(link)
-    st = Streamer(dev, PERIOD_S)
-    diags = Diags(probe)
-    EchoController(probe)
-    start_interface(procs, link, "esc.arm_s:=0.3", "esc.ramp_per_s:=5.0")
-    dev2 = st2 = None
-    try:
+    with interface_on_pty(procs, probe, tmp_path, "esc.arm_s:=0.3", "esc.ramp_per_s:=5.0", period_s=PERIOD_S) as rig:
+        link, dev, st, diags, _, _ = rig
         go_live(dev, diags, probe, esc_at_least=50.0)
         st.stop()
         dev.vanish()  # unplugged: the node's reads fail, the link disappears
@@ -130,25 +116,20 @@ def test_faults_interface_vanished_port_latches_and_reconnect_never_resumes_thro
 
         dev2 = PtyDevice(link)  # plugged back in, streaming at once; the controller answers again
         st2 = Streamer(dev2, PERIOD_S)
-        wait_for(lambda: dev2.lines(), 10, "a line on the reconnected port")
-        assert dev2.lines()[0][1] == NEUTRAL
-        diags.wait(": link", lambda lv, m, v: int(v["reopens"]) >= 1 and lv == 0, 10, "link OK after the reopen")
-        _assert_latched_for(dev2, diags, 0, 25)
-        _clear_and_rearm(probe, dev2, diags, 0.3)
-    finally:
-        for x in (st, st2, dev, dev2):
-            if x is not None:
-                x.stop() if isinstance(x, Streamer) else x.close()
+        try:
+            wait_for(lambda: dev2.lines(), 10, "a line on the reconnected port")
+            assert dev2.lines()[0][1] == NEUTRAL
+            diags.wait(": link", lambda lv, m, v: int(v["reopens"]) >= 1 and lv == 0, 10, "link OK after the reopen")
+            _assert_latched_for(dev2, diags, 0, 25)
+            _clear_and_rearm(probe, dev2, diags, 0.3)
+        finally:
+            st2.stop()
+            dev2.close()
 
 
 def test_faults_interface_commands_stop_latch_failsafe(procs, probe, tmp_path):
-    link = tmp_path / "tty"
-    dev = PtyDevice(link)
-    st = Streamer(dev, PERIOD_S)
-    diags = Diags(probe)
-    ctl = EchoController(probe)
-    start_interface(procs, link, "esc.arm_s:=0.1", "esc.ramp_per_s:=5.0")
-    try:
+    with interface_on_pty(procs, probe, tmp_path, "esc.arm_s:=0.1", "esc.ramp_per_s:=5.0", period_s=PERIOD_S) as rig:
+        _, dev, _, diags, ctl, _ = rig
         go_live(dev, diags, probe, esc_at_least=50.0)
         ctl.send = False
         t_stop = ctl.last_sent_ns  # (the controller's last publish; read again below once it is final)
@@ -163,9 +144,6 @@ def test_faults_interface_commands_stop_latch_failsafe(procs, probe, tmp_path):
         diags.wait(": link", lambda lv, m, v: lv == 0, 5, "the link itself stays OK (samples flow)")
         lv, _msg, v = diags.latest(": fail-safe")
         assert lv == ERROR  # the node as a whole is not OK
-    finally:
-        st.stop()
-        dev.close()
 
 
 def test_faults_interface_waiting_is_warn_never_ok(procs, probe, tmp_path):

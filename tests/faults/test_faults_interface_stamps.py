@@ -5,8 +5,8 @@ reach the servos; commands carrying only such stamps starve the watchdog (fail-s
 from __future__ import annotations
 
 import pytest
-from faults.interface_pty import NEUTRAL, PtyDevice, Streamer
-from faults.interface_rig import ERROR, WARN, Diags, EchoController, go_live, start_interface
+from faults.interface_pty import NEUTRAL
+from faults.interface_rig import ERROR, WARN, go_live, interface_on_pty
 
 from harness import wait_for
 from heli_msgs_py.convert import command_msg
@@ -22,17 +22,11 @@ KIND = {"zero": "stale", "min_int32_s": "stale", "max_int32_s": "future", "futur
 
 
 def test_faults_interface_out_of_window_command_stamps_rejected_and_never_reach_servos(procs, probe, tmp_path):
-    link = tmp_path / "tty"
-    dev = PtyDevice(link)
-    st = Streamer(dev, 0.02)
-    diags = Diags(probe)
-    ctl = EchoController(probe)
     # a wide window and timeout: the controller in this process may answer a sample late on this
     # loaded machine; its commands must not be the ones rejected (the count is exact)
-    start_interface(
-        procs, link, "esc.arm_s:=0.0", "command.stamp_max_age_s:=2.0", "failsafe.timeout_samples:=25", "diagnostics_period_s:=0.05"
-    )
-    try:
+    params = ("esc.arm_s:=0.0", "command.stamp_max_age_s:=2.0", "failsafe.timeout_samples:=25", "diagnostics_period_s:=0.05")
+    with interface_on_pty(procs, probe, tmp_path, *params) as rig:
+        _, dev, _, diags, ctl, _ = rig
         go_live(dev, diags, probe)
         # bad stamps interleaved with the controller's good commands, one at a time (each counted
         # before the next), published by the controller's thread on its (matched) publisher;
@@ -77,6 +71,3 @@ def test_faults_interface_out_of_window_command_stamps_rejected_and_never_reach_
         assert lv == ERROR and "no valid command" in v["reason"]
         assert dev.lines()[-1][1] == NEUTRAL
         assert not any(ln[5:] == SERVO_BAD for _, ln in dev.lines())
-    finally:
-        st.stop()
-        dev.close()
