@@ -20,10 +20,11 @@ import ctypes.util
 import fcntl
 import os
 import signal
-import socket
 import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
+
+from heli_msgs_py import dds
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
@@ -89,19 +90,8 @@ MAX_PARTICIPANTS = 120  # participant ids per domain whose RTPS ports fit in its
 
 def participants_in_domain(domain: int) -> int:
     """DDS participants of ROS_DOMAIN_ID ``domain`` on this host: participant ids whose
-    metatraffic unicast port (RTPS: 7400 + 250 d + 10 + 2 id) is bound on loopback."""
-    return sum(_udp_port_bound(7400 + 250 * int(domain) + 10 + 2 * pid) for pid in range(MAX_PARTICIPANTS))
-
-
-def _udp_port_bound(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return False
-    except OSError:
-        return True
-    finally:
-        s.close()
+    metatraffic unicast port (heli_msgs_py.dds.unicast_port) is bound on loopback."""
+    return sum(not dds.udp_port_free(dds.unicast_port(domain, pid)) for pid in range(MAX_PARTICIPANTS))
 
 
 def environ_of(pid: int) -> dict[str, str] | None:

@@ -18,10 +18,14 @@ DOMAIN_RANGE = range(1, 101)  # ids whose ports never collide with the ephemeral
 PUBLICATION_MODE = "SYNCHRONOUS"  # RMW_FASTRTPS_PUBLICATION_MODE of our processes (see ros_env)
 
 
-def domain_port_free(domain: int) -> bool:
-    """True if the Fast DDS discovery unicast port of participant 0 in ``domain`` is free
-    on loopback (RTPS well-known ports: PB 7400 + DG 250 * domain + d1 10)."""
-    port = 7400 + 250 * domain + 10
+def unicast_port(domain: int, participant: int = 0) -> int:
+    """Fast DDS metatraffic unicast port of participant ``participant`` in ``domain``
+    (RTPS well-known ports: PB 7400 + DG 250 * domain + d1 10 + PG 2 * participant)."""
+    return 7400 + 250 * int(domain) + 10 + 2 * participant
+
+
+def udp_port_free(port: int) -> bool:
+    """True if UDP ``port`` is free on loopback (bound and released at once)."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         s.bind(("127.0.0.1", port))
@@ -30,6 +34,11 @@ def domain_port_free(domain: int) -> bool:
         return False
     finally:
         s.close()
+
+
+def domain_port_free(domain: int) -> bool:
+    """True if the discovery unicast port of participant 0 in ``domain`` is free on loopback."""
+    return udp_port_free(unicast_port(domain))
 
 
 def free_domain_id(rng: random.Random | None = None) -> int:
