@@ -26,3 +26,22 @@ def test_param_set_get_list_and_rejection(procs, probe):
     assert probe.get_parameters("/heli/pid", ["roll.p"])["roll.p"] == 40.0
     names = _param(procs, "list", "/heli/pid")
     assert names.returncode == 0 and "roll.antiwindup_strategy" in names.stdout.split()
+
+
+def test_param_unknown_names_and_typed_echo(procs, probe, tmp_path):
+    """An unknown name is one line naming it (no traceback), exit 1; set echoes the value the
+    node stored (a '1e-06' string taken as the number)."""
+    procs.node("heli_controller", "pid_node", "-r", "__ns:=/heli")
+    wait_for(lambda: "/heli/pid" in [f"{ns.rstrip('/')}/{n}" for n, ns in probe.node.get_node_names_and_namespaces()], 20, "pid_node up")
+    for verb in (["get", "/heli/pid", "roll.p", "nope"], ["describe", "/heli/pid", "nope"], ["set", "/heli/pid", "nope", "1.0"]):
+        r = _param(procs, *verb)
+        assert r.returncode == 1 and "has no parameter nope" in r.stderr and "Traceback" not in r.stderr, (verb, r.stderr)
+    tiny = _param(procs, "set", "/heli/pid", "roll.d", "1e-06")
+    assert tiny.returncode == 0 and "set roll.d = 1e-06" in tiny.stdout, tiny.stdout
+    arr = _param(procs, "get", "/heli/pid", "lqr.r")
+    assert arr.returncode == 0 and "array(" not in arr.stdout and "lqr.r: [" in arr.stdout, arr.stdout
+    f = tmp_path / "p.yaml"
+    f.write_text("/heli/pid:\n  ros__parameters:\n    roll.p: 42.0\n    nope: 1.0\n")
+    ld = _param(procs, "load", "/heli/pid", str(f))
+    assert ld.returncode == 1 and "rejected nope" in ld.stderr and "Traceback" not in ld.stderr, ld.stderr
+    assert probe.get_parameters("/heli/pid", ["roll.p"])["roll.p"] == 42.0  # the known one still loaded

@@ -21,6 +21,7 @@ node's reason and exits 1, and the node keeps its old value.
 from __future__ import annotations
 
 import argparse
+import array
 import sys
 import time
 from typing import Any
@@ -43,9 +44,14 @@ def _call(node: Any, srv_type: type, name: str, request: Any, timeout: float) ->
     return fut.result()
 
 
+def _show(v: Any) -> Any:
+    """A parameter value for printing: arrays as plain lists."""
+    return list(v) if isinstance(v, array.array) else v
+
+
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point."""
-    ap = argparse.ArgumentParser(prog="param", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="param", description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("verb", choices=("list", "get", "set", "describe", "dump", "load"))
     ap.add_argument("node", help="fully qualified node name, e.g. /heli/pid")
     ap.add_argument("args", nargs="*", help="get/describe: NAME...; set: NAME VALUE; load: FILE")
@@ -86,6 +92,13 @@ def main(argv: list[str] | None = None) -> int:
             res = _call(node, GetParameters, f"{node_fqn}/get_parameters", GetParameters.Request(names=names), a.timeout)
             print(param_io.dump(node_fqn, {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}), end="")
             return 0
+        if a.verb in ("get", "describe", "set", "load"):
+            wanted = list(loaded) if a.verb == "load" else a.args[:1] if a.verb == "set" else a.args
+            declared = set(_call(node, ListParameters, f"{node_fqn}/list_parameters", ListParameters.Request(), a.timeout).result.names)
+            unknown = [n for n in wanted if n not in declared]
+            if unknown and a.verb != "load":
+                print(f"param: {node_fqn} has no parameter {', '.join(unknown)} (`param list {node_fqn}` lists them)", file=sys.stderr)
+                return 1
         if a.verb == "describe":
             res = _call(node, DescribeParameters, f"{node_fqn}/describe_parameters", DescribeParameters.Request(names=a.args), a.timeout)
             for d in res.descriptors:
@@ -98,28 +111,32 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{d.name}: {Parameter.Type(d.type).name.lower()}{rng}{ro}: {d.description}")
             return 0
         if a.verb == "load":
-            names = list(loaded)
+            for n in unknown:
+                print(f"rejected {n}: {node_fqn} has no such parameter", file=sys.stderr)
+            names = [n for n in loaded if n in declared]
             desc = _call(node, DescribeParameters, f"{node_fqn}/describe_parameters", DescribeParameters.Request(names=names), a.timeout)
             read_only = {n for n, d in zip(names, desc.descriptors, strict=True) if d.read_only}
-            todo = {n: v for n, v in loaded.items() if n not in read_only}
+            todo = {n: loaded[n] for n in names if n not in read_only}
             req = SetParameters.Request(parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in todo.items()])
             results = _call(node, SetParameters, f"{node_fqn}/set_parameters", req, a.timeout).results
             bad = [(n, r.reason) for n, r in zip(todo, results, strict=True) if not r.successful]
             for n, why in bad:
                 print(f"rejected {n}: {why}", file=sys.stderr)
-            print(f"loaded {len(todo) - len(bad)} of {len(todo)} parameters ({len(read_only)} read-only skipped)")
-            return 1 if bad else 0
+            print(f"loaded {len(todo) - len(bad)} of {len(todo)} parameters ({len(read_only)} read-only skipped"
+                  + (f", {len(unknown)} unknown" if unknown else "") + ")")
+            return 1 if bad or unknown else 0
         if a.verb == "get":
             res = _call(node, GetParameters, f"{node_fqn}/get_parameters", GetParameters.Request(names=a.args), a.timeout)
             for n, v in zip(a.args, res.values, strict=True):
-                print(f"{n}: {parameter_value_to_python(v)!r}")
+                print(f"{n}: {_show(parameter_value_to_python(v))!r}")
             return 0
         name, text = a.args
         value = yaml.safe_load(text)
         req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
         r = _call(node, SetParameters, f"{node_fqn}/set_parameters", req, a.timeout).results[0]
-        if r.successful:
-            print(f"set {name} = {value!r}")
+        if r.successful:  # the value as the node stored it (a '1e-06' string taken as 1e-06)
+            got = _call(node, GetParameters, f"{node_fqn}/get_parameters", GetParameters.Request(names=[name]), a.timeout)
+            print(f"set {name} = {_show(parameter_value_to_python(got.values[0])) if got.values else value!r}")
             return 0
         print(f"rejected: {r.reason}", file=sys.stderr)
         return 1

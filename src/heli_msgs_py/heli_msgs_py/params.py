@@ -10,7 +10,8 @@ check as FloatingPointRange / IntegerRange) and installs three callbacks:
   coercion applies to command-line and params-file overrides before declaration;
 - on-set: checks every changed value and the node's cross-parameter rule, rejecting with
   a one-line reason; nothing is changed there;
-- post-set: hands the accepted changes to the node (side effects: timers, gains).
+- post-set: hands the accepted changes to the node (side effects: timers, gains); a value set
+  to what it already is is no change (a dump loaded back into the running node changes nothing).
 Non-finite values are rejected for every numeric parameter, so ``ros2 param dump`` ->
 ``ros2 param load`` round-trips (no ``.inf`` strings). A bad initial value or type (a bad
 params file or ``-p``) raises ValueError with the reason, which executor.run prints as one line.
@@ -285,8 +286,10 @@ def declare(
         return SetParametersResult(successful=True)
 
     def _post(params: list[Parameter]) -> None:
-        # side effects run only once rclpy has stored the values (after every check passed)
-        changed = {p.name: p.value for p in params if p.name in by_name}
+        # side effects run only once rclpy has stored the values (after every check passed), and
+        # only for values that differ: loading a dump of the running node must not restart its
+        # reference profile or re-align its filter
+        changed = {p.name: p.value for p in params if p.name in by_name and not same_value(values[p.name], p.value)}
         values.update(changed)
         if on_change and changed:
             on_change(changed)
@@ -295,6 +298,13 @@ def declare(
     node.add_on_set_parameters_callback(_cb)
     node.add_post_set_parameters_callback(_post)
     return values
+
+
+def same_value(a: Any, b: Any) -> bool:
+    """Equal parameter values; a list and an array('d') with the same items are equal."""
+    if isinstance(a, (list, tuple, array.array)) and isinstance(b, (list, tuple, array.array)):
+        return list(a) == list(b)
+    return type(a) is type(b) and a == b
 
 
 def _check(spec: Param, v: Any) -> str | None:

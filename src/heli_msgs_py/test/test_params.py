@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Iterator
 
@@ -104,6 +105,19 @@ def test_cross_check_rejection_changes_nothing_and_post_set_sees_only_accepted(m
     assert changes == [] and values["gain"] == 1.5
     assert node.set_parameters_atomically([Parameter("gain", Parameter.Type.DOUBLE, 4.0)]).successful
     assert changes == [{"gain": 4.0}]
+
+
+def test_setting_the_current_value_is_no_change(make_node) -> None:
+    node, values, changes = make_node()
+    same = [Parameter("gain", Parameter.Type.DOUBLE, 1.5), Parameter("rpy", Parameter.Type.DOUBLE_ARRAY, [0.0, 0.0, 0.0]),
+            Parameter("frame", Parameter.Type.STRING, "imu_link")]
+    assert node.set_parameters_atomically(same).successful
+    assert changes == []  # a dump loaded back: no side effect (profile restart, re-alignment)
+    assert node.set_parameters_atomically([*same, Parameter("count", Parameter.Type.INTEGER, 4)]).successful
+    assert changes == [{"count": 4}] and values["count"] == 4
+    assert node.set_parameters_atomically([Parameter("rpy", Parameter.Type.DOUBLE_ARRAY, [0.0, 0.5, 0.0])]).successful
+    assert list(changes[-1]["rpy"]) == [0.0, 0.5, 0.0]
+    assert prm.same_value([1.0, 2.0], array.array("d", [1.0, 2.0])) and not prm.same_value(1, 1.0)
 
 
 def test_read_only_cannot_be_set(make_node) -> None:
