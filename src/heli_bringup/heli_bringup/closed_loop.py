@@ -137,7 +137,7 @@ def slowest_mode(kp: float, ki: float, kd: float, k: float, a: float = 0.0) -> c
 def table(metrics: list[M.StepMetrics], max_ess: float = SS_LIMIT_DEG) -> str:
     """Markdown table of the step metrics (deg, s; effort in model-input units)."""
     lines = [
-        "| axis | t step (s) | ref FLU (deg) | e_ss (deg) | overshoot (%) | settling 5 % (s) | effort RMS | effort TV | "
+        "| axis | t step (s) | ref FLU (deg) | e_ss (deg) | overshoot (%) | settling 5 % (s) | effort RMS (U) | effort TV (U) | "
         f"settled, abs(e_ss) < {max_ess:g} deg |",
         "|---|---|---|---|---|---|---|---|---|",
     ]

@@ -252,7 +252,7 @@ def compare_table(runs: dict[str, list[dict]], max_ess: float = 0.5) -> str:
     def f(v, fmt):
         return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
 
-    head = "| axis | t (s) | ref (deg) | " + " | ".join(f"{lab} e_ss (deg) | {lab} OS (%) | {lab} settling (s) | {lab} effort RMS / TV"
+    head = "| axis | t (s) | ref (deg) | " + " | ".join(f"{lab} e_ss (deg) | {lab} OS (%) | {lab} settling (s) | {lab} effort RMS / TV (U)"
                                                      for lab in labels) + " |"
     lines = [head, "|" + "---|" * (3 + 4 * len(labels))]
     for k in keys:
@@ -266,7 +266,13 @@ def compare_table(runs: dict[str, list[dict]], max_ess: float = 0.5) -> str:
     lines.append("")
     for lab in labels:
         rows = list(keyed[lab].values())
-        ok = bool(rows) and all(s["settling_time"] is not None and math.isfinite(s["settling_time"]) and abs(s["ess"]) < max_ess
-                                for s in rows)
-        lines.append(f"- {lab}: {len(rows)} steps, all settled with abs(e_ss) < {max_ess:g} deg: {'yes' if ok else 'NO'}")
+        bad = [s for s in rows if s["settling_time"] is None or not math.isfinite(s["settling_time"]) or not abs(s["ess"]) < max_ess]
+        which = ", ".join(f"{s['axis']} {s['t_start']:.1f} s: e_ss {f(s['ess'], '+.3f')}"
+                          + ("" if s["settling_time"] is not None and math.isfinite(s["settling_time"]) else ", not settled")
+                          for s in bad)
+        lines.append(f"- {lab}: {len(rows)} steps, all settled with abs(e_ss) < {max_ess:g} deg: "
+                     + ("yes" if rows and not bad else f"NO ({which})" if bad else "NO (no steps)"))
+    lines.append("")
+    lines.append("OS: overshoot in % of the step; settling: into the settling band (5 % of the step by default); "
+                 "effort RMS / TV: RMS and total variation of the input the axis drives (dimensionless model input U).")
     return "\n".join(lines)

@@ -144,4 +144,5 @@ def test_compare_table_matches_steps_by_axis_and_time():
     rows = [ln for ln in md.splitlines() if ln.startswith("| roll")]
     assert len(rows) == 1 and "| 2.0 |" in rows[0]  # the zero-size first segment is not a step
     assert "- a: 1 steps, all settled with abs(e_ss) < 0.5 deg: yes" in md
-    assert "- b: 1 steps, all settled with abs(e_ss) < 0.5 deg: NO" in md  # still 5 % off at the end: e_ss > 0.5 deg
+    assert "- b: 1 steps, all settled with abs(e_ss) < 0.5 deg: NO (roll 2.0 s: e_ss +" in md  # still 5 % off at the end: e_ss > 0.5 deg
+    assert "effort RMS / TV (U)" in md
