@@ -448,6 +448,25 @@ def _prog() -> str:
 # ----------------------------------------------------------------------------- a node's life
 
 
+def help_requested(argv: list[str]) -> bool:
+    """-h/--help among a node's own arguments (before ``--ros-args``; argv[0] is the program)."""
+    own = argv[1:]
+    if "--ros-args" in own:
+        own = own[: own.index("--ros-args")]
+    return any(a in ("-h", "--help") for a in own)
+
+
+def usage(make_node: Callable[[], Node], name: str) -> str:
+    """What ``NODE --help`` prints instead of starting the node (which could open a device or a bag)."""
+    module = inspect.getmodule(make_node)
+    doc = (module.__doc__ if module is not None else None) or inspect.getdoc(make_node) or ""
+    first = " ".join(doc.strip().split("\n\n")[0].split())
+    return (f"usage: {name} [--ros-args [-r __ns:=/heli] [-p NAME:=VALUE] [--params-file FILE]]\n"
+            + (f"\n{first}\n" if first else "")
+            + "\nA ROS 2 node. Its parameters (type, range, description): `scripts/heli-run heli_bringup param "
+              "describe /heli/<node> NAME` or `... param dump /heli/<node>` while it runs; the package README lists them.")
+
+
 def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None, finalize: Callable[[Node], None] | None = None) -> int:
     """A node's whole life, as every heli rig ``main()`` runs it: our SIGINT/SIGTERM handlers
     (:func:`install_stop_handlers`), rclpy.init without rclpy's, build the node, :func:`spin`
@@ -455,7 +474,11 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
     the reliable publishers' acknowledgements (:func:`flush_publishers`), destroy the
     node and shut the context down -- in that order, so nothing runs on a dead context.
     A bad parameter value or file (ValueError/OSError while building) is printed as one
-    clear line and returns 2; a clean stop returns 0."""
+    clear line and returns 2; a clean stop returns 0. ``-h``/``--help`` prints :func:`usage` and
+    returns 0 without starting anything."""
+    if help_requested(sys.argv if args is None else args):
+        print(usage(make_node, name), flush=True)
+        return 0
     install_stop_handlers()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
