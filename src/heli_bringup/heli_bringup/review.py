@@ -265,6 +265,7 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
             est[name]["all_axes_rms"] = float(np.sqrt(np.mean(e**2))) if e.size else None
     out["estimator"] = est
     out["estimator_type"] = estimator_type(run)
+    out["excitation"] = status_value(run, "excitation")
 
     # --- loop: latency, misses
     loop: dict[str, Any] = {}
@@ -374,14 +375,19 @@ def duration_tolerance(planned_s: float, clock: str, rate_hz: float) -> float:
     return tol
 
 
+def status_value(run: Run, key: str) -> str | None:
+    """The first /diagnostics value named ``key`` (any node), or None."""
+    for _log, statuses in run.diagnostics:
+        for st in statuses:
+            if key in st["values"]:
+                return str(st["values"][key])
+    return None
+
+
 def estimator_type(run: Run) -> str | None:
     """The estimator node's ``estimator.type`` (eskf, cekf, ...) from its /diagnostics, or None
     (the 'cekf' rows of the report are that node's attitude, whatever filter it ran)."""
-    for _log, statuses in run.diagnostics:
-        for st in statuses:
-            if "estimator.type" in st["values"]:
-                return str(st["values"]["estimator.type"])
-    return None
+    return status_value(run, "estimator.type")
 
 
 def reported_misses(run: Run) -> dict[str, int]:
@@ -560,7 +566,13 @@ def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float, rate_hz:
           "or a restarted plant")
     steady = [s for s in res["steps"] if s["steady"]]
     if steady:
-        out[f"every step: abs(e_ss) < {max_ess_deg} deg"] = all(abs(s["ess"]) < max_ess_deg for s in steady)
+        name = f"every step: abs(e_ss) < {max_ess_deg} deg"
+        bad = [s for s in steady if not abs(s["ess"]) < max_ess_deg]
+        out[name] = not bad
+        if bad:
+            exc = res.get("excitation")
+            why[name] = (", ".join(f"{s['axis']} #{s['index']} at {s['t_start']:.1f} s: e_ss {_f(s['ess'], '+.3f')} deg" for s in bad)
+                         + (f" (excitation '{exc}' was on: the input is disturbed by design)" if exc and exc != "none" else ""))
     cekf = res["estimator"].get("cekf")
     if cekf and cekf["angle"]["rms"] is not None:
         out[f"estimator RMS < {max_rms_deg} deg"] = cekf["angle"]["rms"] < max_rms_deg

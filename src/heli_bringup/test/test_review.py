@@ -210,3 +210,16 @@ def test_review_reads_a_bag_without_metadata_cut_mid_record(tmp_path):
     # all chunks but the torn last one are read
     assert 0.8 * n < res["message_counts"]["/heli/imu/data_raw"] < n
     assert (tmp_path / "rep" / "summary.md").stat().st_size > 0
+
+
+def test_a_failed_step_check_names_the_steps_and_the_excitation():
+    step = {"axis": "pitch", "index": 2, "t_start": 40.0, "ess": -1.25, "steady": True}
+    ok_step = {"axis": "roll", "index": 1, "t_start": 30.0, "ess": 0.2, "steady": True}
+    res = {"steps": [ok_step, step], "estimator": {}, "loop": {}, "integrity": {"messages": 1}, "samples": 1}
+    name = "every step: abs(e_ss) < 1.0 deg"
+    ok, why = review.checks(res, 1.0, 2.0)
+    assert ok[name] is False and why[name] == "pitch #2 at 40.0 s: e_ss -1.250 deg"
+    ok, why = review.checks({**res, "excitation": "multisine"}, 1.0, 2.0)
+    assert why[name].endswith("(excitation 'multisine' was on: the input is disturbed by design)")
+    ok, _ = review.checks({**res, "steps": [ok_step]}, 1.0, 2.0)
+    assert ok[name] is True
