@@ -513,7 +513,6 @@ class LiveViewNode(Node):
         self.rpc.server = self.server
         self.url = f"ws://{self.values['host']}:{self.server.port}"
         self.get_logger().info(f"serving {self.url} (Foxglove: Open connection -> Foxglove WebSocket -> {self.url})")
-        print(f"[live_view] serving {self.url}", flush=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, T.DIAGNOSTICS, PUBLISHER_QOS)
         self.create_timer(self.values["discovery_period"], self._discover, clock=steady)
