@@ -191,7 +191,8 @@ class ControllerNode(Node):
         if "diagnostics_period" in changed:
             self.destroy_timer(self._diag_timer)
             self._diag_timer = self.create_timer(self.values["diagnostics_period"], self._on_diag_timer, clock=self.steady)
-        self.get_logger().info(f"parameters changed: {changed}")
+        shown = ", ".join(f"{k} = {list(v) if hasattr(v, 'typecode') else v}" for k, v in changed.items())  # arrays as lists
+        self.get_logger().info(f"parameters changed: {shown}")
 
     # ---------------------------------------------------------------- inputs
     def _on_ref(self, msg: Vector3Stamped) -> None:
