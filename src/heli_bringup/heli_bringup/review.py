@@ -554,6 +554,8 @@ def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float, rate_hz:
         check("bag closed by the recorder", closed,
               f"recorder: {rec['write_error']}" if rec.get("write_error")
               else "the recorder did not close the bag (killed?): messages after its last flush are missing")
+    if not res.get("samples"):
+        return out, why  # nothing recorded: "finite", "no ERROR", "zero missed" would pass on no data
     nf = ig.get("nonfinite") or {}
     check("all values finite", not nf and not ig.get("undecodable"),
           "non-finite values: " + ", ".join(f"{t} {n} samples" for t, n in nf.items()) if nf

@@ -223,3 +223,11 @@ def test_a_failed_step_check_names_the_steps_and_the_excitation():
     assert why[name].endswith("(excitation 'multisine' was on: the input is disturbed by design)")
     ok, _ = review.checks({**res, "steps": [ok_step]}, 1.0, 2.0)
     assert ok[name] is True
+
+
+def test_an_empty_bag_passes_no_check_about_its_data():
+    res = {"steps": [], "estimator": {}, "loop": {"missed_samples": 0}, "samples": 0,
+           "integrity": {"messages": 0, "recorder": {"closed": True, "lost_total": 0}}}
+    ok, _ = review.checks(res, 1.0, 2.0)
+    assert ok["sensor samples recorded"] is False and ok["bag readable"] is False
+    assert not {"all values finite", "no node ERROR in /diagnostics", "one sensor source", "zero missed samples"} & set(ok)
