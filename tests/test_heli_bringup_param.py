@@ -45,3 +45,8 @@ def test_param_unknown_names_and_typed_echo(procs, probe, tmp_path):
     ld = _param(procs, "load", "/heli/pid", str(f))
     assert ld.returncode == 1 and "rejected nope" in ld.stderr and "Traceback" not in ld.stderr, ld.stderr
     assert probe.get_parameters("/heli/pid", ["roll.p"])["roll.p"] == 42.0  # the known one still loaded
+    assert "1 of them different from the node's values" in ld.stdout, ld.stdout
+    dump = tmp_path / "dump.yaml"
+    dump.write_text(_param(procs, "dump", "/heli/pid").stdout)
+    back = _param(procs, "load", "/heli/pid", str(dump))
+    assert back.returncode == 0 and "0 of them different" in back.stdout, back.stdout + back.stderr

@@ -45,6 +45,21 @@ def _call(node: Any, srv_type: type, name: str, request: Any, timeout: float) ->
     return fut.result()
 
 
+def _equal(a: Any, b: Any) -> bool:
+    """A file's value equals the node's (an integer or a '1e-06' string in the file equals the node's double)."""
+    if isinstance(a, (list, tuple, array.array)) and isinstance(b, (list, tuple, array.array)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b, strict=True))
+    num = (int, float)
+    if isinstance(a, str) and isinstance(b, float):  # '1e-06': a string as ros2 types it, a number to the node
+        try:
+            return float(a) == b
+        except ValueError:
+            return False
+    if isinstance(a, num) and isinstance(b, num) and not isinstance(a, bool) and not isinstance(b, bool):
+        return float(a) == float(b)
+    return a == b
+
+
 def _show(v: Any) -> Any:
     """A parameter value for printing: arrays as plain lists."""
     return list(v) if isinstance(v, array.array) else v
@@ -118,12 +133,18 @@ def main(argv: list[str] | None = None) -> int:
             desc = _call(node, DescribeParameters, f"{node_fqn}/describe_parameters", DescribeParameters.Request(names=names), a.timeout)
             read_only = {n for n, d in zip(names, desc.descriptors, strict=True) if d.read_only}
             todo = {n: loaded[n] for n in names if n not in read_only}
+            now = _call(node, GetParameters, f"{node_fqn}/get_parameters", GetParameters.Request(names=list(todo)), a.timeout).values
+            differ = None  # (the node answers no values when one name vanished meanwhile)
+            if len(now) == len(todo):
+                differ = sum(not _equal(v, parameter_value_to_python(c)) for v, c in zip(todo.values(), now, strict=True))
             req = SetParameters.Request(parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in todo.items()])
             results = _call(node, SetParameters, f"{node_fqn}/set_parameters", req, a.timeout).results
             bad = [(n, r.reason) for n, r in zip(todo, results, strict=True) if not r.successful]
             for n, why in bad:
                 print(f"rejected {n}: {why}", file=sys.stderr)
-            print(f"loaded {len(todo) - len(bad)} of {len(todo)} parameters ({len(read_only)} read-only skipped"
+            print(f"loaded {len(todo) - len(bad)} of {len(todo)} parameters"
+                  + (f", {differ} of them different from the node's values" if differ is not None else "")
+                  + f" ({len(read_only)} read-only skipped"
                   + (f", {len(unknown)} unknown" if unknown else "") + ")")
             return 1 if bad or unknown else 0
         if a.verb == "get":
