@@ -31,7 +31,7 @@ def _bag_counts(bag) -> dict[str, int]:
 
 def test_sim_fig_4_13_closed_loop_recorded_and_reviewed(procs, tmp_path):
     out = tmp_path / "run"
-    p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--duration", "60", "--out", out])
+    p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--duration", "60", "--out", out, "--check"])
     wait_for(lambda: not p.alive(), 600.0, "launch_rig to finish the 60 s scenario", poll=0.5)
     assert p.popen.returncode == 0, p.log()[-6000:]
     res = json.loads((out / "report" / "metrics.json").read_text())

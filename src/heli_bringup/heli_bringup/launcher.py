@@ -1,7 +1,7 @@
 """launch_rig: the whole closed loop as separate processes, recorded and reviewed.
 
     launch_rig [--hardware --link /dev/ttyUSB0] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
-               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--cpu-latency-us US] [--live]
+               [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--check] [--cpu-latency-us US] [--live]
 
 Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
 others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
@@ -17,7 +17,8 @@ the recorder always last so the bag is closed. A node that dies, exits non-zero 
 stopped or reports ERROR in /diagnostics while the loop runs (or was in ERROR before it
 started and still is ``STARTUP_ERROR_GRACE_S`` after: heli_bringup.error_watch) is named
 (with the end of its log) and the run exits 1; SIGINT/SIGTERM to the launcher stops the graph in that
-order and exits 0. Then the review writes DIR/report/.
+order and exits 0. Then the review writes DIR/report/; with ``--check`` a failed review check
+(of a run not stopped by a signal) exits 1 too (the main job, scripts/demo.sh, runs with it).
 Process hygiene (heli_bringup.process_guard): children die with the launcher, even on
 SIGKILL (PR_SET_PDEATHSIG = SIGTERM, and ``HELI_PARENT_PID`` for the nodes' own parent
 watch, which also reaches grandchildren through wrappers); the launcher refuses (exit 3,
@@ -402,6 +403,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--set", action="append", metavar="NODE:NAME:=VALUE", help="extra parameter for one node (repeatable)")
     ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
+    ap.add_argument("--check", action="store_true",
+                    help="exit 1 if the review fails a check (as review --check); not after Ctrl-C / SIGTERM")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
     ap.add_argument("--stall-timeout", type=float, default=30.0, help="wall s without /clock progress before giving up")
     ap.add_argument("--discovery-window", type=float, default=3.0,
@@ -550,8 +553,20 @@ def main(argv: list[str] | None = None) -> int:
         for line in verdict_lines(res):
             print(line, flush=True)
         print(f"[launch_rig] report: {report / 'summary.md'}", flush=True)
+        why = review_failure(res["checks"]) if a.check and not interrupted else ""
+        if why:
+            print(f"[launch_rig] FAILED (--check): {why}", file=sys.stderr, flush=True)
+            rc = 1
     print(f"[launch_rig] bag: {bag}  logs: {logs}", flush=True)
     return rc
+
+
+def review_failure(checks: dict[str, bool]) -> str:
+    """Why a review fails ``--check`` ('' if every check passed): the failed checks' names."""
+    failed = [k for k, ok in checks.items() if not ok]
+    if failed:
+        return "review checks failed: " + ", ".join(failed)
+    return "" if checks else "review ran no check"
 
 
 def cpu_seconds(pid: int) -> float | None:
