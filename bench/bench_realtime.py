@@ -124,7 +124,7 @@ def main() -> int:
     census = subprocess.Popen([sys.executable, str(ROOT / "bench" / "vcpu_stalls.py"), "--duration", str(a.duration + 20.0),
                                "--out", str(stalls_file)], stdout=subprocess.PIPE, text=True)
     p = subprocess.Popen([str(LAUNCH), "--realtime", "--duration", str(a.duration), "--out", str(out),
-                          "--cpu-latency-us", str(a.cpu_latency_us)],
+                          "--cpu-latency-us", str(a.cpu_latency_us), "--on-error", "report"],  # a stale moment is measured, not fatal
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     series: dict[str, list[tuple[float, float]]] = defaultdict(list)
     t0 = time.monotonic()
