@@ -507,6 +507,11 @@ def main(argv: list[str] | None = None) -> int:
                 failure = f"nodes not up after {a.startup_timeout:.0f} s: missing subscriptions {missing}"
             time.sleep(0.05)
         if not failure and not interrupted:
+            for spec in nodes:
+                if spec.name == T.LIVE_VIEW_NODE:
+                    hint = "" if a.realtime or a.hardware else "; a lockstep run is over in seconds: --realtime to watch it"
+                    print(f"[launch_rig] live view: {live_url(spec)} (Foxglove: Open connection, Foxglove WebSocket; "
+                          f"layout src/heli_bringup/foxglove/heli_rig_layout.json){hint}", flush=True)
             running.append(start(src, env, logs))
             t_wall0 = time.monotonic()
             failure = _run_until_done(a, watcher, running, lambda: interrupted)
@@ -559,6 +564,18 @@ def main(argv: list[str] | None = None) -> int:
             rc = 1
     print(f"[launch_rig] bag: {bag}  logs: {logs}", flush=True)
     return rc
+
+
+def live_url(spec: NodeSpec) -> str:
+    """ws://HOST:PORT that live_view ``spec`` serves: its params files' host/port, then its -p overrides."""
+    import yaml
+
+    vals: dict[str, object] = {"host": "127.0.0.1", "port": 8765}
+    for f in spec.params_files:
+        with contextlib.suppress(OSError, yaml.YAMLError, AttributeError, TypeError):
+            vals.update({k: v for k, v in yaml.safe_load(f.read_text())["/**"]["ros__parameters"].items() if k in vals})
+    vals.update({k: v for k, v in spec.params.items() if k in vals})
+    return f"ws://{vals['host']}:{vals['port']}"
 
 
 def review_failure(checks: dict[str, bool]) -> str:
