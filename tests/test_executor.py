@@ -188,7 +188,7 @@ def test_run_stops_when_the_parent_is_killed(procs, probe):
 
 def _affine_node(ctx: rclpy.Context, name: str):
     """A node with what our nodes use: a subscription answering on a topic (out = gain * in + 1,
-    gain a live parameter), a timer, a service; returns (node, ticks)."""
+    gain a live parameter), a timer, a service; returns (node, ticks, the answering publisher)."""
     node = rclpy.create_node(name, namespace="/heli", context=ctx)
     node.declare_parameter("gain", 3)
     pub = node.create_publisher(Int64, f"{name}_out", PUBLISHER_QOS)
@@ -206,7 +206,7 @@ def _affine_node(ctx: rclpy.Context, name: str):
     node.create_subscription(Int64, f"{name}_in", on_msg, PUBLISHER_QOS)
     node.create_timer(0.01, lambda: ticks.append(1))
     node.create_service(Trigger, "~/trigger", on_trigger)
-    return node, ticks
+    return node, ticks, pub
 
 
 def _run_under(kind: str, probe, monkeypatch) -> tuple[list[int], str, int]:
@@ -215,14 +215,16 @@ def _run_under(kind: str, probe, monkeypatch) -> tuple[list[int], str, int]:
     name = f"ab_{kind}"
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    node, ticks = _affine_node(ctx, name)
+    node, ticks, answer_pub = _affine_node(ctx, name)
     stop = StopRequest()
     th = threading.Thread(target=spin, args=(node, stop), daemon=True)
     th.start()
     try:
         out = probe.collect(Int64, f"{name}_out")
         pub = probe.publisher(Int64, f"{name}_in")
-        wait_for(lambda: pub.get_subscription_count() > 0 and probe.node.count_publishers(f"/heli/{name}_out") > 0, 20, f"{kind}: matched")
+        # both directions matched at the writer's side: an answer published before the node's writer
+        # matched the probe's reader is lost (volatile), and the test would wait for it in vain
+        wait_for(lambda: pub.get_subscription_count() > 0 and answer_pub.get_subscription_count() > 0, 20, f"{kind}: matched")
         for k in range(40):
             if k == 20:  # the parameter acts live under either executor
                 assert probe.set_parameters(f"/heli/{name}", {"gain": 5})[0].successful
