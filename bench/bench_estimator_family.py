@@ -228,7 +228,8 @@ def main() -> None:
         print("|---|" + "---:|" * len(classes))
         for lab, _ in rows:
             print(f"| {lab} | " + " | ".join(f"{summary[c][lab]['total']:.2f}" for c in classes) + " |")
-    print("\nours (default) vs the best peer per class (pooled RMS deg), cost ratio to ahrs EKF:")
+    print("\nours (default) vs the best peer per class (pooled RMS deg), cost ratio to ahrs EKF (wall: medians timed at"
+          " different moments, moved by other load; --cost: CPU time interleaved in this process, the figure to quote):")
     for cls, rs in summary.items():
         best = min(PEERS, key=lambda p: rs[p]["total"])
         o = rs["ours (default)"]
