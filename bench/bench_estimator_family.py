@@ -114,7 +114,7 @@ def time_ours(c: fam.Case, overrides: Mapping[str, Any]) -> tuple[float, np.ndar
     return float(np.median(cost[c.t >= c.score_from])) / 1000.0, out
 
 
-def cpu_cost(c: fam.Case, repeats: int = 3) -> tuple[float, float]:
+def cpu_cost(c: fam.Case, repeats: int = 7) -> tuple[float, float]:
     """CPU time per update (us) of ours (Estimator.step) and of ahrs EKF on ``c``, interleaved,
     best of ``repeats`` each: the cost ratio in one process, less sensitive to other load than wall time."""
     t, g, a, m = c.t.tolist(), c.gyro.tolist(), c.accel.tolist(), c.mag.tolist()
