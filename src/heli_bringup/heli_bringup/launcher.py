@@ -570,10 +570,12 @@ def live_url(spec: NodeSpec) -> str:
     """ws://HOST:PORT that live_view ``spec`` serves: its params files' host/port, then its -p overrides."""
     import yaml
 
+    from heli_bringup import param_io
+
     vals: dict[str, object] = {"host": "127.0.0.1", "port": 8765}
     for f in spec.params_files:
-        with contextlib.suppress(OSError, yaml.YAMLError, AttributeError, TypeError):
-            vals.update({k: v for k, v in yaml.safe_load(f.read_text())["/**"]["ros__parameters"].items() if k in vals})
+        with contextlib.suppress(OSError, ValueError, yaml.YAMLError):  # the node reports a bad file itself
+            vals.update({k: v for k, v in param_io.load(f.read_text(), T.absolute(spec.name)).items() if k in vals})
     vals.update({k: v for k, v in spec.params.items() if k in vals})
     return f"ws://{vals['host']}:{vals['port']}"
 
