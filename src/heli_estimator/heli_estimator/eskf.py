@@ -414,16 +414,10 @@ class ESKF:
         j00, j01, j02 = 1.0 + sc * xx, sb * z + sc * xy, -sb * y + sc * xz
         j10, j11, j12 = -sb * z + sc * xy, 1.0 + sc * yy, sb * x + sc * yz
         j20, j21, j22 = sb * y + sc * xz, -sb * x + sc * yz, 1.0 + sc * zz
-        if scaled:  # d phi / d b = -dt diag(1 + s)
-            m0, m1, m2 = -dt * s0, -dt * s1, -dt * s2
-            r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m0 * j00, m1 * j01, m2 * j02]
-            r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m0 * j10, m1 * j11, m2 * j12]
-            r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m0 * j20, m1 * j21, m2 * j22]
-        else:
-            m0 = -dt
-            r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m0 * j00, m0 * j01, m0 * j02]
-            r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m0 * j10, m0 * j11, m0 * j12]
-            r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m0 * j20, m0 * j21, m0 * j22]
+        m0, m1, m2 = (-dt * s0, -dt * s1, -dt * s2) if scaled else (-dt, -dt, -dt)  # d phi / d b = -dt diag(1 + s)
+        r0 = [1.0 + sb * xx, sa * z + sb * xy, -sa * y + sb * xz, m0 * j00, m1 * j01, m2 * j02]
+        r1 = [-sa * z + sb * xy, 1.0 + sb * yy, sa * x + sb * yz, m0 * j10, m1 * j11, m2 * j12]
+        r2 = [sa * y + sb * xz, -sa * x + sb * yz, 1.0 + sb * zz, m0 * j20, m1 * j21, m2 * j22]
         if self.i_r >= 0:
             r0 += (0.0, 0.0, 0.0)
             r1 += (0.0, 0.0, 0.0)
