@@ -190,13 +190,25 @@ class RosProbe(BackgroundNode):
 
         return self.node.create_publisher(msg_type, topic, qos or PUBLISHER_QOS)
 
-    def call(self, srv_type: type, name: str, request: Any, timeout: float = 10.0) -> Any:
-        """Call a service, waiting for it to appear; return the response."""
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 10.0, resend_s: float = 0.0) -> Any:
+        """Call a service, waiting for it to appear; return the response.
+
+        ``resend_s`` > 0 (idempotent requests only): send again if no response came within that
+        many s. ``service_is_ready`` sees only the request path matched; a server whose reply
+        writer has not yet matched this client's reply reader drops the response ("failed to
+        send response (timeout)"), and the first call would then wait in vain."""
         cli = self.node.create_client(srv_type, name)
         wait_for(lambda: cli.service_is_ready(), timeout, f"service {name}")
-        fut = cli.call_async(request)
-        wait_for(fut.done, timeout, f"response of {name}")
-        return fut.result()
+        deadline = time.monotonic() + timeout
+        while True:
+            fut = cli.call_async(request)
+            step = min(resend_s, deadline - time.monotonic()) if resend_s > 0 else deadline - time.monotonic()
+            try:
+                wait_for(fut.done, max(step, 0.0), f"response of {name}")
+                return fut.result()
+            except Timeout:
+                if time.monotonic() >= deadline:
+                    raise
 
     def set_parameters(self, node_fqn: str, params: dict[str, Any], timeout: float = 10.0) -> list[Any]:
         """Set parameters through the node's real /set_parameters service; return the results."""
@@ -205,7 +217,7 @@ class RosProbe(BackgroundNode):
 
         req = SetParameters.Request()
         req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in params.items()]
-        return list(self.call(SetParameters, f"{node_fqn}/set_parameters", req, timeout).results)
+        return list(self.call(SetParameters, f"{node_fqn}/set_parameters", req, timeout, resend_s=2.0).results)
 
     def get_parameters(self, node_fqn: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
         """Read parameters through the node's /get_parameters service."""
@@ -213,5 +225,5 @@ class RosProbe(BackgroundNode):
         from rclpy.parameter import parameter_value_to_python
 
         req = GetParameters.Request(names=names)
-        res = self.call(GetParameters, f"{node_fqn}/get_parameters", req, timeout)
+        res = self.call(GetParameters, f"{node_fqn}/get_parameters", req, timeout, resend_s=2.0)
         return {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}
