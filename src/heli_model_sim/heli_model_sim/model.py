@@ -29,7 +29,7 @@ import numpy as np
 
 from heli_model_sim import zdown
 from heli_model_sim.dynamics import State, cyclic_limit, inertia_about_pivot, make_derivative, make_stepper, rotor_thrust
-from heli_model_sim.model_params import ModelParams, load_model_params
+from heli_model_sim.model_params import ModelParams, check_physical, load_model_params
 from heli_msgs_py.channels import ROTOR_STATE_NAMES
 from heli_msgs_py.quaternion import from_euler_zyx, to_euler_zyx
 
@@ -69,6 +69,7 @@ class HeliModel:
         if not (0.0 < dt <= MAX_DT):
             raise ValueError(f"internal step dt must be in (0, {MAX_DT}] s, got {dt}")
         self.params = params if params is not None else load_model_params()
+        check_physical(self.params)  # every path to a model (plant_node, closed loops, sysid's truths): a physical one
         self.dt = float(dt)
         self.rotors_on = bool(rotors_on)  # main + tail rotor spinning (thesis 4.5.1: both stopped)
         self.friction_on = bool(friction_on)

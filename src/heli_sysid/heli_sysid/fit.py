@@ -38,7 +38,7 @@ import numpy as np
 
 from heli_model_sim.model_params import ModelParams
 from heli_sysid.batch_model import BatchModel
-from heli_sysid.parameters import BY_KEY, check_keys, value_of
+from heli_sysid.parameters import check_keys, factor_bounds, value_of
 from heli_sysid.recording import Recording
 
 N_LOCAL = 10  # per segment: 3 attitude, 3 rate, 4 flapping
@@ -438,8 +438,7 @@ def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_l
     if pilot:
         # pilot fit with every candidate free (the damping keeps unseparable directions near the prior):
         # only a linearisation point near the data for the separability test, never the reported fit
-        lb = np.array([BY_KEY[k].lo for k in keys])
-        ub = np.array([BY_KEY[k].hi for k in keys])
+        lb, ub = factor_bounds(keys, prior)
         g, loc, nev, cost = solve(allp, np.ones(len(keys)), loc, lb, ub, max_iter=max_nfev,
                                   tick=lambda: tick("pilot fit", allp.nfev, max_nfev))
         iters += nev
@@ -461,8 +460,7 @@ def fit(base: ModelParams, recs: Sequence[Recording], keys: Sequence[str], seg_l
             values[k] = prior[k]
         prob = Problem(base, segs, fitted, fixed={k: prior[k] for k in held}, dt=dt, sigma_att=math.radians(sigma_att_deg))
         g0 = np.array([values[k] / prior[k] for k in fitted])
-        lb = np.array([BY_KEY[k].lo for k in fitted])
-        ub = np.array([BY_KEY[k].hi for k in fitted])
+        lb, ub = factor_bounds(fitted, prior)
         g, loc, nev, _ = solve(prob, np.clip(g0, lb, ub), loc, lb, ub, max_iter=max_nfev,
                                tick=lambda rnd=rnd, prob=prob: tick(f"fit round {rnd + 1}", prob.nfev, max_nfev))
         iters += nev

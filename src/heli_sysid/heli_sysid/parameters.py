@@ -12,7 +12,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
-from heli_model_sim.model_params import ModelParams
+import numpy as np
+
+from heli_model_sim.model_params import ModelParams, bounds
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,24 @@ def yaml_with_values(doc: Mapping[str, Any], values: Mapping[str, float]) -> dic
             lst[c.index] = float(v)
             sec[c.yaml_key] = lst
     return out
+
+
+def factor_bounds(keys: Sequence[str], prior: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    """(lb, ub) of the fitted factors value / prior of ``keys``: the candidate's [lo, hi] cut to the
+    physical bounds of heli_model_sim.model_params (so the fit never leaves them; an open bound at
+    0 stays open: lo >= 0.2 keeps the sign)."""
+    lb, ub = [], []
+    for k in keys:
+        c = BY_KEY[k]
+        plo, phi, _ = bounds(c.section, c.yaml_key)
+        v = prior[k]
+        f_lo, f_hi = (plo / v, phi / v) if v > 0 else (phi / v, plo / v) if v < 0 else (c.lo, c.hi)
+        lo, hi = max(c.lo, f_lo), min(c.hi, f_hi)
+        if lo > hi:  # the prior itself is outside the bounds (load_model_params refuses such a file)
+            raise ValueError(f"{k}: prior {v:g} outside the physical bounds [{plo:g}, {phi:g}] {c.unit}")
+        lb.append(lo)
+        ub.append(hi)
+    return np.array(lb), np.array(ub)
 
 
 def check_keys(keys: Sequence[str]) -> None:

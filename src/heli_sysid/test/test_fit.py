@@ -6,6 +6,7 @@ import numpy as np
 
 from heli_controller.excitation import Excitation
 from heli_model_sim.model import load_model_params
+from heli_model_sim.model_params import check_physical
 from heli_sysid import parameters as P
 from heli_sysid.fit import N_LOCAL, fit, select, uncertainty
 from heli_sysid.recording import closed_loop
@@ -24,6 +25,7 @@ def test_recovers_three_parameters():
         assert abs(err) < 0.05, (k, res.value[k], truth_vals[k], res.ci95.get(k))
         assert abs(res.value[k] - truth_vals[k]) < max(res.ci95[k], 0.01 * abs(truth_vals[k])) * 1.5, (k, res.ci95[k])
     assert res.rms_att_deg < 0.5
+    check_physical(res.params(base))  # the twin sysid writes is a physical model (issue 21)
 
 
 def test_unseparable_parameter_is_held_at_prior():
