@@ -205,6 +205,26 @@ class ActuatorMapper:
         angles, clamped = self.servo_angles(u)
         return self.frame(angles, throttle, clamped)
 
+    def inverse(self, pulse_us: Mapping[str, float]) -> tuple[np.ndarray, float]:
+        """Pulse widths (us) per output channel -> (U (4,) in ACTUATOR_CHANNELS order, ESC
+        throttle): the exact inverse of :meth:`map` for angles inside the end stops (what the
+        board's pins show; firmware in the loop). A pulse beyond the travel gives the U of the
+        end stop it would hit (the servo cannot go further); non-finite pulses raise ValueError."""
+        u = np.zeros(len(ACTUATOR_CHANNELS))
+        for name, s in self.servos.items():
+            p = float(pulse_us[name])
+            if not math.isfinite(p):
+                raise ValueError(f"non-finite pulse on {name}: {p}")
+            angle = (p - s.pulse_min_us) / (s.pulse_max_us - s.pulse_min_us) * SERVO_RANGE_DEG
+            angle = min(max(angle, s.min_deg), s.max_deg)
+            u[ACTUATOR_CHANNELS.index(s.source)] = (angle - s.centre_deg) / s.gain_deg
+        e = self.esc
+        p = float(pulse_us[ESC_CHANNEL])
+        if not math.isfinite(p):
+            raise ValueError(f"non-finite pulse on {ESC_CHANNEL}: {p}")
+        throttle = min(max((p - e.pulse_min_us) / (e.pulse_max_us - e.pulse_min_us), 0.0), 1.0)
+        return u, throttle
+
     def neutral(self) -> Outputs:
         """Fail-safe frame: every servo at its centre (U = 0), ESC at idle."""
         return self.frame({n: s.centre_deg for n, s in self.servos.items()}, self.esc.idle_throttle)

@@ -12,6 +12,7 @@ parameters) is interface_node's, once for every backend::
     b.neutral()           # the fail-safe frame (neutral servos, idle throttle) to the device
     b.configure(values)   # live parameters: the backend takes its own keys (serial.*, i2c.*, ...)
     b.diagnostics()       # BackendStatus: hardware id, up, drop count, values for /diagnostics
+    b.arm()               # optional: the rig firmware's re-arm line (serial; an operator's action only)
     b.close()             # for good (read() returns None from now on)
 
 Implementations (registry :data:`BACKENDS`, chosen by the parameter ``backend.type``):
@@ -32,6 +33,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from heli_interface.actuators import Outputs
+from heli_interface.board import BoardState
 from heli_msgs_py.sen10724 import Sen10724Calibration
 
 
@@ -53,6 +55,7 @@ class BackendStatus:
     drops: int  # cumulative: input records and output frames lost on the link (parse errors, failed writes)
     dropped_inputs: int  # cumulative: input records that gave no sample (bad lines, failed reads)
     values: dict[str, Any] = field(default_factory=dict)  # backend-specific key/values for /diagnostics
+    board: BoardState | None = None  # the rig firmware's own state ('#' lines); None: a board that reports none
 
 
 @runtime_checkable

@@ -15,6 +15,12 @@ after streaming started (or on SIGUSR1), removes the link for ``--reopen-gap`` s
 opens a new one.
 ``--log-truth`` writes, per sample line sent, the index, time, counts and SI truth;
 ``--stats`` a JSON summary (rewritten every second and at exit).
+
+``--board-lines`` also speaks the rig firmware's ``#`` lines (heli_interface.board; the real
+firmware is firmware/ in simavr): a boot line on connect, latched until ``#ARM``, a
+``#STATUS`` line every second and on each state change, latched again after 5 ticks without
+a valid command. Only the state machine and the lines; it drives no outputs. Without the
+switch the emulator is a board that never sends a ``#`` line (the thesis Arduino).
 """
 
 from __future__ import annotations
@@ -23,17 +29,16 @@ import argparse
 import contextlib
 import json
 import os
-import select
 import signal
 import sys
 import time
-import tty
 from pathlib import Path
 
 import numpy as np
 
 from heli_interface.actuators import DEFAULT_WIRE_ORDER
-from heli_interface.protocol import CommandFormat, LineFramer, format_sample
+from heli_interface.protocol import REARM_LINE, CommandFormat, LineFramer, format_sample
+from heli_interface.pty_device import Pty
 from heli_interface.trajectory import Trajectory
 from heli_msgs_py.sen10724 import Sen10724Calibration
 
@@ -69,35 +74,47 @@ def corrupt(line: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
     return out + b"\n", kind
 
 
-class Pty:
-    """A pty whose slave is published at ``link`` (symlink); tells whether a host has it open."""
+class EmulatedBoard:
+    """The rig firmware's latch and ``#`` lines (``--board-lines``), ticked once per sample."""
 
-    def __init__(self, link: Path) -> None:
-        self.link = link
-        self.master, slave = os.openpty()
-        tty.setraw(slave)  # no echo / line editing even before the host configures the port
-        self.slave_name = os.ttyname(slave)
-        os.close(slave)
-        os.set_blocking(self.master, False)
-        tmp = link.with_name(link.name + f".tmp{os.getpid()}")
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        os.symlink(self.slave_name, tmp)
-        os.replace(tmp, link)
-        self.poller = select.poll()
-        self.poller.register(self.master, select.POLLIN)
+    TIMEOUT_TICKS = 5
 
-    def host_connected(self) -> bool:
-        """True while some process has the slave open (no POLLHUP on the master)."""
-        return not any(ev & select.POLLHUP for _, ev in self.poller.poll(0))
+    def __init__(self) -> None:
+        self.state, self.cause = "latched", "boot"
+        self.t = self.since = self.good = self.bad = self.rearms = 0
+        self.out: list[bytes] = []
 
-    def close(self) -> None:
-        """Close the master (the host sees EOF / EIO) and remove the link."""
-        with contextlib.suppress(FileNotFoundError):
-            if self.link.is_symlink() and os.readlink(self.link) == self.slave_name:
-                self.link.unlink()
-        with contextlib.suppress(OSError):
-            os.close(self.master)
+    def boot_line(self) -> bytes:
+        return b"#HELI_RIG fw=0.0.0-emulator mcu=atmega2560 f_cpu=16000000 proto=1 reset=por\n"
+
+    def status_line(self) -> bytes:
+        esc = 1000
+        return (f"#STATUS t={self.t} state={self.state} since={self.since} good={self.good} bad={self.bad} "
+                f"rearms={self.rearms} wdt=0 esc_us={esc} cause={self.cause}\n").encode()
+
+    def on_line(self, line: bytes, valid_command: bool) -> None:
+        if line.rstrip(b"\r") == REARM_LINE:
+            self.rearms += 1
+            self.state, self.cause, self.since = "armed", "none", 0
+            self.out.append(self.status_line())
+        elif valid_command:
+            self.good += 1
+            self.since = 0
+        else:
+            self.bad += 1
+
+    def tick(self) -> None:
+        self.t += 1
+        self.since += 1
+        if self.state == "armed" and self.since > self.TIMEOUT_TICKS:
+            self.state, self.cause = "latched", "timeout"
+            self.out.append(self.status_line())
+        elif self.t % 50 == 0:
+            self.out.append(self.status_line())
+
+    def drain(self) -> bytes:
+        data, self.out = b"".join(self.out), []
+        return data
 
 
 class Emulator:
@@ -136,12 +153,17 @@ class Emulator:
             self.cmd_log.write("wall_time,last_sample_index,status,line\n")
         self.stop = False
         self.reopen_requested = False  # SIGUSR1: close and reopen the pty now
+        self.board = EmulatedBoard() if args.board_lines else None
 
     # --- samples ----------------------------------------------------------------------
     def send_sample(self, pty: Pty, t: float) -> None:
         w, f, m = self.traj.truth(t)
         raw = self.sensor.sample(self.period, w, f, m)
         line = format_sample(raw, unsigned=self.args.unsigned)
+        if self.board is not None:
+            self.board.tick()
+            with contextlib.suppress(BlockingIOError, OSError):
+                os.write(pty.master, self.board.drain())
         kind = "ok"
         if self.args.corrupt_fraction > 0 and self.rng.random() < self.args.corrupt_fraction:
             line, kind = corrupt(line, self.rng)
@@ -173,6 +195,9 @@ class Emulator:
             except ValueError:
                 status = "bad"
                 self.stats["commands_bad"] += 1
+            if self.board is not None:
+                self.board.on_line(ln, status == "ok")
+                self.stats["board_state"] = self.board.state
             text = ln.decode("ascii", "replace")
             self.stats["last_command"] = text
             if self.cmd_log:
@@ -235,6 +260,8 @@ class Emulator:
                 connected_at = now
                 self.stats["connects"] += 1
                 self.framer.reset()
+                if self.board is not None:
+                    self.board.out.append(self.board.boot_line())
             streaming = now - connected_at >= a.boot_delay and (a.max_samples <= 0 or self.index < a.max_samples)
             if streaming:
                 if stream_t0 is None:
@@ -271,6 +298,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--log-commands", default="", help="CSV of received command lines")
     p.add_argument("--log-truth", default="", help="CSV of sent samples with the SI truth")
     p.add_argument("--stats", default="", help="JSON counters file")
+    p.add_argument("--board-lines", action="store_true", help="speak the rig firmware's '#' lines (boot, #STATUS, #ARM latch)")
     a = p.parse_args(argv)
     if not 0.0 <= a.corrupt_fraction <= 1.0 or a.rate <= 0:
         p.error("--corrupt-fraction must be in [0, 1] and --rate > 0")

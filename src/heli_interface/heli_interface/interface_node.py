@@ -10,6 +10,14 @@ simulation).
 
 Publishes imu/data_raw, imu/mag (same stamp), imu/raw_counts, /diagnostics; subscribes
 actuator_cmd; service ~/clear_failsafe. See src/heli_interface/README.md.
+
+The rig's firmware (firmware/, issue 22) reports its own latched/armed state in ``#`` lines
+(heli_interface.board); the node then adds a ``board`` status (WARN "board latched: waiting for
+arm", ERROR once it had been armed and latched itself, never OK while latched) and sends the
+re-arm line only on an operator's arm action: ``~/clear_failsafe`` (also for a board that
+booted latched while the host has not tripped) or ``board.arm_on_start`` (launch_rig's hardware
+runs, tests, benches); never on a connect or reconnect alone. A board without ``#`` lines
+(the thesis Arduino, firmware_emulator) sees nothing new.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from std_srvs.srv import Trigger
 
 from heli_interface import actuators as act
 from heli_interface.backend import BACKENDS, backend_type, make_backend
+from heli_interface.board import board_health
 from heli_interface.timing import TimingStats
 from heli_interface.watchdog import CLEARED, TRIPPED, WAITING, Watchdog, stamp_verdict
 from heli_msgs_py import actuator_limits, executor, topics
@@ -104,6 +113,8 @@ def _specs(backend_default: str = "serial") -> list[Param]:
             in_range(2, 50),
         ),
         Param("failsafe.start_latched", False, "start tripped: an operator must clear before the first command acts", read_only=True),
+        Param("board.arm_on_start", False, "send the rig firmware's re-arm line once, when the board first reports (an operator's "
+              "arm at start: launch_rig's hardware runs, benches); never again on a reconnect", read_only=True),
         Param("command.stamp_max_age_s", 0.1, "s: reject a command stamped older than the latest sample minus this", in_range(0.001, 10.0)),
         Param("command.stamp_max_lead_s", 0.02, "s: reject a command stamped later than the latest sample plus this", in_range(0.0, 1.0)),
         Param("serial.port", "/dev/ttyUSB0", "serial device (or the firmware emulator's --link)", text(4096), read_only=True),
@@ -210,6 +221,9 @@ class InterfaceNode(Node):
         self._last_tx_ns = 0
         self._up_since_ns = time.monotonic_ns()  # link up (opened / initialised) since
         self._diag_prev: dict[str, int] = {}
+        # an operator's arm of the rig firmware waiting for the board to report (monotonic ns deadline; 0: none)
+        self._arm_until_ns = (1 << 62) if self.p["board.arm_on_start"] else 0
+        self.board_arms = 0
 
         self.pub_imu = self.create_publisher(Imu, topics.IMU_RAW, PUBLISHER_QOS)
         self.pub_mag = self.create_publisher(MagneticField, topics.MAG, PUBLISHER_QOS)
@@ -287,6 +301,7 @@ class InterfaceNode(Node):
         """Reader thread: the backend's samples (it paces itself and reconnects) until shutdown."""
         while self._running:
             sample = self.backend.read()
+            self._service_arm()
             if self._stopping():
                 self._go_final()  # SIGINT / SIGTERM: neutral first, before anything else
                 return
@@ -359,6 +374,36 @@ class InterfaceNode(Node):
                 self._publish_diagnostics()
             self._wake.wait(max(min(wake) - time.monotonic_ns(), 200_000) / 1e9)
             self._wake.clear()
+
+    # --- the rig firmware's arm (operator actions only) -------------------------------------------
+    def _board(self) -> Any:
+        """The backend's BoardState when the board reports one since the link came up, else None."""
+        b = getattr(self.backend, "board", None)
+        return b if b is not None and b.known and hasattr(self.backend, "arm") else None
+
+    def _service_arm(self) -> None:
+        """Send a pending operator arm once the board has reported (reader thread)."""
+        if not self._arm_until_ns:
+            return
+        if time.monotonic_ns() > self._arm_until_ns:
+            self._arm_until_ns = 0
+            self.events.count("board_arm_expired", "no board status within 3 s of ~/clear_failsafe")
+            return
+        if self._board() is not None:
+            self._arm_now()
+
+    def _arm_now(self) -> bool:
+        with self.lock:
+            self._arm_until_ns = 0
+            if self._final:
+                return False
+            ok = bool(self.backend.arm())
+        if ok:
+            self.board_arms += 1
+            self.get_logger().warning("board: re-arm line sent (operator arm)")
+            self._diag_now = True
+            self._wake.set()
+        return ok
 
     # --- samples -----------------------------------------------------------------------------
     def _on_sample(self, raw: np.ndarray, read_ns: int) -> None:
@@ -434,6 +479,16 @@ class InterfaceNode(Node):
     def _on_clear(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         with self.lock:
             res.success, res.message = self.watchdog.clear(time.monotonic_ns(), self._link_up())
+            board = self._board()
+            if board is not None and (res.success or board.latched):
+                # the operator's arm: the rig firmware leaves its latch too (also a board that booted
+                # latched while this host had not tripped)
+                if self._arm_now():
+                    res.message = (res.message + "; board re-armed") if res.success else "board re-armed (host fail-safe not tripped)"
+                    res.success = True
+            elif board is None and getattr(getattr(self.backend, "board", None), "statuses", 0):
+                # a firmware board between a reconnect and its next status line (<= 1 s): arm when it reports
+                self._arm_until_ns = time.monotonic_ns() + 3_000_000_000
         self.get_logger().warning(f"~/clear_failsafe: {res.message}")
         self._diag_now = True
         self._wake.set()
@@ -520,19 +575,19 @@ class InterfaceNode(Node):
                 fs_level, fs_msg = diag.WARN, f"commands flowing, ESC {self.esc.state} (idle for esc.arm_s, then ramp)"
             else:
                 fs_level, fs_msg = diag.OK, "commands flowing"
+            board = board_health(st.board, bool(self._arm_until_ns)) if st.board is not None else None
         name = self.get_name()
         hw = st.hardware_id
-        self._publish(
-            self.pub_diag,
-            diag.array(
-                self.get_clock().now().nanoseconds,
-                [
-                    diag.status(f"{name}: link", hw, level, msg, link_vals),
-                    diag.status(f"{name}: fail-safe", hw, fs_level, fs_msg, fs_vals),
-                    diag.status(f"{name}: timing", hw, diag.OK, "tables 4.1/4.2, N1/N2/N3", t),
-                ],
-            ),
-        )
+        statuses = [
+            diag.status(f"{name}: link", hw, level, msg, link_vals),
+            diag.status(f"{name}: fail-safe", hw, fs_level, fs_msg, fs_vals),
+            diag.status(f"{name}: timing", hw, diag.OK, "tables 4.1/4.2, N1/N2/N3", t),
+        ]
+        if board is not None:
+            b_vals = {k: v for k, v in st.values.items() if k.startswith("board")}
+            b_vals["board_arms"] = self.board_arms
+            statuses.append(diag.status(f"{name}: board", hw, getattr(diag, board[0]), board[1], b_vals))
+        self._publish(self.pub_diag, diag.array(self.get_clock().now().nanoseconds, statuses))
 
     # --- shutdown ----------------------------------------------------------------------------
     def shutdown_failsafe(self) -> None:

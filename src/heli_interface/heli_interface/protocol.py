@@ -18,6 +18,10 @@ five fixed-width ``dd.dd`` fields, each the channel's output in percent of its p
 range (0.00 .. 99.99, see :mod:`heli_interface.actuators`), in a configurable channel
 order, optionally separated by ``separator`` (default none: 25 bytes + newline, the
 thesis' 5-character ``atof`` fields).
+
+The rig's firmware (firmware/, issue 22) adds lines that start with ``#`` (no sample line
+can): board -> host identification / status / replies (:mod:`heli_interface.board`), host ->
+board :data:`REARM_LINE` (sent only on an operator's arm action, never on a connect alone).
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from heli_msgs_py.sen10724 import RAW_FIELDS, to_signed16
 N_FIELDS = len(RAW_FIELDS)
 MAX_LINE_BYTES = 128  # 9 * "-32768" + 8 commas = 62; generous but bounded
 FIELD_MAX = 99.99  # largest "dd.dd" value
+REARM_LINE = b"#ARM"  # host -> board: leave the board's latched safe state (firmware/, issue 22); sent with b"\n"
 _INT_RE = re.compile(r"^[+-]?\d{1,6}$")
 
 

@@ -5,6 +5,11 @@ firmware emulator closing its pty): :meth:`SerialLink.poll` never raises for I/O
 it reports them in :attr:`SerialLink.events` (and to :attr:`SerialLink.on_error`, which the
 node's fail-safe latches on) and returns no lines until the port is back. One thread reads
 (``poll``), any thread may write (``write_line``, serialised by a lock).
+
+Lines that start with ``#`` are the rig firmware's own (heli_interface.board: boot id,
+``#STATUS``, ``#OK`` / ``#ERR``): they update :attr:`SerialBackend.board` and are never parse
+errors. :meth:`SerialBackend.arm` sends ``protocol.REARM_LINE``; only interface_node's arm
+actions call it (never a connect or reconnect).
 """
 
 from __future__ import annotations
@@ -19,7 +24,8 @@ from typing import Any
 
 from heli_interface.actuators import DEFAULT_WIRE_ORDER, Outputs
 from heli_interface.backend import BackendStatus, Sample
-from heli_interface.protocol import CommandFormat, LineFramer, ParseError, parse_sample
+from heli_interface.board import BOARD_LINE_MAX, BoardState, is_board_line
+from heli_interface.protocol import REARM_LINE, CommandFormat, LineFramer, ParseError, parse_sample
 from heli_msgs_py.diagnostics import EventCounter
 
 
@@ -55,7 +61,7 @@ class SerialLink:
         self.backoff_initial_s, self.backoff_max_s = backoff_initial_s, backoff_max_s
         self.factory, self.clock = factory, clock
         self.ser: Any = None
-        self.framer = LineFramer()
+        self.framer = LineFramer(BOARD_LINE_MAX)  # a #STATUS line may be longer than a sample line
         self.events = EventCounter()
         self.lock = threading.Lock()
         self._backoff = backoff_initial_s
@@ -178,6 +184,8 @@ class SerialBackend:
         self.on_up: Callable[[], None] | None = None
         self.on_error: Callable[[str], None] | None = None
         self._queue: deque[Sample] = deque()
+        self.board = BoardState()  # what the firmware's '#' lines said (known = False: a board without them)
+        self.arms_sent = 0
         link.on_reopen = self._up
         link.on_error = self._error
 
@@ -189,6 +197,7 @@ class SerialBackend:
         return cls(link, neutral_frame)
 
     def _up(self) -> None:
+        self.board.reset_link()
         if self.on_up:
             self.on_up()
 
@@ -221,6 +230,10 @@ class SerialBackend:
             if not self.link.opened_once:
                 self.open()
             for ln in self.link.poll():
+                if is_board_line(ln.data):
+                    kind = self.board.feed(ln.data)
+                    self.events.count(f"board_lines.{kind}", ln.data.decode("ascii", "replace")[:80])
+                    continue
                 try:
                     raw = parse_sample(ln.data)
                 except ParseError as e:
@@ -248,6 +261,13 @@ class SerialBackend:
         """The fail-safe line."""
         return self.write(self.neutral_frame())
 
+    def arm(self) -> bool:
+        """Send the re-arm line (``protocol.REARM_LINE``): an operator's arm action only."""
+        ok = self.link.write_line(REARM_LINE + b"\n")
+        if ok:
+            self.arms_sent += 1
+        return ok
+
     def diagnostics(self) -> BackendStatus:
         """Port state, reconnects, parse errors by kind."""
         ev, lk = self.events, self.link.events
@@ -257,9 +277,15 @@ class SerialBackend:
         vals.update({k: lk[k] for k in ("disconnects", "reopens", "open_failures", "tx_dropped", "tx_errors")})
         if "parse_errors" in ev.last_reason:
             vals["last_parse_error"] = ev.last_reason["parse_errors"]
+        board = None
+        if self.board.known or self.board.boots or self.board.statuses:
+            board = self.board
+            vals.update(self.board.values())
+            vals["board.arms_sent"] = self.arms_sent
+            vals.update({k: v for k, v in ev.items() if k.startswith("board_lines.")})
         drops = ev["parse_errors"] + ev["output_errors"] + lk["tx_dropped"] + lk["tx_errors"]
         return BackendStatus(self.link.port, self.link.is_open, f"port {self.link.port} not open (reconnecting)", drops,
-                             ev["parse_errors"], vals)
+                             ev["parse_errors"], vals, board)
 
     def close(self) -> None:
         """Close the port for good."""
