@@ -552,12 +552,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[launch_rig] FAILED: {failure}", file=sys.stderr, flush=True)
     rc = 1 if failure else 0
     if not a.no_review and (bag / f"{bag.name}.mcap").exists():
-        from heli_bringup.review import review, verdict_lines
+        from heli_bringup.review import review, unwritten_lines, verdict_lines
 
         res = review(bag, report)
-        for line in verdict_lines(res):
+        for line in verdict_lines(res) + unwritten_lines(res):
             print(line, flush=True)
-        print(f"[launch_rig] report: {report / 'summary.md'}", flush=True)
+        if res.get("unwritten"):  # a full disk: the verdict above is all there is of the report
+            print(f"[launch_rig] report incomplete: {len(res['unwritten'])} output(s) of {report} not written "
+                  "(the verdict above is the review)", file=sys.stderr, flush=True)
+            rc = 1
+        else:
+            print(f"[launch_rig] report: {report / 'summary.md'}", flush=True)
         why = review_failure(res["checks"]) if a.check and not interrupted else ""
         if why:
             print(f"[launch_rig] FAILED (--check): {why}", file=sys.stderr, flush=True)

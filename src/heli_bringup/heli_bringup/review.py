@@ -20,10 +20,12 @@ vs CEKF vs truth). No rclpy: messages are decoded with the rosbags typestore.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -234,6 +236,9 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
                 steps.append(sm.as_dict())
         out["response_source"] = source
     out["steps"] = steps
+    if ps and len(ps):
+        out["profile_steps"] = profile_steps(run, steps, float(_t(ps.arrays()[0]).min()), planned_duration(run, planned_s),
+                                             ss_window)
     out["ss_window_s"], out["settling_band"] = ss_window, band
 
     # --- estimators vs truth
@@ -293,6 +298,38 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
     return out
 
 
+STEP_MATCH_S = 0.5  # s: a detected reference change this close to a profile step time is that step
+
+
+def profile_steps(run: Run, steps: list[dict], t_profile0: float, planned_s: float | None, ss_window: float) -> dict[str, Any] | None:
+    """The steps the run's reference profile (pid_node's ``profile`` in /diagnostics,
+    heli_controller.profiles) plans within its planned duration (those with their steady-state
+    window before the planned end), each matched to a recorded step of that axis (reference
+    change within STEP_MATCH_S of the profile time, timed from the first pid_state sample, where
+    the profile starts); ``missing``: planned steps not flown to their steady state. Without a
+    planned duration: the steps within the recorded pid_state span (``basis`` says so). None
+    for a profile that is not a built-in step profile (topic, unknown)."""
+    from heli_controller.profiles import PROFILES
+
+    name = status_value(run, "profile") or status_value(run, "reference.profile")
+    prof = PROFILES.get(name or "")
+    if prof is None:
+        return None
+    recorded = [s for s in steps if s["index"] >= 1]
+    span = max((s["t_end"] for s in steps), default=t_profile0) - t_profile0
+    horizon, basis = (planned_s, "planned duration") if planned_s else (span, "recorded span (no planned duration in the bag)")
+    planned, missing = [], []
+    for k, axis in enumerate(AXES):
+        for ts in prof.step_times(k):
+            if ts + ss_window > horizon + 1e-9:
+                continue
+            planned.append({"axis": axis, "t": ts})
+            hit = [s for s in recorded if s["axis"] == axis and abs(s["t_start"] - t_profile0 - ts) <= STEP_MATCH_S]
+            if not hit or not any(s["steady"] for s in hit):
+                missing.append({"axis": axis, "t": ts, "why": "cut short" if hit else "not flown"})
+    return {"profile": name, "planned": planned, "missing": missing, "basis": basis, "horizon_s": horizon}
+
+
 def _commands_at(run: Run, stamps_ns: np.ndarray) -> np.ndarray | None:
     """actuator_cmd positions (U_col, U_lat, U_lon, U_ped) stamped with each of ``stamps_ns``
     (the command answering that sample; nan where none was recorded), or None without commands."""
@@ -304,6 +341,15 @@ def _commands_at(run: Run, stamps_ns: np.ndarray) -> np.ndarray | None:
     ia, ib = M.match_stamps(stamps_ns, cst)
     out[ia] = cv[ib, : len(ACTUATOR_CHANNELS)]
     return out
+
+
+def planned_duration(run: Run, planned_s: float | None = None) -> float | None:
+    """The run's planned length (s): ``planned_s`` if given, else the recorder's health
+    record's planned_duration_s (launch_rig passes --duration to the recorder); None if unknown."""
+    h = run.health
+    if planned_s is None and h is not None and float(h.get("planned_duration_s") or 0.0) > 0.0:
+        planned_s = float(h["planned_duration_s"])
+    return planned_s if planned_s and planned_s > 0 else None
 
 
 WALL_CLOCK_NS = 1_000_000_000 * 86_400 * 365  # stamps beyond a year: wall clock (hardware), not sim time
@@ -321,9 +367,7 @@ def integrity(run: Run, rate_hz: float = 50.0, planned_s: float | None = None) -
         multi = {t: d.get("max_writers", 0) for t, d in (h.get("topics") or {}).items()
                  if t in SINGLE_SOURCE and d.get("max_writers", 0) > 1}
         out["recorder"]["several_writers"] = multi
-    if planned_s is None and h is not None and float(h.get("planned_duration_s") or 0.0) > 0.0:
-        planned_s = float(h["planned_duration_s"])
-    out["planned_s"] = planned_s if planned_s and planned_s > 0 else None
+    out["planned_s"] = planned_duration(run, planned_s)
     imu = run.series.get(A(T.IMU_RAW))
     if imu and len(imu):
         st, lg, _ = imu.arrays()
@@ -336,27 +380,52 @@ def integrity(run: Run, rate_hz: float = 50.0, planned_s: float | None = None) -
         out["clock"] = "sim"
         out["duplicate_samples"] = 0
         t0, t1 = 0, -1
-    # node ERRORs while samples flowed (before the first sample nodes wait, after the last
-    # the plant has stopped: a node then reporting its inputs gone is telling the truth). On
-    # hardware (wall clock) the launcher stops the controller first at the planned end, and the
-    # interface then latches its fail-safe by design while it still samples: the loop's window
-    # ends at the last command there, and "controller answered to the end" checks that the last
-    # command came at the planned end (a controller that died early fails that check).
+    # node ERRORs from the first sample (before it nodes wait for their inputs) to the run's
+    # planned end (the recorder's planned_duration), not to the last sample: a run cut short
+    # (a link loss ends the samples and the commands) keeps its ERRORs. After the planned end
+    # the design stops the graph: in simulation the plant stops at end_time (the other nodes
+    # then truthfully report their inputs gone); on hardware the launcher stops the controller
+    # first and the interface latches its fail-safe while it still samples. Those ERRORs are
+    # listed as expected, with their time. Without a planned duration the window ends at the
+    # last sample (the last command on hardware), flagged.
     cmd = run.series.get(A(T.ACTUATOR_CMD))
+    planned = out["planned_s"]
+    t_last = t1
     if out["clock"] == "wall" and cmd and len(cmd) and t1 >= t0:
-        t1 = min(t1, int(max(cmd.log)))
-        out["answered_until_s"] = (t1 - t0) * 1e-9
+        t_last = min(t1, int(max(cmd.log)))
+        out["answered_until_s"] = (t_last - t0) * 1e-9
+    if t1 < t0:
+        window_end, basis = t1, "no samples"
+    elif planned is None:
+        window_end, basis = t_last, "last sample (no planned duration in the bag)"
+    elif out["clock"] == "wall":
+        if out.get("answered_until_s", 0.0) >= planned - HW_START_S:
+            window_end, basis = t_last, "planned end (the controller was stopped at it)"
+        else:
+            window_end, basis = t0 + round(planned * 1e9), "planned end (the controller stopped before it)"
+    elif out["covered_s"] >= planned - duration_tolerance(planned, "sim", rate_hz):
+        window_end, basis = t1, "planned end (the plant stopped at its end_time)"
+    else:
+        window_end, basis = None, "planned end never reached (run cut short): every ERROR from the first sample counts"
+    out["error_window"] = {"end_s": None if window_end is None or t1 < t0 else (window_end - t0) * 1e-9, "basis": basis}
     errs: dict[str, dict[str, Any]] = {}
+    after: dict[str, dict[str, Any]] = {}
     for log_ns, statuses in run.diagnostics:
-        if not t0 <= log_ns <= t1:
+        if log_ns < t0 or t1 < t0:
             continue
+        late = window_end is not None and log_ns > window_end
         for st_ in statuses:
             if st_["level"] < ERROR_LEVEL:
                 continue
             key = st_["name"] or st_["hardware_id"]
-            e = errs.setdefault(key, {"name": key, "count": 0, "first_s": (log_ns - t0) * 1e-9, "message": st_["message"]})
+            if late:
+                e = after.setdefault(key, {"name": key, "count": 0, "after_end_s": (log_ns - window_end) * 1e-9,
+                                           "message": st_["message"]})
+            else:
+                e = errs.setdefault(key, {"name": key, "count": 0, "first_s": (log_ns - t0) * 1e-9, "message": st_["message"]})
             e["count"] += 1
     out["diagnostics_errors"] = list(errs.values())
+    out["errors_after_end"] = list(after.values())
     return out
 
 
@@ -414,22 +483,46 @@ def reported_misses(run: Run) -> dict[str, int]:
 # ----------------------------------------------------------------------------- plots
 
 
-def plots(run: Run, out_dir: Path) -> list[str]:
-    """Write the PNG figures whose data are in the bag; return their file names."""
+def _drop_partial(path: Path) -> None:
+    """Remove what a failed write left of ``path`` (a torn file; on a full disk it frees its
+    blocks); a symlink or device is left alone."""
+    with contextlib.suppress(OSError):
+        if path.is_file() and not path.is_symlink():
+            path.unlink()
+
+
+def write_output(path: Path, write: Callable[[Path], object], unwritten: dict[str, str]) -> bool:
+    """``write(path)``; an OSError (ENOSPC, EFBIG, EIO, EACCES...) is noted in ``unwritten``
+    (file name -> one line, bagio.describe_os_error) instead of raised. True if written."""
+    try:
+        write(path)
+    except OSError as e:
+        unwritten[path.name] = bagio.describe_os_error(e)
+        _drop_partial(path)
+        return False
+    return True
+
+
+def plots(run: Run, out_dir: Path, unwritten: dict[str, str] | None = None) -> list[str]:
+    """Write the PNG figures whose data are in the bag; return the names of those written
+    (a figure that cannot be written is noted in ``unwritten``: name -> why, and skipped)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     written: list[str] = []
+    unwritten = {} if unwritten is None else unwritten
     tr = truth_rpy(run)
     ps = run.series.get(A(T.PID_STATE))
 
     def save(fig, name: str) -> None:
         fig.tight_layout()
-        fig.savefig(out_dir / name, dpi=90)
-        plt.close(fig)
-        written.append(name)
+        try:
+            if write_output(out_dir / name, lambda path: fig.savefig(path, dpi=90), unwritten):
+                written.append(name)
+        finally:
+            plt.close(fig)
 
     def stacked(n: int, height: float = 6.0):
         """``n`` panels one above the other on a shared t axis."""
@@ -567,14 +660,23 @@ def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float, rate_hz:
           f"{ig.get('duplicate_samples')} repeated {A(T.IMU_RAW)} stamps: two sources (another graph in this ROS domain) "
           "or a restarted plant")
     steady = [s for s in res["steps"] if s["steady"]]
-    if steady:
+    prof = res.get("profile_steps") or {}
+    missing = prof.get("missing") or []
+    if steady or missing:
         name = f"every step: abs(e_ss) < {max_ess_deg} deg"
         bad = [s for s in steady if not abs(s["ess"]) < max_ess_deg]
-        out[name] = not bad
+        out[name] = not bad and not missing
+        parts = []
+        if missing:  # the criterion says nothing about steps that never happened: they fail it
+            parts.append(f"{len(missing)} of {prof['profile']}'s {len(prof['planned'])} planned steps not flown: "
+                         + ", ".join(f"{m['axis']} at {m['t']:g} s" + (" (cut short)" if m["why"] == "cut short" else "")
+                                     for m in missing))
         if bad:
             exc = res.get("excitation")
-            why[name] = (", ".join(f"{s['axis']} #{s['index']} at {s['t_start']:.1f} s: e_ss {_f(s['ess'], '+.3f')} deg" for s in bad)
+            parts.append(", ".join(f"{s['axis']} #{s['index']} at {s['t_start']:.1f} s: e_ss {_f(s['ess'], '+.3f')} deg" for s in bad)
                          + (f" (excitation '{exc}' was on: the input is disturbed by design)" if exc and exc != "none" else ""))
+        if parts:
+            why[name] = "; ".join(parts)
     cekf = res["estimator"].get("cekf")
     if cekf and cekf["angle"]["rms"] is not None:
         out[f"estimator RMS < {max_rms_deg} deg"] = cekf["angle"]["rms"] < max_rms_deg
@@ -601,11 +703,29 @@ def checks(res: dict[str, Any], max_ess_deg: float, max_rms_deg: float, rate_hz:
     return out, why
 
 
+def notes(res: dict[str, Any]) -> list[str]:
+    """What the checks rest on that the reader must know: no planned duration in the bag (the
+    windows then end at the last sample), ERRORs after the planned end (expected: the design
+    stops the graph there), with their time."""
+    ig = res.get("integrity") or {}
+    out = []
+    if not ig.get("planned_s") and res.get("samples"):
+        out.append("no planned duration in the bag (the recorder's planned_duration is 0, or no health record): node ERRORs "
+                   "are counted to the last sample and the profile's steps over the recorded span only (review --duration S)")
+    for e in ig.get("errors_after_end") or []:
+        when = "planned end" if ig.get("planned_s") else "last sample"
+        what = "expected (the graph is stopped there)" if ig.get("planned_s") else "not checked"
+        out.append(f"after the {when}, {what}: {e['name']}: ERROR x{e['count']} from {e['after_end_s']:.2f} s after it: {e['message']}")
+    return out
+
+
 def verdict_lines(res: dict[str, Any]) -> list[str]:
-    """'[review] PASS  name' / '[review] FAIL  name: reason' for every check, then the verdict."""
+    """'[review] PASS  name' / '[review] FAIL  name: reason' for every check, the notes
+    ('[review] NOTE  ...'), then the verdict."""
     reasons = res.get("reasons", {})
     lines = [f"[review] {'PASS' if ok else 'FAIL'}  {k}" + (f": {reasons[k]}" if not ok and k in reasons else "")
              for k, ok in res["checks"].items()]
+    lines += [f"[review] NOTE  {n}" for n in res.get("notes") or []]
     lines.append(f"[review] {'PASS' if res['checks'] and all(res['checks'].values()) else 'FAIL'}: "
                  f"{sum(res['checks'].values())} of {len(res['checks'])} checks passed")
     return lines
@@ -621,6 +741,8 @@ def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool], reason
     L.append(f"- verdict: **{'PASS' if ok and all(ok.values()) else 'FAIL'}**")
     L += ["", "## Checks", "", "| criterion | result | reason |", "|---|---|---|"]
     L += [f"| {k} | {'PASS' if v else 'FAIL'} | {'' if v else reasons.get(k, '').replace('|', '/')} |" for k, v in ok.items()]
+    if res.get("notes"):
+        L += [""] + [f"- note: {n}" for n in res["notes"]]
     L += ["", "## Reference steps (thesis 2.7)", "",
           "| axis | # | t (s) | ref before → ref (deg) | e_ss (deg) | overshoot (deg) | overshoot (%) | "
           f"settling {_f(100 * res.get('settling_band', 0.05), 'g')} % (s) | "
@@ -661,6 +783,8 @@ def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool], reason
     L += ["", "## Messages", "", "| topic | messages |", "|---|---|"]
     L += [f"| {k} | {v} |" for k, v in res["message_counts"].items()]
     L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figs]
+    if res.get("unwritten"):
+        L += ["", "Not written: " + "; ".join(f"{k}: {v}" for k, v in res["unwritten"].items())]
     return "\n".join(L) + "\n"
 
 
@@ -717,17 +841,25 @@ def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: f
     bag: their reference steps side by side with this run's (``label``) in the report
     (controllers compared on one profile)."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    unwritten: dict[str, str] = {}  # output file -> why it could not be written (full disk...)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        folder_ok = True
+    except OSError as e:
+        unwritten[str(out)] = bagio.describe_os_error(e)
+        folder_ok = False
     run = load(bag, progress)
     if gyro_alignment > 0:
         add_offline_gyro_only(run, gyro_alignment)
     res = analyse(run, ss_window=ss_window, band=band, rate_hz=rate_hz, skip_s=skip_s, planned_s=planned_s)
-    figs = plots(run, out)
+    figs = plots(run, out, unwritten) if folder_ok else []
     ok, why = checks(res, max_ess_deg, max_rms_deg, rate_hz)
     res["checks"] = ok
     res["reasons"] = why
     res["failures"] = [f"{k}: {v}" for k, v in why.items()]
+    res["notes"] = notes(res)
     res["figures"] = figs
+    res["unwritten"] = unwritten  # (filled further if metrics.json / summary.md fail too)
     md = summary_md(res, figs, ok, why)
     if compare:
         runs = {label: _clean(res["steps"])}
@@ -735,9 +867,15 @@ def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: f
             runs[lab] = _clean(analyse(load(other, progress), ss_window=ss_window, band=band, rate_hz=rate_hz)["steps"])
         res["compare"] = {lab: str(b) for lab, b in compare.items()}
         md += "\n## Reference steps compared (thesis 2.7, heli_bringup.metrics)\n\n" + M.compare_table(runs) + "\n"
-    (out / "metrics.json").write_text(json.dumps(_clean(res), indent=1))
-    (out / "summary.md").write_text(md)
+    if folder_ok:
+        write_output(out / "metrics.json", lambda path: path.write_text(json.dumps(_clean(res), indent=1)), unwritten)
+        write_output(out / "summary.md", lambda path: path.write_text(md), unwritten)
     return res
+
+
+def unwritten_lines(res: dict[str, Any]) -> list[str]:
+    """'[review] NOT WRITTEN  file: why' for every output the review could not write ([] if none)."""
+    return [f"[review] NOT WRITTEN  {name}: {why}" for name, why in (res.get("unwritten") or {}).items()]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -774,6 +912,12 @@ def main(argv: list[str] | None = None) -> int:
                  a.duration if a.duration > 0 else None, compare or None, a.label)
     for line in verdict_lines(res):
         print(line)
+    lost = unwritten_lines(res)
+    for line in lost:
+        print(line)
+    if lost:  # the verdict above is all there is of the report: exit 1 with or without --check
+        print(f"[review] report incomplete: {len(lost)} output(s) of {out} not written", file=sys.stderr)
+        return 1
     print(f"[review] report: {out / 'summary.md'}")
     return 1 if a.check and not all(res["checks"].values()) else 0
 
