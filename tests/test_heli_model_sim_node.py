@@ -154,8 +154,10 @@ def test_realtime_pacing_advances_without_commands(procs, probe) -> None:
     d = plant_diag(diags, probe.lock)
     assert int(d["misses"]) == 0
     assert 1.0 < float(d["real_time_factor_measured"]) < 3.0  # loose: shared 2-core machine
-    res = probe.set_parameters(f"{topics.NAMESPACE}/{topics.PLANT_NODE}", {"pacing": "sideways"})
-    assert not res[0].successful and "lockstep" in res[0].reason
+    # pacing is in the start-up set (docs/INTERFACES.md): refused at run time, a valid value too
+    for value in ("sideways", "lockstep"):
+        res = probe.set_parameters(f"{topics.NAMESPACE}/{topics.PLANT_NODE}", {"pacing": value})
+        assert not res[0].successful and "read-only" in res[0].reason, res[0].reason
 
 
 def test_parameters_have_finite_published_ranges_and_live_ones_act(procs, probe) -> None:

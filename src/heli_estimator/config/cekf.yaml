@@ -7,7 +7,7 @@
 /**:
   ros__parameters:
     estimator:
-      type: eskf                # eskf | cekf | triad_only | gyro_only (a live switch starts a new alignment)
+      type: eskf                # eskf | cekf | triad_only | gyro_only (set at start-up: read-only at run time)
     # --- every estimator
     triad_variant: symmetric    # symmetric (eq. 2.9) | black: TRIAD of the alignment / debug output / comparisons
     reference_frame: rig        # rig (initial attitude = identity, thesis) | enu

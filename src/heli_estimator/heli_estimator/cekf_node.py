@@ -65,7 +65,7 @@ _CHECKS = {k: params.one_of(*c) for k, c in _choices().items()}
 
 def _descr(name: str) -> str:
     if name == TYPE_PARAM:
-        return f"estimator implementation, one of {list(TYPES)} (a switch starts a new alignment)"
+        return f"estimator implementation, one of {list(TYPES)} (set at start-up: read-only at run time)"
     t, _, f = name.rpartition(".")
     d = type(REGISTRY[t].default_config()).DESCR if t in REGISTRY else {}
     return (f"{t}: " if t else "") + d.get(f, f.replace("_", " "))
@@ -85,7 +85,9 @@ def _specs() -> list[params.Param]:
     out = []
     for k, v in EstimatorSettings().to_params().items():
         default = [float(x) for x in v] if isinstance(v, list) else v
-        out.append(params.Param(k, default, _descr(k), _check_of(k, default)))
+        # the role's type is in the start-up set (docs/INTERFACES.md): a switch mid-run would restart
+        # the estimate from a new alignment under a loop in flight
+        out.append(params.Param(k, default, _descr(k), _check_of(k, default), read_only=k == TYPE_PARAM))
     out += [
         params.Param("mag_wait", 0.01, "s (wall): longest wait for the imu/mag sample of an imu stamp", params.in_range(0.0, MAG_WAIT_MAX)),
         params.Param("stamp_window", STAMP_WINDOW, "s: imu/mag stamps further than this ahead of or behind the node clock are rejected",
@@ -183,12 +185,8 @@ class CekfNode(Node):
             self._templates = {k: t for k, t in self._templates.items() if k[0] != "imu"}
         est_changes = sorted(k for k in changes if k in _EST_PARAMS)
         if est_changes:
-            new = _settings(self.values)
-            if new.type != self.settings.type:  # another implementation: a new alignment
-                self.est = make_estimator(new)
-                realigned = True
-            else:
-                realigned = self.est.reconfigure(new.common, new.block)
+            new = _settings(self.values)  # (estimator.type is read-only: the same implementation)
+            realigned = self.est.reconfigure(new.common, new.block)
             self.settings = new
             self.get_logger().info(f"parameters changed {est_changes}" + (": re-aligning" if realigned else ""))
 

@@ -65,7 +65,8 @@ _PATH = text(max_len=4096, allow_empty=True)
 _RESET_NOTE = " (applies at start and at the next ~/reset)"
 
 SPECS = [
-    Param("pacing", "lockstep", "lockstep | realtime", one_of("lockstep", "realtime")),
+    Param("pacing", "lockstep", "lockstep | realtime (set at start-up: launch_rig starts the graph for one)",
+          one_of("lockstep", "realtime"), read_only=True),
     Param("real_time_factor", 1.0, "realtime pacing: sim s per wall s", in_range(1e-3, 1000.0)),
     Param("lockstep_timeout", 0.5, "wall s to wait for the command answering a sample (then a miss)", in_range(1e-3, 60.0)),
     Param("stall_misses", 25, "consecutive misses (lockstep) or samples without a command (realtime) after which the "
@@ -209,7 +210,7 @@ class PlantNode(Node):
         if "stall_misses" in changed:
             n = self.consecutive_misses if self.values["pacing"] == "lockstep" else self.since_command
             self._set_stalled(n >= changed["stall_misses"])
-        if {"pacing", "real_time_factor", "lockstep_timeout"} & set(changed) and self.started:
+        if {"real_time_factor", "lockstep_timeout"} & set(changed) and self.started:
             self._make_pace_timer()
         if "end_time" in changed and self.ended and not self._at_end():
             # a later (or no) end: sim time runs on from the last sample, on a fresh schedule

@@ -9,7 +9,11 @@ check as FloatingPointRange / IntegerRange) and installs three callbacks:
   (the ros2 CLI's YAML typing turns ``1e-06`` into a string: :func:`coerce`); the same
   coercion applies to command-line and params-file overrides before declaration;
 - on-set: checks every changed value and the node's cross-parameter rule, rejecting with
-  a one-line reason; nothing is changed there;
+  a one-line reason; nothing is changed there. It also applies the run-time policy: the
+  start-up set (:func:`startup_names`: the specs marked ``read_only``, which rclpy itself
+  refuses at run time, and rclpy's own ``use_sim_time``, refused here with
+  :data:`STARTUP_RCLPY`'s reason) takes values at start-up only (``--ros-args -p``, a params
+  file); setting one to the value it has is no change and passes (a dump loaded back);
 - post-set: hands the accepted changes to the node (side effects: timers, gains); a value set
   to what it already is is no change (a dump loaded back into the running node changes nothing).
 Non-finite values are rejected for every numeric parameter, so ``ros2 param dump`` ->
@@ -33,6 +37,30 @@ from rclpy.parameter import Parameter
 
 Check = Callable[[Any], "str | None"]  # returns a reason when the value is bad
 SEQUENCES = (list, tuple, array.array)  # array values: rclpy hands a live-set DOUBLE_ARRAY as array('d')
+
+
+# rclpy's own parameters in the start-up set (DESIGN.md: changeable at run time except a start-up
+# set, listed in docs/INTERFACES.md): rclpy declares them, so the on-set callback refuses a
+# change with this reason (the nodes' own start-up parameters say read_only in their descriptor)
+STARTUP_RCLPY: dict[str, str] = {
+    "use_sim_time": "set at start-up only (--ros-args -p use_sim_time:=true or a params file): switching the "
+    "node's clock at run time makes every stamp look years old or a jump back in time, which stops the loop",
+}
+STARTUP_OTHER = "set at start-up only (rclpy's own parameter)"
+
+
+def startup_names(specs: Iterable[Param]) -> list[str]:
+    """The start-up set of a node with ``specs``: its read-only specs and rclpy's
+    :data:`STARTUP_RCLPY` (refused at run time with a reason; everything else is live)."""
+    return sorted({p.name for p in specs if p.read_only} | set(STARTUP_RCLPY))
+
+
+def runtime_refusal(name: str, current: Any, new: Any) -> str | None:
+    """Why setting rclpy's own parameter ``name`` (not one of the node's specs) from
+    ``current`` to ``new`` at run time is refused; None for the same value (no change)."""
+    if same_value(current, new):
+        return None
+    return f"{name}: {STARTUP_RCLPY.get(name, STARTUP_OTHER)}"
 
 
 @dataclass(frozen=True)
@@ -273,8 +301,11 @@ def declare(
         new = dict(values)
         for prm in params:
             spec = by_name.get(prm.name)
-            if spec is None:
-                continue  # parameters we do not own (use_sim_time, ...)
+            if spec is None:  # rclpy's own (use_sim_time, ...): start-up only (run-time policy)
+                reason = runtime_refusal(prm.name, node.get_parameter_or(prm.name).value, prm.value)
+                if reason:
+                    return SetParametersResult(successful=False, reason=reason)
+                continue
             reason = _check(spec, prm.value)
             if reason:
                 return SetParametersResult(successful=False, reason=f"{prm.name}: {reason}")

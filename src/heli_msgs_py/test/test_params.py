@@ -125,6 +125,29 @@ def test_read_only_cannot_be_set(make_node) -> None:
     assert not node.set_parameters_atomically([Parameter("fixed", Parameter.Type.DOUBLE, 1.0)]).successful
 
 
+@pytest.mark.parametrize("sim_time", [False, True])
+def test_use_sim_time_is_start_up_only(make_node, sim_time: bool) -> None:
+    """The run-time policy: rclpy's use_sim_time takes its value at start-up (rclpy sets it at
+    construction), a change at run time is refused with a reason, the same value passes."""
+    node, _, changes = make_node(["-p", f"use_sim_time:={str(sim_time).lower()}"])
+    assert node.get_parameter("use_sim_time").value is sim_time
+    assert node.get_clock().ros_time_is_active is sim_time
+    res = node.set_parameters_atomically([Parameter("use_sim_time", Parameter.Type.BOOL, not sim_time)])
+    assert not res.successful and res.reason.startswith("use_sim_time: set at start-up only"), res.reason
+    assert node.get_parameter("use_sim_time").value is sim_time and node.get_clock().ros_time_is_active is sim_time
+    # a refused entry refuses the whole atomic set: nothing else changed either
+    assert not node.set_parameters_atomically([Parameter("gain", Parameter.Type.DOUBLE, 3.0),
+                                               Parameter("use_sim_time", Parameter.Type.BOOL, not sim_time)]).successful
+    assert node.get_parameter("gain").value == 1.5 and changes == []
+    assert node.set_parameters_atomically([Parameter("use_sim_time", Parameter.Type.BOOL, sim_time)]).successful  # no change
+
+
+def test_start_up_set_is_the_read_only_specs_and_use_sim_time() -> None:
+    assert prm.startup_names(SPECS) == ["fixed", "use_sim_time"]
+    assert prm.runtime_refusal("use_sim_time", True, True) is None
+    assert "start-up only" in (prm.runtime_refusal("start_type_description_service", True, False) or "")
+
+
 @pytest.mark.parametrize(
     ("check", "value", "ok"),
     [
