@@ -53,3 +53,36 @@ if [ ! -f install/setup.bash ] || [ "$(cat install/.layout.sha256 2>/dev/null ||
 else
   echo "[setup] workspace build up to date"
 fi
+
+# Firmware (firmware/, issue 22): the AVR toolchain and simavr from apt when missing (apt-get
+# update once, only then), then `make -C firmware` (release .elf/.hex + the simavr harness shim)
+# and `make -C firmware debug` (the WDT test build). Both makes are no-ops when up to date.
+fw_missing=()
+command -v avr-gcc >/dev/null 2>&1 || fw_missing+=(gcc-avr)
+[ -f /usr/lib/avr/include/avr/io.h ] || fw_missing+=(avr-libc)
+command -v simavr >/dev/null 2>&1 || fw_missing+=(simavr)
+[ -f /usr/include/simavr/sim_avr.h ] || fw_missing+=(libsimavr-dev)
+command -v make >/dev/null 2>&1 || fw_missing+=(make)
+command -v cc >/dev/null 2>&1 || fw_missing+=(gcc libc6-dev)
+if [ "${#fw_missing[@]}" -gt 0 ]; then
+  apt_cmd=()
+  if [ "$(id -u)" -eq 0 ]; then
+    apt_cmd=(env DEBIAN_FRONTEND=noninteractive)
+  elif command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+    apt_cmd=(sudo env DEBIAN_FRONTEND=noninteractive)
+  fi
+  if [ "${#apt_cmd[@]}" -eq 0 ] || ! command -v apt-get >/dev/null 2>&1; then
+    echo "[setup] firmware toolchain missing: ${fw_missing[*]}; apt-get cannot run here (needs root or sudo)." >&2
+    echo "[setup] install it with: sudo apt-get update && sudo apt-get install -y ${fw_missing[*]}" >&2
+    exit 1
+  fi
+  echo "[setup] apt-get install ${fw_missing[*]}"
+  "${apt_cmd[@]}" apt-get update -qq
+  "${apt_cmd[@]}" apt-get install -y -qq --no-install-recommends "${fw_missing[@]}" >/dev/null
+fi
+if make -q -C firmware all debug >/dev/null 2>&1; then
+  echo "[setup] firmware build up to date"
+else
+  echo "[setup] make -C firmware (all + debug)"
+  make -s -C firmware all debug
+fi
