@@ -11,9 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from heli_interface import protocol
 from heli_interface.actuators import DEFAULT_WIRE_ORDER
-from heli_interface.protocol import CommandFormat
+from heli_interface.protocol import REARM_LINE, CommandFormat
 from heli_model_sim.avr_board import F_CPU, AvrBoard
 
 PERIOD = F_CPU // 50  # cycles per 20 ms
@@ -21,8 +20,6 @@ MS = F_CPU // 1000
 WIRE_CYCLES_PER_BYTE = round(F_CPU * 10 / 115200)  # host wire: 8N1 at 115200 baud
 SAFE_US = np.array([1000.0, 1500.0, 1500.0, 1500.0, 1500.0])
 FMT = CommandFormat(tuple(DEFAULT_WIRE_ORDER))
-# the host's re-arm line (helper "hil" adds protocol.REARM_LINE; the contract's value until then)
-REARM_LINE: bytes = getattr(protocol, "REARM_LINE", b"#ARM")
 
 
 def command(percent: list[float] | np.ndarray) -> bytes:
