@@ -167,10 +167,14 @@ def test_sim_controller_stopping_early_fails(tmp_path):
     assert res["reasons"]["controller answered to the end"].startswith("last command 3.0")
 
 
-def test_unreadable_bag_fails_without_a_traceback(tmp_path, capsys):
+def test_unreadable_bag_refused_in_one_line(tmp_path, capsys):
+    """A bag the review cannot read at all is input it cannot use: exit 2, one line, no report
+    (the in-process review of launch_rig still reports such a bag as 'bag readable' FAIL)."""
     (tmp_path / "bag").mkdir()
     (tmp_path / "bag" / "bag.mcap").write_bytes(b"\x00" * 100)
     rc = review.main([str(tmp_path / "bag"), "--out", str(tmp_path / "rep"), "--check", "--no-progress"])
-    assert rc == 1
-    out = capsys.readouterr().out
-    assert "[review] FAIL  bag readable:" in out and "is not an MCAP file" in out
+    cap = capsys.readouterr()
+    assert rc == 2 and cap.out == "" and not (tmp_path / "rep").exists()
+    assert cap.err.splitlines() == [f"review: error: {tmp_path / 'bag' / 'bag.mcap'}: not an MCAP file"]
+    res = review.review(tmp_path / "bag", tmp_path / "rep2", progress=False)
+    assert res["checks"]["bag readable"] is False and "is not an MCAP file" in res["reasons"]["bag readable"]

@@ -364,6 +364,33 @@ def mcap_files(bag: str | Path) -> list[Path]:
     return sorted(p.glob("*.mcap"))
 
 
+def check_readable(bag: str | Path) -> None:
+    """BagError (one line) unless ``bag`` is a folder with .mcap files or an .mcap file, the first
+    starting with the MCAP magic: what a CLI refuses before it reads anything (a torn bag with
+    its magic is read: the review says what it found)."""
+    import stat as _stat
+
+    p = Path(bag)
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        raise BagError(f"{p}: no such bag folder or file") from None
+    except OSError as e:
+        raise BagError(f"{p}: {describe_os_error(e)}") from None
+    if not (_stat.S_ISDIR(mode) or _stat.S_ISREG(mode)):
+        raise BagError(f"{p}: not a bag folder or .mcap file")
+    files = mcap_files(p)
+    if not files:
+        raise BagError(f"{p}: no .mcap file in the folder")
+    try:
+        with open(files[0], "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+    except OSError as e:
+        raise BagError(f"{files[0]}: {describe_os_error(e)}") from None
+    if head != MCAP_MAGIC:
+        raise BagError(f"{files[0]}: not an MCAP file")
+
+
 def has_metadata(bag: str | Path) -> bool:
     """True if the bag folder has a metadata.yaml (it was closed cleanly)."""
     p = Path(bag)

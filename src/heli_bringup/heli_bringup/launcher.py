@@ -52,7 +52,7 @@ from heli_bringup.pm_qos import DEVICE as PM_QOS_DEVICE
 from heli_bringup.pm_qos import CpuLatencyRequest
 from heli_bringup.process_guard import DomainLock, die_with_parent, participants_in_domain
 from heli_model_sim.model_params import load_model_params
-from heli_msgs_py import dds
+from heli_msgs_py import cli, dds
 from heli_msgs_py import topics as T
 from heli_msgs_py.background import BackgroundNode
 from heli_msgs_py.executor import parent_env
@@ -299,24 +299,69 @@ class Watcher(BackgroundNode):
                 for n in seen:
                     if n not in asked and now - t0 <= window:
                         asked[n] = (now, self.node.create_client(GetParameters, f"{T.NAMESPACE}/{n}/get_parameters"), None)
-                for n, (t_seen, cli, fut) in list(asked.items()):
-                    if fut is None and cli.service_is_ready():
-                        asked[n] = (t_seen, cli, cli.call_async(GetParameters.Request(names=["use_sim_time"])))
+                for n, (t_seen, client, fut) in list(asked.items()):
+                    if fut is None and client.service_is_ready():
+                        asked[n] = (t_seen, client, client.call_async(GetParameters.Request(names=["use_sim_time"])))
                     elif fut is not None and fut.done():
                         return [f"{T.NAMESPACE}/{x}" for x in sorted({*seen, n})]
                 if now - t0 > window and all(now - t_seen > call_timeout for t_seen, _, _ in asked.values()):
                     return []
                 time.sleep(0.02)
         finally:
-            for _, cli, _ in asked.values():
-                self.node.destroy_client(cli)
+            for _, client, _ in asked.values():
+                self.node.destroy_client(client)
 
 
 # ----------------------------------------------------------------------------- graph
 
 
-def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
-    """(nodes started first, the sensor source started last) for the options."""
+def _load_calibration(path: str) -> object:
+    from heli_msgs_py.sen10724 import Sen10724Calibration
+
+    return Sen10724Calibration.load_yaml(path)
+
+
+def _load_sensor(path: str) -> object:
+    from heli_msgs_py.sen10724_sim import load_sensor_config
+
+    return load_sensor_config(path)
+
+
+def _load_limits(path: str) -> object:
+    from heli_msgs_py import actuator_limits
+
+    return actuator_limits.load(path)
+
+
+# file parameters a --set may give a node: checked by the node's own loader before anything starts
+FILE_PARAMS = {
+    (T.PLANT_NODE, "model_file"): load_model_params,
+    (T.PLANT_NODE, "sensor_file"): _load_sensor,
+    (T.PLANT_NODE, "calibration_file"): _load_calibration,
+    (T.PLANT_NODE, "actuator_limits_file"): _load_limits,
+    (T.INTERFACE_NODE, "calibration_file"): _load_calibration,
+}
+
+
+def check_inputs(a: argparse.Namespace) -> float:
+    """The input files of the options, read and checked as the nodes will (cli.InputError, one line,
+    before anything starts); -> the hover collective of the plant model (--model-file or belt_cpx.yaml)."""
+    with cli.inputs("--model-file"):  # ModelParamsError names the file
+        hover = load_model_params(a.model_file or None).hover_collective
+    for s in a.set or []:
+        who, _, kv = s.partition(":")
+        k, sep, v = kv.partition(":=")
+        if sep and v and (who, k) in FILE_PARAMS:
+            with cli.inputs(f"--set {who}:{k}"):
+                FILE_PARAMS[(who, k)](v)
+    return hover
+
+
+def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple[list[NodeSpec], NodeSpec]:
+    """(nodes started first, the sensor source started last) for the options; ``hover``: the plant
+    model's hover collective (None: read from the model file here)."""
+    if hover is None:
+        hover = check_inputs(a)
     cfg = share_dir(PKG) / "config"
     sim = not a.hardware
     sim_time = {"use_sim_time": "true"} if sim else {}
@@ -347,7 +392,7 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
         if a.model_file:
             src.params["model_file"] = str(Path(a.model_file).resolve())
             # until the first command, the plant holds that model's hover collective (not the default model's)
-            src.params["initial_command"] = repr([load_model_params(a.model_file).hover_collective, 0.0, 0.0, 0.0])
+            src.params["initial_command"] = repr([hover, 0.0, 0.0, 0.0])
         src.params["end_time"] = str(float(a.duration))  # sim time stops exactly at the scenario's end
         src.params["start_subscribers"] = "2"  # cekf and recorder matched on imu/data_raw before sample 0
         # and the recorder, cekf and the controller (sim time) on /clock: endpoints match one by one, so
@@ -363,10 +408,7 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
         if a.link:
             src.params[a.link_param] = a.link
     # U_col held by the controller: the hover collective of the plant model (the one source, belt_cpx.yaml)
-    try:
-        pid.params["driver.collective"] = repr(load_model_params(a.model_file or None).hover_collective)
-    except (OSError, ValueError) as e:
-        raise SystemExit(f"--model-file {a.model_file!r}: {e}") from None
+    pid.params["driver.collective"] = repr(hover)
     nodes = [rec, cekf, pid]
     if a.live:  # Foxglove bridge: it only listens, never on the loop's path (heli_bringup README, "Live view")
         nodes.append(NodeSpec(T.LIVE_VIEW_NODE, PKG, "live_view", [cfg / "live_view.yaml"], dict(sim_time)))
@@ -374,19 +416,19 @@ def graph(a: argparse.Namespace, bag: Path) -> tuple[list[NodeSpec], NodeSpec]:
         who, _, kv = s.partition(":")
         k, sep, v = kv.partition(":=")
         if not sep:
-            raise SystemExit(f"--set {s!r}: expected NODE:NAME:=VALUE")
+            raise cli.InputError(f"--set {s!r}: expected NODE:NAME:=VALUE")
         for n in [*nodes, src]:
             if n.name == who:
                 n.params[k] = v
                 break
         else:
-            raise SystemExit(f"--set {s!r}: no node {who!r} (nodes: {[n.name for n in [*nodes, src]]})")
+            raise cli.InputError(f"--set {s!r}: no node {who!r} (nodes: {[n.name for n in [*nodes, src]]})")
     return nodes, src
 
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
     """Command-line options."""
-    ap = argparse.ArgumentParser(prog="launch_rig", description="Run the heli rig closed loop, record it, review it.")
+    ap = cli.ArgumentParser(prog="launch_rig", description="Run the heli rig closed loop, record it, review it.")
     ap.add_argument("--hardware", action="store_true", help="interface_node (real rig / emulator) instead of plant_node")
     ap.add_argument("--link", default="", help="hardware: serial device of the interface (e.g. the emulator's pty link)")
     ap.add_argument("--link-param", default="serial.port", help="hardware: interface_node parameter that takes --link")
@@ -442,19 +484,23 @@ def run_dir(out: str) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code: 0 done or stopped by SIGINT/SIGTERM, 1 a node died,
-    failed or reported ERROR (or the loop stalled), 2 bad options, 3 refused (the domain
-    already has a graph)."""
+    failed or reported ERROR (or the loop stalled), 2 bad options or input files (one line,
+    nothing started; heli_msgs_py.cli), 3 refused (the domain already has a graph)."""
     a = parse(argv)
+    return cli.guard("launch_rig", a.debug, lambda: _main(a))
+
+
+def _main(a: argparse.Namespace) -> int:
     out = run_dir(a.out)
     bag, logs, report = out / "bag", out / "logs", out / "report"
     if bag.exists():
-        print(f"[launch_rig] {bag} exists: choose another --out", file=sys.stderr)
-        return 2
+        raise cli.InputError(f"{bag} exists: choose another --out")
+    hover = check_inputs(a)
     domain = pick_domain_id()
     env = ros_env(domain)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION",
                                            "RMW_FASTRTPS_PUBLICATION_MODE")})
-    nodes, src = graph(a, bag)
+    nodes, src = graph(a, bag, hover)
     lock = DomainLock(domain)
     held_by = lock.acquire()
     if held_by:

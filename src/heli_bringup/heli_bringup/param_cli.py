@@ -27,7 +27,8 @@ import sys
 import time
 from typing import Any
 
-import yaml
+from heli_msgs_py import cli
+from heli_msgs_py.yaml_file import parse, read_text
 
 
 def _call(node: Any, srv_type: type, name: str, request: Any, timeout: float) -> Any:
@@ -66,8 +67,9 @@ def _show(v: Any) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """CLI entry point."""
-    ap = argparse.ArgumentParser(prog="param", description=" ".join(__doc__.split("\n\n")[0].split()))
+    """CLI entry point: 0 done, 1 the node refused a value (or did not answer), 2 a file or value the
+    tool cannot use (one line, nothing sent; heli_msgs_py.cli)."""
+    ap = cli.ArgumentParser(prog="param", description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("verb", choices=("list", "get", "set", "describe", "dump", "load"))
     ap.add_argument("node", help="fully qualified node name, e.g. /heli/pid")
     ap.add_argument("args", nargs="*", help="get/describe: NAME...; set: NAME VALUE; load: FILE")
@@ -79,7 +81,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("get takes NAME...")
     if a.verb == "load" and len(a.args) != 1:
         ap.error("load takes FILE")
+    return cli.guard("param", a.debug, lambda: _main(a))
 
+
+def _main(a: argparse.Namespace) -> int:
     import rclpy
     from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
     from rclpy.parameter import Parameter, parameter_value_to_python
@@ -87,12 +92,14 @@ def main(argv: list[str] | None = None) -> int:
     from heli_bringup import param_io
 
     if a.verb == "load":
-        try:
-            with open(a.args[0]) as f:
-                loaded = param_io.load(f.read(), a.node.rstrip("/"))
-        except (OSError, ValueError, yaml.YAMLError) as e:
-            print(f"param: {a.args[0]}: {e}", file=sys.stderr)
-            return 2
+        with cli.inputs():  # size cap, UTF-8 (heli_msgs_py.yaml_file): the message names the file
+            text = read_text(a.args[0])
+        with cli.inputs(a.args[0]):  # safe loader without aliases, then the node's block
+            loaded = param_io.load(text, a.node.rstrip("/"))
+    if a.verb == "set":
+        with cli.inputs(f"value {a.args[1]!r}"):
+            value = parse(a.args[1], "value")
+            set_msg = Parameter(a.args[0], value=value).to_parameter_msg()
 
     rclpy.init(args=None)
     node = rclpy.create_node("param_cli", start_parameter_services=False)
@@ -152,9 +159,8 @@ def main(argv: list[str] | None = None) -> int:
             for n, v in zip(a.args, res.values, strict=True):
                 print(f"{n}: {_show(parameter_value_to_python(v))!r}")
             return 0
-        name, text = a.args
-        value = yaml.safe_load(text)
-        req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        name = a.args[0]
+        req = SetParameters.Request(parameters=[set_msg])
         r = _call(node, SetParameters, f"{node_fqn}/set_parameters", req, a.timeout).results[0]
         if r.successful:  # the value as the node stored it (a '1e-06' string taken as 1e-06)
             got = _call(node, GetParameters, f"{node_fqn}/get_parameters", GetParameters.Request(names=[name]), a.timeout)

@@ -11,6 +11,7 @@ from typing import Any
 import yaml
 
 from heli_msgs_py.param_tree import flatten
+from heli_msgs_py.yaml_file import parse
 
 
 def nest(values: dict[str, Any]) -> dict[str, Any]:
@@ -48,8 +49,9 @@ def typed(value: Any) -> Any:
 
 def load(text: str, node_fqn: str) -> dict[str, Any]:
     """Parameters for ``node_fqn`` from a params file (its own key, or ``/**``), typed as
-    :func:`typed` does. Raises ValueError when the file holds nothing for the node."""
-    doc = yaml.safe_load(text) or {}
+    :func:`typed` does. Raises ValueError (one line) when the text is not YAML (safe loader, no
+    aliases: heli_msgs_py.yaml_file) or holds nothing for the node."""
+    doc = parse(text, "params file") or {}
     if not isinstance(doc, dict):
         raise ValueError("a parameter file is a mapping of node names")
     found: dict[str, Any] = {}

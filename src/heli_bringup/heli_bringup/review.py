@@ -36,6 +36,7 @@ from heli_bringup import bagio, recorder_health
 from heli_bringup import metrics as M
 from heli_bringup.graph import SINGLE_SOURCE
 from heli_controller.driver import AXIS_CHANNEL
+from heli_msgs_py import cli
 from heli_msgs_py import topics as T
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, AXES
 from heli_msgs_py.quaternion import angle_between, to_euler_zyx
@@ -879,8 +880,9 @@ def unwritten_lines(res: dict[str, Any]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """CLI entry point."""
-    ap = argparse.ArgumentParser(prog="review", description=__doc__.split("\n")[0])
+    """CLI entry point: 0 reviewed (and, with --check, every check passed), 1 a check failed (--check)
+    or the review failed, 2 a bag or option it cannot use (one line, nothing written; heli_msgs_py.cli)."""
+    ap = cli.ArgumentParser(prog="review", description=__doc__.split("\n")[0])
     ap.add_argument("bag", help="rosbag2 folder (or .mcap file)")
     ap.add_argument("--out", default=None, help="report folder (default: <bag>_report)")
     ap.add_argument("--ss-window", type=float, default=1.0, help="steady-state averaging window at the end of each step, s")
@@ -901,13 +903,20 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
     g.add_argument("--no-progress", dest="progress", action="store_false", help="never show it")
     a = ap.parse_args(argv)
+    return cli.guard("review", a.debug, lambda: _main(a))
+
+
+def _main(a: argparse.Namespace) -> int:
     out = Path(a.out) if a.out else Path(str(Path(a.bag).resolve()).rstrip("/") + "_report")
     compare = {}
     for c in a.compare:
         lab, sep, path = c.partition("=")
         if not sep:
-            ap.error(f"--compare {c!r}: expected LABEL=BAG")
+            raise cli.InputError(f"--compare {c!r}: expected LABEL=BAG")
         compare[lab] = path
+    with cli.inputs():  # BagError names the file: refused before any report is written
+        for b in [a.bag, *compare.values()]:
+            bagio.check_readable(b)
     res = review(a.bag, out, a.ss_window, a.band, a.rate, a.skip, a.max_ess, a.max_rms, a.progress, a.gyro_alignment,
                  a.duration if a.duration > 0 else None, compare or None, a.label)
     for line in verdict_lines(res):

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import sqrtm
 
+from heli_msgs_py import cli
 from heli_msgs_py.sen10724 import (
     GYRO_SI_PER_COUNT,
     MAG_SI_PER_COUNT,
@@ -170,16 +171,25 @@ def read_bag(path: str | Path, topic: str = RAW_COUNTS_TOPIC) -> np.ndarray:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
+    from heli_msgs_py.yaml_file import one_line
+
+    if not Path(path).is_dir():
+        raise CalibrationRejected(f"{path}: not a rosbag2 folder")
     rows = []
-    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic == topic]
-        if not conns:
-            raise CalibrationRejected(f"{path}: no topic {topic} (topics: {sorted({c.topic for c in reader.connections})})")
-        for conn, _t, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            d = np.asarray(msg.data, dtype=np.int64)
-            if d.shape == (9,):
-                rows.append(d)
+    try:
+        with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            conns = [c for c in reader.connections if c.topic == topic]
+            if not conns:
+                raise CalibrationRejected(f"{path}: no topic {topic} (topics: {sorted({c.topic for c in reader.connections})})")
+            for conn, _t, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                d = np.asarray(msg.data, dtype=np.int64)
+                if d.shape == (9,):
+                    rows.append(d)
+    except CalibrationRejected:
+        raise
+    except Exception as e:  # noqa: BLE001 - rosbags' errors on a broken bag have no common base
+        raise CalibrationRejected(f"{path}: not a readable rosbag2 ({type(e).__name__}: {one_line(e, 160)})") from None
     return np.array(rows, dtype=np.int64).reshape(-1, 9)
 
 
@@ -198,15 +208,25 @@ def write_bag(path: str | Path, raw: np.ndarray, topic: str = RAW_COUNTS_TOPIC, 
             w.write(conn, int(1_000_000_000 + i * 1e9 / rate_hz), ts.serialize_cdr(msg, M.__msgtype__))
 
 
+CSV_MAX_BYTES = 64 << 20  # bytes: an hour of 50 Hz raw counts is ~10 MB; larger files are refused unread
+
+
 def read_csv(path: str | Path) -> np.ndarray:
     """Raw counts (N, 9) from a CSV with a header naming ax..mz (the emulator's truth log works)."""
     import csv
+    import io
 
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    if rows and "kind" in rows[0]:
-        rows = [r for r in rows if r["kind"] == "ok"]
-    return np.array([[int(float(r[k])) for k in RAW_FIELDS] for r in rows], dtype=np.int64).reshape(-1, 9)
+    from heli_msgs_py.yaml_file import read_text
+
+    reader = csv.DictReader(io.StringIO(read_text(path, CSV_MAX_BYTES), newline=""))
+    missing = [k for k in RAW_FIELDS if k not in (reader.fieldnames or [])]
+    if missing:
+        raise CalibrationRejected(f"{path}: no column(s) {', '.join(missing)} in the header")
+    rows = [r for r in reader if r.get("kind", "ok") == "ok"]
+    try:
+        return np.array([[int(float(r[k])) for k in RAW_FIELDS] for r in rows], dtype=np.int64).reshape(-1, 9)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise CalibrationRejected(f"{path}: a row that is not raw counts ({e})") from None
 
 
 def read_serial(port: str, seconds: float, baud: int = 115200) -> np.ndarray:
@@ -258,7 +278,7 @@ def calibrate(
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="calibrate", description="SEN-10724 calibration from raw counts -> YAML for interface_node")
+    p = cli.ArgumentParser(prog="calibrate", description="SEN-10724 calibration from raw counts -> YAML for interface_node")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--bag", help="rosbag2 directory with raw counts")
     src.add_argument("--csv", help="CSV with columns ax..mz")
@@ -274,7 +294,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--base", help="existing calibration YAML: axis maps and sensors not fitted are kept")
     p.add_argument("--output", "-o", required=True, help="YAML to write (key 'calibration')")
     a = p.parse_args(argv)
-    try:
+    return cli.guard("calibrate", a.debug, lambda: _main(a))
+
+
+def _main(a: argparse.Namespace) -> int:
+    """0 written; 2 an input (file, port, data) it cannot use or a fit rejected (one line); 1 the output not written."""
+    with cli.inputs():  # the readers' errors name the file / port
         if a.bag:
             raw = read_bag(a.bag, a.topic)
         elif a.csv:
@@ -284,15 +309,15 @@ def main(argv: list[str] | None = None) -> int:
         gyro_raw = read_bag(a.gyro_bag, a.topic) if a.gyro_bag else (read_csv(a.gyro_csv) if a.gyro_csv else None)
         base = Sen10724Calibration.load_yaml(a.base) if a.base else None
         cal, report = calibrate(raw, base, a.accel, a.mag, a.gyro, gyro_raw, a.mag_field_ut * 1e-6 if a.mag_field_ut else None)
-    except (CalibrationRejected, ValueError, OSError) as e:
-        print(f"calibrate: {e}", file=sys.stderr)
-        return 2
     for line in report:
         print(line)
     src_name = a.bag or a.csv or a.serial
-    cal.save_yaml(
-        a.output, header="SEN-10724 calibration written by heli_interface calibrate\nsource: " + src_name + "\n" + "\n".join(report)
-    )
+    try:
+        cal.save_yaml(
+            a.output, header="SEN-10724 calibration written by heli_interface calibrate\nsource: " + src_name + "\n" + "\n".join(report)
+        )
+    except OSError as e:
+        raise cli.Failed(f"{a.output} not written: {e.strerror or e}") from None
     print(f"wrote {a.output}")
     return 0
 

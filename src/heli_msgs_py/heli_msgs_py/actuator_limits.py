@@ -149,11 +149,13 @@ def default_file() -> Path:
 
 def load(path: str | os.PathLike | None = None) -> ActuatorLimits:
     """Load the limits (default: :func:`default_file`); LimitsError names the file and the reason."""
-    import yaml
+    from heli_msgs_py.yaml_file import YamlFileError, load_mapping
 
     p = Path(path) if path else default_file()
-    with open(p, encoding="utf-8") as f:
-        data = yaml.safe_load(f) or {}
+    try:
+        data = load_mapping(p)
+    except YamlFileError as e:
+        raise LimitsError(str(e)) from None
     try:
         if not isinstance(data, Mapping) or "actuator_limits" not in data:
             raise LimitsError("missing section 'actuator_limits'")

@@ -214,16 +214,23 @@ class Sen10724Calibration:
 
     @classmethod
     def load_yaml(cls, path: str | Path, key: str | None = "calibration") -> Sen10724Calibration:
-        """Load from a YAML file; ``key`` selects a sub-mapping (None: the whole file)."""
-        import yaml
+        """Load from a YAML file; ``key`` selects a sub-mapping (None: the whole file). CalibrationError
+        (one line naming the file) for an unusable file (heli_msgs_py.yaml_file: size cap, safe
+        loader) or content."""
+        from heli_msgs_py.yaml_file import YamlFileError, load_mapping, one_line
 
-        with open(path, encoding="utf-8") as f:
-            data = yaml.safe_load(f) or {}
+        try:
+            data = load_mapping(path)
+        except YamlFileError as e:
+            raise CalibrationError(str(e)) from None
         if key is not None:
-            if key not in data:
+            if not isinstance(data.get(key), Mapping):
                 raise CalibrationError(f"{path}: no '{key}' mapping")
             data = data[key]
-        return cls.from_dict(data)
+        try:
+            return cls.from_dict(data)
+        except (TypeError, ValueError) as e:
+            raise CalibrationError(f"{path}: {one_line(e)}") from None
 
     def save_yaml(self, path: str | Path, key: str | None = "calibration", header: str = "") -> None:
         """Write the YAML form (``key`` wraps it in a mapping)."""

@@ -267,18 +267,20 @@ def load_sensor_config(path: str | os.PathLike) -> tuple[Sen10724Calibration, Se
     true bias / scale / soft-iron / axis map), ``noise`` (SensorNoise fields) and ``vibration``
     (VibrationModel, put into ``noise.vibration``).
     """
-    import yaml
+    from heli_msgs_py.yaml_file import load_mapping, one_line
 
     p = path
-    with open(p, encoding="utf-8") as f:
-        data = yaml.safe_load(f) or {}
+    data = load_mapping(p)  # YamlFileError (a ValueError) names the file
     unknown = set(data) - {"board", "noise", "vibration"}
     if unknown:
-        raise ValueError(f"{p}: unknown section(s) {sorted(unknown)}; expected board, noise, vibration")
-    noise = SensorNoise.from_dict(data.get("noise") or {})
-    if data.get("vibration"):
-        noise = replace(noise, vibration=VibrationModel.from_dict(data["vibration"]))
-    return Sen10724Calibration.from_dict(data.get("board") or {}), noise
+        raise ValueError(f"{p}: unknown section(s) {sorted(map(str, unknown))[:5]}; expected board, noise, vibration")
+    try:
+        noise = SensorNoise.from_dict(data.get("noise") or {})
+        if data.get("vibration"):
+            noise = replace(noise, vibration=VibrationModel.from_dict(data["vibration"]))
+        return Sen10724Calibration.from_dict(data.get("board") or {}), noise
+    except (TypeError, ValueError, AttributeError) as e:
+        raise ValueError(f"{p}: {one_line(e)}") from None
 
 
 def si_covariances(noise: SensorNoise, cal: Sen10724Calibration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

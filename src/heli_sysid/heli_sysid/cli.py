@@ -4,7 +4,9 @@
 
 DIR/model.yaml (belt_cpx.yaml's schema, loadable by plant_node / launch_rig --model-file),
 DIR/report.md with plots. Everything is written to a temporary folder beside DIR and renamed
-at the end: a failed run (bad bag, bad model file) writes nothing and exits 2 with one line.
+at the end: a bad input (bag, model file, option) writes nothing and exits 2 with one line, before any
+fitting; a fitted model that fails the physical checks of heli_model_sim.model_params is not written (exit 1).
+No traceback unless ``--debug`` (heli_msgs_py.cli).
 """
 
 from __future__ import annotations
@@ -22,15 +24,17 @@ from typing import TYPE_CHECKING
 import yaml
 
 from heli_model_sim.model_params import ModelParamsError, load_model_params
+from heli_msgs_py import cli
+from heli_msgs_py.yaml_file import load_mapping
 from heli_sysid import parameters as P
-from heli_sysid.bags import BagInputError, load
+from heli_sysid.bags import load
 
 if TYPE_CHECKING:
     from heli_sysid.fit import FitResult
 
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="sysid", description="Fit the heli rig model to recorded bags (output error, multiple shooting).")
+    ap = cli.ArgumentParser(prog="sysid", description="Fit the heli rig model to recorded bags (output error, multiple shooting).")
     ap.add_argument("--bag", action="append", required=True, help="rosbag2 folder (repeatable)")
     ap.add_argument("--held-out", action="append", default=[], help="bag scored but not fitted (repeatable)")
     ap.add_argument("--model-file", required=True, help="prior model YAML (belt_cpx.yaml schema)")
@@ -48,7 +52,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
 
 
 def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
-    """Fit and write; -> (output folder, fit). Raises BagInputError / ModelParamsError / ValueError on bad input."""
+    """Fit and write; -> (output folder, fit). Raises cli.InputError on bad input (before any fit),
+    cli.Failed when the fitted model is refused."""
     from tqdm import tqdm
 
     from heli_sysid.fit import fit
@@ -56,17 +61,21 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
 
     w0 = time.perf_counter()
     base_path = Path(a.model_file)
-    base = load_model_params(base_path)
+    with cli.inputs("--model-file"):  # the path is in the message
+        base = load_model_params(base_path)
     keys = [k.strip() for k in a.fit.split(",") if k.strip()]
-    P.check_keys(keys)
-    recs = [load(b) for b in a.bag]
-    held_out = [(b, load(b)) for b in a.held_out]
+    with cli.inputs("--fit"):
+        P.check_keys(keys)
+    with cli.inputs():  # BagInputError names the bag
+        recs = [load(b) for b in a.bag]
+        held_out = [(b, load(b)) for b in a.held_out]
     out = Path(a.out).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
+    with cli.inputs("--out"):
+        out.parent.mkdir(parents=True, exist_ok=True)
     if not (0.01 <= a.sigma_att <= 30.0):
-        raise ValueError(f"--sigma-att must be in [0.01, 30] deg, got {a.sigma_att}")
+        raise cli.InputError(f"--sigma-att must be in [0.01, 30] deg, got {a.sigma_att}")
     if not (0.0 < a.prior_uncertainty < 1.0):
-        raise ValueError(f"--prior-uncertainty must be in (0, 1), got {a.prior_uncertainty}")
+        raise cli.InputError(f"--prior-uncertainty must be in (0, 1), got {a.prior_uncertainty}")
     bar = tqdm(total=a.max_nfev * 3, desc="sysid", unit="jac", disable=a.no_progress, file=sys.stderr)
 
     def progress(stage: str, i: int, n: int) -> None:
@@ -80,12 +89,15 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
           f"in {res.wall_s:.1f} s ({res.iterations} batched evaluations)", file=sys.stderr)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        doc = yaml.safe_load(base_path.read_text())
+        doc = load_mapping(base_path)  # as load_model_params read it
         new = P.yaml_with_values(doc, {k: res.value[k] for k in res.fitted})
         header = (f"# Fitted by sysid from {', '.join(str(b) for b in a.bag)} (prior {base_path}).\n"
                   f"# Fitted: {', '.join(res.fitted)}. Held at prior: {', '.join(res.held) or 'none'}. See report.md.\n")
         (tmp / "model.yaml").write_text(header + yaml.safe_dump(new, sort_keys=False))
-        load_model_params(tmp / "model.yaml")  # loadable by the plant
+        try:
+            load_model_params(tmp / "model.yaml")  # loadable by the plant: physical (fit bounds keep it so)
+        except ModelParamsError as e:
+            raise cli.Failed(f"fitted model refused, not written: {e}") from None
         write_report(tmp, res, base, recs, [str(b) for b in a.bag], str(base_path), time.perf_counter() - w0,
                      held_out=[(str(b), r) for b, r in held_out])
         if out.exists():
@@ -102,16 +114,17 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point (console_scripts sysid): 0 ok, 2 bad input (one line on stderr)."""
+    """Entry point (console_scripts sysid): 0 ok, 2 bad input, 1 the fit failed or its model was refused
+    (one line on stderr, heli_msgs_py.cli)."""
     a = parse(argv)
     t0 = time.perf_counter()
-    try:
+
+    def work() -> int:
         out, _ = run(a)
-    except (BagInputError, ModelParamsError, ValueError, OSError) as e:
-        print(f"sysid: error: {e}", file=sys.stderr)
-        return 2
-    print(f"sysid: wrote {out}/model.yaml and {out}/report.md in {time.perf_counter() - t0:.1f} s")
-    return 0
+        print(f"sysid: wrote {out}/model.yaml and {out}/report.md in {time.perf_counter() - t0:.1f} s")
+        return 0
+
+    return cli.guard("sysid", a.debug, work)
 
 
 if __name__ == "__main__":
