@@ -13,6 +13,7 @@ from sensor_msgs.msg import JointState
 
 from harness import INSTALL, wait_for
 from heli_bringup.closed_loop import SS_LIMIT_DEG, Run, coupling, simulate, step_metrics, table
+from heli_controller import controller as ctl
 from heli_controller.config import tuned_params
 from heli_controller.profiles import FIG_4_13
 from heli_model_sim.model_params import load_model_params
@@ -25,7 +26,8 @@ pytestmark = pytest.mark.node
 CONFIG = INSTALL / "heli_controller" / "share" / "heli_controller" / "config"
 DEEP = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5000)
 HOVER = load_model_params().hover_collective  # U_col: launch_rig passes the model's hover collective too
-CONTROLLERS = ["pid", "lqr"]
+CONTROLLERS = ctl.types()  # every registered controller.type (entry-point group heli_rig.controllers)
+TUNED = {"pid", "lqr"}  # the rig's own controllers, tuned for fig. 4.13: they must also meet its e_ss limit and decouple
 
 
 def lockstep_run(procs, probe, controller: str) -> Run:
@@ -79,9 +81,9 @@ def test_node_in_lockstep_loop_matches_offline_closed_loop(procs, probe, control
     assert len(node_ms) == len(offline) == 9
     for a, b in zip(node_ms, offline, strict=True):
         assert (a.axis, a.t_start) == (b.axis, pytest.approx(b.t_start, abs=1e-6))
-        assert a.meets(SS_LIMIT_DEG), a
+        assert a.meets(SS_LIMIT_DEG) or controller not in TUNED, a
         assert a.ess == pytest.approx(b.ess, abs=0.05), (a, b)
         assert a.overshoot_pct == pytest.approx(b.overshoot_pct, abs=2.0), (a, b)
         assert a.effort_rms == pytest.approx(b.effort_rms, rel=0.02, abs=1e-4), (a, b)
     _, peak, final = coupling(run)
-    assert final < 0.5 * peak
+    assert final < 0.5 * peak or controller not in TUNED

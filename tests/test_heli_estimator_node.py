@@ -13,6 +13,8 @@ import sys
 import numpy as np
 import pytest
 
+from heli_estimator import registry
+
 N = 260
 ALIGN = 60
 
@@ -98,7 +100,7 @@ def feed(n: int) -> None:
     rclpy.shutdown()
 
 
-@pytest.mark.parametrize("est_type", ["eskf", "cekf", "triad_only", "gyro_only"])
+@pytest.mark.parametrize("est_type", registry.types())  # every registered estimator.type (heli_rig.estimators)
 def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
     """Every estimator.type: the node publishes what heli_estimator.batch.estimate computes."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -123,8 +125,8 @@ def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
     # a bad parameter is rejected with a reason, a good one accepted live
     res = probe.set_parameters("/heli/cekf", {"cekf.accel_gate": -1.0})
     assert not res[0].successful and "cekf.accel_gate" in res[0].reason
-    assert probe.set_parameters("/heli/cekf", {f"{est_type}.p0" if est_type != "eskf" else "eskf.mag_norm_gate":
-                                               [1e-6, 0.0] if est_type != "eskf" else 0.05})[0].successful
+    own = registry.estimator_class(est_type).specs()[0]  # a parameter of the type's own block, set to its default
+    assert probe.set_parameters("/heli/cekf", {own.name: own.default})[0].successful
 
     def cekf_reaches_probe() -> bool:
         # cekf's writers match the probe's readers (created before cekf started, announced

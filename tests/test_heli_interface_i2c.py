@@ -27,7 +27,7 @@ def test_i2c_backend_node_publishes_si_from_register_reads(procs, probe):
         "heli_interface",
         "interface_node",
         "-p",
-        "backend:=i2c",
+        "backend.type:=i2c",
         "-p",
         "i2c.bus:=fake",
         "-p",

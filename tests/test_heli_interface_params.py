@@ -48,8 +48,8 @@ def test_every_numeric_interface_parameter_has_a_finite_range():
 
 def test_bad_parameter_on_the_command_line_exits_2_with_the_reason(tmp_path):
     for args, why in [(["failsafe.timeout_samples:=1"], "timeout_samples"), (['serial.separator:="\\n"'], "serial.separator"),
-                      (["backend.type:=can_bus"], "backend.type"), (["backend:=can_bus"], "legacy name of backend.type"),
-                      (["backend:=serial", "backend.type:=i2c"], "disagree")]:
+                      (["backend.type:=can_bus"], "backend.type: must be one of"),
+                      (["backend:=i2c"], "parameter 'backend' was removed: use backend.type")]:
         p = subprocess.run(
             [executable("heli_interface", "interface_node"), "--ros-args", "-p", f"serial.port:={tmp_path / 'none'}",
              *(x for a in args for x in ("-p", a))],

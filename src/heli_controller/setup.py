@@ -25,8 +25,13 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "pid_node = heli_controller.pid_node:main",
             "controller_node = heli_controller.controller_node:main",
+            "pid_node = heli_controller.controller_node:main",  # alias: the name before controller.type
+        ],
+        # controller.type -> class (heli_msgs_py.plugins; docs/ARCHITECTURE.md "The three roles")
+        "heli_rig.controllers": [
+            "pid = heli_controller.pid_controller:PidController",
+            "lqr = heli_controller.lqr:LqrController",
         ],
     },
 )

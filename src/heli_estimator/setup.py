@@ -25,7 +25,15 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "cekf_node = heli_estimator.cekf_node:main"
+            "estimator_node = heli_estimator.cekf_node:main",
+            "cekf_node = heli_estimator.cekf_node:main",  # alias: the name before estimator.type
+        ],
+        # estimator.type -> class (heli_msgs_py.plugins; docs/ARCHITECTURE.md "The three roles")
+        "heli_rig.estimators": [
+            "eskf = heli_estimator.eskf_estimator:EskfEstimator",
+            "cekf = heli_estimator.cekf_estimator:CekfEstimator",
+            "triad_only = heli_estimator.triad_estimator:TriadOnlyEstimator",
+            "gyro_only = heli_estimator.gyro_estimator:GyroOnlyEstimator",
         ],
     },
 )

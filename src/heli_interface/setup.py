@@ -32,5 +32,10 @@ setup(
             "calibrate = heli_interface.calibrate:main",
             "firmware_emulator = heli_interface.firmware_emulator:main",
         ],
+        # backend.type -> class (heli_msgs_py.plugins; docs/ARCHITECTURE.md "The three roles")
+        "heli_rig.backends": [
+            "serial = heli_interface.serial_backend:SerialBackend",
+            "i2c = heli_interface.i2c:PiI2CBackend",
+        ],
     },
 )

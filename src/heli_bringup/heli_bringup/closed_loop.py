@@ -27,7 +27,7 @@ import yaml
 
 from heli_bringup import metrics as M
 from heli_controller.config import load_params, tuned_params
-from heli_controller.controller import make_controller
+from heli_controller.controller import make_controller, types
 from heli_controller.driver import AXIS_CHANNEL
 from heli_controller.profiles import FIG_4_13, StepProfile
 from heli_model_sim.model import HeliModel, load_model_params
@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", nargs="+", default=[], help="params files, later override earlier (default: config/pid.yaml)")
     ap.add_argument("--tuned", action="store_true", help="config/pid.yaml + config/pid_tuned.yaml")
-    ap.add_argument("--controller", default="", help="controller.type (pid, lqr; default: the params files')")
+    ap.add_argument("--controller", default="", help=f"controller.type ({', '.join(types())}; default: the params files')")
     ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="override parameters")
     ap.add_argument("--compare", default="", metavar="TYPE,TYPE", help="side-by-side table of these controller types (e.g. pid,lqr)")
     a = ap.parse_args(argv)

@@ -51,6 +51,8 @@ from heli_bringup.graph import GRAPH_NODES
 from heli_bringup.pm_qos import DEVICE as PM_QOS_DEVICE
 from heli_bringup.pm_qos import CpuLatencyRequest
 from heli_bringup.process_guard import DomainLock, die_with_parent, participants_in_domain
+from heli_controller.controller import DEFAULT_TYPE as DEFAULT_CONTROLLER
+from heli_controller.controller import types as controller_types
 from heli_model_sim.model_params import load_model_params
 from heli_msgs_py import cli, dds
 from heli_msgs_py import topics as T
@@ -426,6 +428,11 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
     return nodes, src
 
 
+def controller_help() -> str:
+    """--controller's help: the registered controller.type names (entry-point group heli_rig.controllers)."""
+    return f"controller_node controller.type ({', '.join(controller_types())}; default from pid.yaml: {DEFAULT_CONTROLLER})"
+
+
 def parse(argv: list[str] | None) -> argparse.Namespace:
     """Command-line options."""
     ap = cli.ArgumentParser(prog="launch_rig", description="Run the heli rig closed loop, record it, review it.")
@@ -438,7 +445,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--rtf", type=float, default=1.0, help="real-time factor with --realtime")
     ap.add_argument("--gains", choices=("tuned", "thesis"), default="tuned",
                     help="PID gains: thesis = table 4.6 (heli_controller pid.yaml); tuned = pid.yaml + pid_tuned.yaml (default)")
-    ap.add_argument("--controller", default="", help="pid_node controller.type (pid, lqr; default from pid.yaml: pid)")
+    ap.add_argument("--controller", default="", help=controller_help())
     ap.add_argument("--profile", default="", help="pid_node reference.profile (default from sim_pid.yaml: fig_4_13)")
     ap.add_argument("--excitation", default="", help="pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference")
     ap.add_argument("--model-file", default="", help="simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)")

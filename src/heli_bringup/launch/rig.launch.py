@@ -1,7 +1,7 @@
 """The heli rig graph for ``ros2 launch`` (a ROS 2 Jazzy install with launch / launch_ros):
 
     ros2 launch heli_bringup rig.launch.py [hardware:=true link:=/dev/ttyUSB0] [duration:=60]
-        [realtime:=true rtf:=1.0] [gains:=tuned|thesis] [controller:=pid|lqr] [profile:=fig_4_13] [out:=DIR] [live:=true]
+        [realtime:=true rtf:=1.0] [gains:=tuned|thesis] [controller:=TYPE] [profile:=fig_4_13] [out:=DIR] [live:=true]
         [excitation:=3211] [model_file:=FILE] [set:="pid:roll.p:=30 plant:pacing:=realtime"]
 
 The nodes are the launcher's own graph (heli_bringup.launcher.graph, what ``launch_rig`` starts):
@@ -36,7 +36,7 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "realtime": ("false", "--realtime", "true: plant paced in real time instead of lockstep"),
     "rtf": ("1.0", "--rtf", "real-time factor with realtime:=true"),
     "gains": ("tuned", "--gains", "PID gains: thesis = table 4.6, tuned = pid.yaml + pid_tuned.yaml"),
-    "controller": ("", "--controller", "pid_node controller.type (pid, lqr; default from pid.yaml: pid)"),
+    "controller": ("", "--controller", launcher.controller_help()),
     "profile": ("", "--profile", "pid_node reference.profile (default from sim_pid.yaml: fig_4_13)"),
     "live": ("false", "--live", "true: also start live_view (Foxglove WebSocket on 127.0.0.1:8765)"),
     "excitation": ("", "--excitation", "pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference"),

@@ -8,33 +8,21 @@
 
 Angles are FLU ZYX (rad), rates FLU body rates (rad/s), dt in s. The controller node
 (controller_node.py) and the offline closed loop (heli_bringup.closed_loop) drive the same
-objects. Adding a controller = one module with a class of this shape + an entry in
-:data:`REGISTRY` + its config block (``<type>.*`` parameters in :meth:`specs`, config/pid.yaml).
+objects. Adding a controller = one module with a class of this shape (class side:
+``specs() -> list[Spec]`` with its parameters and defaults, ``check(values) -> str | None``,
+``__init__(values)``) + one line in a distribution's entry-point group ``heli_rig.controllers``
+(heli_msgs_py.plugins; docs/ARCHITECTURE.md "The three roles"); no edit here.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
+from heli_msgs_py import plugins
+from heli_msgs_py.spec import Spec
+
 Outputs = tuple[float, float, float, float]  # U_col, U_lat, U_lon, U_ped (ACTUATOR_CHANNELS order)
-
-
-@dataclass(frozen=True)
-class Spec:
-    """One parameter of a controller's config block, without ROS (the node turns it into a
-    heli_msgs_py.params.Param): numeric ones have the finite range [lo, hi] (each element of
-    a list), strings a set of choices."""
-
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    choices: tuple[str, ...] | None = None
-    read_only: bool = False
 
 
 @runtime_checkable
@@ -57,20 +45,13 @@ class Controller(Protocol):
         """Apply a changed parameter dict (already accepted by :meth:`check`)."""
 
 
-class ControllerClass(Protocol):
-    """What the registry needs of an implementation's class."""
-
-    def __call__(self, values: dict[str, Any]) -> Controller: ...
-    def specs(self) -> list[Spec]: ...
-    def check(self, values: dict[str, Any]) -> str | None: ...
+TYPE_PARAM = "controller.type"
+DEFAULT_TYPE = "pid"
 
 
-# controller.type -> (module, class). Imported on first use (the LQR pulls in scipy).
-REGISTRY: dict[str, tuple[str, str]] = {
-    "pid": ("heli_controller.pid_controller", "PidController"),
-    "lqr": ("heli_controller.lqr", "LqrController"),
-}
-CONTROLLER_TYPES: tuple[str, ...] = tuple(REGISTRY)
+def types() -> tuple[str, ...]:
+    """The registered controller.type names (entry-point group heli_rig.controllers), pid first."""
+    return plugins.names(plugins.CONTROLLERS, first=DEFAULT_TYPE)
 
 
 class NonFiniteOutput(ArithmeticError):
@@ -78,16 +59,13 @@ class NonFiniteOutput(ArithmeticError):
 
 
 def controller_class(name: str) -> Any:
-    """The class registered as ``name``; ValueError naming the known types otherwise."""
-    if name not in REGISTRY:
-        raise ValueError(f"controller.type must be one of {list(CONTROLLER_TYPES)}, got {name!r}")
-    mod, cls = REGISTRY[name]
-    return getattr(importlib.import_module(mod), cls)
+    """The class registered as ``name``; ValueError (plugins.PluginError) naming the known types otherwise."""
+    return plugins.load(plugins.CONTROLLERS, name)
 
 
 def make_controller(values: dict[str, Any]) -> Controller:
     """The controller ``values['controller.type']`` (default 'pid') configured from ``values``."""
-    name = values.get("controller.type", "pid")
+    name = values.get(TYPE_PARAM, DEFAULT_TYPE)
     cls = controller_class(name)
     reason = cls.check(values)
     if reason:
@@ -99,7 +77,7 @@ def all_specs() -> list[Spec]:
     """The config blocks of every registered controller (the node declares them all, so one
     params file serves every type)."""
     out: list[Spec] = []
-    for name in CONTROLLER_TYPES:
+    for name in types():
         out += controller_class(name).specs()
     return out
 
@@ -107,8 +85,8 @@ def all_specs() -> list[Spec]:
 def check(values: dict[str, Any]) -> str | None:
     """Cross-parameter check of the configured controller type (a reason, or None)."""
     try:
-        cls = controller_class(values.get("controller.type", "pid"))
-    except ValueError as e:
+        cls = controller_class(values.get(TYPE_PARAM, DEFAULT_TYPE))
+    except plugins.PluginError as e:
         return str(e)
     return cls.check(values)
 

@@ -54,22 +54,16 @@ RATE_SOURCES: dict[str, str] = {"imu": topics.IMU_DATA, "vector3": topics.GROUND
 RATES_KEPT = 16  # body-rate samples kept for pairing with an attitude of the same stamp
 RESTARTS = ("time_jump", stamps.REGRESSION, "reset")
 
-def to_param(sp: ctl.Spec) -> prm.Param:
-    """A controller Spec (pure) as a heli_msgs_py.params.Param (range or choices in its check)."""
-    check = prm.one_of(*sp.choices) if sp.choices else (prm.in_range(sp.lo, sp.hi) if sp.lo is not None else None)
-    return prm.Param(sp.name, sp.default, sp.description, check, read_only=sp.read_only)
-
-
 def param_specs() -> list[prm.Param]:
     """All parameters of the controller node with their defaults (= config/pid.yaml) and finite ranges:
     the shell's, then every registered controller's config block (controller.all_specs)."""
     specs = [
-        prm.Param("controller.type", "pid", f"controller implementation: one of {list(ctl.CONTROLLER_TYPES)} (set at start)",
-                  prm.one_of(*ctl.CONTROLLER_TYPES), read_only=True),
+        prm.Param(ctl.TYPE_PARAM, ctl.DEFAULT_TYPE, f"controller implementation: one of {list(ctl.types())} (set at start; "
+                  "entry-point group heli_rig.controllers)", prm.one_of(*ctl.types()), read_only=True),
         prm.Param("rates.source", "imu", f"body rates of controllers that use them: one of {list(RATE_SOURCES)} "
                   f"({RATE_SOURCES}; remap the topic to change it)", prm.one_of(*RATE_SOURCES), read_only=True),
     ]
-    specs += [to_param(sp) for sp in ctl.all_specs()]
+    specs += ctl.all_specs()
     specs += excitation_specs()
     specs += [
         prm.Param("reference.profile", "zero", f"reference source: one of {list(PROFILE_NAMES)}", prm.one_of(*PROFILE_NAMES)),

@@ -47,9 +47,10 @@ import scipy.linalg
 import yaml
 
 from heli_controller.config import PLANT_FILE, default_params_file
-from heli_controller.controller import NonFiniteOutput, Outputs, Spec
+from heli_controller.controller import NonFiniteOutput, Outputs
 from heli_msgs_py import actuator_limits
 from heli_msgs_py.channels import AXES, LATERAL, LONGITUDINAL, PEDAL
+from heli_msgs_py.spec import Spec, in_range
 from heli_msgs_py.units import wrap_angle
 
 N_MEASURED = 6  # roll, pitch, yaw, p, q, r
@@ -191,16 +192,16 @@ class LqrController:
     @staticmethod
     def specs() -> list[Spec]:
         """The lqr.* parameters (defaults = config/pid.yaml's lqr block)."""
-        q, r = WEIGHT_RANGE, R_RANGE
+        q, r, lim = in_range(*WEIGHT_RANGE), in_range(*R_RANGE), in_range(*INTEGRAL_LIMIT_RANGE)
         return [
-            Spec("lqr.q_attitude", [1000.0, 1000.0, 1000.0], "Q of the roll, pitch, yaw errors (1/rad^2)", *q),
-            Spec("lqr.q_rates", [20.0, 20.0, 20.0], "Q of the body rates p, q, r (s^2/rad^2)", *q),
-            Spec("lqr.q_flapping", 0.0, "Q of each flapping angle (1/rad^2)", *q),
-            Spec("lqr.q_integral", [3000.0, 3000.0, 3000.0], "Q of the integrals of the roll, pitch, yaw errors (1/(rad s)^2)", *q),
-            Spec("lqr.r", [3.0, 3.0, 1000.0], "R of U_lat, U_lon, U_ped (1/input^2, > 0)", *r),
+            Spec("lqr.q_attitude", [1000.0, 1000.0, 1000.0], "Q of the roll, pitch, yaw errors (1/rad^2)", q),
+            Spec("lqr.q_rates", [20.0, 20.0, 20.0], "Q of the body rates p, q, r (s^2/rad^2)", q),
+            Spec("lqr.q_flapping", 0.0, "Q of each flapping angle (1/rad^2)", q),
+            Spec("lqr.q_integral", [3000.0, 3000.0, 3000.0], "Q of the integrals of the roll, pitch, yaw errors (1/(rad s)^2)", q),
+            Spec("lqr.r", [3.0, 3.0, 1000.0], "R of U_lat, U_lon, U_ped (1/input^2, > 0)", r),
             Spec("lqr.rate_filter_time_constant", 0.05, "first-order low-pass of the measured body rates, s (0 = none; "
-                 "the gyro carries rotor vibration the PID, on the estimated attitude, does not see)", *RATE_FILTER_RANGE),
-            Spec("lqr.integral_limit", 1.0, "|integral of each attitude error| <= this (rad s): anti-windup bound", *INTEGRAL_LIMIT_RANGE),
+                 "the gyro carries rotor vibration the PID, on the estimated attitude, does not see)", in_range(*RATE_FILTER_RANGE)),
+            Spec("lqr.integral_limit", 1.0, "|integral of each attitude error| <= this (rad s): anti-windup bound", lim),
             Spec("lqr.plant_file", "", f"linear plant YAML ('' = share/heli_controller/config/{PLANT_FILE})", read_only=True),
         ]
 

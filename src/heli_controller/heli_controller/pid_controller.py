@@ -23,11 +23,12 @@ from heli_controller.config import (
     hover_collective,
 )
 from heli_controller.control import control_step
-from heli_controller.controller import Outputs, Spec
+from heli_controller.controller import Outputs
 from heli_controller.driver import DRIVEN_CHANNELS, Channel
 from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, Pid
 from heli_msgs_py import actuator_limits
 from heli_msgs_py.channels import AXES, PID_STATE_FIELDS
+from heli_msgs_py.spec import Spec, in_range, one_of
 
 # driver defaults (config/pid.yaml): signs FLU -> thesis input conventions, see README.md
 DRIVER_DEFAULTS: dict[str, Channel] = {
@@ -50,38 +51,38 @@ class PidController:
     @staticmethod
     def specs() -> list[Spec]:
         """The PID and driver parameters with their defaults (= config/pid.yaml) and finite ranges."""
-        g, tc, c = (0.0, GAIN_MAX), (0.0, TIME_CONSTANT_MAX), (-CLAMP_LIMIT, CLAMP_LIMIT)
+        g, tc, c = in_range(0.0, GAIN_MAX), in_range(0.0, TIME_CONSTANT_MAX), in_range(-CLAMP_LIMIT, CLAMP_LIMIT)
         out: list[Spec] = []
         for a in AXES:
             kp, ki, kd = TABLE_4_6[a]
             out += [
-                Spec(f"{a}.p", kp, f"{a} Kp (PID units / rad)", *g),
-                Spec(f"{a}.i", ki, f"{a} Ki (PID units / (rad s))", *g),
-                Spec(f"{a}.d", kd, f"{a} Kd (PID units s / rad)", *g),
-                Spec(f"{a}.i_clamp_max", CLAMP_LIMIT, f"{a} upper bound of the integral term (PID units; {CLAMP_LIMIT:g} = none)", *c),
-                Spec(f"{a}.i_clamp_min", -CLAMP_LIMIT, f"{a} lower bound of the integral term ({-CLAMP_LIMIT:g} = none)", *c),
-                Spec(f"{a}.u_clamp_max", CLAMP_LIMIT, f"{a} upper bound of the PID output (also limited by the driver)", *c),
-                Spec(f"{a}.u_clamp_min", -CLAMP_LIMIT, f"{a} lower bound of the PID output", *c),
+                Spec(f"{a}.p", kp, f"{a} Kp (PID units / rad)", g),
+                Spec(f"{a}.i", ki, f"{a} Ki (PID units / (rad s))", g),
+                Spec(f"{a}.d", kd, f"{a} Kd (PID units s / rad)", g),
+                Spec(f"{a}.i_clamp_max", CLAMP_LIMIT, f"{a} upper bound of the integral term (PID units; {CLAMP_LIMIT:g} = none)", c),
+                Spec(f"{a}.i_clamp_min", -CLAMP_LIMIT, f"{a} lower bound of the integral term ({-CLAMP_LIMIT:g} = none)", c),
+                Spec(f"{a}.u_clamp_max", CLAMP_LIMIT, f"{a} upper bound of the PID output (also limited by the driver)", c),
+                Spec(f"{a}.u_clamp_min", -CLAMP_LIMIT, f"{a} lower bound of the PID output", c),
                 Spec(f"{a}.antiwindup_strategy", "back_calculation", f"{a}: one of {list(ANTIWINDUP_STRATEGIES)}",
-                     choices=ANTIWINDUP_STRATEGIES),
-                Spec(f"{a}.tracking_time_constant", 0.0, f"{a} back-calculation Tt, s (0 = sqrt(Kd/Ki))", *tc),
-                Spec(f"{a}.error_deadband", 0.0, f"{a}: |error| <= this (rad) does not integrate", 0.0, math.pi),
-                Spec(f"{a}.derivative_filter_time_constant", 0.0, f"{a} first-order D filter tau, s (0 = eq. 2.21 difference)", *tc),
-                Spec(f"{a}.derivative_on", "measurement", f"{a}: one of {list(DERIVATIVE_MODES)}", choices=DERIVATIVE_MODES),
+                     one_of(*ANTIWINDUP_STRATEGIES)),
+                Spec(f"{a}.tracking_time_constant", 0.0, f"{a} back-calculation Tt, s (0 = sqrt(Kd/Ki))", tc),
+                Spec(f"{a}.error_deadband", 0.0, f"{a}: |error| <= this (rad) does not integrate", in_range(0.0, math.pi)),
+                Spec(f"{a}.derivative_filter_time_constant", 0.0, f"{a} first-order D filter tau, s (0 = eq. 2.21 difference)", tc),
+                Spec(f"{a}.derivative_on", "measurement", f"{a}: one of {list(DERIVATIVE_MODES)}", one_of(*DERIVATIVE_MODES)),
             ]  # fmt: skip
         # model-input ranges: the servo travel (heli_msgs_py.actuator_limits, share/heli_msgs_py/config/actuator_limits.yaml)
         lim = actuator_limits.load().as_dict()
         out.append(Spec("driver.collective", hover_collective(),
                         f"U_col held constant (default: the model's hover_collective, from config/{PLANT_FILE}; launch_rig "
-                        f"sets the --model-file's; servo travel {lim['collective']})", *lim["collective"]))
+                        f"sets the --model-file's; servo travel {lim['collective']})", in_range(*lim["collective"])))
         for ch in DRIVEN_CHANNELS:
             d = DRIVER_DEFAULTS[ch]
             out += [
                 Spec(f"driver.{ch}.gain", d.gain, f"{ch}: model input per PID output unit (sign = frame convention)",
-                     -DRIVER_GAIN_MAX, DRIVER_GAIN_MAX),
-                Spec(f"driver.{ch}.offset", d.offset, f"{ch}: offset added after the gain (c[0] of eq. 2.21)", *lim[ch]),
-                Spec(f"driver.{ch}.min", d.min, f"{ch}: lower limit of the model input", *lim[ch]),
-                Spec(f"driver.{ch}.max", d.max, f"{ch}: upper limit of the model input", *lim[ch]),
+                     in_range(-DRIVER_GAIN_MAX, DRIVER_GAIN_MAX)),
+                Spec(f"driver.{ch}.offset", d.offset, f"{ch}: offset added after the gain (c[0] of eq. 2.21)", in_range(*lim[ch])),
+                Spec(f"driver.{ch}.min", d.min, f"{ch}: lower limit of the model input", in_range(*lim[ch])),
+                Spec(f"driver.{ch}.max", d.max, f"{ch}: upper limit of the model input", in_range(*lim[ch])),
             ]  # fmt: skip
         return out
 

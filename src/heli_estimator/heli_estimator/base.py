@@ -21,6 +21,7 @@ import numpy as np
 
 from heli_estimator.interface import StepInfo
 from heli_estimator.triad import VARIANTS, Triad, TriadError
+from heli_msgs_py.spec import Check, Spec, finite, in_range, length, one_of
 
 FRAMES = ("rig", "enu")
 Vec3 = tuple[float, float, float]
@@ -51,6 +52,27 @@ class ConfigBlock:
         if reason:
             raise ValueError(reason)
         return cfg
+
+    @classmethod
+    def specs(cls, prefix: str = "") -> list[Spec]:
+        """The block's fields as parameter specs named ``prefix + field`` (heli_msgs_py.spec, the one
+        format the node declares): defaults, DESCR, CHOICES as one_of, RANGES as finite ranges (per
+        element for lists), other floats finite. The block's own check() stays the cross-field rule."""
+        out = []
+        owner = f"{prefix[:-1]}: " if prefix else ""
+        for f in fields(cls):  # type: ignore[arg-type]
+            d = cls().to_dict()[f.name]  # type: ignore[call-arg]
+            default = [float(x) for x in d] if isinstance(d, list) else d
+            check: Check | None
+            if f.name in cls.CHOICES:
+                check = one_of(*cls.CHOICES[f.name])
+            elif f.name in cls.RANGES:
+                rng = in_range(*cls.RANGES[f.name])
+                check = length(len(default), rng) if isinstance(default, list) else rng
+            else:
+                check = finite if isinstance(default, (float, list)) else None
+            out.append(Spec(prefix + f.name, default, owner + cls.DESCR.get(f.name, f.name.replace("_", " ")), check))
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """Field -> value (lists for tuples), the ROS parameter form."""
@@ -181,6 +203,11 @@ class EstimatorBase(ABC):
     @abstractmethod
     def default_config(cls) -> Any:
         """The implementation's config block with its defaults."""
+
+    @classmethod
+    def specs(cls) -> list[Spec]:
+        """Its parameters ``<type_name>.<field>`` (the config block's fields, with defaults and ranges)."""
+        return type(cls.default_config()).specs(cls.type_name + ".")
 
     # ---------------------------------------------------------------- setup
     def reset(self) -> None:

@@ -28,8 +28,9 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
 
-from heli_estimator.base import CommonConfig, orientation_covariance
-from heli_estimator.registry import LEGACY, REGISTRY, TYPE_PARAM, TYPES, EstimatorSettings, legacy_error, make_estimator
+from heli_estimator import registry
+from heli_estimator.base import orientation_covariance
+from heli_estimator.registry import LEGACY, TYPE_PARAM, EstimatorSettings, legacy_error, make_estimator
 from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, stamps, topics
 from heli_msgs_py import quaternion as quat
 from heli_msgs_py.timeutil import NS_PER_S
@@ -40,54 +41,15 @@ MAG_WAIT_MAX = 0.5  # s (wall): a mag later than this is useless at 50 Hz
 DIAGNOSTICS_PERIOD_RANGE = (0.05, 60.0)  # s, steady clock
 RESTARTS = ("time_jump", stamps.REGRESSION)
 
-def _ranges() -> dict[str, tuple[float, float]]:
-    """Finite physical range of every numeric estimator parameter (from the config blocks' RANGES)."""
-    out = dict(CommonConfig.RANGES)
-    for t, cls in REGISTRY.items():
-        out.update({f"{t}.{k}": r for k, r in type(cls.default_config()).RANGES.items()})
-    return out
-
-
-def _choices() -> dict[str, tuple[str, ...]]:
-    out: dict[str, tuple[str, ...]] = {TYPE_PARAM: TYPES, **CommonConfig.CHOICES}
-    for t, cls in REGISTRY.items():
-        out.update({f"{t}.{k}": c for k, c in type(cls.default_config()).CHOICES.items()})
-    return out
-
-
 # DESIGN.md: no accepted value may kill the node or make its output non-finite. A new numeric
 # config field needs its range in its block's RANGES (tests/test_heli_estimator_node.py asserts
 # none is missing); [a, b] matrix pairs (eye*a + ones*b) per element, their positive
 # definiteness is the block's check().
-_RANGES = _ranges()
-_CHECKS = {k: params.one_of(*c) for k, c in _choices().items()}
-
-
-def _descr(name: str) -> str:
-    if name == TYPE_PARAM:
-        return f"estimator implementation, one of {list(TYPES)} (set at start-up: read-only at run time)"
-    t, _, f = name.rpartition(".")
-    d = type(REGISTRY[t].default_config()).DESCR if t in REGISTRY else {}
-    return (f"{t}: " if t else "") + d.get(f, f.replace("_", " "))
-
-
-def _check_of(name: str, default: Any) -> params.Check | None:
-    if name in _CHECKS:
-        return _CHECKS[name]
-    r = _RANGES.get(name)
-    if r is None:
-        return params.finite if isinstance(default, (float, list)) else None
-    rng = params.in_range(*r)
-    return params.length(len(default), rng) if isinstance(default, list) else rng
 
 
 def _specs() -> list[params.Param]:
-    out = []
-    for k, v in EstimatorSettings().to_params().items():
-        default = [float(x) for x in v] if isinstance(v, list) else v
-        # the role's type is in the start-up set (docs/INTERFACES.md): a switch mid-run would restart
-        # the estimate from a new alignment under a loop in flight
-        out.append(params.Param(k, default, _descr(k), _check_of(k, default), read_only=k == TYPE_PARAM))
+    """estimator.type, the common block, every registered estimator's block (registry.specs), the shell's."""
+    out = registry.specs()
     out += [
         params.Param("mag_wait", 0.01, "s (wall): longest wait for the imu/mag sample of an imu stamp", params.in_range(0.0, MAG_WAIT_MAX)),
         params.Param("stamp_window", STAMP_WINDOW, "s: imu/mag stamps further than this ahead of or behind the node clock are rejected",

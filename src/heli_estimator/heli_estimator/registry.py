@@ -1,7 +1,9 @@
 """Estimator registry and settings: ``estimator.type`` picks the implementation, each has its own block.
 
-Parameter names (cekf_node's ROS parameters, the batch API's ``config`` keys, config/*.yaml):
-``estimator.type`` (a REGISTRY key), the role-independent ``CommonConfig`` fields at the top level
+Implementations are found by entry points (group ``heli_rig.estimators``, heli_msgs_py.plugins): a
+distribution outside this repository adds one with no edit here. Parameter names (the estimator
+node's ROS parameters, the batch API's ``config`` keys, config/*.yaml): ``estimator.type`` (a
+registered name), the role-independent ``CommonConfig`` fields at the top level
 (``alignment_samples``, ``reference_frame``, ...), and ``<type>.<field>`` for each implementation's
 block (``eskf.gyro_std``, ``cekf.q0``, ``triad_only.accel_gate``, ``gyro_only.eta_u``). Every block is
 declared, so a live switch of ``estimator.type`` (a new alignment) finds its settings.
@@ -17,36 +19,53 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from heli_estimator.base import CommonConfig, ConfigBlock, EstimatorBase
-from heli_estimator.cekf_estimator import CekfEstimator
-from heli_estimator.eskf_estimator import EskfEstimator
-from heli_estimator.gyro_estimator import GyroOnlyEstimator
+from heli_estimator.base import CommonConfig, ConfigBlock
 from heli_estimator.interface import Estimator
-from heli_estimator.triad_estimator import TriadOnlyEstimator
+from heli_msgs_py import plugins
 from heli_msgs_py.param_tree import flatten
+from heli_msgs_py.spec import Spec, one_of
 
 TYPE_PARAM = "estimator.type"
 DEFAULT_TYPE = "eskf"
-# estimator.type -> implementation (a class whose default_config() gives its block)
-REGISTRY: dict[str, type[EstimatorBase]] = {
-    "eskf": EskfEstimator,
-    "cekf": CekfEstimator,
-    "triad_only": TriadOnlyEstimator,
-    "gyro_only": GyroOnlyEstimator,
-}
-TYPES = tuple(REGISTRY)
 COMMON_FIELDS = tuple(f.name for f in fields(CommonConfig))
 NODE_ONLY_PARAMS = frozenset({"mag_wait", "diagnostics_period", "frame_id", "stamp_window"})
 
 
+def types() -> tuple[str, ...]:
+    """The registered estimator.type names (entry-point group heli_rig.estimators), eskf first."""
+    return plugins.names(plugins.ESTIMATORS, first=DEFAULT_TYPE)
+
+
+def estimator_class(name: str) -> Any:
+    """The class registered as ``name`` (plugins.PluginError, a ValueError, naming the known types otherwise)."""
+    return plugins.load(plugins.ESTIMATORS, name)
+
+
+def registry() -> dict[str, Any]:
+    """estimator.type -> implementation class (``default_config()`` gives its block, ``specs()`` its parameters)."""
+    return {t: estimator_class(t) for t in types()}
+
+
 def block_fields(type_name: str) -> tuple[str, ...]:
-    return tuple(f.name for f in fields(REGISTRY[type_name].default_config()))
+    return tuple(f.name for f in fields(estimator_class(type_name).default_config()))
+
+
+def specs() -> list[Spec]:
+    """Every estimator parameter: estimator.type, the common block, every registered type's block."""
+    # the role's type is in the start-up set (docs/INTERFACES.md): a switch mid-run would restart
+    # the estimate from a new alignment under a loop in flight
+    out = [Spec(TYPE_PARAM, DEFAULT_TYPE, f"estimator implementation, one of {list(types())} (set at start-up: read-only at run "
+                "time; entry-point group heli_rig.estimators)", one_of(*types()), read_only=True)]
+    out += CommonConfig.specs()
+    for cls in registry().values():
+        out += cls.specs()
+    return out
 
 
 def legacy_names() -> dict[str, list[str]]:
     """Flat name before issue 13 -> the new parameter names it maps to."""
     out: dict[str, list[str]] = {"mode": [TYPE_PARAM]}
-    for t in TYPES:
+    for t in types():
         for f in block_fields(t):
             out.setdefault(f, []).append(f"{t}.{f}")
     return out
@@ -67,7 +86,7 @@ class EstimatorSettings:
 
     type: str = DEFAULT_TYPE
     common: CommonConfig = field(default_factory=CommonConfig)
-    blocks: dict[str, ConfigBlock] = field(default_factory=lambda: {t: c.default_config() for t, c in REGISTRY.items()})
+    blocks: dict[str, ConfigBlock] = field(default_factory=lambda: {t: c.default_config() for t, c in registry().items()})
 
     @property
     def block(self) -> Any:
@@ -89,10 +108,11 @@ class EstimatorSettings:
             if k in LEGACY and k not in COMMON_FIELDS:
                 raise ValueError(legacy_error(k))
         t = d.pop(TYPE_PARAM, DEFAULT_TYPE)
-        if t not in REGISTRY:
-            raise ValueError(f"{TYPE_PARAM} must be one of {TYPES}, got {t!r}")
+        reg = registry()
+        if t not in reg:
+            raise ValueError(f"{TYPE_PARAM} must be one of {list(reg)}, got {t!r}")
         common = {k: d.pop(k) for k in list(d) if k in COMMON_FIELDS}
-        per: dict[str, dict[str, Any]] = {n: {} for n in TYPES}
+        per: dict[str, dict[str, Any]] = {n: {} for n in reg}
         for k in list(d):
             prefix, _, name = k.partition(".")
             if prefix in per and name in block_fields(prefix):
@@ -102,7 +122,7 @@ class EstimatorSettings:
         blocks: dict[str, ConfigBlock] = {}
         for n, kw in per.items():
             try:
-                blocks[n] = type(REGISTRY[n].default_config()).from_dict(kw)
+                blocks[n] = type(reg[n].default_config()).from_dict(kw)
             except (TypeError, ValueError) as e:  # the reason starts with the field name
                 raise ValueError(f"{n}.{e}") from None
         return cls(t, CommonConfig.from_dict(common), blocks)
@@ -124,7 +144,7 @@ def translate_legacy(values: Mapping[str, Any]) -> dict[str, Any]:
 def make_estimator(settings: EstimatorSettings | Mapping[str, Any] | None = None, legacy: bool = True) -> Estimator:
     """A new estimator of ``settings.type`` (a mapping is read by EstimatorSettings.from_params)."""
     s = settings if isinstance(settings, EstimatorSettings) else EstimatorSettings.from_params(settings or {}, legacy=legacy)
-    return REGISTRY[s.type](s.common, s.block)
+    return estimator_class(s.type)(s.common, s.block)
 
 
 def load_profile(path: str) -> EstimatorSettings:

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from heli_estimator import cekf
 from heli_estimator.base import orientation_covariance
 from heli_estimator.batch import estimate
-from heli_estimator.registry import EstimatorSettings, make_estimator
+from heli_estimator.registry import EstimatorSettings, make_estimator, types
 from heli_estimator.triad import Triad, TriadError, l3
 from heli_msgs_py import quaternion as quat
 
@@ -217,7 +217,7 @@ def test_modes_and_enu_frame() -> None:
     acc = np.tile(R.T @ g_enu, (n, 1))
     mag = np.tile(R.T @ m_enu, (n, 1))
     gyro = np.tile([0.01, 0.0, 0.0], (n, 1))  # constant bias, removed by the alignment
-    for mode in ("eskf", "cekf", "gyro_only", "triad_only"):
+    for mode in types():  # every registered estimator.type (entry-point group heli_rig.estimators)
         q, P = estimate(t, gyro, acc, mag, mode=mode, config={"alignment_samples": 10, "reference_frame": "enu"})
         assert quat.angle_between(q[-1], q_true) < 1e-6, mode
         assert P.shape == (n, 4, 4)
@@ -261,9 +261,9 @@ def test_every_implementation_is_an_estimator_with_its_own_block() -> None:
     """The registry: each estimator.type satisfies the Estimator protocol, has its block, runs through batch."""
     from heli_estimator.batch import estimate
     from heli_estimator.interface import Estimator, StepInfo
-    from heli_estimator.registry import REGISTRY, block_fields
+    from heli_estimator.registry import block_fields, estimator_class
 
-    assert set(REGISTRY) == {"eskf", "cekf", "triad_only", "gyro_only"}
+    assert {"eskf", "cekf", "triad_only", "gyro_only"} <= set(types()) and types()[0] == "eskf"
     assert "gyro_std" in block_fields("eskf") and "gyro_std" not in block_fields("cekf")
     assert block_fields("gyro_only") == ("p0", "q0", "eta_u")
     g_enu, m_enu = np.array([0, 0, 9.80665]), 2.3e-5 * np.array([0, math.cos(0.35), math.sin(0.35)])
@@ -272,7 +272,8 @@ def test_every_implementation_is_an_estimator_with_its_own_block() -> None:
     t = np.arange(60) * DT
     acc, mag = np.tile(R.T @ g_enu, (60, 1)), np.tile(R.T @ m_enu, (60, 1))
     gyro = np.tile([0.01, 0.0, 0.0], (60, 1))  # constant bias, removed by the alignment
-    for name in REGISTRY:
+    for name in types():
+        assert all(sp.name.startswith(name + ".") for sp in estimator_class(name).specs()), name  # its own block only
         est = make_estimator({"estimator.type": name, "alignment_samples": 10, "reference_frame": "enu"})
         assert isinstance(est, Estimator) and est.type_name == name
         q, P, info = est.step(0.0, gyro[0].tolist(), acc[0].tolist(), mag[0].tolist())

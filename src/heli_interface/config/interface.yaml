@@ -4,7 +4,7 @@
 # end stops) is heli_msgs_py's actuator_limits.yaml, the one source for interface and plant.
 /**:
   ros__parameters:
-    backend.type: serial            # rig backend: serial | i2c (heli_interface.backend.BACKENDS; old files' "backend: i2c" still works)
+    backend.type: serial            # rig backend: serial | i2c (entry-point group heli_rig.backends)
     frame_id: imu_link
     linear_acceleration_stddev: 0.04   # m/s^2 (ADXL345 ~1 LSB rms at 50 Hz)
     angular_velocity_stddev: 0.0066    # rad/s (ITG-3200 0.38 deg/s rms)

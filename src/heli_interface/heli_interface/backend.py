@@ -4,7 +4,7 @@ A backend moves raw SEN-10724 samples in and actuator frames out; everything els
 (topics, stamps, calibration to SI, the fail-safe watchdog, diagnostics levels, live
 parameters) is interface_node's, once for every backend::
 
-    b = make_backend(backend_type(values["backend.type"]), values, calibration, neutral_frame)
+    b = make_backend(values["backend.type"], values, calibration, neutral_frame)
     b.on_up, b.on_error = shell_up, shell_link_error   # link came up / link failed (any thread)
     b.open()              # try to bring the link up now (non-blocking); read() retries with backoff
     s = b.read()          # the next Sample, or None (blocks at most about one sample period)
@@ -15,13 +15,15 @@ parameters) is interface_node's, once for every backend::
     b.arm()               # optional: the rig firmware's re-arm line (serial; an operator's action only)
     b.close()             # for good (read() returns None from now on)
 
-Implementations (registry :data:`BACKENDS`, chosen by the parameter ``backend.type``):
+Implementations (entry-point group ``heli_rig.backends``, heli_msgs_py.plugins; chosen by the
+parameter ``backend.type``):
 ``serial`` (:class:`heli_interface.serial_backend.SerialBackend`: Arduino / Pi firmware,
 tables 3.1 / 3.2 over pyserial; the device paces the samples) and ``i2c``
 (:class:`heli_interface.i2c.PiI2CBackend`: this host is the Raspberry Pi, SEN-10724 + PCA9685
 on /dev/i2c-N or the register-level fake bus; the backend paces the reads at ``rate_hz``).
-A new backend is one module with a class of this shape, a factory entry in :data:`BACKENDS`
-and its parameters (``<type>.*``) in interface_node's parameter list.
+A new backend is one module with a class of this shape (class side: ``specs() -> list[Spec]``,
+its ``<type>.*`` parameters; ``from_params(values, calibration, neutral_frame)``) and one line in
+a distribution's entry-point group ``heli_rig.backends``; no edit here.
 """
 
 from __future__ import annotations
@@ -34,7 +36,9 @@ import numpy as np
 
 from heli_interface.actuators import Outputs
 from heli_interface.board import BoardState
+from heli_msgs_py import plugins
 from heli_msgs_py.sen10724 import Sen10724Calibration
+from heli_msgs_py.spec import Spec
 
 
 @dataclass(frozen=True)
@@ -101,47 +105,36 @@ class RigBackend(Protocol):
         ...
 
 
-# (values, calibration, neutral frame) -> backend; values = interface_node's parameter dict
-Factory = Callable[[Mapping[str, Any], Sen10724Calibration, Callable[[], Outputs]], RigBackend]
-
-
-def _serial(values: Mapping[str, Any], cal: Sen10724Calibration, neutral: Callable[[], Outputs]) -> RigBackend:
-    from heli_interface.serial_backend import SerialBackend
-
-    return SerialBackend.from_params(values, neutral)
-
-
-def _i2c(values: Mapping[str, Any], cal: Sen10724Calibration, neutral: Callable[[], Outputs]) -> RigBackend:
-    from heli_interface.i2c import PiI2CBackend
-
-    return PiI2CBackend.from_params(values, cal, neutral)
-
-
-BACKENDS: dict[str, Factory] = {"serial": _serial, "i2c": _i2c}
-
-
 class BackendTypeError(ValueError):
-    """An unknown ``backend.type`` (or a conflict with the legacy ``backend`` parameter)."""
+    """An unknown ``backend.type`` (or the removed ``backend`` parameter)."""
 
 
-def backend_type(kind: str, legacy: str = "") -> str:
-    """The backend to run: ``backend.type`` (``kind``), checked against the legacy ``backend``
-    parameter of old params files (``legacy``; '' if not given; interface_node makes it the
-    default of backend.type). Raises BackendTypeError for an unknown type or when both name
-    different backends."""
-    if legacy and legacy not in BACKENDS:
-        raise BackendTypeError(f"unknown backend {legacy!r} (legacy name of backend.type); known: {sorted(BACKENDS)}")
-    if legacy and kind != legacy:
-        raise BackendTypeError(f"backend ({legacy!r}, legacy) and backend.type ({kind!r}) disagree: set backend.type only")
-    if kind not in BACKENDS:
-        raise BackendTypeError(f"unknown backend.type {kind!r}; known: {sorted(BACKENDS)}")
-    return kind
+DEFAULT_TYPE = "serial"
+
+
+def types() -> tuple[str, ...]:
+    """The registered backend.type names (entry-point group heli_rig.backends), serial first."""
+    return plugins.names(plugins.BACKENDS, first=DEFAULT_TYPE)
+
+
+def backend_class(kind: str) -> Any:
+    """The class registered as ``kind``; BackendTypeError naming the known types otherwise."""
+    try:
+        return plugins.load(plugins.BACKENDS, kind)
+    except plugins.PluginError as e:
+        raise BackendTypeError(str(e)) from None
+
+
+def all_specs() -> list[Spec]:
+    """The parameters of every registered backend (interface_node declares them all)."""
+    out: list[Spec] = []
+    for kind in types():
+        out += backend_class(kind).specs()
+    return out
 
 
 def make_backend(kind: str, values: Mapping[str, Any], cal: Sen10724Calibration, neutral: Callable[[], Outputs]) -> RigBackend:
     """Build the registered backend ``kind`` from the parameter dict (not opened yet)."""
-    if kind not in BACKENDS:
-        raise BackendTypeError(f"unknown backend.type {kind!r}; known: {sorted(BACKENDS)}")
-    b = BACKENDS[kind](values, cal, neutral)
+    b = backend_class(kind).from_params(values, cal, neutral)
     b.configure(values)
     return b

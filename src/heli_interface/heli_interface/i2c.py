@@ -36,6 +36,7 @@ from heli_interface.actuators import OUTPUT_CHANNELS, Outputs, pca9685_pulses
 from heli_interface.backend import BackendStatus, Sample
 from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.sen10724 import Sen10724Calibration, to_signed16
+from heli_msgs_py.spec import Spec, in_range
 
 ADXL345_ADDR, ITG3200_ADDR, HMC5843_ADDR, PCA9685_ADDR = 0x53, 0x68, 0x1E, 0x40
 
@@ -59,6 +60,10 @@ SENSOR_INIT_WRITES: tuple[tuple[int, int, int], ...] = (
     (HMC5843_ADDR, HMC5843_MODE, 0x00),
 )
 
+
+
+def _bus_check(v: str) -> str | None:
+    return None if v == "fake" or (v.isdigit() and 0 <= int(v) <= 255) else f"must be a bus number 0..255 or 'fake', got {v[:32]!r}"
 
 class I2CDeviceError(RuntimeError):
     """A device is missing or answers with the wrong identity."""
@@ -181,6 +186,17 @@ class PiI2CBackend:
         self._next_init = 0.0  # monotonic s of the next init attempt
         self._backoff = self.BACKOFF_S[0]
         self._next_read = 0.0  # monotonic s of the next paced read
+
+    @staticmethod
+    def specs() -> list[Spec]:
+        """Its ``i2c.*`` parameters of interface_node (the one spec format, heli_msgs_py.spec)."""
+        return [
+            Spec("i2c.bus", "1", "I2C bus number (/dev/i2c-N) or 'fake' (register-level simulation)", _bus_check, read_only=True),
+            Spec("i2c.block_read", True, "3 block reads per sample (false: 18 byte reads as annex II)"),
+            Spec("i2c.pca9685_address", 0x40, "PCA9685 7-bit address", in_range(0x03, 0x77), read_only=True),
+            Spec("i2c.pwm_hz", 50.0, "servo PWM frequency, Hz", in_range(24.0, 1526.0), read_only=True),
+            Spec("i2c.osc_hz", 25e6, "PCA9685 oscillator, Hz (calibrate against a scope)", in_range(1.0e6, 50.0e6), read_only=True),
+        ]
 
     @classmethod
     def from_params(cls, values: Mapping[str, Any], cal: Sen10724Calibration, neutral_frame: Callable[[], Outputs]) -> PiI2CBackend:

@@ -3,7 +3,7 @@
 The node is the shell of the rig backend role (heli_interface.backend): topics, stamps,
 calibration to SI, the fail-safe watchdog and its supervisor, reconnect handling,
 diagnostics levels and live parameters, once for every backend. Backends (parameter
-``backend.type``; the legacy ``backend`` still selects one): ``serial`` (Arduino / Raspberry
+``backend.type``, entry-point group ``heli_rig.backends``): ``serial`` (Arduino / Raspberry
 Pi firmware speaking tables 3.1 / 3.2 over a serial port) or ``i2c`` (this host is the
 Raspberry Pi: SEN-10724 and a PCA9685 on /dev/i2c-N; ``i2c.bus: fake`` runs a register-level
 simulation).
@@ -27,14 +27,14 @@ import time
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_msgs.msg import Int32MultiArray, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import Trigger
 
 from heli_interface import actuators as act
-from heli_interface.backend import BACKENDS, backend_type, make_backend
+from heli_interface.backend import DEFAULT_TYPE, BackendTypeError, all_specs, make_backend
+from heli_interface.backend import types as backend_types
 from heli_interface.board import board_health
 from heli_interface.timing import TimingStats
 from heli_interface.watchdog import CLEARED, TRIPPED, WAITING, Watchdog, stamp_verdict
@@ -62,33 +62,15 @@ def _cal_check(v: str) -> str | None:
     return None
 
 
-def _order_check(v: list[str]) -> str | None:
-    return None if sorted(v) == sorted(act.OUTPUT_CHANNELS) else f"must be a permutation of {list(act.OUTPUT_CHANNELS)}, got {list(v)}"
-
-
-_SEPARATOR_MAX = 3  # characters: a 5-field line stays short and "dd.dd" fields stay unambiguous
-
-
-def _separator_check(v: str) -> str | None:
-    """Printable ASCII, at most a few characters, no digit / '.' (they belong to the dd.dd fields)."""
-    r = text(_SEPARATOR_MAX, forbid="0123456789.", allow_empty=True)(v)
-    if r:
-        return r
-    return None if v.isascii() else f"must be ASCII, got {v!r}"
-
-
-def _bus_check(v: str) -> str | None:
-    return None if v == "fake" or (v.isdigit() and 0 <= int(v) <= 255) else f"must be a bus number 0..255 or 'fake', got {v[:32]!r}"
-
-
-def _specs(backend_default: str = "serial") -> list[Param]:
+def _specs() -> list[Param]:
+    """The shell's parameters, then every registered backend's (backend.all_specs), then the actuator mapping's."""
     s = [
         Param(
             "backend.type",
-            backend_default,
-            "rig backend: serial (Arduino / Pi firmware, tables 3.1-3.2) or i2c (SEN-10724 + PCA9685 on this host); "
-            "an old params file's 'backend' still selects it",
-            one_of(*BACKENDS),
+            DEFAULT_TYPE,
+            f"rig backend, one of {list(backend_types())} (serial: Arduino / Pi firmware, tables 3.1-3.2; i2c: SEN-10724 + "
+            "PCA9685 on this host; entry-point group heli_rig.backends)",
+            one_of(*backend_types()),
             read_only=True,
         ),
         Param("frame_id", IMU_FRAME, "header.frame_id of imu/data_raw and imu/mag (REP-145)", frame_id),
@@ -117,21 +99,8 @@ def _specs(backend_default: str = "serial") -> list[Param]:
               "arm at start: launch_rig's hardware runs, benches); never again on a reconnect", read_only=True),
         Param("command.stamp_max_age_s", 0.1, "s: reject a command stamped older than the latest sample minus this", in_range(0.001, 10.0)),
         Param("command.stamp_max_lead_s", 0.02, "s: reject a command stamped later than the latest sample plus this", in_range(0.0, 1.0)),
-        Param("serial.port", "/dev/ttyUSB0", "serial device (or the firmware emulator's --link)", text(4096), read_only=True),
-        Param("serial.baud", 115200, "baud rate (8N1)", in_range(300, 4_000_000), read_only=True),
-        Param(
-            "serial.channel_order", list(act.DEFAULT_WIRE_ORDER), "output channel of each 'dd.dd' command field (table 3.2)", _order_check
-        ),
-        Param("serial.separator", "", f"between command fields (thesis: none; <= {_SEPARATOR_MAX} printable chars)", _separator_check),
-        Param(
-            "serial.reconnect_backoff_max_s", 0.5, "max s between reopen attempts of a vanished port", in_range(0.05, 10.0), read_only=True
-        ),
-        Param("i2c.bus", "1", "I2C bus number (/dev/i2c-N) or 'fake' (register-level simulation)", _bus_check, read_only=True),
-        Param("i2c.block_read", True, "3 block reads per sample (false: 18 byte reads as annex II)"),
-        Param("i2c.pca9685_address", 0x40, "PCA9685 7-bit address", in_range(0x03, 0x77), read_only=True),
-        Param("i2c.pwm_hz", 50.0, "servo PWM frequency, Hz", in_range(24.0, 1526.0), read_only=True),
-        Param("i2c.osc_hz", 25e6, "PCA9685 oscillator, Hz (calibrate against a scope)", in_range(1.0e6, 50.0e6), read_only=True),
     ]
+    s += all_specs()
     default = act.ServoConfig(source="collective")
     for ch in act.SERVO_CHANNELS:  # the travel (source, centre, gain, end stops) is in the actuator limits file
         s += [
@@ -203,8 +172,10 @@ class InterfaceNode(Node):
         self._running = True
         self._wake = threading.Event()
         self._diag_now = False
-        legacy = self._legacy_backend()
-        self.p = declare(self, _specs(legacy or "serial"), on_change=self._on_params, cross_check=_mapper_check)
+        if "backend" in self._parameter_overrides:  # the selector before backend.type (issue 26: removed)
+            raise BackendTypeError("parameter 'backend' was removed: use backend.type (one of "
+                                   f"{list(backend_types())})")
+        self.p = declare(self, _specs(), on_change=self._on_params, cross_check=_mapper_check)
         self.cal = Sen10724Calibration.load_yaml(self.p["calibration_file"]) if self.p["calibration_file"] else Sen10724Calibration()
         self.limits = _limits(self.p["actuator_limits_file"])
         self.mapper = act.from_params(_act_values(self.p), self.limits)
@@ -233,7 +204,7 @@ class InterfaceNode(Node):
         self.create_service(Trigger, topics.CLEAR_FAILSAFE, self._on_clear)
         self.raw_layout = MultiArrayLayout(dim=[MultiArrayDimension(label=",".join(RAW_FIELDS), size=9, stride=9)], data_offset=0)
 
-        self.kind = backend_type(self.p["backend.type"], legacy)  # BackendTypeError (a ValueError): one clear line, exit 2
+        self.kind = self.p["backend.type"]
         self.backend = make_backend(self.kind, self.p, self.cal, lambda: self.mapper.neutral())
         self.backend.on_up = self._on_link_up
         self.backend.on_error = self._link_error
@@ -249,17 +220,6 @@ class InterfaceNode(Node):
         )
 
     # --- parameters -----------------------------------------------------------------------
-    def _legacy_backend(self) -> str:
-        """The value of the old selector ``backend`` (params files before backend.type), '' if not
-        given: read once, then undeclared (a name next to backend.type would not nest in a dump)."""
-        d = ParameterDescriptor(description="legacy name of backend.type", dynamic_typing=True)
-        v = self.declare_parameter("backend", "", d).value
-        self.undeclare_parameter("backend")
-        v = "" if v is None else str(v)
-        if v:
-            backend_type(v, v)  # an unknown legacy value: BackendTypeError naming the old parameter
-        return v
-
     def _on_params(self, changed: dict[str, Any]) -> None:
         """Accepted changes act at once (post-set callback, executor thread)."""
         with self.lock:

@@ -22,11 +22,27 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from heli_interface.actuators import DEFAULT_WIRE_ORDER, Outputs
+from heli_interface.actuators import DEFAULT_WIRE_ORDER, OUTPUT_CHANNELS, Outputs
 from heli_interface.backend import BackendStatus, Sample
 from heli_interface.board import BOARD_LINE_MAX, BoardState, is_board_line
 from heli_interface.protocol import REARM_LINE, CommandFormat, LineFramer, ParseError, parse_sample
 from heli_msgs_py.diagnostics import EventCounter
+from heli_msgs_py.sen10724 import Sen10724Calibration
+from heli_msgs_py.spec import Spec, in_range, text
+
+SEPARATOR_MAX = 3  # characters: a 5-field line stays short and "dd.dd" fields stay unambiguous
+
+
+def _order_check(v: list[str]) -> str | None:
+    return None if sorted(v) == sorted(OUTPUT_CHANNELS) else f"must be a permutation of {list(OUTPUT_CHANNELS)}, got {list(v)}"
+
+
+def _separator_check(v: str) -> str | None:
+    """Printable ASCII, at most a few characters, no digit / '.' (they belong to the dd.dd fields)."""
+    r = text(SEPARATOR_MAX, forbid="0123456789.", allow_empty=True)(v)
+    if r:
+        return r
+    return None if v.isascii() else f"must be ASCII, got {v!r}"
 
 
 @dataclass
@@ -189,9 +205,23 @@ class SerialBackend:
         link.on_reopen = self._up
         link.on_error = self._error
 
+    @staticmethod
+    def specs() -> list[Spec]:
+        """Its ``serial.*`` parameters of interface_node (the one spec format, heli_msgs_py.spec)."""
+        return [
+            Spec("serial.port", "/dev/ttyUSB0", "serial device (or the firmware emulator's --link)", text(4096), read_only=True),
+            Spec("serial.baud", 115200, "baud rate (8N1)", in_range(300, 4_000_000), read_only=True),
+            Spec("serial.channel_order", list(DEFAULT_WIRE_ORDER), "output channel of each 'dd.dd' command field (table 3.2)",
+                 _order_check),
+            Spec("serial.separator", "", f"between command fields (thesis: none; <= {SEPARATOR_MAX} printable chars)",
+                 _separator_check),
+            Spec("serial.reconnect_backoff_max_s", 0.5, "max s between reopen attempts of a vanished port", in_range(0.05, 10.0),
+                 read_only=True),
+        ]
+
     @classmethod
-    def from_params(cls, values: Mapping[str, Any], neutral_frame: Callable[[], Outputs]) -> SerialBackend:
-        """From interface_node's parameter dict."""
+    def from_params(cls, values: Mapping[str, Any], cal: Sen10724Calibration, neutral_frame: Callable[[], Outputs]) -> SerialBackend:
+        """From interface_node's parameter dict (the calibration is the shell's: raw counts go out)."""
         link = SerialLink(str(values["serial.port"]), int(values["serial.baud"]),
                           backoff_max_s=float(values["serial.reconnect_backoff_max_s"]))
         return cls(link, neutral_frame)

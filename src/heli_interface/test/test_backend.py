@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from heli_interface import actuators as act
-from heli_interface.backend import BACKENDS, BackendTypeError, RigBackend, Sample, backend_type, make_backend
+from heli_interface.backend import BackendTypeError, RigBackend, Sample, all_specs, backend_class, make_backend, types
 from heli_interface.i2c import PCA9685_ADDR, PCA9685_LED0_ON_L, PiI2CBackend
 from heli_interface.protocol import CommandFormat, format_sample
 from heli_interface.serial_backend import SerialBackend, SerialLink
 from heli_msgs_py import actuator_limits
 from heli_msgs_py.sen10724 import Sen10724Calibration
+from heli_msgs_py.spec import missing_ranges
 
 MAPPER = act.from_params({}, actuator_limits.load())
 RAW = np.array([-300, 5, 260, 1234, -2, -32768, 400, -7, 32767])
@@ -90,16 +91,16 @@ RIGS = {"serial": serial_rig, "i2c": i2c_rig}
 
 
 def test_registry_and_backend_type():
-    assert set(BACKENDS) == {"serial", "i2c"} == set(RIGS)  # every implementation runs the contract below
-    assert backend_type("i2c") == "i2c" and backend_type("serial") == "serial"
-    assert backend_type("i2c", legacy="i2c") == "i2c"  # old params files: backend: i2c (the default of backend.type then)
-    with pytest.raises(BackendTypeError, match=r"unknown backend\.type 'can'"):
-        backend_type("can")
-    with pytest.raises(BackendTypeError, match="legacy name"):
-        backend_type("serial", legacy="can")
-    with pytest.raises(BackendTypeError, match="disagree"):
-        backend_type("i2c", legacy="serial")
-    with pytest.raises(BackendTypeError, match="known: \\['i2c', 'serial'\\]"):
+    """backend.type names come from the entry-point group heli_rig.backends; each class has specs() of its own keys."""
+    assert {"serial", "i2c"} <= set(types()) and types()[0] == "serial"
+    assert set(RIGS) <= set(types())  # every in-repo implementation runs the contract below
+    for kind in types():
+        cls = backend_class(kind)
+        names = [sp.name for sp in cls.specs()]
+        assert names and all(n.startswith(kind + ".") for n in names), kind  # a backend declares only <type>.* keys
+        assert not missing_ranges(cls.specs()), kind
+    assert [sp.name for sp in all_specs()] == [n for k in types() for n in (sp.name for sp in backend_class(k).specs())]
+    with pytest.raises(BackendTypeError, match=r"backend\.type must be one of .*'serial'.*got 'spi'"):
         make_backend("spi", {}, Sen10724Calibration(), MAPPER.neutral)
 
 

@@ -24,10 +24,7 @@ params file or ``-p``) raises ValueError with the reason, which executor.run pri
 from __future__ import annotations
 
 import array
-import math
-import re
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -35,8 +32,30 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-Check = Callable[[Any], "str | None"]  # returns a reason when the value is bad
-SEQUENCES = (list, tuple, array.array)  # array values: rclpy hands a live-set DOUBLE_ARRAY as array('d')
+from heli_msgs_py.spec import (
+    SEQUENCES,
+    Check,
+    Range,
+    Spec,
+    finite,
+    frame_id,
+    in_range,
+    is_numeric,
+    length,
+    missing_ranges,
+    names,
+    nonneg,
+    one_of,
+    positive,
+    range_of,
+    text,
+)
+
+# the spec format and its checks live in heli_msgs_py.spec (pure); re-exported here for the node shells
+__all__ = ["SEQUENCES", "Check", "Param", "Range", "Spec", "coerce", "declare", "descriptor", "finite", "frame_id", "in_range",
+           "is_numeric", "length", "missing_ranges", "names", "nonneg", "one_of", "positive", "range_of", "runtime_refusal", "same_value",
+           "startup_names", "text"]
+Param = Spec  # one ROS parameter: the one spec format (name, default, description, check, read_only)
 
 
 # rclpy's own parameters in the start-up set (DESIGN.md: changeable at run time except a start-up
@@ -61,149 +80,6 @@ def runtime_refusal(name: str, current: Any, new: Any) -> str | None:
     if same_value(current, new):
         return None
     return f"{name}: {STARTUP_RCLPY.get(name, STARTUP_OTHER)}"
-
-
-@dataclass(frozen=True)
-class Param:
-    """One ROS parameter: name, default (its type fixes the ROS type), description, check."""
-
-    name: str
-    default: Any
-    description: str = ""
-    check: Check | None = None
-    read_only: bool = False
-
-
-def finite(v: Any) -> str | None:
-    """Reject NaN/inf (in scalars and lists)."""
-    vals = v if isinstance(v, SEQUENCES) else [v]
-    for x in vals:
-        if isinstance(x, float) and not math.isfinite(x):
-            return f"must be finite, got {x}"
-    return None
-
-
-def nonneg(v: Any) -> str | None:
-    """Finite and >= 0."""
-    return finite(v) or (None if float(v) >= 0 else f"must be >= 0, got {v}")
-
-
-def positive(v: Any) -> str | None:
-    """Finite and > 0."""
-    return finite(v) or (None if float(v) > 0 else f"must be > 0, got {v}")
-
-
-class Range:
-    """Check: finite and in [lo, hi]; the bounds are published in the parameter descriptor
-    (FloatingPointRange / IntegerRange) so ROS tools show them."""
-
-    def __init__(self, lo: float, hi: float) -> None:
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-            raise ValueError(f"a range needs finite lo <= hi, got [{lo}, {hi}]")
-        self.lo = lo
-        self.hi = hi
-
-    def __call__(self, v: Any) -> str | None:
-        vals = v if isinstance(v, SEQUENCES) else [v]
-        for x in vals:
-            r = finite(x)
-            if r:
-                return r
-            if not self.lo <= float(x) <= self.hi:
-                return f"must be in [{self.lo:g}, {self.hi:g}], got {x}"
-        return None
-
-    def __repr__(self) -> str:
-        return f"Range({self.lo:g}, {self.hi:g})"
-
-
-def in_range(lo: float, hi: float) -> Range:
-    """Finite and in [lo, hi] (each element, for a list); published in the descriptor."""
-    return Range(lo, hi)
-
-
-def one_of(*choices: str) -> Check:
-    """One of the given strings."""
-
-    def _c(v: Any) -> str | None:
-        return None if v in choices else f"must be one of {list(choices)}, got {v!r}"
-
-    return _c
-
-
-def length(n: int, each: Check | None = finite) -> Check:
-    """A list of exactly ``n`` values, each passing ``each`` (a :class:`Range` there is
-    published in the descriptor)."""
-
-    def _c(v: Any) -> str | None:
-        if len(v) != n:
-            return f"must have {n} values, got {len(v)}"
-        for x in v:
-            r = each(x) if each else None
-            if r:
-                return r
-        return None
-
-    _c.each = each  # type: ignore[attr-defined]
-    return _c
-
-
-def text(max_len: int = 256, forbid: str = "", allow_empty: bool = False) -> Check:
-    """A string of at most ``max_len`` characters, none of ``forbid`` nor a control
-    character (newline, CR, NUL, ...), non-empty unless ``allow_empty``."""
-
-    def _c(v: Any) -> str | None:
-        if not isinstance(v, str):
-            return f"must be a string, got {type(v).__name__}"
-        if not v and not allow_empty:
-            return "must not be empty"
-        if len(v) > max_len:
-            return f"must be at most {max_len} characters, got {len(v)}"
-        bad = [c for c in v if c in forbid or (ord(c) < 32 and c != "\t") or ord(c) == 127]
-        if bad:
-            return f"must not contain {bad[0]!r}"
-        return None
-
-    return _c
-
-
-_FRAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_/]*$")
-
-
-def frame_id(v: Any) -> str | None:
-    """A tf2 frame id: non-empty, at most 64 characters, letters, digits, '_' and '/'
-    (no leading '/', as tf2 wants), starting with a letter or '_'."""
-    if not isinstance(v, str):
-        return f"must be a string, got {type(v).__name__}"
-    if not v:
-        return "must not be empty"
-    if len(v) > 64:
-        return f"must be at most 64 characters, got {len(v)}"
-    if not _FRAME_RE.match(v):
-        return f"must be letters, digits, '_' or '/' starting with a letter or '_', got {v[:32]!r}"
-    return None
-
-
-def range_of(spec: Param) -> Range | None:
-    """The :class:`Range` a spec's check publishes (its own, or its list elements'), if any."""
-    c = spec.check
-    if isinstance(c, Range):
-        return c
-    each = getattr(c, "each", None)
-    return each if isinstance(each, Range) else None
-
-
-def is_numeric(spec: Param) -> bool:
-    """True for int/float parameters and lists of them (bool is not numeric)."""
-    d = spec.default
-    vals = d if isinstance(d, (list, tuple)) else [d]
-    return bool(vals) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals)
-
-
-def missing_ranges(specs: Iterable[Param]) -> list[str]:
-    """Names of numeric specs without a finite :class:`Range` (DESIGN.md: every numeric
-    parameter has a finite, physically meaningful range published in its descriptor)."""
-    return [p.name for p in specs if is_numeric(p) and range_of(p) is None]
 
 
 def descriptor(spec: Param) -> ParameterDescriptor:
@@ -339,16 +215,4 @@ def same_value(a: Any, b: Any) -> bool:
 
 
 def _check(spec: Param, v: Any) -> str | None:
-    if v is None:
-        return "has no value"
-    if spec.check is None:
-        return finite(v) if isinstance(v, float) else None
-    try:
-        return spec.check(v)
-    except (TypeError, ValueError) as e:
-        return f"invalid value {v!r}: {e}"
-
-
-def names(specs: Iterable[Param]) -> list[str]:
-    """Names of the specs."""
-    return [p.name for p in specs]
+    return spec.validate(v)
