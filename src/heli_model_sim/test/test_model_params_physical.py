@@ -4,20 +4,22 @@ every number has a bound written beside it, the shipped model passes."""
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
-sys.path.insert(0, str(Path(__file__).parent))
-from hostile_models import CASES  # noqa: E402
+from heli_model_sim import model_params as mp
+from heli_model_sim.model import HeliModel
+from heli_model_sim.model_params import ModelParamsError, check_physical, default_model_file, load_model_params
 
-from heli_model_sim import model_params as mp  # noqa: E402
-from heli_model_sim.model import HeliModel  # noqa: E402
-from heli_model_sim.model_params import ModelParamsError, check_physical, default_model_file, load_model_params  # noqa: E402
-
+# the hostile files' generator beside this file (tests/faults/test_faults_cli_bad_input.py loads it the same way)
+_spec = importlib.util.spec_from_file_location("hostile_models", Path(__file__).with_name("hostile_models.py"))
+_hostile = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_hostile)
+CASES = _hostile.CASES
 P = load_model_params()
 
 
