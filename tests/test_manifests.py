@@ -78,7 +78,9 @@ LAYERS: dict[str, frozenset[str]] = {
     "heli_msgs_py": frozenset(),
     "heli_interface": _ROLE,
     "heli_estimator": _ROLE,
-    "heli_model_sim": _ROLE,
+    # firmware in the loop (issue 22): hil_node is the board's side of interface_node's wire (the
+    # protocol's framing, the actuator map's inverse, the pty device); heli_interface imports no simulation
+    "heli_model_sim": _ROLE | {"heli_interface"},
     "heli_controller": _ROLE,
     "heli_bringup": frozenset({"heli_msgs_py", "heli_interface", "heli_estimator", "heli_model_sim", "heli_controller"}),
     # system identification (issue 16): reads bags (heli_bringup), fits the plant core, runs the offline loop

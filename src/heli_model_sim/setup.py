@@ -25,7 +25,8 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "plant_node = heli_model_sim.plant_node:main"
+            "plant_node = heli_model_sim.plant_node:main",
+            "hil_node = heli_model_sim.hil_node:main",
         ],
     },
 )

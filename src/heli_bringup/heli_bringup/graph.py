@@ -47,4 +47,4 @@ def resolve(name: str) -> str:
 
 # Nodes of a running graph (in /heli): another launch_rig finding one of these alive in its
 # ROS domain refuses to start (heli_bringup.launcher). The live view only listens: not one.
-GRAPH_NODES: tuple[str, ...] = (T.PLANT_NODE, T.INTERFACE_NODE, T.ESTIMATOR_NODE, T.CONTROLLER_NODE, T.RECORDER_NODE)
+GRAPH_NODES: tuple[str, ...] = (T.PLANT_NODE, T.HIL_NODE, T.INTERFACE_NODE, T.ESTIMATOR_NODE, T.CONTROLLER_NODE, T.RECORDER_NODE)

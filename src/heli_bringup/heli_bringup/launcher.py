@@ -1,12 +1,20 @@
 """launch_rig: the whole closed loop as separate processes, recorded and reviewed.
 
-    launch_rig [--hardware --link /dev/ttyUSB0] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
+    launch_rig [--hardware --link /dev/ttyUSB0 | --hil] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
                [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--check] [--cpu-latency-us US] [--live]
 
 Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
 others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
 except the recorder (wall log times) and the plant (it owns /clock). ``--hardware``:
-interface_node instead of plant_node, no sim time; nothing else changes.
+interface_node instead of plant_node, no sim time; nothing else changes. The interface gets
+``board.arm_on_start:=true``: starting a hardware run is the operator's arm of the rig firmware
+(heli_interface README, "The rig's firmware"; a board without '#' lines sees nothing of it).
+``--hil`` (implies ``--hardware``): the firmware in the loop: hil_node (heli_model_sim: the plant
+and the rig's firmware .elf in simavr, in real time) is started first with its pty at DIR/hil_tty
+(or ``--link``), interface_node opens it; both get the board's true calibration
+(DIR/hil_board_calibration.yaml, what plant_node's sensors are converted with), cekf and pid the
+scenario files of the simulated run (sim_cekf.yaml, sim_pid.yaml), and hil_node publishes the
+ground truth stamped with the interface's sample stamps, so the review scores it as a simulation.
 Every process gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and one ROS_DOMAIN_ID (yours,
 or a free one), its package's params file(s) then heli_bringup's scenario file
 (``--ros-args --params-file``), and a log under DIR/logs/.
@@ -377,7 +385,7 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
         # table 4.6 (pid.yaml) fails the < 0.5 deg criterion in pitch and yaw on this plant;
         # pid_tuned.yaml changes pitch.i and yaw.d only (heli_controller README, "Closed loop")
         pid.params_files.append(share_dir("heli_controller") / "config" / "pid_tuned.yaml")
-    if sim:
+    if sim or a.hil:  # the scenario of the simulated run (the firmware in the loop runs it in real time)
         cekf.params_files.append(cfg / "sim_cekf.yaml")
         pid.params_files.append(cfg / "sim_pid.yaml")
     if a.controller:  # controller.type of pid_node (heli_controller README, "Controllers")
@@ -407,11 +415,21 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
                        package_params("heli_interface", T.INTERFACE_NODE, "interface_node"))
         if (cfg / "hw_interface.yaml").exists():
             src.params_files.append(cfg / "hw_interface.yaml")
-        if a.link:
+        src.params["board.arm_on_start"] = "true"  # starting the run is the operator's arm of the rig firmware
+        if a.hil:
+            link = a.link or str(bag.parent / "hil_tty")
+            cal = hil_calibration(bag.parent / "hil_board_calibration.yaml")
+            hil = NodeSpec(T.HIL_NODE, "heli_model_sim", "hil_node", package_params("heli_model_sim", T.HIL_NODE, "hil_node"),
+                           {"link": link, "calibration_file": str(cal)})
+            src.params["serial.port"] = link
+            src.params["calibration_file"] = str(cal)
+        elif a.link:
             src.params[a.link_param] = a.link
     # U_col held by the controller: the hover collective of the plant model (the one source, belt_cpx.yaml)
     pid.params["driver.collective"] = repr(hover)
     nodes = [rec, cekf, pid]
+    if a.hil:
+        nodes.insert(0, hil)  # the board (and its pty) before the interface that opens it
     if a.live:  # Foxglove bridge: it only listens, never on the loop's path (heli_bringup README, "Live view")
         nodes.append(NodeSpec(T.LIVE_VIEW_NODE, PKG, "live_view", [cfg / "live_view.yaml"], dict(sim_time)))
     for s in a.set or []:
@@ -433,11 +451,26 @@ def controller_help() -> str:
     return f"controller_node controller.type ({', '.join(controller_types())}; default from pid.yaml: {DEFAULT_CONTROLLER})"
 
 
+def hil_calibration(path: Path) -> Path:
+    """Write the simulated board's true calibration (sen10724_sim.yaml's board) as a calibration
+    YAML at ``path`` for the interface of a --hil run: the conversion plant_node uses."""
+    from heli_model_sim.model_params import default_sensor_file
+    from heli_msgs_py.sen10724_sim import load_sensor_config
+
+    board, _ = load_sensor_config(default_sensor_file())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    board.save_yaml(path, header="the simulated board's true calibration (launch_rig --hil)")
+    return path
+
+
 def parse(argv: list[str] | None) -> argparse.Namespace:
     """Command-line options."""
     ap = cli.ArgumentParser(prog="launch_rig", description="Run the heli rig closed loop, record it, review it.")
     ap.add_argument("--hardware", action="store_true", help="interface_node (real rig / emulator) instead of plant_node")
-    ap.add_argument("--link", default="", help="hardware: serial device of the interface (e.g. the emulator's pty link)")
+    ap.add_argument("--hil", action="store_true",
+                    help="firmware in the loop (implies --hardware): hil_node runs the plant and the rig's firmware in simavr")
+    ap.add_argument("--link", default="", help="hardware: serial device of the interface (e.g. the emulator's pty link; "
+                                               "--hil: where hil_node puts its pty, default DIR/hil_tty)")
     ap.add_argument("--link-param", default="serial.port", help="hardware: interface_node parameter that takes --link")
     ap.add_argument("--duration", type=float, default=60.0, help="scenario length, s of sim time (wall time on hardware)")
     ap.add_argument("--out", default="", help="run folder (bag/, report/, logs/); default runs/rig_<date>_<time>")
@@ -467,7 +500,9 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
                     help="hold a PM QoS CPU wake-up latency request of US microseconds for the run (/dev/cpu_dma_latency; "
                          "default 0 = CPUs poll instead of idling: every hop of the loop wakes sooner); -1 = leave the "
                          "CPUs' idle states alone. Refused (no write access) = a warning, the run goes on")
-    return ap.parse_args(argv)
+    a = ap.parse_args(argv)
+    a.hardware = a.hardware or a.hil
+    return a
 
 
 def cpu_latency_request(us: int, device: Path = PM_QOS_DEVICE) -> CpuLatencyRequest | None:
@@ -540,7 +575,8 @@ def _main(a: argparse.Namespace) -> int:
               "stop it or choose another ROS_DOMAIN_ID", file=sys.stderr, flush=True)
         return 3
     logs.mkdir(parents=True, exist_ok=True)
-    print(f"[launch_rig] {'hardware' if a.hardware else 'simulation'} run, ROS_DOMAIN_ID={domain} (LOCALHOST), out {out}", flush=True)
+    kind = "firmware in the loop" if a.hil else "hardware" if a.hardware else "simulation"
+    print(f"[launch_rig] {kind} run, ROS_DOMAIN_ID={domain} (LOCALHOST), out {out}", flush=True)
     latency_req = cpu_latency_request(a.cpu_latency_us)
     running: list[Running] = []
     failure = ""
@@ -550,6 +586,8 @@ def _main(a: argparse.Namespace) -> int:
             running.append(start(spec, env, logs))
         ready = {(T.absolute(T.IMU_RAW), T.ESTIMATOR_NODE), (T.absolute(T.ATTITUDE), T.CONTROLLER_NODE),
                  (T.absolute(T.IMU_RAW), T.RECORDER_NODE), (T.absolute(T.ACTUATOR_CMD), T.RECORDER_NODE)}
+        if a.hil:  # ground truth from the first sample on
+            ready.add((T.absolute(T.IMU_RAW), T.HIL_NODE))
         deadline = time.monotonic() + a.startup_timeout
         while not failure and not interrupted:
             failure = _dead(running)
@@ -576,7 +614,7 @@ def _main(a: argparse.Namespace) -> int:
         if interrupted:
             print(f"[launch_rig] {interrupted}: stopping the graph", flush=True)
         order = ([T.PLANT_NODE, T.CONTROLLER_NODE, T.ESTIMATOR_NODE] if not a.hardware
-                 else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE]) + [T.LIVE_VIEW_NODE, T.RECORDER_NODE]
+                 else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE, T.HIL_NODE]) + [T.LIVE_VIEW_NODE, T.RECORDER_NODE]
         by_name = {r.spec.name: r for r in running}
         for name in order:
             r = by_name.get(name)

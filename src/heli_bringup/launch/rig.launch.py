@@ -1,6 +1,6 @@
 """The heli rig graph for ``ros2 launch`` (a ROS 2 Jazzy install with launch / launch_ros):
 
-    ros2 launch heli_bringup rig.launch.py [hardware:=true link:=/dev/ttyUSB0] [duration:=60]
+    ros2 launch heli_bringup rig.launch.py [hardware:=true link:=/dev/ttyUSB0 | hil:=true] [duration:=60]
         [realtime:=true rtf:=1.0] [gains:=tuned|thesis] [controller:=TYPE] [profile:=fig_4_13] [out:=DIR] [live:=true]
         [excitation:=3211] [model_file:=FILE] [set:="pid:roll.p:=30 plant:pacing:=realtime"]
 
@@ -29,6 +29,7 @@ from heli_msgs_py import topics as T
 # launch argument -> (default, launch_rig option it feeds, help). Flags take true/false.
 ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "hardware": ("false", "--hardware", "true: interface_node (real rig / emulator) instead of plant_node"),
+    "hil": ("false", "--hil", "true: firmware in the loop (implies hardware): hil_node runs the plant and the rig's firmware in simavr"),
     "link": ("", "--link", "hardware: serial device of the interface (e.g. /dev/ttyUSB0)"),
     "link_param": ("serial.port", "--link-param", "hardware: interface_node parameter that takes link"),
     "duration": ("60.0", "--duration", "scenario length, s of sim time (the plant's end_time)"),
@@ -43,7 +44,7 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
     "set": ("", "--set", "extra parameters, space separated NODE:NAME:=VALUE items"),
 }
-FLAGS = frozenset({"hardware", "realtime", "live"})
+FLAGS = frozenset({"hardware", "hil", "realtime", "live"})
 # set for every node even when the environment has them already: DESIGN.md "DDS on these machines"
 ALWAYS_SET = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")
 

@@ -147,5 +147,6 @@ def board_health(b: BoardState, arm_sent: bool) -> tuple[str, str] | None:
         pending = " (arm sent, waiting for the board)" if arm_sent else ""
         return "WARN", f"board latched: waiting for arm{pending} (cause={b.cause or '?'})"
     if b.state == ARMED:
-        return "OK", f"board armed (fw {b.version or '?'}, {b.bad} bad lines)"
+        fw = f", fw {b.version}" if b.version else ""
+        return "OK", f"board armed ({b.bad} bad lines{fw})"
     return "WARN", "board identified, no status line yet"

@@ -32,6 +32,7 @@ CLEAR_FAILSAFE = "~/clear_failsafe"  # std_srvs/Trigger on interface_node
 
 # Default node names (the launcher and the tests use these)
 PLANT_NODE = "plant"
+HIL_NODE = "hil"  # heli_model_sim hil_node: the plant + the rig's firmware in simavr (firmware in the loop)
 INTERFACE_NODE = "interface"
 ESTIMATOR_NODE = "cekf"
 CONTROLLER_NODE = "pid"
