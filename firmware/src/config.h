@@ -23,6 +23,9 @@
 
 /* Board-side watchdog: no valid command line for this many ticks -> safe + latched */
 #define CMD_TIMEOUT_TICKS 5
+/* On a latch the PWM period restarts this many counts (0.5 us) before its end: safe pulses
+ * start ~10 us after the decision */
+#define LATCH_RESTART_COUNTS 20U
 /* ESC guard: the ESC output rises at most this much per 20 ms tick (falls at once) */
 #define ESC_SLEW_US_PER_TICK 10
 #define ESC_SLEW_COUNTS (2 * ESC_SLEW_US_PER_TICK)

@@ -159,14 +159,24 @@ static void send_status(void) {
 }
 
 /* ---- board state machine ---- */
+/* Called from the tick (2.5 ms into a period: every pulse has ended). The safe values are
+ * written and the PWM period restarts at once, so the safe pulses start within ~10 us instead
+ * of at the next period (one short frame of ~2.5 ms; servos and ESCs take frame gaps of a few
+ * ms). Both timers restart together (prescaler held by TSM on the hardware). */
 static void latch(uint8_t why) {
     state = ST_LATCHED;
     cause = why;
     out[0] = PULSE_ESC_IDLE;
     for (uint8_t i = 1; i < PWM_N_CHANNELS; i++) out[i] = PULSE_NEUTRAL;
     esc_target = esc_cap = PULSE_ESC_IDLE;
-    pwm_dirty = 1;
     status_due = 1;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        pwm_write_ocr();
+        GTCCR = _BV(TSM) | _BV(PSRSYNC);
+        TCNT3 = PWM_TOP - LATCH_RESTART_COUNTS;
+        TCNT4 = PWM_TOP - LATCH_RESTART_COUNTS;
+        GTCCR = 0;
+    }
 }
 
 static void arm(void) {
