@@ -93,6 +93,17 @@ def test_commands_while_armed_set_pulse_widths(host: Host) -> None:
     assert int(host.last_status()["good"]) == len(cmds)
 
 
+def test_a_burst_of_host_bytes_reaches_the_firmware_whole(host: Host) -> None:
+    """3120 bytes queued at once: the shim feeds them at the wire's rate into simavr's 64-byte
+    UART FIFO (held on XOFF), so none is lost: every line arrives as a valid command."""
+    host.run(3 * PERIOD)
+    n = 120
+    done = host.send(command([10, 20, 30, 40, 50]) * n)
+    host.run_until(done + 2 * PERIOD)
+    st = host.last_status()
+    assert (int(st["good"]), int(st["bad"]), int(st["rx_ovf"])) == (n, 0, 0), st
+
+
 def test_commands_while_latched_are_counted_not_acted_on(host: Host) -> None:
     host.run(3 * PERIOD)
     for _ in range(10):

@@ -116,7 +116,9 @@ def pin_map() -> list[tuple[str, int, int]]:
 
 
 class AvrBoard:
-    """The firmware in simavr: UART0 bytes in/out, PWM pin edges, SEN-10724 TWI slaves, ADC inputs."""
+    """The firmware in simavr: UART0 bytes in/out, PWM pin edges, SEN-10724 TWI slaves, ADC inputs.
+
+    Not thread-safe: call it from one thread at a time (hil_node holds a lock)."""
 
     F_CPU = F_CPU
 
