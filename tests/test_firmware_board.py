@@ -193,6 +193,26 @@ def test_garbage_only_host_goes_safe_counted_never_acted_on(host: Host) -> None:
     assert safe is not None and (safe[1] - last_valid) / MS <= 120.0
 
 
+def test_release_build_survives_random_bytes_and_keeps_its_50hz_tick(host: Host) -> None:
+    """5 s of random bytes (newlines included) at the full wire rate: no reset, no bad output,
+    one sample per tick throughout, outputs safe (nothing armed it: '#ARM' never forms)."""
+    rng = np.random.default_rng(5)
+    host.run(3 * PERIOD)
+    blob = bytes(rng.integers(0, 256, size=5 * 11520, dtype=np.uint8)).replace(b"#", b"$")
+    n0 = len(host.samples())
+    done = host.send(blob)
+    host.run_until(done)
+    host.run(PERIOD)
+    got = len(host.samples()) - n0
+    expect = (done - 3 * PERIOD) // PERIOD
+    assert abs(got - expect) <= 2, (got, expect)
+    assert host.board.reset_count == 0
+    st = host.last_status()
+    assert st["state"] == "latched" and int(st["bad"]) > 100 and st["good"] == "0", st
+    for _, w in pulses_by_period(host.all_edges()):
+        np.testing.assert_allclose(w, SAFE_US, atol=0.2)
+
+
 def test_joints_adc_fields_follow_set_adc_volts(host: Host) -> None:
     volts = [1.0, 2.5, 4.2]
     for ch, v in enumerate(volts):
