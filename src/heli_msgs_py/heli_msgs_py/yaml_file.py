@@ -5,7 +5,8 @@ a missing path, a directory, more than ``max_bytes`` (a regular file by its size
 such as /dev/zero or a pipe by reading at most ``max_bytes + 1``), bytes that are not UTF-8.
 :func:`load_mapping` parses with PyYAML's safe loader (no ``!!python/...`` tags), refuses
 aliases (``*name``: a billion-laughs file is a few hundred bytes that expand to 10^9 nodes
-for every consumer that walks it) and wants a mapping at the top. Every refusal is one
+for every consumer that walks it), more than ``MAX_NODES`` nodes or ``MAX_DEPTH`` levels (both
+counted by the parser before anything is built) and wants a mapping at the top. Every refusal is one
 :class:`YamlFileError` line naming the file.
 """
 
@@ -18,7 +19,9 @@ from typing import Any
 
 import yaml
 
-MAX_BYTES = 1 << 20  # 1 MiB: belt_cpx.yaml is 7 kB, a params file a few kB; parsing 1 MiB of YAML takes < 1 s
+MAX_BYTES = 1 << 20  # 1 MiB: belt_cpx.yaml is 7 kB, a params file a few kB
+MAX_NODES = 20_000  # YAML events (scalars, collections): belt_cpx.yaml has ~200, a params file < 2000
+MAX_DEPTH = 64  # nesting levels: the project's files have <= 5
 
 
 class YamlFileError(ValueError):
@@ -57,14 +60,7 @@ def read_text(path: str | os.PathLike, max_bytes: int = MAX_BYTES) -> str:
         raise YamlFileError(f"{p}: not UTF-8 text (byte {e.start}: {data[e.start:e.start + 1]!r})") from None
 
 
-class _NoAliasLoader(yaml.SafeLoader):
-    """The safe loader, refusing aliases (anchors alone are harmless)."""
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        if self.check_event(yaml.AliasEvent):
-            ev = self.peek_event()
-            raise yaml.composer.ComposerError(None, None, f"YAML alias *{ev.anchor} not accepted", ev.start_mark)
-        return super().compose_node(parent, index)
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when the wheel has it: the safe loader in C
 
 
 def _yaml_problem(e: yaml.YAMLError) -> str:
@@ -76,13 +72,36 @@ def _yaml_problem(e: yaml.YAMLError) -> str:
     return one_line(e)
 
 
-def parse(text: str, where: str) -> Any:
-    """The YAML document of ``text`` (safe loader, no aliases); YamlFileError naming ``where``."""
+def _scan(text: str, where: str, max_nodes: int, max_depth: int) -> None:
+    """One pass over the YAML events (the parser alone, nothing built): YamlFileError at the first
+    alias, past ``max_nodes`` events or ``max_depth`` levels of nesting, so what is then built is
+    small (building is ~40 us a node: a 1 MiB list of 190 000 numbers took 8-28 s on a busy host)."""
+    depth = 0
+    for n, ev in enumerate(yaml.parse(text, Loader=_LOADER), start=1):
+        if isinstance(ev, yaml.AliasEvent):
+            line = ev.start_mark.line + 1 if ev.start_mark is not None else "?"
+            raise YamlFileError(f"{where}: not valid YAML: YAML alias *{ev.anchor} not accepted at line {line}")
+        if isinstance(ev, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+            depth += 1
+            if depth > max_depth:
+                raise YamlFileError(f"{where}: YAML nested deeper than {max_depth} levels (refused unbuilt)")
+        elif isinstance(ev, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+            depth -= 1
+        if n > max_nodes:
+            raise YamlFileError(f"{where}: more than {max_nodes} YAML nodes (refused unbuilt)")
+
+
+def parse(text: str, where: str, max_nodes: int = MAX_NODES, max_depth: int = MAX_DEPTH) -> Any:
+    """The YAML document of ``text`` (safe loader: no ``!!python`` tags; no aliases; at most
+    ``max_nodes`` nodes, ``max_depth`` levels); YamlFileError (one line) naming ``where``."""
     try:
-        return yaml.load(text, Loader=_NoAliasLoader)  # noqa: S506 - a SafeLoader subclass
+        _scan(text, where, max_nodes, max_depth)
+        return yaml.load(text, Loader=_LOADER)  # noqa: S506 - the safe loader (C or Python)
     except yaml.YAMLError as e:
         raise YamlFileError(f"{where}: not valid YAML: {_yaml_problem(e)}") from None
-    except (ValueError, OverflowError, RecursionError) as e:  # e.g. an int of 10^5 digits, [[[[... 10^5 deep
+    except (ValueError, OverflowError, RecursionError) as e:  # e.g. an int of 10^5 digits
+        if isinstance(e, YamlFileError):
+            raise
         raise YamlFileError(f"{where}: YAML not readable: {type(e).__name__}: {one_line(e, 120)}") from None
 
 

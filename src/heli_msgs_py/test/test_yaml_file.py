@@ -23,7 +23,9 @@ def test_reads_a_mapping(tmp_path):
     ("   \n", "empty file"),
     ("a: [1, 2\n", "not valid YAML"),
     ("a: 1\n---\nb: 2\n", "not valid YAML"),
-    ("a: " + "[" * 20000 + "]" * 20000 + "\n", "RecursionError"),
+    ("a: " + "[" * 100 + "]" * 100 + "\n", "nested deeper than 64"),
+    ("a: " + "[" * 20000 + "]" * 20000 + "\n", "nest"),  # libyaml's own limit (1000) or ours
+    ("a: [" + "0, " * 30000 + "]\n", "more than 20000 YAML nodes"),
 ])
 def test_bad_text_one_line(tmp_path, text, expect):
     f = tmp_path / "bad.yaml"
