@@ -345,11 +345,10 @@ def _load_limits(path: str) -> object:
 
 # file parameters a --set may give a node: checked by the node's own loader before anything starts
 FILE_PARAMS = {
-    (T.PLANT_NODE, "model_file"): load_model_params,
-    (T.PLANT_NODE, "sensor_file"): _load_sensor,
-    (T.PLANT_NODE, "calibration_file"): _load_calibration,
-    (T.PLANT_NODE, "actuator_limits_file"): _load_limits,
-    (T.INTERFACE_NODE, "calibration_file"): _load_calibration,
+    **{(node, "model_file"): load_model_params for node in (T.PLANT_NODE, T.HIL_NODE)},
+    **{(node, "sensor_file"): _load_sensor for node in (T.PLANT_NODE, T.HIL_NODE)},
+    **{(node, "calibration_file"): _load_calibration for node in (T.PLANT_NODE, T.HIL_NODE, T.INTERFACE_NODE)},
+    **{(node, "actuator_limits_file"): _load_limits for node in (T.PLANT_NODE, T.HIL_NODE)},
 }
 
 
@@ -421,6 +420,8 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
             cal = hil_calibration(bag.parent / "hil_board_calibration.yaml")
             hil = NodeSpec(T.HIL_NODE, "heli_model_sim", "hil_node", package_params("heli_model_sim", T.HIL_NODE, "hil_node"),
                            {"link": link, "calibration_file": str(cal)})
+            if a.model_file:  # the plant model hil_node runs (the controller holds its hover collective)
+                hil.params["model_file"] = str(Path(a.model_file).resolve())
             src.params["serial.port"] = link
             src.params["calibration_file"] = str(cal)
         elif a.link:
@@ -481,7 +482,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--controller", default="", help=controller_help())
     ap.add_argument("--profile", default="", help="pid_node reference.profile (default from sim_pid.yaml: fig_4_13)")
     ap.add_argument("--excitation", default="", help="pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference")
-    ap.add_argument("--model-file", default="", help="simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)")
+    ap.add_argument("--model-file", default="", help="simulation, --hil: plant model YAML (belt_cpx.yaml schema, e.g. sysid's model.yaml)")
     ap.add_argument("--set", action="append", metavar="NODE:NAME:=VALUE", help="extra parameter for one node (repeatable)")
     ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")

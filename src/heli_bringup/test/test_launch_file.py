@@ -151,3 +151,19 @@ def test_model_file_sets_controller_and_plant_hover_collective(tmp_path):
     pid = next(n for n in nodes if n.name == T.CONTROLLER_NODE)
     assert float(pid.params["driver.collective"]) == 0.0251
     assert yaml.safe_load(src.params["initial_command"]) == [0.0251, 0.0, 0.0, 0.0]
+    hil_args = launcher.parse(["--out", str(tmp_path / "hil"), "--hil", "--model-file", str(other)])
+    nodes, _ = launcher.graph(hil_args, tmp_path / "hil" / "bag")
+    hil = next(n for n in nodes if n.name == T.HIL_NODE)  # the firmware in the loop runs that model too
+    assert hil.params["model_file"] == str(other.resolve())
+    assert float(next(n for n in nodes if n.name == T.CONTROLLER_NODE).params["driver.collective"]) == 0.0251
+
+
+@pytest.mark.parametrize("node", [T.PLANT_NODE, T.HIL_NODE])
+def test_set_model_file_checked_like_model_file(tmp_path, node):
+    """A model given through --set NODE:model_file:= is validated before the graph is built (issue 21)."""
+    bad = tmp_path / "neg.yaml"
+    doc = yaml.safe_load(Path(MODEL).read_text())
+    doc["body"]["inertia_cg"][0] = -0.003
+    bad.write_text(yaml.safe_dump(doc))
+    with pytest.raises(launcher.cli.InputError, match=rf"--set {node}:model_file: {bad}: body.inertia_cg"):
+        launcher.graph(launcher.parse(["--out", str(tmp_path / "r"), "--set", f"{node}:model_file:={bad}"]), tmp_path / "bag")
