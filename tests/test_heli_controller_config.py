@@ -1,17 +1,35 @@
-"""config/pid.yaml is in params-file form, holds table 4.6 and matches the node's declared defaults."""
+"""The controller's params files hold only what differs from the declared defaults (table 4.6 is the
+code's), in params-file form, typed and in range; load_params starts from those defaults."""
 
 from __future__ import annotations
 
 import math
 
-from heli_controller.config import TABLE_4_6, cross_check, driver_of, gains_of, load_params
-from heli_controller.pid_node import param_specs
+from heli_controller.config import TABLE_4_6, cross_check, default_params_file, driver_of, gains_of, load_params
+from heli_controller.node_params import param_specs
 from heli_model_sim.model_params import load_model_params
 from heli_msgs_py.channels import AXES
+from heli_msgs_py.param_tree import flatten
+from heli_msgs_py.spec import differing
 
 
-def test_yaml_matches_declared_defaults_and_table_4_6():
-    values = load_params()  # installed share/heli_controller/config/pid.yaml
+def test_params_files_hold_only_what_differs_from_the_declared_defaults():
+    import yaml
+
+    specs = param_specs()
+    by_name = {p.name: p for p in specs}
+    for name in ("pid.yaml", "pid_tuned.yaml"):
+        (section,) = yaml.safe_load(default_params_file(name).read_text()).values()
+        values = flatten(section["ros__parameters"] or {})
+        assert set(values) <= set(by_name), (name, set(values) - set(by_name))
+        assert differing(specs, values) == values, (name, "repeats a code default")
+        for k, v in values.items():
+            assert type(v) is type(by_name[k].default) and by_name[k].validate(v) is None, (name, k, v)
+    assert flatten(yaml.safe_load(default_params_file("pid_tuned.yaml").read_text())["/**"]["ros__parameters"])
+
+
+def test_loaded_values_are_the_declared_defaults_and_table_4_6():
+    values = load_params()  # the declared defaults + installed share/heli_controller/config/pid.yaml
     specs = {p.name: p for p in param_specs()}
     assert set(values) == set(specs)
     for name, v in values.items():

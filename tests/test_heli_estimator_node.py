@@ -187,6 +187,7 @@ def test_every_numeric_parameter_has_a_finite_range() -> None:
 
     from heli_estimator.cekf_node import _specs
     from heli_msgs_py.params import missing_ranges, range_of
+    from heli_msgs_py.spec import differing
 
     specs = _specs()
     assert missing_ranges(specs) == []
@@ -199,6 +200,7 @@ def test_every_numeric_parameter_has_a_finite_range() -> None:
         (section,) = yaml.safe_load(cfg.read_text()).values()
         profiles.append(flatten(section["ros__parameters"]))
         assert set(profiles[-1]) <= {p.name for p in specs}, name
+        assert differing(specs, profiles[-1]) == profiles[-1], (name, "repeats a code default: the files hold what differs")
     for p in specs:
         r = range_of(p)
         if r is None:

@@ -449,7 +449,7 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
 
 def controller_help() -> str:
     """--controller's help: the registered controller.type names (entry-point group heli_rig.controllers)."""
-    return f"controller_node controller.type ({', '.join(controller_types())}; default from pid.yaml: {DEFAULT_CONTROLLER})"
+    return f"controller_node controller.type ({', '.join(controller_types())}; default {DEFAULT_CONTROLLER})"
 
 
 def hil_calibration(path: Path) -> Path:

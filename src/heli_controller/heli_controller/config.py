@@ -14,6 +14,7 @@ import yaml
 from heli_controller.driver import DRIVEN_CHANNELS, Channel, DriverConfig
 from heli_controller.pid import PidGains
 from heli_msgs_py.channels import AXES
+from heli_msgs_py.param_tree import flatten
 
 # Finite physical ranges of pid_node's numeric parameters (DESIGN.md: no accepted value may kill
 # the node or make its output non-finite). No +-inf anywhere: the "no clamp" default of the
@@ -28,7 +29,6 @@ TIME_CONSTANT_MAX = 1.0e3  # s: tracking and derivative-filter time constants
 START_TIME_MAX = 1.0e10  # s of ROS time (sim time, or system time on hardware: year 2286)
 SAMPLE_PERIOD_RANGE = (1.0e-3, 1.0)  # s: 1 kHz .. 1 Hz attitude
 STALE_SAMPLES_RANGE = (1, 1000)
-DIAGNOSTICS_PERIOD_RANGE = (0.05, 60.0)  # s, steady clock
 
 # thesis table 4.6 (Kp, Ki, Kd) -- also in config/pid.yaml
 TABLE_4_6: dict[str, tuple[float, float, float]] = {"pitch": (30.0, 0.01, 10.0), "roll": (50.0, 40.0, 10.0), "yaw": (20.0, 10.0, 50.0)}
@@ -108,14 +108,18 @@ def default_params_file(name: str = "pid.yaml") -> Path:
 
 
 def load_params(*paths: str | Path) -> dict[str, Any]:
-    """Flat parameter dict of ROS params files (``/**: ros__parameters:``), later files override
-    earlier ones as with repeated ``--params-file``. No path: config/pid.yaml. ``driver.collective``
-    starts at its node default (the model's hover collective), which the files may override."""
-    values: dict[str, Any] = {"driver.collective": hover_collective()}
+    """The controller node's parameter dict: the declared defaults (node_params.param_specs: the
+    shell's and every registered controller's), then ROS params files (``/**: ros__parameters:``,
+    nested or dotted names), later files overriding earlier ones as with repeated ``--params-file``.
+    No path: config/pid.yaml. The files hold only what differs from the defaults."""
+    from heli_controller.node_params import param_specs  # (imports the controllers, which import this module)
+    from heli_msgs_py.spec import defaults
+
+    values: dict[str, Any] = defaults(param_specs())
     for path in paths or (default_params_file(),):
         doc = yaml.safe_load(Path(path).read_text())
         (section,) = doc.values()
-        values.update(section["ros__parameters"])
+        values.update(flatten(section.get("ros__parameters") or {}))
     return values
 
 

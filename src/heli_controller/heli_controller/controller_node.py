@@ -33,10 +33,10 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from heli_controller import controller as ctl
-from heli_controller.config import DIAGNOSTICS_PERIOD_RANGE, SAMPLE_PERIOD_RANGE, STALE_SAMPLES_RANGE, START_TIME_MAX
 from heli_controller.controller import NonFiniteOutput
 from heli_controller.excitation import add_and_saturate
-from heli_controller.profiles import PROFILE_NAMES, PROFILES
+from heli_controller.node_params import RATE_SOURCES, excitation_of, param_specs
+from heli_controller.profiles import PROFILES
 from heli_msgs_py import actuator_limits, cdr, executor, stamps, topics
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import params as prm
@@ -47,69 +47,10 @@ from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.quaternion import to_euler_zyx
 
 QUAT_NORM_TOL = 1e-3  # |q| within 1 +- this is renormalised; further off is rejected
-STAMP_WINDOW = 1.0  # s: default accepted |attitude stamp - node clock|
 BACKWARD_JUMP = Duration(nanoseconds=-1)  # any backward step of the node clock restarts the loop
 REJECTIONS = ("bad_attitude", "stale_attitude", *stamps.REJECTED, "bad_rates", "rates_missing")
-RATE_SOURCES: dict[str, str] = {"imu": topics.IMU_DATA, "vector3": topics.GROUND_TRUTH_RATES}  # rates.source -> topic
 RATES_KEPT = 16  # body-rate samples kept for pairing with an attitude of the same stamp
 RESTARTS = ("time_jump", stamps.REGRESSION, "reset")
-
-def param_specs() -> list[prm.Param]:
-    """All parameters of the controller node with their defaults (= config/pid.yaml) and finite ranges:
-    the shell's, then every registered controller's config block (controller.all_specs)."""
-    specs = [
-        prm.Param(ctl.TYPE_PARAM, ctl.DEFAULT_TYPE, f"controller implementation: one of {list(ctl.types())} (set at start; "
-                  "entry-point group heli_rig.controllers)", prm.one_of(*ctl.types()), read_only=True),
-        prm.Param("rates.source", "imu", f"body rates of controllers that use them: one of {list(RATE_SOURCES)} "
-                  f"({RATE_SOURCES}; remap the topic to change it)", prm.one_of(*RATE_SOURCES), read_only=True),
-    ]
-    specs += ctl.all_specs()
-    specs += excitation_specs()
-    specs += [
-        prm.Param("reference.profile", "zero", f"reference source: one of {list(PROFILE_NAMES)}", prm.one_of(*PROFILE_NAMES)),
-        prm.Param("reference.start_time", -1.0, "ROS time (s) at which the profile starts; < 0 = first attitude after selection",
-                  prm.in_range(-1.0, START_TIME_MAX)),
-        prm.Param("sample_period", 0.02, "nominal attitude period Ts (s): first-sample dt, stale window unit, stale check timer",
-                  prm.in_range(*SAMPLE_PERIOD_RANGE)),
-        prm.Param("stale_samples", 3, "attitude older than stale_samples * sample_period (node clock) stops the output",
-                  prm.in_range(*STALE_SAMPLES_RANGE)),
-        prm.Param("stamp_window", STAMP_WINDOW, "s: attitude stamps further than this ahead of or behind the node clock are rejected",
-                  prm.in_range(*stamps.WINDOW_RANGE_S)),
-        prm.Param("diagnostics_period", 1.0, "period of /diagnostics (s, steady clock: also while sim time stands still)",
-                  prm.in_range(*DIAGNOSTICS_PERIOD_RANGE)),
-    ]  # fmt: skip
-    return specs
-
-
-def excitation_specs() -> list[prm.Param]:
-    """excitation.* (heli_controller.excitation): added at the actuator, u = u_PID + u_exc, saturated."""
-    from heli_controller import excitation as ex
-
-    return [
-        prm.Param("excitation.profile", "none", f"identification excitation added to the command: one of {list(ex.PROFILE_NAMES)}",
-                  prm.one_of(*ex.PROFILE_NAMES)),
-        prm.Param("excitation.channels", "attitude", f"excited inputs: one of {list(ex.CHANNEL_SETS)} or a comma list of channels",
-                  ex.check_channels),
-        prm.Param("excitation.amplitude", 1.0, "multiplier of the per-channel amplitudes (excitation.DEFAULT_AMPLITUDE)",
-                  prm.in_range(*ex.SCALE_RANGE)),
-        prm.Param("excitation.pulse", 0.5, "s, doublet / 3211 unit pulse width", prm.in_range(*ex.PULSE_RANGE)),
-        prm.Param("excitation.period", 20.0, "s, multisine period (lowest frequency 1/period) / chirp sweep length",
-                  prm.in_range(*ex.PERIOD_RANGE)),
-        prm.Param("excitation.duration", 3600.0, "s of excitation, then none", prm.in_range(*ex.DURATION_RANGE)),
-        prm.Param("excitation.delay", 3.0, "s after the start before the excitation begins (hold and alignment first)",
-                  prm.in_range(0.0, 600.0)),
-        prm.Param("excitation.start_time", -1.0, "ROS time (s) of the start; < 0 = first attitude after selection",
-                  prm.in_range(-1.0, START_TIME_MAX)),
-    ]
-
-
-def excitation_of(values: dict[str, Any]):  # -> heli_controller.excitation.Excitation
-    """The Excitation the excitation.* parameters describe."""
-    from heli_controller import excitation as ex
-
-    return ex.Excitation(values["excitation.profile"], ex.parse_channels(values["excitation.channels"]), values["excitation.amplitude"],
-                         values["excitation.pulse"], values["excitation.period"], values["excitation.duration"])
-
 
 class ControllerNode(Node):
     """ROS shell around one controller (controller.type)."""

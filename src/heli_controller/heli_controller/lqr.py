@@ -191,7 +191,7 @@ class LqrController:
 
     @staticmethod
     def specs() -> list[Spec]:
-        """The lqr.* parameters (defaults = config/pid.yaml's lqr block)."""
+        """The lqr.* parameters with their defaults."""
         q, r, lim = in_range(*WEIGHT_RANGE), in_range(*R_RANGE), in_range(*INTEGRAL_LIMIT_RANGE)
         return [
             Spec("lqr.q_attitude", [1000.0, 1000.0, 1000.0], "Q of the roll, pitch, yaw errors (1/rad^2)", q),

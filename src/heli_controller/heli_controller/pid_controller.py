@@ -50,7 +50,7 @@ class PidController:
 
     @staticmethod
     def specs() -> list[Spec]:
-        """The PID and driver parameters with their defaults (= config/pid.yaml) and finite ranges."""
+        """The PID and driver parameters with their defaults and finite ranges."""
         g, tc, c = in_range(0.0, GAIN_MAX), in_range(0.0, TIME_CONSTANT_MAX), in_range(-CLAMP_LIMIT, CLAMP_LIMIT)
         out: list[Spec] = []
         for a in AXES:

@@ -10,9 +10,6 @@
   ros__parameters:
     estimator:
       type: cekf
-    triad_variant: symmetric
-    reference_frame: rig
-    alignment_samples: 1000
     cekf:
       p0: [5.0e-2, 5.0e-3]
       q0: [5.0e-1, 5.0e-3]

@@ -33,12 +33,11 @@ from heli_estimator.base import orientation_covariance
 from heli_estimator.registry import LEGACY, TYPE_PARAM, EstimatorSettings, legacy_error, make_estimator
 from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, stamps, topics
 from heli_msgs_py import quaternion as quat
+from heli_msgs_py.shell_kit import diagnostics_period_spec, stamp_window_spec
 from heli_msgs_py.timeutil import NS_PER_S
 
-STAMP_WINDOW = 1.0  # s: default accepted |input stamp - node clock|
 BACKWARD_JUMP = Duration(nanoseconds=-1)  # any backward step of the node clock resets the estimator
 MAG_WAIT_MAX = 0.5  # s (wall): a mag later than this is useless at 50 Hz
-DIAGNOSTICS_PERIOD_RANGE = (0.05, 60.0)  # s, steady clock
 RESTARTS = ("time_jump", stamps.REGRESSION)
 
 # DESIGN.md: no accepted value may kill the node or make its output non-finite. A new numeric
@@ -52,10 +51,8 @@ def _specs() -> list[params.Param]:
     out = registry.specs()
     out += [
         params.Param("mag_wait", 0.01, "s (wall): longest wait for the imu/mag sample of an imu stamp", params.in_range(0.0, MAG_WAIT_MAX)),
-        params.Param("stamp_window", STAMP_WINDOW, "s: imu/mag stamps further than this ahead of or behind the node clock are rejected",
-                     params.in_range(*stamps.WINDOW_RANGE_S)),
-        params.Param("diagnostics_period", 1.0, "s (steady clock) between /diagnostics messages",
-                     params.in_range(*DIAGNOSTICS_PERIOD_RANGE)),
+        stamp_window_spec("imu/mag"),
+        diagnostics_period_spec(),
         params.Param("frame_id", frames.IMU_FRAME, "frame_id of imu/data", params.frame_id),
     ]  # fmt: skip
     return out

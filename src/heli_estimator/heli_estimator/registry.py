@@ -156,3 +156,9 @@ def load_profile(path: str) -> EstimatorSettings:
     block = next(iter(data.values())) if data else {}
     values = flatten(block.get("ros__parameters", {}))
     return EstimatorSettings.from_params({k: v for k, v in values.items() if k not in NODE_ONLY_PARAMS})
+
+
+if __name__ == "__main__":  # python -m heli_estimator.registry: every estimator parameter (node-only ones: the node's)
+    from heli_msgs_py.spec import describe
+
+    print(describe(specs()))

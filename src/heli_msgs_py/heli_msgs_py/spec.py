@@ -197,6 +197,17 @@ def names(specs: Iterable[Spec]) -> list[str]:
     return [p.name for p in specs]
 
 
+def describe(specs: Iterable[Spec]) -> str:
+    """One line per parameter: name = default [range or choices], read-only, description (the
+    reference a params file's reader needs: the files hold only what differs)."""
+    lines = []
+    for sp in specs:
+        lim = sp.bounds or sp.choices
+        lines.append(f"{sp.name} = {sp.default!r}" + (f"  {list(lim)}" if lim else "") + (", read-only" if sp.read_only else "")
+                     + f": {sp.description}")
+    return "\n".join(lines)
+
+
 def defaults(specs: Iterable[Spec]) -> dict[str, Any]:
     """Parameter name -> default (lists for tuples), the values a node starts with."""
     return {p.name: list(p.default) if isinstance(p.default, tuple) else p.default for p in specs}
