@@ -1,4 +1,10 @@
-"""interface_node as a real process on a pty fed by the firmware emulator (issue 5)."""
+"""interface_node as a real process on a pty fed by the firmware emulator (issue 5), and the same
+tests against the rig's firmware in simavr (hil_node, issue 22: the ``device`` parameter).
+
+Emulator-only (they rely on its switches): the truth comparison of part 1 of
+test_truth_commands_failsafe_latch_and_shutdown (--log-truth, --no-noise, --board-cal) and
+test_corrupted_lines_counted_exactly_with_unsigned_counts_and_calibrate_yaml (--corrupt-fraction,
+--unsigned, --max-samples). Everything else runs against both devices."""
 
 from __future__ import annotations
 
@@ -49,10 +55,18 @@ def board() -> Sen10724Calibration:
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:
+    """Rows of a CSV log; of a command log (cmds.csv / rx.csv) only the command lines: the rig
+    firmware's own host lines (status 'arm' = REARM_LINE, 'other' '#') are the board protocol's."""
     if not path.exists():
         return []
     with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+        return [r for r in csv.DictReader(f) if r.get("status") not in ("arm", "other")]
+
+
+def arm_lines(path: Path) -> int:
+    """REARM_LINEs the device received (simavr's rx.csv; the emulator logs none)."""
+    with open(path, newline="") as f:
+        return sum(1 for r in csv.DictReader(f) if r.get("status") == "arm")
 
 
 def latest_status(diags: list, suffix: str) -> dict[str, str] | None:
@@ -89,6 +103,23 @@ def emulator(procs, tmp: Path, *args: str, name: str = "emulator"):
     )
 
 
+def simavr(procs, tmp: Path, name: str = "hil"):
+    """The rig's firmware .elf in simavr behind a pty (hil_node): its rx.csv has the emulator's
+    --log-commands columns, its stats.json the emulator's reopen times and counts."""
+    return procs.node("heli_model_sim", "hil_node", "-p", f"link:={tmp / 'tty'}", "-p", f"log_dir:={tmp}",
+                      "-p", "diagnostics_period:=0.25", name=name)
+
+
+DEVICES = ("emulator", "simavr")
+
+
+def device(procs, tmp: Path, kind: str, *emulator_args: str):
+    """Start the device ``kind`` on tmp/tty; returns (process, command log path)."""
+    if kind == "simavr":
+        return simavr(procs, tmp), tmp / "rx.csv"
+    return emulator(procs, tmp, *emulator_args), tmp / "cmds.csv"
+
+
 def stats(tmp: Path) -> dict:
     try:
         return json.loads((tmp / "stats.json").read_text())
@@ -96,10 +127,42 @@ def stats(tmp: Path) -> dict:
         return {}
 
 
-def test_truth_commands_failsafe_latch_and_shutdown(procs, probe, tmp_path):
+def _check_truth(tmp_path: Path, probe, imus: list, mags: list) -> None:
+    """Part 1 of test_truth_commands_failsafe_latch_and_shutdown (the emulator's truth log)."""
+    _, _, si = truth_table(tmp_path / "truth.csv")
+    cal = board()
+    tol = [0.5 * np.abs(s.full).sum(axis=1).max() * 1.01 for s in (cal.gyro, cal.accel, cal.mag)]
+    with probe.lock:
+        got_imu = list(imus[-60:-5])
+        mag_by_stamp = {mag_to_numpy(m)[0]: m for m in mags}
+    got_mag = [mag_by_stamp.get(imu_to_numpy(m)[0]) for m in got_imu]
+    assert all(m is not None for m in got_mag)  # every Imu has its MagneticField with the same stamp
+
+    def quanta(i: int, k: int) -> float:
+        _, g, a = imu_to_numpy(got_imu[i])
+        b = mag_to_numpy(got_mag[i])[1]
+        return max(np.abs(si[k, 0:3] - g).max() / tol[0], np.abs(si[k, 3:6] - a).max() / tol[1], np.abs(si[k, 6:9] - b).max() / tol[2])
+
+    k0 = int(np.argmin([quanta(0, k) for k in range(len(si))]))
+    # the published samples are consecutive truth samples (none lost or reordered), each within quantisation
+    offsets = [
+        o
+        for o in range(max(0, k0 - 3), k0 + 4)
+        if o + len(got_imu) <= len(si) and all(quanta(i, o + i) <= 1.0 for i in range(len(got_imu)))
+    ]
+    assert offsets, "published samples are not the truth within quantisation"
+    m0 = got_imu[0]
+    assert m0.header.frame_id == "imu_test" and got_mag[0].header.frame_id == "imu_test"
+    assert m0.orientation_covariance[0] == -1.0
+    assert m0.linear_acceleration_covariance[0] == pytest.approx(0.05**2) and m0.angular_velocity_covariance[4] == pytest.approx(1e-4)
+    assert got_mag[0].magnetic_field_covariance[8] == pytest.approx(1.6e-13)
+
+
+@pytest.mark.parametrize("kind", DEVICES)
+def test_truth_commands_failsafe_latch_and_shutdown(procs, probe, tmp_path, kind):
     board().save_yaml(tmp_path / "board.yaml")
-    emulator(procs, tmp_path, "--no-noise", "--board-cal", str(tmp_path / "board.yaml"))
-    wait_for(lambda: (tmp_path / "tty").exists(), 10, "pty link")
+    _, cmds = device(procs, tmp_path, kind, "--no-noise", "--board-cal", str(tmp_path / "board.yaml"))
+    wait_for(lambda: (tmp_path / "tty").exists(), 20, "pty link")
     node = procs.node(
         "heli_interface",
         "interface_node",
@@ -137,62 +200,42 @@ def test_truth_commands_failsafe_latch_and_shutdown(procs, probe, tmp_path):
     probe.node.create_subscription(Imu, topics.IMU_RAW, controller, 10)
     wait_for(lambda: len(imus) >= 80 and len(mags) >= 80, 30, "80 Imu + MagneticField samples")
 
-    # 1. Imu / MagneticField = the emulator's truth within quantisation (noise off, exact board calibration)
-    _, _, si = truth_table(tmp_path / "truth.csv")
-    cal = board()
-    tol = [0.5 * np.abs(s.full).sum(axis=1).max() * 1.01 for s in (cal.gyro, cal.accel, cal.mag)]
-    with probe.lock:
-        got_imu = list(imus[-60:-5])
-        mag_by_stamp = {mag_to_numpy(m)[0]: m for m in mags}
-    got_mag = [mag_by_stamp.get(imu_to_numpy(m)[0]) for m in got_imu]
-    assert all(m is not None for m in got_mag)  # every Imu has its MagneticField with the same stamp
-
-    def quanta(i: int, k: int) -> float:
-        _, g, a = imu_to_numpy(got_imu[i])
-        b = mag_to_numpy(got_mag[i])[1]
-        return max(np.abs(si[k, 0:3] - g).max() / tol[0], np.abs(si[k, 3:6] - a).max() / tol[1], np.abs(si[k, 6:9] - b).max() / tol[2])
-
-    k0 = int(np.argmin([quanta(0, k) for k in range(len(si))]))
-    # the published samples are consecutive truth samples (none lost or reordered), each within quantisation
-    offsets = [
-        o
-        for o in range(max(0, k0 - 3), k0 + 4)
-        if o + len(got_imu) <= len(si) and all(quanta(i, o + i) <= 1.0 for i in range(len(got_imu)))
-    ]
-    assert offsets, "published samples are not the truth within quantisation"
-    m0 = got_imu[0]
-    assert m0.header.frame_id == "imu_test" and got_mag[0].header.frame_id == "imu_test"
-    assert m0.orientation_covariance[0] == -1.0
-    assert m0.linear_acceleration_covariance[0] == pytest.approx(0.05**2) and m0.angular_velocity_covariance[4] == pytest.approx(1e-4)
-    assert got_mag[0].magnetic_field_covariance[8] == pytest.approx(1.6e-13)
-
-    # 2. the emulator receives correctly formatted commands with the mapped values (ESC armed and ramped)
+    # 1. Imu / MagneticField = the emulator's truth within quantisation (noise off, exact board
+    # calibration): emulator-only (--log-truth, --no-noise, --board-cal)
+    if kind == "emulator":
+        _check_truth(tmp_path, probe, imus, mags)
+    # 2. the device receives correctly formatted commands with the mapped values (ESC armed and ramped)
     mapper = act.from_params({}, actuator_limits.load())
     out = mapper.map(u, 0.5)
     want = "".join(f"{min(out.percent[c], 99.99):05.2f}" for c in act.DEFAULT_WIRE_ORDER)
     cleared = {"trips": 0}
+    clears = {"n": 0}
+
+    def clear():
+        clears["n"] += 1
+        return probe.call(Trigger, f"{topics.NAMESPACE}/{topics.INTERFACE_NODE}/clear_failsafe", Trigger.Request())
 
     def commanded() -> bool:
-        if any(r["line"] == want for r in read_csv(tmp_path / "cmds.csv")):
+        if any(r["line"] == want for r in read_csv(cmds)):
             return True
         fs = latest_status(diags, ": fail-safe") or {}
         if fs.get("state") == "tripped" and int(fs["trips"]) > cleared["trips"]:
             # the probe answering in this test process fell > 3 samples behind once (this VM's
             # scheduler wakes a 50 Hz loop up to 60 ms late): a correct trip, cleared to go on
             cleared["trips"] = int(fs["trips"])
-            probe.call(Trigger, f"{topics.NAMESPACE}/{topics.INTERFACE_NODE}/clear_failsafe", Trigger.Request())
+            clear()
         return False
 
     wait_for(commanded, 20, f"command line {want}")
-    rows = read_csv(tmp_path / "cmds.csv")
+    rows = read_csv(cmds)
     assert all(CMD_RE.match(r["line"]) and r["status"] == "ok" for r in rows)
     t = wait_for(lambda: (latest_status(diags, ": timing") or {}).get("on_time_share") and latest_status(diags, ": timing"), 10, "timing")
     assert float(t["commands_total"]) > 0 and 0.0 <= float(t["on_time_share"]) <= 1.0 and float(t["latency_ms_max"]) > 0
 
-    # 3. commands stop -> fail-safe reaches the emulator after failsafe.timeout_samples (5) sample periods
+    # 3. commands stop -> fail-safe reaches the device after failsafe.timeout_samples (5) sample periods
     ctl["send"] = False
-    wait_for(lambda: (rows := read_csv(tmp_path / "cmds.csv")) and rows[-1]["line"] == NEUTRAL, 10, "fail-safe line")
-    rows = read_csv(tmp_path / "cmds.csv")
+    wait_for(lambda: (rows := read_csv(cmds)) and rows[-1]["line"] == NEUTRAL, 10, "fail-safe line")
+    rows = read_csv(cmds)
     last_cmd = max(i for i, r in enumerate(rows) if r["line"] == want)
     first_fs = next(i for i in range(last_cmd, len(rows)) if rows[i]["line"] == NEUTRAL)
     gap = int(rows[first_fs]["last_sample_index"]) - int(rows[last_cmd]["last_sample_index"])
@@ -210,29 +253,34 @@ def test_truth_commands_failsafe_latch_and_shutdown(procs, probe, tmp_path):
     ctl["send"] = True
     wait_for(lambda: ctl["sent"] >= sent0 + 15, 10, "15 resumed commands")
     wait_for(lambda: int((latest_status(diags, ": fail-safe") or {}).get("ignored_while_latched", 0)) >= 10, 10, "ignored commands")
-    assert all(r["line"] == NEUTRAL for r in read_csv(tmp_path / "cmds.csv")[n_rows:])
-    res = probe.call(Trigger, f"{topics.NAMESPACE}/{topics.INTERFACE_NODE}/clear_failsafe", Trigger.Request())
+    assert all(r["line"] == NEUTRAL for r in read_csv(cmds)[n_rows:])
+    # the rig firmware is armed only by an operator's action (each clear; the emulator has no board state)
+    assert arm_lines(cmds) == (clears["n"] if kind == "simavr" else 0)
+    res = clear()
     assert res.success
+    if kind == "simavr":  # the operator's clear re-arms the board too
+        assert "board re-armed" in res.message
+        wait_for(lambda: arm_lines(cmds) == clears["n"], 5, "the re-arm line")
     trips = int(latest_status(diags, ": fail-safe")["trips"])
 
     def live() -> bool:
-        if read_csv(tmp_path / "cmds.csv")[-1]["line"] == want:
+        if read_csv(cmds)[-1]["line"] == want:
             return True
         fs = latest_status(diags, ": fail-safe") or {}
         if fs.get("state") == "tripped" and int(fs["trips"]) > trips:
             # a legitimate re-trip: on this loaded shared machine a command can be > 3 samples late; clear again
-            probe.call(Trigger, f"{topics.NAMESPACE}/{topics.INTERFACE_NODE}/clear_failsafe", Trigger.Request())
+            clear()
         return False
 
     wait_for(live, 20, "outputs resumed after clear (re-armed ESC)")
-    after = [r["line"] for r in read_csv(tmp_path / "cmds.csv")[n_rows:]]
+    after = [r["line"] for r in read_csv(cmds)[n_rows:]]
     first_live = next(i for i, line in enumerate(after) if line != NEUTRAL)
     assert after[first_live].startswith("00.00") and after[first_live] != NEUTRAL  # servos live, ESC still arming at idle
 
     # 5. SIGTERM: the fail-safe is the last thing the device receives
     node.signal(signal.SIGTERM)
     assert node.wait(10) == 0
-    assert read_csv(tmp_path / "cmds.csv")[-1]["line"] == NEUTRAL
+    assert read_csv(cmds)[-1]["line"] == NEUTRAL
 
 
 def test_corrupted_lines_counted_exactly_with_unsigned_counts_and_calibrate_yaml(procs, probe, tmp_path):
@@ -328,9 +376,10 @@ def test_corrupted_lines_counted_exactly_with_unsigned_counts_and_calibrate_yaml
         assert np.linalg.norm(g - tsi[k, 0:3]) < 0.01
 
 
-def test_reopen_recovery_and_namespace_remap(procs, probe, tmp_path):
-    emu = emulator(procs, tmp_path, "--reopen-gap", "0.5")
-    wait_for(lambda: (tmp_path / "tty").exists(), 10, "pty link")
+@pytest.mark.parametrize("kind", DEVICES)
+def test_reopen_recovery_and_namespace_remap(procs, probe, tmp_path, kind):
+    emu, _ = device(procs, tmp_path, kind, "--reopen-gap", "0.5")
+    wait_for(lambda: (tmp_path / "tty").exists(), 20, "pty link")
     arrivals: list[float] = []
     probe.node.create_subscription(Imu, "/rig_b/imu/data_raw", lambda m: arrivals.append(time.time()), 10)
     diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
@@ -345,7 +394,7 @@ def test_reopen_recovery_and_namespace_remap(procs, probe, tmp_path):
         "diagnostics_period_s:=0.25",
     )
     wait_for(lambda: len(arrivals) >= 10, 20, "samples before the fault")
-    emu.signal(signal.SIGUSR1)  # the device vanishes (pty closed, link removed) and comes back after 0.5 s
+    emu.signal(signal.SIGUSR1)  # the device vanishes (pty closed, link removed) and comes back after 0.5 s (both devices)
     wait_for(lambda: stats(tmp_path).get("reopens") == 1, 20, "emulator reopen")
     t_back = stats(tmp_path)["reopen_wall_times"][0]
     t_gone = stats(tmp_path)["close_wall_times"][0]

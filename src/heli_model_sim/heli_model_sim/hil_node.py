@@ -19,15 +19,18 @@ while AVR time lags the wall clock by more than one chunk or slipped in the last
 (``max_lag_s``: the process could not keep up), never OK while behind; OK otherwise. Values: the
 real-time factor achieved, lag, slips, the board's lines.
 
-``log_dir`` (benches): rx.csv (host -> board lines with the AVR cycle they were queued at and
-the bytes still pending), pulses.csv (every completed PWM pulse: channel, rising-edge cycle,
-width us), board.csv (the board's '#' lines with their cycle). SIGUSR1 closes the pty for
+``log_dir`` (benches, tests): rx.csv (host -> board lines: the firmware emulator's
+--log-commands columns plus the AVR cycle they were queued at and the bytes pending), pulses.csv
+(every completed PWM pulse: channel, rising-edge cycle, width us), board.csv (the board's '#'
+lines with their cycle), stats.json (rewritten every diagnostics period). SIGUSR1 closes the pty for
 ``reopen_gap_s`` and opens it again (the USB cable drops).
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
+import json
 import os
 import signal
 import sys
@@ -43,6 +46,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from heli_interface import actuators as act
+from heli_interface.protocol import REARM_LINE, CommandFormat, LineFramer
 from heli_interface.pty_device import Pty
 from heli_model_sim import zdown
 from heli_model_sim.hil import F_CPU, HilCore, Pacer, TruthMatcher
@@ -121,6 +125,9 @@ class HilNode(Node):
         self.host_connects = 0
         self.dropped_bytes = 0
         self._reopen = False
+        self.reopens = 0
+        self.close_wall_times: list[float] = []
+        self.reopen_wall_times: list[float] = []
         self._logs = self._open_logs(v["log_dir"])
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
@@ -148,23 +155,54 @@ class HilNode(Node):
         if not d:
             return {}
         Path(d).mkdir(parents=True, exist_ok=True)
-        logs = {k: open(Path(d) / f"{k}.csv", "w", buffering=1 << 16) for k in ("rx", "pulses", "board")}  # noqa: SIM115
-        logs["rx"].write("cycle,pending_bytes,wall_ns,line\n")
+        logs = {k: open(Path(d) / f"{k}.csv", "w", buffering=1 if k == "rx" else 1 << 16)  # noqa: SIM115
+                for k in ("rx", "pulses", "board")}
+        self._rx_csv = csv.writer(logs["rx"], lineterminator="\n")
+        self._rx_csv.writerow(["wall_time", "last_sample_index", "status", "line", "cycle", "pending_bytes"])
         logs["pulses"].write("channel,rise_cycle,width_us\n")
         logs["board"].write("cycle,line\n")
         self._rise = [None] * len(act.DEFAULT_WIRE_ORDER)
+        self._rx_framer = LineFramer(192)
+        self._fmt = CommandFormat(tuple(act.DEFAULT_WIRE_ORDER))
+        self.rx_counts = {"ok": 0, "bad": 0, "arm": 0, "other": 0}
         return logs
 
     def _log_rx(self, host: bytes) -> None:
-        """Host lines as queued for the board (before the chunk that delivers them): the cycle, and
-        the bytes still pending ahead of each (its last byte reaches the AVR about
-        (pending + len + 1) * UART_BYTE_CYCLES later)."""
-        pend = self.board.uart_pending
-        now = time.time_ns()
-        for ln in host.split(b"\n"):
-            if ln:
-                self._logs["rx"].write(f"{self.core.cycle},{pend},{now},{ln.decode('ascii', 'replace')!r}\n")
-            pend += len(ln) + 1
+        """Host lines as queued for the board (before the chunk that delivers them), in the
+        firmware emulator's --log-commands columns (wall_time, last_sample_index = sample lines
+        the board sent before it - 1, status ok / bad / arm / other '#' line, line) plus the AVR
+        cycle it was queued at and the bytes queued, not yet delivered, once its read was queued:
+        its last byte reaches the AVR before cycle + pending_bytes * UART_BYTE_CYCLES."""
+        pend = self.board.uart_pending + len(host)
+        now = time.time()
+        k = self.core.counts.sample_lines - 1
+        for ln in self._rx_framer.feed(host):
+            if ln.rstrip(b"\r") == REARM_LINE:
+                status = "arm"
+            elif ln.startswith(b"#"):
+                status = "other"
+            else:
+                try:
+                    self._fmt.parse(ln)
+                    status = "ok"
+                except ValueError:
+                    status = "bad"
+            self.rx_counts[status] += 1
+            text = ln.decode("ascii", "replace")
+            self._rx_csv.writerow([f"{now:.6f}", k, status, text, self.core.cycle, pend])
+
+    def _write_stats(self) -> None:
+        """log_dir/stats.json (benches, tests): what the board got and sent."""
+        if not self._logs:
+            return
+        c = self.core.counts
+        st = {"samples_sent": c.sample_lines, "commands_ok": self.rx_counts["ok"], "commands_bad": self.rx_counts["bad"],
+              "arms": self.rx_counts["arm"], "reopens": self.reopens, "close_wall_times": self.close_wall_times,
+              "reopen_wall_times": self.reopen_wall_times, "avr_time_s": self.core.time_s, "slips": self.pacer.slips,
+              "host_connects": self.host_connects}
+        tmp = Path(self.p["log_dir"]) / "stats.json.tmp"
+        tmp.write_text(json.dumps(st))
+        os.replace(tmp, tmp.with_suffix(""))
 
     def _log_io(self, board_lines: list[tuple[int, str]]) -> None:
         lg = self._logs
@@ -237,6 +275,7 @@ class HilNode(Node):
     def _reopen_pty(self) -> None:
         self._reopen = False
         self.pty.close()
+        self.close_wall_times.append(time.time())
         self.get_logger().warning(f"pty closed (SIGUSR1) for {self.p['reopen_gap_s']} s")
         t_end = time.monotonic() + float(self.p["reopen_gap_s"])
         while time.monotonic() < t_end and self._running:  # the board runs on, its bytes go nowhere
@@ -251,6 +290,10 @@ class HilNode(Node):
             time.sleep(0.001)
         self.pty = Pty(Path(self.p["link"]))
         self.host_connected = False
+        self.reopens += 1
+        self.reopen_wall_times.append(time.time())
+        if self._logs:
+            self._rx_framer.reset()
         self.get_logger().info(f"pty reopened: {self.pty.slave_name} -> {self.p['link']}")
 
     # --- ground truth -------------------------------------------------------------------------
@@ -307,6 +350,8 @@ class HilNode(Node):
                 "nonfinite_resets": self.core.plant.counts["nonfinite_resets"],
             }
         self.rtf_last = rtf
+        with self.lock:
+            self._write_stats()
         if cpu_state in (7, 8):
             level, msg = diagnostics.ERROR, f"AVR core stopped (simavr state {cpu_state})"
         elif new_slips or lag_mean > BEHIND_S:

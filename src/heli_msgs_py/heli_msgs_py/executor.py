@@ -427,7 +427,7 @@ def _watch(rfd: int, stop: StopRequest, parent: tuple[int, str] | None) -> None:
         if ready:
             data = os.read(rfd, 64)
             for b in data:
-                with contextlib.suppress(ValueError):
+                if b in (signal.SIGINT, signal.SIGTERM):  # another handled signal (hil_node's SIGUSR1) is no stop
                     stop.request(signal.Signals(b).name)
         if parent is None:
             continue
