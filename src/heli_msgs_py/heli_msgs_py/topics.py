@@ -23,6 +23,9 @@ PID_STATE = "pid_state"  # sensor_msgs/JointState per-axis PID state, see channe
 GROUND_TRUTH = "ground_truth"  # geometry_msgs/QuaternionStamped, plant only
 GROUND_TRUTH_RATES = "ground_truth/rates"  # geometry_msgs/Vector3Stamped, body rates rad/s FLU
 ROTOR_STATE = "rotor_state"  # sensor_msgs/JointState, see channels.ROTOR_STATE_NAMES
+# sensor_msgs/JointState, gimbal joint angles (rad) of the joints that have a sensor (heli_msgs_py.joints), stamp of
+# the Imu sample read with them; interface or plant -> estimator, recorder, review; publisher QoS: qos.PUBLISHER_QOS
+JOINT_STATES = "joint_states"
 CLOCK = "/clock"  # rosgraph_msgs/Clock, plant only
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
 
