@@ -137,3 +137,15 @@ def test_faults_cli_calibrate_unusable_input_one_line_nothing_written(tmp_path, 
         r = _run(argv)
         _one_line(r, "calibrate", str(f))
         assert not out.exists()
+
+
+@pytest.mark.parametrize("exe", ["plant_node", "hil_node"])
+@pytest.mark.parametrize("case", ["negative_ixx", "non_pd_inertia", "rotor_speed_1e308", "alias_bomb", "dev_zero"])
+def test_faults_cli_model_node_refuses_hostile_model_file_at_start(tmp_path, exe, case):
+    """plant_node / hil_node given the file directly (not through launch_rig): exit 2, one line, at start."""
+    write, expect = CASES[case]
+    model = write(tmp_path)
+    r = _run([str(executable("heli_model_sim", exe)), "--ros-args", "-p", f"model_file:={model}"])
+    assert r.returncode == 2 and "Traceback" not in r.stderr, (r.returncode, r.stderr[-2000:])
+    lines = (r.stdout + r.stderr).splitlines()
+    assert len(lines) == 1 and expect in lines[0] and str(model) in lines[0], lines
