@@ -437,6 +437,40 @@ def _iter_mcap_stream(path: Path, want: set[str] | None) -> Iterator[tuple[str, 
                     yield topic, msgtype, int(rec.log_time), int(rec.publish_time), bytes(rec.data)
 
 
+def metadata_counts(bag: str | Path) -> dict[str, int] | None:
+    """Messages per topic that the bag's metadata.yaml lists (None without a readable one)."""
+    import yaml
+
+    p = Path(bag)
+    if not has_metadata(p):
+        return None
+    try:
+        info = yaml.safe_load((p / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return {str(t["topic_metadata"]["name"]): int(t["message_count"]) for t in info["topics_with_message_count"]}
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return None
+
+
+def torn(bag: str | Path, read_counts: dict[str, int], topics: Iterable[str]) -> str:
+    """Why the bag is torn ('' if it is whole): an .mcap file that ends without its MCAP
+    footer (cut mid-file: copied or written in part, or a recorder killed and not repaired),
+    or fewer readable messages of ``topics`` (``read_counts``: what :func:`iter_raw` yielded)
+    than metadata.yaml lists. One line."""
+    parts = []
+    for f in mcap_files(bag):
+        with contextlib.suppress(OSError):
+            size = f.stat().st_size
+            if not _has_footer(f, size):
+                parts.append(f"{f.name} ends at byte {size} without its MCAP footer (cut mid-file)")
+    listed = metadata_counts(bag) or {}
+    short = sorted((read_counts.get(t, 0) / listed[t], t) for t in topics if listed.get(t, 0) > read_counts.get(t, 0))
+    if short:
+        t = short[0][1]
+        parts.append(f"{read_counts.get(t, 0)} of the {listed[t]} {t} messages metadata.yaml lists are readable"
+                     + (f" ({len(short) - 1} more topics short)" if len(short) > 1 else ""))
+    return "; ".join(parts)
+
+
 def header_stamp_ns(data: bytes | memoryview) -> int:
     """header.stamp (ns) of a CDR message that starts with a std_msgs/Header (or Clock's
     ``clock``): int32 sec + uint32 nanosec right after the 4-byte encapsulation header.

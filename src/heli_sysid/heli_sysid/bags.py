@@ -26,18 +26,71 @@ REQUIRED = {A(T.ACTUATOR_CMD): "the applied command U", A(T.IMU_RAW): "the gyro 
 OPTIONAL = (A(T.GROUND_TRUTH), A(T.GROUND_TRUTH_RATES))
 
 
+# The least part of the run a bag may hold for sysid to use it: the samples the fit can use
+# (command, gyro and attitude all present) over the samples the bag promises (metadata.yaml's
+# imu/data_raw count; without metadata.yaml the planned duration of the recorder's health
+# record). A run's reference steps and excitation are laid out over its whole length (fig.
+# 4.13's steps from 10 to 54 s, a multisine's 20 s period, a chirp's sweep): from less than half
+# of it the fit and its identifiability verdicts describe another experiment than the one
+# recorded. A judgement, not a measurement (README "Data used").
+MIN_COVERAGE = 0.5
+
+
 class BagInputError(ValueError):
     """A bag sysid cannot use; the message is one line naming the bag and what is wrong."""
 
 
-def load(bag: str | Path, ts: float = 0.02, progress: bool = False) -> Recording:
-    """Read ``bag`` into a Recording on the samples where command, gyro and attitude all exist."""
-    from heli_bringup import review
+def load(bag: str | Path, ts: float = 0.02, progress: bool = False, min_coverage: float = MIN_COVERAGE) -> Recording:
+    """Read ``bag`` into a Recording on the samples where command, gyro and attitude all exist.
+
+    ``rec.meta``: ``samples`` / ``duration_s`` used, ``promised_samples`` / ``promised_by`` (what
+    metadata.yaml or the planned duration promised; None if neither is known), ``coverage``,
+    ``planned_s``, ``torn`` ('' or why) and ``data`` (one line saying all that). Refused
+    (BagInputError) below ``min_coverage`` of the promised samples; a torn bag's other errors
+    say that it is torn."""
+    from heli_bringup import bagio, review
 
     bag = Path(bag)
     if not bag.exists():
         raise BagInputError(f"{bag}: no such bag")
     run = review.load(bag, progress=progress, topics=[*REQUIRED, *OPTIONAL])
+    tear = bagio.torn(bag, dict(run.counts), [*REQUIRED, *OPTIONAL]) if not run.read_error else ""
+    try:
+        rec = _recording(bag, run, ts)
+        _account(bag, run, rec, tear, ts, min_coverage)
+    except BagInputError as e:
+        if tear and "torn" not in str(e):
+            raise BagInputError(f"{e} (the bag is torn: {tear})") from None
+        raise
+    return rec
+
+
+def _account(bag: Path, run, rec: Recording, tear: str, ts: float, min_coverage: float) -> None:
+    """How much of the run ``rec`` holds against what the bag promised (rec.meta); refuse below ``min_coverage``."""
+    from heli_bringup import bagio, review
+
+    listed = (bagio.metadata_counts(bag) or {}).get(A(T.IMU_RAW), 0)
+    planned = review.planned_duration(run)
+    if listed > 0:
+        promised, by = listed, f"the {listed} {A(T.IMU_RAW)} samples ({listed * ts:.1f} s) metadata.yaml lists"
+    elif planned:
+        promised, by = round(planned / ts), f"the {planned:g} s planned (recorder health record)"
+    else:
+        promised, by = None, "nothing: no metadata.yaml and no planned duration, so the run's length is unknown"
+    used = int(rec.meta["samples"])
+    cov = used / promised if promised else None
+    line = f"{used} samples ({used * ts:.1f} s) used of {by}" + (f" ({100 * cov:.0f} %)" if cov is not None else "")
+    if planned and listed > 0:
+        line += f"; run planned for {planned:g} s"
+    rec.meta.update(promised_samples=promised, promised_by=by, coverage=cov, planned_s=planned, torn=tear,
+                    data=line + (f"; TORN: {tear}" if tear else ""))
+    if cov is not None and cov < min_coverage:
+        raise BagInputError(f"{bag}: {f'torn ({tear}): ' if tear else ''}{line}: below sysid's minimum of "
+                            f"{100 * min_coverage:.0f} % of the run (heli_sysid README, 'Data used')")
+
+
+def _recording(bag: Path, run, ts: float) -> Recording:
+    """The fit's samples of a loaded run, with the input checks (module doc)."""
     if run.read_error:
         raise BagInputError(f"{bag}: {run.read_error}")
     for topic, what in REQUIRED.items():

@@ -69,6 +69,10 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
     with cli.inputs():  # BagInputError names the bag
         recs = [load(b) for b in a.bag]
         held_out = [(b, load(b)) for b in a.held_out]
+    for k, (b, r) in enumerate([*zip(a.bag, recs, strict=True), *held_out]):  # how much of each run is used (bags.MIN_COVERAGE)
+        print(f"sysid: {b}: {r.meta['data']}", file=sys.stderr)
+        if r.meta.get("torn"):
+            print(f"sysid: warning: {b} is torn, {'fitted' if k < len(recs) else 'scored'} on its readable part only", file=sys.stderr)
     out = Path(a.out).resolve()
     with cli.inputs("--out"):
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,7 @@ from heli_model_sim.model_params import ModelParams
 from heli_msgs_py.channels import AXES
 from heli_msgs_py.quaternion import to_euler_zyx
 from heli_sysid import parameters as P
+from heli_sysid.bags import MIN_COVERAGE
 from heli_sysid.fit import FitResult
 from heli_sysid.predict import OFFSET_MAX, REINIT_S, corrected_attitude, replay, rms_deg
 from heli_sysid.recording import Recording
@@ -114,6 +115,12 @@ def write_report(out: Path, res: FitResult, base: ModelParams, recs: Sequence[Re
              f"Jacobian (segments' states projected out, columns normalised, all candidates): condition number "
              f"{res.cond:.3g}, numerical rank {res.rank} of {len(res.keys)}. Residual lag-1 autocorrelation {res.rho:.2f}; "
              f"segment-cluster sandwich / white-noise variance {res.inflation:.2f} (median; the larger is used).\n",
+             "## Data\n",
+             *[f"- {'held out ' if k >= len(recs) else ''}{b}: {r.meta.get('data', f'{len(r)} samples')}"
+               for k, (b, r) in enumerate([*zip(bags, recs, strict=True), *held_out])],
+             f"\nA bag is used only if it holds at least {100 * MIN_COVERAGE:.0f} % of the samples its metadata.yaml lists "
+             "(or of its planned duration): heli_sysid README, 'Data used'. TORN: the bag's file is cut (no MCAP footer, or "
+             "fewer messages than metadata.yaml lists); the fit used its readable part.\n",
              "## Parameters\n",
              "| parameter | what | unit | prior | fitted | 95 % interval (data) | 95 % interval (with held priors) | status |",
              "|---|---|---|---|---|---|---|---|"]

@@ -83,3 +83,48 @@ def test_bad_held_out_bag_or_model_file_nothing_written(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert rc == 2 and len(err) == 1 and name in err[0], err
         assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["good", "no_cmd", "other_rig.yaml"]
+
+
+def test_data_used_against_what_the_bag_promises(tmp_path):
+    """A whole bag: every sample used of the count metadata.yaml lists, not torn."""
+    rec = bags.load(bags.write(_rec(), tmp_path / "b"))
+    assert rec.meta["samples"] == 300 and rec.meta["promised_samples"] == 300 and rec.meta["coverage"] == 1.0
+    assert rec.meta["torn"] == "" and rec.meta["data"].startswith("300 samples (6.0 s) used of the 300 /heli/imu/data_raw samples")
+
+
+def test_bag_without_metadata_or_plan_says_its_length_is_unknown(tmp_path):
+    bag = bags.write(_rec(), tmp_path / "b")
+    (bag / "metadata.yaml").unlink()
+    rec = bags.load(bag)
+    assert rec.meta["coverage"] is None and "the run's length is unknown" in rec.meta["data"]
+
+
+def _listing_more(bag, factor: int) -> None:
+    """metadata.yaml listing ``factor`` x the messages the file holds (the file lost its tail)."""
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    for t in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        t["message_count"] *= factor
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+
+
+def test_bag_holding_less_than_its_metadata_lists_is_torn_and_refused_below_the_minimum(tmp_path, capsys):
+    bag = bags.write(_rec(), tmp_path / "b")
+    _listing_more(bag, 3)
+    with pytest.raises(bags.BagInputError, match=r"torn \(300 of the 900 /heli/\S+ messages metadata.yaml lists are readable"):
+        bags.load(bag)
+    out = tmp_path / "out"
+    rc = cli.main(["--bag", str(bag), "--model-file", str(default_model_file()), "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "(33 %)" in err[0] and f"below sysid's minimum of {100 * bags.MIN_COVERAGE:.0f} %" in err[0]
+    assert not out.exists()
+
+
+def test_torn_bag_above_the_minimum_is_used_and_named_torn(tmp_path):
+    bag = bags.write(_rec(), tmp_path / "b")
+    _listing_more(bag, 2)  # half: at the minimum
+    rec = bags.load(bag)
+    assert rec.meta["coverage"] == 0.5 and "TORN: 300 of the 600" in rec.meta["data"]
+    with pytest.raises(bags.BagInputError, match="below sysid's minimum of 60 %"):
+        bags.load(bag, min_coverage=0.6)
