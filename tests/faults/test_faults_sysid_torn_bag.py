@@ -46,9 +46,9 @@ def test_sysid_on_a_torn_bag_of_a_real_run(procs, tmp_path, capsys):
     rc = cli.main(["--bag", str(third), "--model-file", str(default_model_file()), "--out", str(rep), "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1, err
-    assert err[0].startswith(f"sysid: error: {third}: torn (bag.mcap ends at byte ") and "without its MCAP footer" in err[0], err
-    assert "of the 1001 /heli/imu/data_raw samples (20.0 s) metadata.yaml lists" in err[0]
-    assert f"below sysid's minimum of {100 * bags.MIN_COVERAGE:.0f} % of the run" in err[0]
+    assert err[0].startswith(f"sysid: error: {third}: torn, "), err
+    assert "usable of the 1001 (20.0 s) metadata.yaml lists" in err[0], err
+    assert f"below sysid's minimum of {100 * bags.MIN_COVERAGE:.0f} % (README 'Data used'): bag.mcap cut at byte " in err[0], err
     assert not rep.exists()
 
     whole = bags.load(bag)
@@ -63,7 +63,7 @@ def test_sysid_on_a_torn_bag_of_a_real_run(procs, tmp_path, capsys):
                    "--fit", "inertia_cg.2", "--max-nfev", "1"])
     err = capsys.readouterr().err
     assert rc == 0, err
-    assert f"sysid: {most}: {rec.meta['samples']} samples" in err and "; TORN: bag.mcap ends at byte" in err, err
+    assert f"sysid: {most}: {rec.meta['samples']} samples" in err and "; TORN: bag.mcap cut at byte" in err, err
     assert f"sysid: warning: {most} is torn, fitted on its readable part only" in err
     md = (rep / "report.md").read_text()
-    assert f"- {most}: {rec.meta['samples']} samples" in md and "TORN: bag.mcap ends at byte" in md
+    assert f"- {most}: {rec.meta['samples']} samples" in md and "TORN: bag.mcap cut at byte" in md

@@ -461,7 +461,7 @@ def torn(bag: str | Path, read_counts: dict[str, int], topics: Iterable[str]) ->
         with contextlib.suppress(OSError):
             size = f.stat().st_size
             if not _has_footer(f, size):
-                parts.append(f"{f.name} ends at byte {size} without its MCAP footer (cut mid-file)")
+                parts.append(f"{f.name} cut at byte {size} (no MCAP footer)")
     listed = metadata_counts(bag) or {}
     short = sorted((read_counts.get(t, 0) / listed[t], t) for t in topics if listed.get(t, 0) > read_counts.get(t, 0))
     if short:

@@ -72,11 +72,13 @@ def _account(bag: Path, run, rec: Recording, tear: str, ts: float, min_coverage:
     listed = (bagio.metadata_counts(bag) or {}).get(A(T.IMU_RAW), 0)
     planned = review.planned_duration(run)
     if listed > 0:
-        promised, by = listed, f"the {listed} {A(T.IMU_RAW)} samples ({listed * ts:.1f} s) metadata.yaml lists"
+        promised, by, short = listed, f"the {listed} {A(T.IMU_RAW)} samples ({listed * ts:.1f} s) metadata.yaml lists", \
+            f"{listed} ({listed * ts:.1f} s) metadata.yaml lists"
     elif planned:
         promised, by = round(planned / ts), f"the {planned:g} s planned (recorder health record)"
+        short = f"{promised} ({planned:g} s) the planned duration promises"
     else:
-        promised, by = None, "nothing: no metadata.yaml and no planned duration, so the run's length is unknown"
+        promised, by, short = None, "nothing: no metadata.yaml and no planned duration, so the run's length is unknown", ""
     used = int(rec.meta["samples"])
     cov = used / promised if promised else None
     line = f"{used} samples ({used * ts:.1f} s) used of {by}" + (f" ({100 * cov:.0f} %)" if cov is not None else "")
@@ -84,9 +86,10 @@ def _account(bag: Path, run, rec: Recording, tear: str, ts: float, min_coverage:
         line += f"; run planned for {planned:g} s"
     rec.meta.update(promised_samples=promised, promised_by=by, coverage=cov, planned_s=planned, torn=tear,
                     data=line + (f"; TORN: {tear}" if tear else ""))
-    if cov is not None and cov < min_coverage:
-        raise BagInputError(f"{bag}: {f'torn ({tear}): ' if tear else ''}{line}: below sysid's minimum of "
-                            f"{100 * min_coverage:.0f} % of the run (heli_sysid README, 'Data used')")
+    if cov is not None and cov < min_coverage:  # (one line, kept short: the CLI cuts lines at 300 characters)
+        raise BagInputError(f"{bag}: {'torn, ' if tear else ''}{used} samples ({used * ts:.1f} s) usable of the {short} "
+                            f"({100 * cov:.0f} %), below sysid's minimum of {100 * min_coverage:.0f} % (README 'Data used')"
+                            + (f": {tear}" if tear else ""))
 
 
 def _recording(bag: Path, run, ts: float) -> Recording:

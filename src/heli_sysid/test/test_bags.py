@@ -112,7 +112,8 @@ def _listing_more(bag, factor: int) -> None:
 def test_bag_holding_less_than_its_metadata_lists_is_torn_and_refused_below_the_minimum(tmp_path, capsys):
     bag = bags.write(_rec(), tmp_path / "b")
     _listing_more(bag, 3)
-    with pytest.raises(bags.BagInputError, match=r"torn \(300 of the 900 /heli/\S+ messages metadata.yaml lists are readable"):
+    with pytest.raises(bags.BagInputError, match=r"b: torn, 300 samples \(6.0 s\) usable of the 900 \(18.0 s\) metadata.yaml lists "
+                       r"\(33 %\), below sysid's minimum of 50 % \(README 'Data used'\): 300 of the 900 /heli/\S+ messages"):
         bags.load(bag)
     out = tmp_path / "out"
     rc = cli.main(["--bag", str(bag), "--model-file", str(default_model_file()), "--out", str(out), "--no-progress"])
