@@ -3,6 +3,7 @@
 //   node client.mjs main '{"url": "ws://127.0.0.1:8765", ...}'   channels, CDR data, scene, parameters, services
 //   node client.mjs bad  '{"url": ...}'                          bad clients beside a good one
 //   node client.mjs watch '{"url": ..., "topics": [...]}'         subscribe and count (bench/bench_live_view.py)
+//   node client.mjs hostile '{"url": ..., "big": [n, ...]}'       start-up / unknown parameters, n-entry requests (issue 21)
 //
 // Prints one JSON object per line ({"event": ...}); the pytest wrapper
 // (tests/test_heli_bringup_live_view.py) compares them with what rclpy sees. Exit 0 when the
@@ -280,6 +281,56 @@ async function bad() {
   emit("done");
 }
 
+// ------------------------------------------------------------------------------------- hostile parameter requests
+/** Connect, retrying until the server is up (a launch_rig run starts it). */
+async function connectRetry(url) {
+  const t0 = Date.now();
+  for (;;) {
+    try {
+      return await connect(url);
+    } catch (e) {
+      if (Date.now() - t0 > TIMEOUT_MS) throw new Error(`no server at ${url}: ${e}`);
+      await sleep(200);
+    }
+  }
+}
+
+/** setParameters `params` as request `id`; the statuses that came in `wait_ms` after it and the answer. */
+async function setAndWatch(s, params, id, match, waitMs = 20000) {
+  const n0 = s.statuses.length;
+  s.client.setParameters(params, id);
+  const st = await until(() => s.closed || s.statuses.slice(n0).find((m) => m.message.includes(match)), `status "${match}"`, waitMs);
+  return { status: st === true ? null : st.message, closed: s.closed, close: s.closeInfo ?? null };
+}
+
+// issue 21: start-up parameters, unknown names and a 200 000-entry request through the protocol
+async function hostile() {
+  let s = await connectRetry(cfg.url);
+  s.ws.on("close", (code, reason) => (s.closeInfo = { code, reason: String(reason) }));
+  await until(() => s.channels.has("/heli/attitude"), "attitude channel");
+  subscribe(s, "/heli/attitude");
+  await until(() => s.msgs.length >= 50, "50 attitudes: the loop runs"); // the requests come during the run
+  const out = {};
+  for (const node of ["/heli/pid", "/heli/cekf"]) {
+    out[node] = await setAndWatch(s, [{ name: `${node}.use_sim_time`, value: false }], `sim${node}`, `${node}.use_sim_time`);
+  }
+  out.unknown = await setAndWatch(s, [{ name: "/heli/pid.no_such_gain", value: 1.0 }], "unknown", "no_such_gain");
+  const p0 = await getParam(s, "/heli/pid.roll.p", "p0");
+  // one message of n entries, all the harmless roll.p = value (the red team's 200 000: 9 MB)
+  for (const n of cfg.big) {
+    await sleep(1500); // the entry bucket refills between the hostile requests
+    const params = Array.from({ length: n }, () => ({ name: "/heli/pid.roll.p", value: cfg.big_value, type: "float64" }));
+    const bytes = Buffer.byteLength(JSON.stringify({ op: "setParameters", parameters: params, id: `big${n}` }));
+    out[`big${n}`] = { bytes, ...(await setAndWatch(s, params, `big${n}`, `${n} entries`, 60000)) };
+    if (s.closed) s = await connectRetry(cfg.url); // refused by closing the connection: a new one still works
+  }
+  const p1 = await getParam(s, "/heli/pid.roll.p", "p1");
+  out.roll_p = { before: p0?.value ?? null, after: p1?.value ?? null };
+  emit("hostile", out);
+  s.client.close();
+  emit("done");
+}
+
 // ------------------------------------------------------------------------------------- watch (benchmarks)
 /** Connect (retrying until the server is up), subscribe cfg.topics, count messages until SIGINT/SIGTERM. */
 async function watch() {
@@ -313,4 +364,4 @@ async function watch() {
   setInterval(report, 5000);
 }
 
-({ bad, watch }[mode] ?? main)().catch((e) => fail(String(e?.stack ?? e)));
+({ bad, watch, hostile }[mode] ?? main)().catch((e) => fail(String(e?.stack ?? e)));

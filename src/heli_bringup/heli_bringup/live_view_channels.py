@@ -224,8 +224,9 @@ def names_by_node(full_names: Iterable[str]) -> tuple[dict[str, list[str]], list
 
 
 class RateLimit:
-    """Token bucket: at most ``rate`` calls/s on average, bursts of ``burst`` (wall s from the
-    caller's clock). A flooding client gets refusals, not the nodes' parameter services."""
+    """Token bucket: at most ``rate`` tokens/s on average, bursts of ``burst`` (wall s from the
+    caller's clock); a call takes ``n`` tokens (a request: 1; its entries: one each). A flooding
+    client gets refusals, not the nodes' parameter services."""
 
     def __init__(self, rate: float, burst: int) -> None:
         self.rate = float(rate)
@@ -233,15 +234,31 @@ class RateLimit:
         self._tokens = float(burst)
         self._t: float | None = None
 
-    def allow(self, now_s: float) -> bool:
-        """Take a token at ``now_s`` if there is one."""
+    def allow(self, now_s: float, n: int = 1) -> bool:
+        """Take ``n`` tokens at ``now_s`` if there are that many (none are taken otherwise)."""
+        self._refill(now_s)
+        if self._tokens >= n:
+            self._tokens -= n
+            return True
+        return False
+
+    def has(self, now_s: float, n: int = 1) -> bool:
+        """Whether ``n`` tokens are there at ``now_s`` (nothing taken)."""
+        self._refill(now_s)
+        return self._tokens >= n
+
+    def _refill(self, now_s: float) -> None:
         if self._t is not None:
             self._tokens = min(self.burst, self._tokens + (now_s - self._t) * self.rate)
         self._t = now_s
-        if self._tokens >= 1.0:
-            self._tokens -= 1.0
-            return True
-        return False
+
+
+def too_many_entries(op: str, n: int, most: int) -> str | None:
+    """Why a client request of ``n`` entries (parameters or names) is refused whole, or None:
+    more than ``most`` in one request (live_view's ``max_request_entries``)."""
+    if n <= most:
+        return None
+    return f"{op} with {n} entries: more than max_request_entries ({most}) in one request: refused, nothing done"
 
 
 # rosidl field types -> ros2msg (flat service messages: std_srvs/Trigger and the like)

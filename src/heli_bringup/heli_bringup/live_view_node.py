@@ -13,15 +13,16 @@ Serves ws://127.0.0.1:8765 (parameters ``host``/``port``; loopback unless told o
   attitude sample (plots of all three without quaternion maths in the panel);
 - the parameters capability on the nodes' own parameter services (names ``/heli/pid.roll.p``;
   a rejected value comes back unchanged with the node's reason as a status message), updates
-  from /parameter_events; the services capability for the nodes' std_srvs/Trigger services
-  (``~/reset``, ``~/clear_failsafe``).
+  from /parameter_events; only names a node declares are forwarded, at most
+  ``max_request_entries`` per request; the services capability for the nodes' std_srvs/Trigger
+  services (``~/reset``, ``~/clear_failsafe``).
 
 Cost to the loop: a ROS topic is subscribed only while a client watches its channel (or the
 scene), best effort with a short history, and taken in batches (one wake per
 ``batch_period``), so with no client the bridge adds no reader to the loop's writers. The
 parameter/service side is a second rclpy node in its own context on a thread (rclpy's
-executor: the lean loop has no service clients); client requests are rate limited so a
-flooding client cannot load the nodes' parameter services. Bad clients (malformed JSON,
+executor: the lean loop has no service clients); client requests are rate limited (requests
+and entries per s) so a flooding client cannot load the nodes' parameter services. Bad clients (malformed JSON,
 unknown channels, floods, dropped connections) are handled by the SDK's server and counted
 here from its log lines, in /diagnostics.
 """
@@ -80,6 +81,10 @@ SPECS = [
     P.Param("rpc_timeout", 2.0, "wall s to wait for a node's parameter or Trigger service", P.in_range(0.1, 30.0)),
     P.Param("rpc_rate", 20.0, "parameter/service requests per wall s from clients, on average (more are refused)",
             P.in_range(1.0, 1000.0), read_only=True),
+    P.Param("rpc_entry_rate", 1000.0, "parameter entries (names or values) per wall s from clients, on average, in bursts of "
+            "up to max_request_entries (more are refused)", P.in_range(1.0, 100000.0), read_only=True),
+    P.Param("max_request_entries", 1000, "most parameter names or values in one client request (a larger one is refused whole, "
+            "before any node is asked)", P.in_range(1, 100000), read_only=True),
     P.Param("nice", 10, "scheduling niceness of every thread of the bridge (0 = the loop's own; higher = the loop's "
             "processes get the CPU first)", P.in_range(0, 19), read_only=True),
     P.Param("message_backlog", 1024, "messages buffered per client (oldest dropped when full)", P.in_range(16, 100000),
@@ -174,9 +179,11 @@ class RpcBridge(BackgroundNode):
         self.lock = lock
         self.server: Any = None
         self.types: dict[str, int] = {}  # Foxglove parameter name -> ROS type code (last seen)
+        self.declared: dict[str, set[str]] = {}  # node -> the parameter names it declares (list_parameters)
         self.param_clients: dict[str, tuple[Any, Any, Any]] = {}  # node -> (list, get, set) clients
         self.trigger_clients: dict[str, Any] = {}  # service name -> client
         self.limit = C.RateLimit(values["rpc_rate"], int(max(values["rpc_rate"], 5)))
+        self.entry_limit = C.RateLimit(values["rpc_entry_rate"], int(values["max_request_entries"]))
         self.limit_lock = threading.Lock()
         self.calls = 0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -220,6 +227,7 @@ class RpcBridge(BackgroundNode):
                                         self.node.create_client(GetParameters, f"{node}/get_parameters"),
                                         self.node.create_client(SetParameters, f"{node}/set_parameters"))
         for node in set(self.param_clients) - found_nodes:
+            self.declared.pop(node, None)
             for c in self.param_clients.pop(node):
                 self.node.destroy_client(c)
         new = sorted(triggers - set(self.trigger_clients))
@@ -239,16 +247,23 @@ class RpcBridge(BackgroundNode):
         return sorted(self.param_clients)
 
     # ---------------------------------------------------------- calls (server threads)
-    def _run(self, coro: Coroutine[Any, Any, Any], what: str) -> Any:
-        """Run ``coro`` as a task of the rpc thread's executor; its result, or RpcError."""
+    def _run(self, coro: Coroutine[Any, Any, Any], what: str, entries: int = 1) -> Any:
+        """Run ``coro`` as a task of the rpc thread's executor; its result, or RpcError. Taken
+        only if both buckets allow it: ``rpc_rate`` requests and ``rpc_entry_rate`` entries per s
+        (a request of n names or values counts n entries: one 200 000-entry message is not 1)."""
         with self.limit_lock:  # server threads call concurrently
-            allowed = self.limit.allow(time.monotonic())
+            now = time.monotonic()
+            allowed = self.limit.has(now) and self.entry_limit.has(now, entries)
+            if allowed:
+                self.limit.allow(now)
+                self.entry_limit.allow(now, entries)
             self.calls += allowed
         if not allowed:
             coro.close()
             with self.lock:
-                self.events.count("rpc_rate_limited", what)
-            raise RpcError(f"{what}: too many requests (more than {self.values['rpc_rate']:g}/s): refused")
+                self.events.count("rpc_rate_limited", f"{what} ({entries} entries)")
+            raise RpcError(f"{what} ({entries} entries): too many requests (more than {self.values['rpc_rate']:g} requests or "
+                           f"{self.values['rpc_entry_rate']:g} entries per s): refused")
         done = threading.Event()
         task = self.executor.create_task(coro)
         task.add_done_callback(lambda _t: done.set())
@@ -267,13 +282,22 @@ class RpcBridge(BackgroundNode):
             raise RpcError(f"{what}: service not available")
         return await client.call_async(request)
 
+    async def _declared(self, node: str, lst: Any, names: set[str]) -> set[str]:
+        """The parameter names ``node`` declares (its list_parameters, kept; asked again when
+        one of ``names`` is not among them: a node restarted with other parameters)."""
+        known = self.declared.get(node)
+        if known is None or not names <= known:
+            res = await self._await(lst, ListParameters.Request(depth=0), f"{node} list_parameters")
+            known = self.declared[node] = set(res.result.names)
+        return known
+
     def get(self, full_names: list[str]) -> list[Parameter]:
         """Current values of ``full_names`` ([] = every parameter of every bridged node)."""
         if full_names:
             by_node, _bad = C.names_by_node(full_names)
         else:
             by_node = {n: [] for n in self.nodes()}
-        got = self._run(self._get_task(by_node), "get parameters")
+        got = self._run(self._get_task(by_node), "get parameters", len(full_names) or len(by_node))
         return [fox_parameter(full, t, v) for full, (t, v) in got.items()]
 
     async def _get_task(self, by_node: dict[str, list[str]]) -> dict[str, tuple[int, Any]]:
@@ -287,6 +311,12 @@ class RpcBridge(BackgroundNode):
                 if not names:
                     res = await self._await(lst, ListParameters.Request(depth=0), f"{node} list_parameters")
                     names = list(res.result.names)
+                    self.declared[node] = set(names)
+                else:  # names it does not declare are left out (one would empty rclpy's whole answer)
+                    declared = await self._declared(node, lst, set(names))
+                    names = [n for n in dict.fromkeys(names) if n in declared]
+                    if not names:
+                        continue
                 res = await self._await(get, GetParameters.Request(names=names), f"{node} get_parameters")
             except RpcError as e:
                 self._status(f"{node}: {e}", StatusLevel.Warning)
@@ -301,55 +331,77 @@ class RpcBridge(BackgroundNode):
 
     def set(self, params: list[Parameter]) -> list[Parameter]:
         """Set through the nodes' set_parameters; returns the values the nodes then hold."""
-        return self._run(self._set_task(params), "set parameters")
+        return self._run(self._set_task(params), "set parameters", len(params))
 
     async def _set_task(self, params: list[Parameter]) -> list[Parameter]:
+        """Forward only what a node declares (its own start-up set is refused by the node with
+        the run-time policy's reason, heli_msgs_py.params); every refusal goes to the clients."""
+        refused: list[tuple[str, str]] = []
         by_node: dict[str, list[tuple[str, str, Any]]] = {}
         names = []
         for p in params:
             try:
                 node, name = C.split_param_name(p.name)
             except ValueError as e:
-                self._reject(p.name, str(e))
+                refused.append((p.name, str(e)))
                 continue
             names.append(p.name)
             by_node.setdefault(node, []).append((p.name, name, p.get_value()))
         for node, items in by_node.items():
             clients = self.param_clients.get(node)
             if clients is None:
-                for full, _, _ in items:
-                    self._reject(full, f"no node {node} with parameter services")
+                refused += [(full, f"no node {node} with parameter services") for full, _, _ in items]
                 continue
-            _, get, setc = clients
-            unknown = [n for full, n, _ in items if full not in self.types]
+            lst, get, setc = clients
             try:
+                declared = await self._declared(node, lst, {n for _, n, _ in items})
+                unknown = sorted({n for full, n, _ in items if n in declared and full not in self.types})
                 if unknown:
                     res = await self._await(get, GetParameters.Request(names=unknown), f"{node} get_parameters")
                     for n, pv in zip(unknown, res.values, strict=False):
                         self.types[C.param_name(node, n)] = int(pv.type)
                 msgs, sent = [], []
                 for full, n, v in items:
+                    if n not in declared:
+                        refused.append((full, f"{node} declares no parameter {n!r} (live_view forwards only declared ones)"))
+                        continue
                     t = self.types.get(full, C.NOT_SET)
                     if t == C.NOT_SET:
-                        self._reject(full, "no such parameter")
+                        refused.append((full, "has no value"))
                         continue
                     try:
                         rt, rv = C.to_ros(t, v)
                     except ValueError as e:
-                        self._reject(full, str(e))
+                        refused.append((full, str(e)))
                         continue
                     msgs.append(ParameterMsg(name=n, value=ros_value_msg(rt, rv)))
                     sent.append(full)
                 if msgs:
                     res = await self._await(setc, SetParameters.Request(parameters=msgs), f"{node} set_parameters")
-                    for full, r in zip(sent, res.results, strict=False):
-                        if not r.successful:
-                            self._reject(full, r.reason or "rejected by the node")
+                    refused += [(full, r.reason or "rejected by the node") for full, r in zip(sent, res.results, strict=False)
+                                if not r.successful]
             except RpcError as e:
-                for full, _, _ in items:
-                    self._reject(full, str(e))
+                refused += [(full, str(e)) for full, _, _ in items]
+        self.reject_all(refused)
         current = await self._get_task(C.names_by_node(names)[0])
         return [fox_parameter(full, t, v) for full, (t, v) in current.items()]
+
+    def reject_all(self, refused: list[tuple[str, str]], shown: int = 5) -> None:
+        """Tell the clients what was refused (full name, reason): a status each for the first
+        ``shown``, one more for the rest (a 1000-entry request is not 1000 broadcasts)."""
+        for full, reason in refused[:shown]:
+            self._reject(full, reason)
+        if len(refused) > shown:
+            with self.lock:
+                self.events.count("parameter_rejected", f"{len(refused) - shown} more", len(refused) - shown)
+            self._status(f"{len(refused) - shown} more parameter entries rejected (first: {refused[shown][0]}: {refused[shown][1]})",
+                         StatusLevel.Warning)
+
+    def refuse(self, reason: str, event: str) -> None:
+        """A client request refused whole (before any node is asked): counted, told to the clients."""
+        with self.lock:
+            self.events.count(event, reason)
+        self._status(reason, StatusLevel.Warning)
 
     def _reject(self, full: str, reason: str) -> None:
         with self.lock:
@@ -440,17 +492,26 @@ class Listener(foxglove.websocket.ServerListener):
         self.owner.client_interest(channel.topic, -1)
 
     def on_get_parameters(self, client, param_names, request_id=None):
+        names = list(param_names)
+        why = C.too_many_entries("getParameters", len(names), self.owner.values["max_request_entries"])
+        if why:
+            self.owner.rpc.refuse(why, "rpc_too_many_entries")
+            return []
         try:
-            return self.owner.rpc.get(list(param_names))
+            return self.owner.rpc.get(names)
         except RpcError:
             return []  # counted in /diagnostics (a status would go to every client, not only this one)
 
     def on_set_parameters(self, client, parameters, request_id=None):
+        params = list(parameters)
+        why = C.too_many_entries("setParameters", len(params), self.owner.values["max_request_entries"])
+        if why:  # before any node is asked (a205a20 forwarded 200 000 entries as one call: the loop stalled)
+            self.owner.rpc.refuse(why, "rpc_too_many_entries")
+            return []
         try:
-            return self.owner.rpc.set(list(parameters))
+            return self.owner.rpc.set(params)
         except RpcError as e:
-            for p in parameters:
-                self.owner.rpc._reject(p.name, str(e))
+            self.owner.rpc.reject_all([(p.name, str(e)) for p in params])
             return []
 
     def on_parameters_subscribe(self, param_names) -> None:

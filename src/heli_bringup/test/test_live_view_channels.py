@@ -87,6 +87,20 @@ def test_rate_limit():
     assert sum(r.allow(1.0 + k * 0.01) for k in range(100)) <= 3 + 10  # 1 s of flood: burst + rate
 
 
+def test_rate_limit_counts_entries():
+    """Issue 21 finding 2: one request of many entries takes as many tokens (a205a20 took one)."""
+    r = C.RateLimit(rate=1000.0, burst=1000)
+    assert not r.allow(0.0, 200_000)  # the red team's one message: never (more than a burst)
+    assert r.has(0.0, 1000) and r.allow(0.0, 1000) and not r.allow(0.0, 1)  # refused calls took nothing
+    assert not r.allow(0.5, 501) and r.allow(0.5, 500)  # half a second refills half the burst
+
+
+def test_too_many_entries():
+    assert C.too_many_entries("setParameters", 1000, 1000) is None
+    why = C.too_many_entries("setParameters", 200_000, 1000)
+    assert why and "200000 entries" in why and "max_request_entries (1000)" in why and "\n" not in why
+
+
 def test_flat_msgdef_of_trigger_fields():
     assert C.flat_msgdef({"success": "boolean", "message": "string"}) == "bool success\nstring message\n"
     assert C.flat_msgdef({}) == ""
