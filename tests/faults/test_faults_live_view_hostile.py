@@ -49,10 +49,12 @@ def test_hostile_parameter_requests_through_live_view_during_a_real_time_run(pro
     port = _free_port()
     out = tmp_path / "run"
     rig = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--realtime", "--live", "--duration", str(DURATION),
-                                     "--out", out, "--on-error", "report", "--cpu-latency-us", "-1",
+                                     "--out", out, "--on-error", "report",
                                      "--set", f"live_view:port:={port}"])
     cfg = {"url": f"ws://127.0.0.1:{port}", "big": [5000, 200_000], "big_value": 51.0, "timeout_s": 240}
-    cl = procs.start("client_hostile", [node, CLIENT, "hostile", json.dumps(cfg)])
+    # the client at the lowest priority: a Foxglove client on its own computer, not a process that
+    # takes the loop's cores on this 2-core machine (its CPU is not what this test is about)
+    cl = procs.start("client_hostile", ["nice", "-n", "19", node, CLIENT, "hostile", json.dumps(cfg)])
     wait_for(lambda: not cl.alive(), 240.0, "the hostile client to finish", poll=0.2)
     ev = _events(cl.log())
     assert cl.popen.returncode == 0 and "hostile" in ev, cl.log()[-3000:]

@@ -295,16 +295,23 @@ async function connectRetry(url) {
   }
 }
 
-/** setParameters `params` as request `id`; the statuses that came in `wait_ms` after it and the answer. */
+/** setParameters `params` (or the ready JSON text of one) as request `id`; the status that matches. */
 async function setAndWatch(s, params, id, match, waitMs = 20000) {
   const n0 = s.statuses.length;
-  s.client.setParameters(params, id);
+  const simNow = () => (s.msgs.length ? Number(stampNs(decode(s, s.msgs[s.msgs.length - 1]).msg.header.stamp)) / 1e9 : null);
+  const sentAt = simNow(); // sim s of the latest attitude: when in the run the request went
+  if (typeof params === "string") s.ws.send(params);
+  else s.client.setParameters(params, id);
   const st = await until(() => s.closed || s.statuses.slice(n0).find((m) => m.message.includes(match)), `status "${match}"`, waitMs);
-  return { status: st === true ? null : st.message, closed: s.closed, close: s.closeInfo ?? null };
+  return { status: st === true ? null : st.message, closed: s.closed, close: s.closeInfo ?? null, sent_sim_s: sentAt, answered_sim_s: simNow() };
 }
 
 // issue 21: start-up parameters, unknown names and a 200 000-entry request through the protocol
 async function hostile() {
+  // one message of n entries, all the harmless roll.p = value (the red team's 200 000: 9 MB),
+  // built before the run (the JSON of 200 000 entries costs this process a second of CPU)
+  const big = cfg.big.map((n) => [n, JSON.stringify({ op: "setParameters", id: `big${n}`,
+    parameters: Array.from({ length: n }, () => ({ name: "/heli/pid.roll.p", value: cfg.big_value, type: "float64" })) })]);
   let s = await connectRetry(cfg.url);
   s.ws.on("close", (code, reason) => (s.closeInfo = { code, reason: String(reason) }));
   await until(() => s.channels.has("/heli/attitude"), "attitude channel");
@@ -316,12 +323,9 @@ async function hostile() {
   }
   out.unknown = await setAndWatch(s, [{ name: "/heli/pid.no_such_gain", value: 1.0 }], "unknown", "no_such_gain");
   const p0 = await getParam(s, "/heli/pid.roll.p", "p0");
-  // one message of n entries, all the harmless roll.p = value (the red team's 200 000: 9 MB)
-  for (const n of cfg.big) {
+  for (const [n, text] of big) {
     await sleep(1500); // the entry bucket refills between the hostile requests
-    const params = Array.from({ length: n }, () => ({ name: "/heli/pid.roll.p", value: cfg.big_value, type: "float64" }));
-    const bytes = Buffer.byteLength(JSON.stringify({ op: "setParameters", parameters: params, id: `big${n}` }));
-    out[`big${n}`] = { bytes, ...(await setAndWatch(s, params, `big${n}`, `${n} entries`, 60000)) };
+    out[`big${n}`] = { bytes: Buffer.byteLength(text), ...(await setAndWatch(s, text, `big${n}`, `${n} entries`, 60000)) };
     if (s.closed) s = await connectRetry(cfg.url); // refused by closing the connection: a new one still works
   }
   const p1 = await getParam(s, "/heli/pid.roll.p", "p1");
