@@ -2,7 +2,8 @@
 # Idempotent set-up used by both README commands:
 #   1. create .venv (Python 3.11+) if missing
 #   2. install requirements.txt when it changed since the last install (else no network)
-#   3. colcon build --symlink-install when the package layout changed: the packages under src/
+#   3. the example plug-ins of tests/plugins (setup.py develop into .venv) when they changed
+#   4. colcon build --symlink-install when the package layout changed: the packages under src/
 #      and tests/ (heli_system_tests: the node and graph tests), per-package arguments from
 #      colcon.meta
 # Then `source scripts/env.sh` gives the workspace environment.
@@ -24,6 +25,22 @@ if [ "$(cat .venv/.requirements.sha256 2>/dev/null || true)" != "$req_hash" ]; t
 else
   echo "[setup] requirements up to date"
 fi
+
+# Example plug-ins (tests/plugins/*: distributions outside the workspace that add role
+# implementations by entry points only, docs/ARCHITECTURE.md): editable installs into .venv (setup.py develop), as a
+# user installs a third-party plug-in; redone when a file or the setup.py of one changed
+for plug in tests/plugins/*/setup.py; do
+  [ -f "$plug" ] || continue
+  d="$(dirname "$plug")"
+  plug_hash="$( (find "$d" -type f ! -path '*/__pycache__/*' ! -name '*.pyc' ! -path '*.egg-info/*' | LC_ALL=C sort; cat "$plug") \
+    | sha256sum | cut -d' ' -f1)"
+  stamp=".venv/.plugin.$(basename "$d").sha256"
+  if [ "$(cat "$stamp" 2>/dev/null || true)" != "$plug_hash" ]; then
+    echo "[setup] setup.py develop $d (entry points into .venv)"
+    (cd "$d" && "$ROOT/.venv/bin/python" -W ignore setup.py -q develop --no-deps >/dev/null)  # (no wheel package: pip -e cannot)
+    echo "$plug_hash" > "$stamp"
+  fi
+done
 
 # Node.js test client of the live view (tests/live, pinned by its package-lock.json):
 # `npm ci` when the lockfile changed since the last install (like the requirements hash)
