@@ -507,6 +507,7 @@ def write_output(path: Path, write: Callable[[Path], object], unwritten: dict[st
 def plots(run: Run, out_dir: Path, unwritten: dict[str, str] | None = None) -> list[str]:
     """Write the PNG figures whose data are in the bag; return the names of those written
     (a figure that cannot be written is noted in ``unwritten``: name -> why, and skipped)."""
+    est_label = f"estimator ({estimator_type(run) or '?'})"
     import matplotlib
 
     matplotlib.use("Agg")
@@ -560,7 +561,7 @@ def plots(run: Run, out_dir: Path, unwritten: dict[str, str] | None = None) -> l
                 axs[k].plot(_t(tr[0]), tr[1][:, k] * DEG_PER_RAD, "b", label="ground truth")
             if att and len(att):
                 s, _, v = att.arrays()
-                axs[k].plot(_t(s), v[:, k] * DEG_PER_RAD, "r", lw=0.8, label="CEKF")
+                axs[k].plot(_t(s), v[:, k] * DEG_PER_RAD, "r", lw=0.8, label=est_label)
             axs[k].set_ylabel(f"{a} (deg)")
         axs[0].legend(loc="best", fontsize=8)
         save_stacked(fig, axs, "Closed-loop response (cf. fig. 4.14)", "fig_4_14_response.png")
@@ -584,7 +585,7 @@ def plots(run: Run, out_dir: Path, unwritten: dict[str, str] | None = None) -> l
             axs[k].set_ylabel(labels.get(name, name))
         save_stacked(fig, axs, "Controller commands (cf. fig. 4.16)", "fig_4_16_commands.png")
     sources = [(T.GYRO_RPY, "gyro only (cf. fig. 4.3)", "g"), (T.TRIAD_RPY, "TRIAD (cf. fig. 4.4)", "m"),
-               (T.ATTITUDE_RPY, "CEKF (cf. fig. 4.5)", "r")]
+               (T.ATTITUDE_RPY, f"{est_label} (cf. fig. 4.5)", "r")]
     present = [(A(tp), lab, c) for tp, lab, c in sources if run.series.get(A(tp)) and len(run.series[A(tp)])]
     if present:  # figs. 4.3-4.5
         fig, axs = stacked(3)
@@ -762,15 +763,16 @@ def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool], reason
           "RMS over the segment and total variation sum |u[k] - u[k-1]| (servo travel)."]
     L += ["", "## Estimators vs ground truth (deg)", ""]
     et = res.get("estimator_type")
-    L += [f"cekf: the estimator node's attitude ({A(T.ATTITUDE)}; estimator.type {et or 'not in /diagnostics'}), "
-          f"cekf_rpy: its roll/pitch/yaw ({A(T.ATTITUDE_RPY)}), triad: accelerometer + magnetometer only "
+    label = {"cekf": f"estimator ({et or 'type not in /diagnostics'})", "cekf_rpy": f"estimator rpy ({et or '?'})"}
+    L += [f"{label['cekf']}: the estimator node's attitude ({A(T.ATTITUDE)}; metrics.json key 'cekf'), "
+          f"{label['cekf_rpy']}: its roll/pitch/yaw ({A(T.ATTITUDE_RPY)}; key 'cekf_rpy'), triad: accelerometer + magnetometer only "
           f"({A(T.TRIAD_RPY)}), gyro_only: integrated rates ({A(T.GYRO_RPY)}, or computed here from "
           f"{A(T.IMU_RAW)} when not recorded). angle: the rotation between estimate and truth; n: samples compared.", ""]
     L += ["| estimator | quantity | RMS (deg) | max (deg) | n |", "|---|---|---|---|---|"]
     for name, d in res["estimator"].items():
         for q, st in d.items():
             if isinstance(st, dict):
-                L.append(f"| {name} | {q} | {_f(st['rms'])} | {_f(st['max'])} | {st['n']} |")
+                L.append(f"| {label.get(name, name)} | {q} | {_f(st['rms'])} | {_f(st['max'])} | {st['n']} |")
     lp = res["loop"]
     L += ["", "## Loop", ""]
     if "latency_ms" in lp:

@@ -185,7 +185,7 @@ def test_summary_gives_units_the_estimator_type_and_readable_misses(report):
     d, res, _n = report
     text = (d / "report" / "summary.md").read_text()
     assert res["estimator_type"] == ESTIMATOR_TYPE
-    assert f"estimator.type {ESTIMATOR_TYPE}" in text
+    assert f"| estimator ({ESTIMATOR_TYPE}) | angle |" in text and f"estimator ({ESTIMATOR_TYPE}): the estimator node's attitude" in text
     assert "| effort RMS (U) | effort TV (U) |" in text and "| RMS (deg) | max (deg) |" in text
     assert f"missed samples {MISSED_DIAG} (plant: loop)" in text
     assert "{'" not in text  # no Python dict repr
