@@ -12,8 +12,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "heli_rig.estimators": [
+            "madgwick = heli_rig_example_plugins.madgwick:MadgwickEstimator",
         ],
         "heli_rig.controllers": [
+            "pd = heli_rig_example_plugins.pd_controller:PdController",
         ],
     },
 )
