@@ -25,9 +25,13 @@ PACKAGES = sorted(p.parent.name for p in (ROOT / "src").glob("*/package.xml"))
 
 
 def console_scripts(pkg: str) -> list[str]:
-    """Executable names declared in a package's setup.py entry points."""
-    text = (ROOT / "src" / pkg / "setup.py").read_text()
-    return re.findall(r'"([A-Za-z0-9_]+)\s*=\s*[A-Za-z0-9_.]+:[A-Za-z0-9_]+"', text)
+    """Executable names declared in a package's setup.py ``console_scripts`` (not the role groups heli_rig.*)."""
+    import ast
+
+    call = next(n for n in ast.walk(ast.parse((ROOT / "src" / pkg / "setup.py").read_text()))
+                if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "setup")
+    eps = next((ast.literal_eval(k.value) for k in call.keywords if k.arg == "entry_points"), {})
+    return [re.match(r"\s*([A-Za-z0-9_]+)\s*=", line).group(1) for line in eps.get("console_scripts", [])]
 
 
 def test_all_seven_packages_present():
