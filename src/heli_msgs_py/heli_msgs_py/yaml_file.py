@@ -97,11 +97,11 @@ def parse(text: str, where: str, max_nodes: int = MAX_NODES, max_depth: int = MA
     try:
         _scan(text, where, max_nodes, max_depth)
         return yaml.load(text, Loader=_LOADER)  # noqa: S506 - the safe loader (C or Python)
+    except YamlFileError:
+        raise
     except yaml.YAMLError as e:
         raise YamlFileError(f"{where}: not valid YAML: {_yaml_problem(e)}") from None
     except (ValueError, OverflowError, RecursionError) as e:  # e.g. an int of 10^5 digits
-        if isinstance(e, YamlFileError):
-            raise
         raise YamlFileError(f"{where}: YAML not readable: {type(e).__name__}: {one_line(e, 120)}") from None
 
 
