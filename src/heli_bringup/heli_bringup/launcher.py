@@ -228,6 +228,7 @@ class Watcher(BackgroundNode):
         self.clock_wall = self.last_clock_wall = time.monotonic()  # last sim time progress (any source; /clock)
         self.diag_sim_ns: int | None = None  # the plant's sim_time in its /diagnostics
         self.loop_wall: float | None = None  # wall time sim time was first seen (either way)
+        self.cpu_at_loop: dict[str, float | None] | None = None  # CPU s per node when the loop started (launcher's poll)
         # /clock comes at 50 Hz x the loop's speed; the watcher only needs the latest one,
         # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
         self.errors = ErrorEpisodes()  # ERROR episodes per status name (heli_bringup.error_watch)
@@ -612,6 +613,7 @@ def _main(a: argparse.Namespace) -> int:
         wall_s = time.monotonic() - t_wall0
         loop_speed = watcher.loop_speed()
         cpu = {r.spec.name: cpu_seconds(r.popen.pid) for r in running}
+        loop_cpu = loop_cpu_per_sample(cpu, watcher.cpu_at_loop, sim_s, LOOP_SAMPLE_PERIOD_S)
         if interrupted:
             print(f"[launch_rig] {interrupted}: stopping the graph", flush=True)
         order = ([T.PLANT_NODE, T.CONTROLLER_NODE, T.ESTIMATOR_NODE] if not a.hardware
@@ -640,6 +642,9 @@ def _main(a: argparse.Namespace) -> int:
             print(f"[launch_rig] loop speed (sim s per wall s while samples flow, start-up excluded): {loop_speed:.2f}x real time",
                   flush=True)
     print("[launch_rig] CPU s per node: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items() if v is not None), flush=True)
+    if loop_cpu:
+        print("[launch_rig] loop CPU per node (start-up excluded): "
+              + ", ".join(f"{k} {us:.0f} us/sample" for k, us in loop_cpu.items()), flush=True)
     if failure:
         print(f"[launch_rig] FAILED: {failure}", file=sys.stderr, flush=True)
     rc = 1 if failure else 0
@@ -694,6 +699,21 @@ def cpu_seconds(pid: int) -> float | None:
         return None
 
 
+LOOP_SAMPLE_PERIOD_S = 0.02  # s, the plant's default sample_period (heli_model_sim config/plant.yaml): per-sample CPU figures
+
+
+def loop_cpu_per_sample(end: dict[str, float | None], start: dict[str, float | None] | None, sim_s: float | None,
+                        period_s: float) -> dict[str, float]:
+    """CPU us per sample of each node between the loop's start (first sim time seen) and the
+    scenario's end: ``end``/``start`` CPU s per node, ``sim_s`` sim s run at ``period_s`` s per
+    sample. A node started after the loop (the plant: its first sample starts the loop) counts
+    from the launcher's first look after that. {} when not measurable."""
+    if not start or not sim_s or sim_s <= 0:
+        return {}
+    n = sim_s / period_s
+    return {k: (v - start[k]) / n * 1e6 for k, v in end.items() if v is not None and start.get(k) is not None}
+
+
 def _dead(running: list[Running]) -> str:
     """Description of the first node that exited on its own, with its log tail; '' if none."""
     for r in running:
@@ -739,6 +759,8 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
             return dead
         now = time.monotonic()
         loop_t0 = t_hw if a.hardware else w.loop_wall
+        if loop_t0 is not None and w.cpu_at_loop is None:
+            w.cpu_at_loop = {r.spec.name: cpu_seconds(r.popen.pid) for r in running}
         for err in w.errors.due(loop_t0, now) if loop_t0 is not None else ():
             if err in reported:
                 continue
