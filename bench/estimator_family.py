@@ -209,7 +209,8 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     ``force`` overrides drawn conditions (diagnostics, :func:`make_issue`): ``gyro_avg_s``,
     ``adxl_filter``, ``lever_m`` (3-vector), ``calibration_exact`` (bool), ``calibration_scale``
     (x the calibration errors), ``motion`` (tf -> (euler (Nf, 3), rest s)), ``rpy0_deg``,
-    ``field`` ((T, dip rad)), ``vibration`` (dict of _vibration's draws), ``mag_events``
+    ``field`` ((T, dip rad)), ``vibration`` (dict of _vibration's draws), ``vibration_on`` (vibration in
+    any class, drawn as the vibration class draws it), ``mag_events``
     (list of (t0, dur, ramp, world vector T)).
     """
     force = force or {}
@@ -249,7 +250,7 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
     mw = np.tile(m_enu, (tf.size, 1))
     mb_extra = np.zeros_like(mw)
     w_gyro = w
-    if cls == "vibration":
+    if cls == "vibration" or force.get("vibration_on"):
         vib, vib_rate, vib_acc = _vibration(tf, rng, rest, cond, force.get("vibration"))  # type: ignore[arg-type]
         filt = bool(rng.uniform() < 0.5)
         filt = bool(force.get("adxl_filter", filt))

@@ -39,6 +39,11 @@ corrected: ``H = [up_b^T, 0...]``; the tilt coupling of ``dpsi/dtheta`` (``-z h/
 the reference frame) enters the noise instead, so the magnetometer never tilts the
 estimate. The ``vector`` variant (ablation) uses ``nu = m_b - R^T m_ref``, ``[m_pred]x``.
 
+Dip (optional, the field's inclination known, e.g. from a field model): ``dip = asin(-up_b . m_hat)``
+against the known one, ``H = -(m_hat x up_b)^T / cos(dip)``: a second vertical reference, independent
+of the accelerometer's calibration (which alone sets the tilt at rest: an offset of ``da`` perpendicular
+to g moves it by ``da / g`` whatever the gains).
+
 Accel and heading rows are one update: one Cholesky solve (LAPACK ``dposv``) of
 ``S = H P H^T + R``; the chi-square values come from the same factor (its leading 3x3 block
 is the Cholesky factor of the accel block). ``P <- P - K H P``, symmetrised.
@@ -56,6 +61,7 @@ Vec = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 SMALL_ANGLE = 1e-3  # rad: series below this in Exp / J_r coefficients
 SYMMETRISE_EVERY = 8  # corrections between symmetrisations of P
+DIP_CHI2_EXTRA = 3.0  # the heading gate + this with the dip row: 2 dof (99.9 %: 13.8 against 10.8)
 REGRESSOR_DEADZONE = 3.0  # x rms of the high-frequency w': below it the lever-arm / delay states see no motion
 
 
@@ -314,6 +320,7 @@ class ESKF:
         self.chi2_mag = 0.0
         self.m_norm = 1.0  # T, |m| of the reference field (the vector variant, the norm gate)
         self.dip_ref = 0.0  # rad, dip of the reference field (down positive)
+        self.dip_var = 0.0  # rad^2, noise of the dip row (0: no dip row; dip_ref is then the alignment's)
         self.field_gates: tuple[float, float] | None = None  # (norm tolerance, dip tolerance rad), None: no field check
         self.field_err = (0.0, 0.0)  # last field_check
         self._phi = np.eye(self.n)
@@ -545,6 +552,22 @@ class ESKF:
         row[0], row[1], row[2] = u0, u1, u2
         return -math.atan2(y, x), row, self.mag_var / h2 + tilt_var
 
+    def dip_row(self, m_b: Sequence[float], u: Sequence[float] | None = None) -> tuple[float, list[float]]:
+        """Innovation (rad) and H row (n) of the field's dip against the filter's vertical, with ``dip_ref``
+        known (not learnt from the accelerometer): ``dip = asin(-up_b . m_b / |m_b|)``,
+        ``d dip / d dtheta = -(m_hat x up_b) / cos(dip)`` (``up_b(dtheta) = up_b + up_b x dtheta``)."""
+        if u is None:
+            u = rotate_inv(self.q, self.up)
+        mx, my, mz = m_b
+        k = 1.0 / math.sqrt(mx * mx + my * my + mz * mz)
+        mx, my, mz = mx * k, my * k, mz * k
+        sd = -(u[0] * mx + u[1] * my + u[2] * mz)
+        sd = -1.0 if sd < -1.0 else (1.0 if sd > 1.0 else sd)
+        c = -1.0 / max(math.sqrt(1.0 - sd * sd), 1e-6)
+        row = [0.0] * self.n
+        row[0], row[1], row[2] = c * (my * u[2] - mz * u[1]), c * (mz * u[0] - mx * u[2]), c * (mx * u[1] - my * u[0])
+        return self.dip_ref - math.asin(sd), row
+
     def magvec_rows(self, m_b: Sequence[float]) -> tuple[Vec, list[list[float]]]:
         """Ablation: innovation and H rows of the whole field vector."""
         mp = rotate_inv(self.q, self.m_ref)
@@ -605,6 +628,12 @@ class ESKF:
                 flat += row
                 R = [r_h]
                 nm_rows = 1
+                if self.dip_var > 0.0:  # a known field dip: a second vertical reference (tilt about east)
+                    nu_d, row = self.dip_row(m_b, u)
+                    nus.append(nu_d)
+                    flat += row
+                    R.append(self.dip_var)
+                    nm_rows = 2
         m = na + nm_rows
         if not m:
             return "", res_m
@@ -659,7 +688,7 @@ class ESKF:
                 self.chi2_mag = nus[na] * nus[na] / (sd[na] + R[na])
             else:
                 self.chi2_mag = float(np.dot(nus[na:], np.linalg.solve(S[na:, na:], nus[na:])))
-            if 0.0 < mag_chi2 < self.chi2_mag:
+            if 0.0 < mag_chi2 + DIP_CHI2_EXTRA * (nm_rows == 2) < self.chi2_mag:
                 res_m = "rejected"
                 hi = na
         if lo >= hi:

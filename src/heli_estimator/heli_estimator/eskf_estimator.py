@@ -49,6 +49,8 @@ class EskfConfig(ConfigBlock):
     mag_std: float = 3e-7  # T per axis
     mag_update: str = "heading"  # heading (rotation about the vertical only) | vector (ablation)
     mag_chi2: float = 10.8  # chi-square gate of the heading innovation (1 dof; 0: off)
+    mag_dip: float = 0.0  # rad, the earth field's inclination (NED: down positive), used with mag_dip_std > 0
+    mag_dip_std: float = 0.0  # rad, noise of the dip row (0: the dip is learnt in the alignment, never corrects the tilt)
     mag_trust_delay: float = 0.5  # s of an undisturbed field (norm, dip) before the heading is corrected again
     mag_reject_timeout: float = 10.0  # s of innovation-only rejections with an undisturbed field: accept again
 
@@ -72,6 +74,8 @@ class EskfConfig(ConfigBlock):
         "accel_chi2": (0.0, 1e6),
         "mag_std": (1e-12, 1e-4),  # T per axis
         "mag_chi2": (0.0, 1e6),
+        "mag_dip": (-math.pi / 2, math.pi / 2),  # rad
+        "mag_dip_std": (0.0, 1.0),  # rad
         "mag_trust_delay": (0.0, 60.0),  # s
         "mag_reject_timeout": (0.0, 3600.0),  # s
     }
@@ -89,7 +93,7 @@ class EskfConfig(ConfigBlock):
             self, positive=("gyro_bias_max", "gyro_std", "accel_std", "mag_std"),
             nonneg=("mag_norm_gate", "mag_dip_gate", "lever_arm_std", "gyro_delay", "gyro_delay_std", "accel_delay",
                     "gyro_scale_std", "gyro_scale_state_std", "gyro_bias_walk", "gyro_bias_std0", "attitude_std0",
-                    "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_trust_delay", "mag_reject_timeout"))
+                    "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_dip_std", "mag_trust_delay", "mag_reject_timeout"))
 
 
 class EskfEstimator(EstimatorBase):
@@ -198,6 +202,11 @@ class EskfEstimator(EstimatorBase):
             P0[-1, -1] = c.gyro_delay_std**2
         f = ESKF(q0, b0, P0, g_ref, m_ref, self.g_norm, c.imu_position, c.gyro_delay, lever, delay, scale)
         f.m_norm, f.dip_ref = self.m_norm, self.dip_ref
+        if c.mag_dip_std > 0.0:  # the field's dip known: a reference of its own, not the accelerometer's
+            f.dip_ref = c.mag_dip
+            f.dip_var = c.mag_dip_std**2
+            up, e1 = np.array(f.up), np.array(f.e1)  # (the vector update's reference field too)
+            f.m_ref = tuple((math.cos(c.mag_dip) * e1 - math.sin(c.mag_dip) * up).tolist())
         self.eskf = f
         self._load()
         self.bias = f.b  # the same list: the node's diagnostics see the filter's bias

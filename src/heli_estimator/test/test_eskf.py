@@ -174,6 +174,25 @@ def test_heading_jacobian_against_central_differences() -> None:
     assert h2 == pytest.approx((M_ENU[0] ** 2 + M_ENU[1] ** 2), rel=1e-2)
 
 
+def test_dip_row_against_central_differences() -> None:
+    """The dip row (a known field inclination): innovation = dip_ref - dip against the filter's vertical, and its
+    H row = d dip / d dtheta by central differences; zero innovation when the dip matches."""
+    f = make_filter(False, False, q=quat.from_euler_zyx(0.4, -0.6, 2.0))
+    m_b = np.array(eskf.rotate_inv(f.q, M_ENU))
+    dip_true = math.asin(-np.dot(M_ENU, UP) / np.linalg.norm(M_ENU))
+    f.dip_ref = dip_true + 0.01
+
+    def dip(d: np.ndarray) -> float:
+        u = eskf.rotate_inv(eskf.quat_mul(f.q, eskf.exp_quat(d)), f.up)
+        return math.asin(-np.dot(u, m_b) / np.linalg.norm(m_b))
+
+    nu, row = f.dip_row(m_b)
+    assert nu == pytest.approx(0.01, abs=1e-12)
+    J = central(dip, 3, 1e-7)
+    assert np.allclose(J, row[:3], atol=1e-8) and not any(row[3:])
+    assert np.linalg.norm(row[:3]) > 0.5  # the field's dip moves with the tilt about the magnetic east axis
+
+
 def _static_samples(q_true: np.ndarray, n: int, bias=(0.0, 0.0, 0.0), seed: int = 0):
     rng = np.random.default_rng(seed)
     R = quat.to_matrix(q_true)

@@ -1,0 +1,137 @@
+"""The main job's estimator error, offline: a recorded run's imu samples through heli_estimator.batch.
+
+    python bench/estimator_main_job.py runs/<run>/bag [--set eskf.rest_hold=false ...] [--plant-truth]
+
+Reads imu/data_raw, attitude and ground_truth (+ ground_truth/rates) of a bag
+(heli_bringup.review.load); imu/mag is not recorded by the fig. 4.13 run, so the field is made
+from the truth as plant_node makes it (the model's earth field in the rig frame, rotated into the
+body, + the board's mag noise, exact calibration: sen10724_sim.yaml), then replays the samples through ``batch.estimate`` with the run's
+estimator settings (sim_cekf.yaml: ``alignment_samples`` 100, rig frame) and prints, for the
+recorded attitude and for the replay (and each ``--set`` variant):
+- the angle RMS against the ground truth from the first sample (the review's figure);
+- the roll / pitch offset at rest: mean error in the fig. 4.14 windows where the truth holds
+  still (|rate| < 0.02 rad/s for >= 2 s; the review's hold segments), and its RMS over them.
+The replay of the recorded settings must equal the recorded attitude (the node == batch).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from bench_estimator_family import _value  # noqa: E402
+
+from heli_bringup.review import A, load  # noqa: E402
+from heli_estimator.batch import estimate  # noqa: E402
+from heli_msgs_py import quaternion as quat  # noqa: E402
+from heli_msgs_py import topics as T  # noqa: E402
+from heli_msgs_py.units import DEG_PER_RAD, wrap_angle  # noqa: E402
+
+RUN_CONFIG = {"alignment_samples": 100}  # src/heli_bringup/config/sim_cekf.yaml
+REST_RATE = 0.02  # rad/s: the truth holds still below this on every axis
+REST_MIN_S = 2.0
+
+
+def rest_windows(t: np.ndarray, rates: np.ndarray) -> list[tuple[float, float]]:
+    """(t0, t1) s where every truth rate stays below REST_RATE for at least REST_MIN_S."""
+    still = np.all(np.abs(rates) < REST_RATE, axis=1)
+    out, k0 = [], None
+    for k, s in enumerate(np.append(still, False)):
+        if s and k0 is None:
+            k0 = k
+        elif not s and k0 is not None:
+            if t[k - 1] - t[k0] >= REST_MIN_S:
+                out.append((float(t[k0]), float(t[k - 1])))
+            k0 = None
+    return out
+
+
+def synthetic_mag(run: Any, st: np.ndarray, q_true: np.ndarray) -> np.ndarray:
+    """imu/mag (N, 3) T: the recorded one by stamp, else the plant's field through the truth + mag noise."""
+    ms = run.series.get(A(T.MAG))
+    if ms and len(ms):
+        mst, _, mv = ms.arrays()
+        idx = {int(s): v[:3] for s, v in zip(mst, mv, strict=True)}
+        return np.array([idx.get(int(s), [np.nan] * 3) for s in st])
+    from heli_model_sim.model import HeliModel
+    from heli_model_sim.model_params import default_sensor_file, load_model_params
+    from heli_msgs_py.sen10724_sim import load_sensor_config
+
+    field = HeliModel(load_model_params()).earth_field_rig
+    _, noise = load_sensor_config(default_sensor_file())
+    R = quat.to_matrix(q_true)  # body -> rig
+    m = np.einsum("nji,j->ni", R, field)
+    return m + np.random.default_rng(0).normal(0.0, noise.mag_std, m.shape)
+
+
+def stats(t: np.ndarray, q: np.ndarray, q_true: np.ndarray, wins: list[tuple[float, float]]) -> dict[str, Any]:
+    """Angle RMS (deg) and per-window mean roll / pitch errors (deg)."""
+    ang = quat.angle_between(q / np.linalg.norm(q, axis=1, keepdims=True), q_true) * DEG_PER_RAD
+    e = wrap_angle(quat.to_euler_zyx(q, check=False) - quat.to_euler_zyx(q_true, check=False)) * DEG_PER_RAD
+    offs = []
+    for t0, t1 in wins:
+        k = (t >= t0) & (t <= t1)
+        offs.append((t0, t1, float(e[k, 0].mean()), float(e[k, 1].mean())))
+    worst = max((max(abs(r), abs(p)) for _, _, r, p in offs), default=float("nan"))
+    return {"rms": float(np.sqrt(np.mean(ang**2))), "max": float(ang.max()), "offsets": offs, "worst_offset": worst}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("bag")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
+                    help="a replay variant with these estimator settings (YAML values)")
+    args = ap.parse_args()
+    run = load(args.bag, progress=False)
+    st, _, imu = run.series[A(T.IMU_RAW)].arrays()
+    o = np.argsort(st, kind="stable")
+    st, imu = st[o], imu[o]
+    gst, _, gq = run.series[A(T.GROUND_TRUTH)].arrays()
+    gq = gq / np.linalg.norm(gq, axis=1, keepdims=True)
+    tidx = {int(s): i for i, s in enumerate(gst)}
+    keep = np.array([int(s) in tidx for s in st])
+    st, imu = st[keep], imu[keep]
+    keep = np.ones(st.size, dtype=bool)
+    q_true = gq[[tidx[int(s)] for s in st]]
+    mag = synthetic_mag(run, st, q_true)
+    t = (st - st[0]) * 1e-9
+    rs = run.series.get(A(T.GROUND_TRUTH_RATES))
+    if rs and len(rs):
+        rst, _, rv = rs.arrays()
+        ridx = {int(s): i for i, s in enumerate(rst)}
+        rates = np.array([rv[ridx[int(s)]][:3] if int(s) in ridx else [np.inf] * 3 for s in st[keep]])
+    else:  # from the truth quaternions
+        rates = np.gradient(np.unwrap(quat.to_euler_zyx(q_true, check=False), axis=0), t[keep], axis=0)
+    wins = rest_windows(t[keep], rates)
+    print(f"bag {args.bag}: {st.size} samples, truth at rest (|rate| < {REST_RATE} rad/s for >= {REST_MIN_S} s): "
+          + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in wins))
+    rows: list[tuple[str, np.ndarray]] = []
+    ast, _, aq = run.series[A(T.ATTITUDE)].arrays()
+    aidx = {int(s): i for i, s in enumerate(ast)}
+    if all(int(s) in aidx for s in st[keep]):
+        rows.append(("recorded attitude (cekf_node)", aq[[aidx[int(s)] for s in st[keep]]]))
+    q_rep, _ = estimate(st * 1e-9, imu[:, 0:3], imu[:, 3:6], mag, config=dict(RUN_CONFIG))
+    rows.append(("replay, this checkout's defaults", q_rep[keep]))
+    if len(rows) == 2:
+        d = float(np.max(np.abs(rows[0][1] - rows[1][1])))
+        print(f"replay vs recorded attitude: max |dq| {d:.2e}" + ("" if d < 1e-9 else " (the run used other settings or code)"))
+    for s in args.set:
+        cfg = {kv.split("=", 1)[0]: _value(kv.split("=", 1)[1]) for kv in s.split(",")}
+        q, _ = estimate(st * 1e-9, imu[:, 0:3], imu[:, 3:6], mag, config={**RUN_CONFIG, **cfg})
+        rows.append((f"replay {s}", q[keep]))
+    print("| estimate | angle RMS deg | max deg | worst roll/pitch offset at rest deg | per window: roll / pitch mean deg |")
+    print("|---|---:|---:|---:|---|")
+    for lab, q in rows:
+        r = stats(t[keep], q, q_true, wins)
+        w = "; ".join(f"{a:.0f}-{b:.0f} s {ro:+.2f}/{pi:+.2f}" for a, b, ro, pi in r["offsets"])
+        print(f"| {lab} | {r['rms']:.3f} | {r['max']:.2f} | {r['worst_offset']:.3f} | {w} |")
+
+
+if __name__ == "__main__":
+    main()
