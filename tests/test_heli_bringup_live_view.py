@@ -219,3 +219,27 @@ def test_bad_clients_do_not_affect_the_graph_or_the_bridge(procs, probe):
 
     v = wait_for(counted, 20.0, "live_view diagnostics counting the bad clients")
     print("\nlive_view diagnostics after the bad clients:\n" + "\n".join(f"  {k}: {x}" for k, x in v.items() if k.startswith("event")))
+
+
+@pytest.mark.parametrize("offer", [["foxglove.sdk.v1"], ["foxglove.websocket.v1"], ["foxglove.websocket.v1", "foxglove.sdk.v1"]],
+                         ids=["sdk.v1", "websocket.v1", "both"])
+def test_each_subprotocol_name_is_served_and_an_oversized_message_closes_the_client(procs, probe, offer):
+    """Issue 21 item 9: a client offering only foxglove.websocket.v1 (Lichtblick before its sdk.v1
+    support; a205a20: HTTP 400) gets the protocol under that name, through the handshake shim;
+    item 2: a message over max_message_bytes closes that client with 1009, a new one is served."""
+    procs.node("heli_controller", "pid_node", "-r", "__ns:=/heli")
+    live = procs.node("heli_bringup", "live_view", "-r", "__ns:=/heli", "-p", "port:=0", "-p", "max_message_bytes:=65536")
+    url = wait_for(lambda: re.search(r"serving (ws://127\.0\.0\.1:\d+)", live.log()), 60.0, "live_view serving").group(1)
+    cfg = {"url": url, "offers": [offer], "oversize": 100_000, "timeout_s": 90}
+    cl = _client(procs, "subprotocols", cfg)
+    got = _wait_event(cl, "subprotocols", 90.0)
+    wait_for(lambda: not cl.alive(), 20.0, "client exit")
+    assert cl.popen.returncode == 0, cl.log()[-3000:]
+    served = got[",".join(offer)]
+    # the name it asked for (sdk.v1 when both are offered, as the SDK chooses), the graph behind it
+    assert served["protocol"] == ("foxglove.sdk.v1" if "foxglove.sdk.v1" in offer else offer[0]), served
+    assert served["server"] == "heli rig live_view" and served["channels"] > 10
+    assert served["roll_p"] == probe.get_parameters(PID, ["roll.p"])["roll.p"]
+    big = got["oversize"]
+    assert big["code"] == 1009 and "over max_message_bytes (65536)" in big["reason"], big
+    assert got["after"]["server"] == "heli rig live_view"  # the server goes on serving

@@ -2,7 +2,8 @@
 whole graph as processes, recorded and reviewed) with a hostile WebSocket client
 (tests/live/client.mjs ``hostile``, @foxglove/ws-protocol) sending, while the loop runs:
 use_sim_time := false to /heli/pid and /heli/cekf, an unknown name, then one setParameters of
-5000 and one of 200 000 entries (all ``roll.p = 51.0``; the red team sent 50.0, the value it has: 9 MB).
+5000 entries (refused: max_request_entries) and one of 200 000 (11 MB: the connection is closed with
+1009, max_message_bytes), all ``roll.p = 51.0`` (the red team sent 50.0, the value it has).
 
 On main a205a20 use_sim_time was accepted (the controller then stopped for good) and the
 200 000 entries went to pid_node as one call, worked through on its loop thread (76 samples
@@ -68,8 +69,8 @@ def test_hostile_parameter_requests_through_live_view_during_a_real_time_run(pro
     assert "setParameters with 5000 entries: more than max_request_entries (1000)" in h["big5000"]["status"], h["big5000"]
     big = h["big200000"]
     assert big["bytes"] > 8_000_000, big
-    refused = (big["status"] and "200000 entries" in big["status"]) or (big["closed"] and (big["close"] or {}).get("code") == 1009)
-    assert refused, big
+    # over max_message_bytes (1 MiB): the shim closes the connection with 1009 before the SDK reads it
+    assert big["closed"] and big["close"]["code"] == 1009 and "over max_message_bytes (1048576)" in big["close"]["reason"], big
     assert h["roll_p"]["after"] == h["roll_p"]["before"] != cfg["big_value"], h["roll_p"]  # nothing was set
     # ... and the run's review passes (a real-time loop on this VM may miss a few samples in the
     # host's CPU stalls: tests/test_heli_bringup_e2e.py; bounded, not zero)

@@ -4,6 +4,7 @@
 //   node client.mjs bad  '{"url": ...}'                          bad clients beside a good one
 //   node client.mjs watch '{"url": ..., "topics": [...]}'         subscribe and count (bench/bench_live_view.py)
 //   node client.mjs hostile '{"url": ..., "big": [n, ...]}'       start-up / unknown parameters, n-entry requests (issue 21)
+//   node client.mjs subprotocols '{"url": ..., "offers": [[...]]}' each subprotocol name, an oversized message (issue 21)
 //
 // Prints one JSON object per line ({"event": ...}); the pytest wrapper
 // (tests/test_heli_bringup_live_view.py) compares them with what rclpy sees. Exit 0 when the
@@ -18,7 +19,7 @@ import { MessageReader, MessageWriter } from "@foxglove/rosmsg2-serialization";
 
 const { FoxgloveClient } = wsProtocol;
 // foxglove-sdk servers speak the protocol under this subprotocol name (FoxgloveClient's own
-// constant is the older "foxglove.websocket.v1"; the messages are the same)
+// constant is the older "foxglove.websocket.v1"; the messages are the same; live_view serves both)
 const SUBPROTOCOL = "foxglove.sdk.v1";
 const [mode, cfgText] = process.argv.slice(2);
 const cfg = JSON.parse(cfgText ?? "{}");
@@ -54,8 +55,8 @@ const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 const stampNs = (t) => BigInt(t.sec) * 1000000000n + BigInt(t.nanosec ?? t.nsec);
 
 /** A connected FoxgloveClient with everything it received kept in `s`. */
-async function connect(url) {
-  const ws = new WebSocket(url, [SUBPROTOCOL]);
+async function connect(url, protocols = [SUBPROTOCOL]) {
+  const ws = new WebSocket(url, protocols);
   const client = new FoxgloveClient({ ws });
   const s = { ws, client, info: null, channels: new Map(), services: new Map(), readers: new Map(), subs: new Map(),
     msgs: [], params: [], statuses: [], responses: new Map(), failures: new Map(), errors: [], closed: false };
@@ -283,11 +284,11 @@ async function bad() {
 
 // ------------------------------------------------------------------------------------- hostile parameter requests
 /** Connect, retrying until the server is up (a launch_rig run starts it). */
-async function connectRetry(url) {
+async function connectRetry(url, protocols = [SUBPROTOCOL]) {
   const t0 = Date.now();
   for (;;) {
     try {
-      return await connect(url);
+      return await connect(url, protocols);
     } catch (e) {
       if (Date.now() - t0 > TIMEOUT_MS) throw new Error(`no server at ${url}: ${e}`);
       await sleep(200);
@@ -335,6 +336,33 @@ async function hostile() {
   emit("done");
 }
 
+// ------------------------------------------------------------------------------------- subprotocols, message size
+// issue 21 item 9: each subprotocol name offered alone (and both) gets the protocol, under the name
+// it asked for; a message over the server's limit closes the connection with 1009 and its reason
+async function subprotocols() {
+  const out = {};
+  for (const names of cfg.offers) {
+    const s = await connectRetry(cfg.url, names);
+    await until(() => s.channels.has("/heli/attitude"), `channels under ${names}`);
+    let p = null; // a parameter of pid_node through the protocol (live_view finds the node within a discovery period)
+    for (let k = 0; !p && k < 100; k++) p = (await getParam(s, "/heli/pid.roll.p", `get-${names}-${k}`)) ?? (await sleep(200), null);
+    out[names.join(",")] = { protocol: s.ws.protocol, server: s.info.name, channels: s.channels.size, roll_p: p?.value ?? null };
+    s.client.close();
+  }
+  const s = await connectRetry(cfg.url);
+  let close = null;
+  s.ws.on("close", (code, reason) => (close = { code, reason: String(reason) }));
+  const pad = "x".repeat(cfg.oversize);
+  s.ws.send(JSON.stringify({ op: "getParameters", parameterNames: ["/heli/pid.roll.p"], id: pad }));
+  await until(() => close, "the close after an oversized message", 20000);
+  out.oversize = { bytes: cfg.oversize, ...close, errors: s.errors.slice(0, 3) };
+  const again = await connectRetry(cfg.url, [cfg.offers[0][0]]);
+  out.after = { protocol: again.ws.protocol, server: again.info.name };
+  again.client.close();
+  emit("subprotocols", out);
+  emit("done");
+}
+
 // ------------------------------------------------------------------------------------- watch (benchmarks)
 /** Connect (retrying until the server is up), subscribe cfg.topics, count messages until SIGINT/SIGTERM. */
 async function watch() {
@@ -368,4 +396,4 @@ async function watch() {
   setInterval(report, 5000);
 }
 
-({ bad, watch, hostile }[mode] ?? main)().catch((e) => fail(String(e?.stack ?? e)));
+({ bad, watch, hostile, subprotocols }[mode] ?? main)().catch((e) => fail(String(e?.stack ?? e)));

@@ -1,6 +1,10 @@
 """live_view: the running graph in Foxglove, over the Foxglove WebSocket protocol (issue 15).
 
-Serves ws://127.0.0.1:8765 (parameters ``host``/``port``; loopback unless told otherwise):
+Serves ws://127.0.0.1:8765 (parameters ``host``/``port``; loopback unless told otherwise) under
+both subprotocol names, ``foxglove.sdk.v1`` and ``foxglove.websocket.v1``, through a handshake
+shim in front of the SDK's server (heli_bringup.ws_shim: the pinned SDK accepts only sdk.v1 and
+has no message size limit; the shim closes a client whose message is over
+``max_message_bytes``):
 
 - every /heli topic and /diagnostics as a channel, ``cdr`` encoding with its ``ros2msg``
   schema (heli_bringup.live_view_channels); the ROS messages are forwarded as raw CDR bytes
@@ -52,6 +56,7 @@ from std_srvs.srv import Trigger
 
 from heli_bringup import live_view_channels as C
 from heli_bringup import live_view_scene as S
+from heli_bringup import ws_shim
 from heli_bringup.recorder_node import msg_class
 from heli_msgs_py import cdr, executor
 from heli_msgs_py import diagnostics as diag
@@ -83,6 +88,9 @@ SPECS = [
             P.in_range(1.0, 1000.0), read_only=True),
     P.Param("rpc_entry_rate", 1000.0, "parameter entries (names or values) per wall s from clients, on average, in bursts of "
             "up to max_request_entries (more are refused)", P.in_range(1.0, 100000.0), read_only=True),
+    P.Param("max_message_bytes", 1 << 20, "largest client message, bytes (a larger one: the connection is closed with 1009 "
+            "'message too big' before the server reads it; the handshake shim, heli_bringup.ws_shim)",
+            P.in_range(4096, 64 << 20), read_only=True),
     P.Param("max_request_entries", 1000, "most parameter names or values in one client request (a larger one is refused whole, "
             "before any node is asked)", P.in_range(1, 100000), read_only=True),
     P.Param("nice", 10, "scheduling niceness of every thread of the bridge (0 = the loop's own; higher = the loop's "
@@ -562,23 +570,37 @@ class LiveViewNode(Node):
         foxglove.set_log_level("INFO")
         self._wake = self.create_guard_condition(self._apply_interest)  # before the server: a client may subscribe at once
         self.rpc = RpcBridge({self.get_fully_qualified_name()}, self.values, self.events, self.lock)
+        # the SDK's server on a loopback port of its own; clients reach it through the shim on host:port,
+        # which serves both subprotocol names and refuses messages over max_message_bytes (ws_shim)
         try:
             self.server = foxglove.start_server(
-                name="heli rig live_view", host=self.values["host"], port=self.values["port"],
+                name="heli rig live_view", host="127.0.0.1", port=0,
                 capabilities=[Capability.Parameters, Capability.Services, Capability.Time],
                 server_listener=Listener(self), supported_encodings=[C.MESSAGE_ENCODING], context=self.ctx,
                 message_backlog_size=self.values["message_backlog"])
         except Exception as e:
             self.rpc.close()
+            raise OSError(f"cannot start the Foxglove server: {e}") from None
+        try:
+            self.shim = ws_shim.Shim(self.values["host"], self.values["port"], self.server.port, self.values["max_message_bytes"],
+                                     self._shim_event)
+        except OSError as e:
+            self.server.stop()
+            self.rpc.close()
             raise OSError(f"cannot serve on {self.values['host']}:{self.values['port']}: {e}") from None
         self.rpc.server = self.server
-        self.url = f"ws://{self.values['host']}:{self.server.port}"
+        self.url = f"ws://{self.values['host']}:{self.shim.port}"
         self.get_logger().info(f"serving {self.url} (Foxglove: Open connection -> Foxglove WebSocket -> {self.url})")
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.diag_pub = self.create_publisher(diag.DiagnosticArray, T.DIAGNOSTICS, PUBLISHER_QOS)
         self.create_timer(self.values["discovery_period"], self._discover, clock=steady)
         self.create_timer(self.values["diagnostics_period"], self._publish_diagnostics, clock=steady)
         self.create_timer(0.1, self._broadcast_time, clock=steady)
+
+    def _shim_event(self, name: str, reason: str) -> None:
+        """The shim's events (its thread), counted (the refused client has the reason in its close frame)."""
+        with self.lock:
+            self.events.count(name, reason)
 
     def _geometry(self) -> S.RigGeometry:
         """Display sizes from the plant's model file (rotor radius, hubs); defaults if absent."""
@@ -731,6 +753,7 @@ class LiveViewNode(Node):
     def close(self) -> None:
         """Stop the server and the rpc side."""
         try:
+            self.shim.stop()
             self.server.stop()
         finally:
             self.rpc.close()
