@@ -427,6 +427,8 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
             src.params["calibration_file"] = str(cal)
         elif a.link:
             src.params[a.link_param] = a.link
+    if a.joints:  # /heli/joint_states from the pots (heli_msgs_py.joints): recorded, scored by the review
+        src.params["joint_fields" if sim else "serial.joint_fields"] = "3"
     # U_col held by the controller: the hover collective of the plant model (the one source, belt_cpx.yaml)
     pid.params["driver.collective"] = repr(hover)
     nodes = [rec, cekf, pid]
@@ -485,6 +487,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--excitation", default="", help="pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference")
     ap.add_argument("--model-file", default="", help="simulation, --hil: plant model YAML (belt_cpx.yaml schema, e.g. sysid's model.yaml)")
     ap.add_argument("--set", action="append", metavar="NODE:NAME:=VALUE", help="extra parameter for one node (repeatable)")
+    ap.add_argument("--joints", action="store_true", help="gimbal joint pots (issue 23): the plant's simulated pots "
+                    "(plant joint_fields 3), on hardware / --hil the interface reads 3 ADC fields (serial.joint_fields 3)")
     ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
     ap.add_argument("--check", action="store_true",

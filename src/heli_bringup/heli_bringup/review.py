@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from heli_bringup import bagio, recorder_health
+from heli_bringup import bagio, joint_reference, recorder_health
 from heli_bringup import metrics as M
 from heli_bringup.graph import SINGLE_SOURCE
 from heli_controller.driver import AXIS_CHANNEL
@@ -270,6 +270,7 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
             est[name] = {axis: M.error_stats(e[:, k]).as_dict() for k, axis in enumerate(AXES)}
             est[name]["all_axes_rms"] = float(np.sqrt(np.mean(e**2))) if e.size else None
     out["estimator"] = est
+    out["vs_joints"] = joint_reference.score(run, skip_s)  # issue 23: None without joint_states
     out["estimator_type"] = estimator_type(run)
     out["excitation"] = status_value(run, "excitation")
 
@@ -710,7 +711,7 @@ def notes(res: dict[str, Any]) -> list[str]:
     windows then end at the last sample), ERRORs after the planned end (expected: the design
     stops the graph there), with their time."""
     ig = res.get("integrity") or {}
-    out = []
+    out = [n] if (n := joint_reference.note(res.get("vs_joints"))) else []
     if not ig.get("planned_s") and res.get("samples"):
         out.append("no planned duration in the bag (the recorder's planned_duration is 0, or no health record): node ERRORs "
                    "are counted to the last sample and the profile's steps over the recorded span only (review --duration S)")
@@ -773,6 +774,7 @@ def summary_md(res: dict[str, Any], figs: list[str], ok: dict[str, bool], reason
         for q, st in d.items():
             if isinstance(st, dict):
                 L.append(f"| {label.get(name, name)} | {q} | {_f(st['rms'])} | {_f(st['max'])} | {st['n']} |")
+    L += joint_reference.summary_lines(res.get("vs_joints"))
     lp = res["loop"]
     L += ["", "## Loop", ""]
     if "latency_ms" in lp:

@@ -1,7 +1,7 @@
 """The heli rig graph for ``ros2 launch`` (a ROS 2 Jazzy install with launch / launch_ros):
 
     ros2 launch heli_bringup rig.launch.py [hardware:=true link:=/dev/ttyUSB0 | hil:=true] [duration:=60]
-        [realtime:=true rtf:=1.0] [gains:=tuned|thesis] [controller:=TYPE] [profile:=fig_4_13] [out:=DIR] [live:=true]
+        [realtime:=true rtf:=1.0] [gains:=tuned|thesis] [controller:=TYPE] [profile:=fig_4_13] [out:=DIR] [live:=true] [joints:=true]
         [excitation:=3211] [model_file:=FILE] [set:="pid:roll.p:=30 plant:pacing:=realtime"]
 
 The nodes are the launcher's own graph (heli_bringup.launcher.graph, what ``launch_rig`` starts):
@@ -40,11 +40,12 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "controller": ("", "--controller", launcher.controller_help()),
     "profile": ("", "--profile", "pid_node reference.profile (default from sim_pid.yaml: fig_4_13)"),
     "live": ("false", "--live", "true: also start live_view (Foxglove WebSocket on 127.0.0.1:8765)"),
+    "joints": ("false", "--joints", "true: gimbal joint pots (simulated by the plant; on hardware 3 ADC fields): /heli/joint_states"),
     "excitation": ("", "--excitation", "pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference"),
     "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
     "set": ("", "--set", "extra parameters, space separated NODE:NAME:=VALUE items"),
 }
-FLAGS = frozenset({"hardware", "hil", "realtime", "live"})
+FLAGS = frozenset({"hardware", "hil", "realtime", "live", "joints"})
 # set for every node even when the environment has them already: DESIGN.md "DDS on these machines"
 ALWAYS_SET = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")
 

@@ -47,6 +47,7 @@ class Sample:
 
     raw: np.ndarray  # (9,) signed counts, heli_msgs_py.sen10724.RAW_FIELDS order (board axes)
     read_ns: int  # ns the read took (serial: first byte -> framed line; I2C: the bus transfers)
+    adc: tuple[int, ...] = ()  # raw 10-bit counts of the gimbal pots (heli_msgs_py.joints.ADC_JOINTS order), if any
 
 
 @dataclass

@@ -278,6 +278,12 @@ def calibrate(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``calibrate ...``: the SEN-10724; ``calibrate joints ...``: the gimbal pots (heli_interface.calibrate_joints)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args[:1] == ["joints"]:
+        from heli_interface.calibrate_joints import main as joints_main
+
+        return joints_main(args[1:])
     p = cli.ArgumentParser(prog="calibrate", description="SEN-10724 calibration from raw counts -> YAML for interface_node")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--bag", help="rosbag2 directory with raw counts")
@@ -293,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--mag-field-ut", type=float, default=0.0, help="local field magnitude (uT); 0: keep the datasheet gain")
     p.add_argument("--base", help="existing calibration YAML: axis maps and sensors not fitted are kept")
     p.add_argument("--output", "-o", required=True, help="YAML to write (key 'calibration')")
-    a = p.parse_args(argv)
+    a = p.parse_args(args)
     return cli.guard("calibrate", a.debug, lambda: _main(a))
 
 

@@ -21,6 +21,13 @@ firmware is firmware/ in simavr): a boot line on connect, latched until ``#ARM``
 ``#STATUS`` line every second and on each state change, latched again after 5 ticks without
 a valid command. Only the state machine and the lines; it drives no outputs. Without the
 switch the emulator is a board that never sends a ``#`` line (the thesis Arduino).
+
+Gimbal pots (issue 23): the emulator always answers the host's ``#JOINTS n`` (``#OK JOINTS n``, or
+``#ERR`` for n outside 0..3) and then appends n raw 10-bit counts (A0 pitch, A1 roll, A2 yaw) to every
+sample line, read from its trajectory's angles through :class:`heli_msgs_py.pot_sim.SimulatedPots`:
+nominal pots by default, ``--pot-errors`` draws the seeded gain / offset / nonlinearity errors
+(``--seed``), ``--pot-dropout P`` adds wiper dropouts to a rail. Like a board that boots on each
+connect, it forgets n on every connect.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from heli_interface.actuators import DEFAULT_WIRE_ORDER
 from heli_interface.protocol import REARM_LINE, CommandFormat, LineFramer, format_sample
 from heli_interface.pty_device import Pty
 from heli_interface.trajectory import Trajectory
+from heli_msgs_py.joints import ADC_JOINTS
 from heli_msgs_py.sen10724 import Sen10724Calibration
 
 CORRUPTIONS = ("garbage", "truncated", "overlong", "extra_field", "non_numeric", "out_of_range")
@@ -154,12 +162,23 @@ class Emulator:
         self.stop = False
         self.reopen_requested = False  # SIGUSR1: close and reopen the pty now
         self.board = EmulatedBoard() if args.board_lines else None
+        from heli_msgs_py.pot_sim import PotFaults, PotTruth, SimulatedPots, draw_truths
+
+        truths = draw_truths(args.seed) if args.pot_errors else {n: PotTruth() for n in ADC_JOINTS}
+        faults = {n: PotFaults(dropout_prob=args.pot_dropout) for n in ADC_JOINTS} if args.pot_dropout > 0 else {}
+        self.pots = SimulatedPots(truths, seed=args.seed, faults=faults, noise_enabled=args.noise)
+        self.joint_fields = 0  # set by the host's '#JOINTS n'
 
     # --- samples ----------------------------------------------------------------------
     def send_sample(self, pty: Pty, t: float) -> None:
         w, f, m = self.traj.truth(t)
         raw = self.sensor.sample(self.period, w, f, m)
-        line = format_sample(raw, unsigned=self.args.unsigned)
+        adc: list[int] = []
+        if self.joint_fields:
+            rpy = self.traj.rpy(t)
+            truth = {"gimbal_roll": float(rpy[0]), "gimbal_pitch": float(rpy[1]), "gimbal_yaw": float(rpy[2])}
+            adc = self.pots.read(t, truth)[: self.joint_fields]
+        line = format_sample(raw, unsigned=self.args.unsigned, adc=adc)
         if self.board is not None:
             self.board.tick()
             with contextlib.suppress(BlockingIOError, OSError):
@@ -188,6 +207,9 @@ class Emulator:
         except (BlockingIOError, OSError):
             return
         for ln in self.framer.feed(data):
+            if ln.startswith(b"#JOINTS"):
+                self.on_joints_line(pty, ln)
+                continue
             try:
                 self.fmt.parse(ln)
                 status = "ok"
@@ -202,6 +224,18 @@ class Emulator:
             self.stats["last_command"] = text
             if self.cmd_log:
                 self.cmd_log.write(f"{time.time():.6f},{self.index - 1},{status},{text}\n")
+
+    def on_joints_line(self, pty: Pty, ln: bytes) -> None:
+        """The host's ``#JOINTS n``: reply like the firmware and send n ADC fields from now on."""
+        arg = ln.rstrip(b"\r")[len(b"#JOINTS"):].strip()
+        if arg.isdigit() and 0 <= int(arg) <= len(ADC_JOINTS):
+            self.joint_fields = int(arg)
+            reply = b"#OK JOINTS %d\n" % self.joint_fields
+        else:
+            reply = b"#ERR bad JOINTS argument\n"
+        self.stats["joint_fields"] = self.joint_fields
+        with contextlib.suppress(BlockingIOError, OSError):
+            os.write(pty.master, reply)
 
     def write_stats(self) -> None:
         if not self.args.stats:
@@ -254,6 +288,7 @@ class Emulator:
             self.read_commands(pty)  # also drains the last lines of a host that just closed the port
             if not pty.host_connected():
                 connected_at = None
+                self.joint_fields = 0  # the board boots on the next connect: no ADC fields until the host's '#JOINTS n'
                 time.sleep(0.005)
                 continue
             if connected_at is None:
@@ -299,6 +334,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--log-truth", default="", help="CSV of sent samples with the SI truth")
     p.add_argument("--stats", default="", help="JSON counters file")
     p.add_argument("--board-lines", action="store_true", help="speak the rig firmware's '#' lines (boot, #STATUS, #ARM latch)")
+    p.add_argument("--pot-errors", action="store_true", help="gimbal pots with seeded gain/offset/nonlinearity errors (else nominal)")
+    p.add_argument("--pot-dropout", type=float, default=0.0, help="per-sample probability of a pot wiper dropout to a rail")
     a = p.parse_args(argv)
     if not 0.0 <= a.corrupt_fraction <= 1.0 or a.rate <= 0:
         p.error("--corrupt-fraction must be in [0, 1] and --rate > 0")

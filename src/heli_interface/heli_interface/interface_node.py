@@ -38,12 +38,13 @@ from heli_interface.backend import types as backend_types
 from heli_interface.board import board_health
 from heli_interface.timing import TimingStats
 from heli_interface.watchdog import CLEARED, TRIPPED, WAITING, Watchdog, stamp_verdict
-from heli_msgs_py import actuator_limits, executor, topics
+from heli_msgs_py import actuator_limits, executor, joints, topics
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py.actuator_limits import ActuatorLimits
 from heli_msgs_py.convert import CommandError, command_to_numpy, imu_msg, mag_msg
 from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.frames import IMU_FRAME
+from heli_msgs_py.joint_reader import JointReader
 from heli_msgs_py.params import Param, declare, frame_id, in_range, one_of, text
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import RAW_FIELDS, CalibrationError, Sen10724Calibration
@@ -101,6 +102,7 @@ def _specs() -> list[Param]:
         Param("command.stamp_max_lead_s", 0.02, "s: reject a command stamped later than the latest sample plus this", in_range(0.0, 1.0)),
     ]
     s += all_specs()
+    s += joints.specs()  # gimbal pots' calibration (serial.joint_fields > 0; heli_msgs_py.joints)
     default = act.ServoConfig(source="collective")
     for ch in act.SERVO_CHANNELS:  # the travel (source, centre, gain, end stops) is in the actuator limits file
         s += [
@@ -206,6 +208,9 @@ class InterfaceNode(Node):
 
         self.kind = self.p["backend.type"]
         self.backend = make_backend(self.kind, self.p, self.cal, lambda: self.mapper.neutral())
+        n_joints = int(self.p.get("serial.joint_fields", 0)) if self.kind == "serial" else 0
+        self.joints = JointReader(joints.config_from_values(self.p, n_joints), self.period_s)
+        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, PUBLISHER_QOS) if n_joints else None
         self.backend.on_up = self._on_link_up
         self.backend.on_error = self._link_error
         self.backend.open()
@@ -266,7 +271,7 @@ class InterfaceNode(Node):
                 self._go_final()  # SIGINT / SIGTERM: neutral first, before anything else
                 return
             if sample is not None:
-                self._on_sample(sample.raw, sample.read_ns)
+                self._on_sample(sample.raw, sample.read_ns, sample.adc)
 
     def _send(self, out: act.Outputs, neutral: bool = False) -> bool:
         """Send one actuator frame to the device (caller holds the lock); after shutdown
@@ -366,7 +371,7 @@ class InterfaceNode(Node):
         return ok
 
     # --- samples -----------------------------------------------------------------------------
-    def _on_sample(self, raw: np.ndarray, read_ns: int) -> None:
+    def _on_sample(self, raw: np.ndarray, read_ns: int, adc: tuple[int, ...] = ()) -> None:
         stamp = self.get_clock().now().nanoseconds
         gyro, accel, mag = self.cal.raw_to_si(raw)
         with self.lock:
@@ -387,6 +392,11 @@ class InterfaceNode(Node):
         self._publish(self.pub_mag, mag_msg(stamp, mag, fid, cov=sm * sm))
         if self.p["publish_raw_counts"]:
             self._publish(self.pub_raw, Int32MultiArray(layout=self.raw_layout, data=[int(x) for x in raw]))
+        if self.pub_joints is not None:  # the pots read with this sample, calibrated, faults left out (heli_msgs_py.joint_reader)
+            names, rad = self.joints.read(adc, gyro)
+            msg = JointState(name=names, position=rad)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            self._publish(self.pub_joints, msg)
 
     def _publish(self, pub: Any, msg: Any) -> None:
         """Publish from any thread; after shutdown began (context invalid) go final quietly."""
@@ -547,6 +557,9 @@ class InterfaceNode(Node):
             b_vals = {k: v for k, v in st.values.items() if k.startswith("board")}
             b_vals["board_arms"] = self.board_arms
             statuses.append(diag.status(f"{name}: board", hw, getattr(diag, board[0]), board[1], b_vals))
+        if self.pub_joints is not None:
+            j_level, j_msg, j_vals = self.joints.health()
+            statuses.append(diag.status(f"{name}: joints", hw, getattr(diag, j_level), j_msg, j_vals))
         self._publish(self.pub_diag, diag.array(self.get_clock().now().nanoseconds, statuses))
 
     # --- shutdown ----------------------------------------------------------------------------

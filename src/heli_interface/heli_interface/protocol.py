@@ -32,11 +32,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from heli_msgs_py.joints import ADC_MAX
 from heli_msgs_py.sen10724 import RAW_FIELDS, to_signed16
 
 N_FIELDS = len(RAW_FIELDS)
 MAX_LINE_BYTES = 128  # 9 * "-32768" + 8 commas = 62; generous but bounded
 FIELD_MAX = 99.99  # largest "dd.dd" value
+JOINTS_LINE = b"#JOINTS %d"  # host -> board: n trailing ADC fields from now on (firmware/, FW_CONTRACT); sent with b"\n"
 REARM_LINE = b"#ARM"  # host -> board: leave the board's latched safe state (firmware/, issue 22); sent with b"\n"
 _INT_RE = re.compile(r"^[+-]?\d{1,6}$")
 
@@ -56,6 +58,13 @@ def parse_sample(line: bytes | str) -> np.ndarray:
     Raises :class:`ParseError` with ``kind`` in {"empty", "overlong", "garbage",
     "field_count", "non_numeric", "out_of_range"}.
     """
+    return parse_sample_fields(line, 0)[0]
+
+
+def parse_sample_fields(line: bytes | str, joint_fields: int = 0) -> tuple[np.ndarray, tuple[int, ...]]:
+    """A sample line with up to ``joint_fields`` trailing ADC counts (0..1023, A0.. = pitch, roll, yaw
+    pots, heli_msgs_py.joints.ADC_JOINTS) -> (counts (9,), ADC counts). A line of 9 fields is a
+    sample without ADC fields (a firmware that has not taken ``#JOINTS n`` yet); errors as parse_sample."""
     if isinstance(line, bytes):
         if len(line) > MAX_LINE_BYTES:
             raise ParseError("overlong", f"line of {len(line)} bytes > {MAX_LINE_BYTES}")
@@ -73,28 +82,34 @@ def parse_sample(line: bytes | str) -> np.ndarray:
     if any((not c.isprintable()) for c in text):
         raise ParseError("garbage", f"control character in {text[:40]!r}")
     fields = text.split(",")
-    if len(fields) != N_FIELDS:
-        raise ParseError("field_count", f"{len(fields)} fields, expected {N_FIELDS}: {text[:40]!r}")
+    if len(fields) != N_FIELDS and len(fields) != N_FIELDS + joint_fields:
+        want = f"{N_FIELDS}" + (f" or {N_FIELDS + joint_fields}" if joint_fields else "")
+        raise ParseError("field_count", f"{len(fields)} fields, expected {want}: {text[:40]!r}")
     vals = []
     for i, f in enumerate(fields):
         f = f.strip()
         if not _INT_RE.match(f):
-            raise ParseError("non_numeric", f"field {RAW_FIELDS[i]}={f[:12]!r} is not a decimal integer")
+            name = RAW_FIELDS[i] if i < N_FIELDS else f"A{i - N_FIELDS}"
+            raise ParseError("non_numeric", f"field {name}={f[:12]!r} is not a decimal integer")
         vals.append(int(f))
+    adc = tuple(vals[N_FIELDS:])
+    if any(not 0 <= a <= ADC_MAX for a in adc):
+        raise ParseError("out_of_range", f"ADC count outside 0..{ADC_MAX} in {list(adc)}")
     try:
-        return to_signed16(np.array(vals, dtype=np.int64))
+        return to_signed16(np.array(vals[:N_FIELDS], dtype=np.int64)), adc
     except ValueError:
-        raise ParseError("out_of_range", f"count outside -32768..65535 in {vals}") from None
+        raise ParseError("out_of_range", f"count outside -32768..65535 in {vals[:N_FIELDS]}") from None
 
 
-def format_sample(raw9: Sequence[int], unsigned: bool = False) -> bytes:
-    """Counts (9,) -> a table-3.1 line; ``unsigned`` prints two's complement as 0..65535 (Arduino %u)."""
+def format_sample(raw9: Sequence[int], unsigned: bool = False, adc: Sequence[int] = ()) -> bytes:
+    """Counts (9,) -> a table-3.1 line; ``unsigned`` prints two's complement as 0..65535 (Arduino %u);
+    ``adc``: trailing ADC counts (the ``#JOINTS n`` fields)."""
     r = np.asarray(raw9, dtype=np.int64)
     if r.shape != (N_FIELDS,):
         raise ValueError(f"need {N_FIELDS} counts, got shape {r.shape}")
     if unsigned:
         r = np.where(r < 0, r + 65536, r)
-    return (",".join(str(int(x)) for x in r) + "\n").encode("ascii")
+    return (",".join([*(str(int(x)) for x in r), *(str(int(a)) for a in adc)]) + "\n").encode("ascii")
 
 
 class LineFramer:

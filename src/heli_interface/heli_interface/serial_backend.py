@@ -25,7 +25,7 @@ from typing import Any
 from heli_interface.actuators import DEFAULT_WIRE_ORDER, OUTPUT_CHANNELS, Outputs
 from heli_interface.backend import BackendStatus, Sample
 from heli_interface.board import BOARD_LINE_MAX, BoardState, is_board_line
-from heli_interface.protocol import REARM_LINE, CommandFormat, LineFramer, ParseError, parse_sample
+from heli_interface.protocol import JOINTS_LINE, REARM_LINE, CommandFormat, LineFramer, ParseError, parse_sample_fields
 from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.sen10724 import Sen10724Calibration
 from heli_msgs_py.spec import Spec, in_range, text
@@ -202,6 +202,7 @@ class SerialBackend:
         self._queue: deque[Sample] = deque()
         self.board = BoardState()  # what the firmware's '#' lines said (known = False: a board without them)
         self.arms_sent = 0
+        self.joint_fields = 0  # serial.joint_fields: trailing ADC fields expected (0: none, no '#JOINTS' line)
         link.on_reopen = self._up
         link.on_error = self._error
 
@@ -215,6 +216,8 @@ class SerialBackend:
                  _order_check),
             Spec("serial.separator", "", f"between command fields (thesis: none; <= {SEPARATOR_MAX} printable chars)",
                  _separator_check),
+            Spec("serial.joint_fields", 0, "trailing ADC fields of the gimbal pots (A0 pitch, A1 roll, A2 yaw: the first n); "
+                 "> 0: '#JOINTS n' is sent to the firmware after each connect (heli_msgs_py.joints)", in_range(0, 3), read_only=True),
             Spec("serial.reconnect_backoff_max_s", 0.5, "max s between reopen attempts of a vanished port", in_range(0.05, 10.0),
                  read_only=True),
         ]
@@ -224,10 +227,14 @@ class SerialBackend:
         """From interface_node's parameter dict (the calibration is the shell's: raw counts go out)."""
         link = SerialLink(str(values["serial.port"]), int(values["serial.baud"]),
                           backoff_max_s=float(values["serial.reconnect_backoff_max_s"]))
-        return cls(link, neutral_frame)
+        b = cls(link, neutral_frame)
+        b.joint_fields = int(values.get("serial.joint_fields", 0))
+        return b
 
     def _up(self) -> None:
         self.board.reset_link()
+        if self.joint_fields:  # the firmware sends the pots' counts only after the host's configuration line
+            self.link.write_line(JOINTS_LINE % self.joint_fields + b"\n")
         if self.on_up:
             self.on_up()
 
@@ -265,12 +272,12 @@ class SerialBackend:
                     self.events.count(f"board_lines.{kind}", ln.data.decode("ascii", "replace")[:80])
                     continue
                 try:
-                    raw = parse_sample(ln.data)
+                    raw, adc = parse_sample_fields(ln.data, self.joint_fields)
                 except ParseError as e:
                     self.events.count("parse_errors", e.reason)
                     self.events.count(f"parse_error.{e.kind}", e.reason)
                     continue
-                self._queue.append(Sample(raw, ln.t_done_ns - ln.t_first_ns))
+                self._queue.append(Sample(raw, ln.t_done_ns - ln.t_first_ns, adc))
             overlong = self.link.framer.overlong
             if overlong > self.events["parse_error.overlong_unframed"]:
                 n = overlong - self.events["parse_error.overlong_unframed"]

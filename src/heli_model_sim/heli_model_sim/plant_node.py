@@ -51,6 +51,7 @@ from heli_model_sim.model_params import default_sensor_file, load_model_params
 from heli_model_sim.plant import PlantCore
 from heli_msgs_py import actuator_limits, cdr, convert, diagnostics, executor, frames, topics
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, ROTOR_STATE_NAMES
+from heli_msgs_py.joint_reader import SimulatedJoints, simulated_specs
 from heli_msgs_py.params import Param, declare, in_range, length, one_of, text
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import Sen10724Calibration
@@ -95,6 +96,7 @@ SPECS = [
           read_only=True),
     Param("end_time", 0.0, "sim s at which the plant stops advancing (scenario end; 0 = run forever)", in_range(0.0, 1.0e6)),
     Param("lockstep_clock_every", 1, "lockstep: publish /clock on every n-th sample (1 = every sample)", in_range(1, 50)),
+    *simulated_specs(),  # the gimbal pots (issue 23): joint_fields, pot_errors, pot_dropout, joints.*
 ]
 
 
@@ -141,6 +143,8 @@ class PlantNode(Node):
         # serialized in and out (heli_msgs_py.cdr): the lockstep loop's per-message cost
         self.sub_cmd = self.create_subscription(JointState, topics.ACTUATOR_CMD, self._on_command, RELIABLE_SUB_QOS, raw=True)
         self.create_service(Trigger, topics.RESET, self._on_reset)
+        self.joints = SimulatedJoints(v, v["seed"], v["noise_enabled"], self.period_s) if v["joint_fields"] else None
+        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, PUBLISHER_QOS) if self.joints else None
 
         self._make_messages()
         self.pace_timer: Any = None
@@ -183,6 +187,8 @@ class PlantNode(Node):
         c.initial_command = tuple(v["initial_command"])
         c.reset()
         self.sensor.reset()
+        if self.joints is not None:
+            self.joints.reset()
         self.model.rotors_on = v["rotors_on"]
         self.ended = False
         self._set_stalled(False)
@@ -339,6 +345,11 @@ class PlantNode(Node):
             self.pub_clock.publish(self.t_clock.message(0))
         self.pub_mag.publish(self.t_mag.message(stamp_ns, magnetic_field=mag.tolist()))
         self.pub_imu.publish(self.t_imu.message(stamp_ns, angular_velocity=gyro.tolist(), linear_acceleration=accel.tolist()))
+        if self.joints is not None:  # the pots read with this sample: raw counts -> calibration -> checks, as interface_node
+            names, rad = self.joints.sample(m.time, m.rpy, gyro)
+            msg = JointState(name=names, position=rad)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+            self.pub_joints.publish(msg)
         # clock, ground truth and rotor state after the sensor sample: the loop is already
         # running downstream (the sample's stamp, not /clock, times the estimator and controller)
         if k > 0 and self._clock_due():
@@ -419,8 +430,12 @@ class PlantNode(Node):
         }
         for k, reason in (self.events.last_reason | self.core.last_reason).items():
             values[f"last_{k}_reason"] = reason
-        st = diagnostics.status(f"{self.get_name()}: plant", "heli_model_sim/plant_node", level, message, values)
-        self.pub_diag.publish(diagnostics.array(self.core.k * self.period_ns, [st]))
+        st = [diagnostics.status(f"{self.get_name()}: plant", "heli_model_sim/plant_node", level, message, values)]
+        if self.joints is not None:
+            j_level, j_msg, j_vals = self.joints.reader.health()
+            st.append(diagnostics.status(f"{self.get_name()}: joints", "heli_model_sim/plant_node", getattr(diagnostics, j_level),
+                                         j_msg, j_vals))
+        self.pub_diag.publish(diagnostics.array(self.core.k * self.period_ns, st))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from heli_msgs_py.spec import Spec, in_range, length
+
 JOINT_NAMES: tuple[str, ...] = ("gimbal_yaw", "gimbal_pitch", "gimbal_roll")  # message order
 ADC_JOINTS: tuple[str, ...] = ("gimbal_pitch", "gimbal_roll", "gimbal_yaw")  # wire order: A0, A1, A2
 AXES: dict[str, str] = {"yaw": "z", "pitch": "y", "roll": "x"}  # joint -> body axis it turns about
@@ -123,7 +125,8 @@ def tilt_error(r_a: np.ndarray, r_b: np.ndarray) -> np.ndarray:
 class PotCalibration:
     """Counts -> rad of one pot: ``angle = sum coeffs[i] u^i``, ``u = counts/ADC_MAX - 0.5``."""
 
-    coeffs: tuple[float, ...] = (0.0, math.radians(300.0))  # rad; default: a 300 deg pot centred at 0
+    coeffs: tuple[float, ...] = (0.0, math.radians(300.0) * ADC_MAX / (ADC_MAX + 1))  # rad; default: the nominal 300 deg pot
+    # centred at 0 read by analogRead (counts = floor(1024 x): mean count 1024 x - 0.5)
     rail_margin: int = 2  # counts: a reading within this of 0 or ADC_MAX is a rail (open pot, wiper dropout)
     accuracy_rad: float = float("nan")  # 1-sigma accuracy the calibration found (residual), NaN: unknown
 
@@ -177,17 +180,49 @@ class JointConfig:
         return {n: float(p.to_rad(c)) for n, p, c in zip(self.present, self.pots, counts, strict=True)}
 
 
-def specs_values(prefix: str = "joints") -> list[tuple[str, object, str]]:
-    """(name, default, description) of the ``joints.*`` parameters (interface_node / plant_node)."""
-    out: list[tuple[str, object, str]] = [
-        (f"{prefix}.chain", ",".join(DEFAULT_CHAIN), "gimbal joints base first (yaw,pitch,roll: ZYX Euler angles)"),
-        (f"{prefix}.mount_rpy", [0.0, 0.0, 0.0], "rad, ZYX rotation of the IMU board in the upper-fork frame"),
-    ]
+def _chain_check(v: object) -> str | None:
+    try:
+        parse_chain(str(v))
+    except ValueError as e:
+        return str(e)
+    return None
+
+
+COEFF_RANGE = in_range(-100.0, 100.0)  # rad per u^i: published in the descriptor (a 300 deg pot: c1 = 5.2)
+
+
+def _coeffs_check(v: object) -> str | None:
+    bad = COEFF_RANGE(v)
+    if bad:
+        return bad
+    try:
+        PotCalibration(tuple(float(c) for c in v))  # type: ignore[union-attr]
+    except (TypeError, ValueError) as e:
+        return str(e)
+    return None
+
+
+_coeffs_check.each = COEFF_RANGE  # type: ignore[attr-defined]  # spec.range_of: the elements' range
+
+
+def specs(prefix: str = "joints") -> list[Spec]:
+    """The ``joints.*`` parameters (interface_node, plant_node), the start-up set."""
     default = PotCalibration()
+    out = [
+        Spec(f"{prefix}.chain", ",".join(DEFAULT_CHAIN), "gimbal joints base first (yaw,pitch,roll: the ZYX Euler angles)",
+             _chain_check, read_only=True),
+        Spec(f"{prefix}.mount_rpy", [0.0, 0.0, 0.0], "rad, ZYX rotation of the IMU board in the upper-fork frame",
+             length(3, in_range(-0.5, 0.5)), read_only=True),
+    ]
     for n in ADC_JOINTS:
-        out.append((f"{prefix}.{n}.coeffs", list(default.coeffs), f"{short(n)} pot counts -> rad: sum c_i u^i, u = counts/1023 - 0.5"))
-        out.append((f"{prefix}.{n}.rail_margin", default.rail_margin, f"{short(n)} pot: counts within this of a rail are faults"))
-        out.append((f"{prefix}.{n}.accuracy_deg", 0.0, f"{short(n)} pot: calibrated 1-sigma accuracy, deg (0 = unknown)"))
+        out += [
+            Spec(f"{prefix}.{n}.coeffs", list(default.coeffs), f"{short(n)} pot counts -> rad: sum c_i u^i, u = counts/1023 - 0.5",
+                 _coeffs_check, read_only=True),
+            Spec(f"{prefix}.{n}.rail_margin", default.rail_margin, f"{short(n)} pot: counts within this of a rail are faults",
+                 in_range(0, 200), read_only=True),
+            Spec(f"{prefix}.{n}.accuracy_deg", 0.0, f"{short(n)} pot: calibrated 1-sigma accuracy, deg (0 = unknown)",
+                 in_range(0.0, 90.0), read_only=True),
+        ]
     return out
 
 

@@ -68,7 +68,7 @@ def test_pot_calibration_maps_counts_and_rails() -> None:
 
 
 def test_config_from_values_only_present_joints() -> None:
-    vals = {k: v for k, v, _ in joints.specs_values()}
+    vals = {sp.name: sp.default for sp in joints.specs()}
     cfg = joints.config_from_values(vals, 2)
     assert cfg.present == ("gimbal_pitch", "gimbal_roll")
     got = cfg.to_rad([512, 300])

@@ -1,0 +1,143 @@
+"""Raw pot counts -> checked joint angles, and their health (pure; interface_node and plant_node).
+
+    r = JointReader(config)                       # heli_msgs_py.joints.JointConfig
+    names, rad = r.read(adc_counts, gyro=None)    # good joints only (a faulty one is absent this sample)
+    level, message, values = r.health()          # since the previous call: WARN on any fault
+
+Faults per joint and kind (heli_msgs_py.joint_faults) are counted (``faults.<joint>.<kind>``);
+samples whose trailing fields are missing while joints are configured (a firmware that did not
+take ``#JOINTS n`` yet) count as ``missing``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from heli_msgs_py.joint_faults import PotMonitor
+from heli_msgs_py.joints import DEFAULT_CHAIN, JointConfig, config_from_values, short
+from heli_msgs_py.joints import specs as joint_specs
+from heli_msgs_py.spec import Spec, in_range
+
+OK, WARN = "OK", "WARN"
+
+
+class JointReader:
+    """See the module docstring."""
+
+    def __init__(self, cfg: JointConfig, dt: float = 0.02) -> None:
+        self.cfg = cfg
+        self.dt = dt
+        self.monitors = [PotMonitor(p) for p in cfg.pots]
+        self.counts: Counter[str] = Counter()
+        self.last_fault = ""
+        self._prev: Counter[str] = Counter()
+        self._angle = dict.fromkeys(cfg.present, 0.0)
+        self._lock = threading.Lock()  # read() on the reader thread, health() on the executor's
+
+    def reset(self) -> None:
+        """A link reconnect: the monitors forget their history."""
+        for m in self.monitors:
+            m.reset()
+
+    def _joint_rates(self, gyro: np.ndarray | None) -> dict[str, float | None]:
+        """Euler-angle rates of the default chain from body rates (rad/s); None for another chain."""
+        if gyro is None or tuple(self.cfg.chain) != DEFAULT_CHAIN:
+            return dict.fromkeys(self.cfg.present)
+        p, q, r = (float(x) for x in gyro)
+        phi, th = self._angle.get("gimbal_roll", 0.0), self._angle.get("gimbal_pitch", 0.0)
+        c = max(math.cos(th), 1e-3)
+        s = q * math.sin(phi) + r * math.cos(phi)
+        rates = {"gimbal_roll": p + s * math.tan(th), "gimbal_pitch": q * math.cos(phi) - r * math.sin(phi), "gimbal_yaw": s / c}
+        return {n: rates[n] for n in self.cfg.present}
+
+    def read(self, adc: Sequence[int], gyro: np.ndarray | None = None) -> tuple[list[str], list[float]]:
+        """Checked calibrated angles (names, rad) of one sample's raw counts (wire order)."""
+        if not self.cfg.n_fields:
+            return [], []
+        with self._lock:
+            return self._read(adc, gyro)
+
+    def _read(self, adc: Sequence[int], gyro: np.ndarray | None) -> tuple[list[str], list[float]]:
+        self.counts["samples"] += 1
+        if len(adc) < self.cfg.n_fields:
+            self.counts["missing"] += 1
+            return [], []
+        rates = self._joint_rates(gyro)
+        names, vals = [], []
+        for name, pot, mon, c in zip(self.cfg.present, self.cfg.pots, self.monitors, adc, strict=False):
+            a = float(pot.to_rad(c))
+            kind = mon.check(int(c), a, rates[name], self.dt)
+            if kind is not None:
+                self.counts[f"faults.{name}.{kind}"] += 1
+                self.counts["faults"] += 1
+                self.last_fault = f"{short(name)} pot {kind} (counts {int(c)})"
+                continue
+            self._angle[name] = a
+            names.append(name)
+            vals.append(a)
+        return names, vals
+
+    def health(self) -> tuple[str, str, dict[str, object]]:
+        """Level, message and values since the previous call (faults or missing fields: WARN)."""
+        with self._lock:
+            counts = Counter(self.counts)
+        new = counts - self._prev
+        self._prev = counts
+        values: dict[str, object] = {"joints": ",".join(self.cfg.present), "joints.chain": ",".join(self.cfg.chain),
+                                     "joints.mount_rpy": ",".join(f"{x:.6g}" for x in self.cfg.mount_rpy),
+                                     **{k: v for k, v in sorted(counts.items())}}
+        for name, pot in zip(self.cfg.present, self.cfg.pots, strict=True):
+            acc = math.degrees(pot.accuracy_rad) if math.isfinite(pot.accuracy_rad) else -1.0
+            values[f"joints.{short(name)}.accuracy_deg"] = acc  # the review puts it beside its score (-1: unknown)
+        if self.last_fault:
+            values["last_fault"] = self.last_fault
+        bad = {k: v for k, v in new.items() if k.startswith("faults.") or k == "missing"}
+        if bad:
+            return WARN, "last period: " + ", ".join(f"{v} {k.removeprefix('faults.')}" for k, v in sorted(bad.items())), values
+        if not new.get("samples"):
+            return WARN, "no joint readings in the last period", values
+        return OK, f"reading {', '.join(short(n) for n in self.cfg.present)}", values
+
+
+def simulated_specs() -> list[Spec]:
+    """plant_node's parameters of its simulated pots (and the ``joints.*`` calibration, heli_msgs_py.joints)."""
+    return [
+        Spec("joint_fields", 0, "simulated gimbal pots: the first n of pitch, roll, yaw (the wire's A0..A2); 0 = none, no "
+             "joint_states", in_range(0, 3), read_only=True),
+        Spec("pot_errors", False, "pots with the seeded gain/offset/nonlinearity errors of pot_sim.draw_truths(seed) (else "
+             "nominal: the default joints.* calibration fits them)", read_only=True),
+        Spec("pot_dropout", 0.0, "per-sample probability of a wiper dropout to a rail (a fault the reader leaves out)",
+             in_range(0.0, 1.0), read_only=True),
+        *joint_specs(),
+    ]
+
+
+class SimulatedJoints:
+    """The plant's pots: true attitude -> raw counts (pot_sim) -> the same reader as interface_node."""
+
+    def __init__(self, values: Mapping[str, Any], seed: int, noise_enabled: bool, dt: float) -> None:
+        from heli_msgs_py.pot_sim import PotFaults, PotTruth, SimulatedPots, draw_truths
+
+        self.cfg = config_from_values(values, int(values["joint_fields"]))
+        drawn = draw_truths(seed) if values["pot_errors"] else {n: PotTruth() for n in self.cfg.present}
+        p = float(values["pot_dropout"])
+        faults = {n: PotFaults(dropout_prob=p) for n in self.cfg.present} if p > 0 else {}
+        self.pots = SimulatedPots({n: drawn[n] for n in self.cfg.present}, seed=seed, faults=faults, noise_enabled=noise_enabled)
+        self.reader = JointReader(self.cfg, dt)
+
+    def sample(self, t: float, rpy_flu: Sequence[float], gyro: np.ndarray | None) -> tuple[list[str], list[float]]:
+        """Checked calibrated angles (names, rad) of the pots at true attitude ``rpy_flu`` (FLU ZYX, rad) at ``t`` s."""
+        from heli_msgs_py.pot_sim import joint_truth
+
+        return self.reader.read(self.pots.read(t, joint_truth(rpy_flu, self.cfg.chain)), gyro)
+
+    def reset(self) -> None:
+        """Sim time back to 0: noise stream and fault checks restart."""
+        self.pots.reset()
+        self.reader.reset()
