@@ -262,10 +262,18 @@ def make_stepper(p: ModelParams) -> Callable[..., State]:
         h6 = h / 6.0
         if held:
             s = (s[0], s[1], s[2], s[3], 0.0, 0.0, 0.0, *s[7:])
-        k1 = f(s, *args)[0]
-        k2 = f(tuple([a + h2 * b for a, b in zip(s, k1, strict=True)]), *args)[0]
-        k3 = f(tuple([a + h2 * b for a, b in zip(s, k2, strict=True)]), *args)[0]
-        k4 = f(tuple([a + h * b for a, b in zip(s, k3, strict=True)]), *args)[0]
+        # the stages written out per component (the same float operations in the same order as
+        # a + h * k over zip(): bit-identical, without a list and a zip per stage)
+        s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10 = s
+        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = k1 = f(s, *args)[0]
+        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10 = k2 = f(
+            (s0 + h2 * a0, s1 + h2 * a1, s2 + h2 * a2, s3 + h2 * a3, s4 + h2 * a4, s5 + h2 * a5, s6 + h2 * a6,
+             s7 + h2 * a7, s8 + h2 * a8, s9 + h2 * a9, s10 + h2 * a10), *args)[0]
+        c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10 = k3 = f(
+            (s0 + h2 * b0, s1 + h2 * b1, s2 + h2 * b2, s3 + h2 * b3, s4 + h2 * b4, s5 + h2 * b5, s6 + h2 * b6,
+             s7 + h2 * b7, s8 + h2 * b8, s9 + h2 * b9, s10 + h2 * b10), *args)[0]
+        k4 = f((s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, s4 + h * c4, s5 + h * c5, s6 + h * c6,
+                s7 + h * c7, s8 + h * c8, s9 + h * c9, s10 + h * c10), *args)[0]
         y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=True)]
         if held:
             y[0:7] = s[0:7]
