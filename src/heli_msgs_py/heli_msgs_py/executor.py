@@ -39,6 +39,7 @@ in the subscription's history, so its depth must hold that many.
 from __future__ import annotations
 
 import contextlib
+import gc
 import inspect
 import os
 import select
@@ -150,6 +151,19 @@ class StopRequest:
 STOP = StopRequest()  # this process's stop request (set by the handlers of install_stop_handlers)
 
 
+_ENTITY_ATTRS = ("_subscriptions", "_timers", "_services", "_guards", "_Node__waitables")  # rclpy Node's lists (Jazzy)
+
+
+def _entity_lists(node: Node) -> tuple[list, ...] | None:
+    """The node's subscription, timer, service, guard and waitable lists (the objects its
+    properties iterate), or None where this rclpy keeps them otherwise."""
+    try:
+        lists = tuple(getattr(node, a) for a in _ENTITY_ATTRS)
+    except AttributeError:
+        return None
+    return lists if all(isinstance(x, list) for x in lists) else None
+
+
 class LeanExecutor:
     """Spin one node with a cached wait set (see the module docstring)."""
 
@@ -169,7 +183,8 @@ class LeanExecutor:
         self.stop = stop if stop is not None else StopRequest()
         self._wake = GuardCondition(None, None, self.context)  # triggered by the stop request
         self.stop.attach(self._wake.trigger)
-        self._key: tuple[int, ...] = ()
+        self._lists = _entity_lists(node)  # the same list objects for the node's life (entities added/removed in place)
+        self._seen: tuple[list, ...] = ()  # copies of the entity lists the wait set was built from
         self._ws = None
         self._subs: list[Subscription] = []
         self._timers: list = []
@@ -178,19 +193,12 @@ class LeanExecutor:
         self._waitables: list = []
         self._n = 0
 
-    def _entities_key(self) -> tuple[int, ...]:
+    def _entities(self) -> tuple[list, ...]:
+        """The node's entities now: subscriptions, timers, services, guards, waitables."""
+        if self._lists is not None:
+            return self._lists
         n = self.node
-        return (
-            *map(id, n.subscriptions),
-            -1,
-            *map(id, n.timers),
-            -2,
-            *map(id, n.services),
-            -3,
-            *map(id, n.guards),
-            -4,
-            *map(id, n.waitables),
-        )
+        return (list(n.subscriptions), list(n.timers), list(n.services), list(n.guards), list(n.waitables))
 
     def _rebuild(self) -> None:
         n = self.node
@@ -220,12 +228,13 @@ class LeanExecutor:
         self._timer_handles = [x.handle for x in self._timers]
         self._service_handles = [x.handle for x in self._services]
         self._guard_handles = [x.handle for x in self._guards] + [self._wake.handle]
-        self._key = self._entities_key()
+        self._seen = tuple(list(x) for x in self._entities())
 
     def spin_once(self, timeout_ns: int = _POLL_NS) -> None:
         """Wait for work (at most ``timeout_ns``) and run every ready callback once (every
         queued message of a ready subscription when batching)."""
-        if self._ws is None or self._entities_key() != self._key:
+        # entities compared by identity, in C (no rclpy entity class defines __eq__)
+        if self._ws is None or self._entities() != self._seen:
             self._rebuild()
         ws = self._ws
         ws.clear_entities()
@@ -485,6 +494,9 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
     rc = 0
     try:
         node = make_node()
+        # what start-up built (modules, the node) lives as long as the process: out of the
+        # cyclic collector's way, so its full collections in the loop scan only new objects
+        gc.freeze()
         spin(node)
     except KeyboardInterrupt:
         pass  # an embedding host's SIGINT handling: an orderly stop like ours
