@@ -1,8 +1,13 @@
 # Source me (bash): the workspace environment for running heli rig processes.
 # Sets loopback-only DDS discovery and a domain id (keeps one you already set).
 _heli_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-# shellcheck disable=SC1091
-source "$_heli_root/.venv/bin/activate"
+# Activate the venv unless it is already the active one: activating again restores the PATH it
+# saved at its first activation, which drops what was added since (a ROS underlay's bin/ sourced
+# in between: `ros2: command not found`).
+if [ "${VIRTUAL_ENV:-}" != "$_heli_root/.venv" ] || [[ ":$PATH:" != *":$_heli_root/.venv/bin:"* ]]; then
+  # shellcheck disable=SC1091
+  source "$_heli_root/.venv/bin/activate"
+fi
 set +u
 # shellcheck disable=SC1091
 source "$_heli_root/install/setup.bash"

@@ -9,9 +9,12 @@ import subprocess
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import pytest
 import yaml
 
 from harness import ROOT
+
+pytestmark = pytest.mark.node  # runs colcon
 
 PACKAGES = sorted([*(p.parent.name for p in (ROOT / "src").glob("*/package.xml")), "heli_system_tests"])
 SETUP_FILES = [*sorted((ROOT / "src").glob("*/setup.py")), ROOT / "tests" / "setup.py"]

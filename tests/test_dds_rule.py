@@ -13,6 +13,8 @@ import pytest
 
 from harness import ROOT
 
+pytestmark = pytest.mark.node  # child pythons in bare environments
+
 ROOT_CONFTEST = ROOT / "conftest.py"
 PACKAGE_DIRS = [*sorted(p.parent for p in (ROOT / "src").glob("*/package.xml")), ROOT / "tests"]
 

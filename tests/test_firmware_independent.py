@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.node  # compiles and runs a C checker
+
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "tests" / "firmware_check" / "independent_check.c"
 ELF = ROOT / "firmware" / "build" / "heli_rig.elf"

@@ -25,6 +25,7 @@ BAD = {
     "frame_id": ["", "/imu_link", "imu link", BIG],
     "rate_hz": [1e308, 0.0, -50.0, math.nan, math.inf],
     "diagnostics_period_s": [1e308, 0.0, math.inf],
+    "diagnostics_period": [1e308, 0.0, math.inf],
     "failsafe.timeout_samples": [1, 0, 10**6],
     "command.stamp_max_age_s": [1e308, 0.0, -1.0],
     "command.stamp_max_lead_s": [1e308, -0.1],
@@ -60,7 +61,8 @@ def test_bad_parameter_on_the_command_line_exits_2_with_the_reason(tmp_path):
 
 
 def test_bad_values_rejected_ranges_published_and_live_parameters_act(procs, probe, tmp_path):
-    with interface_on_pty(procs, probe, tmp_path, "esc.arm_s:=0.0", "diagnostics_period_s:=1.0") as rig:
+    # diagnostics_period_s: the interface's name before issue 26, accepted (with a warning) as diagnostics_period
+    with interface_on_pty(procs, probe, tmp_path, "esc.arm_s:=0.0", "diagnostics_period_s:=0.9") as rig:
         _, dev, st, diags, _, node = rig
         go_live(dev, diags, probe)
         # 0. the servo travel is the actuator limits file the plant uses (one source)
@@ -73,8 +75,9 @@ def test_bad_values_rejected_ranges_published_and_live_parameters_act(procs, pro
                 (res,) = probe.set_parameters(NODE, {name: v})
                 assert not res.successful and res.reason, (name, v if len(str(v)) < 20 else "<long>")
         assert node.alive()
-        got = probe.get_parameters(NODE, ["serial.separator", "frame_id", "rate_hz", "failsafe.timeout_samples"])
-        assert got == {"serial.separator": "", "frame_id": "imu_link", "rate_hz": 50.0, "failsafe.timeout_samples": 5}
+        got = probe.get_parameters(NODE, ["serial.separator", "frame_id", "rate_hz", "failsafe.timeout_samples", "diagnostics_period"])
+        assert got == {"serial.separator": "", "frame_id": "imu_link", "rate_hz": 50.0, "failsafe.timeout_samples": 5,
+                       "diagnostics_period": 0.9}
         # 2. the ranges are published in the descriptors
         req = DescribeParameters.Request(names=["rate_hz", "failsafe.timeout_samples", "esc.arm_s", "serial.baud"])
         desc = {d.name: d for d in probe.call(DescribeParameters, f"{NODE}/describe_parameters", req).descriptors}
@@ -87,7 +90,7 @@ def test_bad_values_rejected_ranges_published_and_live_parameters_act(procs, pro
         # 3. live: diagnostics period
         n0 = len(diags.msgs)
         t0 = time.monotonic()
-        assert probe.set_parameters(NODE, {"diagnostics_period_s": 0.1})[0].successful
+        assert probe.set_parameters(NODE, {"diagnostics_period": 0.1})[0].successful
         wait_for(lambda: len(diags.msgs) >= n0 + 8, 5, "8 diagnostics at 10 Hz")
         assert time.monotonic() - t0 < 2.5  # at 1 Hz they would take 8 s
 

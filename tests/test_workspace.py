@@ -179,6 +179,7 @@ def test_no_dds_traffic_leaves_loopback(procs, probe):
     assert ext.multicast == 0 or ext.rtps == 0, f"multicast on {iface}: {ext.multicast}"
 
 
+@pytest.mark.node  # runs scripts/setup.sh
 def test_setup_is_idempotent_and_offline_on_second_run():
     """The README commands' set-up step: a second run installs nothing and builds nothing."""
     import subprocess

@@ -15,6 +15,8 @@ import pytest
 from harness import ROOT, executable, pick_domain_id, ros_env
 from heli_bringup.process_guard import processes_with_env
 
+pytestmark = pytest.mark.node  # runs the CLIs as processes
+
 _spec = importlib.util.spec_from_file_location("hostile_models", ROOT / "src" / "heli_model_sim" / "test" / "hostile_models.py")
 hostile = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(hostile)

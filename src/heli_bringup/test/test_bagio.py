@@ -182,6 +182,7 @@ FSIZE_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.node  # a child python with an RLIMIT_FSIZE
 def test_write_failure_at_the_file_size_limit_keeps_the_flushed_messages(tmp_path):
     """RLIMIT_FSIZE on the writing process (EFBIG): the robust stand-in for a full disk
     (ENOSPC) without root or a file system to fill; both are the same OSError path."""

@@ -26,8 +26,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
-from rclpy.duration import Duration
+from rclpy.clock import Clock, ClockType, TimeJump
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
@@ -37,7 +36,7 @@ from heli_controller.controller import NonFiniteOutput
 from heli_controller.excitation import add_and_saturate
 from heli_controller.node_params import RATE_SOURCES, excitation_of, param_specs
 from heli_controller.profiles import PROFILES
-from heli_msgs_py import actuator_limits, cdr, executor, stamps, topics
+from heli_msgs_py import actuator_limits, cdr, executor, shell_kit, stamps, topics
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import params as prm
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, pid_state_names
@@ -45,9 +44,9 @@ from heli_msgs_py.convert import rpy_stamped_to_numpy
 from heli_msgs_py.diagnostics import EventCounter
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.quaternion import to_euler_zyx
+from heli_msgs_py.shell_clock import watch_time_jumps
 
 QUAT_NORM_TOL = 1e-3  # |q| within 1 +- this is renormalised; further off is rejected
-BACKWARD_JUMP = Duration(nanoseconds=-1)  # any backward step of the node clock restarts the loop
 REJECTIONS = ("bad_attitude", "stale_attitude", *stamps.REJECTED, "bad_rates", "rates_missing")
 RATES_KEPT = 16  # body-rate samples kept for pairing with an attitude of the same stamp
 RESTARTS = ("time_jump", stamps.REGRESSION, "reset")
@@ -93,9 +92,7 @@ class ControllerNode(Node):
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._stale_timer = self.create_timer(self.values["sample_period"], self._check_stale)  # node (sim) clock
         self._diag_timer = self.create_timer(self.values["diagnostics_period"], self._on_diag_timer, clock=self.steady)
-        self._jump = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=BACKWARD_JUMP, on_clock_change=True), post_callback=self._on_time_jump
-        )
+        self._jump = watch_time_jumps(self, self._on_time_jump)
         self.get_logger().info(f"controller up: type={self.values['controller.type']}, profile={self.values['reference.profile']}"
                                + (f", rates from {RATE_SOURCES[self.values['rates.source']]}" if self.controller.uses_rates else ""))
 
@@ -344,18 +341,8 @@ class ControllerNode(Node):
             return diag.ERROR, f"non-finite controller output x{d['nonfinite_output']}: not published, controller reset"
         if self.stale:
             return diag.ERROR, "attitude stale: output stopped"
-        if rx and not cmds:
-            return diag.ERROR, f"output stopped: {rx} attitudes, none answered (rejected {rejected})"
-        if self.commands == 0:
-            return diag.WARN, "waiting for attitude"
-        if not rx:
-            idle = math.inf if self.wall_last_attitude is None else time.monotonic() - self.wall_last_attitude
-            return diag.WARN, f"waiting: no attitude for {idle:.1f} s"
-        if rejected:
-            return diag.WARN, f"running, rejecting attitudes {rejected}"
-        if restarted:
-            return diag.WARN, f"running, restarted {restarted}"
-        return diag.OK, "running"
+        return shell_kit.loop_health(rx, cmds, self.commands, shell_kit.idle_s(self.wall_last_attitude), "attitudes", "attitude",
+                                     rejected, f"running, rejecting attitudes {rejected}", restarted)
 
     def _publish_diag(self, roll: bool = False) -> None:
         """Publish /diagnostics; ``roll``: the timer's call, which starts the next window."""

@@ -2,7 +2,11 @@
 
 from pathlib import Path
 
+import pytest
+
 from heli_msgs_py.lint import ruff_errors
+
+pytestmark = pytest.mark.node  # starts ruff (scripts/test.sh runs ruff before pytest in every tier)
 
 
 def test_ruff_clean():

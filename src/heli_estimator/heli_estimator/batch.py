@@ -27,7 +27,7 @@ def estimate(
     ``t`` (N,) s; ``gyro`` (N, 3) rad/s; ``accel`` (N, 3) m/s^2 specific force; ``mag`` (N, 3) T
     or None; a row of NaN in ``mag`` means "missing" (gravity-only correction). ``config``: an
     EstimatorSettings or a mapping of parameter names (``estimator.type``, the common fields,
-    ``<type>.<field>``; the flat names before issue 13 are translated, registry.translate_legacy).
+    ``<type>.<field>``; a flat name of before issue 13 is refused naming the new one).
     ``mode`` overrides ``estimator.type``; ``estimator``: run this object instead (any
     implementation of heli_estimator.interface.Estimator; it is reset first). Returns quaternions
     (N, 4) wxyz (body FLU -> reference) and covariances (N, 4, 4): the numbers cekf_node publishes.
@@ -38,9 +38,8 @@ def estimate(
         else:
             d = dict(config or {})
             if mode is not None:
-                d.pop("mode", None)
                 d[TYPE_PARAM] = mode
-            s = EstimatorSettings.from_params(d, legacy=True)
+            s = EstimatorSettings.from_params(d)
         est = make_estimator(s)
     else:
         est = estimator

@@ -23,20 +23,19 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from rclpy.clock import Clock, ClockType, JumpThreshold, TimeJump
-from rclpy.duration import Duration
+from rclpy.clock import Clock, ClockType, TimeJump
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
 
 from heli_estimator import registry
 from heli_estimator.base import orientation_covariance
 from heli_estimator.registry import LEGACY, TYPE_PARAM, EstimatorSettings, legacy_error, make_estimator
-from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, stamps, topics
+from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, shell_kit, stamps, topics
 from heli_msgs_py import quaternion as quat
+from heli_msgs_py.shell_clock import watch_time_jumps
 from heli_msgs_py.shell_kit import diagnostics_period_spec, stamp_window_spec
 from heli_msgs_py.timeutil import NS_PER_S
 
-BACKWARD_JUMP = Duration(nanoseconds=-1)  # any backward step of the node clock resets the estimator
 MAG_WAIT_MAX = 0.5  # s (wall): a mag later than this is useless at 50 Hz
 RESTARTS = ("time_jump", stamps.REGRESSION)
 
@@ -119,9 +118,7 @@ class CekfNode(Node):
         self.flush_timer.cancel()
         # /diagnostics on the steady clock: it keeps coming while sim time stands still
         self.diag_timer = self.create_timer(self.values["diagnostics_period"], self._on_diag_timer, clock=self.steady)
-        self._jump = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=BACKWARD_JUMP, on_clock_change=True), post_callback=self._on_time_jump
-        )
+        self._jump = watch_time_jumps(self, self._on_time_jump)
         c = self.settings.common
         self.get_logger().info(f"cekf_node: {TYPE_PARAM} {self.settings.type}, frame {c.reference_frame}, "
                                f"aligning on {c.alignment_samples} samples")
@@ -305,18 +302,8 @@ class CekfNode(Node):
         phase = "aligning" if not self.est.aligned else "running"
         if self.node_events["state_nonfinite"] > node_win["state_nonfinite"]:
             return diagnostics.ERROR, "non-finite estimate: not published, estimator reset"
-        if rx and not out:
-            return diagnostics.ERROR, f"output stopped: {rx} imu samples, none answered (rejected {faults})"
-        if self.n_out == 0:
-            return diagnostics.WARN, "waiting for imu/data_raw"
-        if not rx:
-            idle = math.inf if self.wall_last_imu is None else time.monotonic() - self.wall_last_imu
-            return diagnostics.WARN, f"waiting: no imu sample for {idle:.1f} s"
-        if faults:
-            return diagnostics.WARN, f"{phase}, {sum(faults.values())} input faults {faults}"
-        if restarted:
-            return diagnostics.WARN, f"{phase}, restarted {restarted}"
-        return diagnostics.OK, phase
+        return shell_kit.loop_health(rx, out, self.n_out, shell_kit.idle_s(self.wall_last_imu), "imu samples", "imu/data_raw",
+                                     faults, f"{phase}, {sum(faults.values())} input faults {faults}", restarted, phase)
 
     def _on_diag_timer(self) -> None:
         self._guarded(self._publish_diagnostics)

@@ -9,8 +9,7 @@ block (``eskf.gyro_std``, ``cekf.q0``, ``triad_only.accel_gate``, ``gyro_only.et
 declared, so a live switch of ``estimator.type`` (a new alignment) finds its settings.
 
 The flat names of the single config before issue 13 (``mode``, ``accel_gate``, ``gyro_std``, ...)
-are translated by :func:`translate_legacy` (a flat field goes to every block that has it) where
-``legacy=True`` (the batch API); cekf_node and :func:`load_profile` reject them naming the new key.
+are rejected everywhere (node, batch API, profiles) with a reason naming the new key.
 """
 
 from __future__ import annotations
@@ -101,9 +100,10 @@ class EstimatorSettings:
         return out
 
     @classmethod
-    def from_params(cls, values: Mapping[str, Any], legacy: bool = False) -> EstimatorSettings:
-        """From flat parameter names (defaults for the rest); ValueError with the reason if unusable."""
-        d = dict(translate_legacy(values) if legacy else values)
+    def from_params(cls, values: Mapping[str, Any]) -> EstimatorSettings:
+        """From flat parameter names (defaults for the rest); ValueError with the reason if unusable
+        (a flat name of before issue 13: the reason names the new one)."""
+        d = dict(values)
         for k in d:
             if k in LEGACY and k not in COMMON_FIELDS:
                 raise ValueError(legacy_error(k))
@@ -128,22 +128,9 @@ class EstimatorSettings:
         return cls(t, CommonConfig.from_dict(common), blocks)
 
 
-def translate_legacy(values: Mapping[str, Any]) -> dict[str, Any]:
-    """Flat pre-issue-13 names -> new names (a shared flat field to every block that has it); new names win."""
-    out: dict[str, Any] = {}
-    for k, v in values.items():
-        if k in LEGACY and k not in COMMON_FIELDS:
-            for n in LEGACY[k]:
-                out.setdefault(n, v)
-    for k, v in values.items():
-        if not (k in LEGACY and k not in COMMON_FIELDS):
-            out[k] = v
-    return out
-
-
-def make_estimator(settings: EstimatorSettings | Mapping[str, Any] | None = None, legacy: bool = True) -> Estimator:
+def make_estimator(settings: EstimatorSettings | Mapping[str, Any] | None = None) -> Estimator:
     """A new estimator of ``settings.type`` (a mapping is read by EstimatorSettings.from_params)."""
-    s = settings if isinstance(settings, EstimatorSettings) else EstimatorSettings.from_params(settings or {}, legacy=legacy)
+    s = settings if isinstance(settings, EstimatorSettings) else EstimatorSettings.from_params(settings or {})
     return estimator_class(s.type)(s.common, s.block)
 
 

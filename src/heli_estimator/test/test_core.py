@@ -132,7 +132,7 @@ def test_sign_alignment_across_q_flip(mode: str) -> None:
     w[1:, 2] = np.diff(ang) / DT
     Rt = np.transpose(quat.to_matrix(q_true), (0, 2, 1))
     acc, mag = Rt @ g_ref, Rt @ m_ref
-    q, _ = estimate(t, w, acc, mag, config={"alignment_samples": 1, "mode": mode})
+    q, _ = estimate(t, w, acc, mag, config={"alignment_samples": 1, "estimator.type": mode})
     steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
     assert steps.max() < 0.05  # no jump to -q
     assert np.max(quat.angle_between(q, q_true)) < 1e-3
@@ -240,14 +240,13 @@ def test_config_validation_and_profiles() -> None:
                 {"eskf.nope": 1}, {"alignment_samples": -1}):
         with pytest.raises(ValueError):
             EstimatorSettings.from_params(bad)
-    # the flat names before issue 13: an error naming the new key, or (legacy=True, the batch API) translated
+    # the flat names before issue 13: an error naming the new key (also in the batch API)
     with pytest.raises(ValueError, match=r"'cekf\.accel_gate' or 'triad_only\.accel_gate'"):
         EstimatorSettings.from_params({"accel_gate": 0.2})
     with pytest.raises(ValueError, match=r"'estimator\.type'"):
         EstimatorSettings.from_params({"mode": "cekf"})
-    s = EstimatorSettings.from_params({"mode": "cekf", "gates": False, "cekf.accel_gate": 0.3, "accel_gate": 0.2}, legacy=True)
-    assert s.type == "cekf" and not s.block.gates and not s.blocks["eskf"].gates and not s.blocks["triad_only"].gates
-    assert s.block.accel_gate == 0.3 and s.blocks["triad_only"].accel_gate == 0.2  # the new name wins
+    with pytest.raises(ValueError, match=r"'eskf\.gates' or 'cekf\.gates'"):
+        estimate(np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3)), None, config={"gates": False})
     assert set(LEGACY["gates"]) == {"eskf.gates", "cekf.gates", "triad_only.gates"}
     est = make_estimator({"alignment_samples": 1, "estimator.type": "cekf"})
     est.step(0, [0, 0, 0], [0, 0, 9.8], [0, 2e-5, -1e-5])

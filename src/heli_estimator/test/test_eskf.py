@@ -244,7 +244,7 @@ def test_lever_arm_and_gyro_delay_states_learn_an_oscillation() -> None:
     assert np.allclose(est.eskf.r, r, atol=0.006), est.eskf.r
     assert abs(est.eskf.tau) < 0.002
     # without the lever-arm model the same data are much worse
-    q0, _ = estimate(t, gyro, acc, mag, config={**cfg, "lever_arm_compensation": False})
+    q0, _ = estimate(t, gyro, acc, mag, config={**cfg, "eskf.lever_arm_compensation": False})
     err0 = np.degrees(quat.angle_between(q0, qf[k]))
     assert np.sqrt(np.mean(err0[1500:] ** 2)) > 2 * np.sqrt(np.mean(err[1500:] ** 2))
 
@@ -266,8 +266,8 @@ def test_adaptive_accel_noise_and_chi2_gate() -> None:
     assert np.all(sd > 2.0) and np.all(sd < 4.0), sd  # 0.3 g rms = 2.9 m/s^2 per axis
     assert est.counters["accel_rejected"] >= 1
     # fixed noise (no adaptation): the same vibration tilts the estimate by much more
-    qf, _ = estimate(t, gyro, acc2, mag, config={"reference_frame": "enu", "alignment_samples": 50, "accel_adapt_tau": 0.0,
-                                                  "accel_chi2": 0.0})
+    qf, _ = estimate(t, gyro, acc2, mag, config={"reference_frame": "enu", "alignment_samples": 50, "eskf.accel_adapt_tau": 0.0,
+                                                  "eskf.accel_chi2": 0.0})
     errf = np.degrees(quat.angle_between(qf, q_true))
     assert np.sqrt(np.mean(errf[600:] ** 2)) > 3 * np.sqrt(np.mean(err[600:] ** 2))
 
@@ -292,7 +292,7 @@ def test_mag_disturbance_gated_and_recovered() -> None:
     assert np.max(err[(t > 15) & (t < 22)]) < 1.0
     assert np.max(err[t > 22]) < 0.6
     assert est.counters["mag_gated"] > 200
-    qn, _ = estimate(t, gyro, acc, mag, config={"reference_frame": "enu", "alignment_samples": 50, "gates": False})
+    qn, _ = estimate(t, gyro, acc, mag, config={"reference_frame": "enu", "alignment_samples": 50, "eskf.gates": False})
     assert np.max(np.degrees(quat.angle_between(qn, q_true))[(t > 15) & (t < 20)]) > 10.0
 
 

@@ -13,7 +13,6 @@
     actuator_limits_file: ""        # servo travel; empty = share/heli_msgs_py/config/actuator_limits.yaml (plant_node's too)
     rate_hz: 50.0                   # Hz; the fail-safe timeout is failsafe.timeout_samples / rate_hz
     publish_raw_counts: true
-    diagnostics_period_s: 1.0
     failsafe.timeout_samples: 5     # 5 periods = 100 ms at 50 Hz without a valid sample / command -> latched
     failsafe.start_latched: false
     command.stamp_max_age_s: 0.1    # accept command stamps in [latest sample - 0.1 s, latest sample + 0.02 s]

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_msgs.msg import Int32MultiArray, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import Trigger
@@ -48,7 +49,9 @@ from heli_msgs_py.joint_reader import JointReader
 from heli_msgs_py.params import Param, declare, frame_id, in_range, one_of, text
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import RAW_FIELDS, CalibrationError, Sen10724Calibration
+from heli_msgs_py.shell_kit import DIAGNOSTICS_PERIOD, DIAGNOSTICS_PERIOD_RANGE, diagnostics_period_spec
 
+DEPRECATED_PERIOD = "diagnostics_period_s"  # the interface's spelling before issue 26 (the other nodes: diagnostics_period)
 
 def _cal_check(v: str) -> str | None:
     if not v:
@@ -88,7 +91,9 @@ def _specs() -> list[Param]:
         ),
         Param("rate_hz", 50.0, "sample rate, Hz: i2c read pacing; serial nominal period (jitter, fail-safe timeout)", in_range(1.0, 500.0)),
         Param("publish_raw_counts", True, "publish imu/raw_counts (std_msgs/Int32MultiArray) for calibrate"),
-        Param("diagnostics_period_s", 1.0, "s between /diagnostics messages", in_range(0.05, 60.0)),
+        diagnostics_period_spec(),
+        Param(DEPRECATED_PERIOD, DIAGNOSTICS_PERIOD, "deprecated name of diagnostics_period (s): accepted with a warning",
+              in_range(*DIAGNOSTICS_PERIOD_RANGE)),
         Param(
             "failsafe.timeout_samples",
             5,
@@ -216,7 +221,12 @@ class InterfaceNode(Node):
         self.backend.open()
         self.reader = threading.Thread(target=self._read_loop, name="backend_reader", daemon=True)
         self.reader.start()
-        self._diag_timer = self.create_timer(float(self.p["diagnostics_period_s"]), self._publish_diagnostics)
+        if DEPRECATED_PERIOD in self._parameter_overrides:  # the interface's own spelling before issue 26
+            self.get_logger().warn(f"parameter {DEPRECATED_PERIOD} is deprecated: use diagnostics_period (as the other nodes)")
+            if "diagnostics_period" not in self._parameter_overrides:  # the new name, when given, wins
+                self.p["diagnostics_period"] = self.p[DEPRECATED_PERIOD]
+                self.set_parameters([Parameter("diagnostics_period", Parameter.Type.DOUBLE, float(self.p[DEPRECATED_PERIOD]))])
+        self._diag_timer = self.create_timer(float(self.p["diagnostics_period"]), self._publish_diagnostics)
         self.supervisor = threading.Thread(target=self._supervise, name="failsafe_supervisor", daemon=True)
         self.supervisor.start()
         self.get_logger().info(
@@ -239,8 +249,11 @@ class InterfaceNode(Node):
                 self.watchdog.set_timing(int(self.p["failsafe.timeout_samples"]), self.period_s)
                 self.timing.nominal = int(self.period_s * 1e9)
             self.backend.configure(self.p)  # the backend takes its live keys (rate, wire format, ...)
-        if "diagnostics_period_s" in changed:
-            self._diag_timer.timer_period_ns = int(float(changed["diagnostics_period_s"]) * 1e9)
+        period = changed.get("diagnostics_period", changed.get(DEPRECATED_PERIOD))
+        if DEPRECATED_PERIOD in changed:
+            self.get_logger().warn(f"parameter {DEPRECATED_PERIOD} is deprecated: use diagnostics_period")
+        if period is not None:
+            self._diag_timer.timer_period_ns = int(float(period) * 1e9)
             self._diag_timer.reset()
         self._wake.set()  # the supervisor re-reads the deadlines
 

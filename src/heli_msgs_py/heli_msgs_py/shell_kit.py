@@ -2,11 +2,18 @@
 (no rclpy; the clock-jump watch is heli_msgs_py.shell_clock).
 
 One place for each constant: the default and range of ``stamp_window`` (s) and of
-``diagnostics_period`` (s, steady clock), and the parameter specs built from them.
+``diagnostics_period`` (s, steady clock), the parameter specs built from them, and the health
+rules of one diagnostics window (:func:`loop_health`).
 """
 
 from __future__ import annotations
 
+import math
+import time
+from collections.abc import Mapping
+from typing import Any
+
+from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import stamps
 from heli_msgs_py.spec import Spec, in_range
 
@@ -25,3 +32,28 @@ def diagnostics_period_spec(name: str = "diagnostics_period") -> Spec:
     """The period of /diagnostics (s, steady clock: it keeps coming while sim time stands still)."""
     return Spec(name, DIAGNOSTICS_PERIOD, "period of /diagnostics (s, steady clock: also while sim time stands still)",
                 in_range(*DIAGNOSTICS_PERIOD_RANGE))
+
+
+def idle_s(last_input_monotonic: float | None) -> float:
+    """Wall s since the last input (time.monotonic()), inf when none came yet."""
+    return math.inf if last_input_monotonic is None else time.monotonic() - last_input_monotonic
+
+
+def loop_health(received: int, answered: int, answered_total: int, idle: float, inputs: str, waiting_for: str,
+                rejected: Mapping[str, int], rejecting: str, restarted: Mapping[str, int], phase: str = "running") -> tuple[Any, str]:
+    """(level, message) of a role shell over one diagnostics window (README.md "Diagnostics levels"),
+    after the shell's own ERROR rules (non-finite output, stale input):
+    ERROR when ``received`` inputs came in the window and none was ``answered``; WARN while nothing was
+    answered yet (``waiting_for``), while no input came for ``idle`` s, while rejecting (``rejecting``:
+    the message) or after restarts; else OK with ``phase``. ``inputs``: the plural noun of one input."""
+    if received and not answered:
+        return diag.ERROR, f"output stopped: {received} {inputs}, none answered (rejected {dict(rejected)})"
+    if answered_total == 0:
+        return diag.WARN, f"waiting for {waiting_for}"
+    if not received:
+        return diag.WARN, f"waiting: no {inputs.rstrip('s')} for {idle:.1f} s"
+    if rejected:
+        return diag.WARN, rejecting
+    if restarted:
+        return diag.WARN, f"{phase}, restarted {dict(restarted)}"
+    return diag.OK, phase

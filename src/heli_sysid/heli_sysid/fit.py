@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from heli_model_sim.model_params import ModelParams
+from heli_msgs_py import quaternion as quat
 from heli_sysid.batch_model import BatchModel
 from heli_sysid.parameters import check_keys, factor_bounds, value_of
 from heli_sysid.recording import Recording
@@ -46,24 +47,9 @@ FLIP = np.array([1.0, 1.0, -1.0, -1.0])  # FLU <-> z-down quaternion (an involut
 FLIPV = np.array([1.0, -1.0, -1.0])
 
 
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product over the last axis (wxyz)."""
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
-
-
-def _small_rot(v: np.ndarray) -> np.ndarray:
-    """Quaternion of the rotation vector ``v`` (..., 3)."""
-    a = np.linalg.norm(v, axis=-1, keepdims=True)
-    s = np.where(a > 1e-12, np.sin(a / 2) / np.where(a > 1e-12, a, 1.0), 0.5)
-    return np.concatenate([np.cos(a / 2), s * v], axis=-1)
-
-
 def attitude_error(q_meas: np.ndarray, q_pred: np.ndarray) -> np.ndarray:
     """Rotation vector (rad, body axes) from the measured to the predicted attitude, (..., 3)."""
-    d = _qmul(q_meas * np.array([1.0, -1.0, -1.0, -1.0]), q_pred)
+    d = quat.multiply(q_meas * np.array([1.0, -1.0, -1.0, -1.0]), q_pred)
     d = d * np.sign(d[..., :1] + 1e-300)
     return 2.0 * d[..., 1:]
 
@@ -129,7 +115,7 @@ class Problem:
         bm = BatchModel(self.base, over, b, self.dt)
         loc = local.reshape(b, N_LOCAL)
         q0 = np.tile(sg.q[:, 0], (v_count, 1))
-        q0 = _qmul(q0, _small_rot(loc[:, 0:3]))
+        q0 = quat.multiply(q0, quat.from_rotvec(loc[:, 0:3]))
         w0_ = np.tile(sg.w[:, 0], (v_count, 1)) + loc[:, 3:6]
         s = np.concatenate([q0.T, w0_.T, loc[:, 6:10].T])
         L = sg.u.shape[1]

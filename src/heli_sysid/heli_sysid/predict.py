@@ -34,9 +34,10 @@ import numpy as np
 
 from heli_model_sim.model_params import ModelParams
 from heli_msgs_py import actuator_limits
+from heli_msgs_py import quaternion as quat
 from heli_msgs_py.quaternion import to_euler_zyx
 from heli_sysid.batch_model import BatchModel
-from heli_sysid.fit import FLIP, FLIPV, _qmul, _small_rot, attitude_error
+from heli_sysid.fit import FLIP, FLIPV, attitude_error
 from heli_sysid.recording import Recording
 
 # output-injection gains (z-down body axes): kp unit/rad, kd unit/(rad/s) for U_lat (roll),
@@ -96,15 +97,15 @@ def _run(rec: Recording, bm: BatchModel, k0: np.ndarray, h: int, flap: np.ndarra
     n = len(rec)
     qm = rec.attitude * FLIP  # measured, z-down
     wm = rec.gyro * FLIPV
-    corr_q = _small_rot(-offset)  # (B, 4)
-    s = np.concatenate([_qmul(qm[k0], corr_q).T, wm[k0].T, flap])
+    corr_q = quat.from_rotvec(-offset)  # (B, 4)
+    s = np.concatenate([quat.multiply(qm[k0], corr_q).T, wm[k0].T, flap])
     qs, qcs, ws, idx = [], [], [], []
     acc = np.zeros((3, k0.size))  # integral of the attitude error (rad s)
     for j in range(h):
         k = k0 + j
         ok = k < n
         kc = np.minimum(k, n - 1)
-        qc = _qmul(qm[kc], corr_q)
+        qc = quat.multiply(qm[kc], corr_q)
         qs.append(s[:4].T.copy())
         qcs.append(qc)
         ws.append(s[4:7].T.copy())
@@ -183,7 +184,7 @@ def corrected_attitude(rec: Recording, idx: np.ndarray, start: np.ndarray, offse
     win = np.cumsum(start) - 1
     o = np.zeros((idx.size, 3))
     o[:, :2] = offset[win]
-    return _qmul(rec.attitude[idx] * FLIP, _small_rot(-o)) * FLIP
+    return quat.multiply(rec.attitude[idx] * FLIP, quat.from_rotvec(-o)) * FLIP
 
 
 def rms_deg(rec: Recording, p: ModelParams, reinit_s: float = REINIT_S, skip_s: float = 3.0, offsets: bool = True) -> np.ndarray:

@@ -13,7 +13,6 @@ default Estimator, eskf, the core of cekf_node) -> PIDs + driver (control_step, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,12 +36,6 @@ class Recording:
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
-
-    def save_npz(self, path: str | Path) -> None:
-        """Arrays to an .npz (bench caching)."""
-        d = {k: v for k, v in (("t", self.t), ("u", self.u), ("gyro", self.gyro), ("attitude", self.attitude),
-                               ("truth_q", self.truth_q), ("truth_w", self.truth_w)) if v is not None}
-        np.savez(path, **d)
 
 
 def closed_loop(truth: ModelParams, excitation: Any, duration: float = 60.0, seed: int = 0, hold_s: float = 2.0,

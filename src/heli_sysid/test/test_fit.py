@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from heli_controller.excitation import Excitation
 from heli_model_sim.model import load_model_params
@@ -12,6 +13,7 @@ from heli_sysid.fit import N_LOCAL, fit, select, uncertainty
 from heli_sysid.recording import closed_loop
 
 
+@pytest.mark.slow  # ~12 s under load: a fit over two closed-loop recordings
 def test_recovers_three_parameters():
     base = load_model_params()
     keys = ["tau_f", "b_lat", "viscous.2"]
@@ -28,6 +30,7 @@ def test_recovers_three_parameters():
     check_physical(res.params(base))  # the twin sysid writes is a physical model (issue 21)
 
 
+@pytest.mark.slow
 def test_unseparable_parameter_is_held_at_prior():
     """C_lon (cyclic -> flybar) barely acts in a pedal-only run: held at its prior, not fitted."""
     base = load_model_params()

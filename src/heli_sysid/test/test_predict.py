@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from heli_controller.excitation import Excitation
 from heli_model_sim.model import load_model_params
@@ -10,6 +11,8 @@ from heli_msgs_py.quaternion import from_rotvec, multiply
 from heli_sysid import parameters as P
 from heli_sysid.predict import OFFSET_MAX, replay, rms_deg
 from heli_sysid.recording import Recording, closed_loop, steps
+
+pytestmark = pytest.mark.slow  # replays of minutes of 50 Hz batch model: 40-70 s each under load
 
 ALL = ("collective", "lateral", "longitudinal", "pedal")
 
