@@ -265,27 +265,33 @@ def make_stepper(p: ModelParams) -> Callable[..., State]:
         # the stages written out per component (the same float operations in the same order as
         # a + h * k over zip(): bit-identical, without a list and a zip per stage)
         s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10 = s
-        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = k1 = f(s, *args)[0]
-        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10 = k2 = f(
+        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = f(s, *args)[0]
+        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10 = f(
             (s0 + h2 * a0, s1 + h2 * a1, s2 + h2 * a2, s3 + h2 * a3, s4 + h2 * a4, s5 + h2 * a5, s6 + h2 * a6,
              s7 + h2 * a7, s8 + h2 * a8, s9 + h2 * a9, s10 + h2 * a10), *args)[0]
-        c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10 = k3 = f(
+        c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10 = f(
             (s0 + h2 * b0, s1 + h2 * b1, s2 + h2 * b2, s3 + h2 * b3, s4 + h2 * b4, s5 + h2 * b5, s6 + h2 * b6,
              s7 + h2 * b7, s8 + h2 * b8, s9 + h2 * b9, s10 + h2 * b10), *args)[0]
-        k4 = f((s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, s4 + h * c4, s5 + h * c5, s6 + h * c6,
-                s7 + h * c7, s8 + h * c8, s9 + h * c9, s10 + h * c10), *args)[0]
-        y = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=True)]
+        d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10 = f(
+            (s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3, s4 + h * c4, s5 + h * c5, s6 + h * c6,
+             s7 + h * c7, s8 + h * c8, s9 + h * c9, s10 + h * c10), *args)[0]
         if held:
-            y[0:7] = s[0:7]
-        n2 = y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3]
+            y0, y1, y2, y3, y4, y5, y6 = s0, s1, s2, s3, s4, s5, s6
+        else:
+            y0 = s0 + h6 * (a0 + 2.0 * (b0 + c0) + d0)
+            y1 = s1 + h6 * (a1 + 2.0 * (b1 + c1) + d1)
+            y2 = s2 + h6 * (a2 + 2.0 * (b2 + c2) + d2)
+            y3 = s3 + h6 * (a3 + 2.0 * (b3 + c3) + d3)
+            y4 = s4 + h6 * (a4 + 2.0 * (b4 + c4) + d4)
+            y5 = s5 + h6 * (a5 + 2.0 * (b5 + c5) + d5)
+            y6 = s6 + h6 * (a6 + 2.0 * (b6 + c6) + d6)
+        n2 = y0 * y0 + y1 * y1 + y2 * y2 + y3 * y3
         if not 0.0 < n2 < math.inf:
             raise ArithmeticError(f"quaternion norm^2 {n2} after an RK4 step")
         inv = 1.0 / sqrt(n2)
-        y[0] *= inv
-        y[1] *= inv
-        y[2] *= inv
-        y[3] *= inv
-        return tuple(y)  # type: ignore[return-value]
+        return (y0 * inv, y1 * inv, y2 * inv, y3 * inv, y4, y5, y6,
+                s7 + h6 * (a7 + 2.0 * (b7 + c7) + d7), s8 + h6 * (a8 + 2.0 * (b8 + c8) + d8),
+                s9 + h6 * (a9 + 2.0 * (b9 + c9) + d9), s10 + h6 * (a10 + 2.0 * (b10 + c10) + d10))
 
     def step(
         s: State, n: int, h: float, thrust: float, drag: float, u_lat: float, u_lon: float, u_ped: float,
