@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = Path("install") / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
 # variables a sourced workspace sets: removed before another tree's scripts/env.sh is sourced
 WORKSPACE_ENV = ("PYTHONPATH", "AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH", "COLCON_PREFIX_PATH", "VIRTUAL_ENV",
-                 "LD_LIBRARY_PATH", "ROS_DOMAIN_ID", "PS1", "_OLD_VIRTUAL_PATH", "_OLD_VIRTUAL_PS1")
+                 "LD_LIBRARY_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE", "ROS_DOMAIN_ID", "PS1", "_OLD_VIRTUAL_PATH", "_OLD_VIRTUAL_PS1")
 
 
 def main() -> int:
