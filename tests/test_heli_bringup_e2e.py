@@ -96,3 +96,34 @@ def test_hardware_graph_on_firmware_emulator(procs, tmp_path):
     failed = {k for k, ok in res["checks"].items() if not ok} - {"zero missed samples"}
     assert not failed, res["failures"]
     assert res["loop"]["missed_samples"] <= 0.10 * answered.size, res["loop"]
+
+
+def test_hardware_graph_on_the_firmware_in_simavr(procs, tmp_path):
+    """launch_rig --hil: the hardware graph against the rig's firmware .elf in simavr with the plant
+    behind its pins (hil_node), fig. 4.13 in real time for 25 s: the controller flies the physics
+    through the serial path; the review scores it by hil_node's ground truth (stamped with the
+    interface's stamps) as it scores a simulated run. bench/bench_hil.py runs the full 60 s."""
+    out = tmp_path / "run"
+    # the host's CPU stalls on this VM (see the emulator test above): the interface's watchdog and pid's
+    # staleness get 0.5 s; the board's own 100 ms watchdog runs on AVR time, which stops with the VM
+    p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--hil", "--duration", "25", "--out", out,
+                                   "--set", "interface:failsafe.timeout_samples:=25", "--set", "pid:stale_samples:=25",
+                                   "--on-error", "report"])
+    wait_for(lambda: not p.alive(), 240.0, "launch_rig --hil to finish", poll=0.5)
+    res = json.loads((out / "report" / "metrics.json").read_text())
+    counts = _bag_counts(out / "bag")
+    assert counts["/heli/ground_truth"] >= 0.95 * counts["/heli/imu/data_raw"], counts  # truth for (almost) every sample
+    assert res["response_source"] == "ground_truth"
+    steady = [s for s in res["steps"] if s["steady"]]
+    assert steady and all(abs(s["ess"]) < 1.0 for s in steady), res["steps"]
+    assert res["estimator"]["cekf"]["angle"]["rms"] < 2.0, res["estimator"]
+    # the board was armed by the run's start (board.arm_on_start) and flew: commands reached the pins
+    run = review.load(out / "bag", topics=["/heli/rotor_state", "/diagnostics"])
+    hil = [st for _, sts in run.diagnostics for st in sts if st["name"].endswith(": hil")]
+    assert hil and hil[-1]["values"]["gimbal_released"] == "True", hil[-1:]
+    rtf = [float(st["values"]["real_time_factor"]) for st in hil[2:]]
+    print(f"hil real-time factor per second: min {min(rtf):.3f} median {np.median(rtf):.3f}; "
+          f"slips {hil[-1]['values']['slips']}; missed samples {res['loop']['missed_samples']}")
+    failed = {k for k, ok in res["checks"].items() if not ok} - {"zero missed samples", "no node ERROR in /diagnostics"}
+    assert not failed, res["failures"]
+    assert res["loop"]["missed_samples"] <= 0.10 * res["samples"], res["loop"]

@@ -200,6 +200,8 @@ class HilNode(Node):
               "arms": self.rx_counts["arm"], "reopens": self.reopens, "close_wall_times": self.close_wall_times,
               "reopen_wall_times": self.reopen_wall_times, "avr_time_s": self.core.time_s, "slips": self.pacer.slips,
               "host_connects": self.host_connects}
+        for f in self._logs.values():
+            f.flush()
         tmp = Path(self.p["log_dir"]) / "stats.json.tmp"
         tmp.write_text(json.dumps(st))
         os.replace(tmp, tmp.with_suffix(""))
