@@ -39,7 +39,7 @@ def verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
 
-def closed_loop(duration: float, out: Path) -> bool:
+def closed_loop(duration: float, out: Path, nice: int) -> bool:
     from bench_realtime import loop_windows, touched
 
     from heli_bringup import review
@@ -47,7 +47,7 @@ def closed_loop(duration: float, out: Path) -> bool:
     stalls_file = out.parent / f"{out.name}_vcpu_stalls.json"
     census = subprocess.Popen([sys.executable, str(ROOT / "bench" / "vcpu_stalls.py"), "--duration", str(duration + 40.0),
                                "--out", str(stalls_file)], stdout=subprocess.PIPE, text=True)
-    p = subprocess.run([str(LAUNCH), "--hil", "--duration", str(duration), "--out", str(out), "--on-error", "report"],
+    p = subprocess.run([str(LAUNCH), "--hil", "--duration", str(duration), "--out", str(out), "--on-error", "report", "--nice", str(nice)],
                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     census_lines = census.communicate(timeout=duration + 200.0)[0].strip().splitlines()
     print("".join(ln + "\n" for ln in p.stdout.splitlines() if ln.startswith(("[review]", "[launch_rig] FAILED", "[launch_rig] CPU"))))
@@ -61,7 +61,7 @@ def closed_loop(duration: float, out: Path) -> bool:
     rms = res["estimator"].get("cekf", {}).get("angle", {}).get("rms", float("nan"))
     ok_steps = bool(steady) and res["checks"].get("every step: abs(e_ss) < 1.0 deg", False)
     ok_rms = rms < 2.0
-    print(f"=== bench_hil closed loop: fig. 4.13, {duration:.0f} s real time, firmware in simavr ===")
+    print(f"=== bench_hil closed loop: fig. 4.13, {duration:.0f} s real time, firmware in simavr, nodes at nice {nice} ===")
     print(f"steps               : {len(steady)} steady, worst |e_ss| {worst:.3f} deg (< 1)            {verdict(ok_steps)}")
     print(f"estimator RMS       : {rms:.3f} deg against ground truth (< 2)            {verdict(ok_rms)}")
     print(f"response source     : {res.get('response_source')}; samples {res.get('samples')}")
@@ -140,6 +140,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=60.0, help="closed loop: s of real time")
     ap.add_argument("--trials", type=int, default=20, help="fail-safe trials per trigger")
+    ap.add_argument("--nice", type=int, default=-5, help="launch_rig --nice for the graph's nodes (0: none)")
     ap.add_argument("--skip-loop", action="store_true")
     ap.add_argument("--skip-failsafe", action="store_true")
     ap.add_argument("--out", default="", help="folder for the run and the logs (default: a temporary one)")
@@ -149,7 +150,7 @@ def main() -> int:
     print(f"bench_hil: {tmp}; load: {os.getloadavg()}")
     ok = True
     if not a.skip_loop:
-        ok &= closed_loop(a.duration, tmp / "run")
+        ok &= closed_loop(a.duration, tmp / "run", a.nice)
     if not a.skip_failsafe:
         ok &= failsafe(a.trials, tmp / "failsafe")
     print(f"load at the end: {os.getloadavg()}")

@@ -7,7 +7,9 @@ ESC above idle), then a trigger (interface_node SIGKILLed, the pty closed, a hos
 garbage). Measured from the last valid command line queued for the board before the trigger to
 the rising edge of the first pulse, per channel, from which on every pulse is safe (servos
 1500 us, ESC 1000 us) up to the next re-arm line; the latency is the largest over the channels.
-A trial whose commands before the trigger had a gap above the board's timeout (a host CPU stall:
+The last valid command is the last valid line queued before the board reported itself latched
+(a SIGKILLed host's last lines may reach the board after the moment the trigger was pulled). A
+trial whose commands before the trigger had a gap above the board's timeout (a host CPU stall:
 the board latched before the trigger) is flagged ``host_stall`` and reported apart.
 """
 
@@ -84,19 +86,25 @@ def analyse(logs: Logs, trigger: str, trigger_cycle: int, next_arm_cycle: int | 
     """One trial: the trigger happened at (about) ``trigger_cycle`` (AVR cycle: the bench reads it
     from hil_node's stats or the rx log); the host re-armed at ``next_arm_cycle`` (None: the next
     'arm' line in rx.csv after the trigger, or the log's end)."""
-    valid = [c for c, st, *_ in logs.rx if st == "ok" and c <= trigger_cycle]
+    arm_before = max((c for c, st, *_ in logs.rx if st == "arm" and c <= trigger_cycle), default=0)
+    # the last valid command is the board's: the last valid line queued before it reported latched
+    # (a SIGKILLed host's last lines may still be on their way when the trigger is taken)
+    latch = min((c for c, ln in logs.board if c > trigger_cycle - 0.25 * F_CPU and c > arm_before and "state=latched" in ln),
+                default=None)
+    until = latch if latch is not None else trigger_cycle
+    valid = [c for c, st, *_ in logs.rx if st == "ok" and arm_before <= c < until]
     if not valid:
-        raise ValueError("no valid command before the trigger")
+        raise ValueError("no valid command between the arm and the trigger")
     last = valid[-1]
-    arm_before = max((c for c, st, *_ in logs.rx if st == "arm" and c <= last), default=0)
     if next_arm_cycle is None:
         next_arm_cycle = min((c for c, st, *_ in logs.rx if st == "arm" and c > last), default=None)
     end = next_arm_cycle if next_arm_cycle is not None else int(logs.pulses[:, 1].max()) + 1
     # a host stall: a gap above the board's timeout between the arm and the last valid command, or
     # the board itself reporting latched in between (it latched before the trigger)
-    run = [c for c in valid if c >= arm_before]
+    run = valid
     gaps = np.diff(run) / F_CPU if len(run) > 1 else np.zeros(0)
-    latched_early = any(arm_before < c <= last and "state=latched" in ln for c, ln in logs.board)
+    latched_early = any(arm_before < c <= last and "state=latched" in ln for c, ln in logs.board) or (
+        latch is not None and latch < trigger_cycle - 0.15 * F_CPU)
     stall = bool(gaps.size and gaps.max() > BOARD_TIMEOUT_S) or latched_early
     safe_at = []
     p = logs.pulses

@@ -13,12 +13,14 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from harness import wait_for
 from heli_interface.protocol import REARM_LINE, LineFramer, format_sample
 from heli_interface.pty_device import Pty
 from heli_msgs_py import topics
+from heli_msgs_py.convert import command_msg, imu_to_numpy
 from heli_msgs_py.diagnostics import values_of
 
 pytestmark = pytest.mark.node
@@ -139,12 +141,19 @@ def test_arm_only_on_operator_action_and_board_state_in_diagnostics(procs, probe
         board.close()
 
 
-def test_arm_on_start_arms_once(procs, probe, tmp_path):
+def test_arm_on_start_arms_once_when_the_loop_runs(procs, probe, tmp_path):
     board = RawBoard(tmp_path / "tty")
     try:
         diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
         interface(procs, tmp_path / "tty", "-p", "board.arm_on_start:=true")
-        wait_for(lambda: board.arms() == 1, 30, "the re-arm line at start")
+        st = wait_for(lambda: (s := board_status(diags)) and s, 30, "board status")
+        n_rx = len(board.rx)
+        wait_for(lambda: len(board.rx) >= n_rx + 50, 20, "50 more host lines")
+        assert board.arms() == 0 and st[0] == 1  # no loop yet (no commands): not armed
+        # a controller answering each sample: the outputs go live, the arm follows after ARM_SETTLE_S
+        pub = probe.publisher(type(command_msg(0, [0, 0, 0, 0])), topics.ACTUATOR_CMD)
+        probe.node.create_subscription(Imu, topics.IMU_RAW, lambda m: pub.publish(command_msg(imu_to_numpy(m)[0], [0.1, 0, 0, 0])), 10)
+        wait_for(lambda: board.arms() == 1, 30, "the re-arm line once the loop runs")
         wait_for(lambda: (s := board_status(diags)) and s[0] == 0, 10, "board armed OK")
         n_rx = len(board.rx)
         wait_for(lambda: len(board.rx) >= n_rx + 50, 20, "50 more host lines")

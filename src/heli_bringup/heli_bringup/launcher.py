@@ -180,15 +180,24 @@ class Running:
             return ""
 
 
-def start(spec: NodeSpec, env: dict[str, str], log_dir: Path) -> Running:
+def start(spec: NodeSpec, env: dict[str, str], log_dir: Path, nice: int = 0) -> Running:
     """Start ``spec`` in its own process group (Ctrl-C reaches only the launcher), bound to
-    this process's life (SIGTERM when it dies, module docstring). Main thread only."""
+    this process's life (SIGTERM when it dies, module docstring), at ``nice`` (``--nice``; all its
+    threads inherit it; refused without the privilege = the default). Main thread only."""
     log = log_dir / f"{spec.name}.log"
+    guard = die_with_parent(os.getpid())
+
+    def preexec() -> None:
+        guard()
+        if nice:
+            with contextlib.suppress(OSError):
+                os.nice(nice)
+
     with open(log, "wb") as f:
         f.write((" ".join(spec.argv()) + "\n").encode())
         f.flush()
         p = subprocess.Popen(spec.argv(), stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env={**env, **parent_env()},
-                             start_new_session=True, preexec_fn=die_with_parent(os.getpid()))
+                             start_new_session=True, preexec_fn=preexec)
     print(f"[launch_rig] started {spec.name} (pid {p.pid}, log {log})", flush=True)
     return Running(spec, p, log)
 
@@ -506,7 +515,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
                     help="hold a PM QoS CPU wake-up latency request of US microseconds for the run (/dev/cpu_dma_latency; "
                          "default 0 = CPUs poll instead of idling: every hop of the loop wakes sooner); -1 = leave the "
                          "CPUs' idle states alone. Refused (no write access) = a warning, the run goes on")
+    ap.add_argument("--nice", type=int, default=0, metavar="N",
+                    help="start the nodes at nice N (-20..19; < 0 needs CAP_SYS_NICE, refused = default priority): "
+                         "a real-time run on a shared machine (bench_hil)")
     a = ap.parse_args(argv)
+    if not -20 <= a.nice <= 19:
+        ap.error(f"--nice {a.nice}: must be in -20..19")
     a.hardware = a.hardware or a.hil
     return a
 
@@ -589,7 +603,7 @@ def _main(a: argparse.Namespace) -> int:
     t_wall0 = time.monotonic()
     try:
         for spec in nodes:
-            running.append(start(spec, env, logs))
+            running.append(start(spec, env, logs, a.nice))
         ready = {(T.absolute(T.IMU_RAW), T.ESTIMATOR_NODE), (T.absolute(T.ATTITUDE), T.CONTROLLER_NODE),
                  (T.absolute(T.IMU_RAW), T.RECORDER_NODE), (T.absolute(T.ACTUATOR_CMD), T.RECORDER_NODE)}
         if a.hil:  # ground truth from the first sample on
@@ -609,7 +623,7 @@ def _main(a: argparse.Namespace) -> int:
                     hint = "" if a.realtime or a.hardware else "; a lockstep run is over in seconds: --realtime to watch it"
                     print(f"[launch_rig] live view: {live_url(spec)} (Foxglove: Open connection, Foxglove WebSocket; "
                           f"layout src/heli_bringup/foxglove/heli_rig_layout.json){hint}", flush=True)
-            running.append(start(src, env, logs))
+            running.append(start(src, env, logs, a.nice))
             t_wall0 = time.monotonic()
             failure = _run_until_done(a, watcher, running, lambda: interrupted)
     finally:

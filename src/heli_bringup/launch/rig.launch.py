@@ -43,6 +43,7 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "joints": ("false", "--joints", "true: gimbal joint pots (simulated by the plant; on hardware 3 ADC fields): /heli/joint_states"),
     "excitation": ("", "--excitation", "pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference"),
     "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
+    "nice": ("0", "--nice", "start the nodes at this nice value (< 0 needs CAP_SYS_NICE)"),
     "set": ("", "--set", "extra parameters, space separated NODE:NAME:=VALUE items"),
 }
 FLAGS = frozenset({"hardware", "hil", "realtime", "live", "joints"})

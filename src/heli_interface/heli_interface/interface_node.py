@@ -52,6 +52,8 @@ from heli_msgs_py.sen10724 import RAW_FIELDS, CalibrationError, Sen10724Calibrat
 from heli_msgs_py.shell_kit import DIAGNOSTICS_PERIOD, DIAGNOSTICS_PERIOD_RANGE, diagnostics_period_spec
 
 DEPRECATED_PERIOD = "diagnostics_period_s"  # the interface's spelling before issue 26 (the other nodes: diagnostics_period)
+ARM_SETTLE_S = 1.0  # board.arm_on_start: s of live outputs (valid commands flowing) before the arm
+
 
 def _cal_check(v: str) -> str | None:
     if not v:
@@ -101,8 +103,9 @@ def _specs() -> list[Param]:
             in_range(2, 50),
         ),
         Param("failsafe.start_latched", False, "start tripped: an operator must clear before the first command acts", read_only=True),
-        Param("board.arm_on_start", False, "send the rig firmware's re-arm line once, when the board first reports (an operator's "
-              "arm at start: launch_rig's hardware runs, benches); never again on a reconnect", read_only=True),
+        Param("board.arm_on_start", False, "send the rig firmware's re-arm line once, when the board reports and the outputs have "
+              f"been live for {ARM_SETTLE_S:g} s (an operator's arm at start: launch_rig's hardware runs, benches); never again "
+              "on a reconnect", read_only=True),
         Param("command.stamp_max_age_s", 0.1, "s: reject a command stamped older than the latest sample minus this", in_range(0.001, 10.0)),
         Param("command.stamp_max_lead_s", 0.02, "s: reject a command stamped later than the latest sample plus this", in_range(0.0, 1.0)),
     ]
@@ -201,6 +204,8 @@ class InterfaceNode(Node):
         self._diag_prev: dict[str, int] = {}
         # an operator's arm of the rig firmware waiting for the board to report (monotonic ns deadline; 0: none)
         self._arm_until_ns = (1 << 62) if self.p["board.arm_on_start"] else 0
+        self._arm_on_start = bool(self.p["board.arm_on_start"])  # pending: waits for the loop to run (ARM_SETTLE_S)
+        self._active_since_ns: int | None = None  # the watchdog is active (outputs live) since
         self.board_arms = 0
 
         self.pub_imu = self.create_publisher(Imu, topics.IMU_RAW, PUBLISHER_QOS)
@@ -367,8 +372,23 @@ class InterfaceNode(Node):
             self._arm_until_ns = 0
             self.events.count("board_arm_expired", "no board status within 3 s of ~/clear_failsafe")
             return
-        if self._board() is not None:
-            self._arm_now()
+        if self._board() is None:
+            return
+        if self._arm_on_start:
+            # the run's start: arm once the loop runs (outputs live for ARM_SETTLE_S), so the board's
+            # own 100 ms watchdog does not latch it again in the start-up transient of the graph
+            with self.lock:
+                live = self.watchdog.output_enabled
+                now = time.monotonic_ns()
+                if not live:
+                    self._active_since_ns = None
+                    return
+                if self._active_since_ns is None:
+                    self._active_since_ns = now
+                if now - self._active_since_ns < ARM_SETTLE_S * 1e9:
+                    return
+            self._arm_on_start = False
+        self._arm_now()
 
     def _arm_now(self) -> bool:
         with self.lock:
