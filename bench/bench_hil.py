@@ -39,7 +39,7 @@ def verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
 
-def closed_loop(duration: float, out: Path, nice: int) -> bool:
+def closed_loop(duration: float, out: Path, nice: int, host_timeout: int) -> bool:
     from bench_realtime import loop_windows, touched
 
     from heli_bringup import review
@@ -47,7 +47,9 @@ def closed_loop(duration: float, out: Path, nice: int) -> bool:
     stalls_file = out.parent / f"{out.name}_vcpu_stalls.json"
     census = subprocess.Popen([sys.executable, str(ROOT / "bench" / "vcpu_stalls.py"), "--duration", str(duration + 40.0),
                                "--out", str(stalls_file)], stdout=subprocess.PIPE, text=True)
-    p = subprocess.run([str(LAUNCH), "--hil", "--duration", str(duration), "--out", str(out), "--on-error", "report", "--nice", str(nice)],
+    relax = ["--set", f"interface:failsafe.timeout_samples:={host_timeout}", "--set", f"pid:stale_samples:={host_timeout}"]
+    p = subprocess.run([str(LAUNCH), "--hil", "--duration", str(duration), "--out", str(out), "--on-error", "report", "--nice", str(nice),
+                        *(relax if host_timeout != 5 else [])],
                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     census_lines = census.communicate(timeout=duration + 200.0)[0].strip().splitlines()
     print("".join(ln + "\n" for ln in p.stdout.splitlines() if ln.startswith(("[review]", "[launch_rig] FAILED", "[launch_rig] CPU"))))
@@ -61,7 +63,8 @@ def closed_loop(duration: float, out: Path, nice: int) -> bool:
     rms = res["estimator"].get("cekf", {}).get("angle", {}).get("rms", float("nan"))
     ok_steps = bool(steady) and res["checks"].get("every step: abs(e_ss) < 1.0 deg", False)
     ok_rms = rms < 2.0
-    print(f"=== bench_hil closed loop: fig. 4.13, {duration:.0f} s real time, firmware in simavr, nodes at nice {nice} ===")
+    print(f"=== bench_hil closed loop: fig. 4.13, {duration:.0f} s real time, firmware in simavr, nodes at nice {nice}, "
+          f"host watchdogs {host_timeout} periods (board: 5) ===")
     print(f"steps               : {len(steady)} steady, worst |e_ss| {worst:.3f} deg (< 1)            {verdict(ok_steps)}")
     print(f"estimator RMS       : {rms:.3f} deg against ground truth (< 2)            {verdict(ok_rms)}")
     print(f"response source     : {res.get('response_source')}; samples {res.get('samples')}")
@@ -141,6 +144,10 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="closed loop: s of real time")
     ap.add_argument("--trials", type=int, default=20, help="fail-safe trials per trigger")
     ap.add_argument("--nice", type=int, default=-5, help="launch_rig --nice for the graph's nodes (0: none)")
+    ap.add_argument("--host-timeout-samples", type=int, default=25,
+                    help="interface failsafe.timeout_samples and pid stale_samples for the loop run (5 = the defaults): this VM "
+                         "stops its CPUs for up to ~0.4 s (bench/vcpu_stalls.py), as the emulator e2e test says; the board's own "
+                         "100 ms watchdog (firmware) stays")
     ap.add_argument("--skip-loop", action="store_true")
     ap.add_argument("--skip-failsafe", action="store_true")
     ap.add_argument("--out", default="", help="folder for the run and the logs (default: a temporary one)")
@@ -150,7 +157,7 @@ def main() -> int:
     print(f"bench_hil: {tmp}; load: {os.getloadavg()}")
     ok = True
     if not a.skip_loop:
-        ok &= closed_loop(a.duration, tmp / "run", a.nice)
+        ok &= closed_loop(a.duration, tmp / "run", a.nice, a.host_timeout_samples)
     if not a.skip_failsafe:
         ok &= failsafe(a.trials, tmp / "failsafe")
     print(f"load at the end: {os.getloadavg()}")
