@@ -118,8 +118,13 @@ def test_hardware_graph_on_the_firmware_in_simavr(procs, tmp_path):
     counts = _bag_counts(out / "bag")
     assert counts["/heli/ground_truth"] >= 0.95 * counts["/heli/imu/data_raw"], counts  # truth for (almost) every sample
     assert res["response_source"] == "ground_truth"
-    run = review.load(out / "bag", topics=["/diagnostics"])
+    run = review.load(out / "bag", topics=["/diagnostics", "/heli/actuator_cmd"])
     hil = [st for _, sts in run.diagnostics for st in sts if st["name"].endswith(": hil")]
+    last_cmd_ns = int(max(run.series["/heli/actuator_cmd"].arrays()[1]))
+    # the board never latched itself while the controller flew (the host met the board's 100 ms deadline)
+    latched = [(t, st["message"]) for t, sts in run.diagnostics for st in sts
+               if st["name"].endswith(": board") and st["level"] >= 2 and t < last_cmd_ns]
+    assert not latched, latched[:3]
     boards = [st for _, sts in run.diagnostics for st in sts if st["name"].endswith(": board")]
     assert any(st["values"]["board.state"] == "armed" for st in boards), boards[-1:]  # armed by the run's start
     assert hil and hil[-1]["values"]["gimbal_released"] == "True", hil[-1:]  # the rotor came on: the ESC pulse flew
@@ -129,7 +134,15 @@ def test_hardware_graph_on_the_firmware_in_simavr(procs, tmp_path):
           f"steps e_ss {steady}; estimator RMS {res['estimator']['cekf']['angle']['rms']:.3f} deg; "
           f"missed samples {res['loop']['missed_samples']}")
     assert res["estimator"]["cekf"]["angle"]["rms"] < 2.0, res["estimator"]
-    failed = {k for k, ok in res["checks"].items() if not ok} - {"zero missed samples", "every step: abs(e_ss) < 1.0 deg"}
+    # not here: the step criterion (bench_hil), zero missed samples (this VM's stalls; bounded below), and
+    # the end-of-run timing checks of a hardware run (the launcher counts --duration from discovering the
+    # interface's publisher, which on this loaded VM came up to 2 s after the recorder's first sample:
+    # "controller answered to the end", and the interface's own fail-safe ERROR after the controller stopped
+    # first); the board's latch while the controller flew is asserted above
+    failed = {k for k, ok in res["checks"].items() if not ok} - {"zero missed samples", "every step: abs(e_ss) < 1.0 deg",
+                                                               "controller answered to the end", "no node ERROR in /diagnostics"}
     assert not failed, res["failures"]
+    errors = [e for e in res["integrity"]["diagnostics_errors"] if not e["name"].endswith(": fail-safe")]
+    assert not errors, errors
     # samples lost or unanswered (not the late commands: host latency in this VM's CPU stalls, counted apart by the bench)
     assert res["loop"]["sample_gaps"] + res["loop"]["unanswered_samples"] <= 0.10 * res["samples"], res["loop"]
