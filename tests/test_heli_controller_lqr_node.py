@@ -144,4 +144,6 @@ def test_unknown_controller_type_stops_at_start(procs):
     rc = p.wait(30.0)
     lines = [ln for ln in p.log().splitlines() if ln.strip()]
     assert rc == 2, p.log()
-    assert len(lines) == 1 and "controller.type: must be one of ['pid', 'lqr']" in lines[0], lines
+    from heli_controller.controller import types
+
+    assert len(lines) == 1 and f"controller.type: must be one of {list(types())}" in lines[0], lines  # every registered type
