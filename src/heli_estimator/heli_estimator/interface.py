@@ -1,9 +1,10 @@
-"""The Estimator role (issue 13): what cekf_node and the batch API need from an attitude filter.
+"""The Estimator role (issue 13): what the estimator node and the batch API need from an attitude filter.
 
 Pure Python (no rclpy). An implementation is one module with a class satisfying
 :class:`Estimator` (usually a subclass of ``heli_estimator.base.EstimatorBase``) and its own
-config block (a ``heli_estimator.base.ConfigBlock`` dataclass), registered in
-``heli_estimator.registry.REGISTRY`` under the name ``estimator.type`` selects.
+config block (a ``heli_estimator.base.ConfigBlock`` dataclass), registered by one line in a
+distribution's entry-point group ``heli_rig.estimators`` under the name ``estimator.type`` selects
+(heli_estimator.registry; class side in docs/ARCHITECTURE.md).
 """
 
 from __future__ import annotations
