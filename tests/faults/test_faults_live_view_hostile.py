@@ -25,7 +25,7 @@ from harness import executable, wait_for
 pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 CLIENT = Path(__file__).resolve().parents[1] / "live" / "client.mjs"
-DURATION = 25.0  # sim s = wall s: the yaw step of fig. 4.13 at 10 s and its steady state
+DURATION = 30.0  # sim s = wall s: the yaw step of fig. 4.13 at 10 s and its steady state, the requests within
 
 
 def _free_port() -> int:
@@ -49,13 +49,15 @@ def test_hostile_parameter_requests_through_live_view_during_a_real_time_run(pro
     assert node and (CLIENT.parent / "node_modules" / "@foxglove" / "ws-protocol").is_dir(), "run scripts/setup.sh"
     port = _free_port()
     out = tmp_path / "run"
+    cfg = {"url": f"ws://127.0.0.1:{port}", "big": [5000, 200_000], "big_value": 51.0, "timeout_s": 240}
+    # the client at live_view's priority: a Foxglove client on its own computer, not a process that
+    # takes the loop's cores on this 2-core machine (its CPU is not what this test is about); it
+    # builds its messages before the run starts, then connects and waits for the loop
+    cl = procs.start("client_hostile", ["nice", "-n", "10", node, CLIENT, "hostile", json.dumps(cfg)])
+    wait_for(lambda: '"event":"built"' in cl.log() or not cl.alive(), 120.0, "the client's messages built", poll=0.2)
     rig = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--realtime", "--live", "--duration", str(DURATION),
                                      "--out", out, "--on-error", "report",
                                      "--set", f"live_view:port:={port}"])
-    cfg = {"url": f"ws://127.0.0.1:{port}", "big": [5000, 200_000], "big_value": 51.0, "timeout_s": 240}
-    # the client at the lowest priority: a Foxglove client on its own computer, not a process that
-    # takes the loop's cores on this 2-core machine (its CPU is not what this test is about)
-    cl = procs.start("client_hostile", ["nice", "-n", "19", node, CLIENT, "hostile", json.dumps(cfg)])
     wait_for(lambda: not cl.alive(), 240.0, "the hostile client to finish", poll=0.2)
     ev = _events(cl.log())
     assert cl.popen.returncode == 0 and "hostile" in ev, cl.log()[-3000:]
@@ -77,7 +79,10 @@ def test_hostile_parameter_requests_through_live_view_during_a_real_time_run(pro
     wait_for(lambda: not rig.alive(), 240.0, "launch_rig to finish", poll=0.5)
     res = json.loads((out / "report" / "metrics.json").read_text())
     failed = {k for k, ok in res["checks"].items() if not ok} - {"zero missed samples"}
-    assert not failed, (res["failures"], rig.log()[-3000:])
+    # (a failure names its times: compare them with when the requests went, in sim s)
+    times = [r.get(k) for r in h.values() if isinstance(r, dict) for k in ("sent_sim_s", "answered_sim_s")]
+    window = sorted(t for t in times if isinstance(t, float | int))
+    assert not failed, (res["failures"], f"requests sent and answered in sim {window[0]:.2f}-{window[-1]:.2f} s", rig.log()[-3000:])
     assert res["loop"]["missed_samples"] <= 0.05 * DURATION * 50, res["loop"]
     pid_log = (out / "logs" / "pid.log").read_text()
     assert "parameters changed" not in pid_log, pid_log[-2000:]

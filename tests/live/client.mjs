@@ -313,6 +313,7 @@ async function hostile() {
   // built before the run (the JSON of 200 000 entries costs this process a second of CPU)
   const big = cfg.big.map((n) => [n, JSON.stringify({ op: "setParameters", id: `big${n}`,
     parameters: Array.from({ length: n }, () => ({ name: "/heli/pid.roll.p", value: cfg.big_value, type: "float64" })) })]);
+  emit("built", { bytes: big.map(([, text]) => text.length) });
   let s = await connectRetry(cfg.url);
   s.ws.on("close", (code, reason) => (s.closeInfo = { code, reason: String(reason) }));
   await until(() => s.channels.has("/heli/attitude"), "attitude channel");
