@@ -6,6 +6,7 @@ import os
 from collections.abc import Iterator
 
 import pytest
+import twohost
 
 from harness import Procs, RosProbe, pick_domain_id
 
@@ -48,3 +49,31 @@ def probe() -> Iterator[RosProbe]:
         yield p
     finally:
         p.close()
+
+
+@pytest.fixture(scope="session")
+def _stale_two_host_namespaces() -> list[str]:
+    """Once per session, before the first two-host test: delete namespaces of crashed runs."""
+    try:
+        return twohost.remove_stale()
+    except twohost.NetnsError as e:
+        pytest.fail(str(e), pytrace=False)
+
+
+@pytest.fixture
+def two_hosts(request: pytest.FixtureRequest, tmp_path, _stale_two_host_namespaces) -> Iterator[twohost.TwoHosts]:
+    """A rig and a station namespace joined by a veth (tests/twohost.py); removed at teardown.
+
+    Fails (never skips) when `ip netns` is not permitted: the suite runs as root."""
+    th = twohost.TwoHosts(tmp_path, domain_id=pick_domain_id())
+    try:
+        try:
+            th.up()
+        except twohost.NetnsError as e:
+            pytest.fail(str(e), pytrace=False)
+        yield th
+    finally:
+        th.close()
+        rep = getattr(request.node, "rep_call", None)
+        if rep is not None and rep.failed:
+            print("\n===== process logs (two hosts) =====\n" + th.procs.logs())

@@ -1,0 +1,96 @@
+"""Two hosts over DDS (issue 25): an rclpy publisher in the rig's namespace, a subscriber in the
+station's, joined only by a veth (tests/twohost.py: 198.18.0.0/24, SUBNET discovery, UDPv4 only,
+a domain of the test); and a 1 s cut of the link."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import twohost
+
+from harness import Proc, wait_for
+
+pytestmark = pytest.mark.node  # starts processes (in namespaces)
+
+PROBE = Path(__file__).parent / "procs" / "link_probe.py"
+RATE_HZ = 50.0
+
+
+def _received(sub: Proc) -> list[tuple[int, int]]:
+    """(sequence number, monotonic ns of reception) of every message the subscriber printed."""
+    out = []
+    for line in sub.log().splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == "recv":
+            out.append((int(parts[1]), int(parts[2])))
+    return out
+
+
+def _veth_tx_packets(th: twohost.TwoHosts, host: twohost.Host) -> int:
+    stats = json.loads(twohost.ip("-j", "-s", "link", "show", host.veth, netns=host.netns).stdout)
+    return int(stats[0]["stats64"]["tx"]["packets"])
+
+
+def _pub_sub(th: twohost.TwoHosts) -> tuple[Proc, Proc]:
+    sub = th.start(th.station, "sub", [sys.executable, PROBE, "sub"])
+    pub = th.start(th.rig, "pub", [sys.executable, PROBE, "pub", str(RATE_HZ)])
+    return pub, sub
+
+
+def test_the_namespaces_are_closed(two_hosts):
+    """Each namespace has its veth and lo, the 198.18.0.0/24 route and the multicast route, and no
+    default route; the host's namespace holds neither veth end."""
+    for h in two_hosts.hosts:
+        links = {link["ifname"] for link in json.loads(twohost.ip("-j", "link", "show", netns=h.netns).stdout)}
+        assert links == {"lo", h.veth}
+        routes = twohost.ip("route", "show", "table", "all", netns=h.netns).stdout
+        assert "198.18.0.0/24 dev " + h.veth in routes
+        assert "224.0.0.0/4 dev " + h.veth in routes
+        assert "default" not in twohost.ip("route", "show", netns=h.netns).stdout
+    host_links = {link["ifname"] for link in json.loads(twohost.ip("-j", "link", "show").stdout)}
+    assert not host_links & {two_hosts.rig.veth, two_hosts.station.veth}
+
+
+def test_messages_cross_the_veth(two_hosts):
+    """50 Hz std_msgs/String from the rig reach the station's subscriber, in order, through the
+    veth (its packet counter grows; shared memory is off)."""
+    tx0 = _veth_tx_packets(two_hosts, two_hosts.rig)
+    pub, sub = _pub_sub(two_hosts)
+    got = wait_for(lambda: len(r := _received(sub)) >= 100 and r, 30.0, "100 messages across the veth")
+    seqs = [k for k, _ in got]
+    assert seqs == sorted(seqs)
+    assert pub.alive() and sub.alive()
+    tx = _veth_tx_packets(two_hosts, two_hosts.rig) - tx0
+    assert tx >= 100, f"only {tx} packets left the rig's veth for {len(got)} messages"
+    span_s = (got[99][1] - got[0][1]) / 1e9
+    print(f"two hosts: 100 messages in {span_s:.2f} s at {RATE_HZ:.0f} Hz; rig veth tx {tx} packets")
+
+
+def test_a_1s_link_cut_leaves_a_gap_then_messages_again(two_hosts):
+    """Rig's veth down for 1 s: the station receives nothing meanwhile (a gap in the sequence and
+    in arrival time), and the flow resumes after the link comes back."""
+    pub, sub = _pub_sub(two_hosts)
+    wait_for(lambda: len(_received(sub)) >= 25, 30.0, "25 messages before the cut")
+    t_down = time.monotonic_ns()
+    two_hosts.link_down(two_hosts.rig)
+    time.sleep(1.0)  # the fault's length, not a wait for something
+    t_up = time.monotonic_ns()
+    two_hosts.link_up(two_hosts.rig)
+    after = wait_for(lambda: [m for m in _received(sub) if m[1] > t_up][25:], 20.0, "26 messages after the link returned")
+    got = _received(sub)
+    during = [k for k, t in got if t_down + 100_000_000 < t < t_up]  # 100 ms for the down to take effect
+    assert not during, f"{len(during)} messages received while the link was down"
+    before = [k for k, t in got if t < t_down]
+    resumed_k = after[0][0]
+    lost = resumed_k - before[-1] - 1
+    assert lost >= 0.5 * RATE_HZ, f"only {lost} sequence numbers missing over a 1 s cut"
+    gap_s = max(b[1] - a[1] for a, b in itertools.pairwise(got)) / 1e9
+    assert gap_s >= 0.9
+    assert pub.alive() and sub.alive()
+    first_after_ms = (min(t for _, t in got if t > t_up) - t_up) / 1e6
+    print(f"link cut 1 s: gap {gap_s:.2f} s, {lost} samples lost, first sample {first_after_ms:.0f} ms after link up")
