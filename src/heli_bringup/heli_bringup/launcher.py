@@ -237,7 +237,8 @@ class Watcher(BackgroundNode):
         self.clock_wall = self.last_clock_wall = time.monotonic()  # last sim time progress (any source; /clock)
         self.diag_sim_ns: int | None = None  # the plant's sim_time in its /diagnostics
         self.loop_wall: float | None = None  # wall time sim time was first seen (either way)
-        self.cpu_at_loop: dict[str, float | None] | None = None  # CPU s per node when the loop started (launcher's poll)
+        self.cpu_at_loop: dict[str, float | None] | None = None  # CPU s per node when the loop was first seen running
+        self.sim_at_cpu = 0.0  # sim s known then (the first /clock may be missed: the figures count from here)
         # /clock comes at 50 Hz x the loop's speed; the watcher only needs the latest one,
         # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
         self.errors = ErrorEpisodes()  # ERROR episodes per status name (heli_bringup.error_watch)
@@ -631,7 +632,8 @@ def _main(a: argparse.Namespace) -> int:
         wall_s = time.monotonic() - t_wall0
         loop_speed = watcher.loop_speed()
         cpu = {r.spec.name: cpu_seconds(r.popen.pid) for r in running}
-        loop_cpu = loop_cpu_per_sample(cpu, watcher.cpu_at_loop, sim_s, LOOP_SAMPLE_PERIOD_S)
+        loop_cpu = loop_cpu_per_sample(cpu, watcher.cpu_at_loop, None if sim_s is None else sim_s - watcher.sim_at_cpu,
+                                       LOOP_SAMPLE_PERIOD_S)
         if interrupted:
             print(f"[launch_rig] {interrupted}: stopping the graph", flush=True)
         order = ([T.PLANT_NODE, T.CONTROLLER_NODE, T.ESTIMATOR_NODE] if not a.hardware
@@ -722,10 +724,9 @@ LOOP_SAMPLE_PERIOD_S = 0.02  # s, the plant's default sample_period (heli_model_
 
 def loop_cpu_per_sample(end: dict[str, float | None], start: dict[str, float | None] | None, sim_s: float | None,
                         period_s: float) -> dict[str, float]:
-    """CPU us per sample of each node between the loop's start (first sim time seen) and the
-    scenario's end: ``end``/``start`` CPU s per node, ``sim_s`` sim s run at ``period_s`` s per
-    sample. A node started after the loop (the plant: its first sample starts the loop) counts
-    from the launcher's first look after that. {} when not measurable."""
+    """CPU us per sample of each node between the launcher's first look at a running loop and
+    the scenario's end: ``end``/``start`` CPU s per node, ``sim_s`` sim s run in between at
+    ``period_s`` s per sample. {} when not measurable."""
     if not start or not sim_s or sim_s <= 0:
         return {}
     n = sim_s / period_s
@@ -778,6 +779,7 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
         now = time.monotonic()
         loop_t0 = t_hw if a.hardware else w.loop_wall
         if loop_t0 is not None and w.cpu_at_loop is None:
+            w.sim_at_cpu = w.sim_elapsed() or 0.0
             w.cpu_at_loop = {r.spec.name: cpu_seconds(r.popen.pid) for r in running}
         for err in w.errors.due(loop_t0, now) if loop_t0 is not None else ():
             if err in reported:
