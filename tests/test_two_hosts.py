@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -13,12 +14,13 @@ from pathlib import Path
 import pytest
 import twohost
 
-from harness import Proc, wait_for
+from harness import Proc, executable, wait_for
 
 pytestmark = pytest.mark.node  # starts processes (in namespaces)
 
 PROBE = Path(__file__).parent / "procs" / "link_probe.py"
 RATE_HZ = 50.0
+SPLIT_S = 10.0  # sim s of the split graph's scenario
 
 
 def _received(sub: Proc) -> list[tuple[int, int]]:
@@ -36,9 +38,9 @@ def _veth_tx_packets(th: twohost.TwoHosts, host: twohost.Host) -> int:
     return int(stats[0]["stats64"]["tx"]["packets"])
 
 
-def _pub_sub(th: twohost.TwoHosts) -> tuple[Proc, Proc]:
-    sub = th.start(th.station, "sub", [sys.executable, PROBE, "sub"])
-    pub = th.start(th.rig, "pub", [sys.executable, PROBE, "pub", str(RATE_HZ)])
+def _pub_sub(th: twohost.TwoHosts, rig_env: dict[str, str] | None = None, station_env: dict[str, str] | None = None) -> tuple[Proc, Proc]:
+    sub = th.start(th.station, "sub", [sys.executable, PROBE, "sub"], env=station_env)
+    pub = th.start(th.rig, "pub", [sys.executable, PROBE, "pub", str(RATE_HZ)], env=rig_env)
     return pub, sub
 
 
@@ -71,6 +73,27 @@ def test_messages_cross_the_veth(two_hosts):
     print(f"two hosts: 100 messages in {span_s:.2f} s at {RATE_HZ:.0f} Hz; rig veth tx {tx} packets")
 
 
+def test_static_peers_cross_the_veth_without_multicast_discovery(two_hosts):
+    """The other lab setting: ROS_STATIC_PEERS = the other host's address, discovery range LOCALHOST
+    (no multicast): messages cross the veth all the same."""
+    local = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    _, sub = _pub_sub(two_hosts, {**local, "ROS_STATIC_PEERS": two_hosts.station.addr}, {**local, "ROS_STATIC_PEERS": two_hosts.rig.addr})
+    wait_for(lambda: len(_received(sub)) >= 50, 30.0, "50 messages to a static peer")
+
+
+def test_localhost_discovery_alone_does_not_cross(two_hosts):
+    """The rule of the rest of the suite (LOCALHOST, no peers) keeps each namespace to itself: the
+    publisher runs, the subscriber receives nothing in 5 s. The SUBNET setting is what opens the veth."""
+    local = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    pub, sub = _pub_sub(two_hosts, local, local)
+    wait_for(lambda: "publishing" in pub.log() and "subscribed" in sub.log(), 30.0, "publisher and subscriber up")
+    t_end = time.monotonic() + 5.0
+    while time.monotonic() < t_end:
+        assert not _received(sub), "a message crossed with LOCALHOST discovery"
+        time.sleep(0.1)
+    assert pub.alive() and sub.alive()
+
+
 def test_a_1s_link_cut_leaves_a_gap_then_messages_again(two_hosts):
     """Rig's veth down for 1 s: the station receives nothing meanwhile (a gap in the sequence and
     in arrival time), and the flow resumes after the link comes back."""
@@ -94,3 +117,50 @@ def test_a_1s_link_cut_leaves_a_gap_then_messages_again(two_hosts):
     assert pub.alive() and sub.alive()
     first_after_ms = (min(t for _, t in got if t > t_up) - t_up) / 1e6
     print(f"link cut 1 s: gap {gap_s:.2f} s, {lost} samples lost, first sample {first_after_ms:.0f} ms after link up")
+
+
+def _ended(log: str) -> list[str]:
+    """The nodes a launcher stopped (or found exited) at its end, in order."""
+    return [m.group(1) for m in re.finditer(r"^\[launch_rig\] (?:stopped|had exited) (\w+):", log, re.MULTILINE)]
+
+
+def _launch_half(th: twohost.TwoHosts, host: twohost.Host, out: Path, *extra: str) -> Proc:
+    argv = [executable("heli_bringup", "launch_rig"), "--part", host.role, "--split", "interface", "--duration", str(SPLIT_S),
+            "--out", out, "--cpu-latency-us", "-1", *extra]
+    return th.start(host, "launch_rig", argv)
+
+
+def test_split_interface_flies_across_the_veth_and_its_review_passes(two_hosts, tmp_path):
+    """launch_rig --part rig (the plant alone) in the rig's namespace, --part station (estimator,
+    controller, recorder, review) in the station's, one domain: neither refuses the other as a second
+    graph, the lockstep loop runs its scenario across the veth, and the station's review passes."""
+    rig = _launch_half(two_hosts, two_hosts.rig, tmp_path / "rig")
+    station = _launch_half(two_hosts, two_hosts.station, tmp_path / "station", "--check")
+    wait_for(lambda: not station.alive(), 150.0, "the station half to finish", poll=0.2)
+    assert station.popen.returncode == 0, station.log()[-6000:]
+    assert rig.wait(60.0) == 0, rig.log()[-4000:]
+    slog, rlog = station.log(), rig.log()
+    assert "refused" not in slog + rlog
+    assert f"ran {SPLIT_S:.2f} s of sim time" in slog and f"ran {SPLIT_S:.2f} s of sim time" in rlog
+    assert "(SUBNET)" in slog and "(SUBNET)" in rlog
+    assert [ln for ln in slog.splitlines() if ln.startswith("[review] PASS:")], slog[-4000:]
+    assert _ended(rlog) == ["plant"], rlog  # the rig half ran the plant alone
+    assert _ended(slog) == ["pid", "cekf", "recorder"], slog
+    assert not (tmp_path / "rig" / "bag").exists()  # and recorded nothing
+    print("split interface: " + next(ln for ln in slog.splitlines() if "of sim time in" in ln))
+
+
+def test_a_foreign_graph_is_still_refused(two_hosts, tmp_path):
+    """A station half in the station's namespace holds the domain (its estimator, controller and
+    recorder answer): a second station half on the rig's side (its own TMPDIR: no shared lock, as on
+    two machines) finds them by discovery and refuses (exit 3), starting nothing."""
+    first = _launch_half(two_hosts, two_hosts.station, tmp_path / "first", "--startup-timeout", "60")
+    wait_for(lambda: "started pid " in first.log() or not first.alive(), 60.0, "the first station half's nodes")
+    foreign = two_hosts.start(two_hosts.rig, "launch_rig_foreign",
+                              [executable("heli_bringup", "launch_rig"), "--part", "station", "--duration", str(SPLIT_S),
+                               "--out", tmp_path / "foreign", "--cpu-latency-us", "-1", "--discovery-window", "8"])
+    assert foreign.wait(60.0) == 3, foreign.log()
+    lines = [ln for ln in foreign.log().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "refused" in lines[0] and "running graph" in lines[0], lines
+    assert not (tmp_path / "foreign" / "logs").exists()
+    assert first.alive(), first.log()

@@ -8,7 +8,7 @@ these machines", the two-host exception).
 - Processes started with :meth:`TwoHosts.start` run inside a namespace (``ip netns exec``) with the
   test's environment plus ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``,
   ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` (no shared memory across the one kernel) and the test's own
-  ``ROS_DOMAIN_ID``. Only there; every other process keeps the LOCALHOST rule.
+  ``ROS_DOMAIN_ID``, and a TMPDIR of its host. Only there; every other process keeps the LOCALHOST rule.
 - :meth:`TwoHosts.close` (the fixture's finalizer, also on failure) stops the processes, kills any
   left in the namespaces and deletes both namespaces (which deletes the veth).
 - :func:`remove_stale` deletes namespaces of this prefix whose creating pid is gone (a crashed run).
@@ -148,7 +148,10 @@ class TwoHosts:
 
     def start(self, host: Host, name: str, argv: Sequence[str | os.PathLike], env: dict[str, str] | None = None) -> Proc:
         """Start ``argv`` inside ``host``'s namespace with the two-host DDS environment."""
-        return self.procs.start(f"{host.role}_{name}", ["ip", "netns", "exec", host.netns, *argv], env={**self.env(), **(env or {})})
+        tmp = self.procs.log_dir / f"{host.role}_tmp"  # a temp dir per host, as on two machines (launch_rig's domain lock)
+        tmp.mkdir(exist_ok=True)
+        return self.procs.start(f"{host.role}_{name}", ["ip", "netns", "exec", host.netns, *argv],
+                                env={**self.env(), "TMPDIR": str(tmp), **(env or {})})
 
     def link_down(self, host: Host) -> None:
         """Take ``host``'s veth end down (the peer loses carrier too)."""

@@ -2,6 +2,7 @@
 
     launch_rig [--hardware --link /dev/ttyUSB0 | --hil] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
                [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--check] [--cpu-latency-us US] [--live]
+               [--part rig|station --split interface]   (one half of a graph on two machines, README "Two machines")
 
 Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
 others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
@@ -79,9 +80,30 @@ def pick_domain_id() -> int:
     return dds.domain_id()
 
 
-def ros_env(domain_id: int) -> dict[str, str]:
-    """Environment of every child: loopback discovery, one domain, Fast DDS, unbuffered."""
-    return dds.ros_env(domain_id, extra={"RCUTILS_COLORIZED_OUTPUT": "0"})
+def ros_env(domain_id: int, keep_range: bool = False) -> dict[str, str]:
+    """Environment of every child: loopback discovery, one domain, Fast DDS, unbuffered.
+    ``keep_range`` (one half of a split graph, ``--part``): the caller's
+    ROS_AUTOMATIC_DISCOVERY_RANGE stays (SUBNET on a lab's two machines; README "Two machines")."""
+    extra = {"RCUTILS_COLORIZED_OUTPUT": "0"}
+    if keep_range and os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        extra["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+    return dds.ros_env(domain_id, extra=extra)
+
+
+# --split interface (issue 25): the rig computer runs the plant (simulation) alone; the station the rest
+SPLIT_INTERFACE_RIG = frozenset({T.PLANT_NODE})
+
+
+def part_nodes(part: str, nodes: list[NodeSpec], src: NodeSpec) -> tuple[list[NodeSpec], NodeSpec | None]:
+    """The nodes one half of ``--split interface`` starts: (started first, the source or None)."""
+    if part == "rig":
+        return [n for n in nodes if n.name in SPLIT_INTERFACE_RIG], src
+    return [n for n in nodes if n.name not in SPLIT_INTERFACE_RIG], None if src.name in SPLIT_INTERFACE_RIG else src
+
+
+def other_half(part: str) -> frozenset[str]:
+    """Graph node names of the other half of ``--split interface``: not a second graph for ``part``."""
+    return SPLIT_INTERFACE_RIG if part == "station" else frozenset(GRAPH_NODES) - SPLIT_INTERFACE_RIG
 
 
 def share_dir(pkg: str) -> Path | None:
@@ -303,12 +325,13 @@ class Watcher(BackgroundNode):
         """True if ``node`` (in /heli) has a publisher on ``topic`` that this watcher discovered."""
         return any(i.node_name == node for i in self.node.get_publishers_info_by_topic(topic))
 
-    def live_graph(self, window: float, call_timeout: float = 3.0) -> list[str]:
+    def live_graph(self, window: float, call_timeout: float = 3.0, ignore: frozenset[str] = frozenset()) -> list[str]:
         """Graph nodes (heli_bringup.graph.GRAPH_NODES in /heli) of another run alive in this
         domain: every such node discovered within ``window`` s is asked for a parameter
         (GetParameters) and given ``call_timeout`` s from its discovery to answer; a node
         killed a moment ago stays in discovery for its lease (~20 s) but answers nothing.
-        Returns the graph nodes seen as soon as one answers; [] if none does."""
+        Returns the graph nodes seen as soon as one answers; [] if none does. Nodes in ``ignore``
+        (the other half of this run's split graph) do not count."""
         from rcl_interfaces.srv import GetParameters
 
         t0 = time.monotonic()
@@ -316,7 +339,8 @@ class Watcher(BackgroundNode):
         try:
             while True:
                 now = time.monotonic()
-                seen = sorted({n for n, ns in self.node.get_node_names_and_namespaces() if ns == T.NAMESPACE and n in GRAPH_NODES})
+                seen = sorted({n for n, ns in self.node.get_node_names_and_namespaces()
+                               if ns == T.NAMESPACE and n in GRAPH_NODES and n not in ignore})
                 for n in seen:
                     if n not in asked and now - t0 <= window:
                         asked[n] = (now, self.node.create_client(GetParameters, f"{T.NAMESPACE}/{n}/get_parameters"), None)
@@ -501,6 +525,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
                     "(plant joint_fields 3), on hardware / --hil the interface reads 3 ADC fields (serial.joint_fields 3)")
     ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
+    ap.add_argument("--part", choices=("rig", "station"), default="",
+                    help="start one half of a graph split over two machines (--split; the same ROS_DOMAIN_ID, set by you, "
+                         "on both; your environment's discovery range is kept: README, 'Two machines')")
+    ap.add_argument("--split", choices=("interface",), default="interface",
+                    help="with --part: interface = the plant alone on the rig; the estimator, controller, recorder "
+                         "(and live view) on the station, which runs the review")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 if the review fails a check (as review --check); not after Ctrl-C / SIGTERM")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
@@ -559,12 +589,19 @@ def _main(a: argparse.Namespace) -> int:
     if bag.exists():
         raise cli.InputError(f"{bag} exists: choose another --out")
     hover = check_inputs(a)
+    if a.part and not os.environ.get("ROS_DOMAIN_ID", "").strip():
+        raise cli.InputError("--part: set ROS_DOMAIN_ID, the same on both halves")
+    if a.part and (a.hardware or a.hil):
+        raise cli.InputError("--part: only the simulated graph splits so far (issue 25)")
     domain = pick_domain_id()
-    env = ros_env(domain)
+    env = ros_env(domain, keep_range=bool(a.part))
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION",
                                            "RMW_FASTRTPS_PUBLICATION_MODE")})
     nodes, src = graph(a, bag, hover)
-    lock = DomainLock(domain)
+    part_src: NodeSpec | None = src
+    if a.part:
+        nodes, part_src = part_nodes(a.part, nodes, src)
+    lock = DomainLock(domain, part=a.part)
     held_by = lock.acquire()
     if held_by:
         print(f"[launch_rig] refused: {held_by}; stop that run or choose another ROS_DOMAIN_ID", file=sys.stderr, flush=True)
@@ -582,8 +619,9 @@ def _main(a: argparse.Namespace) -> int:
     # are no others): only then is there a graph to look for
     others = participants_in_domain(domain)
     watcher = Watcher()
-    try:
-        other = watcher.live_graph(a.discovery_window) if others else []
+    try:  # a half: the other machine's participants are not on this one's loopback, so always look
+        ignore = other_half(a.part) if a.part else frozenset()
+        other = watcher.live_graph(a.discovery_window, ignore=ignore) if others or a.part else []
     except BaseException:
         watcher.close()
         raise
@@ -597,7 +635,8 @@ def _main(a: argparse.Namespace) -> int:
         return 3
     logs.mkdir(parents=True, exist_ok=True)
     kind = "firmware in the loop" if a.hil else "hardware" if a.hardware else "simulation"
-    print(f"[launch_rig] {kind} run, ROS_DOMAIN_ID={domain} (LOCALHOST), out {out}", flush=True)
+    half = f" ({a.part} half of --split {a.split})" if a.part else ""
+    print(f"[launch_rig] {kind} run{half}, ROS_DOMAIN_ID={domain} ({env['ROS_AUTOMATIC_DISCOVERY_RANGE']}), out {out}", flush=True)
     latency_req = cpu_latency_request(a.cpu_latency_us)
     running: list[Running] = []
     failure = ""
@@ -609,6 +648,8 @@ def _main(a: argparse.Namespace) -> int:
                  (T.absolute(T.IMU_RAW), T.RECORDER_NODE), (T.absolute(T.ACTUATOR_CMD), T.RECORDER_NODE)}
         if a.hil:  # ground truth from the first sample on
             ready.add((T.absolute(T.IMU_RAW), T.HIL_NODE))
+        if a.part == "rig":  # the station's nodes: the plant's start_subscribers wait for them
+            ready = set()
         deadline = time.monotonic() + a.startup_timeout
         while not failure and not interrupted:
             failure = _dead(running)
@@ -624,7 +665,8 @@ def _main(a: argparse.Namespace) -> int:
                     hint = "" if a.realtime or a.hardware else "; a lockstep run is over in seconds: --realtime to watch it"
                     print(f"[launch_rig] live view: {live_url(spec)} (Foxglove: Open connection, Foxglove WebSocket; "
                           f"layout src/heli_bringup/foxglove/heli_rig_layout.json){hint}", flush=True)
-            running.append(start(src, env, logs, a.nice))
+            if part_src is not None:
+                running.append(start(part_src, env, logs, a.nice))
             t_wall0 = time.monotonic()
             failure = _run_until_done(a, watcher, running, lambda: interrupted)
     finally:

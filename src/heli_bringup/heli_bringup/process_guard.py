@@ -49,11 +49,14 @@ def die_with_parent(parent_pid: int, sig: int = signal.SIGTERM) -> Callable[[], 
 
 class DomainLock:
     """An exclusive lock on ROS_DOMAIN_ID ``domain`` for this host (a file in the temp dir
-    holding the owner's pid). :meth:`acquire` returns '' or who holds it."""
+    holding the owner's pid). :meth:`acquire` returns '' or who holds it. ``part`` (one half of a
+    split graph, launch_rig --part): a lock of that half, so the two halves on one host (the
+    two-host tests' namespaces share /tmp) do not refuse each other."""
 
-    def __init__(self, domain: int, directory: Path | None = None) -> None:
+    def __init__(self, domain: int, directory: Path | None = None, part: str = "") -> None:
         self.domain = int(domain)
-        self.path = Path(directory or tempfile.gettempdir()) / f"heli_rig_domain_{self.domain}.lock"
+        suffix = f"_{part}" if part else ""
+        self.path = Path(directory or tempfile.gettempdir()) / f"heli_rig_domain_{self.domain}{suffix}.lock"
         self._fd: int | None = None
 
     def acquire(self) -> str:

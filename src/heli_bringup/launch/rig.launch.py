@@ -45,6 +45,8 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
     "nice": ("0", "--nice", "start the nodes at this nice value (< 0 needs CAP_SYS_NICE)"),
     "set": ("", "--set", "extra parameters, space separated NODE:NAME:=VALUE items"),
+    "part": ("", "--part", "rig or station: one half of a graph split over two machines (the same ROS_DOMAIN_ID on both)"),
+    "split": ("", "--split", "with part: interface (default) = the plant alone on the rig, the rest on the station"),
 }
 FLAGS = frozenset({"hardware", "hil", "realtime", "live", "joints"})
 # set for every node even when the environment has them already: DESIGN.md "DDS on these machines"
@@ -79,11 +81,15 @@ def node_descriptions(values: dict[str, str]) -> list[dict[str, Any]]:
     order (the sensor source last); plain data, no launch import."""
     a = launcher.parse(launcher_argv(values))
     nodes, src = launcher.graph(a, launcher.run_dir(a.out) / "bag")
-    env = launcher.ros_env(launcher.pick_domain_id())
+    members = [*nodes, src]
+    if a.part:  # one half of a split graph: its nodes, the caller's discovery range (launch_rig --part)
+        half, half_src = launcher.part_nodes(a.part, nodes, src)
+        members = [*half, *([half_src] if half_src else [])]
+    env = launcher.ros_env(launcher.pick_domain_id(), keep_range=bool(a.part))
     # what launch_rig changes in its children's environment, and always the DDS rules
     additional_env = {k: v for k, v in env.items() if os.environ.get(k) != v or k in ALWAYS_SET}
     out = []
-    for n in [*nodes, src]:
+    for n in members:
         parameters: list[Any] = [str(f) for f in n.params_files]
         if n.params:  # after the files, as launch_rig's -p items: they win
             parameters.append({k: parameter_value(v) for k, v in n.params.items()})
