@@ -16,11 +16,16 @@ worktree (``--compare-dir``, kept and reused when it already holds a set-up chec
 runs its ``scripts/setup.sh`` once, then alternates REV and this tree ``--repeat`` times
 each (REV first), each run from a clean environment with its own tree's ``scripts/env.sh``,
 and prints both medians and their ratio. Run it on a quiet machine (``uptime`` printed).
+
+``--recorder-nice N`` (an experiment, not what launch_rig does): every thread of the recorder
+at niceness N in every run, so that on busy cores the loop's nodes go first (the recorder is
+no hop of the loop; its 5000-deep subscriptions hold what it takes later).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
@@ -28,6 +33,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -47,6 +53,8 @@ def main() -> int:
     ap.add_argument("--no-review", action="store_true", help="launch_rig --no-review (always with --compare)")
     ap.add_argument("--compare", default="", metavar="REV", help="alternate with git revision REV (e.g. a205a20) in a temporary worktree")
     ap.add_argument("--compare-dir", default="", help="worktree for --compare (default: $TMPDIR/heli_bench_<REV>)")
+    ap.add_argument("--recorder-nice", type=int, default=0, metavar="N",
+                    help="experiment: every thread of the recorder at niceness N in every run (the loop first on busy cores)")
     a = ap.parse_args()
     base = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_bringup_"))
     if a.compare:
@@ -54,7 +62,7 @@ def main() -> int:
     speeds, rc = [], 0
     for i in range(a.repeat):
         out = base / f"run{i}" if a.out and a.repeat > 1 else base if a.out else base / f"run{i}"
-        r, loop, _ = one_run(a.duration, out, a.cpu_latency_us, review=not a.no_review)
+        r, loop, _ = one_run(a.duration, out, a.cpu_latency_us, review=not a.no_review, recorder_nice=a.recorder_nice)
         rc = rc or r
         speeds.append(loop)
     if a.repeat > 1:
@@ -84,7 +92,8 @@ def compare(a: argparse.Namespace, base: Path) -> int:
     for i in range(a.repeat):
         for name, t in ((short, tree), ("this tree", ROOT)):
             print(f"\n--- run {i + 1}/{a.repeat}: {name} ({t}); {uptime()}", flush=True)
-            r, loop, line = one_run(a.duration, base / f"{name.replace(' ', '_')}_{i}", a.cpu_latency_us, tree=t)
+            r, loop, line = one_run(a.duration, base / f"{name.replace(' ', '_')}_{i}", a.cpu_latency_us, tree=t,
+                                    recorder_nice=a.recorder_nice)
             rc = rc or r
             speeds[name].append(loop)
             cpu[name].append(line)
@@ -111,7 +120,44 @@ def uptime() -> str:
     return "load average " + ", ".join(Path("/proc/loadavg").read_text().split()[:3])
 
 
-def one_run(duration: float, out: Path, cpu_latency_us: int = 0, tree: Path = ROOT, review: bool = False) -> tuple[int, float, str]:
+def run_launcher(cmd: list[str], cwd: Path, env: dict[str, str] | None, recorder_nice: int = 0) -> subprocess.CompletedProcess:
+    """Run launch_rig to its end; ``recorder_nice`` > 0: every thread of the recorder it starts
+    is set to that niceness (looked at every 0.1 s: threads made later are caught too)."""
+    if not recorder_nice:
+        return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
+    pr = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd, env=env)
+    err: list[str] = []
+    t_err = threading.Thread(target=lambda: err.append(pr.stderr.read()), daemon=True)
+    t_err.start()
+    lines: list[str] = []
+    stop = threading.Event()
+    for line in pr.stdout:
+        lines.append(line)
+        m = re.search(r"started recorder \(pid (\d+)", line)
+        if m:
+            threading.Thread(target=renice_threads, args=(int(m.group(1)), recorder_nice, stop), daemon=True).start()
+    pr.wait()
+    stop.set()
+    t_err.join()
+    return subprocess.CompletedProcess(cmd, pr.returncode, "".join(lines), "".join(err))
+
+
+def renice_threads(pid: int, nice: int, stop: threading.Event) -> None:
+    """Until ``stop`` or the process is gone: every thread of ``pid`` at niceness >= ``nice``."""
+    while not stop.is_set():
+        try:
+            tids = os.listdir(f"/proc/{pid}/task")
+        except OSError:
+            return
+        for t in tids:
+            with contextlib.suppress(OSError):
+                if os.getpriority(os.PRIO_PROCESS, int(t)) < nice:
+                    os.setpriority(os.PRIO_PROCESS, int(t), nice)
+        stop.wait(0.1)
+
+
+def one_run(duration: float, out: Path, cpu_latency_us: int = 0, tree: Path = ROOT, review: bool = False,
+            recorder_nice: int = 0) -> tuple[int, float, str]:
     """One launch_rig run of ``tree`` (this one: in this environment; another: from a clean one
     with its scripts/env.sh); prints its figures; (exit code, loop speed, CPU per node line)."""
     argv = [str(tree / LAUNCH), "--duration", str(duration), "--out", str(out), "--cpu-latency-us", str(cpu_latency_us)]
@@ -122,7 +168,7 @@ def one_run(duration: float, out: Path, cpu_latency_us: int = 0, tree: Path = RO
         cmd = ["bash", "-c", 'source scripts/env.sh && exec "$@"', "bash", *argv]
         env = clean_env()
     t0 = time.monotonic()
-    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tree, env=env)
+    p = run_launcher(cmd, tree, env, recorder_nice)
     total = time.monotonic() - t0
     sys.stdout.write(p.stdout)
     sys.stderr.write(p.stderr[-4000:])
