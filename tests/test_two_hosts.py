@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import re
 import sys
 import time
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import twohost
+from netcapture import Capture
 
 from harness import Proc, executable, wait_for
 
@@ -71,6 +73,25 @@ def test_messages_cross_the_veth(two_hosts):
     assert tx >= 100, f"only {tx} packets left the rig's veth for {len(got)} messages"
     span_s = (got[99][1] - got[0][1]) / 1e9
     print(f"two hosts: 100 messages in {span_s:.2f} s at {RATE_HZ:.0f} Hz; rig veth tx {tx} packets")
+
+
+def test_no_packet_of_the_namespaces_reaches_the_hosts_interfaces(two_hosts):
+    """While 100 messages cross the veth, a raw capture on every interface of the host's own
+    namespace (lo included) sees no packet from or to 198.18.0.0/24, and none of RTPS off loopback."""
+    caps = {n: Capture(n) for n in sorted(os.listdir("/sys/class/net"))}
+    try:
+        tx0 = _veth_tx_packets(two_hosts, two_hosts.rig)
+        _, sub = _pub_sub(two_hosts)
+        wait_for(lambda: len(_received(sub)) >= 100, 30.0, "100 messages across the veth")
+        assert _veth_tx_packets(two_hosts, two_hosts.rig) - tx0 >= 100  # the traffic there was
+    finally:
+        for c in caps.values():
+            c.close()
+    leaked = {n: c.two_host_net for n, c in caps.items() if c.two_host_net}
+    assert not leaked, f"packets of 198.18.0.0/24 on the host's interfaces: {leaked}"
+    rtps = {n: c.rtps for n, c in caps.items() if n != "lo" and c.rtps}
+    assert not rtps, f"RTPS off loopback: {rtps}"
+    print(f"capture on {sorted(caps)}: 0 packets of 198.18.0.0/24")
 
 
 def test_static_peers_cross_the_veth_without_multicast_discovery(two_hosts):

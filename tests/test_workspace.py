@@ -5,15 +5,13 @@ from __future__ import annotations
 import configparser
 import os
 import re
-import socket
-import struct
-import threading
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pytest
+from netcapture import Capture, default_iface
 from sensor_msgs.msg import Imu
 
 from harness import INSTALL, ROOT, wait_for
@@ -90,77 +88,11 @@ def test_two_process_imu_50hz(procs, probe):
     assert ks == sorted(ks) and len(set(ks)) == len(ks), "samples out of order or duplicated"
 
 
-def _default_iface() -> str | None:
-    for line in Path("/proc/net/route").read_text().splitlines()[1:]:
-        f = line.split()
-        if f[1] == "00000000":
-            return f[0]
-    names = [n for n in os.listdir("/sys/class/net") if n != "lo"]
-    return names[0] if names else None
-
-
-class Capture:
-    """Raw AF_PACKET capture of UDP on one interface (needs root); counts RTPS packets."""
-
-    def __init__(self, iface: str) -> None:
-        self.sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.ntohs(0x0003))
-        self.sock.bind((iface, 0))
-        self.sock.settimeout(0.1)
-        self.rtps = 0  # UDP packets whose payload starts with "RTPS"
-        self.dds_ports = 0  # UDP packets to/from the DDS port range 7400..7400+250*233
-        self.multicast = 0  # IPv4 multicast destinations
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                pkt = self.sock.recv(65535)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            self._inspect(pkt)
-
-    def _inspect(self, pkt: bytes) -> None:
-        eth_type = struct.unpack("!H", pkt[12:14])[0]
-        off = 14
-        if eth_type == 0x8100:  # VLAN
-            eth_type = struct.unpack("!H", pkt[16:18])[0]
-            off = 18
-        if eth_type == 0x0800:
-            ihl = (pkt[off] & 0x0F) * 4
-            proto, dst = pkt[off + 9], pkt[off + 16 : off + 20]
-            if 224 <= dst[0] <= 239:
-                self.multicast += 1
-            l4 = off + ihl
-        elif eth_type == 0x86DD:
-            proto, dst = pkt[off + 6], pkt[off + 24 : off + 40]
-            if dst[0] == 0xFF:
-                self.multicast += 1
-            l4 = off + 40
-        else:
-            return
-        if proto != 17:
-            return
-        sport, dport = struct.unpack("!HH", pkt[l4 : l4 + 4])
-        if any(7400 <= p <= 7400 + 250 * 233 for p in (sport, dport)):
-            self.dds_ports += 1
-        if pkt[l4 + 8 : l4 + 12] == b"RTPS":
-            self.rtps += 1
-
-    def close(self) -> None:
-        self._stop.set()
-        self._t.join(2.0)
-        self.sock.close()
-
-
 @pytest.mark.node
 def test_no_dds_traffic_leaves_loopback(procs, probe):
     """With the harness's settings, zero RTPS/DDS/multicast packets on the non-loopback
     interface during a two-process exchange, while the same capture on lo sees them."""
-    iface = _default_iface()
+    iface = default_iface()
     assert iface, "no non-loopback interface to watch"
     ext = Capture(iface)
     lo = Capture("lo")
