@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from heli_msgs_py.channels import ACTUATOR_CHANNELS
 from heli_msgs_py.convert import command_from_lists
 from heli_msgs_py.timeutil import NS_PER_S, stamp_to_ns
 
@@ -338,11 +339,43 @@ def joint_state_to_lists(data: bytes) -> tuple[int, list[str], list[float]]:
     return stamp, names, pos
 
 
+# the last well-formed command's layout: (size, bytes between stamp and positions, bytes after
+# them, positions offset, their struct, ACTUATOR_CHANNELS order as indices into them)
+_COMMAND_LAYOUT: list[tuple[int, bytes, bytes, int, struct.Struct, tuple[int, ...]] | None] = [None]
+
+
 def command_to_numpy(data: bytes) -> tuple[int, np.ndarray]:
     """Serialized actuator command (JointState) -> (stamp_ns, u (4,) in ACTUATOR_CHANNELS
-    order), with the checks of convert.command_to_numpy (CommandError with a reason)."""
+    order), with the checks of convert.command_to_numpy (CommandError with a reason).
+
+    A command whose bytes around its stamp and positions are those of the last well-formed
+    one (same frame_id, names, counts: every command of a run) is read at their offsets:
+    the same values as the full read, without parsing the names again."""
+    lay = _COMMAND_LAYOUT[0]
+    if lay is not None and type(data) is bytes:
+        size, head, tail, off, st, order = lay
+        if len(data) == size and data[off + st.size:] == tail and data[12:off] == head and data[0:2] == ENCAPSULATION_LE[0:2]:
+            sec, nsec = _STAMP.unpack_from(data, 4)
+            pos = st.unpack_from(data, off)
+            if all(map(math.isfinite, pos)):
+                return sec * NS_PER_S + nsec, np.array([pos[i] for i in order], dtype=float)
     stamp, names, pos = joint_state_to_lists(data)
-    return stamp, command_from_lists(names, pos)
+    u = command_from_lists(names, pos)
+    _learn_command_layout(data, stamp, names, pos)
+    return stamp, u
+
+
+def _learn_command_layout(data: bytes, stamp: int, names: list[str], pos: list[float]) -> None:
+    """Remember ``data``'s layout if it is exactly a position-only JointState as
+    :func:`joint_state_template` writes it (else keep the previous one)."""
+    if type(data) is not bytes or len(data) < 12:
+        return
+    t = joint_state_template(names, Reader(data).header()[1])
+    if t.message(stamp, position=pos) != data:
+        return
+    off, st = t._slots["position"]
+    order = tuple(names.index(n) for n in ACTUATOR_CHANNELS)
+    _COMMAND_LAYOUT[0] = (len(data), data[12:off], data[off + st.size:], off, st, order)
 
 
 __all__ = [

@@ -136,6 +136,30 @@ def test_command_to_numpy_orders_and_checks_like_convert() -> None:
             cdr.command_to_numpy(data)
 
 
+def test_command_layout_read_equals_the_full_read() -> None:
+    """Commands of one layout after the first (read at offsets) decode exactly as the full read
+    does; another layout, a non-finite value and a cut message still take the full read's path."""
+    def full(data: bytes) -> tuple[int, list[float]]:
+        stamp, names, pos = cdr.joint_state_to_lists(data)
+        return stamp, convert.command_from_lists(names, pos).tolist()
+
+    for names, frame in ((list(ACTUATOR_CHANNELS), ""), (["pedal", "collective", "longitudinal", "lateral"], "rig")):
+        t = cdr.joint_state_template(names, frame)
+        for _ in range(50):
+            data = t.message(_stamp(), position=RNG.normal(0.0, 3.0, 4).tolist())
+            stamp, u = cdr.command_to_numpy(data)
+            assert (stamp, u.tolist()) == full(data)
+        assert cdr._COMMAND_LAYOUT[0] is not None and cdr._COMMAND_LAYOUT[0][5] == tuple(names.index(n) for n in ACTUATOR_CHANNELS)
+        bad = t.message(_stamp(), position=[0.0, math.inf, 0.0, 0.0])
+        with pytest.raises(CommandError, match="non-finite"):
+            cdr.command_to_numpy(bad)
+        with pytest.raises(cdr.CdrError):
+            cdr.command_to_numpy(data[:-9])
+        # a JointState with velocities: another layout, read in full
+        extra = serialize_message(JointState(name=names, position=[1.0, 2.0, 3.0, 4.0], velocity=[0.5] * 4))
+        assert cdr.command_to_numpy(extra)[1].tolist() == full(extra)[1]
+
+
 def test_malformed_data_raises_cdr_error() -> None:
     good = serialize_message(convert.imu_msg(1, (0.0, 0.0, 0.0), (0.0, 0.0, 9.8), "imu_link"))
     for n in (0, 3, 10, 30, len(good) - 1):
