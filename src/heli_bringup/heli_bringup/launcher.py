@@ -463,6 +463,8 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
             src.params[a.link_param] = a.link
     if a.joints:  # /heli/joint_states from the pots (heli_msgs_py.joints): recorded, scored by the review
         src.params["joint_fields" if sim else "serial.joint_fields"] = "3"
+    if a.joint_aiding:
+        cekf.params["estimator.joint_aiding"] = "true"
     # U_col held by the controller: the hover collective of the plant model (the one source, belt_cpx.yaml)
     pid.params["driver.collective"] = repr(hover)
     nodes = [rec, cekf, pid]
@@ -523,6 +525,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--set", action="append", metavar="NODE:NAME:=VALUE", help="extra parameter for one node (repeatable)")
     ap.add_argument("--joints", action="store_true", help="gimbal joint pots (issue 23): the plant's simulated pots "
                     "(plant joint_fields 3), on hardware / --hil the interface reads 3 ADC fields (serial.joint_fields 3)")
+    ap.add_argument("--joint-aiding", action="store_true", help="--joints and the estimator's joint aiding on "
+                    "(cekf estimator.joint_aiding:=true; the review then says the joint reference is not independent)")
     ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
     ap.add_argument("--part", choices=("rig", "station"), default="",
@@ -553,6 +557,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     if not -20 <= a.nice <= 19:
         ap.error(f"--nice {a.nice}: must be in -20..19")
     a.hardware = a.hardware or a.hil
+    a.joints = a.joints or a.joint_aiding
     return a
 
 

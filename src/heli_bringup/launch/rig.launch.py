@@ -40,6 +40,7 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "controller": ("", "--controller", launcher.controller_help()),
     "profile": ("", "--profile", "pid_node reference.profile (default from sim_pid.yaml: fig_4_13)"),
     "live": ("false", "--live", "true: also start live_view (Foxglove WebSocket on 127.0.0.1:8765)"),
+    "joint_aiding": ("false", "--joint-aiding", "true: the pots and the estimator's joint aiding (estimator.joint_aiding)"),
     "joints": ("false", "--joints", "true: gimbal joint pots (simulated by the plant; on hardware 3 ADC fields): /heli/joint_states"),
     "excitation": ("", "--excitation", "pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference"),
     "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
@@ -48,7 +49,7 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "part": ("", "--part", "rig or station: one half of a graph split over two machines (the same ROS_DOMAIN_ID on both)"),
     "split": ("", "--split", "with part: interface (default) = the plant alone on the rig, the rest on the station"),
 }
-FLAGS = frozenset({"hardware", "hil", "realtime", "live", "joints"})
+FLAGS = frozenset({"hardware", "hil", "realtime", "live", "joints", "joint_aiding"})
 # set for every node even when the environment has them already: DESIGN.md "DDS on these machines"
 ALWAYS_SET = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")
 

@@ -25,9 +25,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType, TimeJump
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, MagneticField
+from sensor_msgs.msg import Imu, JointState, MagneticField
 
-from heli_estimator import registry
+from heli_estimator import joint_aiding, registry
 from heli_estimator.base import orientation_covariance
 from heli_estimator.registry import LEGACY, TYPE_PARAM, EstimatorSettings, legacy_error, make_estimator
 from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, shell_kit, stamps, topics
@@ -53,6 +53,8 @@ def _specs() -> list[params.Param]:
         stamp_window_spec("imu/mag"),
         diagnostics_period_spec(),
         params.Param("frame_id", frames.IMU_FRAME, "frame_id of imu/data", params.frame_id),
+        params.Param("estimator.joint_aiding", False, "eskf: aid the tilt with the gimbal joint sensors (joint_states of the same "
+                     "stamp; heli_estimator.joint_aiding); off: joint_states are not read", read_only=True),
     ]  # fmt: skip
     return out
 
@@ -111,6 +113,10 @@ class CekfNode(Node):
         # transport short of buffers while another reader is stalled) is resent, not a lockstep miss
         self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.RELIABLE_SUB_QOS, raw=True)
         self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.RELIABLE_SUB_QOS, raw=True)
+        self.joint_ups: dict[int, tuple[float, float, float] | None] | None = None  # stamp ns -> joint tilt (aiding on)
+        if self.values["estimator.joint_aiding"]:
+            self.joint_ups = {}
+            self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints, qos.RELIABLE_SUB_QOS)
         # one-shot wall-clock timer, armed only while an imu sample waits for its mag: on the
         # steady clock because in lockstep sim time stands still until this node answers
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -171,6 +177,9 @@ class CekfNode(Node):
             return
         stamp, m = d
         if self.pending is not None and self.pending[0] == stamp:
+            if not self._joints_here(stamp):  # aiding: the sample waits for its joint_states too
+                self.mags[stamp] = m
+                return
             p = self.pending
             self.pending = None
             self.flush_timer.cancel()
@@ -193,6 +202,24 @@ class CekfNode(Node):
     def _on_imu(self, data: bytes) -> None:
         self._guarded(self._imu, data)
 
+    def _joints_here(self, stamp: int) -> bool:
+        """Aiding off, or this stamp's joint_states came (an Imu sample waits for them as for its mag)."""
+        return self.joint_ups is None or stamp in self.joint_ups
+
+    def _on_joints(self, msg: JointState) -> None:
+        """joint_states (aiding on): the tilt for the Imu sample of the same stamp (the last 50 kept)."""
+        stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
+        ups = self.joint_ups
+        assert ups is not None
+        ups[stamp] = joint_aiding.up_from_joints(dict(zip(msg.name, msg.position, strict=False)))
+        while len(ups) > 50:
+            del ups[next(iter(ups))]
+        p = self.pending
+        if p is not None and p[0] == stamp and stamp in self.mags:  # the sample waited only for these
+            self.pending = None
+            self.flush_timer.cancel()
+            self._guarded(self._process, p[0], p[1], p[2], self.mags.pop(stamp))
+
     def _imu(self, data: bytes) -> None:
         self.received += 1
         self.wall_last_imu = time.monotonic()
@@ -212,9 +239,8 @@ class CekfNode(Node):
             self.pending = None
             self.flush_timer.cancel()
             self._process(p[0], p[1], p[2], None)
-        m = self.mags.pop(stamp, None)
-        if m is not None or self.values["mag_wait"] <= 0.0:
-            self._process(stamp, g, a, m)
+        if (stamp in self.mags and self._joints_here(stamp)) or self.values["mag_wait"] <= 0.0:
+            self._process(stamp, g, a, self.mags.pop(stamp, None))
         else:
             self.pending = (stamp, g, a, time.monotonic())
             self.flush_timer.reset()
@@ -250,6 +276,11 @@ class CekfNode(Node):
     # ------------------------------------------------------------ one sample
     def _process(self, stamp: int, g: np.ndarray, a: np.ndarray, m: np.ndarray | None) -> None:
         t0 = time.perf_counter_ns()
+        if self.joint_ups is not None:  # the joints read with this sample, if they came (else: unaided, counted)
+            up = self.joint_ups.pop(stamp, None)
+            self.est.joint_up = up  # type: ignore[attr-defined]
+            if up is None:
+                self.node_events.count("joint_missing", f"no joint_states (pitch and roll) with stamp {stamp}")
         try:
             q, P, info = self.est.step(stamp / NS_PER_S, g.tolist(), a.tolist(), None if m is None else m.tolist())
         except Exception as e:  # noqa: BLE001 - never die on one sample
@@ -327,6 +358,9 @@ class CekfNode(Node):
             "median_update_us": float(np.median(self.cost_ns)) / 1000.0 if self.cost_ns else 0.0,
             "gyro_bias": [round(b, 6) for b in est.bias],
         }
+        if self.joint_ups is not None:  # the review: the joint reference is then not independent
+            vals["estimator.joint_aiding"] = True
+            vals["joint_aided"] = est.counters.get("joint_aided", 0)
         for k in (*stamps.REJECTED, *RESTARTS, "state_nonfinite"):
             vals[k] = self.node_events[k]
         for k, v in sorted(est.counters.items()):

@@ -14,6 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from heli_estimator import joint_aiding
 from heli_estimator.base import ConfigBlock, EstimatorBase, Vec3, check_values
 from heli_estimator.eskf import ESKF
 from heli_estimator.triad import Triad
@@ -99,6 +100,11 @@ class EskfConfig(ConfigBlock):
 class EskfEstimator(EstimatorBase):
     """heli_estimator.eskf.ESKF behind the Estimator role (the filter object: ``self.eskf``)."""
 
+    joint_up: tuple[float, float, float] | None = None  # the next sample's joint tilt (heli_estimator.joint_aiding), set by the owner
+    joint_std: float = joint_aiding.TILT_STD  # rad
+    joint_chi2: float = joint_aiding.CHI2_GATE
+    joint_ref_filter: object = None  # the filter whose reference vertical the joints set (a new alignment: again)
+    joint_window: tuple = ()  # (first window sample index, sum of the joint up vectors, n) of the alignment window
     type_name: ClassVar[str] = "eskf"
     config: EskfConfig
 
@@ -137,6 +143,8 @@ class EskfEstimator(EstimatorBase):
     def _align_sample(self, g: Vec3, a: Vec3, m: Vec3 | None, dt: float) -> None:
         self._n += 1
         self._buf.append((dt, g, a, m))
+        if self.joint_up is not None:  # joint aiding: the window's joint vertical (heli_estimator.joint_aiding)
+            joint_aiding.capture(self, self._n)
         if self.common.reference_frame == "enu":  # running means for the output while aligning
             self._sum[1] += a
             if m is not None:
@@ -265,6 +273,9 @@ class EskfEstimator(EstimatorBase):
                     cnt["mag_settling"] += 1
         if a is not None and m is not None:
             info._lazy = (self.triad, a, m)  # type: ignore[assignment]
+        if self.joint_up is not None and not self._buf:  # joint aiding (issue 23): a measurement handed in, not the window's replay
+            joint_aiding.apply(self, self.joint_up)
+            self.joint_up = None
         self.q = np.array(f.q)
         self._P = None  # computed when read (the output covariance, not needed by the filter)
 

@@ -421,15 +421,16 @@ class InterfaceNode(Node):
                 self._send(self.mapper.map(self.last_u, throttle))  # keep the ramp moving between commands
         sa, sg, sm = (float(self.p[k]) for k in ("linear_acceleration_stddev", "angular_velocity_stddev", "magnetic_field_stddev"))
         fid = self.p["frame_id"]
-        self._publish(self.pub_imu, imu_msg(stamp, gyro, accel, fid, gyro_cov=sg * sg, accel_cov=sa * sa))
-        self._publish(self.pub_mag, mag_msg(stamp, mag, fid, cov=sm * sm))
-        if self.p["publish_raw_counts"]:
-            self._publish(self.pub_raw, Int32MultiArray(layout=self.raw_layout, data=[int(x) for x in raw]))
-        if self.pub_joints is not None:  # the pots read with this sample, calibrated, faults left out (heli_msgs_py.joint_reader)
+        if self.pub_joints is not None:  # the pots read with this sample, calibrated, faults left out (heli_msgs_py.joint_reader);
+            # before the Imu sample: an aiding estimator takes them with it
             names, rad = self.joints.read(adc, gyro)
             msg = JointState(name=names, position=rad)
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             self._publish(self.pub_joints, msg)
+        self._publish(self.pub_imu, imu_msg(stamp, gyro, accel, fid, gyro_cov=sg * sg, accel_cov=sa * sa))
+        self._publish(self.pub_mag, mag_msg(stamp, mag, fid, cov=sm * sm))
+        if self.p["publish_raw_counts"]:
+            self._publish(self.pub_raw, Int32MultiArray(layout=self.raw_layout, data=[int(x) for x in raw]))
 
     def _publish(self, pub: Any, msg: Any) -> None:
         """Publish from any thread; after shutdown began (context invalid) go final quietly."""

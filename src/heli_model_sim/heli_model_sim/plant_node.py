@@ -343,13 +343,14 @@ class PlantNode(Node):
         gyro, accel, mag = self.cal.raw_to_si(raw)
         if k == 0:  # (re)start: /clock = 0 first, so sim-time nodes see the jump back before data stamped 0
             self.pub_clock.publish(self.t_clock.message(0))
-        self.pub_mag.publish(self.t_mag.message(stamp_ns, magnetic_field=mag.tolist()))
-        self.pub_imu.publish(self.t_imu.message(stamp_ns, angular_velocity=gyro.tolist(), linear_acceleration=accel.tolist()))
-        if self.joints is not None:  # the pots read with this sample: raw counts -> calibration -> checks, as interface_node
+        if self.joints is not None:  # the pots read with this sample: raw counts -> calibration -> checks, as interface_node;
+            # before the Imu sample: an aiding estimator takes them with it
             names, rad = self.joints.sample(m.time, m.rpy, gyro)
             msg = JointState(name=names, position=rad)
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS_PER_S)
             self.pub_joints.publish(msg)
+        self.pub_mag.publish(self.t_mag.message(stamp_ns, magnetic_field=mag.tolist()))
+        self.pub_imu.publish(self.t_imu.message(stamp_ns, angular_velocity=gyro.tolist(), linear_acceleration=accel.tolist()))
         # clock, ground truth and rotor state after the sensor sample: the loop is already
         # running downstream (the sample's stamp, not /clock, times the estimator and controller)
         if k > 0 and self._clock_due():

@@ -1,0 +1,154 @@
+"""Joint-aided eskf (issue 23) on the main job's vibrating board, offline, with PASS/FAIL lines; exit 1 on a miss.
+
+    source scripts/env.sh && python bench/bench_joint_aiding.py [--bag runs/<run>/bag] [--duration 60]
+
+Without ``--bag`` it first runs ``launch_rig --joints --duration D --no-review`` (the main job: the
+default profile on the plant with the rotor's vibration, the simulated pots read by plant_node) into
+a temporary folder. From the bag (imu/data_raw, imu/mag or the plant's field, joint_states,
+ground_truth) it replays the samples through the run's estimator settings (sim_cekf.yaml:
+alignment_samples 100):
+
+- unaided: ``estimate()`` (heli_estimator.batch), and this bench's loop without joint measurements:
+  must be bit-identical (the aiding hook is inert when off);
+- aided: the same loop with each sample's recorded joint_states tilt (heli_estimator.joint_aiding)
+  handed in before its step. Goal: angle RMS against ground truth <= 0.25 deg;
+- faults: the true joint angles through simulated pots with wiper dropouts (2 % of samples), an
+  open roll pot for 3 s, a noise burst for 2 s, through the same JointReader as the nodes; every
+  dropout and open-pot sample must be flagged, and the aided estimate with these faults must stay
+  within 0.5 deg of the fault-free aided one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from estimator_main_job import RUN_CONFIG, synthetic_mag  # noqa: E402
+
+from heli_bringup.review import A, load  # noqa: E402
+from heli_estimator import joint_aiding  # noqa: E402
+from heli_estimator.batch import estimate  # noqa: E402
+from heli_estimator.registry import EstimatorSettings, make_estimator  # noqa: E402
+from heli_msgs_py import joints as J  # noqa: E402
+from heli_msgs_py import quaternion as quat  # noqa: E402
+from heli_msgs_py import topics as T  # noqa: E402
+from heli_msgs_py.joint_reader import JointReader  # noqa: E402
+from heli_msgs_py.pot_sim import PotFaults, PotTruth, SimulatedPots  # noqa: E402
+from heli_msgs_py.units import DEG_PER_RAD  # noqa: E402
+
+GOAL_RMS, GOAL_JUMP = 0.25, 0.5
+
+
+def replay(t: np.ndarray, g: np.ndarray, a: np.ndarray, m: np.ndarray, ups: list) -> np.ndarray:
+    """The estimator over the samples, ``ups[k]`` (or None) handed in before sample k."""
+    est = make_estimator(EstimatorSettings.from_params(dict(RUN_CONFIG)))
+    q = np.empty((len(t), 4))
+    mrows = [None if np.all(np.isnan(r)) else r for r in m.tolist()]
+    gl, al, tl = g.tolist(), a.tolist(), t.tolist()
+    for k in range(len(t)):
+        if ups[k] is not None:
+            est.joint_up = ups[k]
+        q[k] = est.step(tl[k], gl[k], al[k], mrows[k])[0]
+    return q
+
+
+def rms_deg(q: np.ndarray, q_true: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((quat.angle_between(q, q_true) * DEG_PER_RAD) ** 2)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bag", default="")
+    ap.add_argument("--duration", type=float, default=60.0)
+    a = ap.parse_args(argv)
+    bag = a.bag
+    if not bag:
+        out = Path(tempfile.mkdtemp(prefix="bench_joint_aiding_"))
+        launch = Path(__file__).resolve().parents[1] / "install" / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
+        cmd = [str(launch), "--joints", "--duration", str(a.duration), "--no-review", "--out", str(out / "run")]
+        print("running:", " ".join(cmd), flush=True)
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        bag = str(out / "run" / "bag")
+    run = load(bag, progress=False)
+    st, _, imu = run.series[A(T.IMU_RAW)].arrays()
+    gst, _, gq = run.series[A(T.GROUND_TRUTH)].arrays()
+    tidx = {int(s): i for i, s in enumerate(gst)}
+    keep = np.array([int(s) in tidx for s in st])
+    st, imu = st[keep], imu[keep]
+    q_true = gq[[tidx[int(s)] for s in st]]
+    q_true /= np.linalg.norm(q_true, axis=1, keepdims=True)
+    mag = synthetic_mag(run, st, q_true)
+    t = st * 1e-9
+    js = run.series[A(T.JOINT_STATES)]
+    jst, _, jv = js.arrays()
+    jidx = {int(s): i for i, s in enumerate(jst)}
+    ups = [joint_aiding.up_from_joints(dict(zip(js.names, jv[jidx[int(s)]], strict=True))) if int(s) in jidx else None for s in st]
+    print(f"bag {bag}: {st.size} samples, joint_states for {sum(u is not None for u in ups)}")
+    ok = True
+
+    def verdict(what: str, good: bool, figure: str) -> None:
+        nonlocal ok
+        ok &= good
+        print(f"{'PASS' if good else 'FAIL'} {what}: {figure}")
+
+    q_batch, _ = estimate(t, imu[:, 0:3], imu[:, 3:6], mag, config=dict(RUN_CONFIG))
+    q_off = replay(t, imu[:, 0:3], imu[:, 3:6], mag, [None] * st.size)
+    verdict("aiding off is bit-identical to estimate()", bool(np.array_equal(q_batch, q_off)),
+            f"max |dq| {float(np.max(np.abs(q_batch - q_off))):.1e}")
+    q_aid = replay(t, imu[:, 0:3], imu[:, 3:6], mag, ups)
+    e_off, e_aid = rms_deg(q_off, q_true), rms_deg(q_aid, q_true)
+    e_rp = np.degrees(quat.to_euler_zyx(q_aid, check=False) - quat.to_euler_zyx(q_true, check=False))
+    yaw = np.degrees(np.angle(np.exp(1j * np.radians(e_rp[:, 2]))))
+    print(f"unaided angle RMS {e_off:.3f} deg; aided {e_aid:.3f} deg (roll {np.sqrt(np.mean(e_rp[:, 0] ** 2)):.3f}, pitch "
+          f"{np.sqrt(np.mean(e_rp[:, 1] ** 2)):.3f}, yaw {np.sqrt(np.mean(yaw**2)):.3f} deg RMS)")
+    verdict("aided angle RMS vs ground truth", e_aid <= GOAL_RMS, f"{e_aid:.3f} deg (goal <= {GOAL_RMS}; unaided {e_off:.3f})")
+
+    # faults: true joints through the pots (with and without faults) and the nodes' reader
+    rpy = quat.to_euler_zyx(q_true, check=False)
+    t0 = float(t[0])
+    faults = {"gimbal_pitch": PotFaults(dropout_prob=0.02, bursts=((t0 + 20.0, t0 + 22.0),)),
+              "gimbal_roll": PotFaults(dropout_prob=0.02, open_from_s=t0 + 30.0)}
+    mended = {**faults, "gimbal_roll": PotFaults(dropout_prob=0.02)}  # the open pot mended after 3 s
+
+    def pot_ups(with_faults: bool) -> tuple[list, set, list]:
+        pots = SimulatedPots({"gimbal_pitch": PotTruth(), "gimbal_roll": PotTruth()}, seed=23, faults=faults if with_faults else {})
+        cfg = J.config_from_values({s.name: s.default for s in J.specs()}, 2)
+        reader = JointReader(cfg)
+        flagged: set[tuple[float, str]] = set()
+        out = []
+        for k in range(st.size):
+            tk = float(t[k])
+            if with_faults and tk >= t0 + 33.0:
+                pots.faults = mended
+            counts = pots.read(tk, {"gimbal_pitch": float(rpy[k, 1]), "gimbal_roll": float(rpy[k, 0])})
+            names, vals = reader.read(counts, imu[k, 0:3])
+            flagged |= {(tk, n) for n in cfg.present if n not in names}
+            out.append(joint_aiding.up_from_joints(dict(zip(names, vals, strict=True))))
+        return out, flagged, list(pots.fault_log)
+
+    ups_f, flagged, log = pot_ups(True)
+    ups_c, _, _ = pot_ups(False)
+    must = {(tk, n) for tk, n, kind in log if kind in ("dropout", "open")}
+    hit = len(must & flagged)
+    verdict("dropouts and open pot detected", hit == len(must), f"{hit} of {len(must)} fault samples flagged")
+    bursts = {(tk, n) for tk, n, kind in log if kind == "burst"}
+    print(f"INFO noise burst samples flagged: {len(bursts & flagged)} of {len(bursts)} (the rest pass the checks and the chi2 gate)")
+    q_clean = replay(t, imu[:, 0:3], imu[:, 3:6], mag, ups_c)
+    q_fault = replay(t, imu[:, 0:3], imu[:, 3:6], mag, ups_f)
+    jump = float(np.max(quat.angle_between(q_fault, q_clean)) * DEG_PER_RAD)
+    print(f"INFO aided (pots without faults): angle RMS vs ground truth {rms_deg(q_clean, q_true):.3f} deg")
+    verdict("aided estimate with faults vs without", jump <= GOAL_JUMP, f"max {jump:.3f} deg (goal <= {GOAL_JUMP})")
+    print(f"INFO aided with faults: angle RMS vs ground truth {rms_deg(q_fault, q_true):.3f} deg")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""Gimbal joint aiding of the eskf (issue 23): inert when off, removes an accelerometer tilt bias, gates a spike."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from heli_estimator import joint_aiding
+from heli_estimator.batch import estimate
+from heli_estimator.registry import EstimatorSettings, make_estimator
+from heli_msgs_py import quaternion as quat
+from heli_msgs_py.sen10724 import Sen10724Calibration
+from heli_msgs_py.sen10724_sim import SensorNoise, SimulatedSen10724
+
+CFG = {"alignment_samples": 100}
+ROLL = math.radians(4.0)
+
+
+def _board(n: int = 2000, seed: int = 3, accel_bias: float = 0.05):
+    """A still board rolled 4 deg, its accelerometer 0.05 m/s^2 off on x (a residual calibration error)."""
+    dt = 0.02
+    q = quat.from_euler_zyx(ROLL, 0.0, 0.0)
+    rt = quat.to_matrix(q).T
+    f = np.tile(rt @ np.array([0.0, 0.0, 9.80665]) + np.array([accel_bias, 0.0, 0.0]), (n, 1))
+    m = np.tile(rt @ np.array([1.9e-5, 0.0, -1.4e-5]), (n, 1))
+    cal = Sen10724Calibration()
+    raw = SimulatedSen10724(cal, SensorNoise(), seed=seed).sample_batch(dt, np.zeros((n, 3)), f, m)
+    g, a, mm = cal.raw_to_si(raw)
+    up = tuple((rt @ np.array([0.0, 0.0, 1.0])).tolist())  # the joints' vertical: the truth
+    return np.arange(n) * dt, g, a, mm, up
+
+
+def _run(t, g, a, m, ups):
+    est = make_estimator(EstimatorSettings.from_params(dict(CFG)))
+    q = np.empty((len(t), 4))
+    for k in range(len(t)):
+        if ups[k] is not None:
+            est.joint_up = ups[k]
+        q[k] = est.step(float(t[k]), g[k].tolist(), a[k].tolist(), m[k].tolist())[0]
+    return q, est
+
+
+def test_off_is_bit_identical_to_estimate() -> None:
+    t, g, a, m, _ = _board(600)
+    q_batch, _ = estimate(t, g, a, m, config=dict(CFG))
+    q_loop, est = _run(t, g, a, m, [None] * len(t))
+    assert np.array_equal(q_batch, q_loop)
+    assert "joint_aided" not in est.counters
+
+
+def _body_up_err_deg(q: np.ndarray, est, up_true) -> np.ndarray:
+    """Angle between the estimate's vertical in body axes, R(q)^T up_ref, and the true one (deg)."""
+    u = np.einsum("nji,j->ni", quat.to_matrix(q), np.asarray(est.eskf.up))
+    return np.degrees(np.arccos(np.clip(u @ np.asarray(up_true), -1.0, 1.0)))
+
+
+def test_aiding_removes_the_accelerometer_tilt_bias() -> None:
+    t, g, a, m, up = _board()
+    q_off, est_off = _run(t, g, a, m, [None] * len(t))
+    q_on, est_on = _run(t, g, a, m, [up] * len(t))
+    late = t > 20.0
+    off = float(np.mean(_body_up_err_deg(q_off[late], est_off, up)))
+    on = float(np.mean(_body_up_err_deg(q_on[late], est_on, up)))
+    assert off > 0.2  # 0.05 m/s^2 on x tilts the unaided vertical by ~0.29 deg
+    assert on < 0.1
+    assert est_on.counters["joint_aided"] > 1500
+
+
+def test_a_spike_is_rejected_and_counted() -> None:
+    t, g, a, m, up = _board(800)
+    bad = quat.to_matrix(quat.from_euler_zyx(ROLL + math.radians(8.0), 0.0, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    ups = [up] * len(t)
+    ups[600] = tuple(bad.tolist())
+    q_spike, est = _run(t, g, a, m, ups)
+    q_clean, _ = _run(t, g, a, m, [up] * len(t))
+    assert est.counters["joint_rejected"] == 1
+    assert float(np.max(quat.angle_between(q_spike, q_clean))) < math.radians(0.05)
+
+
+def test_up_from_joints_needs_pitch_and_roll() -> None:
+    assert joint_aiding.up_from_joints({"gimbal_pitch": 0.1}) is None
+    u = joint_aiding.up_from_joints({"gimbal_pitch": 0.0, "gimbal_roll": ROLL, "gimbal_yaw": 1.0})
+    assert u is not None and abs(u[1] - math.sin(ROLL)) < 1e-12
