@@ -42,7 +42,7 @@ import numpy as np
 
 from heli_interface.actuators import DEFAULT_WIRE_ORDER, ActuatorMapper
 from heli_interface.board import is_board_line
-from heli_interface.protocol import LineFramer, ParseError, parse_sample
+from heli_interface.protocol import LineFramer, ParseError, parse_sample_fields
 from heli_model_sim.plant import PlantCore
 from heli_msgs_py.channels import ROTOR_STATE_NAMES
 from heli_msgs_py.sen10724 import Sen10724Calibration
@@ -221,7 +221,7 @@ class HilCore:
                 self.new_board_lines.append((cyc, text))
                 continue
             try:
-                raw = parse_sample(ln)
+                raw = parse_sample_fields(ln, 3)[0]  # the firmware's trailing pot fields after '#JOINTS n' (issue 23)
             except ParseError:
                 self.counts.bad_lines += 1
                 continue
