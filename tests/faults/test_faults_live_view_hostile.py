@@ -82,6 +82,16 @@ def test_hostile_parameter_requests_through_live_view_during_a_real_time_run(pro
     # (a failure names its times: compare them with when the requests went, in sim s)
     times = [r.get(k) for r in h.values() if isinstance(r, dict) for k in ("sent_sim_s", "answered_sim_s")]
     window = sorted(t for t in times if isinstance(t, float | int))
+    assert window, h
+    # A real-time loop on this 2-core VM can go stale for 80-100 ms in a host CPU stall without any
+    # client (a205a20 and this head alike, mostly while the processes start: seen at 0.1-1.1 s). Such
+    # an ERROR is not what this test is about, so it is tolerated only when every ERROR status lies
+    # wholly before the first request was sent; one during or after the requests still fails.
+    errs = res["integrity"]["diagnostics_errors"]
+    before = bool(errs) and all(e["last_s"] < window[0] for e in errs)
+    if before:
+        failed -= {"no node ERROR in /diagnostics"}
+        print(f"tolerated: ERRORs before the first request at {window[0]:.2f} s: {errs}")
     assert not failed, (res["failures"], f"requests sent and answered in sim {window[0]:.2f}-{window[-1]:.2f} s", rig.log()[-3000:])
     assert res["loop"]["missed_samples"] <= 0.05 * DURATION * 50, res["loop"]
     pid_log = (out / "logs" / "pid.log").read_text()

@@ -425,6 +425,7 @@ def integrity(run: Run, rate_hz: float = 50.0, planned_s: float | None = None) -
                                            "message": st_["message"]})
             else:
                 e = errs.setdefault(key, {"name": key, "count": 0, "first_s": (log_ns - t0) * 1e-9, "message": st_["message"]})
+                e["last_s"] = (log_ns - t0) * 1e-9  # sim s of the last ERROR status in the window
             e["count"] += 1
     out["diagnostics_errors"] = list(errs.values())
     out["errors_after_end"] = list(after.values())
