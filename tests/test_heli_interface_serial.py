@@ -241,7 +241,14 @@ def test_truth_commands_failsafe_latch_and_shutdown(procs, probe, tmp_path, kind
     gap = int(rows[first_fs]["last_sample_index"]) - int(rows[last_cmd]["last_sample_index"])
     # node side: tripped on the command watchdog (100 ms of wall time without a valid command)
     fs = wait_for(lambda: (x := latest_status(diags, ": fail-safe")) and x["state"] == "tripped" and x, 5, "tripped state")
-    assert fs["reason"].startswith("no valid command") and int(fs["trips.command_timeout"]) >= 1
+    if kind == "simavr" and fs["reason"].startswith("no valid sample"):
+        # hil_node (the AVR and the plant in one process) stalled >= 100 ms in a host CPU stall just
+        # as the commands stopped, so the sample watchdog, checked first, tripped before the command
+        # one (seen once in 936 in a CI run): a correct trip of the same fail-safe, named by cause
+        assert int(fs["trips.sample_timeout"]) >= 1, fs
+        print(f"tripped on the sample watchdog first (host stall): {fs['reason']}")
+    else:
+        assert fs["reason"].startswith("no valid command") and int(fs["trips.command_timeout"]) >= 1, fs
     # device side: 5 sample periods on a quiet host; a late last command or host / emulator
     # scheduling lag on this shared 2-core machine moves it by a few
     assert 3 <= gap <= 9, f"fail-safe {gap} sample periods after the last command"
