@@ -40,7 +40,7 @@ def verdict(ok: bool) -> str:
 
 
 def closed_loop(duration: float, out: Path, nice: int, host_timeout: int) -> bool:
-    from bench_realtime import loop_windows, touched
+    from bench_realtime import late_commands, loop_windows
 
     from heli_bringup import review
 
@@ -74,10 +74,7 @@ def closed_loop(duration: float, out: Path, nice: int, host_timeout: int) -> boo
     if stalls_file.exists():
         st = [tuple(x) for iv in json.loads(stalls_file.read_text()).values() for x in iv]
         w = loop_windows(out / "bag")
-        nxt = np.full(len(w), np.iinfo(np.int64).max)
-        nxt[:-1] = w[1:, 1]
-        late = w[:, 2] > nxt
-        near = touched(w, st, before_ns=20_000_000)
+        late, near = late_commands(w, st)
         print(f"late commands       : {late.sum()}, of them with a CPU stall within 20 ms before or during their loop: "
               f"{(late & near).sum()} (host stalls, apart)")
         for line in census_lines:

@@ -108,6 +108,14 @@ def touched(windows: np.ndarray, stalls: list[tuple[int, int]], before_ns: int =
     return (j >= 0) & (ends_max[np.clip(j, 0, None)] > lo)
 
 
+def late_commands(windows: np.ndarray, stalls: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """Per loop window: was its command late (sent after the next sample went out), and did a
+    CPU stall touch it (within 20 ms before or during the loop)?"""
+    nxt = np.full(len(windows), np.iinfo(np.int64).max)
+    nxt[:-1] = windows[1:, 1]
+    return windows[:, 2] > nxt, touched(windows, stalls, before_ns=20_000_000)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=600.0, help="s of (real) time")
@@ -171,10 +179,7 @@ def main() -> int:
                       f"  max {free.max():.3f} ms  (n {free.size} of {lat.size}; {hit.sum()} touched, their p50"
                       f" {np.percentile(lat[hit], 50) if hit.any() else float('nan'):.3f} ms)")
             # a late command (answer after the next sample went out): was a stall in its period?
-            nxt = np.full(len(w), np.iinfo(np.int64).max)
-            nxt[:-1] = w[1:, 1]
-            late = w[:, 2] > nxt
-            near = touched(w, st, before_ns=20_000_000)
+            late, near = late_commands(w, st)
             print(f"late commands       : {late.sum()}, of them with a CPU stall within 20 ms before or during"
                   f" their loop: {(late & near).sum()}")
     m = re.search(r"ran ([\d.]+) s of sim time in ([\d.]+) s wall", "".join(lines))
