@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from heli_bringup import metrics as M
+from heli_bringup.review_load import status_value
 from heli_msgs_py import joints as J
 from heli_msgs_py import topics as T
 from heli_msgs_py.channels import AXES
@@ -32,8 +33,6 @@ RESOLUTION_DEG = math.degrees(NOMINAL_TRAVEL_RAD) / (J.ADC_MAX + 1)  # one count
 
 
 def _status(run: Any, key: str) -> str | None:
-    from heli_bringup.review import status_value  # review imports this module
-
     return status_value(run, key)
 
 
