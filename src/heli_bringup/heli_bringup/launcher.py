@@ -387,11 +387,41 @@ FILE_PARAMS = {
 }
 
 
+def check_params_file(path: str) -> None:
+    """A ``--params-file`` of the controller: readable, params-file YAML with blocks for it only
+    (``/heli/pid`` or ``/**``), every parameter one it declares (heli_controller.node_params) with a
+    value its spec takes; else ValueError / OSError (one line)."""
+    from heli_bringup import param_io
+    from heli_controller.node_params import param_specs
+    from heli_msgs_py.yaml_file import read_text
+
+    node = T.absolute(T.CONTROLLER_NODE)
+    text = read_text(path)
+    other = param_io.foreign_blocks(text, node)
+    if other:
+        raise ValueError(f"block {other[0]!r} is not the controller's: launch_rig passes the file to {node} only "
+                         f"(keys {node}: or /**:)")
+    bad = param_io.unknown_or_bad(param_io.load(text, node), param_specs())
+    if bad:
+        more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+        raise ValueError(f"{node} " + "; ".join(bad[:3]) + more)
+
+
 def check_inputs(a: argparse.Namespace) -> float:
     """The input files of the options, read and checked as the nodes will (cli.InputError, one line,
-    before anything starts); -> the hover collective of the plant model (--model-file or belt_cpx.yaml)."""
+    before anything starts); -> the hover collective of the plant model (--model-file or belt_cpx.yaml).
+    ``--spec`` is loaded into ``a.spec_loaded`` (heli_bringup.perf_spec)."""
     with cli.inputs("--model-file"):  # ModelParamsError names the file
         hover = load_model_params(a.model_file or None).hover_collective
+    for f in a.params_file or []:
+        with cli.inputs(f"--params-file {f}"):
+            check_params_file(f)
+    a.spec_loaded = None
+    if a.spec:
+        from heli_bringup.perf_spec import load_spec
+
+        with cli.inputs("--spec"):  # the message names the file and the key
+            a.spec_loaded = load_spec(a.spec)
     for s in a.set or []:
         who, _, kv = s.partition(":")
         k, sep, v = kv.partition(":=")
@@ -422,6 +452,8 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
     if sim or a.hil:  # the scenario of the simulated run (the firmware in the loop runs it in real time)
         cekf.params_files.append(cfg / "sim_cekf.yaml")
         pid.params_files.append(cfg / "sim_pid.yaml")
+    # --params-file: after --gains (and the scenario), before --set (-p overrides every file)
+    pid.params_files += [Path(f).resolve() for f in a.params_file or []]
     if a.controller:  # controller.type of pid_node (heli_controller README, "Controllers")
         pid.params["controller.type"] = a.controller
     if a.profile:
@@ -523,6 +555,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--excitation", default="", help="pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference")
     ap.add_argument("--model-file", default="", help="simulation, --hil: plant model YAML (belt_cpx.yaml schema, e.g. sysid's model.yaml)")
     ap.add_argument("--set", action="append", metavar="NODE:NAME:=VALUE", help="extra parameter for one node (repeatable)")
+    ap.add_argument("--params-file", action="append", default=[], metavar="FILE",
+                    help="params file of the controller (/heli/pid: or /**: -> ros__parameters, param dump's form, e.g. "
+                         "tune's gains.yaml), applied after --gains and before --set (repeatable; checked before the start)")
+    ap.add_argument("--spec", default="", metavar="FILE",
+                    help="performance spec for the review (heli_bringup.perf_spec; share/heli_bringup/config/"
+                         "spec_default.yaml): one check per axis on every reference step")
     ap.add_argument("--joints", action="store_true", help="gimbal joint pots (issue 23): the plant's simulated pots "
                     "(plant joint_fields 3), on hardware / --hil the interface reads 3 ADC fields (serial.joint_fields 3)")
     ap.add_argument("--joint-aiding", action="store_true", help="--joints and the estimator's joint aiding on "
@@ -718,7 +756,7 @@ def _main(a: argparse.Namespace) -> int:
     if not a.no_review and (bag / f"{bag.name}.mcap").exists():
         from heli_bringup.review import review, unwritten_lines, verdict_lines
 
-        res = review(bag, report)
+        res = review(bag, report, spec=getattr(a, "spec_loaded", None))
         for line in verdict_lines(res) + unwritten_lines(res):
             print(line, flush=True)
         if res.get("unwritten"):  # a full disk: the verdict above is all there is of the report

@@ -46,6 +46,7 @@ class StepMetrics:
     steady: bool  # True if the segment is longer than ss_window (y_ss is meaningful)
     effort_rms: float = float("nan")  # RMS of the driven input over the segment (nan: no input given)
     effort_tv: float = float("nan")  # sum |u[k] - u[k-1]| over the segment
+    band: float = 0.05  # the settling band settling_time was measured into, fraction of |A|
 
     @property
     def settled(self) -> bool:
@@ -124,7 +125,7 @@ def step_metrics(
         else:
             ov = pct = st = float("nan")
         eff = control_effort(u[i0:i1]) if u is not None else (float("nan"), float("nan"))
-        out.append(StepMetrics(axis, idx, float(ts[0]), t_end, ref_before, ref, A, y_ss, ref - y_ss, ov, pct, st, steady, *eff))
+        out.append(StepMetrics(axis, idx, float(ts[0]), t_end, ref_before, ref, A, y_ss, ref - y_ss, ov, pct, st, steady, *eff, band=band))
     return out
 
 

@@ -13,6 +13,8 @@ params file with a ``/**`` block) and types values as ``ros2 param load`` does, 
 back; load skips read-only parameters (they are fixed at start-up), sets each of the others on its
 own and reports every rejection (exit 1 if any), an unknown name included. A value equal to the
 node's current one changes nothing there (heli_msgs_py.params), so a dump loaded back is a no-op.
+apply takes the same file all or nothing (heli_bringup.gains_apply: the differences printed first,
+one atomic request, read back; ``--dry-run`` changes nothing).
 
 Values are YAML scalars or lists (``40.0``, ``true``, ``[0.0, 0.1, 0.0]``, ``fig_4_13``), typed
 as the parameter is declared: give floats with a decimal point. A rejected value prints the

@@ -6,6 +6,7 @@ back as the string ``'inf'``: our nodes hold no non-finite values, so a dump loa
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import yaml
@@ -62,3 +63,34 @@ def load(text: str, node_fqn: str) -> dict[str, Any]:
     if not found:
         raise ValueError(f"no ros__parameters for {node_fqn} in the file")
     return {k: typed(v) for k, v in found.items()}
+
+
+def foreign_blocks(text: str, node_fqn: str) -> list[str]:
+    """Top-level keys of a params file that :func:`load` does not read for ``node_fqn`` (blocks for
+    other nodes; [] when every block is the node's own or ``/**``)."""
+    doc = parse(text, "params file") or {}
+    if not isinstance(doc, dict):
+        raise ValueError("a parameter file is a mapping of node names")
+    return [str(k) for k in doc if k not in ("/**", node_fqn, node_fqn.lstrip("/"))]
+
+
+def unknown_or_bad(values: dict[str, Any], specs: list, builtins: tuple[str, ...] = ("use_sim_time", "start_type_description_service")
+                   ) -> list[str]:
+    """One reason per parameter of ``values`` that is not in ``specs`` (heli_msgs_py.spec.Spec; nor
+    one of rclpy's ``builtins``) or that its spec refuses (integers and '1e-06' strings count as
+    floats for a float parameter, as the nodes take them: heli_msgs_py.params.coerce)."""
+    by_name = {s.name: s for s in specs}
+    out = []
+    for name, v in values.items():
+        s = by_name.get(name)
+        if s is None:
+            if name not in builtins:
+                out.append(f"{name}: no such parameter")
+            continue
+        if isinstance(s.default, float) and not isinstance(v, bool) and isinstance(v, (int, str)):
+            with contextlib.suppress(ValueError):  # a string that is no number: the spec says why
+                v = float(v)
+        reason = s.validate(v)
+        if reason:
+            out.append(f"{name}: {reason}")
+    return out

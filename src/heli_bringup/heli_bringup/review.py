@@ -20,6 +20,7 @@ from pathlib import Path
 
 from heli_bringup import bagio
 from heli_bringup import metrics as M
+from heli_bringup.perf_spec import PerfSpec, load_spec
 from heli_bringup.review_analysis import (  # noqa: F401  (re-exported: review.X as before the split)
     ERROR_LEVEL,
     HW_START_S,
@@ -55,12 +56,13 @@ from heli_msgs_py import cli
 def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0,
            skip_s: float = 0.0, max_ess_deg: float = 1.0, max_rms_deg: float = 2.0, progress: bool | None = None,
            gyro_alignment: int = 100, planned_s: float | None = None, compare: dict[str, str | Path] | None = None,
-           label: str = "this run") -> Results:
+           label: str = "this run", spec: PerfSpec | None = None) -> Results:
     """Load, analyse, plot, write the report folder; return the results dict (``checks``:
     name -> pass, ``reasons``: name -> why it failed). ``planned_s``: the run's planned
     length (default: from the recorder's health record in the bag). ``compare``: label -> other
     bag: their reference steps side by side with this run's (``label``) in the report
-    (controllers compared on one profile)."""
+    (controllers compared on one profile). ``spec``: its criteria are checks too, one per
+    judged axis (heli_bringup.spec_review)."""
     out = Path(out_dir)
     unwritten: dict[str, str] = {}  # output file -> why it could not be written (full disk...)
     try:
@@ -72,7 +74,7 @@ def review(bag: str | Path, out_dir: str | Path, ss_window: float = 1.0, band: f
     run = load(bag, progress)
     if gyro_alignment > 0:
         add_offline_gyro_only(run, gyro_alignment)
-    res = analyse(run, ss_window=ss_window, band=band, rate_hz=rate_hz, skip_s=skip_s, planned_s=planned_s)
+    res = analyse(run, ss_window=ss_window, band=band, rate_hz=rate_hz, skip_s=skip_s, planned_s=planned_s, spec=spec)
     figs = plots(run, out, unwritten) if folder_ok else []
     ok, why = checks(res, max_ess_deg, max_rms_deg, rate_hz)
     res["checks"] = ok
@@ -114,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--label", default="this run", help="name of this run in the --compare table (e.g. lqr)")
     ap.add_argument("--compare", action="append", default=[], metavar="LABEL=BAG",
                     help="another run's bag whose reference steps go side by side with this run's (repeatable)")
+    ap.add_argument("--spec", default="", metavar="FILE",
+                    help="performance spec (heli_bringup.perf_spec, e.g. share/heli_bringup/config/spec_default.yaml): "
+                         "its criteria are checks too, one per axis, on every reference step")
     ap.add_argument("--check", action="store_true", help="exit 1 if a check fails")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show the progress bar")
@@ -133,8 +138,12 @@ def _main(a: argparse.Namespace) -> int:
     with cli.inputs():  # BagError names the file: refused before any report is written
         for b in [a.bag, *compare.values()]:
             bagio.check_readable(b)
+    spec = None
+    if a.spec:
+        with cli.inputs("--spec"):  # the message names the file and the key
+            spec = load_spec(a.spec)
     res = review(a.bag, out, a.ss_window, a.band, a.rate, a.skip, a.max_ess, a.max_rms, a.progress, a.gyro_alignment,
-                 a.duration if a.duration > 0 else None, compare or None, a.label)
+                 a.duration if a.duration > 0 else None, compare or None, a.label, spec)
     for line in verdict_lines(res):
         print(line)
     lost = unwritten_lines(res)

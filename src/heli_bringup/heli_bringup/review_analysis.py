@@ -25,7 +25,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from heli_bringup import joint_reference
+from heli_bringup import joint_reference, spec_review
 from heli_bringup import metrics as M
 from heli_bringup.graph import SINGLE_SOURCE
 from heli_bringup.review_load import A, Run, estimator_type, seconds, status_value, truth_rpy
@@ -118,6 +118,7 @@ class Results(TypedDict, total=False):
     excitation: str | None
     loop: Loop
     integrity: Integrity
+    spec: dict[str, Any]  # with a spec (review --spec): heli_bringup.spec_review.analyse
     # added by review.review (heli_bringup.review_report):
     checks: dict[str, bool]
     reasons: dict[str, str]
@@ -129,9 +130,10 @@ class Results(TypedDict, total=False):
 
 
 def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float = 50.0, skip_s: float = 0.0,
-            planned_s: float | None = None) -> Results:
+            planned_s: float | None = None, spec: Any = None) -> Results:
     """All figures of the report (angles in deg, times in s, latency in ms).
-    ``planned_s``: the run's planned length (default: the recorder's health record's)."""
+    ``planned_s``: the run's planned length (default: the recorder's health record's). ``spec``:
+    a perf_spec.PerfSpec whose figures go under 'spec' (heli_bringup.spec_review)."""
     out: Results = {"bag": str(run.bag), "bag_closed": run.closed, "message_counts": dict(sorted(run.counts.items()))}
     imu = run.series.get(A(T.IMU_RAW))
     if imu and len(imu):
@@ -149,6 +151,8 @@ def analyse(run: Run, ss_window: float = 1.0, band: float = 0.05, rate_hz: float
         out["profile_steps"] = profile_steps(run, steps, float(seconds(ps.arrays()[0]).min()), planned_duration(run, planned_s),
                                              ss_window)
     out["ss_window_s"], out["settling_band"] = ss_window, band
+    if spec is not None:  # issue 24: the spec's criteria on the estimate, e_ss vs ground truth beside
+        out["spec"] = spec_review.analyse(ps, tr, spec, ss_window)
     out["estimator"] = estimator_errors(run, tr, skip_s)
     out["vs_joints"] = joint_reference.score(run, skip_s)  # issue 23: None without joint_states
     out["estimator_type"] = estimator_type(run)

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from heli_bringup import joint_reference
+from heli_bringup import joint_reference, spec_review
 from heli_bringup.review_analysis import HW_START_S, TAIL_SAMPLES, Results, duration_tolerance
 from heli_bringup.review_load import A
 from heli_msgs_py import topics as T
@@ -102,6 +102,8 @@ def checks(res: Results, max_ess_deg: float, max_rms_deg: float, rate_hz: float 
             tail_max = TAIL_SAMPLES / rate_hz
             check("controller answered to the end", lp["command_tail_s"] <= tail_max + 1e-9,
                   f"last command {lp['command_tail_s']:.2f} s before the last sample (at most {tail_max:.2f} s)")
+    for name, ok, reason in spec_review.checks(res):  # review --spec (issue 24): one per judged axis
+        check(name, ok, reason)
     for name, ok in out.items():
         if not ok and name not in why:
             why[name] = "criterion not met (see the tables)"
@@ -121,7 +123,7 @@ def notes(res: Results) -> list[str]:
         when = "planned end" if ig.get("planned_s") else "last sample"
         what = "expected (the graph is stopped there)" if ig.get("planned_s") else "not checked"
         out.append(f"after the {when}, {what}: {e['name']}: ERROR x{e['count']} from {e['after_end_s']:.2f} s after it: {e['message']}")
-    return out
+    return out + spec_review.notes(res)
 
 
 def verdict_lines(res: Results) -> list[str]:
@@ -164,6 +166,7 @@ def summary_md(res: Results, figs: list[str], ok: dict[str, bool], reasons: dict
           "(roll U_lat, pitch U_lon, yaw U_ped: the dimensionless model input U, limits in "
           "heli_msgs_py/config/actuator_limits.yaml): "
           "RMS over the segment and total variation sum |u[k] - u[k-1]| (servo travel)."]
+    L += spec_review.summary_lines(res.get("spec"))
     L += ["", "## Estimators vs ground truth (deg)", ""]
     et = res.get("estimator_type")
     label = {"cekf": f"estimator ({et or 'type not in /diagnostics'})", "cekf_rpy": f"estimator rpy ({et or '?'})"}

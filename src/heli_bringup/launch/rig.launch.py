@@ -46,6 +46,8 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
     "nice": ("0", "--nice", "start the nodes at this nice value (< 0 needs CAP_SYS_NICE)"),
     "set": ("", "--set", "extra parameters, space separated NODE:NAME:=VALUE items"),
+    "params_file": ("", "--params-file", "params files of the controller (/heli/pid, e.g. tune's gains.yaml), space separated: "
+                    "after the gains, before set"),
     "part": ("", "--part", "rig or station: one half of a graph split over two machines (the same ROS_DOMAIN_ID on both)"),
     "split": ("", "--split", "with part: interface (default) = the plant alone on the rig, the rest on the station"),
 }
@@ -64,7 +66,7 @@ def launcher_argv(values: dict[str, str]) -> list[str]:
                 raise ValueError(f"launch argument {name}:={v!r}: expected true or false")
             if v.lower() in ("true", "1"):
                 argv.append(option)
-        elif name == "set":
+        elif name in ("set", "params_file"):  # repeatable options
             for item in shlex.split(v):
                 argv += [option, item]
         elif v:

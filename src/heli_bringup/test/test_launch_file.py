@@ -19,7 +19,8 @@ from heli_msgs_py import topics as T
 LAUNCH_FILE = Path(__file__).resolve().parents[1] / "launch" / "rig.launch.py"
 
 # launch_rig options that only its supervisor uses (no node of the graph changes with them)
-SUPERVISOR_ONLY = {"--no-review", "--check", "--startup-timeout", "--stall-timeout", "--cpu-latency-us", "--discovery-window", "--on-error"}
+SUPERVISOR_ONLY = {"--no-review", "--check", "--spec",  # --spec: the review's
+                   "--startup-timeout", "--stall-timeout", "--cpu-latency-us", "--discovery-window", "--on-error"}
 
 # keyword arguments of launch_ros.actions.Node (Jazzy) and of the ExecuteProcess it extends
 NODE_KWARGS = {"executable", "package", "name", "namespace", "exec_name", "parameters", "remappings", "ros_arguments",
