@@ -20,8 +20,7 @@ from typing import Any
 
 from heli_bringup import param_io
 from heli_bringup.param_cli import _call, _equal, _show
-from heli_msgs_py.cli import one_line
-from heli_msgs_py.yaml_file import read_text
+from heli_msgs_py.yaml_file import one_line, read_text
 
 PROG = "gains"
 

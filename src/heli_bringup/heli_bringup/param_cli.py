@@ -7,6 +7,7 @@
     scripts/heli-run heli_bringup param describe /heli/pid roll.p
     scripts/heli-run heli_bringup param dump /heli/pid > pid_now.yaml
     scripts/heli-run heli_bringup param load /heli/pid pid_now.yaml
+    scripts/heli-run heli_bringup param apply /heli/pid gains.yaml [--dry-run]
 
 dump writes the params-file form ``ros2 param dump`` writes; load reads such a file (or any
 params file with a ``/**`` block) and types values as ``ros2 param load`` does, so a dump loads
@@ -72,17 +73,25 @@ def main(argv: list[str] | None = None) -> int:
     """CLI entry point: 0 done, 1 the node refused a value (or did not answer), 2 a file or value the
     tool cannot use (one line, nothing sent; heli_msgs_py.cli)."""
     ap = cli.ArgumentParser(prog="param", description=" ".join(__doc__.split("\n\n")[0].split()))
-    ap.add_argument("verb", choices=("list", "get", "set", "describe", "dump", "load"))
+    ap.add_argument("verb", choices=("list", "get", "set", "describe", "dump", "load", "apply"))
     ap.add_argument("node", help="fully qualified node name, e.g. /heli/pid")
-    ap.add_argument("args", nargs="*", help="get/describe: NAME...; set: NAME VALUE; load: FILE")
+    ap.add_argument("args", nargs="*", help="get/describe: NAME...; set: NAME VALUE; load, apply: FILE")
     ap.add_argument("--timeout", type=float, default=10.0, help="s to wait for the node's services")
+    ap.add_argument("--dry-run", action="store_true",
+                    help="apply: print the differences (current -> new), change nothing")
     a = ap.parse_args(argv)
     if a.verb == "set" and len(a.args) != 2:
         ap.error("set takes NAME VALUE")
     if a.verb == "get" and not a.args:
         ap.error("get takes NAME...")
-    if a.verb == "load" and len(a.args) != 1:
-        ap.error("load takes FILE")
+    if a.verb in ("load", "apply") and len(a.args) != 1:
+        ap.error(f"{a.verb} takes FILE")
+    if a.dry_run and a.verb != "apply":
+        ap.error("--dry-run is for apply")
+    if a.verb == "apply":  # all or nothing, the differences first (heli_bringup.gains_apply)
+        from heli_bringup.gains_apply import apply_gains
+
+        return apply_gains(a.node, a.args[0], a.dry_run, a.timeout)
     return cli.guard("param", a.debug, lambda: _main(a))
 
 
