@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import linkcut
 import pytest
 import twohost
 from netcapture import Capture
@@ -166,7 +167,7 @@ def test_split_interface_flies_across_the_veth_and_its_review_passes(two_hosts, 
     assert "(SUBNET)" in slog and "(SUBNET)" in rlog
     assert [ln for ln in slog.splitlines() if ln.startswith("[review] PASS:")], slog[-4000:]
     assert _ended(rlog) == ["plant"], rlog  # the rig half ran the plant alone
-    assert _ended(slog) == ["pid", "cekf", "recorder"], slog
+    assert _ended(slog) == ["pid", "cekf", "recorder_station"], slog  # the station half's recorder by its own name
     assert not (tmp_path / "rig" / "bag").exists()  # and recorded nothing
     print("split interface: " + next(ln for ln in slog.splitlines() if "of sim time in" in ln))
 
@@ -185,3 +186,47 @@ def test_a_foreign_graph_is_still_refused(two_hosts, tmp_path):
     assert len(lines) == 1 and "refused" in lines[0] and "running graph" in lines[0], lines
     assert not (tmp_path / "foreign" / "logs").exists()
     assert first.alive(), first.log()
+
+
+def test_link_cuts_with_the_controller_on_the_station_latch_the_rig_until_clear_failsafe(two_hosts, tmp_path):
+    """The hardware path split (tests/linkcut.py: firmware_emulator + the interface on the rig, the
+    estimator, controller and recorder on the station): a 1 s and a 10 s cut of the veth each put
+    the rig in fail-safe within 120 ms of the last command it passed on (the emulator's own command
+    log), the wire stays neutral while the station's commands come back and are ignored, until
+    ~/clear_failsafe; then the outputs are live again. The station's recorder names the longest
+    reception gap with its length. The 20-trial figure: bench/bench_two_hosts.py --failsafe 20."""
+    hs = linkcut.start(two_hosts, tmp_path / "hw")
+    try:
+        for cut_s in (1.0, 10.0):
+            tr = linkcut.trial(hs, cut_s)
+            print(f"link cut {cut_s:g} s: fail-safe {tr.latency_ms} ms after the last command, {tr.ignored_after_up} commands "
+                  f"ignored while latched, {tr.live_while_latched} live lines before the clear, clear: {tr.clear_message}")
+            assert tr.latency_ms is not None and tr.latency_ms <= linkcut.FAILSAFE_BUDGET_MS, tr
+            assert tr.live_while_latched == 0, tr  # no resumption without ~/clear_failsafe
+            assert tr.ignored_after_up > 0 and tr.resumed_after_clear, tr
+    finally:
+        rcs = linkcut.stop(hs)
+    gap = linkcut.station_gap(hs)
+    assert rcs[0] in (0, 1) and rcs[1] in (0, 1), rcs
+    assert gap is not None and gap["s"] >= 10.0, gap  # the 10 s cut, named with its length
+    print(f"station recorder: {gap}")
+
+
+def test_a_half_of_another_graph_name_is_refused_the_own_half_is_not(two_hosts, tmp_path):
+    """A rig half of graph 'lab-a' waits for its station: a station half of graph 'lab-b' in the same
+    domain finds the plant, asks the rig half's launcher (launch_rig_rig: graph 'lab-a') and refuses
+    (exit 3, one line naming the other graph), starting nothing; then the station half of 'lab-a'
+    starts, and the graph flies its scenario with the review passing."""
+    rig = _launch_half(two_hosts, two_hosts.rig, tmp_path / "rig", "--graph", "lab-a")
+    wait_for(lambda: "started plant" in rig.log() or not rig.alive(), 60.0, "the rig half's plant")
+    foreign = _launch_half(two_hosts, two_hosts.station, tmp_path / "foreign", "--graph", "lab-b", "--discovery-window", "8")
+    assert foreign.wait(60.0) == 3, foreign.log()
+    lines = [ln for ln in foreign.log().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "refused" in lines[0] and "graph 'lab-a'" in lines[0] and "/heli/plant" in lines[0], lines
+    assert not (tmp_path / "foreign" / "logs").exists()
+    assert rig.alive(), rig.log()
+    station = _launch_half(two_hosts, two_hosts.station, tmp_path / "station", "--graph", "lab-a", "--check")
+    wait_for(lambda: not station.alive(), 150.0, "the station half of lab-a to finish", poll=0.2)
+    assert station.popen.returncode == 0, station.log()[-6000:]
+    assert rig.wait(60.0) == 0, rig.log()[-4000:]
+    assert "graph lab-a" in station.log() and "graph lab-a" in rig.log()

@@ -47,4 +47,6 @@ def resolve(name: str) -> str:
 
 # Nodes of a running graph (in /heli): another launch_rig finding one of these alive in its
 # ROS domain refuses to start (heli_bringup.launcher). The live view only listens: not one.
-GRAPH_NODES: tuple[str, ...] = (T.PLANT_NODE, T.HIL_NODE, T.INTERFACE_NODE, T.ESTIMATOR_NODE, T.CONTROLLER_NODE, T.RECORDER_NODE)
+# The recorders of a split graph's halves (heli_bringup.split) count too.
+GRAPH_NODES: tuple[str, ...] = (T.PLANT_NODE, T.HIL_NODE, T.INTERFACE_NODE, T.ESTIMATOR_NODE, T.CONTROLLER_NODE, T.RECORDER_NODE,
+                                T.RECORDER_RIG_NODE, T.RECORDER_STATION_NODE)

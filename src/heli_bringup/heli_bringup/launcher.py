@@ -2,7 +2,8 @@
 
     launch_rig [--hardware --link /dev/ttyUSB0 | --hil] [--duration 60] [--out DIR] [--realtime [--rtf 1.0]]
                [--profile fig_4_13] [--set NODE:NAME:=VALUE ...] [--no-review] [--check] [--cpu-latency-us US] [--live]
-               [--part rig|station --split interface]   (one half of a graph on two machines, README "Two machines")
+               [--part rig|station --split interface|loop [--graph NAME]]   (one half of a graph on two machines,
+               README "Two machines"; heli_bringup.split)
 
 Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
 others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
@@ -54,6 +55,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from heli_bringup import split
 from heli_bringup.bagio import finish_after_recorder
 from heli_bringup.error_watch import STARTUP_ERROR_GRACE_S, ErrorEpisodes
 from heli_bringup.graph import GRAPH_NODES
@@ -90,20 +92,17 @@ def ros_env(domain_id: int, keep_range: bool = False) -> dict[str, str]:
     return dds.ros_env(domain_id, extra=extra)
 
 
-# --split interface (issue 25): the rig computer runs the plant (simulation) alone; the station the rest
-SPLIT_INTERFACE_RIG = frozenset({T.PLANT_NODE})
-
-
-def part_nodes(part: str, nodes: list[NodeSpec], src: NodeSpec) -> tuple[list[NodeSpec], NodeSpec | None]:
-    """The nodes one half of ``--split interface`` starts: (started first, the source or None)."""
-    if part == "rig":
-        return [n for n in nodes if n.name in SPLIT_INTERFACE_RIG], src
-    return [n for n in nodes if n.name not in SPLIT_INTERFACE_RIG], None if src.name in SPLIT_INTERFACE_RIG else src
-
-
-def other_half(part: str) -> frozenset[str]:
-    """Graph node names of the other half of ``--split interface``: not a second graph for ``part``."""
-    return SPLIT_INTERFACE_RIG if part == "station" else frozenset(GRAPH_NODES) - SPLIT_INTERFACE_RIG
+def split_graph(a: argparse.Namespace, nodes: list[NodeSpec], src: NodeSpec) -> tuple[list[NodeSpec], NodeSpec | None]:
+    """The nodes of ``a.part``'s half of ``--split`` (heli_bringup.split): (started first, the source
+    or None); the recorder renamed to the half's own name, the station's of ``--split loop`` reading
+    with the rig-link QoS (``reliability: best_effort``: a link cut is a gap, not a resend burst)."""
+    keep = [n for n in nodes if split.on_half(a.part, a.split, n.name)]
+    for n in keep:
+        if n.name == T.RECORDER_NODE:
+            n.name = split.RECORDER_OF[a.part]
+            if a.part == "station" and a.split == "loop":
+                n.params["reliability"] = "best_effort"
+    return keep, src if split.on_half(a.part, a.split, src.name) else None
 
 
 def share_dir(pkg: str) -> Path | None:
@@ -248,7 +247,7 @@ class Watcher(BackgroundNode):
     reliable: a short run may end before this best-effort /clock reader is matched), ERRORs
     on /diagnostics, subscriptions in the graph."""
 
-    def __init__(self) -> None:
+    def __init__(self, name: str = T.LAUNCHER_NODE, parameters: dict[str, str] | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
@@ -264,7 +263,7 @@ class Watcher(BackgroundNode):
         # /clock comes at 50 Hz x the loop's speed; the watcher only needs the latest one,
         # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
         self.errors = ErrorEpisodes()  # ERROR episodes per status name (heli_bringup.error_watch)
-        super().__init__("launch_rig", T.NAMESPACE, poll_period=0.02)
+        super().__init__(name, T.NAMESPACE, poll_period=0.02, parameters=parameters)
         try:
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
             self.node.create_subscription(Clock, T.CLOCK, self._on_clock, qos)
@@ -325,36 +324,70 @@ class Watcher(BackgroundNode):
         """True if ``node`` (in /heli) has a publisher on ``topic`` that this watcher discovered."""
         return any(i.node_name == node for i in self.node.get_publishers_info_by_topic(topic))
 
-    def live_graph(self, window: float, call_timeout: float = 3.0, ignore: frozenset[str] = frozenset()) -> list[str]:
+    def live_graph(self, window: float, call_timeout: float = 3.0, half: HalfOf | None = None) -> list[str]:
         """Graph nodes (heli_bringup.graph.GRAPH_NODES in /heli) of another run alive in this
         domain: every such node discovered within ``window`` s is asked for a parameter
         (GetParameters) and given ``call_timeout`` s from its discovery to answer; a node
         killed a moment ago stays in discovery for its lease (~20 s) but answers nothing.
-        Returns the graph nodes seen as soon as one answers; [] if none does. Nodes in ``ignore``
-        (the other half of this run's split graph) do not count."""
+        Returns the graph nodes seen as soon as one answers; [] if none does.
+        ``half`` (this run is one half of a split graph): nodes of the other half's names do not
+        count once the other half's launcher answers with this graph's name and split
+        (heli_bringup.split.same_graph); another answer, or none within ``call_timeout`` s of one
+        of them answering, makes them a foreign graph (its description last in the list)."""
         from rcl_interfaces.srv import GetParameters
 
+        other = half.nodes if half else frozenset()
         t0 = time.monotonic()
         asked: dict[str, tuple[float, object, object]] = {}  # name -> (seen at, client, future or None)
+        verdict: str | None = None  # the other half's launcher: None not yet, "" this graph, else who it is
+        launcher = self.node.create_client(GetParameters, f"{T.NAMESPACE}/{half.launcher}/get_parameters") if half else None
+        launcher_fut = None
+        other_answered: float | None = None
         try:
             while True:
                 now = time.monotonic()
                 seen = sorted({n for n, ns in self.node.get_node_names_and_namespaces()
-                               if ns == T.NAMESPACE and n in GRAPH_NODES and n not in ignore})
+                               if ns == T.NAMESPACE and n in GRAPH_NODES})
                 for n in seen:
                     if n not in asked and now - t0 <= window:
                         asked[n] = (now, self.node.create_client(GetParameters, f"{T.NAMESPACE}/{n}/get_parameters"), None)
+                if launcher is not None and launcher_fut is None and any(n in other for n in seen) and launcher.service_is_ready():
+                    launcher_fut = launcher.call_async(GetParameters.Request(names=["graph", "split"]))
+                if launcher_fut is not None and verdict is None and launcher_fut.done():
+                    vals = [v.string_value for v in (launcher_fut.result().values if launcher_fut.result() else [])]
+                    verdict = split.same_graph(half.mine, dict(zip(("graph", "split"), vals, strict=False)))
+                    verdict = verdict or ""
                 for n, (t_seen, client, fut) in list(asked.items()):
                     if fut is None and client.service_is_ready():
                         asked[n] = (t_seen, client, client.call_async(GetParameters.Request(names=["use_sim_time"])))
                     elif fut is not None and fut.done():
-                        return [f"{T.NAMESPACE}/{x}" for x in sorted({*seen, n})]
-                if now - t0 > window and all(now - t_seen > call_timeout for t_seen, _, _ in asked.values()):
+                        if n not in other:
+                            return [f"{T.NAMESPACE}/{x}" for x in sorted({*seen, n}) if x not in other or verdict != ""]
+                        other_answered = other_answered or now
+                live_other = [f"{T.NAMESPACE}/{x}" for x in seen if x in other]
+                if other_answered is not None and verdict:
+                    return [*live_other, verdict]
+                if other_answered is not None and verdict is None and now - other_answered > call_timeout:
+                    return [*live_other, f"its launcher {T.NAMESPACE}/{half.launcher} did not say which graph it is"]
+                pending_other = other_answered is not None and verdict is None
+                if now - t0 > window and not pending_other and all(now - t_seen > call_timeout for t_seen, _, _ in asked.values()):
                     return []
                 time.sleep(0.02)
         finally:
             for _, client, _ in asked.values():
                 self.node.destroy_client(client)
+            if launcher is not None:
+                self.node.destroy_client(launcher)
+
+
+@dataclass(frozen=True)
+class HalfOf:
+    """What one half of a split graph knows of its other half: its node names, its launcher's node
+    name, and (graph name, split) it must answer with."""
+
+    nodes: frozenset[str]
+    launcher: str
+    mine: tuple[str, str]
 
 
 # ----------------------------------------------------------------------------- graph
@@ -570,9 +603,14 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--part", choices=("rig", "station"), default="",
                     help="start one half of a graph split over two machines (--split; the same ROS_DOMAIN_ID, set by you, "
                          "on both; your environment's discovery range is kept: README, 'Two machines')")
-    ap.add_argument("--split", choices=("interface",), default="interface",
-                    help="with --part: interface = the plant alone on the rig; the estimator, controller, recorder "
-                         "(and live view) on the station, which runs the review")
+    ap.add_argument("--split", choices=split.SPLITS, default="interface",
+                    help="with --part: interface = the plant (hardware: the interface) alone on the rig; the estimator, "
+                         "controller, recorder (and live view) on the station, which runs the review. loop = the source, "
+                         "estimator, controller and a recorder on the rig (its own review); a recorder, the review and the "
+                         "live view on the station")
+    ap.add_argument("--graph", default="", metavar="NAME",
+                    help="with --part: the graph's name, the same on both halves; a half of another name in the domain is "
+                         "refused (default heli-d<ROS_DOMAIN_ID>-<split>)")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 if the review fails a check (as review --check); not after Ctrl-C / SIGTERM")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="wall s for the nodes to come up")
@@ -634,16 +672,20 @@ def _main(a: argparse.Namespace) -> int:
     hover = check_inputs(a)
     if a.part and not os.environ.get("ROS_DOMAIN_ID", "").strip():
         raise cli.InputError("--part: set ROS_DOMAIN_ID, the same on both halves")
-    if a.part and (a.hardware or a.hil):
-        raise cli.InputError("--part: only the simulated graph splits so far (issue 25)")
+    if a.graph and not a.part:
+        raise cli.InputError("--graph: only with --part (the name the two halves of one graph share)")
+    if a.graph and (why := split.check_graph_name(a.graph)):
+        raise cli.InputError(why)
     domain = pick_domain_id()
+    graph_name = (a.graph or split.default_graph_name(domain, a.split)) if a.part else ""
     env = ros_env(domain, keep_range=bool(a.part))
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION",
                                            "RMW_FASTRTPS_PUBLICATION_MODE")})
     nodes, src = graph(a, bag, hover)
     part_src: NodeSpec | None = src
     if a.part:
-        nodes, part_src = part_nodes(a.part, nodes, src)
+        nodes, part_src = split_graph(a, nodes, src)
+    rec_name = next((n.name for n in nodes if n.name.startswith(T.RECORDER_NODE)), T.RECORDER_NODE)
     lock = DomainLock(domain, part=a.part)
     held_by = lock.acquire()
     if held_by:
@@ -661,10 +703,11 @@ def _main(a: argparse.Namespace) -> int:
     # other DDS participants in the domain on this host (instant; LOCALHOST discovery: there
     # are no others): only then is there a graph to look for
     others = participants_in_domain(domain)
-    watcher = Watcher()
+    watcher = Watcher(split.launcher_node(a.part), {"graph": graph_name, "split": a.split, "part": a.part} if a.part else None)
     try:  # a half: the other machine's participants are not on this one's loopback, so always look
-        ignore = other_half(a.part) if a.part else frozenset()
-        other = watcher.live_graph(a.discovery_window, ignore=ignore) if others or a.part else []
+        half = HalfOf(split.half_nodes(split.other_part(a.part), a.split), split.launcher_node(split.other_part(a.part)),
+                      (graph_name, a.split)) if a.part else None
+        other = watcher.live_graph(a.discovery_window, half=half) if others or a.part else []
     except BaseException:
         watcher.close()
         raise
@@ -678,7 +721,7 @@ def _main(a: argparse.Namespace) -> int:
         return 3
     logs.mkdir(parents=True, exist_ok=True)
     kind = "firmware in the loop" if a.hil else "hardware" if a.hardware else "simulation"
-    half = f" ({a.part} half of --split {a.split})" if a.part else ""
+    half = f" ({a.part} half of --split {a.split}, graph {graph_name})" if a.part else ""
     print(f"[launch_rig] {kind} run{half}, ROS_DOMAIN_ID={domain} ({env['ROS_AUTOMATIC_DISCOVERY_RANGE']}), out {out}", flush=True)
     latency_req = cpu_latency_request(a.cpu_latency_us)
     running: list[Running] = []
@@ -688,11 +731,11 @@ def _main(a: argparse.Namespace) -> int:
         for spec in nodes:
             running.append(start(spec, env, logs, a.nice))
         ready = {(T.absolute(T.IMU_RAW), T.ESTIMATOR_NODE), (T.absolute(T.ATTITUDE), T.CONTROLLER_NODE),
-                 (T.absolute(T.IMU_RAW), T.RECORDER_NODE), (T.absolute(T.ACTUATOR_CMD), T.RECORDER_NODE)}
+                 (T.absolute(T.IMU_RAW), rec_name), (T.absolute(T.ACTUATOR_CMD), rec_name)}
         if a.hil:  # ground truth from the first sample on
             ready.add((T.absolute(T.IMU_RAW), T.HIL_NODE))
-        if a.part == "rig":  # the station's nodes: the plant's start_subscribers wait for them
-            ready = set()
+        if a.part:  # a half waits for its own nodes (the plant's start_subscribers wait for the station's)
+            ready = {(t, n) for t, n in ready if n in {s.name for s in nodes}}
         deadline = time.monotonic() + a.startup_timeout
         while not failure and not interrupted:
             failure = _dead(running)
@@ -722,7 +765,7 @@ def _main(a: argparse.Namespace) -> int:
         if interrupted:
             print(f"[launch_rig] {interrupted}: stopping the graph", flush=True)
         order = ([T.PLANT_NODE, T.CONTROLLER_NODE, T.ESTIMATOR_NODE] if not a.hardware
-                 else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE, T.HIL_NODE]) + [T.LIVE_VIEW_NODE, T.RECORDER_NODE]
+                 else [T.CONTROLLER_NODE, T.ESTIMATOR_NODE, T.INTERFACE_NODE, T.HIL_NODE]) + [T.LIVE_VIEW_NODE, rec_name]
         by_name = {r.spec.name: r for r in running}
         for name in order:
             r = by_name.get(name)

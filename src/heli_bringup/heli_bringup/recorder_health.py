@@ -26,6 +26,7 @@ SIDECAR_BYTES = 65536  # pre-allocated size: updates overwrite it in place, no n
 FORMAT = 1
 
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
+GAP_WARN_S = 0.5  # wall s: a longer reception gap on a single-source topic is reported (WARN if nothing was lost)
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR"}
 
 
@@ -89,6 +90,16 @@ class TopicHealth:
     dds_lost: int = 0  # samples DDS reported lost (sample-lost status)
     max_writers: int = 0  # most matched writers of the recorded type at once
     foreign: dict[str, int] = field(default_factory=dict)  # publishers of another type -> count (ignored)
+    last_rx_ns: int = 0  # reception (wall ns) of the latest sample
+    gap_s: float = 0.0  # the longest time between two receptions, wall s (a link cut, a stall)
+    gap_at_ns: int = 0  # reception of the sample that ended it, wall ns
+    gap_lost: int = 0  # samples lost in it
+
+    def on_receive(self, t_ns: int, lost: int = 0) -> None:
+        """A sample received at ``t_ns`` (wall ns), ``lost`` samples missing before it."""
+        if self.last_rx_ns and t_ns > self.last_rx_ns and (t_ns - self.last_rx_ns) * 1e-9 > self.gap_s:
+            self.gap_s, self.gap_at_ns, self.gap_lost = (t_ns - self.last_rx_ns) * 1e-9, t_ns, lost
+        self.last_rx_ns = max(self.last_rx_ns, t_ns)
 
     @property
     def lost(self) -> int:
@@ -107,6 +118,7 @@ class Health:
         self.closed = False
         self.flushed: dict[str, int] = {}  # messages per topic on disk at the last flush
         self.flushed_offset = 0  # bytes of the .mcap at the last flush
+        self.gap_warn_s = GAP_WARN_S
 
     def topic(self, name: str, msgtype: str) -> TopicHealth:
         """The record of ``name`` (created on first use)."""
@@ -120,6 +132,14 @@ class Health:
         """Samples known lost over all topics."""
         return sum(t.lost for t in self.topics.values())
 
+    def longest_gap(self) -> dict[str, Any] | None:
+        """The longest reception gap of a single-source topic: {topic, s, at_ns, lost}; None before two samples."""
+        cand = [(t.gap_s, n, t) for n, t in self.topics.items() if n in self.single_writer and t.gap_s > 0]
+        if not cand:
+            return None
+        s_, n, t = max(cand, key=lambda c: (c[0], c[1]))
+        return {"topic": n, "s": round(s_, 4), "at_ns": t.gap_at_ns, "lost": t.gap_lost}
+
     def multi_source(self) -> dict[str, int]:
         """Single-source topics (DESIGN.md: one sensor source) that had several writers at once."""
         return {n: t.max_writers for n, t in self.topics.items() if n in self.single_writer and t.max_writers > 1}
@@ -130,9 +150,13 @@ class Health:
         if self.write_error:
             out.append((ERROR, f"bag write failed, recording stopped: {self.write_error}"))
         lost = {n: t.lost for n, t in self.topics.items() if t.lost}
+        gap = self.longest_gap()
         if lost:
             detail = ", ".join(f"{n} {k}" for n, k in sorted(lost.items()))
-            out.append((ERROR, f"{sum(lost.values())} samples lost before the bag: {detail}"))
+            out.append((ERROR, f"{sum(lost.values())} samples lost before the bag: {detail}"
+                        + (f"; {gap_text(gap)}" if gap and gap["s"] >= self.gap_warn_s else "")))
+        elif gap and gap["s"] >= self.gap_warn_s:
+            out.append((WARN, f"{gap_text(gap)} (nothing lost: the writers resent it)"))
         multi = self.multi_source()
         if multi:
             out.append((ERROR, "several writers on a single-source topic (another graph in this ROS domain?): "
@@ -155,15 +179,23 @@ class Health:
             "level": LEVEL_NAMES[max((lv for lv, _ in probs), default=OK)],
             "problems": [r for _, r in probs],
             "lost_total": self.lost_total,
+            "longest_gap": self.longest_gap(),
             "write_error": self.write_error,
             "planned_duration_s": self.planned_duration_s,
             "closed": self.closed,
             "flushed_offset": self.flushed_offset,
             "flushed": dict(sorted(self.flushed.items())),
             "topics": {n: {"type": t.msgtype, "received": t.received, "lost": t.lost, "seq_lost": t.seq_lost,
-                           "dds_lost": t.dds_lost, "max_writers": t.max_writers, "foreign_publishers": dict(t.foreign)}
+                           "dds_lost": t.dds_lost, "max_writers": t.max_writers, "foreign_publishers": dict(t.foreign),
+                           "gap_s": round(t.gap_s, 4), "gap_lost": t.gap_lost}
                        for n, t in sorted(self.topics.items())},
         }
+
+
+def gap_text(gap: dict[str, Any]) -> str:
+    """One line naming a reception gap and its length."""
+    lost = f", {gap['lost']} samples lost in it" if gap.get("lost") else ""
+    return f"reception gap of {gap['s']:.2f} s on {gap['topic']} (ended {gap['at_ns'] / 1e9:.3f} s wall){lost}"
 
 
 class Sidecar:

@@ -13,6 +13,12 @@ Parameters (``--ros-args -p name:=value``; ranges published in the descriptors):
   subscriptions, which would lose or duplicate samples in the middle of a run.
 - ``batch_period`` (s, wall, read-only): the recorder wakes at most once per period and
   then takes every queued message (heli_msgs_py.executor batching).
+- ``reliability`` (read-only): ``auto`` = as the publishers offer (reliable: what a stalled
+  recorder missed is resent from the writers' history); ``best_effort`` = the rig-link profile of a
+  station across Wi-Fi (heli_msgs_py.qos.RIG_LINK): a link cut is a gap of lost samples, not a
+  resend burst.
+- ``gap_warn_s`` (s, wall, live): a reception gap longer than this on a single-source topic is
+  named with its length (WARN if nothing was lost, else in the ERROR of the lost samples).
 - ``planned_duration`` (s, live): the scenario length the run is planned for (sim s in
   simulation, wall s on hardware; launch_rig sets ``--duration``), stored in the bag's
   health record so the review fails a run cut short; 0 = unknown.
@@ -98,6 +104,11 @@ SPECS = [
     P.Param("diagnostics_period", 1.0, "recorder /diagnostics period, wall s", P.in_range(0.05, 60.0)),
     P.Param("batch_period", 0.01, "wake at most once per this many wall s and take all queued messages; 0 = per message",
             P.in_range(0.0, 0.1), read_only=True),
+    P.Param("reliability", "auto", "auto = as the publishers offer (reliable: a stall is resent from their history); "
+            "best_effort = the rig-link profile of a station (heli_msgs_py.qos.RIG_LINK: a link cut is a gap, no resend burst)",
+            P.one_of("auto", "best_effort"), read_only=True),
+    P.Param("gap_warn_s", H.GAP_WARN_S, "wall s: a longer reception gap on a single-source topic is reported (WARN, or with "
+            "the ERROR of its lost samples)", P.in_range(0.01, 3600.0)),
     P.Param("planned_duration", 0.0, "planned run length, s (sim s in simulation, wall s on hardware); 0 = unknown",
             P.in_range(0.0, 1.0e6)),
 ]
@@ -163,6 +174,7 @@ class RecorderNode(Node):
         self.bag = bagio.BagWriter(out)
         self.health = H.Health(single_writer=set(SINGLE_SOURCE))
         self.health.planned_duration_s = float(self.values["planned_duration"])
+        self.health.gap_warn_s = float(self.values["gap_warn_s"])
         self.sidecar = H.Sidecar(out)
         self.sidecar.write(self.health.as_dict())
         self.exit_code = 0
@@ -183,8 +195,12 @@ class RecorderNode(Node):
         for topic, msgtype in CONTRACT_TYPES.items():
             if self._selected(topic):
                 self._pinned[topic] = msgtype
-                self._subscribe(topic, msgtype, ReliabilityPolicy.RELIABLE)
+                self._subscribe(topic, msgtype, self._start_reliability())
         self._scan()
+
+    def _start_reliability(self) -> ReliabilityPolicy:
+        """A contract topic's first subscription: reliable (re-subscribed as its publishers offer), or best effort."""
+        return ReliabilityPolicy.BEST_EFFORT if self.values["reliability"] == "best_effort" else ReliabilityPolicy.RELIABLE
 
     # ------------------------------------------------------------------ parameters
     def _selection(self) -> set[str] | None:
@@ -204,6 +220,8 @@ class RecorderNode(Node):
                 self._periodic[name] = self.create_timer(float(changed[name]), cb, clock=self._steady)
         if "planned_duration" in changed:
             self.health.planned_duration_s = float(changed["planned_duration"])
+        if "gap_warn_s" in changed:
+            self.health.gap_warn_s = float(changed["gap_warn_s"])
         if "topics" in changed:
             for topic in [t for t in self._subs if not self._selected(t)]:
                 self._drain(topic)
@@ -211,7 +229,7 @@ class RecorderNode(Node):
             for topic, msgtype in CONTRACT_TYPES.items():
                 if self._selected(topic) and topic not in self._subs:
                     self._pinned[topic] = msgtype
-                    self._subscribe(topic, msgtype, ReliabilityPolicy.RELIABLE)
+                    self._subscribe(topic, msgtype, self._start_reliability())
             self._scan()
 
     # ------------------------------------------------------------------ subscriptions
@@ -291,8 +309,8 @@ class RecorderNode(Node):
                 cur.seq.reset()  # several writers: sequence numbers interleave (the event counts still hold)
             if not mine and cur is not None:
                 continue
-            want = (ReliabilityPolicy.RELIABLE if all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in mine)
-                    else ReliabilityPolicy.BEST_EFFORT)
+            want = (ReliabilityPolicy.RELIABLE if self.values["reliability"] == "auto"
+                    and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in mine) else ReliabilityPolicy.BEST_EFFORT)
             if cur is None or cur.reliability != want:
                 if cur is not None:
                     self.get_logger().info(f"re-subscribing {topic} as {pinned} ({want.name})")
@@ -319,7 +337,9 @@ class RecorderNode(Node):
                     if gap:
                         th.seq_lost += gap
                         self.events.count("samples_lost", f"{topic}: {gap} samples missing before sequence number "
-                                          f"{info.get('publication_sequence_number')}", gap)
+                                          f"{info.get('publication_sequence_number')} ({(t - th.last_rx_ns) / 1e9:.2f} s "
+                                          "after the one before)", gap)
+                    th.on_receive(t, gap)
         if self.spin_batch_s > 0.0:
             self._pending.append((t, pub, topic, msgtype, data))
         else:

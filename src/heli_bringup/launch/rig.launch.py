@@ -49,7 +49,9 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "params_file": ("", "--params-file", "params files of the controller (/heli/pid, e.g. tune's gains.yaml), space separated: "
                     "after the gains, before set"),
     "part": ("", "--part", "rig or station: one half of a graph split over two machines (the same ROS_DOMAIN_ID on both)"),
-    "split": ("", "--split", "with part: interface (default) = the plant alone on the rig, the rest on the station"),
+    "split": ("", "--split", "with part: interface (default) = the plant alone on the rig, the rest on the station; "
+                             "loop = source, estimator, controller and a recorder on the rig, a recorder on the station"),
+    "graph": ("", "--graph", "with part: the graph's name, the same on both halves (default from the domain and split)"),
 }
 FLAGS = frozenset({"hardware", "hil", "realtime", "live", "joints", "joint_aiding"})
 # set for every node even when the environment has them already: DESIGN.md "DDS on these machines"
@@ -86,7 +88,7 @@ def node_descriptions(values: dict[str, str]) -> list[dict[str, Any]]:
     nodes, src = launcher.graph(a, launcher.run_dir(a.out) / "bag")
     members = [*nodes, src]
     if a.part:  # one half of a split graph: its nodes, the caller's discovery range (launch_rig --part)
-        half, half_src = launcher.part_nodes(a.part, nodes, src)
+        half, half_src = launcher.split_graph(a, nodes, src)
         members = [*half, *([half_src] if half_src else [])]
     env = launcher.ros_env(launcher.pick_domain_id(), keep_range=bool(a.part))
     # what launch_rig changes in its children's environment, and always the DDS rules

@@ -108,3 +108,27 @@ def test_read_falls_back_to_metadata_custom_data(tmp_path):
     (tmp_path / "metadata.yaml").write_text(yaml.safe_dump(meta))
     assert H.read(tmp_path) == {"level": "WARN"}
     assert H.read(tmp_path / "nothing") is None
+
+
+def test_a_reception_gap_is_named_with_its_length_warn_if_nothing_lost_else_in_the_error() -> None:
+    h = H.Health(single_writer={"/heli/imu/data_raw"})
+    t = h.topic("/heli/imu/data_raw", "sensor_msgs/msg/Imu")
+    for k in range(10):
+        t.on_receive(1_000_000_000 + k * 20_000_000)
+    assert h.problems() == []  # 20 ms apart: no gap to report
+    t.on_receive(1_180_000_000 + 1_250_000_000)  # 1.25 s after the last one, nothing lost (resent)
+    (level, text), = h.problems()
+    assert level == H.WARN and "reception gap of 1.25 s on /heli/imu/data_raw" in text and "nothing lost" in text
+    t.seq_lost = 60
+    t.on_receive(1_180_000_000 + 1_250_000_000 + 2_500_000_000, lost=60)  # 2.5 s later, 60 missing
+    (level, text), = h.problems()
+    assert level == H.ERROR and "60 samples lost" in text and "reception gap of 2.50 s" in text and "60 samples lost in it" in text
+    assert h.as_dict()["longest_gap"]["s"] == 2.5
+
+
+def test_a_slow_topic_of_several_writers_has_no_gap_to_report() -> None:
+    h = H.Health(single_writer={"/heli/imu/data_raw"})
+    t = h.topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+    t.on_receive(1_000_000_000)
+    t.on_receive(5_000_000_000)
+    assert h.problems() == [] and h.longest_gap() is None

@@ -13,6 +13,7 @@ import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from heli_msgs_py.topics import NAMESPACE
@@ -21,16 +22,20 @@ from heli_msgs_py.topics import NAMESPACE
 class BackgroundNode:
     """``self.node`` spins on a thread until :meth:`close`."""
 
-    def __init__(self, name: str, namespace: str = NAMESPACE, poll_period: float = 0.0) -> None:
+    def __init__(self, name: str, namespace: str = NAMESPACE, poll_period: float = 0.0,
+                 parameters: dict[str, str] | None = None) -> None:
         """``poll_period`` > 0: sleep that long (s) between executor turns, so a watcher of a
         fast topic (depth 1) takes the latest message a few times per period instead of
-        waking for every one; 0 = serve every message at once (the tests' probe)."""
+        waking for every one; 0 = serve every message at once (the tests' probe).
+        ``parameters``: string parameters the node has from its creation on (others may ask for them)."""
         self.poll_period = poll_period
         self.context = rclpy.Context()
         # args=[]: never the process's command line, whose --ros-args (node name and namespace
         # remaps, parameters) belong to the process's own node (live_view's rpc node beside it)
         rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
+        overrides = [Parameter(k, value=v) for k, v in (parameters or {}).items()]
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context, parameter_overrides=overrides,
+                                      automatically_declare_parameters_from_overrides=bool(overrides))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = False

@@ -45,3 +45,15 @@ SENSOR_SUB_QOS = QoSProfile(
     depth=DEPTH,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+# The rig link (a graph split over two machines, launch_rig --part; README "Two machines"): a
+# station's reader of the rig's topics that only watches (the station's recorder of --split loop,
+# recorder reliability:=best_effort) takes them best effort: after a link cut it gets the live
+# stream again at once, with the cut as a gap of lost samples, instead of the writers' resend of
+# up to PUBLISHER_DEPTH samples per topic over the link.
+RIG_LINK = QoSProfile(
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=DEPTH,
+    durability=DurabilityPolicy.VOLATILE,
+)

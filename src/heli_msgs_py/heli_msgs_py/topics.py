@@ -41,6 +41,11 @@ ESTIMATOR_NODE = "cekf"
 CONTROLLER_NODE = "pid"
 RECORDER_NODE = "recorder"
 LIVE_VIEW_NODE = "live_view"  # heli_bringup live_view (Foxglove WebSocket bridge)
+# a graph split over two machines (launch_rig --part rig|station; docs/INTERFACES.md "Two machines"):
+# each half's recorder has a name of its own (the single-host graph keeps RECORDER_NODE)
+RECORDER_RIG_NODE = "recorder_rig"
+RECORDER_STATION_NODE = "recorder_station"
+LAUNCHER_NODE = "launch_rig"  # launch_rig's graph watcher; a half's: launch_rig_rig / launch_rig_station
 
 
 def absolute(name: str, namespace: str = NAMESPACE) -> str:
