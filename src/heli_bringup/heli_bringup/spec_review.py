@@ -12,6 +12,7 @@ not measurable from a bag (``tune`` checks them on the linearisation): a note sa
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -74,10 +75,9 @@ def analyse(pid_state: Any, truth: tuple[np.ndarray, np.ndarray] | None, spec: P
 
 
 def check_name(spec: P.PerfSpec, axis: str) -> str:
-    """The review check of one judged axis, its limits in the name."""
-    a = spec.axes[axis]
-    return (f"spec {axis}: every step overshoot <= {a.overshoot_pct:g} %, settling (+-{a.settling_band_pct:g} %) <= "
-            f"{a.settling_s:g} s, abs(e_ss) <= {a.ess_deg:g} deg (estimate)")
+    """The review check of one judged axis: 'spec pitch: every step meets spec_default.yaml' (the
+    reason of a failed one gives each value against its limit)."""
+    return f"spec {axis}: every step meets {Path(spec.source).name if spec.source else 'the spec'}"
 
 
 def checks(res: dict[str, Any]) -> list[tuple[str, bool, str]]:
