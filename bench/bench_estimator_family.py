@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import math
 import os
 import sys
 import time
@@ -61,9 +62,24 @@ def ours_rows(ablation: bool) -> list[tuple[str, Callable[[fam.Case], dict[str, 
     return rows
 
 
+EKF_LEARNT = "ahrs EKF (field from alignment)"  # the field direction measured as ours measures it, not handed in
+
+
+def alignment_field(c: fam.Case, n: int = fam.ALIGN_SAMPLES) -> np.ndarray:
+    """The earth field's direction in ENU as the first ``n`` samples show it (the dip of the mean field
+    against the mean accelerometer vertical, declination 0): what our alignment window learns."""
+    up = np.nanmean(c.accel[:n], axis=0)
+    m = np.nanmean(c.mag[:n], axis=0)
+    sd = -float(np.dot(up, m)) / float(np.linalg.norm(up) * np.linalg.norm(m))
+    dip = math.asin(min(max(sd, -1.0), 1.0))
+    return np.array([0.0, math.cos(dip), -math.sin(dip)]) * float(np.linalg.norm(m))
+
+
 def run_peer(name: str, c: fam.Case) -> tuple[np.ndarray, np.ndarray]:
     if name == "ahrs EKF":
         return peers.run_ahrs_ekf(fam.DT, c.gyro, c.accel, c.mag, c.m_enu)
+    if name == EKF_LEARNT:
+        return peers.run_ahrs_ekf(fam.DT, c.gyro, c.accel, c.mag, alignment_field(c))
     if name == "ahrs Madgwick":
         return peers.run_madgwick(fam.DT, c.gyro, c.accel, c.mag)
     if name == "ahrs Mahony":

@@ -12,14 +12,22 @@ family's own vibration and magnetic-disturbance classes (their draws unchanged).
 tune``: seeds 0-4 (the only ones any tuning looked at); ``report``: seeds 100-109.
 
 Ours runs through ``heli_estimator.batch.estimate`` as the family bench runs it (ENU, 50-sample
-alignment, defaults otherwise); ahrs EKF (given the true field direction) and imufusion (with
-rejection) on the same samples; the row "ours, field dip given" gets the field's inclination as
-ahrs EKF gets the field direction (``eskf.mag_dip`` = the case's, ``eskf.mag_dip_std`` 0.01 rad: a
-second vertical reference). Errors (deg, total rotation angle) from 1 s on, pooled over the
-class's seeds: median, p90, RMS. ``--baseline REV``: ours at that git revision too (its
-src/heli_estimator exported by ``git archive`` and run in a subprocess on the same cases).
-PASS/FAIL lines for issue 27's targets; exit 1 on a miss:
-- static and slow classes (with and without vibration): ours median and p90 <= ahrs EKF's;
+alignment, defaults otherwise); ahrs EKF and imufusion (with rejection) on the same samples.
+Every comparison gives both sides the same information about the earth field (issue 27, fair
+benchmark), in two variants:
+- **field learnt** (the target, in the exit code): nobody is handed the field direction. Ours
+  (defaults) learns it in its alignment window; "ahrs EKF (field from alignment)" gets the field
+  direction the same first 50 samples show (dip of the mean field against the mean accelerometer,
+  declination 0: ``bench_estimator_family.alignment_field``); imufusion needs none.
+- **field given** (reported): "ahrs EKF" is handed the true field direction, and so is the row
+  "ours, field dip given" (``eskf.mag_dip`` = the case's inclination, ``eskf.mag_dip_std`` 0.01 rad:
+  a second vertical reference; the heading reference is north in both).
+Errors (deg, total rotation angle) from 1 s on, pooled over the class's seeds: median, p90, RMS.
+``--baseline REV``: ours at that git revision too (its src/heli_estimator exported by ``git
+archive`` and run in a subprocess on the same cases). PASS/FAIL lines for issue 27's targets; exit
+1 on a miss:
+- static and slow classes (with and without vibration), field learnt: ours median and p90 <= ahrs
+  EKF's (field from alignment); the field-given pair is printed the same way, not in the exit code;
 - vibration and magnetic disturbance: ours RMS, median, p90 <= the baseline's (+0.5 % rounding);
 - ``--cost``: CPU time per update ours / ahrs EKF <= 1/3 (interleaved, best of 7, first seed).
 """
@@ -41,7 +49,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import estimator_family as fam  # noqa: E402
 import estimator_scenarios as sc  # noqa: E402
-from bench_estimator_family import OURS_BASE, _value, cached_peer, cpu_cost  # noqa: E402
+from bench_estimator_family import EKF_LEARNT, OURS_BASE, _value, cached_peer, cpu_cost  # noqa: E402
 
 from heli_estimator.batch import estimate  # noqa: E402
 
@@ -58,11 +66,13 @@ CLASSES: dict[str, tuple[str, dict[str, Any]]] = {
 }
 REST_CLASSES = ("static", "static+vibration", "slow", "slow+vibration")  # median / p90 vs ahrs EKF
 KEEP_CLASSES = ("vibration", "mag_disturbance")  # no worse than the baseline
-PEERS = ("ahrs EKF", "imufusion (rejection)")
+PEERS = ("ahrs EKF", EKF_LEARNT, "imufusion (rejection)")
 SEEDS = {"tune": list(range(0, 5)), "report": list(range(100, 110))}
 TOL = 1.005
 DIP_STD = 0.01  # rad, eskf.mag_dip_std of the "field dip given" row (tuning seeds: 0.005 / 0.01 / 0.02)
 DIP_ROW = "ours, field dip given"
+# (ours, the peer with the same information, in the exit code): field learnt, field given
+FAIR = (("ours", EKF_LEARNT, True), (DIP_ROW, "ahrs EKF", False))
 
 
 def dip_overrides(c: fam.Case) -> dict[str, Any]:
@@ -171,14 +181,14 @@ def main() -> int:
     for name in classes:
         r = res[name]
         if name in REST_CLASSES:
-            e = r["ahrs EKF"]
-            for row in ("ours", DIP_ROW):
-                good = r[row]["median"] <= e["median"] and r[row]["p90"] <= e["p90"]
-                if row == "ours":  # the target: the default estimator; the dip row is reported beside it
+            for row, peer, target in FAIR:  # each pair with the same field information
+                o, e = r[row], r[peer]
+                good = o["median"] <= e["median"] and o["p90"] <= e["p90"]
+                if target:
                     ok &= good
-                print(f"{'PASS' if good else 'FAIL'} {name}: {row} median / p90 {r[row]['median']:.3f} / "
-                      f"{r[row]['p90']:.3f} <= ahrs EKF {e['median']:.3f} / {e['p90']:.3f}"
-                      + ("" if row == "ours" else " (info: not in the exit code)"))
+                print(f"{'PASS' if good else 'FAIL'} {name}: {row} median / p90 {o['median']:.3f} / "
+                      f"{o['p90']:.3f} <= {peer} {e['median']:.3f} / {e['p90']:.3f}"
+                      + ("" if target else " (field given: info, not in the exit code)"))
         if name in base:
             b = base[name]
             good = all(r["ours"][k] <= b[k] * TOL for k in ("median", "p90", "rms"))
