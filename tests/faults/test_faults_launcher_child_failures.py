@@ -35,11 +35,11 @@ def _stopped(log: str) -> list[tuple[str, str]]:
 
 def test_faults_launcher_child_killed_is_named(procs, probe, tmp_path):
     rig = _running(procs, probe, tmp_path / "run")
-    victim = next(p for p in graph_pids(domain(), rig.popen.pid) if "pid_node" in cmdline(p))
+    victim = next(p for p in graph_pids(domain(), rig.popen.pid) if "controller_node" in cmdline(p))
     os.kill(victim, signal.SIGKILL)
     assert rig.wait(60.0) == 1, rig.log()
     log = rig.log()
-    assert "FAILED: node pid (heli_controller/pid_node) died with exit code -9" in log, log
+    assert "FAILED: node pid (heli_controller/controller_node) died with exit code -9" in log, log
     assert _stopped(log) == [("plant", "0"), ("cekf", "0"), ("recorder", "0")], log  # the rest, in order, cleanly
     assert "[launch_rig] had exited pid: exit code -9" in log, log
 

@@ -5,8 +5,8 @@
                [--part rig|station --split interface|loop [--graph NAME]]   (one half of a graph on two machines,
                README "Two machines"; heli_bringup.split)
 
-Simulation: recorder, cekf_node, pid_node, then plant_node (started last, once the
-others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
+Simulation: recorder, estimator_node (node ``cekf``), controller_node (node ``pid``), then
+plant_node (started last, once the others are subscribed, so lockstep sample 0 is not lost), all with ``use_sim_time:=true``
 except the recorder (wall log times) and the plant (it owns /clock). ``--hardware``:
 interface_node instead of plant_node, no sim time; nothing else changes. The interface gets
 ``board.arm_on_start:=true``: starting a hardware run is the operator's arm of the rig firmware
@@ -148,16 +148,17 @@ def is_params_file(path: Path, node_names: tuple[str, ...]) -> bool:
     return any(k in keys and isinstance(v, dict) and "ros__parameters" in v for k, v in doc.items())
 
 
-def package_params(pkg: str, node: str, exe: str) -> list[Path]:
-    """The package's own params file(s): ``<node>.yaml`` / ``<exe>.yaml`` if present and in
-    params form, else every params-form YAML in share/<pkg>/config."""
+def package_params(pkg: str, node: str) -> list[Path]:
+    """The package's own params file(s) of node ``node`` (its DESIGN.md name: ``cekf``, ``pid``,
+    ...): ``<node>.yaml`` if present and in params form, else every params-form YAML in
+    share/<pkg>/config. Keyed on the node, not the executable, so every executable that runs the
+    node (``estimator_node`` and its alias ``cekf_node``) gets the same file."""
     sd = share_dir(pkg)
     if sd is None or not (sd / "config").is_dir():
         return []
-    stem = exe.removesuffix("_node")
     files = sorted((sd / "config").glob("*.yaml"))
-    named = [f for f in files if f.stem in (node, exe, stem) and is_params_file(f, (node, exe))]
-    return named or [f for f in files if is_params_file(f, (node, exe))]
+    named = [f for f in files if f.stem == node and is_params_file(f, (node,))]
+    return named or [f for f in files if is_params_file(f, (node,))]
 
 
 # ----------------------------------------------------------------------------- processes
@@ -474,9 +475,9 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
     sim_time = {"use_sim_time": "true"} if sim else {}
     rec = NodeSpec(T.RECORDER_NODE, PKG, "recorder", [cfg / "recorder.yaml"],
                    {"output": str(bag), "planned_duration": str(float(a.duration))})  # the review fails a run cut short
-    cekf = NodeSpec(T.ESTIMATOR_NODE, "heli_estimator", "cekf_node", package_params("heli_estimator", T.ESTIMATOR_NODE, "cekf_node"),
+    cekf = NodeSpec(T.ESTIMATOR_NODE, "heli_estimator", "estimator_node", package_params("heli_estimator", T.ESTIMATOR_NODE),
                     dict(sim_time))
-    pid = NodeSpec(T.CONTROLLER_NODE, "heli_controller", "pid_node", package_params("heli_controller", T.CONTROLLER_NODE, "pid_node"),
+    pid = NodeSpec(T.CONTROLLER_NODE, "heli_controller", "controller_node", package_params("heli_controller", T.CONTROLLER_NODE),
                    dict(sim_time))
     if a.gains == "tuned":
         # table 4.6 (pid.yaml) fails the < 0.5 deg criterion in pitch and yaw on this plant;
@@ -495,7 +496,7 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
         pid.params["excitation.profile"] = a.excitation
         pid.params["reference.profile"] = a.profile or "zero"
     if sim:
-        src = NodeSpec(T.PLANT_NODE, "heli_model_sim", "plant_node", [*package_params("heli_model_sim", T.PLANT_NODE, "plant_node"),
+        src = NodeSpec(T.PLANT_NODE, "heli_model_sim", "plant_node", [*package_params("heli_model_sim", T.PLANT_NODE),
                        cfg / "sim_plant.yaml"])
         src.params["pacing"] = "realtime" if a.realtime else "lockstep"
         if a.model_file:
@@ -511,14 +512,14 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
             src.params["real_time_factor"] = str(a.rtf)
     else:
         src = NodeSpec(T.INTERFACE_NODE, "heli_interface", "interface_node",
-                       package_params("heli_interface", T.INTERFACE_NODE, "interface_node"))
+                       package_params("heli_interface", T.INTERFACE_NODE))
         if (cfg / "hw_interface.yaml").exists():
             src.params_files.append(cfg / "hw_interface.yaml")
         src.params["board.arm_on_start"] = "true"  # starting the run is the operator's arm of the rig firmware
         if a.hil:
             link = a.link or str(bag.parent / "hil_tty")
             cal = hil_calibration(bag.parent / "hil_board_calibration.yaml")
-            hil = NodeSpec(T.HIL_NODE, "heli_model_sim", "hil_node", package_params("heli_model_sim", T.HIL_NODE, "hil_node"),
+            hil = NodeSpec(T.HIL_NODE, "heli_model_sim", "hil_node", package_params("heli_model_sim", T.HIL_NODE),
                            {"link": link, "calibration_file": str(cal)})
             if a.model_file:  # the plant model hil_node runs (the controller holds its hover collective)
                 hil.params["model_file"] = str(Path(a.model_file).resolve())

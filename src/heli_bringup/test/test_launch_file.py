@@ -168,3 +168,24 @@ def test_set_model_file_checked_like_model_file(tmp_path, node):
     bad.write_text(yaml.safe_dump(doc))
     with pytest.raises(launcher.cli.InputError, match=rf"--set {node}:model_file: {bad}: body.inertia_cg"):
         launcher.graph(launcher.parse(["--out", str(tmp_path / "r"), "--set", f"{node}:model_file:={bad}"]), tmp_path / "bag")
+
+
+def test_launcher_runs_the_role_executables_with_the_nodes_params_files(tmp_path):
+    """estimator_node / controller_node (not the aliases cekf_node / pid_node) under the contract's
+    node names, each with its package's <node>.yaml; both executable names of a role stay
+    installed and run the same main."""
+    from importlib.metadata import entry_points
+
+    a = launcher.parse(["--out", str(tmp_path / "run")])
+    nodes, _ = launcher.graph(a, tmp_path / "bag")
+    by = {n.name: n for n in nodes}
+    assert (by[T.ESTIMATOR_NODE].exe, by[T.CONTROLLER_NODE].exe) == ("estimator_node", "controller_node")
+    assert by[T.ESTIMATOR_NODE].params_files[0].name == "cekf.yaml"
+    assert by[T.CONTROLLER_NODE].params_files[0].name == "pid.yaml"
+    assert launcher.package_params("heli_estimator", T.ESTIMATOR_NODE)[0].name == "cekf.yaml"
+    scripts = {ep.name: ep.value for ep in entry_points(group="console_scripts")}
+    assert scripts["estimator_node"] == scripts["cekf_node"] == "heli_estimator.cekf_node:main"
+    assert scripts["controller_node"] == scripts["pid_node"] == "heli_controller.controller_node:main"
+    for pkg, exe in (("heli_estimator", "cekf_node"), ("heli_controller", "pid_node"),
+                     ("heli_estimator", "estimator_node"), ("heli_controller", "controller_node")):
+        assert launcher.executable(pkg, exe).is_file()
