@@ -1,15 +1,24 @@
 """Traffic of the graph split over two hosts (issue 25): bytes per second across the link.
 
-    source scripts/env.sh && python bench/bench_two_hosts.py [--duration 20] [--realtime]
+    source scripts/env.sh && python bench/bench_two_hosts.py [--duration 20] [--realtime] [--split interface|loop|both]
+    source scripts/env.sh && python bench/bench_two_hosts.py --failsafe 20
 
-Runs ``launch_rig --part rig --split interface`` (lockstep unless ``--realtime``) in the rig's
+Runs ``launch_rig --part rig --split SPLIT`` (lockstep unless ``--realtime``) in the rig's
 network namespace and ``--part station`` in the station's (tests/twohost.py: a veth,
 198.18.0.0/24, SUBNET discovery, UDPv4 only; needs root), then prints
 - the wire traffic: bytes and packets each way on the rig's veth end over the whole run (IP, UDP
   and RTPS headers, discovery and acknowledgements included) per second of sim time: what a real
   time run sends per second, plus the start-up's discovery spread over the run;
-- the payload per topic: serialized message bytes per sim second from the station's bag, for the
-  topics that cross (the plant's to the station, actuator_cmd back).
+- the payload per topic: serialized message bytes per sim second of the topics that cross
+  (heli_msgs_py.qos.RIG_LINK_TOPICS) from the bag that holds them all (--split interface: the
+  station's; loop: the rig's, which the station's best-effort recorder reads), and the total each
+  way, against the rig link's Wi-Fi budget (qos.RIG_LINK_BUDGET_BPS).
+
+``--failsafe N``: N link-cut trials with the controller on the station (tests/linkcut.py: the
+hardware path, firmware_emulator + interface on the rig): the rig's veth down for 1 s each; the
+fail-safe latency from the last command the interface passed on to the neutral line (both stamps
+from the emulator's command log, one process, one clock), the resumptions without
+~/clear_failsafe, the station recorder's gap. PASS/FAIL lines against issue 25's figures.
 """
 
 from __future__ import annotations
@@ -29,10 +38,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 import twohost  # noqa: E402
 
 from harness import executable, pick_domain_id, wait_for  # noqa: E402
-
-# topics that cross the link with --split interface (the plant on the rig): rig -> station, station -> rig
-RIG_TO_STATION = ["/heli/imu/data_raw", "/heli/imu/mag", "/heli/ground_truth", "/heli/joint_states", "/clock"]
-STATION_TO_RIG = ["/heli/actuator_cmd"]
+from heli_msgs_py.qos import RIG_LINK_BUDGET_BPS, RIG_LINK_TOPICS  # noqa: E402
 
 
 def veth_stats(th: twohost.TwoHosts) -> dict[str, int]:
@@ -41,65 +47,145 @@ def veth_stats(th: twohost.TwoHosts) -> dict[str, int]:
     return {"tx_bytes": s["tx"]["bytes"], "tx_packets": s["tx"]["packets"], "rx_bytes": s["rx"]["bytes"], "rx_packets": s["rx"]["packets"]}
 
 
-def payload_per_topic(bag: Path) -> tuple[dict[str, int], dict[str, int]]:
-    """(serialized bytes per topic, messages per topic) of the bag."""
+def payload_per_topic(bag: Path, split_name: str = "") -> tuple[dict[str, int], dict[str, int]]:
+    """(serialized bytes per topic, messages per topic) of the bag. With ``split_name``, /diagnostics
+    is counted per half it comes from: ``/diagnostics@rig`` and ``/diagnostics@station``."""
     from mcap.reader import make_reader
 
     size: dict[str, int] = defaultdict(int)
     count: dict[str, int] = defaultdict(int)
     with open(next(bag.glob("*.mcap")), "rb") as f:
         for _schema, channel, message in make_reader(f).iter_messages():
-            size[channel.topic] += len(message.data)
-            count[channel.topic] += 1
+            topic = channel.topic
+            if split_name and topic == "/diagnostics":
+                topic += "@" + diagnostics_half(message.data, split_name)
+            size[topic] += len(message.data)
+            count[topic] += 1
     return size, count
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=20.0, help="scenario, s (real time)")
-    ap.add_argument("--realtime", action="store_true", help="the plant paced in real time (default: lockstep)")
-    a = ap.parse_args()
-    os.system("uptime")
-    out = Path(tempfile.mkdtemp(prefix="bench_two_hosts_"))
-    twohost.remove_stale()
+def diagnostics_half(cdr: bytes, split_name: str) -> str:
+    """'rig' or 'station': the half whose node published this DiagnosticArray (its first status:
+    '<node>: ...', the recorder's 'heli rig <node>')."""
+    from heli_bringup import bagio, split
+
+    st = bagio.deserialize(cdr, "diagnostic_msgs/msg/DiagnosticArray").status
+    name = st[0].name if st else ""
+    node = name.removeprefix("heli rig ") if name.startswith("heli rig ") else name.split(":")[0]
+    return "rig" if node in split.rig_nodes(split_name) else "station"
+
+
+def traffic(split: str, duration: float, realtime: bool) -> tuple[bool, dict[str, float]]:
+    """One split's run across the veth: prints its figures; -> (both halves exited 0, kB/s per direction)."""
+    out = Path(tempfile.mkdtemp(prefix=f"bench_two_hosts_{split}_"))
     th = twohost.TwoHosts(out, pick_domain_id())
     try:
         th.up()
         exe = executable("heli_bringup", "launch_rig")
-        common = ["--split", "interface", "--duration", str(a.duration), "--cpu-latency-us", "-1", *(["--realtime"] if a.realtime else [])]
+        common = ["--split", split, "--duration", str(duration), "--cpu-latency-us", "-1", *(["--realtime"] if realtime else [])]
         s0 = veth_stats(th)
         rig = th.start(th.rig, "launch_rig", [exe, "--part", "rig", *common, "--out", out / "rig"])
         station = th.start(th.station, "launch_rig", [exe, "--part", "station", *common, "--out", out / "station"])
-        wait_for(lambda: not station.alive(), a.duration + 120, "the station half to finish", poll=0.2)
-        rc_rig = rig.wait(60)
+        wait_for(lambda: not station.alive() and not rig.alive(), duration + 180, "both halves to finish", poll=0.2)
         s1 = veth_stats(th)
-        print(f"station exit {station.popen.returncode}, rig exit {rc_rig}")
-        for line in station.log().splitlines():
-            if "of sim time in" in line or line.startswith("[review] PASS:") or line.startswith("[review] FAIL"):
-                print(line)
-        size, count = payload_per_topic(out / "station" / "bag")
-        ran = re.search(r"ran ([0-9.]+) s of sim time", station.log())
-        span = float(ran.group(1)) if ran else a.duration  # sim s of the run (the station's launcher says)
-        print(f"\nwire, rig veth, the whole run per sim s ({span:.1f} s):")
+        rc = (rig.popen.returncode, station.popen.returncode)
+        print(f"\n== --split {split}: rig exit {rc[0]}, station exit {rc[1]}")
+        for who, p in (("rig", rig), ("station", station)):
+            for line in p.log().splitlines():
+                if "of sim time in" in line or line.startswith(("[review] PASS:", "[review] FAIL")):
+                    print(f"  {who}: {line}")
+        holder = rig if split == "loop" else station
+        size, count = payload_per_topic(out / ("rig" if split == "loop" else "station") / "bag", split)
+        ran = re.search(r"ran ([0-9.]+) s of sim time", holder.log())
+        span = float(ran.group(1)) if ran else duration  # sim s of the run (the launcher that recorded says)
+        print(f"  wire, rig veth, the whole run per sim s ({span:.1f} s):")
+        wire = {}
         for d, name in (("tx", "rig -> station"), ("rx", "station -> rig")):
             b = (s1[f"{d}_bytes"] - s0[f"{d}_bytes"]) / span
             p = (s1[f"{d}_packets"] - s0[f"{d}_packets"]) / span
-            print(f"  {name}: {b / 1000:.1f} kB/s, {p:.0f} packets/s")
-        print(f"\npayload per topic per sim s (serialized bytes in the station's bag, {span:.1f} s):")
-        print("  | topic | direction | msgs/s | B/msg | kB/s |")
-        print("  | --- | --- | --- | --- | --- |")
+            wire[name] = b
+            print(f"    {name}: {b / 1000:.1f} kB/s, {p:.0f} packets/s")
+        print(f"  payload per topic per sim s (serialized bytes, {holder.name}'s bag, {span:.1f} s):")
+        print("  | topic | direction | msgs/s | B/msg | kB/s | RIG_LINK Hz | reliability |")
+        print("  | --- | --- | --- | --- | --- | --- | --- |")
         total = {"rig -> station": 0.0, "station -> rig": 0.0}
-        for topics, d in ((RIG_TO_STATION, "rig -> station"), (STATION_TO_RIG, "station -> rig")):
-            for tp in topics:
-                if count.get(tp):
-                    rate, bps = count[tp] / span, size[tp] / span
-                    total[d] += bps
-                    print(f"  | {tp} | {d} | {rate:.1f} | {size[tp] / count[tp]:.0f} | {bps / 1000:.2f} |")
+        for lt in RIG_LINK_TOPICS[split]:
+            key = lt.topic + (f"@{lt.direction.split()[0]}" if lt.topic == "/diagnostics" else "")
+            if count.get(key):
+                rate, bps = count[key] / span, size[key] / span
+                total[lt.direction] += bps
+                print(f"  | {lt.topic} | {lt.direction} | {rate:.1f} | {size[key] / count[key]:.0f} | {bps / 1000:.2f} | "
+                      f"{lt.rate_hz:g} | {lt.reliability} |")
         for d, bps in total.items():
-            print(f"  total payload {d}: {bps / 1000:.2f} kB/s")
-        return 0 if station.popen.returncode == 0 and rc_rig == 0 else 1
+            print(f"  total payload {d} (--split {split}): {bps / 1000:.2f} kB/s")
+        both = sum(wire.values())
+        ok = both <= RIG_LINK_BUDGET_BPS
+        print(f"{'PASS' if ok else 'FAIL'} --split {split}: wire both ways {both / 1000:.1f} kB/s per sim s within the rig "
+              f"link's budget of {RIG_LINK_BUDGET_BPS / 1000:.0f} kB/s (qos.RIG_LINK_BUDGET_BPS)")
+        return rc == (0, 0) and ok, {k: v / 1000 for k, v in total.items()}
     finally:
         th.close()
+
+
+def failsafe(n: int) -> bool:
+    """``n`` 1 s link cuts with the controller on the station (tests/linkcut.py); prints PASS/FAIL lines."""
+    import linkcut
+
+    out = Path(tempfile.mkdtemp(prefix="bench_two_hosts_failsafe_"))
+    th = twohost.TwoHosts(out, pick_domain_id())
+    trials = []
+    try:
+        th.up()
+        hs = linkcut.start(th, out / "hw")
+        try:
+            for k in range(n):
+                tr = linkcut.trial(hs, 1.0)
+                trials.append(tr)
+                print(f"trial {k + 1:2d}: fail-safe {tr.latency_ms:6.1f} ms after the last command, {tr.ignored_after_up:3d} commands "
+                      f"ignored while latched, {tr.live_while_latched} live lines before the clear, "
+                      f"{'live again' if tr.resumed_after_clear else 'NOT live'} after ~/clear_failsafe", flush=True)
+        finally:
+            rcs = linkcut.stop(hs)
+        gap = linkcut.station_gap(hs)
+    finally:
+        th.close()
+    lat = [t.latency_ms for t in trials if t.latency_ms is not None]
+    import numpy as np
+
+    x = np.asarray(lat)
+    print(f"fail-safe latency over {len(lat)} of {n} trials (1 s cuts): p50 {np.percentile(x, 50):.1f} ms, "
+          f"p99 {linkcut.p99(lat):.1f} ms, max {x.max():.1f} ms, min {x.min():.1f} ms; halves' exit codes {rcs}")
+    checks = [
+        (len(lat) == n and linkcut.p99(lat) <= linkcut.FAILSAFE_BUDGET_MS,
+         f"fail-safe latency p99 {linkcut.p99(lat):.1f} ms <= {linkcut.FAILSAFE_BUDGET_MS:.0f} ms ({len(lat)} of {n} measured)"),
+        (sum(t.live_while_latched for t in trials) == 0 and all(t.ignored_after_up > 0 for t in trials),
+         f"0 resumptions without ~/clear_failsafe: {sum(t.live_while_latched > 0 for t in trials)} trials with live lines "
+         f"before the clear; commands came back and were ignored in {sum(t.ignored_after_up > 0 for t in trials)} of {n}"),
+        (all(t.resumed_after_clear for t in trials),
+         f"live again after ~/clear_failsafe in {sum(t.resumed_after_clear for t in trials)} of {n}"),
+        (gap is not None and gap["s"] >= 1.0, f"the station recorder reports the gap: {gap}"),
+    ]
+    for ok, text in checks:
+        print(f"{'PASS' if ok else 'FAIL'} {text}")
+    return all(ok for ok, _ in checks)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="scenario, s of sim time")
+    ap.add_argument("--realtime", action="store_true", help="the plant paced in real time (default: lockstep)")
+    ap.add_argument("--split", choices=("interface", "loop", "both"), default="both")
+    ap.add_argument("--failsafe", type=int, default=0, metavar="N", help="N link-cut fail-safe trials instead (hardware path)")
+    a = ap.parse_args()
+    os.system("uptime")
+    twohost.remove_stale()
+    if a.failsafe:
+        ok = failsafe(a.failsafe)
+    else:
+        results = [traffic(sp, a.duration, a.realtime) for sp in (("interface", "loop") if a.split == "both" else (a.split,))]
+        ok = all(r[0] for r in results)
+    os.system("uptime")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

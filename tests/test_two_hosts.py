@@ -146,8 +146,9 @@ def _ended(log: str) -> list[str]:
     return [m.group(1) for m in re.finditer(r"^\[launch_rig\] (?:stopped|had exited) (\w+):", log, re.MULTILINE)]
 
 
-def _launch_half(th: twohost.TwoHosts, host: twohost.Host, out: Path, *extra: str) -> Proc:
-    argv = [executable("heli_bringup", "launch_rig"), "--part", host.role, "--split", "interface", "--duration", str(SPLIT_S),
+def _launch_half(th: twohost.TwoHosts, host: twohost.Host, out: Path, *extra: str, split: str = "interface",
+                 duration: float = SPLIT_S) -> Proc:
+    argv = [executable("heli_bringup", "launch_rig"), "--part", host.role, "--split", split, "--duration", str(duration),
             "--out", out, "--cpu-latency-us", "-1", *extra]
     return th.start(host, "launch_rig", argv)
 
@@ -230,3 +231,39 @@ def test_a_half_of_another_graph_name_is_refused_the_own_half_is_not(two_hosts, 
     assert station.popen.returncode == 0, station.log()[-6000:]
     assert rig.wait(60.0) == 0, rig.log()[-4000:]
     assert "graph lab-a" in station.log() and "graph lab-a" in rig.log()
+
+
+def _review_line(log: str, check: str) -> str:
+    return next((ln for ln in log.splitlines() if ln.startswith("[review] ") and check in ln), "")
+
+
+def test_split_loop_a_link_cut_leaves_the_rig_flying_the_station_names_the_gap(two_hosts, tmp_path):
+    """--split loop (plant, estimator, controller, recorder_rig on the rig; recorder_station, best
+    effort, on the station), lockstep: a 1 s cut of the veth in the middle of the run leaves the loop
+    flying: the rig half's own recording and review pass (--check, exit 0). The station's recorder
+    names the gap with its length and the station's review fails its recording check for it (the
+    station half runs --on-error report: its recorder's ERROR is reported, the run goes on, exit 1)."""
+    duration = 40.0
+    rig = _launch_half(two_hosts, two_hosts.rig, tmp_path / "rig", "--check", split="loop", duration=duration)
+    station = _launch_half(two_hosts, two_hosts.station, tmp_path / "station", "--on-error", "report", split="loop",
+                           duration=duration)
+    wait_for(lambda: "t = 10.0 s sim" in station.log() or not station.alive(), 120.0, "the station to see 10 s of sim time")
+    assert rig.alive() and station.alive(), rig.log()[-3000:] + station.log()[-3000:]
+    two_hosts.link_down(two_hosts.rig)
+    try:
+        time.sleep(1.0)  # the fault's length, not a wait for something
+    finally:
+        two_hosts.link_up(two_hosts.rig)
+    wait_for(lambda: not station.alive() and not rig.alive(), 180.0, "both halves to finish", poll=0.2)
+    rlog, slog = rig.log(), station.log()
+    assert rig.popen.returncode == 0, rlog[-6000:]
+    assert [ln for ln in rlog.splitlines() if ln.startswith("[review] PASS:")], rlog[-4000:]
+    assert f"ran {duration:.2f} s of sim time" in rlog
+    assert _ended(rlog) == ["plant", "pid", "cekf", "recorder_rig"], rlog
+    assert station.popen.returncode == 1, slog[-6000:]
+    lost = _review_line(slog, "no samples lost before the bag")
+    assert lost.startswith("[review] FAIL"), slog[-6000:]
+    m = re.search(r"reception gap of ([0-9.]+) s on (\S+)", lost)
+    assert m and float(m.group(1)) >= 0.9, lost
+    assert _ended(slog) == ["recorder_station"], slog
+    print(f"split loop, 1 s cut: rig {next(ln for ln in rlog.splitlines() if ln.startswith('[review] PASS:'))}; station: {lost}")

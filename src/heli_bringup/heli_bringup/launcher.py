@@ -62,6 +62,7 @@ from heli_bringup.graph import GRAPH_NODES
 from heli_bringup.pm_qos import DEVICE as PM_QOS_DEVICE
 from heli_bringup.pm_qos import CpuLatencyRequest
 from heli_bringup.process_guard import DomainLock, die_with_parent, participants_in_domain
+from heli_bringup.recorder_health import foreign_recorder
 from heli_controller.controller import DEFAULT_TYPE as DEFAULT_CONTROLLER
 from heli_controller.controller import types as controller_types
 from heli_model_sim.model_params import load_model_params
@@ -248,7 +249,8 @@ class Watcher(BackgroundNode):
     reliable: a short run may end before this best-effort /clock reader is matched), ERRORs
     on /diagnostics, subscriptions in the graph."""
 
-    def __init__(self, name: str = T.LAUNCHER_NODE, parameters: dict[str, str] | None = None) -> None:
+    def __init__(self, name: str = T.LAUNCHER_NODE, parameters: dict[str, str] | None = None,
+                 own_recorder: str | None = T.RECORDER_NODE) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
@@ -264,6 +266,7 @@ class Watcher(BackgroundNode):
         # /clock comes at 50 Hz x the loop's speed; the watcher only needs the latest one,
         # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
         self.errors = ErrorEpisodes()  # ERROR episodes per status name (heli_bringup.error_watch)
+        self.own_recorder = own_recorder  # another recorder's ERROR (the other half's) is not this run's
         super().__init__(name, T.NAMESPACE, poll_period=0.02, parameters=parameters)
         try:
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -278,6 +281,8 @@ class Watcher(BackgroundNode):
         for st in m.status:
             if st.hardware_id.startswith("heli_model_sim"):
                 self._plant_sim_time(st)
+            if foreign_recorder(st.name, st.hardware_id, self.own_recorder):
+                continue
             level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)  # a byte field
             self.errors.add(now, st.name, level, st.message)
 
@@ -704,7 +709,8 @@ def _main(a: argparse.Namespace) -> int:
     # other DDS participants in the domain on this host (instant; LOCALHOST discovery: there
     # are no others): only then is there a graph to look for
     others = participants_in_domain(domain)
-    watcher = Watcher(split.launcher_node(a.part), {"graph": graph_name, "split": a.split, "part": a.part} if a.part else None)
+    watcher = Watcher(split.launcher_node(a.part), {"graph": graph_name, "split": a.split, "part": a.part} if a.part else None,
+                      rec_name if any(n.name == rec_name for n in nodes) else None)
     try:  # a half: the other machine's participants are not on this one's loopback, so always look
         half = HalfOf(split.half_nodes(split.other_part(a.part), a.split), split.launcher_node(split.other_part(a.part)),
                       (graph_name, a.split)) if a.part else None

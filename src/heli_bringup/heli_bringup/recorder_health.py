@@ -119,6 +119,7 @@ class Health:
         self.flushed: dict[str, int] = {}  # messages per topic on disk at the last flush
         self.flushed_offset = 0  # bytes of the .mcap at the last flush
         self.gap_warn_s = GAP_WARN_S
+        self.node = "recorder"  # the recorder's node name (a split graph's half: recorder_rig / recorder_station)
 
     def topic(self, name: str, msgtype: str) -> TopicHealth:
         """The record of ``name`` (created on first use)."""
@@ -178,6 +179,7 @@ class Health:
             "format": FORMAT,
             "level": LEVEL_NAMES[max((lv for lv, _ in probs), default=OK)],
             "problems": [r for _, r in probs],
+            "node": self.node,
             "lost_total": self.lost_total,
             "longest_gap": self.longest_gap(),
             "write_error": self.write_error,
@@ -190,6 +192,22 @@ class Health:
                            "gap_s": round(t.gap_s, 4), "gap_lost": t.gap_lost}
                        for n, t in sorted(self.topics.items())},
         }
+
+
+RECORDER_HARDWARE_ID = "recorder"  # hardware_id of every recorder's /diagnostics status
+
+
+def status_name(node: str) -> str:
+    """The recorder's /diagnostics status name: ``heli rig recorder`` for the single-host graph's
+    ``recorder``, ``heli rig recorder_station`` / ``heli rig recorder_rig`` for a split graph's halves."""
+    return f"heli rig {node}"
+
+
+def foreign_recorder(name: str, hardware_id: str, own_node: str | None) -> bool:
+    """Is a /diagnostics status that of another recorder than ``own_node`` (None: this half has none)?
+    A bag's completeness is its own recorder's: another recorder's loss (the station's, watching the
+    rig over the link) is not this run's ERROR."""
+    return hardware_id == RECORDER_HARDWARE_ID and (own_node is None or name != status_name(own_node))
 
 
 def gap_text(gap: dict[str, Any]) -> str:

@@ -175,6 +175,7 @@ class RecorderNode(Node):
         self.health = H.Health(single_writer=set(SINGLE_SOURCE))
         self.health.planned_duration_s = float(self.values["planned_duration"])
         self.health.gap_warn_s = float(self.values["gap_warn_s"])
+        self.health.node = self.get_name()
         self.sidecar = H.Sidecar(out)
         self.sidecar.write(self.health.as_dict())
         self.exit_code = 0
@@ -416,7 +417,7 @@ class RecorderNode(Node):
         values.update({f"lost {k}": t.lost for k, t in sorted(self.health.topics.items()) if t.lost})
         values.update({f"event {k}": v for k, v in self.events.items()})
         values.update({f"reason {k}": v for k, v in self.events.last_reason.items()})
-        st = diag.status("heli rig recorder", "recorder", level, message, values)
+        st = diag.status(H.status_name(self.get_name()), H.RECORDER_HARDWARE_ID, level, message, values)
         self._diag_pub.publish(diag.array(stamp_to_ns(self.get_clock().now().to_msg()), [st]))
 
     def close(self) -> None:

@@ -28,6 +28,7 @@ import numpy as np
 from heli_bringup import joint_reference, spec_review
 from heli_bringup import metrics as M
 from heli_bringup.graph import SINGLE_SOURCE
+from heli_bringup.recorder_health import foreign_recorder
 from heli_bringup.review_load import A, Run, estimator_type, seconds, status_value, truth_rpy
 from heli_controller.driver import AXIS_CHANNEL
 from heli_msgs_py import topics as T
@@ -365,12 +366,13 @@ def integrity(run: Run, rate_hz: float = 50.0, planned_s: float | None = None) -
     out["error_window"] = {"end_s": None if window_end is None or t1 < t0 else (window_end - t0) * 1e-9, "basis": basis}
     errs: dict[str, dict[str, Any]] = {}
     after: dict[str, dict[str, Any]] = {}
+    own_recorder = (h or {}).get("node") or "recorder"  # another recorder's status is about its own bag
     for log_ns, statuses in run.diagnostics:
         if log_ns < t0 or t1 < t0:
             continue
         late = window_end is not None and log_ns > window_end
         for st_ in statuses:
-            if st_["level"] < ERROR_LEVEL:
+            if st_["level"] < ERROR_LEVEL or foreign_recorder(st_["name"], st_["hardware_id"], own_recorder):
                 continue
             key = st_["name"] or st_["hardware_id"]
             if late:

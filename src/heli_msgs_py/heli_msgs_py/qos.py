@@ -11,12 +11,16 @@ Readers keep ``DEPTH`` (the recorder sizes its own, heli_bringup recorder.yaml).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
     QoSProfile,
     ReliabilityPolicy,
 )
+
+from heli_msgs_py import topics
 
 DEPTH = 10  # keep-last depth of the graph's subscriptions
 PUBLISHER_DEPTH = 2000  # keep-last depth of every writer (samples resent to a reader that stalled)
@@ -57,3 +61,63 @@ RIG_LINK = QoSProfile(
     depth=DEPTH,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+@dataclass(frozen=True)
+class LinkTopic:
+    """A topic that crosses the rig link in a split graph, at its real-time rate."""
+
+    topic: str  # absolute name
+    direction: str  # "rig -> station" or "station -> rig"
+    rate_hz: float  # messages per second at real time (bench/bench_two_hosts.py measures it per sim s); 0 = not periodic
+    reliability: str  # what its readers across the link take: "reliable" (the loop's own) or "best_effort" (watching)
+    run: str = "both"  # "simulation", "hardware" or "both"
+
+
+def _t(name: str) -> str:
+    return topics.absolute(name)
+
+
+_R2S, _S2R = "rig -> station", "station -> rig"
+_SENSORS = (topics.IMU_RAW, topics.MAG)
+_TRUTH = (topics.GROUND_TRUTH, topics.GROUND_TRUTH_RATES, topics.ROTOR_STATE)  # the plant's (hil_node: ground truth only)
+_LOOP = (topics.ATTITUDE, topics.IMU_DATA, topics.ATTITUDE_RPY, topics.TRIAD_RPY, topics.GYRO_RPY, topics.ACTUATOR_CMD,
+         topics.PID_STATE)
+
+
+def _source(reliability: str) -> tuple[LinkTopic, ...]:
+    """The sensor source's topics (the rig's plant, interface or hil_node)."""
+    return (*(LinkTopic(_t(n), _R2S, 50.0, reliability) for n in _SENSORS),
+            *(LinkTopic(_t(n), _R2S, 50.0, reliability, "simulation") for n in _TRUTH),
+            LinkTopic(_t(topics.IMU_RAW_COUNTS), _R2S, 50.0, reliability, "hardware"),
+            LinkTopic(_t(topics.JOINT_STATES), _R2S, 50.0, reliability),  # with --joints only
+            LinkTopic(topics.CLOCK, _R2S, 10.0, "best_effort", "simulation"))  # lockstep: every 5th sample; realtime 50 Hz
+
+
+# Which topics cross the rig link, at which rate, per split (launch_rig --split; heli_bringup.split),
+# from bench/bench_two_hosts.py's table (lockstep fig. 4.13, per sim s = per s at real time; README
+# "Two machines"). --split interface: the loop crosses it (the station's recorder takes the source's
+# topics reliable: a cut shorter than PUBLISHER_DEPTH samples is resent; the controller's commands
+# go back reliable). --split loop: the station only watches (its recorder with
+# reliability best_effort = RIG_LINK); nothing of the loop depends on the link. /diagnostics: each
+# node about 1 Hz (the interface 1 Hz); each half reads the other's (its launcher's error watch).
+RIG_LINK_TOPICS: dict[str, tuple[LinkTopic, ...]] = {
+    "interface": (
+        *_source("reliable"),
+        LinkTopic(_t(topics.ACTUATOR_CMD), _S2R, 50.0, "reliable"),
+        LinkTopic(_t(topics.ATTITUDE_REF), _S2R, 0.0, "reliable"),  # an operator's reference: not periodic
+        LinkTopic(topics.DIAGNOSTICS, _R2S, 1.0, "reliable"),
+        LinkTopic(topics.DIAGNOSTICS, _S2R, 3.0, "reliable"),
+    ),
+    "loop": (
+        *_source("best_effort"),
+        *(LinkTopic(_t(n), _R2S, 50.0, "best_effort") for n in _LOOP),
+        LinkTopic(_t(topics.ATTITUDE_REF), _S2R, 0.0, "reliable"),  # an operator's reference from the station
+        LinkTopic(topics.DIAGNOSTICS, _R2S, 4.0, "best_effort"),
+        LinkTopic(topics.DIAGNOSTICS, _S2R, 1.0, "reliable"),
+    ),
+}
+# The rig link's Wi-Fi budget: bytes per second on the wire, both ways together (IP/UDP/RTPS headers,
+# acknowledgements and discovery included): 2 Mbit/s, a tenth of what a 2.4 GHz 802.11n link
+# delivers in a busy lab, so the loop's traffic is never what fills it.
+RIG_LINK_BUDGET_BPS = 250_000
