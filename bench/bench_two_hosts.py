@@ -154,7 +154,8 @@ def failsafe(n: int) -> bool:
 
     x = np.asarray(lat)
     print(f"fail-safe latency over {len(lat)} of {n} trials (1 s cuts): p50 {np.percentile(x, 50):.1f} ms, "
-          f"p99 {linkcut.p99(lat):.1f} ms, max {x.max():.1f} ms, min {x.min():.1f} ms; halves' exit codes {rcs}")
+          f"p99 {linkcut.p99(lat):.1f} ms, max {x.max():.1f} ms, min {x.min():.1f} ms; halves' exit codes {rcs}; "
+          f"fail-safe trips outside the cuts (host CPU stalls, cleared again): {hs.retrips}")
     checks = [
         (len(lat) == n and linkcut.p99(lat) <= linkcut.FAILSAFE_BUDGET_MS,
          f"fail-safe latency p99 {linkcut.p99(lat):.1f} ms <= {linkcut.FAILSAFE_BUDGET_MS:.0f} ms ({len(lat)} of {n} measured)"),

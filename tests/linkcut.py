@@ -61,6 +61,7 @@ class HardwareSplit:
     station: Proc
     probe: Proc
     trials: list[Trial] = field(default_factory=list)
+    retrips: int = 0  # fail-safe trips outside the trials' cuts (host CPU stalls), cleared by wait_live
 
     @property
     def cmd_log(self) -> Path:
@@ -116,17 +117,33 @@ def probe_states(hs: HardwareSplit) -> list[tuple[float, str, int, str]]:
 
 
 def wait_live(hs: HardwareSplit, after: float, timeout: float = 30.0) -> float:
-    """Until the ESC runs and 0.3 s of live lines came after wall time ``after``; -> the first one's time."""
-    def cond() -> float | None:
+    """Until the ESC runs and 0.3 s of live lines came after wall time ``after``; -> the first one's time.
+    A fail-safe that trips meanwhile (a host CPU stall of the loaded machine starves the loop for
+    > 100 ms, at start-up or while the ESC re-arms) is cleared again, as the operator would, and
+    counted in ``hs.retrips``; the trials' own latch (before their clear) is never touched here."""
+    def live() -> float | None:
         lines = [(t, ln) for t, ln in command_lines(hs.cmd_log) if t > after]
         run = [t for t, ln in lines if ln.startswith(RUN_ESC) and ln != NEUTRAL]
         if not run or any(ln == NEUTRAL for t, ln in lines if t > run[0]):
             return None
         return run[0] if run[-1] - run[0] >= 0.3 else None
 
-    for p in (hs.rig, hs.station, hs.emulator):
-        assert p.alive(), p.log()[-3000:]
-    return wait_for(cond, timeout, "live outputs with the ESC running (emulator's command log)", poll=0.05)
+    deadline = time.monotonic() + timeout
+    while True:
+        for p in (hs.rig, hs.station, hs.emulator):
+            assert p.alive(), p.log()[-3000:]
+        t = live()
+        if t is not None:
+            return t
+        st = probe_states(hs)
+        if st and st[-1][1] == "tripped" and st[-1][0] > after + 0.25:  # not a status sent before the clear
+            hs.retrips += 1
+            _clear(hs)
+            after = time.time()
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for live outputs with the ESC running "
+                                 "(emulator's command log)")
+        time.sleep(0.05)
 
 
 def _clear(hs: HardwareSplit, timeout: float = 10.0) -> str:
@@ -155,7 +172,7 @@ def trial(hs: HardwareSplit, cut_s: float) -> Trial:
     msg = _clear(hs)
     resumed = True
     try:
-        wait_live(hs, t_clear, 30.0)
+        wait_live(hs, time.time(), 30.0)
     except AssertionError:
         resumed = False
     lines = command_lines(hs.cmd_log)

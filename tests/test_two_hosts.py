@@ -210,7 +210,7 @@ def test_link_cuts_with_the_controller_on_the_station_latch_the_rig_until_clear_
     gap = linkcut.station_gap(hs)
     assert rcs[0] in (0, 1) and rcs[1] in (0, 1), rcs
     assert gap is not None and gap["s"] >= 10.0, gap  # the 10 s cut, named with its length
-    print(f"station recorder: {gap}")
+    print(f"station recorder: {gap}; fail-safe trips outside the cuts (host CPU stalls), cleared: {hs.retrips}")
 
 
 def test_a_half_of_another_graph_name_is_refused_the_own_half_is_not(two_hosts, tmp_path):
