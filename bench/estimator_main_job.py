@@ -1,12 +1,13 @@
 """The main job's estimator error, offline: a recorded run's imu samples through heli_estimator.batch.
 
     python bench/estimator_main_job.py runs/<run>/bag [--set KEY=VALUE[,KEY=VALUE] ...]
-    python bench/estimator_main_job.py --still-board 0.8,0.3,0.1
+    python bench/estimator_main_job.py --still-board 0.8,0.3,0.1 [--set KEY=VALUE[,KEY=VALUE] ...]
 
 ``--still-board``: no bag; a still, level board through the plant's own sensor model
 (sen10724_sim.yaml: exact calibration, the rotor's vibration at 230 rad/s from the start), its
 broadband accelerometer vibration set to each value (m/s^2 per axis per sample; the plant's: 0.8),
-8 seeds of 60 s, the run's settings: angle RMS from 2 s and the |roll| / |pitch| means of 6 s windows.
+8 seeds of 60 s, the run's settings (and each ``--set`` variant): angle RMS from 2 s, tilt RMS from 20 s
+(the steady state: bench/estimator_steady_state.py predicts it) and the |roll| / |pitch| means of 6 s windows.
 
 Reads imu/data_raw, attitude and ground_truth (+ ground_truth/rates) of a bag
 (heli_bringup.review.load); imu/mag is not recorded by the fig. 4.13 run, so the field is made
@@ -88,8 +89,9 @@ def stats(t: np.ndarray, q: np.ndarray, q_true: np.ndarray, wins: list[tuple[flo
     return {"rms": float(np.sqrt(np.mean(ang**2))), "max": float(ang.max()), "offsets": offs, "worst_offset": worst}
 
 
-def still_board(levels: list[float], seeds: int = 8) -> None:
-    """The estimator on a still board with the plant's sensor model, per broadband accel vibration level."""
+def still_board(levels: list[float], seeds: int = 8, variants: list[dict[str, Any]] | None = None) -> None:
+    """The estimator on a still board with the plant's sensor model, per broadband accel vibration level
+    (and per settings variant: the run's settings plus each one's overrides)."""
     import dataclasses
 
     from heli_model_sim.model_params import default_sensor_file
@@ -102,23 +104,29 @@ def still_board(levels: list[float], seeds: int = 8) -> None:
     dip = np.radians(21.0)
     m = np.tile(23.4e-6 * np.array([0.0, np.cos(dip), np.sin(dip)]), (n, 1))
     q_true = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-    print("| broadband accel m/s^2 | angle RMS deg, median (max) of 8 seeds | 6 s window |roll|, |pitch| means: median / p90 / max deg |")
-    print("|---:|---:|---:|")
+    print(f"| broadband accel m/s^2 | settings | angle RMS deg, median (max) of {seeds} seeds | tilt RMS from 20 s, median |"
+          " 6 s window |roll|, |pitch| means: median / p90 / max deg |")
+    print("|---:|---|---:|---:|---:|")
     for bb in levels:
         nz = dataclasses.replace(noise, vibration=dataclasses.replace(noise.vibration, accel_broadband_std=bb))
-        rms, offs = [], []
+        data = []
         for seed in range(seeds):
             raw = SimulatedSen10724(cal, nz, seed=seed).sample_batch(dt, np.zeros((n, 3)), f, m, rotor_speed=230.0)
-            g, a, mm = cal.raw_to_si(raw)
-            q, _ = estimate(t, g, a, mm, config=dict(RUN_CONFIG))
-            ang = quat.angle_between(q, q_true) * DEG_PER_RAD
-            e = quat.to_euler_zyx(q, check=False) * DEG_PER_RAD
-            rms.append(float(np.sqrt(np.mean(ang[t >= 2.0] ** 2))))
-            for t0 in range(5, 55, 8):
-                w = (t >= t0) & (t < t0 + 6)
-                offs += [abs(float(e[w, 0].mean())), abs(float(e[w, 1].mean()))]
-        print(f"| {bb} | {np.median(rms):.3f} ({max(rms):.3f}) | {np.median(offs):.3f} / {np.percentile(offs, 90):.3f} / "
-              f"{max(offs):.3f} |", flush=True)
+            data.append(cal.raw_to_si(raw))
+        for v in variants or [{}]:
+            rms, tilt, offs = [], [], []
+            for g, a, mm in data:
+                q, _ = estimate(t, g, a, mm, config={**RUN_CONFIG, **v})
+                ang = quat.angle_between(q, q_true) * DEG_PER_RAD
+                e = quat.to_euler_zyx(q, check=False) * DEG_PER_RAD
+                rms.append(float(np.sqrt(np.mean(ang[t >= 2.0] ** 2))))
+                k = t >= 20.0
+                tilt.append(float(np.sqrt(np.mean(e[k, 0] ** 2 + e[k, 1] ** 2))))
+                for t0 in range(5, 55, 8):
+                    w = (t >= t0) & (t < t0 + 6)
+                    offs += [abs(float(e[w, 0].mean())), abs(float(e[w, 1].mean()))]
+            print(f"| {bb} | {v or 'the run settings'} | {np.median(rms):.3f} ({max(rms):.3f}) | {np.median(tilt):.3f} | "
+                  f"{np.median(offs):.3f} / {np.percentile(offs, 90):.3f} / {max(offs):.3f} |", flush=True)
 
 
 def main() -> None:
@@ -129,7 +137,8 @@ def main() -> None:
                     help="a replay variant with these estimator settings (YAML values)")
     args = ap.parse_args()
     if args.still_board:
-        still_board([float(x) for x in args.still_board.split(",")])
+        variants = [{kv.split("=", 1)[0]: _value(kv.split("=", 1)[1]) for kv in v.split(",")} for v in args.set]
+        still_board([float(x) for x in args.still_board.split(",")], variants=[{}, *variants])
         return
     if not args.bag:
         ap.error("a bag or --still-board")

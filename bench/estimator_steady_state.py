@@ -34,7 +34,7 @@ import os
 import sys
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
+from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
@@ -69,6 +69,39 @@ def floor_std(gyro_white: float, accel_lf: float, dt: float = DT) -> float:
     white noise r = (s_lf / g)^2 dt (continuous Riccati: P = sqrt(q r))."""
     q, r = gyro_white**2 * dt, (accel_lf / G0) ** 2 * dt
     return (q * r) ** 0.25
+
+
+def error_std(r_gain: float, gyro_std: float, walk: float, accel_lf: float, gyro_true: float, walk_true: float = 1e-5,
+              dt: float = DT) -> float:
+    """Steady-state attitude error std (rad, one axis) of the filter whose gain comes from the DARE with
+    ``r_gain`` (what the eskf's R holds, (m/s^2)^2) when the samples' noise is ``gyro_true`` white and
+    ``accel_lf`` (m/s^2, the accelerometer noise at the loop's low frequencies; tones far above the loop
+    do not reach it): the Lyapunov equation of the error dynamics."""
+    L = loop(r_gain, gyro_std, walk, dt)
+    F = np.array([[1.0, -dt], [0.0, 1.0]])
+    K = np.array([L["K_theta"], L["K_b"]])
+    H = np.array([G0, 0.0])
+    B = np.eye(2) - np.outer(K, H)
+    Qt = np.diag([gyro_true**2 * dt * dt, walk_true**2 * dt])
+    P = solve_discrete_lyapunov(B @ F, B @ Qt @ B.T + np.outer(K, K) * accel_lf**2)
+    return math.sqrt(P[0, 0])
+
+
+def main_job_prediction(cfg: EskfConfig, r_adaptive: float = 3.5, accel_lf: float = 0.88, gyro_true: float = 0.0069,
+                        window: int = 100) -> list[tuple[str, float]]:
+    """Tilt RMS (deg, 2 axes) predicted for the still board of ``estimator_main_job.py --still-board 0.8``:
+    the eskf's adaptive R there (~3.5 (m/s^2)^2: the 1P tone counted as white), the board's accelerometer
+    noise at low frequencies (1 s block means x sqrt 50: 0.88 m/s^2) and gyro white noise (0.0069 rad/s).
+    In the rig frame the default keeps the alignment window's mean vertical (its error: ``accel_lf / g /
+    sqrt(window)`` per axis, for good); ``eskf.level_reference`` averages it away."""
+    s = error_std(r_adaptive, cfg.gyro_std, cfg.gyro_bias_walk, accel_lf, gyro_true)
+    s_lf = error_std(accel_lf**2, cfg.gyro_std, cfg.gyro_bias_walk, accel_lf, gyro_true)
+    w = accel_lf / G0 / math.sqrt(window)
+    k = math.degrees(math.sqrt(2.0))
+    return [("rig frame, the window's vertical kept (default)", k * math.hypot(s, w)),
+            ("eskf.level_reference (z along gravity)", k * s),
+            ("eskf.level_reference + R = the low-frequency noise (0.88^2) instead of the adaptive 3.5", k * s_lf),
+            ("floor (q r)^(1/4), 2 axes", k * floor_std(gyro_true, accel_lf))]
 
 
 def bias_offset(r_accel: float, gyro_std: float, walk: float, db0: float, t0: float, t1: float) -> float:
@@ -151,6 +184,9 @@ def main() -> None:
                             0.0069, 0.9), ("same, accel low-frequency noise 0.1 m/s^2", 0.0069, 0.1)):
         print(f"floor per horizontal axis, {lab}: {math.degrees(floor_std(s_g, s_lf)):.3f} deg (correlation time "
               f"{math.sqrt((s_lf / G0) ** 2 * DT / (s_g**2 * DT)):.1f} s)")
+    print("\nmain job, still board (estimator_main_job.py --still-board 0.8), tilt RMS in steady state, predicted:")
+    for lab, v in main_job_prediction(cfg):
+        print(f"  {lab}: {v:.3f} deg")
     checks = [] if args.no_batch else batch_checks(cfg)
     if checks:
         print("\nbatch checks (heli_estimator.batch.estimate, family static seed 0, exact calibration):")

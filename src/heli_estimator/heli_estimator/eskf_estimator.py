@@ -18,6 +18,7 @@ from heli_estimator import joint_aiding
 from heli_estimator.base import ConfigBlock, EstimatorBase, Vec3, check_values
 from heli_estimator.eskf import ESKF
 from heli_estimator.triad import Triad
+from heli_msgs_py import quaternion as quat
 
 MAG_UPDATES = ("heading", "vector")
 
@@ -54,6 +55,8 @@ class EskfConfig(ConfigBlock):
     mag_dip_std: float = 0.0  # rad, noise of the dip row (0: the dip is learnt in the alignment, never corrects the tilt)
     mag_trust_delay: float = 0.5  # s of an undisturbed field (norm, dip) before the heading is corrected again
     mag_reject_timeout: float = 10.0  # s of innovation-only rejections with an undisturbed field: accept again
+    accel_noise_from_window: bool = False  # the adaptive accel noise starts at the window's variance (else the first innovation^2)
+    level_reference: bool = False  # rig frame: z along gravity (initial tilt measured, then averaged), not the window's mean vertical
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "mag_norm_gate": (0.0, 10.0),
@@ -95,6 +98,18 @@ class EskfConfig(ConfigBlock):
             nonneg=("mag_norm_gate", "mag_dip_gate", "lever_arm_std", "gyro_delay", "gyro_delay_std", "accel_delay",
                     "gyro_scale_std", "gyro_scale_state_std", "gyro_bias_walk", "gyro_bias_std0", "attitude_std0",
                     "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_dip_std", "mag_trust_delay", "mag_reject_timeout"))
+
+
+def level_references(g: np.ndarray, m: np.ndarray) -> tuple[tuple[float, float, float, float], np.ndarray, np.ndarray]:
+    """The rig frame as z up along gravity, x = the initial heading (``eskf.level_reference``): the
+    initial attitude is the tilt of the window's mean specific force ``g`` (yaw 0), the reference
+    vertical (0, 0, 1) exactly and the reference field the window's mean ``m`` rotated by it. The filter
+    then averages the window's noise away instead of keeping it as the frame's vertical (issue 27)."""
+    roll = math.atan2(float(g[1]), float(g[2]))
+    pitch = math.atan2(-float(g[0]), math.hypot(float(g[1]), float(g[2])))
+    q0 = quat.from_euler_zyx(roll, pitch, 0.0)
+    m_ref = quat.rotate(q0, np.asarray(m, dtype=float) / float(np.linalg.norm(m)))
+    return tuple(float(x) for x in q0), np.array([0.0, 0.0, 1.0]), m_ref  # type: ignore[return-value]
 
 
 class EskfEstimator(EstimatorBase):
@@ -186,6 +201,9 @@ class EskfEstimator(EstimatorBase):
         g_ref, m_ref, m = self._references(g, m)
         black = Triad(g_ref, m_ref, "black")  # gravity exact, the field only for the heading
         q0 = (1.0, 0.0, 0.0, 0.0) if self.common.reference_frame == "rig" else tuple(black.update(g, m))
+        if self.common.reference_frame == "rig" and c.level_reference:
+            q0, g_ref, m_ref = level_references(g, m)
+            self.triad = Triad(g_ref, m_ref, self.common.triad_variant)
         n = len(use)
         if static:  # the static start's mean rate is the bias, to its standard error (+ the walk over it)
             b0 = G.mean(axis=0).tolist()
@@ -217,6 +235,13 @@ class EskfEstimator(EstimatorBase):
             f.m_ref = tuple((math.cos(c.mag_dip) * e1 - math.sin(c.mag_dip) * up).tolist())
         self.eskf = f
         self._load()
+        if c.accel_noise_from_window and n >= 10 and c.accel_adapt_tau > 0.0:
+            # the adaptive R starts at the window's measured vibration (per-axis variance of the static
+            # start), not at the first innovation squared (one chi-square draw: often near 0 under
+            # vibration, which trusts the next samples far too much)
+            f.nu2 = [float(v) for v in A.var(axis=0)]
+            f._nu2_init = True
+            f.accel_R = [max(v, f.accel_var) for v in f.nu2]
         self.bias = f.b  # the same list: the node's diagnostics see the filter's bias
         self._mag_ok_time = c.mag_trust_delay  # the alignment field is the reference: trusted
         self._mag_rej_time = 0.0

@@ -86,10 +86,12 @@ def set_up_reference(f, up_ref: Sequence[float]) -> None:
 
 def apply(est, up_meas: Sequence[float]) -> None:
     """The update on an EskfEstimator's filter, counted in its counters (joint_aided / joint_rejected).
-    In the rig frame the first measurement after an alignment sets the filter's reference vertical."""
+    In the rig frame the first measurement after an alignment sets the filter's reference vertical (not with
+    ``eskf.level_reference``: the frame's vertical is then gravity's, as the joints')."""
     if est.joint_ref_filter is not est.eskf:
         est.joint_ref_filter = est.eskf
-        if est.common.reference_frame == "rig" and est.joint_window and est.joint_window[1] > 0:
+        level = getattr(est.config, "level_reference", False)  # (z along gravity already: the joints' frame)
+        if est.common.reference_frame == "rig" and not level and est.joint_window and est.joint_window[1] > 0:
             set_up_reference(est.eskf, est.joint_window[0])
     res, chi2 = tilt_update(est.eskf, up_meas, est.joint_std, est.joint_chi2)
     if res == "ok":

@@ -333,6 +333,62 @@ def test_rig_frame_and_modes_on_static_data() -> None:
     assert np.max(err) < 0.4 and np.mean(err[-100:]) < 0.15
 
 
+def _tilt_deg(q: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)))
+
+
+def test_level_reference_rig_frame_averages_the_window_away() -> None:
+    """Rig frame, 0.8 m/s^2 accelerometer noise (the plant's broadband vibration): by default the frame's
+    vertical is the 2 s window's mean (its error stays as an offset, the start is the identity);
+    ``eskf.level_reference``: z along gravity, the initial tilt measured, the window's error averaged away."""
+    cfg = {"alignment_samples": 100}
+    q_true = quat.from_euler_zyx(0.08, -0.05, 0.0)  # yaw 0: x = the initial heading
+    t, gyro, acc, mag = _static_samples(q_true, 3000, seed=4)
+    acc = acc + np.random.default_rng(8).normal(0.0, 0.8, acc.shape)
+    q, _ = estimate(t, gyro, acc, mag, config=cfg)
+    assert np.degrees(quat.angle_between(q[100], [1, 0, 0, 0])) < 0.5  # the start is the identity
+    q, _, est = estimate(t, gyro, acc, mag, config={**cfg, "eskf.level_reference": True}, return_estimator=True)
+    assert np.allclose(est.eskf.up, (0.0, 0.0, 1.0))
+    err = np.degrees(quat.angle_between(q, q_true))
+    assert err[100] < 1.5 and np.mean(err[-1000:]) < 0.8, (err[100], np.mean(err[-1000:]))  # the tilt, not the identity
+    # level starts: both frames are the truth's, up to the window's mean vertical (the default keeps it)
+    window, late, rms, rms_level = [], [], [], []
+    for s in range(6):
+        t, gyro, acc, mag = _static_samples(np.array([1.0, 0.0, 0.0, 0.0]), 3000, seed=s)
+        acc = acc + np.random.default_rng(100 + s).normal(0.0, 0.8, acc.shape)
+        a0 = acc[:100].mean(axis=0)
+        window.append(math.degrees(math.acos(a0[2] / np.linalg.norm(a0))))
+        q, _ = estimate(t, gyro, acc, mag, config=cfg)
+        ql, _ = estimate(t, gyro, acc, mag, config={**cfg, "eskf.level_reference": True})
+        late.append(_tilt_deg(q)[-1500:].mean())
+        rms.append(np.sqrt(np.mean(_tilt_deg(q)[200:] ** 2)))
+        rms_level.append(np.sqrt(np.mean(_tilt_deg(ql)[200:] ** 2)))
+    assert abs(np.mean(late) - np.mean(window)) < 0.25, (window, late)  # (0.74 / 0.82 deg here)
+    assert np.mean(rms_level) < 0.6 * np.mean(rms), (rms, rms_level)  # (0.39 / 0.86 deg)
+
+
+def test_accel_noise_from_window_starts_at_the_measured_vibration() -> None:
+    """``eskf.accel_noise_from_window``: the adaptive R starts at the alignment window's per-axis variance
+    (0.3 g of vibration: 2.9 m/s^2 rms), not at the first innovation squared."""
+    q_true = quat.from_euler_zyx(0.3, 0.2, 1.0)
+    t, gyro, acc, mag = _static_samples(q_true, 60)
+    rng = np.random.default_rng(3)
+    acc = acc + 0.3 * G * np.sqrt(2) * np.sin(2 * np.pi * 37.0 * t[:, None] + rng.uniform(0, 6, 3))
+    cfg = {"reference_frame": "enu", "alignment_samples": 50}
+    est = make_estimator({**cfg, "eskf.accel_noise_from_window": True})
+    for k in range(50):
+        est.step(t[k], gyro[k], acc[k], mag[k])
+    assert est.aligned
+    assert np.allclose(est.eskf.accel_R, acc[:50].var(axis=0), rtol=1e-9), (est.eskf.accel_R, acc[:50].var(axis=0))
+    est.step(t[50], gyro[50], acc[50], mag[50])
+    sd = np.sqrt(est.eskf.accel_R)
+    assert np.all(sd > 2.0) and np.all(sd < 4.0), sd
+    est0 = make_estimator(cfg)  # the default: the first innovation squared (one draw)
+    for k in range(51):
+        est0.step(t[k], gyro[k], acc[k], mag[k])
+    assert not np.allclose(est0.eskf.accel_R, est.eskf.accel_R, rtol=0.05)
+
+
 @pytest.mark.slow
 def test_million_updates_eskf_p_spd_unit_q() -> None:
     """10^6 predict + correct updates of the ESKF core (10 states) on noisy moving data: P symmetric

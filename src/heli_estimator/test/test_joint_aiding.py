@@ -31,8 +31,8 @@ def _board(n: int = 2000, seed: int = 3, accel_bias: float = 0.05):
     return np.arange(n) * dt, g, a, mm, up
 
 
-def _run(t, g, a, m, ups):
-    est = make_estimator(EstimatorSettings.from_params(dict(CFG)))
+def _run(t, g, a, m, ups, **extra):
+    est = make_estimator(EstimatorSettings.from_params({**CFG, **extra}))
     q = np.empty((len(t), 4))
     for k in range(len(t)):
         if ups[k] is not None:
@@ -65,6 +65,16 @@ def test_aiding_removes_the_accelerometer_tilt_bias() -> None:
     assert off > 0.2  # 0.05 m/s^2 on x tilts the unaided vertical by ~0.29 deg
     assert on < 0.1
     assert est_on.counters["joint_aided"] > 1500
+
+
+def test_aiding_with_level_reference_keeps_gravity_as_the_vertical() -> None:
+    """eskf.level_reference: the frame's vertical is (0, 0, 1) already (as the joints'), the aiding leaves it."""
+    t, g, a, m, up = _board()
+    q_on, est_on = _run(t, g, a, m, [up] * len(t), **{"eskf.level_reference": True})
+    assert np.allclose(est_on.eskf.up, (0.0, 0.0, 1.0))
+    late = t > 20.0
+    assert float(np.mean(_body_up_err_deg(q_on[late], est_on, up))) < 0.1
+    assert float(np.mean(np.degrees(quat.angle_between(q_on[late], quat.from_euler_zyx(ROLL, 0.0, 0.0))))) < 0.3
 
 
 def test_a_spike_is_rejected_and_counted() -> None:
