@@ -14,10 +14,23 @@ interval < 10 %); the held-out prediction RMS (heli_sysid.predict: recorded comm
 output injection and the per-window offsets of the measured roll/pitch, re-initialised every 10 s) of the
 twin, the prior and the true model, and the true model's without the offsets (ground truth scoring alone).
 
-    python bench/bench_sysid.py [--seeds 0 1 2] [--duration 60] [--out /tmp/bench_sysid] [--vibration]
+    python bench/bench_sysid.py [--seeds|--truths 0 1 2] [--duration 60] [--out /tmp/bench_sysid] [--vibration] [--joints 3]
 
 ``--vibration``: the rotor's vibration on the simulated board, as plant_node has it (1P/2P tones,
 broadband; the CEKF's attitude then carries 0.3-0.7 deg biases): see the README for what it does.
+
+``--joints N`` (issue 23): the runs also record the gimbal pots (the first N of pitch, roll, yaw) as
+plant_node reads them: per truth seed the pots of ``pot_sim.draw_truths(seed)`` (gain 1 +- 5 %,
+offset +- 10 deg, 1.5 % nonlinearity, 1 mV noise, 10-bit analogRead), calibrated first from one
+simulated sweep (``pot_sweep.simulate_sweep`` + ``joint_calibration.calibrate_joints``, as
+``calibrate joints`` does), then raw counts -> that calibration -> the fault checks
+(``joint_reader.SimulatedJoints``). The loop is unchanged (the estimator's attitude still drives the
+PIDs, aiding off); sysid then takes the joint angles as the attitude measurement (heli_sysid.bags:
+N = 3 the whole attitude, N = 2 the tilt with the estimator's heading). Bags are cached per
+truth, board and N under ``--out``.
+
+Per truth a PASS/FAIL line: the twin's held-out RMS < 1 deg on every axis (roll, pitch, yaw);
+exit 1 on a miss.
 """
 
 from __future__ import annotations
@@ -39,6 +52,8 @@ from heli_sysid.predict import rms_deg
 from heli_sysid.recording import closed_loop, steps
 from heli_sysid.report import identified, status
 
+GOAL_DEG = 1.0  # the twin's held-out RMS per axis (issue 16 / issue 23 must-show)
+
 ALL = ("collective", "lateral", "longitudinal", "pedal")
 TRAIN_STEPS = [partial(steps, amp_deg=(10.0, 10.0, 20.0), dwell=5.0, start=4.0 + i) for i in range(3)]
 HELD_OUT_STEPS = partial(steps, amp_deg=(8.0, 8.0, 30.0), dwell=4.0, start=5.0)
@@ -49,33 +64,64 @@ def load() -> str:
     return "load " + " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def main() -> None:
+def simulated_joints(seed: int, n_fields: int):
+    """The rig's pots for truth ``seed`` (module docstring), calibrated from a simulated sweep;
+    -> (heli_msgs_py.joint_reader.SimulatedJoints, the calibration's report lines)."""
+    from heli_interface.joint_calibration import Sweep, calibrate_joints
+    from heli_msgs_py.joint_reader import SimulatedJoints
+    from heli_msgs_py.pot_sim import draw_truths
+    from heli_msgs_py.pot_sweep import simulate_sweep
+
+    sw = simulate_sweep(draw_truths(seed), np.eye(3), seed=seed)  # the simulated board sits square on the fork
+    cal = calibrate_joints(Sweep(sw.t, sw.gyro, sw.accel, sw.mag, sw.adc[:, :n_fields]), field_heading_rad=sw.field_heading_rad)
+    values = {"joint_fields": n_fields, "pot_errors": True, "pot_dropout": 0.0, "joints.chain": "yaw,pitch,roll", **cal.params()}
+    return SimulatedJoints(values, seed, True, 0.02), cal.report()
+
+
+def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--seeds", "--truths", type=int, nargs="+", default=[0, 1, 2], help="truth seeds (0-4: the README's)")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--max-nfev", type=int, default=20)
     ap.add_argument("--out", default="/tmp/bench_sysid", help="bags and sysid outputs go here")
     ap.add_argument("--vibration", action="store_true", help="rotor vibration on the simulated board, as plant_node (default off)")
+    ap.add_argument("--joints", type=int, choices=(0, 2, 3), default=0,
+                    help="record N gimbal pots (2: pitch, roll; 3: and yaw) and fit on their attitude (default 0: the estimator's)")
     a = ap.parse_args()
     base = load_model_params()
     keys = list(P.DEFAULT_SET)
     summary = []
+    verdicts = []
     for seed in a.seeds:
         rng = np.random.default_rng(100 + seed)
         tv = {k: P.value_of(base, k) * rng.uniform(0.7, 1.3) for k in keys}
         truth = P.with_values(base, tv)
-        d = Path(a.out) / f"seed{seed}"
+        d = Path(a.out) / f"seed{seed}{'_vib' if a.vibration else ''}{f'_joints{a.joints}' if a.joints else ''}_{a.duration:g}s"
         d.mkdir(parents=True, exist_ok=True)
+        pots = None
+        if a.joints:
+            pots, cal_lines = simulated_joints(seed, a.joints)
+            print(f"\n== truth seed {seed}: pots calibrated from a simulated sweep: " + "; ".join(cal_lines))
+
+        def joints_for(run_seed: int, pots=pots):
+            if pots is not None:  # every run its own pot noise stream, the same pots and calibration
+                pots.pots.reset(seed=run_seed)
+                pots.reader.reset()
+            return pots
+
         paths = []
         for i, prof in enumerate(("multisine", "3211", "chirp")):
+            if (d / f"bag_{prof}").exists():
+                paths.append(str(d / f"bag_{prof}"))
+                continue
             rec = closed_loop(truth, Excitation(prof, channels=ALL), a.duration, seed=10 * seed + i, reference=TRAIN_STEPS[i],
-                              vibration=a.vibration)
-            paths.append(str(bags.write(rec, d / f"bag_{prof}", t0_ns=1_000_000_000)) if not (d / f"bag_{prof}").exists()
-                         else str(d / f"bag_{prof}"))
+                              vibration=a.vibration, joints=joints_for(10 * seed + i))
+            paths.append(str(bags.write(rec, d / f"bag_{prof}", t0_ns=1_000_000_000)))
         held = d / "bag_heldout"
         if not held.exists():
             bags.write(closed_loop(truth, Excitation("doublet", channels=ALL, pulse=0.4), a.duration, seed=10 * seed + 7,
-                                   reference=HELD_OUT_STEPS, vibration=a.vibration), held, t0_ns=1_000_000_000)
+                                   reference=HELD_OUT_STEPS, vibration=a.vibration, joints=joints_for(10 * seed + 7)),
+                       held, t0_ns=1_000_000_000)
         argv = [x for p in paths for x in ("--bag", p)] + ["--held-out", str(held), "--model-file", str(default_model_file()),
                                                           "--out", str(d / "twin"), "--no-progress", "--max-nfev", str(a.max_nfev)]
         ld0 = load()
@@ -83,6 +129,7 @@ def main() -> None:
         out, res = cli.run(cli.parse(argv))
         wall = time.perf_counter() - t0
         ho = bags.load(held)
+        print(f"attitude measurement: {ho.meta['attitude_source']}")
         twin = res.params(base)
         rt, rp, rtr = rms_deg(ho, twin), rms_deg(ho, base), rms_deg(ho, truth)
         rtr0 = rms_deg(ho, truth, offsets=False)  # candidate (b): ground truth scores, no offsets
@@ -104,6 +151,7 @@ def main() -> None:
         print(f"held-out run (doublets on +-8/8/30 deg steps), RMS roll/pitch/yaw deg: twin {np.round(rt, 2)}, "
               f"prior {np.round(rp, 2)}, true model {np.round(rtr, 2)}; true model without the window offsets {np.round(rtr0, 2)}")
         summary.append((seed, wall, ld0, len(identified(res)), n_off, ok_all, rt, rp, rtr, rtr0))
+        verdicts.append((seed, bool(np.all(rt < GOAL_DEG)), rt))
     print("\n| truth seed | sysid wall s (3 x 60 s bags) | load before | identified | of them off > 5 % | all identified pass | "
           "held-out twin RMS deg r/p/y | prior | true model | true model, no offsets |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -111,7 +159,13 @@ def main() -> None:
         f = lambda v: " / ".join(f"{x:.2f}" for x in v)  # noqa: E731
         print(f"| {seed} | {wall:.1f} | {ld0[5:]} | {n} | {n_off} | {ok} | {f(rt)} | {f(rp)} | {f(rtr)} | {f(rtr0)} |")
     print(f"uptime: {os.popen('uptime').read().strip()}")
+    board = f"{'vibrating' if a.vibration else 'quiet'} board, attitude from " + \
+        (f"{a.joints} gimbal pots" if a.joints else "the estimator")
+    for seed, ok, rt in verdicts:
+        print(f"{'PASS' if ok else 'FAIL'}: truth {seed} ({board}): twin held-out RMS roll/pitch/yaw "
+              f"{' / '.join(f'{x:.2f}' for x in rt)} deg, goal < {GOAL_DEG:g} deg per axis")
+    return 0 if all(ok for _, ok, _ in verdicts) else 1
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

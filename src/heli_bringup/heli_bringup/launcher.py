@@ -446,6 +446,18 @@ def check_params_file(path: str) -> None:
         raise ValueError(f"{node} " + "; ".join(bad[:3]) + more)
 
 
+def _load_joints_calibration(path: str) -> None:
+    """A `calibrate joints` params file: its joints.* values, checked as the sensor source will (ValueError)."""
+    from heli_msgs_py.joints import config_from_values
+    from heli_msgs_py.yaml_file import load_mapping
+
+    doc = load_mapping(Path(path))
+    values = next((v.get("ros__parameters") for v in doc.values() if isinstance(v, dict) and "ros__parameters" in v), None)
+    if not isinstance(values, dict) or not any(str(k).startswith("joints.") for k in values):
+        raise ValueError(f"{path}: no joints.* parameters under <node>: ros__parameters (a `calibrate joints` output?)")
+    config_from_values(values, 3)
+
+
 def check_inputs(a: argparse.Namespace) -> float:
     """The input files of the options, read and checked as the nodes will (cli.InputError, one line,
     before anything starts); -> the hover collective of the plant model (--model-file or belt_cpx.yaml).
@@ -461,6 +473,9 @@ def check_inputs(a: argparse.Namespace) -> float:
 
         with cli.inputs("--spec"):  # the message names the file and the key
             a.spec_loaded = load_spec(a.spec)
+    if getattr(a, "joints_calibration", ""):
+        with cli.inputs("--joints-calibration"):
+            _load_joints_calibration(a.joints_calibration)
     for s in a.set or []:
         who, _, kv = s.partition(":")
         k, sep, v = kv.partition(":=")
@@ -534,6 +549,8 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
             src.params[a.link_param] = a.link
     if a.joints:  # /heli/joint_states from the pots (heli_msgs_py.joints): recorded, scored by the review
         src.params["joint_fields" if sim else "serial.joint_fields"] = "3"
+    if a.joints_calibration:  # after `calibrate joints`: the pots' joints.* calibration (a params file, key /**)
+        src.params_files.append(Path(a.joints_calibration).resolve())
     if a.joint_aiding:
         cekf.params["estimator.joint_aiding"] = "true"
     # U_col held by the controller: the hover collective of the plant model (the one source, belt_cpx.yaml)
@@ -602,6 +619,9 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
                          "spec_default.yaml): one check per axis on every reference step")
     ap.add_argument("--joints", action="store_true", help="gimbal joint pots (issue 23): the plant's simulated pots "
                     "(plant joint_fields 3), on hardware / --hil the interface reads 3 ADC fields (serial.joint_fields 3)")
+    ap.add_argument("--joints-calibration", default="", metavar="FILE",
+                    help="--joints with this joints.* params file (the output of `calibrate joints`) for the sensor source "
+                    "(interface_node; plant_node: the calibration of its simulated pots)")
     ap.add_argument("--joint-aiding", action="store_true", help="--joints and the estimator's joint aiding on "
                     "(cekf estimator.joint_aiding:=true; the review then says the joint reference is not independent)")
     ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
@@ -639,7 +659,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     if not -20 <= a.nice <= 19:
         ap.error(f"--nice {a.nice}: must be in -20..19")
     a.hardware = a.hardware or a.hil
-    a.joints = a.joints or a.joint_aiding
+    a.joints = a.joints or a.joint_aiding or bool(a.joints_calibration)
     return a
 
 

@@ -42,6 +42,7 @@ ARGUMENTS: dict[str, tuple[str, str, str]] = {
     "live": ("false", "--live", "true: also start live_view (Foxglove WebSocket on 127.0.0.1:8765)"),
     "joint_aiding": ("false", "--joint-aiding", "true: the pots and the estimator's joint aiding (estimator.joint_aiding)"),
     "joints": ("false", "--joints", "true: gimbal joint pots (simulated by the plant; on hardware 3 ADC fields): /heli/joint_states"),
+    "joints_calibration": ("", "--joints-calibration", "joints.* params from `calibrate joints` for the sensor source (implies joints)"),
     "excitation": ("", "--excitation", "pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference"),
     "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
     "nice": ("0", "--nice", "start the nodes at this nice value (< 0 needs CAP_SYS_NICE)"),

@@ -189,3 +189,24 @@ def test_launcher_runs_the_role_executables_with_the_nodes_params_files(tmp_path
     for pkg, exe in (("heli_estimator", "cekf_node"), ("heli_controller", "pid_node"),
                      ("heli_estimator", "estimator_node"), ("heli_controller", "controller_node")):
         assert launcher.executable(pkg, exe).is_file()
+
+
+def test_joints_calibration_goes_to_the_sensor_source_and_is_checked_first(tmp_path):
+    """--joints-calibration FILE (a `calibrate joints` output): --joints, FILE after the source's other params files;
+    a file without joints.* values or with a bad polynomial is one line (InputError) before anything starts."""
+    good = tmp_path / "joints.yaml"
+    good.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"joints.chain": "yaw,pitch,roll",
+                                                                "joints.gimbal_pitch.coeffs": [0.01, 5.2, 0.0, 0.1]}}}))
+    for argv, source in ((["--hil"], T.INTERFACE_NODE), ([], T.PLANT_NODE)):
+        a = launcher.parse(["--out", str(tmp_path / "r"), *argv, "--joints-calibration", str(good)])
+        _, src = launcher.graph(a, tmp_path / "bag")
+        assert src.name == source and src.params_files[-1] == good.resolve()
+        assert src.params["serial.joint_fields" if argv else "joint_fields"] == "3"
+    d = {n["name"]: n for n in rig.node_descriptions({"out": str(tmp_path / "l"), "joints_calibration": str(good)})}
+    assert str(good.resolve()) in d[T.PLANT_NODE]["parameters"]
+    for bad, why in (({"/**": {"ros__parameters": {"seed": 1}}}, "no joints.. parameters"),
+                     ({"/**": {"ros__parameters": {"joints.gimbal_roll.coeffs": [0.1]}}}, "2..6 coefficients")):
+        f = tmp_path / "bad.yaml"
+        f.write_text(yaml.safe_dump(bad))
+        with pytest.raises(launcher.cli.InputError, match=f"--joints-calibration: .*{why}"):
+            launcher.graph(launcher.parse(["--out", str(tmp_path / "r"), "--joints-calibration", str(f)]), tmp_path / "bag")

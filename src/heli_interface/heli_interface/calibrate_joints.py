@@ -2,6 +2,7 @@
 
     calibrate joints --serial /dev/ttyACM0 --seconds 150 --record sweep.csv --imu-calibration cal.yaml -o joints.yaml
     calibrate joints --csv sweep.csv --imu-calibration cal.yaml --field-heading-deg 0 -o joints.yaml
+    calibrate joints --simulate SEED [--pot-errors] [--record sweep.csv] -o joints.yaml
 
 Live (``--serial``): sends ``#JOINTS n`` and records the sample lines with their ADC fields (hold
 the gimbal still ~1 s at each pose over the pitch x roll travel, turn yaw between some of them);
@@ -9,6 +10,12 @@ the gimbal still ~1 s at each pose over the pitch x roll travel, turn yaw betwee
 heli_interface.joint_calibration; the output is an interface_node params file with the
 ``joints.*`` calibration (key ``/**``) and the residual report as its header. Exit 2: unusable
 input (file, too few rest poses); 1: the output not written.
+
+``--simulate SEED``: the sweep of the simulated rig instead of a recorded one
+(heli_msgs_py.pot_sweep.simulate_sweep: 49 rest poses, the simulated SEN-10724, the board square on
+the fork), its pots those of plant_node / hil_node / firmware_emulator with ``seed`` SEED: nominal,
+or with ``--pot-errors`` their seeded errors (``pot_errors:=true``). The calibration the simulated
+rig's interface (or plant) then takes, as a user's after a real sweep (heli_interface README).
 """
 
 from __future__ import annotations
@@ -93,11 +100,24 @@ def write_params(path: str | Path, res: JointCalibrationResult, chain: str, head
     Path(path).write_text(text)
 
 
+def _simulated_sweep(seed: int, pot_errors: bool, n_fields: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(t, raw SEN-10724 counts, ADC counts, field heading rad) of the simulated rig's sweep (module docstring)."""
+    from heli_msgs_py.joints import ADC_JOINTS
+    from heli_msgs_py.pot_sim import PotTruth, draw_truths
+    from heli_msgs_py.pot_sweep import simulate_sweep
+
+    truths = draw_truths(seed) if pot_errors else {n: PotTruth() for n in ADC_JOINTS}
+    sw = simulate_sweep(truths, np.eye(3), seed=seed)
+    return sw.t, sw.raw, sw.adc[:, :n_fields], sw.field_heading_rad
+
+
 def main(argv: list[str] | None = None) -> int:
     p = cli.ArgumentParser(prog="calibrate joints", description="gimbal pots + IMU board mounting from one sweep -> interface_node params")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--csv", help="recorded sweep: columns t, ax..mz, A0..")
     src.add_argument("--serial", help="serial port: record the sweep live")
+    src.add_argument("--simulate", type=int, metavar="SEED", help="a simulated sweep of the simulated rig's pots (seed SEED)")
+    p.add_argument("--pot-errors", action="store_true", help="--simulate: the pots with their seeded errors (else nominal)")
     p.add_argument("--seconds", type=float, default=150.0, help="live recording length, s")
     p.add_argument("--record", help="live: also write the sweep as CSV")
     p.add_argument("--fields", type=int, choices=(2, 3), default=3, help="pots: 2 = pitch, roll; 3 = and yaw")
@@ -115,18 +135,24 @@ def _main(a: argparse.Namespace) -> int:
     with cli.inputs():
         chain = parse_chain(a.chain)
         cal = Sen10724Calibration.load_yaml(a.imu_calibration) if a.imu_calibration else Sen10724Calibration()
+        heading = math.radians(a.field_heading_deg)
         if a.csv:
             t, raw, adc = read_sweep_csv(a.csv, a.fields)
+        elif a.simulate is not None:
+            t, raw, adc, heading = _simulated_sweep(a.simulate, a.pot_errors, a.fields)
+            if a.record:
+                write_sweep_csv(a.record, t, raw, adc)
         else:
             t, raw, adc = read_serial_sweep(a.serial, a.seconds, a.fields)
             if a.record:
                 write_sweep_csv(a.record, t, raw, adc)
         gyro, accel, mag = cal.raw_to_si(raw)
-        res = calibrate_joints(Sweep(t, gyro, accel, mag, adc), chain, a.order, math.radians(a.field_heading_deg))
+        res = calibrate_joints(Sweep(t, gyro, accel, mag, adc), chain, a.order, heading)
     report = res.report()
     for line in report:
         print(line)
-    header = ["gimbal pot calibration written by heli_interface 'calibrate joints'", f"source: {a.csv or a.serial}", *report]
+    source = a.csv or a.serial or f"simulated sweep, seed {a.simulate}, {'seeded pot errors' if a.pot_errors else 'nominal pots'}"
+    header = ["gimbal pot calibration written by heli_interface 'calibrate joints'", f"source: {source}", *report]
     try:
         write_params(a.output, res, ",".join(chain), header)
     except OSError as e:

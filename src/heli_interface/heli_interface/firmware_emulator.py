@@ -162,11 +162,9 @@ class Emulator:
         self.stop = False
         self.reopen_requested = False  # SIGUSR1: close and reopen the pty now
         self.board = EmulatedBoard() if args.board_lines else None
-        from heli_msgs_py.pot_sim import PotFaults, PotTruth, SimulatedPots, draw_truths
+        from heli_msgs_py.pot_sim import rig_pots
 
-        truths = draw_truths(args.seed) if args.pot_errors else {n: PotTruth() for n in ADC_JOINTS}
-        faults = {n: PotFaults(dropout_prob=args.pot_dropout) for n in ADC_JOINTS} if args.pot_dropout > 0 else {}
-        self.pots = SimulatedPots(truths, seed=args.seed, faults=faults, noise_enabled=args.noise)
+        self.pots = rig_pots(ADC_JOINTS, args.seed, args.pot_errors, args.pot_dropout, args.noise)
         self.joint_fields = 0  # set by the host's '#JOINTS n'
 
     # --- samples ----------------------------------------------------------------------

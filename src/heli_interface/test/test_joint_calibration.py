@@ -56,3 +56,19 @@ def test_missing_adc_column_is_exit_2(tmp_path, sweep, capsys) -> None:
     write_sweep_csv(tmp_path / "two.csv", sw.t, sw.raw, sw.adc[:, :2])
     rc = calibrate_main(["joints", "--csv", str(tmp_path / "two.csv"), "-o", str(tmp_path / "j.yaml")])
     assert rc == 2 and "A2" in capsys.readouterr().err
+
+
+def test_simulate_fits_the_simulated_rigs_pots(tmp_path, capsys) -> None:
+    """`calibrate joints --simulate SEED --pot-errors`: the calibration of the pots plant_node / hil_node /
+    firmware_emulator draw for that seed (pot_sim.draw_truths): their offsets within 0.2 deg."""
+    out = tmp_path / "j.yaml"
+    assert calibrate_main(["joints", "--simulate", "3", "--pot-errors", "--record", str(tmp_path / "s.csv"), "-o", str(out)]) == 0
+    vals = yaml.safe_load(out.read_text())["/**"]["ros__parameters"]
+    cfg = joints.config_from_values(vals, 3)
+    truths = draw_truths(3)
+    for name, cal in zip(cfg.present, cfg.pots, strict=True):
+        counts_at_zero = truths[name].ideal_counts(0.0) - 0.5  # the mean analogRead count at the joint's 0
+        goal = 0.5 if name == "gimbal_yaw" else 0.2  # deg (bench_joints' goals)
+        assert abs(math.degrees(float(cal.to_rad(counts_at_zero)))) < goal, name
+    assert "simulated sweep, seed 3, seeded pot errors" in out.read_text()
+    assert (tmp_path / "s.csv").stat().st_size > 0

@@ -21,6 +21,18 @@ import numpy as np
 F_CPU = 16_000_000
 N_CHANNELS = 5
 AVCC_V = 5.0
+SIMAVR_ADC_FULL = 1023  # simavr's ADC: count = floor(mV x 1023 / AVcc mV) (measured on the harness over 0..5000 mV)
+
+
+def adc_input_mv(volts: float) -> int:
+    """simavr ADC input (mV) whose conversion is the ATmega2560's count of ``volts``: count c =
+    floor(V / AVcc x 1024) clipped to 0..1023, then the least mV with floor(mV x 1023 / 5000) = c."""
+    from heli_msgs_py.pot_sim import counts_of
+
+    c = counts_of(min(max(float(volts), 0.0), AVCC_V))
+    return -(-c * round(AVCC_V * 1000) // SIMAVR_ADC_FULL)  # ceil(c x 5000 / 1023)
+
+
 EDGE_DTYPE = np.dtype([("cycle", np.uint64), ("channel", np.int64), ("level", np.int64)])
 
 _REPO = Path(__file__).resolve()
@@ -286,14 +298,18 @@ class AvrBoard:
         return v
 
     def set_adc_volts(self, ch: int, volts: float) -> None:
-        """ADC input ``ch`` (0 = A0 pitch, 1 = A1 roll, 2 = A2 yaw) in volts, clipped to 0..AVcc (5 V)."""
+        """ADC input ``ch`` (0 = A0 pitch, 1 = A1 roll, 2 = A2 yaw) in volts, clipped to 0..AVcc (5 V).
+
+        The firmware reads the count an ATmega2560 converts ``volts`` to (datasheet: floor(V x 1024 /
+        AVcc), 0..1023; heli_msgs_py.pot_sim.counts_of, as plant_node and firmware_emulator): simavr's ADC
+        takes integer millivolts and converts floor(mV x 1023 / 5000), one count low at mid scale, so the
+        input is the millivolts that give that count (:func:`adc_input_mv`)."""
         if not 0 <= int(ch) < 3:
             raise ValueError(f"ADC channel {ch} not in 0..2")
         v = float(volts)
         if not np.isfinite(v):
             raise ValueError(f"non-finite ADC voltage {volts}")
-        mv = round(min(max(v, 0.0), AVCC_V) * 1000.0)
-        self._lib.hb_set_adc_mv(self.handle, int(ch), mv)
+        self._lib.hb_set_adc_mv(self.handle, int(ch), adc_input_mv(v))
 
     # --- resets, load -----------------------------------------------------------------
     @property

@@ -13,7 +13,9 @@ above ``rotor_on_throttle`` (the model's rotor speed is constant, thesis 3.6); t
 held at the initial attitude until ``hold_s`` of physics time have passed *and* the rotor is on
 (the operator lets go of the rig once it flies; never held again). After the step the simulated
 SEN-10724 (heli_msgs_py.sen10724_sim, raw counts in board axes) fills the TWI slave registers,
-and the gimbal angles the ADC inputs (linear pot placeholder: 2.5 V at 0, ``pot_volts_per_rad``).
+and the gimbal's joint angles, through the simulated pots (heli_msgs_py.pot_sim: the same model,
+seeded errors and noise as plant_node's and firmware_emulator's), the ADC inputs A0-A2 as wiper
+voltages (the board converts them as an ATmega2560 does: heli_model_sim.avr_board.set_adc_volts).
 Physics time is AVR time: cycle / 16 MHz.
 
 The board reads the registers at its own 50 Hz tick; each sample line it sends is matched to
@@ -45,12 +47,12 @@ from heli_interface.board import is_board_line
 from heli_interface.protocol import LineFramer, ParseError, parse_sample_fields
 from heli_model_sim.plant import PlantCore
 from heli_msgs_py.channels import ROTOR_STATE_NAMES
+from heli_msgs_py.joints import ADC_JOINTS
+from heli_msgs_py.pot_sim import joint_truth
 from heli_msgs_py.sen10724 import Sen10724Calibration
 
 F_CPU = 16_000_000
 UART_BYTE_CYCLES = F_CPU * 10 // 115200  # one 8N1 byte at 115200 baud, cycles
-POT_CENTRE_V = 2.5
-AVCC_V = 5.0
 
 
 @dataclass(frozen=True)
@@ -102,7 +104,7 @@ class HilCore:
         chunk_cycles: int = 16_000,
         rotor_on_throttle: float = 0.4,
         hold_s: float = 2.0,
-        pot_volts_per_rad: float = AVCC_V / math.radians(300.0),
+        pots: Any = None,  # heli_msgs_py.pot_sim.SimulatedPots of the gimbal (None: nominal pots, noise-free)
     ) -> None:
         dt_cycles = plant.period_s * F_CPU
         if abs(dt_cycles / chunk_cycles - round(dt_cycles / chunk_cycles)) > 1e-9 or dt_cycles < chunk_cycles:
@@ -112,7 +114,11 @@ class HilCore:
         self.chunks_per_step = round(dt_cycles / chunk_cycles)
         self.rotor_on_throttle = float(rotor_on_throttle)
         self.hold_s = float(hold_s)
-        self.pot_volts_per_rad = float(pot_volts_per_rad)
+        if pots is None:
+            from heli_msgs_py.pot_sim import PotTruth, SimulatedPots
+
+            pots = SimulatedPots({n: PotTruth() for n in ADC_JOINTS}, noise_enabled=False)
+        self.pots = pots
         self.counts = HilCounters()
         self.framer = LineFramer(192)
         self.samples: deque[SampleRecord] = deque(maxlen=256)
@@ -199,9 +205,9 @@ class HilCore:
                                             rotor_speed=m.params.rotor_speed if m.rotors_on else 0.0), dtype=np.int64)
         self.board.set_imu_raw(raw)
         self._snapshots.append((raw, self.truth()))
-        rpy = m.rpy  # FLU roll, pitch, yaw of the gimbal (3-DOF: the joint angles)
-        for ch, angle in enumerate((rpy[1], rpy[0], rpy[2])):  # A0 pitch, A1 roll, A2 yaw
-            self.board.set_adc_volts(ch, min(max(POT_CENTRE_V + self.pot_volts_per_rad * float(angle), 0.0), AVCC_V))
+        volts = self.pots.volts(float(m.time), joint_truth(m.rpy))  # the joint angles of the gimbal (default chain)
+        for name, v in zip(self.pots.joints, volts, strict=True):
+            self.board.set_adc_volts(ADC_JOINTS.index(name), v)  # A0 pitch, A1 roll, A2 yaw
 
     # --- board -> host ----------------------------------------------------------------------
     def _scan(self, data: bytes, stamps: np.ndarray) -> None:

@@ -56,7 +56,9 @@ from heli_model_sim.plant import PlantCore
 from heli_msgs_py import actuator_limits, cdr, diagnostics, executor, frames, topics
 from heli_msgs_py.channels import ROTOR_STATE_NAMES
 from heli_msgs_py.convert import imu_to_numpy
+from heli_msgs_py.joints import ADC_JOINTS
 from heli_msgs_py.params import Param, declare, in_range, length, text
+from heli_msgs_py.pot_sim import rig_pots
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import Sen10724Calibration
 from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config
@@ -84,8 +86,10 @@ SPECS = [
           read_only=True),
     Param("rotor_on_throttle", 0.4, "ESC throttle (from its pulse, esc.* of the actuator map) at which the rotor spins",
           in_range(0.0, 1.0)),
-    Param("pot_volts_per_rad", 5.0 / 5.235987755982989, "gimbal pot placeholder: V per rad about 2.5 V (300 deg over 5 V)",
-          in_range(0.01, 100.0), read_only=True),
+    Param("pot_errors", False, "gimbal pots (A0-A2) with the seeded gain/offset/nonlinearity errors of "
+          "heli_msgs_py.pot_sim.draw_truths(seed), as plant_node's (else nominal: the default joints.* calibration fits them)",
+          read_only=True),
+    Param("pot_dropout", 0.0, "per-sample probability of a pot wiper dropout to a rail", in_range(0.0, 1.0), read_only=True),
     Param("noise_enabled", True, "sensor noise and gyro bias drift on", read_only=True),
     Param("seed", 0, "RNG seed of the simulated SEN-10724", in_range(0, 2**31 - 1), read_only=True),
     Param("diagnostics_period", 1.0, "wall s between /diagnostics messages", in_range(0.05, 60.0), read_only=True),
@@ -116,7 +120,9 @@ class HilNode(Node):
         self.board = AvrBoard(v["elf"] or None)
         chunk = round(float(v["chunk_s"]) * F_CPU)
         self.core = HilCore(self.board, plant, sensor, act.from_params({}, limits), chunk, float(v["rotor_on_throttle"]),
-                            float(v["hold_s"]), float(v["pot_volts_per_rad"]))
+                            float(v["hold_s"]),
+                            rig_pots(ADC_JOINTS, int(v["seed"]), bool(v["pot_errors"]), float(v["pot_dropout"]),
+                                     bool(v["noise_enabled"])))
         self.matcher = TruthMatcher(host_cal)
         self.pacer = Pacer(time.monotonic_ns, float(v["max_lag_s"]))
         self.lock = threading.Lock()  # core + matcher + pty

@@ -122,13 +122,10 @@ class SimulatedJoints:
     """The plant's pots: true attitude -> raw counts (pot_sim) -> the same reader as interface_node."""
 
     def __init__(self, values: Mapping[str, Any], seed: int, noise_enabled: bool, dt: float) -> None:
-        from heli_msgs_py.pot_sim import PotFaults, PotTruth, SimulatedPots, draw_truths
+        from heli_msgs_py.pot_sim import rig_pots
 
         self.cfg = config_from_values(values, int(values["joint_fields"]))
-        drawn = draw_truths(seed) if values["pot_errors"] else {n: PotTruth() for n in self.cfg.present}
-        p = float(values["pot_dropout"])
-        faults = {n: PotFaults(dropout_prob=p) for n in self.cfg.present} if p > 0 else {}
-        self.pots = SimulatedPots({n: drawn[n] for n in self.cfg.present}, seed=seed, faults=faults, noise_enabled=noise_enabled)
+        self.pots = rig_pots(self.cfg.present, seed, bool(values["pot_errors"]), float(values["pot_dropout"]), noise_enabled)
         self.reader = JointReader(self.cfg, dt)
 
     def sample(self, t: float, rpy_flu: Sequence[float], gyro: np.ndarray | None) -> tuple[list[str], list[float]]:

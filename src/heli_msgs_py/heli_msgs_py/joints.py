@@ -141,7 +141,9 @@ class PotCalibration:
     def to_rad(self, counts: np.ndarray | float) -> np.ndarray | float:
         """Calibrated angle (rad) of raw count(s)."""
         u = np.asarray(counts, dtype=float) / ADC_MAX - 0.5
-        out = np.polynomial.polynomial.polyval(u, self.coeffs)
+        out = self.coeffs[-1] + u * 0.0  # Horner, as numpy.polynomial.polynomial.polyval (whose lazy import cost
+        for c in self.coeffs[-2::-1]:  # 35 ms on the first sample of interface_node's reader thread at load 15)
+            out = c + out * u
         return float(out) if np.ndim(out) == 0 else out
 
     def at_rail(self, counts: np.ndarray | int) -> np.ndarray | bool:

@@ -97,8 +97,8 @@ class SimulatedPots:
     def reset(self, seed: int | None = None) -> None:
         """Restart the noise stream and the fault state."""
         self.rng = np.random.default_rng([self.seed if seed is None else seed, 230])
-        self._stuck: dict[str, int] = {}
-        self._last: dict[str, int] = {}
+        self._stuck: dict[str, float] = {}  # V
+        self._last: dict[str, float] = {}  # V
         self.fault_log.clear()
 
     @property
@@ -107,7 +107,14 @@ class SimulatedPots:
         return tuple(n for n in ADC_JOINTS if n in self.truths)
 
     def read(self, t: float, angles: Mapping[str, float]) -> list[int]:
-        """Raw counts of every simulated pot (wire order) at time ``t`` s for true joint angles (rad)."""
+        """Raw counts of every simulated pot (wire order) at time ``t`` s for true joint angles (rad):
+        :meth:`volts` through analogRead (:func:`counts_of`)."""
+        return [counts_of(v) for v in self.volts(t, angles)]
+
+    def volts(self, t: float, angles: Mapping[str, float]) -> list[float]:
+        """Wiper voltages (V, wire order) at time ``t`` s for true joint angles (rad), noise and faults
+        included (an open pot or a dropout at a rail: 0 V or AVcc; a stuck wiper holds its voltage):
+        the ADC input, for a board that does its own conversion (firmware in simavr)."""
         out = []
         for name in self.joints:
             tr = self.truths[name]
@@ -118,20 +125,32 @@ class SimulatedPots:
                 if f and any(a <= t < b for a, b in f.bursts):
                     volts += f.burst_std_v * float(self.rng.standard_normal())
                     self.fault_log.append((t, name, "burst"))
-            c = int(min(max(math.floor(volts / ADC_VREF * (ADC_MAX + 1)), 0), ADC_MAX))
             if f is not None:
                 if t >= f.open_from_s:
-                    c = 0
+                    volts = 0.0
                     self.fault_log.append((t, name, "open"))
                 elif t >= f.stuck_from_s:
-                    c = self._stuck.setdefault(name, self._last.get(name, c))
+                    volts = self._stuck.setdefault(name, self._last.get(name, volts))
                     self.fault_log.append((t, name, "stuck"))
                 elif f.dropout_prob > 0.0 and self.rng.random() < f.dropout_prob:
-                    c = ADC_MAX if self.rng.random() < 0.5 else 0
+                    volts = ADC_VREF if self.rng.random() < 0.5 else 0.0
                     self.fault_log.append((t, name, "dropout"))
-            self._last[name] = c
-            out.append(c)
+            self._last[name] = volts
+            out.append(volts)
         return out
+
+
+def counts_of(volts: float) -> int:
+    """analogRead of ``volts`` (AVcc reference): floor(V / VREF x 1024), clipped to 0..1023."""
+    return int(min(max(math.floor(volts / ADC_VREF * (ADC_MAX + 1)), 0), ADC_MAX))
+
+
+def rig_pots(joints: Sequence[str], seed: int, pot_errors: bool, dropout: float = 0.0, noise_enabled: bool = True) -> SimulatedPots:
+    """The simulated rig's pots on ``joints`` (plant_node, hil_node, firmware_emulator: the same for the
+    same ``seed``): nominal, or with ``pot_errors`` those of :func:`draw_truths`; ``dropout`` per sample."""
+    drawn = draw_truths(seed) if pot_errors else {n: PotTruth() for n in joints}
+    faults = {n: PotFaults(dropout_prob=dropout) for n in joints} if dropout > 0 else {}
+    return SimulatedPots({n: drawn[n] for n in joints}, seed=seed, faults=faults, noise_enabled=noise_enabled)
 
 
 def truths_from_dict(d: Mapping[str, Mapping[str, float]]) -> dict[str, PotTruth]:

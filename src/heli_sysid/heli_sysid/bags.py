@@ -4,6 +4,17 @@ Read with heli_bringup.review.load (rosbags, no rclpy). Used topics: actuator_cm
 U, JointState in ACTUATOR_CHANNELS order), imu/data_raw (gyro), attitude (the estimator);
 ground_truth and ground_truth/rates when present (scoring only, never fitted).
 
+Gimbal joint sensors (issue 23): when the bag has joint_states with the pitch and roll pots, the
+attitude measurement is the board attitude of the joint angles (heli_msgs_py.joints: the chain and
+the board mounting, from the sensor source's /diagnostics ``joints.chain`` / ``joints.mount_rpy``,
+as the review's "vs gimbal sensors"), not the estimator's, whose slowly varying biases would bend
+the twin. With the yaw pot too it is the whole attitude; without it the tilt (roll, pitch) only,
+the heading taken from the estimator (the yaw bearing must then be the chain's base joint, else
+the pots cannot give the tilt and the estimator stays the measurement). Samples whose joint
+reading was left out (a fault) are interpolated (slerp) between their neighbours, at most
+:data:`MAX_JOINT_GAP_S`; a longer gap keeps the estimator as the measurement. ``rec.meta``
+``attitude_source`` says which was used and why.
+
 Every problem is a :class:`BagInputError` with one line naming the bag and what is missing:
 a required topic absent or empty, non-finite samples, a gap in the 50 Hz samples, a command
 layout or sample period that is not this rig's, commands outside its actuator limits.
@@ -23,7 +34,8 @@ from heli_sysid.recording import Recording
 
 A = T.absolute
 REQUIRED = {A(T.ACTUATOR_CMD): "the applied command U", A(T.IMU_RAW): "the gyro rates", A(T.ATTITUDE): "the estimator's attitude"}
-OPTIONAL = (A(T.GROUND_TRUTH), A(T.GROUND_TRUTH_RATES))
+OPTIONAL = (A(T.GROUND_TRUTH), A(T.GROUND_TRUTH_RATES), A(T.JOINT_STATES), T.DIAGNOSTICS)
+MAX_JOINT_GAP_S = 0.2  # s: the longest run of samples without a joint reading that is interpolated (10 samples)
 
 
 # The least part of the run a bag may hold for sysid to use it: the samples the fit can use
@@ -84,6 +96,7 @@ def _account(bag: Path, run, rec: Recording, tear: str, ts: float, min_coverage:
     line = f"{used} samples ({used * ts:.1f} s) used of {by}" + (f" ({100 * cov:.0f} %)" if cov is not None else "")
     if planned and listed > 0:
         line += f"; run planned for {planned:g} s"
+    line += f"; attitude measurement: {rec.meta.get('attitude_source', 'estimator (attitude)')}"
     rec.meta.update(promised_samples=promised, promised_by=by, coverage=cov, planned_s=planned, torn=tear,
                     data=line + (f"; TORN: {tear}" if tear else ""))
     if cov is not None and cov < min_coverage:  # (one line, kept short: the CLI cuts lines at 300 characters)
@@ -143,6 +156,7 @@ def _recording(bag: Path, run, ts: float) -> Recording:
         pos = {int(s): i for i, s in enumerate(st_g)}
         if all(int(s) in pos for s in common):
             rec.truth_q = qg[[pos[int(s)] for s in common]]
+    _joint_attitude(run, rec, common, ts)
     rec.meta["t0_ns"] = int(common[0])
     rec.meta["samples"] = int(common.size)
     rec.meta["duration_s"] = float(common.size * ts)
@@ -151,12 +165,65 @@ def _recording(bag: Path, run, ts: float) -> Recording:
     return rec
 
 
+def _joint_attitude(run, rec: Recording, stamps: np.ndarray, ts: float) -> None:
+    """Replace ``rec.attitude`` by the joint sensors' board attitude at ``stamps`` (module docstring)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    from heli_bringup import joint_reference, review
+    from heli_msgs_py import joints as J
+    from heli_msgs_py import quaternion as quat
+
+    rec.meta["attitude_source"] = "estimator (attitude)"
+    ref = joint_reference.reference(run)
+    if ref is None:
+        return
+    jst, r_board, full = ref
+    chain = J.parse_chain(review.status_value(run, "joints.chain") or ",".join(J.DEFAULT_CHAIN))
+    if not full and chain[0] != "yaw":
+        rec.meta["attitude_source"] = (f"estimator (attitude): joint_states without a yaw pot on chain {','.join(chain)} "
+                                       "(yaw not the base joint) cannot give the tilt")
+        return
+    jst = np.asarray(jst, dtype=np.int64)
+    order = np.argsort(jst, kind="stable")
+    jst, r_board = jst[order], r_board[order]
+    keep = np.concatenate([[True], np.diff(jst) > 0])
+    jst, r_board = jst[keep], r_board[keep]
+    have = np.isin(stamps, jst)
+    if have.sum() < 2:
+        return
+    # longest run of stamps without a reading (inside or at the ends)
+    gaps = np.diff(np.flatnonzero(np.concatenate([[True], have, [True]]))) - 1
+    longest = int(gaps.max()) if gaps.size else 0
+    if longest * ts > MAX_JOINT_GAP_S + 1e-9:
+        rec.meta["attitude_source"] = (f"estimator (attitude): joint_states miss {longest} consecutive samples "
+                                       f"({longest * ts:.2f} s > {MAX_JOINT_GAP_S} s)")
+        return
+    rot = Rotation.from_matrix(r_board)
+    tq = np.clip(stamps, jst[0], jst[-1]).astype(float)
+    q = Slerp(jst.astype(float), rot)(tq).as_quat()  # x, y, z, w
+    q = np.stack([q[:, 3], q[:, 0], q[:, 1], q[:, 2]], axis=1)
+    if not full:  # tilt from the pots; the heading (ZYX yaw) from the estimator, yaw being the base joint
+        half = 0.5 * (quat.to_euler_zyx(rec.attitude, check=False)[:, 2] - quat.to_euler_zyx(q, check=False)[:, 2])
+        qz = np.stack([np.cos(half), np.zeros_like(half), np.zeros_like(half), np.sin(half)], axis=1)
+        q = quat.multiply(qz, q)  # Rz(psi_e - psi_j) R: the same tilt, the estimator's ZYX yaw
+    q = q * np.where(np.sum(q * rec.attitude, axis=1) < 0, -1.0, 1.0)[:, None]  # the estimator's hemisphere
+    rec.estimator_q = rec.attitude
+    rec.attitude = q / np.linalg.norm(q, axis=1, keepdims=True)
+    n_fill = int((~have).sum())
+    what = "pitch, roll, yaw" if full else "tilt only (roll, pitch): no yaw pot, heading from the estimator"
+    filled = f"; {n_fill} samples without a reading interpolated, longest {longest}" if n_fill else ""
+    rec.meta["attitude_source"] = f"{A(T.JOINT_STATES)} ({what}; chain {','.join(chain)}{filled})"
+
+
 def write(rec: Recording, path: str | Path, channels: tuple[str, ...] = ACTUATOR_CHANNELS, t0_ns: int = 0,
           topics: tuple[str, ...] | None = None) -> Path:
     """A synthetic run as a rosbag2 MCAP bag with the graph's topics and types (tests, bench).
 
     ``channels``: the actuator_cmd names (a different rig's layout to test rejection);
-    ``topics``: which of actuator_cmd / imu/data_raw / attitude / ground_truth to write (default all).
+    ``topics``: which of actuator_cmd / imu/data_raw / attitude / ground_truth / joint_states to write
+    (default all). joint_states (when ``rec.joints``): the joints read at each sample (a NaN one absent,
+    as plant_node), with one /diagnostics status first carrying ``joints.chain`` / ``joints.mount_rpy``
+    from ``rec.meta`` (as the sensor source reports them).
     """
     from heli_bringup import bagio
 
@@ -169,13 +236,18 @@ def write(rec: Recording, path: str | Path, channels: tuple[str, ...] = ACTUATOR
     QuatSt = ts.types["geometry_msgs/msg/QuaternionStamped"]
     Vec = ts.types["geometry_msgs/msg/Vector3"]
     types = {A(T.ACTUATOR_CMD): "sensor_msgs/msg/JointState", A(T.IMU_RAW): "sensor_msgs/msg/Imu",
-             A(T.ATTITUDE): "geometry_msgs/msg/QuaternionStamped", A(T.GROUND_TRUTH): "geometry_msgs/msg/QuaternionStamped"}
+             A(T.ATTITUDE): "geometry_msgs/msg/QuaternionStamped", A(T.GROUND_TRUTH): "geometry_msgs/msg/QuaternionStamped",
+             A(T.JOINT_STATES): "sensor_msgs/msg/JointState"}
     want = [t for t in types if topics is None or t in topics]
     if rec.truth_q is None and A(T.GROUND_TRUTH) in want:
         want.remove(A(T.GROUND_TRUTH))
+    if rec.joints is None and A(T.JOINT_STATES) in want:
+        want.remove(A(T.JOINT_STATES))
     w = bagio.BagWriter(path, sync=False)
     for t in want:
         w.add_topic(t, types[t], [bagio.QosSpec()])
+    if A(T.JOINT_STATES) in want:
+        _write_joint_diagnostics(w, rec, t0_ns)
     z9 = np.zeros(9)
     for k in range(len(rec)):
         ns = t0_ns + round(float(rec.t[k]) * 1e9)
@@ -183,6 +255,12 @@ def write(rec: Recording, path: str | Path, channels: tuple[str, ...] = ACTUATOR
         for t in want:
             if t == A(T.ACTUATOR_CMD):
                 m = JointState(header=hdr, name=list(channels), position=np.asarray(rec.u[k], float),
+                               velocity=np.zeros(0), effort=np.zeros(0))
+            elif t == A(T.JOINT_STATES):
+                names = [n for n, v in rec.joints.items() if np.isfinite(v[k])]  # type: ignore[union-attr]
+                if not names:
+                    continue
+                m = JointState(header=hdr, name=names, position=np.array([rec.joints[n][k] for n in names]),  # type: ignore[index]
                                velocity=np.zeros(0), effort=np.zeros(0))
             elif t == A(T.IMU_RAW):
                 g = rec.gyro[k]
@@ -195,3 +273,21 @@ def write(rec: Recording, path: str | Path, channels: tuple[str, ...] = ACTUATOR
             w.write(t, ns, bagio.serialize(m, types[t]))
     w.close()
     return Path(path)
+
+
+def _write_joint_diagnostics(w, rec: Recording, t0_ns: int) -> None:
+    """One /diagnostics array with the joints' chain and mounting (what plant_node / interface_node report)."""
+    from heli_bringup import bagio
+
+    ts = bagio.typestore()
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    Header = ts.types["std_msgs/msg/Header"]
+    Arr, St, KV = (ts.types[f"diagnostic_msgs/msg/{n}"] for n in ("DiagnosticArray", "DiagnosticStatus", "KeyValue"))
+    mount = rec.meta.get("joints.mount_rpy", (0.0, 0.0, 0.0))
+    values = {"joints": ",".join(rec.joints or {}), "joints.chain": str(rec.meta.get("joints.chain", "yaw,pitch,roll")),
+              "joints.mount_rpy": ",".join(f"{float(x):.6g}" for x in mount)}
+    st = St(level=0, name="sysid recording: joints", message="simulated pots", hardware_id="heli_sysid/closed_loop",
+            values=[KV(key=k, value=v) for k, v in values.items()])
+    msg = Arr(header=Header(stamp=Time(sec=t0_ns // 1_000_000_000, nanosec=t0_ns % 1_000_000_000), frame_id=""), status=[st])
+    w.add_topic(T.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", [bagio.QosSpec()])
+    w.write(T.DIAGNOSTICS, t0_ns, bagio.serialize(msg, "diagnostic_msgs/msg/DiagnosticArray"))

@@ -92,8 +92,9 @@ def _plots(out: Path, rec: Recording, twin: ModelParams, prior: ModelParams) -> 
     return figs
 
 
-PREDICTION_DEFINITION = (f"Prediction RMS: the bag's recorded commands drive the model from the measured state (estimator "
-                         f"attitude, gyro, flapping from the 1.5 s of commands and rates before), re-initialised only every "
+PREDICTION_DEFINITION = (f"Prediction RMS: the bag's recorded commands drive the model from the measured state (attitude: "
+                         "the gimbal joint sensors' when the bag has joint_states, else the estimator's; "
+                         "gyro, flapping from the 1.5 s of commands and rates before), re-initialised only every "
                          f"{REINIT_S:.0f} s; a fixed output injection, the same for every model (heli_sysid.predict.INJECTION: "
                          "roll/pitch PD on measured - predicted, far weaker than the rig's PIDs; none in yaw), keeps the unstable "
                          "roll/pitch modes bounded. The measured attitude carries a slowly varying bias (the estimator under "
@@ -162,7 +163,7 @@ def write_report(out: Path, res: FitResult, base: ModelParams, recs: Sequence[Re
     lines.append("|---|---|---|---|---|")
     rows = [(b, r, "held out") for b, r in held_out] + [(b, r, "fitted") for b, r in zip(bags, recs, strict=True)]
     for b, r, used in rows:
-        ref = "ground_truth" if r.truth_q is not None else "attitude"
+        ref = "ground_truth" if r.truth_q is not None else ("joint_states" if r.estimator_q is not None else "attitude")
         tw, pr = rms_deg(r, twin), rms_deg(r, base)
         lines.append(f"| {b} | {used} | {ref} | {' / '.join(f'{x:.2f}' for x in tw)} | {' / '.join(f'{x:.2f}' for x in pr)} |")
     figs = _plots(out, held_out[0][1] if held_out else recs[0], twin, base)
