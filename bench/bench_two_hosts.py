@@ -147,6 +147,7 @@ def failsafe(n: int) -> bool:
         finally:
             rcs = linkcut.stop(hs)
         gap = linkcut.station_gap(hs)
+        gaps = linkcut.station_gap(hs, "/heli/imu/data_raw")
     finally:
         th.close()
     lat = [t.latency_ms for t in trials if t.latency_ms is not None]
@@ -164,7 +165,9 @@ def failsafe(n: int) -> bool:
          f"before the clear; commands came back and were ignored in {sum(t.ignored_after_up > 0 for t in trials)} of {n}"),
         (all(t.resumed_after_clear for t in trials),
          f"live again after ~/clear_failsafe in {sum(t.resumed_after_clear for t in trials)} of {n}"),
-        (gap is not None and gap["s"] >= 1.0, f"the station recorder reports the gap: {gap}"),
+        (gaps is not None and gaps["long_gaps"] >= n and gap["s"] >= 1.0,
+         f"the station recorder reports the gaps: {gaps and gaps['long_gaps']} reception gaps >= 0.5 s on /heli/imu/data_raw "
+         f"for {n} cuts (longest, any topic: {gap})"),
     ]
     for ok, text in checks:
         print(f"{'PASS' if ok else 'FAIL'} {text}")

@@ -197,15 +197,15 @@ def stop(hs: HardwareSplit, timeout: float = 60.0) -> tuple[int, int]:
     return rc_station, hs.rig.wait(timeout)
 
 
-def station_gap(hs: HardwareSplit) -> dict | None:
-    """The station recorder's longest reception gap (its health record, after the stop)."""
-    import json
+def station_gap(hs: HardwareSplit, topic: str = "") -> dict | None:
+    """The station recorder's longest reception gap (its health record, after the stop), or with
+    ``topic`` that topic's record (``gap_s``, ``long_gaps``: the gaps >= 0.5 s)."""
+    from heli_bringup import recorder_health
 
-    try:
-        rec = json.loads((hs.out / "station" / "bag" / "recorder_health.json").read_text().strip())
-    except (OSError, ValueError):
+    rec = recorder_health.read(hs.out / "station" / "bag")
+    if rec is None:
         return None
-    return rec.get("longest_gap")
+    return (rec.get("topics") or {}).get(topic) if topic else rec.get("longest_gap")
 
 
 def p99(x: list[float]) -> float:

@@ -200,16 +200,17 @@ def test_link_cuts_with_the_controller_on_the_station_latch_the_rig_until_clear_
     try:
         for cut_s in (1.0, 10.0):
             tr = linkcut.trial(hs, cut_s)
-            print(f"link cut {cut_s:g} s: fail-safe {tr.latency_ms} ms after the last command, {tr.ignored_after_up} commands "
+            print(f"link cut {cut_s:g} s: fail-safe {tr.latency_ms:.1f} ms after the last command, {tr.ignored_after_up} commands "
                   f"ignored while latched, {tr.live_while_latched} live lines before the clear, clear: {tr.clear_message}")
             assert tr.latency_ms is not None and tr.latency_ms <= linkcut.FAILSAFE_BUDGET_MS, tr
             assert tr.live_while_latched == 0, tr  # no resumption without ~/clear_failsafe
             assert tr.ignored_after_up > 0 and tr.resumed_after_clear, tr
     finally:
         rcs = linkcut.stop(hs)
-    gap = linkcut.station_gap(hs)
+    gap, imu = linkcut.station_gap(hs), linkcut.station_gap(hs, "/heli/imu/data_raw")
     assert rcs[0] in (0, 1) and rcs[1] in (0, 1), rcs
     assert gap is not None and gap["s"] >= 10.0, gap  # the 10 s cut, named with its length
+    assert imu is not None and imu["long_gaps"] >= 2 and imu["gap_s"] >= 10.0, imu  # and each cut a gap
     print(f"station recorder: {gap}; fail-safe trips outside the cuts (host CPU stalls), cleared: {hs.retrips}")
 
 

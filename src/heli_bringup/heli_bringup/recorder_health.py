@@ -94,11 +94,16 @@ class TopicHealth:
     gap_s: float = 0.0  # the longest time between two receptions, wall s (a link cut, a stall)
     gap_at_ns: int = 0  # reception of the sample that ended it, wall ns
     gap_lost: int = 0  # samples lost in it
+    long_gaps: int = 0  # reception gaps of at least the recorder's gap_warn_s
 
-    def on_receive(self, t_ns: int, lost: int = 0) -> None:
-        """A sample received at ``t_ns`` (wall ns), ``lost`` samples missing before it."""
-        if self.last_rx_ns and t_ns > self.last_rx_ns and (t_ns - self.last_rx_ns) * 1e-9 > self.gap_s:
-            self.gap_s, self.gap_at_ns, self.gap_lost = (t_ns - self.last_rx_ns) * 1e-9, t_ns, lost
+    def on_receive(self, t_ns: int, lost: int = 0, warn_s: float = GAP_WARN_S) -> None:
+        """A sample received at ``t_ns`` (wall ns), ``lost`` samples missing before it; a gap of
+        ``warn_s`` s or more counts in ``long_gaps``."""
+        gap_s = (t_ns - self.last_rx_ns) * 1e-9 if self.last_rx_ns and t_ns > self.last_rx_ns else 0.0
+        if gap_s >= warn_s:
+            self.long_gaps += 1
+        if gap_s > self.gap_s:
+            self.gap_s, self.gap_at_ns, self.gap_lost = gap_s, t_ns, lost
         self.last_rx_ns = max(self.last_rx_ns, t_ns)
 
     @property
@@ -139,7 +144,7 @@ class Health:
         if not cand:
             return None
         s_, n, t = max(cand, key=lambda c: (c[0], c[1]))
-        return {"topic": n, "s": round(s_, 4), "at_ns": t.gap_at_ns, "lost": t.gap_lost}
+        return {"topic": n, "s": round(s_, 4), "at_ns": t.gap_at_ns, "lost": t.gap_lost, "count": t.long_gaps}
 
     def multi_source(self) -> dict[str, int]:
         """Single-source topics (DESIGN.md: one sensor source) that had several writers at once."""
@@ -189,7 +194,7 @@ class Health:
             "flushed": dict(sorted(self.flushed.items())),
             "topics": {n: {"type": t.msgtype, "received": t.received, "lost": t.lost, "seq_lost": t.seq_lost,
                            "dds_lost": t.dds_lost, "max_writers": t.max_writers, "foreign_publishers": dict(t.foreign),
-                           "gap_s": round(t.gap_s, 4), "gap_lost": t.gap_lost}
+                           "gap_s": round(t.gap_s, 4), "gap_lost": t.gap_lost, "long_gaps": t.long_gaps}
                        for n, t in sorted(self.topics.items())},
         }
 
@@ -213,7 +218,8 @@ def foreign_recorder(name: str, hardware_id: str, own_node: str | None) -> bool:
 def gap_text(gap: dict[str, Any]) -> str:
     """One line naming a reception gap and its length."""
     lost = f", {gap['lost']} samples lost in it" if gap.get("lost") else ""
-    return f"reception gap of {gap['s']:.2f} s on {gap['topic']} (ended {gap['at_ns'] / 1e9:.3f} s wall){lost}"
+    more = f"; {gap['count']} gaps of that topic >= the warning length" if gap.get("count", 0) > 1 else ""
+    return f"reception gap of {gap['s']:.2f} s on {gap['topic']} (ended {gap['at_ns'] / 1e9:.3f} s wall){lost}{more}"
 
 
 class Sidecar:

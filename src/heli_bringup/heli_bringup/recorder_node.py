@@ -340,7 +340,7 @@ class RecorderNode(Node):
                         self.events.count("samples_lost", f"{topic}: {gap} samples missing before sequence number "
                                           f"{info.get('publication_sequence_number')} ({(t - th.last_rx_ns) / 1e9:.2f} s "
                                           "after the one before)", gap)
-                    th.on_receive(t, gap)
+                    th.on_receive(t, gap, self.health.gap_warn_s)
         if self.spin_batch_s > 0.0:
             self._pending.append((t, pub, topic, msgtype, data))
         else:

@@ -123,7 +123,8 @@ def test_a_reception_gap_is_named_with_its_length_warn_if_nothing_lost_else_in_t
     t.on_receive(1_180_000_000 + 1_250_000_000 + 2_500_000_000, lost=60)  # 2.5 s later, 60 missing
     (level, text), = h.problems()
     assert level == H.ERROR and "60 samples lost" in text and "reception gap of 2.50 s" in text and "60 samples lost in it" in text
-    assert h.as_dict()["longest_gap"]["s"] == 2.5
+    assert h.as_dict()["longest_gap"]["s"] == 2.5 and h.as_dict()["longest_gap"]["count"] == 2  # two gaps >= 0.5 s
+    assert "2 gaps of that topic" in text
 
 
 def test_a_slow_topic_of_several_writers_has_no_gap_to_report() -> None:

@@ -81,8 +81,7 @@ def _t(name: str) -> str:
 _R2S, _S2R = "rig -> station", "station -> rig"
 _SENSORS = (topics.IMU_RAW, topics.MAG)
 _TRUTH = (topics.GROUND_TRUTH, topics.GROUND_TRUTH_RATES, topics.ROTOR_STATE)  # the plant's (hil_node: ground truth only)
-_LOOP = (topics.ATTITUDE, topics.IMU_DATA, topics.ATTITUDE_RPY, topics.TRIAD_RPY, topics.GYRO_RPY, topics.ACTUATOR_CMD,
-         topics.PID_STATE)
+_LOOP = (topics.ATTITUDE, topics.IMU_DATA, topics.ATTITUDE_RPY, topics.ACTUATOR_CMD, topics.PID_STATE)
 
 
 def _source(reliability: str) -> tuple[LinkTopic, ...]:
@@ -112,8 +111,10 @@ RIG_LINK_TOPICS: dict[str, tuple[LinkTopic, ...]] = {
     "loop": (
         *_source("best_effort"),
         *(LinkTopic(_t(n), _R2S, 50.0, "best_effort") for n in _LOOP),
+        LinkTopic(_t(topics.TRIAD_RPY), _R2S, 45.0, "best_effort"),  # the estimator's TRIAD debug: 45 of 50 samples here
+        LinkTopic(_t(topics.GYRO_RPY), _R2S, 0.0, "best_effort"),  # gyro-only debug: not published by the default estimator
         LinkTopic(_t(topics.ATTITUDE_REF), _S2R, 0.0, "reliable"),  # an operator's reference from the station
-        LinkTopic(topics.DIAGNOSTICS, _R2S, 4.0, "best_effort"),
+        LinkTopic(topics.DIAGNOSTICS, _R2S, 4.0, "reliable"),  # the station launcher's error watch
         LinkTopic(topics.DIAGNOSTICS, _S2R, 1.0, "reliable"),
     ),
 }
