@@ -513,7 +513,7 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
     if a.profile:
         pid.params["reference.profile"] = a.profile
     if a.excitation:  # identification (heli_sysid README): hover reference + excitation at the actuator
-        pid.params["excitation.profile"] = a.excitation
+        pid.params["excitation.profile"] = repr(a.excitation)  # quoted: ROS reads a bare 3211 as an integer
         pid.params["reference.profile"] = a.profile or "zero"
     if sim:
         src = NodeSpec(T.PLANT_NODE, "heli_model_sim", "plant_node", [*package_params("heli_model_sim", T.PLANT_NODE),

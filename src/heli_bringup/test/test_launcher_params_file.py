@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
 
 from heli_bringup import launcher, param_io, perf_spec
 from heli_controller.node_params import param_specs
@@ -73,3 +74,10 @@ def test_spec_is_loaded_for_the_review(tmp_path):
     a = launcher.parse(["--out", str(tmp_path / "run"), "--spec", str(perf_spec.default_spec_path())])
     launcher.check_inputs(a)
     assert a.spec_loaded == perf_spec.load_default_spec()
+
+
+@pytest.mark.parametrize("name", ["3211", "multisine"])
+def test_excitation_profile_reaches_the_node_as_a_string(tmp_path, name):
+    """ROS reads a -p value as YAML: a bare 3211 would be an integer, which the controller refuses."""
+    pid = _pid(["--excitation", name], tmp_path)
+    assert yaml.safe_load(pid.params["excitation.profile"]) == name
