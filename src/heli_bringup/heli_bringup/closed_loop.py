@@ -12,6 +12,15 @@ prints the per-step table (thesis 2.7 criteria of heli_bringup.metrics, the same
 computes: e_ss, overshoot, 5 % settling time, control effort) of src/heli_controller/README.md.
 It lives in heli_bringup, the package that may import both
 the plant (heli_model_sim) and the controller (heli_controller).
+
+Options of :func:`simulate` for the real graph's conditions (the tuner, heli_bringup.tuning, uses them;
+the defaults are the idealised loop above): ``delay_s`` (the command computed from sample k acts
+from t_k + delay_s: one sample period = the thesis' N3 = N1 + 1 timing, the hardware's; 0 = lockstep),
+``sensors`` (:class:`Sensors`: the simulated SEN-10724 with the plant's noise and rotor vibration
+(sen10724_sim.yaml) -> calibration -> the estimator objects the estimator node runs
+(heli_estimator.registry.make_estimator) -> the controller gets the estimate and the measured gyro
+rates, as controller_node does with ``rates.source: imu``; the gimbal held for ``hold_s`` while it
+aligns, as sim_plant.yaml / sim_cekf.yaml) and ``model_params`` (a perturbed or fitted model).
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ from heli_controller.driver import AXIS_CHANNEL
 from heli_controller.profiles import FIG_4_13, StepProfile
 from heli_model_sim.model import HeliModel, load_model_params
 from heli_msgs_py.channels import AXES
+from heli_msgs_py.quaternion import to_euler_zyx
 from heli_msgs_py.units import RAD_PER_DEG
 
 SS_WINDOW = 1.0  # s: the steady state is the last second of a step's window (metrics.step_metrics)
@@ -50,6 +60,42 @@ class Run:
     terms: np.ndarray  # (N, 3, 3): axis x (p, i, d) fields of the controller state (PID terms; LQR parts)
     wall_s: float
     rates: np.ndarray | None = None  # (N, 3) FLU body rates fed to the controller, rad/s
+    seen: np.ndarray | None = None  # (N, 3) attitude the controller was fed (the estimate with ``sensors``; else = rpy)
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The estimator in the loop: simulated board -> calibration -> estimator (module docstring).
+
+    ``estimator``: the estimator node's parameter dict (estimator.type, common fields, <type>.*;
+    {} = the defaults); ``alignment_samples`` and the hold default to sim_cekf.yaml / sim_plant.yaml's
+    (100 samples, 2 s). ``sensor_file``: '' = heli_model_sim's sen10724_sim.yaml. ``vibration``: the
+    rotor's vibration on (plant_node with rotors_on). ``seed``: the board's noise sequence."""
+
+    estimator: tuple[tuple[str, Any], ...] = ()
+    sensor_file: str = ""
+    seed: int = 0
+    vibration: bool = True
+    noise: bool = True
+    hold_s: float = 2.0
+    alignment_samples: int = 100
+
+    @classmethod
+    def of(cls, estimator: dict[str, Any] | None = None, **kw: Any) -> Sensors:
+        """Sensors with an estimator parameter dict."""
+        return cls(tuple(sorted((estimator or {}).items())), **kw)
+
+    def build(self, mp: Any) -> tuple[Any, Any, Any]:
+        """(simulated board, calibration, estimator) for model ``mp`` (the board's offset from the pivot: imu_position)."""
+        from heli_estimator.registry import make_estimator
+        from heli_model_sim import zdown
+        from heli_model_sim.model_params import default_sensor_file
+        from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config
+
+        board, noise = load_sensor_config(self.sensor_file or default_sensor_file())
+        sensor = SimulatedSen10724(board, noise, seed=self.seed, noise_enabled=self.noise, imu_position=zdown.vec(mp.imu_position))
+        est = make_estimator({"alignment_samples": self.alignment_samples, **dict(self.estimator)})
+        return sensor, board, est
 
 
 def simulate(
@@ -60,13 +106,22 @@ def simulate(
     t_end: float | None = None,
     model_params: Any = None,
     collective: float | None = None,
+    delay_s: float = 0.0,
+    sensors: Sensors | None = None,
+    limits: Any = None,
 ) -> Run:
     """Run the controller of ``values`` (pid_node's parameter dict, default config/pid.yaml;
     ``controller.type`` picks the implementation) on HeliModel; U_col held at ``collective``
-    (None: the model's hover_collective, as launch_rig sets it)."""
+    (None: the model's hover_collective, as launch_rig sets it). ``delay_s`` (s, >= 0): the command
+    of sample k acts from t_k + delay_s (0: over [t_k, t_k+1], the lockstep graph). ``sensors``: the
+    estimator in the loop (None: the controller is fed the true attitude and rates). ``limits``:
+    heli_msgs_py.actuator_limits (the plant's input saturation) when ``sensors`` or ``delay_s`` is
+    given (default: the project's file); the idealised default loop keeps the controller's own limits."""
     mp = model_params if model_params is not None else load_model_params()
     values = {**(values if values is not None else load_params()),
               "driver.collective": mp.hover_collective if collective is None else float(collective)}
+    if not (0.0 <= delay_s < math.inf):
+        raise ValueError(f"delay_s must be finite and >= 0, got {delay_s}")
     ctl = make_controller(values)
     m = HeliModel(mp, dt=dt)
     m.reset(rpy=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0))
@@ -74,10 +129,23 @@ def simulate(
     t = np.arange(n) * ts
     ref = np.zeros((n, 3))
     rpy = np.zeros((n, 3))
+    seen = np.zeros((n, 3))
     u = np.zeros((n, 4))
     sat = np.zeros((n, 3), dtype=bool)
     terms = np.zeros((n, 3, 3))
     rates = np.zeros((n, 3))
+    real = sensors is not None or delay_s > 0.0
+    if real:
+        from heli_msgs_py import actuator_limits
+
+        lim = limits if limits is not None else actuator_limits.load()
+    board = sensor = est = None
+    if sensors is not None:
+        sensor, board, est = sensors.build(mp)
+    spin = mp.rotor_speed if sensors is not None and sensors.vibration else 0.0
+    # commands waiting to act: (time from which it acts, U); the first acts from t = 0
+    pending: list[tuple[float, np.ndarray]] = []
+    active = np.array([values["driver.collective"], 0.0, 0.0, 0.0])
     w0 = time.perf_counter()
     for k in range(n):
         y = np.asarray(m.rpy, dtype=float)
@@ -86,17 +154,33 @@ def simulate(
         if not np.all(np.isfinite(y)):
             rpy[k:] = np.nan  # diverged: every later metric is NaN and fails
             break
-        uk = ctl.update(r, y, w, ts)
+        ym, wm = y, w
+        if sensors is not None:
+            m.held = t[k] < sensors.hold_s - 1e-9
+            raw = sensor.sample(ts, m.rates, m.specific_force, m.magnetic_field, rotor_speed=spin)
+            g, a, mg = board.raw_to_si(raw)
+            q, _, _ = est.step(float(t[k]), g.tolist(), a.tolist(), mg.tolist())
+            ym, wm = to_euler_zyx(np.asarray(q, dtype=float), check=False), np.asarray(g, dtype=float)
+        uk = ctl.update(r, ym, wm, ts)
         st = np.asarray(ctl.state_values(), dtype=float).reshape(len(AXES), -1)  # PID_STATE_FIELDS per axis
-        ref[k], rpy[k], u[k], rates[k] = r, y, uk, w
+        ref[k], rpy[k], u[k], rates[k], seen[k] = r, y, uk, wm, ym
         sat[k] = st[:, 7] != 0.0
         terms[k] = st[:, 3:6]
-        if not np.all(np.isfinite(y)):
-            rpy[k:] = np.nan  # diverged: every later metric is NaN and fails
+        if k == n - 1:
             break
-        if k < n - 1:
+        if not real:
             m.step(uk, duration=ts)
-    return Run(t, ref, rpy, u, sat, terms, time.perf_counter() - w0, rates)
+            continue
+        pending.append((t[k] + delay_s, np.asarray(lim.saturate(uk)[0], dtype=float)))
+        t0, t1 = t[k], t[k] + ts
+        while t0 < t1 - 1e-12:  # [t_k, t_k+1] in pieces, each with the command acting then
+            while pending and pending[0][0] <= t0 + 1e-12:
+                active = pending.pop(0)[1]
+            t_next = min(t1, pending[0][0]) if pending else t1
+            m.step(active, duration=t_next - t0)
+            t0 = t_next
+        m.time = t1
+    return Run(t, ref, rpy, u, sat, terms, time.perf_counter() - w0, rates, seen)
 
 
 def step_metrics(run: Run, profile: StepProfile = FIG_4_13, band: float = 0.05) -> list[M.StepMetrics]:

@@ -3,6 +3,7 @@
     sysid --bag B [--bag B2 ...] --model-file BASE.yaml --out DIR [--held-out H ...] [--fit k1,k2 ...]
 
 DIR/model.yaml (belt_cpx.yaml's schema, loadable by plant_node / launch_rig --model-file),
+DIR/intervals.yaml (every fitted parameter's value and 95 % half-width: what ``tune --sysid`` samples),
 DIR/report.md with plots. Everything is written to a temporary folder beside DIR and renamed
 at the end: a bad input (bag, model file, option) writes nothing and exits 2 with one line, before any
 fitting; a fitted model that fails the physical checks of heli_model_sim.model_params is not written (exit 1).
@@ -98,6 +99,7 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
         header = (f"# Fitted by sysid from {', '.join(str(b) for b in a.bag)} (prior {base_path}).\n"
                   f"# Fitted: {', '.join(res.fitted)}. Held at prior: {', '.join(res.held) or 'none'}. See report.md.\n")
         (tmp / "model.yaml").write_text(header + yaml.safe_dump(new, sort_keys=False))
+        (tmp / "intervals.yaml").write_text(intervals_text(res))
         try:
             load_model_params(tmp / "model.yaml")  # loadable by the plant: physical (fit bounds keep it so)
         except ModelParamsError as e:
@@ -115,6 +117,20 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out, res
+
+
+def intervals_text(res: FitResult) -> str:
+    """DIR/intervals.yaml: every fitted parameter's value and 95 % half-width (SI; with the held priors'
+    uncertainty, and from the data alone), status; the held ones with their reason (what `tune --sysid` samples)."""
+    from heli_sysid.report import status
+
+    doc = {"prior_uncertainty": float(res.prior_sd * math.sqrt(3.0)),
+           "parameters": {k: {"value": float(res.value[k]), "ci95": float(res.ci95[k]), "ci95_data": float(res.ci95_data[k]),
+                              "status": status(res, k)} for k in res.fitted if k in res.ci95},
+           "held": {k: str(why) for k, why in res.held.items()}}
+    return ("# 95 % intervals of the fitted parameters (sysid; half-widths in SI, 'ci95' includes the held priors'\n"
+            "# uncertainty). Held parameters keep their prior value (model.yaml). Read by `tune --sysid`.\n"
+            + yaml.safe_dump(doc, sort_keys=False))
 
 
 def main(argv: list[str] | None = None) -> int:
