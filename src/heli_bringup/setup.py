@@ -32,6 +32,7 @@ setup(
             "review = heli_bringup.review:main",
             "param = heli_bringup.param_cli:main",
             "live_view = heli_bringup.live_view_node:main",
+            "tune = heli_bringup.tune:main",
         ],
     },
 )

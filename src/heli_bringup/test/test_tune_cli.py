@@ -1,0 +1,103 @@
+"""tune's command line (issue 24): bad input -> one line, exit 2, nothing written; an unmeetable spec -> exit 1, best gains written."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from heli_bringup import param_io
+from heli_bringup.tune import NODE_FQN, main
+from heli_controller.config import default_params_file, load_params
+from heli_model_sim.model_params import default_model_file
+
+ROOT = Path(__file__).resolve().parents[3]
+FAST = ["--evals", "3", "--models", "1", "--budget", "0", "--no-progress"]
+
+
+def _one_error_line(err: str) -> str:
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) == 1, lines
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_model_file_of_another_schema_exit_2_nothing_written(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = main(["--controller", "pid", "--model-file", str(default_params_file()), "--out", str(out), *FAST])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 2 and line.startswith("tune: error: --model-file") and not out.exists()
+    assert not list(tmp_path.iterdir())
+
+
+def test_sysid_folder_without_intervals_exit_2_nothing_written(tmp_path, capsys):
+    twin = tmp_path / "twin"
+    twin.mkdir()
+    shutil.copy(default_model_file(), twin / "model.yaml")
+    out = tmp_path / "out"
+    rc = main(["--controller", "pid", "--sysid", str(twin), "--out", str(out), *FAST])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 2 and "intervals" in line and not out.exists()
+    (twin / "intervals.yaml").write_text("parameters: {}\n")
+    rc = main(["--controller", "pid", "--sysid", str(twin), "--out", str(out), *FAST])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 2 and "95 % intervals" in line and not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["twin"]  # no temporary folder left beside --out either
+
+
+@pytest.mark.parametrize(("args", "what"), [
+    (["--controller", "nope"], "unknown controller type"),
+    (["--controller", "pid", "--gains", "roll.derivative_on"], "not a tunable"),
+    (["--controller", "pid", "--delay", "-1"], "--delay"),
+])
+def test_bad_options_exit_2(tmp_path, capsys, args, what):
+    out = tmp_path / "out"
+    rc = main([*args, "--out", str(out), *FAST])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 2 and what in line and not out.exists()
+
+
+def test_bad_spec_exit_2(tmp_path, capsys):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("roll: {overshoot_pct: -1, settling_s: 2.5, settling_band_pct: 5, ess_deg: 0.3}\n"
+                    "gain_margin_db: 6\nphase_margin_deg: 45\n")
+    out = tmp_path / "out"
+    rc = main(["--controller", "pid", "--spec", str(spec), "--out", str(out), *FAST])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 2 and "--spec" in line and "overshoot_pct" in line and not out.exists()
+
+
+def test_unmeetable_spec_writes_best_gains_names_misses_exit_1(tmp_path, capsys):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("yaw: {overshoot_pct: 0.0, settling_s: 0.05, settling_band_pct: 1.0, ess_deg: 0.0}\n"
+                    "gain_margin_db: 60.0\nphase_margin_deg: 89.0\n")
+    out = tmp_path / "out"
+    rc = main(["--controller", "pid", "--spec", str(spec), "--out", str(out), *FAST])
+    cap = capsys.readouterr()
+    assert rc == 1
+    assert "tune: spec not met: yaw step at" in cap.err and "tune: spec not met: yaw loop: gain margin" in cap.err
+    assert "tune: failed:" in cap.err
+    text = (out / "gains.yaml").read_text()
+    vals = param_io.load(text, NODE_FQN)
+    assert set(vals) == {"yaw.p", "yaw.i", "yaw.d", "controller.type"}  # only the judged axis' gains
+    assert text.splitlines()[2] == f"{NODE_FQN}:"
+    merged = load_params(default_params_file(), out / "gains.yaml")  # a params file the node loads
+    assert merged["yaw.p"] == pytest.approx(vals["yaw.p"])
+    report = (out / "report.md").read_text()
+    assert "NOT MET: yaw step at" in report and "| yaw.p |" in report
+    assert (out / "steps.png").stat().st_size > 1000
+
+
+@pytest.mark.node
+def test_installed_executable_bad_model_one_line_exit_2(tmp_path):
+    """`scripts/heli-run heli_bringup tune` (the installed console script, what `ros2 run` runs): a model
+    file of another schema -> one line on stderr, exit 2, nothing written."""
+    out = tmp_path / "out"
+    p = subprocess.run([str(ROOT / "scripts" / "heli-run"), "heli_bringup", "tune", "--controller", "pid",
+                        "--model-file", str(default_params_file()), "--out", str(out), *FAST],
+                       capture_output=True, text=True, timeout=60)
+    line = _one_error_line(p.stderr)
+    assert p.returncode == 2 and line.startswith("tune: error: --model-file") and p.stdout == ""
+    assert not list(tmp_path.iterdir())

@@ -1,0 +1,119 @@
+"""The tuner's core (issue 24): the closed loop's real-graph options, knobs, model uncertainty, margins, objective."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from heli_bringup import closed_loop as CL
+from heli_bringup import perf_spec as PS
+from heli_bringup import tuning as T
+from heli_controller.config import tuned_params
+from heli_controller.profiles import StepProfile
+from heli_model_sim.model_params import load_model_params
+
+
+@pytest.fixture(scope="module")
+def base():
+    return load_model_params()
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return PS.load_default_spec()
+
+
+def test_knobs_of_pid_and_lqr():
+    v = tuned_params()
+    pid = T.knobs("pid", v)
+    assert [k.label for k in pid] == [f"{a}.{g}" for a in ("roll", "pitch", "yaw") for g in "pid"]
+    assert all(k.axis == k.name.split(".")[0] and 0 < k.lo < k.hi for k in pid)
+    lqr = T.knobs("lqr", {**v, "controller.type": "lqr"})
+    assert len(lqr) == 12 and {k.axis for k in lqr} == {"roll", "pitch", "yaw"}
+    x = T.log_gains(v, pid) + math.log(2.0)
+    w = T.with_gains(v, pid, x)
+    assert w["roll.p"] == pytest.approx(2 * v["roll.p"]) and w["yaw.d"] == pytest.approx(2 * v["yaw.d"])
+    assert T.gain_params(w, pid) == {**{k.name: w[k.name] for k in pid}, "controller.type": "pid"}
+    with pytest.raises(ValueError, match="not a tunable"):
+        T.knobs("pid", v, ["roll.antiwindup_strategy"])
+
+
+def test_uncertainty_models_within_bounds(base):
+    ms = T.uncertainty(base, n=5, rel=0.2, seed=1)
+    assert ms[0] is base and len(ms) == 5
+    for m in ms[1:]:
+        for name, idx in T.UNCERTAIN:
+            f = T.get_param(m, name, idx) / T.get_param(base, name, idx)
+            assert 0.8 - 1e-12 <= f <= 1.2 + 1e-12
+    assert T.get_param(ms[1], "inertia_cg", 0) > T.get_param(base, "inertia_cg", 0)  # the slow corner
+    assert T.get_param(ms[2], "inertia_cg", 0) < T.get_param(base, "inertia_cg", 0)
+
+
+def test_sysid_models_within_intervals(base, tmp_path):
+    p = tmp_path / "intervals.yaml"
+    p.write_text("parameters:\n  inertia_cg.2: {value: 0.008, ci95: 0.0004}\n  tau_f: {value: 0.05, ci95: 0.002}\n")
+    iv = T.read_intervals(p)
+    ms = T.sysid_models(base, iv, n=6, seed=2)
+    vals = [T.get_param(m, "inertia_cg", 2) for m in ms[1:]]
+    assert all(0.0076 <= x <= 0.0084 for x in vals) and len(set(vals)) == 5
+    p.write_text("parameters:\n  not_a_field: {value: 1.0, ci95: 0.1}\n")
+    with pytest.raises(ValueError, match="not a model parameter"):
+        T.read_intervals(p)
+    p.write_text("fitted: []\n")
+    with pytest.raises(ValueError, match="no 'parameters'"):
+        T.read_intervals(p)
+
+
+def test_gain_margin_predicts_where_the_linear_loop_goes_unstable(base):
+    """The roll loop's gain margin (delay 0) against the linear loop itself: the PID's gains scaled 1 dB
+    inside the margin still settle a small step, 1 dB beyond it they do not."""
+    lin = T.linear_loop(base)
+    v = tuned_params()
+    gm, pm = T.margins(v, lin, delay_s=0.0)["roll"]
+    assert 1.0 < gm < 30.0 and 0.0 < pm < 90.0
+    prof = StepProfile(((1.0, 1e-3, 0.0, 0.0),), 30.0)
+    err = {}
+    for db in (-1.0, 1.0):
+        f = 10 ** ((gm + db) / 20)
+        w = {**v, **{f"roll.{g}": v[f"roll.{g}"] * f for g in "pid"}}
+        r = T.simulate_linear(w, lin, prof, delay=0)
+        tail = r.rpy[-100:, 0]
+        err[db] = float(np.max(np.abs(tail - 1e-3))) if np.all(np.isfinite(tail)) else math.inf
+    assert err[-1.0] < 1e-6 < err[1.0]
+
+
+def test_one_sample_delay_costs_phase(base):
+    lin = T.linear_loop(base)
+    m0 = T.margins(tuned_params(), lin, delay_s=0.0)
+    m1 = T.margins(tuned_params(), lin, delay_s=T.TS)
+    assert all(m1[a][1] < m0[a][1] for a in ("roll", "pitch", "yaw"))
+
+
+def test_score_zero_for_a_response_within_spec_and_misses_named(spec):
+    t = np.arange(0, 10.0, T.TS)
+    ref = np.zeros((t.size, 3))
+    ref[t >= 1.0, 0] = math.radians(10.0)
+    good = ref.copy()
+    good[:, 0] = np.where(t >= 1.0, math.radians(10.0) * (1 - np.exp(-(t - 1.0) / 0.3)), 0.0)
+    z = np.zeros((t.size, 3))
+    u = np.zeros((t.size, 4))
+
+    def run(y):
+        return CL.Run(t, ref, y, u, z.astype(bool), np.zeros((t.size, 3, 3)), 0.0, z, y)
+
+    sc = T.score(run(good), spec, ("roll",))
+    assert sc.misses == [] and sc.cost < 0.05
+    bad = good.copy()
+    bad[:, 0] += np.where(t >= 1.0, math.radians(8.0) * np.exp(-(t - 1.0) / 2.0) * np.sin(3 * (t - 1.0)), 0.0)
+    sc = T.score(run(bad), spec, ("roll",))
+    assert {m.criterion for m in sc.misses} >= {"overshoot_pct", "settling_s"} and sc.cost > 1.0
+    assert all(m.axis == "roll" and m.t_step == pytest.approx(1.0) for m in sc.misses)
+
+
+def test_axis_profile_holds_the_fig_4_13_steps_of_one_axis():
+    p = T.axis_profile("yaw")
+    steps = [s[3] for s in p.steps]
+    assert steps[0] != 0 and steps[1] == -steps[0] and all(s[1] == s[2] == 0 for s in p.steps)
+    assert T.shifted(p, 2.0).steps[0][0] == p.steps[0][0] + 2.0
