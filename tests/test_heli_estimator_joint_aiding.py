@@ -37,3 +37,31 @@ def test_aided_samples_counted_and_reported(procs, probe):
     a0, m0 = int(v["joint_aided"]), int(v.get("joint_missing", 0))
     v2 = wait_for(lambda: (d := _estimator_values(diags)) and int(d.get("joint_aided", 0)) > a0 + 200 and d, 60, "200 more aided")
     assert int(v2.get("joint_missing", 0)) - m0 < 0.1 * (int(v2["joint_aided"]) - a0)
+
+
+def test_aiding_takes_the_mounting_rotation_of_its_parameters(procs, probe):
+    """joints.mount_rpy on cekf_node (the `calibrate joints` file's): the aiding's board tilt is R_gimbal R_mount,
+    so a 0.05 rad (2.9 deg) pitch mounting given to the estimator of a square board moves its aided pitch
+    by about that much from the plant's truth (without the parameter it followed the gimbal)."""
+    import numpy as np
+
+    from heli_msgs_py.quaternion import to_euler_zyx
+
+    procs.node("heli_estimator", "cekf_node", "-p", "estimator.joint_aiding:=true", "-p", "alignment_samples:=50",
+               "-p", "use_sim_time:=true", "-p", "joints.mount_rpy:=[0.0, 0.05, 0.0]")
+    att = probe.collect(QuaternionStamped, topics.ATTITUDE)
+    gt = probe.collect(QuaternionStamped, topics.GROUND_TRUTH)
+    procs.node("heli_model_sim", "plant_node", "-p", "pacing:=realtime", "-p", "real_time_factor:=2.0", "-p", "joint_fields:=3",
+               "-p", "hold_s:=1000.0", "-p", "initial_rpy:=[0.1, -0.05, 0.0]")
+    wait_for(lambda: len(att) >= 250, 90, "250 attitude samples")
+
+    def stamp(m) -> int:
+        return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+
+    with probe.lock:
+        truth = {stamp(m): m.quaternion for m in gt}
+        last = list(att)[-50:]
+    d = [to_euler_zyx(np.array([m.quaternion.w, m.quaternion.x, m.quaternion.y, m.quaternion.z]))[1]
+         - to_euler_zyx(np.array([q.w, q.x, q.y, q.z]))[1] for m in last if (q := truth.get(stamp(m))) is not None]
+    assert len(d) >= 20
+    assert 2.0 < abs(np.degrees(np.median(d))) < 3.5, np.degrees(np.median(d))

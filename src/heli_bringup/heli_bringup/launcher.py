@@ -553,6 +553,8 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
         src.params_files.append(Path(a.joints_calibration).resolve())
     if a.joint_aiding:
         cekf.params["estimator.joint_aiding"] = "true"
+        if a.joints_calibration:  # the aiding's kinematics: the file's joints.chain and joints.mount_rpy (cekf reads no other)
+            cekf.params_files.append(Path(a.joints_calibration).resolve())
     # U_col held by the controller: the hover collective of the plant model (the one source, belt_cpx.yaml)
     pid.params["driver.collective"] = repr(hover)
     nodes = [rec, cekf, pid]
@@ -623,7 +625,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
                     help="--joints with this joints.* params file (the output of `calibrate joints`) for the sensor source "
                     "(interface_node; plant_node: the calibration of its simulated pots)")
     ap.add_argument("--joint-aiding", action="store_true", help="--joints and the estimator's joint aiding on "
-                    "(cekf estimator.joint_aiding:=true; the review then says the joint reference is not independent)")
+                    "(cekf estimator.joint_aiding:=true, with --joints-calibration's joints.chain and joints.mount_rpy; "
+                    "the review then says the joint reference is not independent)")
     ap.add_argument("--live", action="store_true", help="also start live_view: Foxglove WebSocket on ws://127.0.0.1:8765")
     ap.add_argument("--no-review", action="store_true", help="do not run the review at the end")
     ap.add_argument("--part", choices=("rig", "station"), default="",

@@ -32,6 +32,8 @@ from heli_estimator.base import orientation_covariance
 from heli_estimator.registry import LEGACY, TYPE_PARAM, EstimatorSettings, legacy_error, make_estimator
 from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, shell_kit, stamps, topics
 from heli_msgs_py import quaternion as quat
+from heli_msgs_py.joints import parse_chain, rpy_matrix
+from heli_msgs_py.joints import specs as joint_specs
 from heli_msgs_py.shell_clock import watch_time_jumps
 from heli_msgs_py.shell_kit import diagnostics_period_spec, stamp_window_spec
 from heli_msgs_py.timeutil import NS_PER_S
@@ -55,6 +57,8 @@ def _specs() -> list[params.Param]:
         params.Param("frame_id", frames.IMU_FRAME, "frame_id of imu/data", params.frame_id),
         params.Param("estimator.joint_aiding", False, "eskf: aid the tilt with the gimbal joint sensors (joint_states of the same "
                      "stamp; heli_estimator.joint_aiding); off: joint_states are not read", read_only=True),
+        # the aiding's kinematic chain and board mounting: the sensor source's values (a `calibrate joints` file)
+        *[s for s in joint_specs() if s.name in ("joints.chain", "joints.mount_rpy")],
     ]  # fmt: skip
     return out
 
@@ -114,6 +118,9 @@ class CekfNode(Node):
         self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.RELIABLE_SUB_QOS, raw=True)
         self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.RELIABLE_SUB_QOS, raw=True)
         self.joint_ups: dict[int, tuple[float, float, float] | None] | None = None  # stamp ns -> joint tilt (aiding on)
+        mount = tuple(float(x) for x in self.values["joints.mount_rpy"])
+        self.joint_chain = parse_chain(self.values["joints.chain"])
+        self.joint_mount = rpy_matrix(mount) if any(mount) else None  # None: identity (as before the parameter)
         if self.values["estimator.joint_aiding"]:
             self.joint_ups = {}
             self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints, qos.RELIABLE_SUB_QOS)
@@ -211,7 +218,7 @@ class CekfNode(Node):
         stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         ups = self.joint_ups
         assert ups is not None
-        ups[stamp] = joint_aiding.up_from_joints(dict(zip(msg.name, msg.position, strict=False)))
+        ups[stamp] = joint_aiding.up_from_joints(dict(zip(msg.name, msg.position, strict=False)), self.joint_chain, self.joint_mount)
         while len(ups) > 50:
             del ups[next(iter(ups))]
         p = self.pending
