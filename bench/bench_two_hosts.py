@@ -2,6 +2,7 @@
 
     source scripts/env.sh && python bench/bench_two_hosts.py [--duration 20] [--realtime] [--split interface|loop|both]
     source scripts/env.sh && python bench/bench_two_hosts.py --failsafe 20
+    source scripts/env.sh && python bench/bench_two_hosts.py --clock-offsets 0.5,-0.5,5,-5 [--offset-run 20]
 
 Runs ``launch_rig --part rig --split SPLIT`` (lockstep unless ``--realtime``) in the rig's
 network namespace and ``--part station`` in the station's (tests/twohost.py: a veth,
@@ -19,11 +20,19 @@ hardware path, firmware_emulator + interface on the rig): the rig's veth down fo
 fail-safe latency from the last command the interface passed on to the neutral line (both stamps
 from the emulator's command log, one process, one clock), the resumptions without
 ~/clear_failsafe, the station recorder's gap. PASS/FAIL lines against issue 25's figures.
+
+``--clock-offsets``: per offset (s) the wall-clock path split at the interface
+(twohost.wall_clock_split: firmware emulator + interface_node on the rig, its wall clock off by
+libfaketime; cekf_node + pid_node on the station) for ``--offset-run`` wall s after the offset is
+decided; prints what the estimator and the controller measured (clock_offset_ms: the offset minus
+the smallest transport latency), their verdict, the time from start to it, the stamp rejections
+after it and the controller's commands.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
@@ -174,16 +183,72 @@ def failsafe(n: int) -> bool:
     return all(ok for ok, _ in checks)
 
 
+DECIDED = ("compensated", "synced", "refused")
+OFFSET_DROPS = ("stale_stamp", "future_stamp", "stale_attitude", "clock_offset_refused")
+
+
+def _verdict_at(probe, who: str) -> dict | None:
+    """The first status of ``who`` with the offset decided."""
+    return next((st for st in twohost.statuses(probe, who) if st["values"].get("clock_offset_state") in DECIDED), None)
+
+
+def offset_run(off: float, run_s: float) -> list[str]:
+    """Table rows of one rig clock offset (``off`` s): per node its verdict and figures."""
+    import time
+
+    out = Path(tempfile.mkdtemp(prefix="bench_two_hosts_offset_"))
+    th = twohost.TwoHosts(out, pick_domain_id())
+    try:
+        th.up()
+        probe = twohost.wall_clock_split(th, out, off)
+        t0 = time.monotonic()
+        wait_for(lambda: _verdict_at(probe, "cekf:"), 90.0, "the estimator's verdict")
+        t_dec = time.monotonic()
+        with contextlib.suppress(AssertionError):  # refused: the controller gets no attitude at all
+            wait_for(lambda: _verdict_at(probe, "pid:"), 10.0, "the controller's verdict")
+        time.sleep(max(0.0, run_s - (time.monotonic() - t_dec)))  # the run's length, not a wait for something
+        rows = []
+        for who in ("cekf:", "pid:"):
+            dec = [s for s in twohost.statuses(probe, who) if s["values"].get("clock_offset_state") in DECIDED]
+            if not dec:
+                rows.append(f"| {off:+g} s | {who[:-1]} | no input | | | | | |")
+                continue
+            v = dec[-1]["values"]
+            drops = sum(int(v.get(k, 0)) - int(dec[0]["values"].get(k, 0)) for k in OFFSET_DROPS)
+            after = f"{t_dec - t0:.1f}" if who == "cekf:" else ""
+            rows.append(f"| {off:+g} s | {who[:-1]} | {v['clock_offset_state']} (level {dec[-1]['level']}) | "
+                        f"{float(v['clock_offset_ms']):+.1f} | {after} | {drops} | {v.get('commands', v.get('published'))} | "
+                        f"{dec[-1]['message'][:120]} |")
+        return rows
+    finally:
+        th.close()
+
+
+def clock_offsets(offsets: list[float], run_s: float) -> int:
+    """The ``--clock-offsets`` table (module docstring)."""
+    print("| rig clock offset | node | verdict | clock_offset_ms | verdict after (s) | stamp drops after it | "
+          "commands / published | message |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for off in offsets:
+        for row in offset_run(off, run_s):
+            print(row, flush=True)
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="scenario, s of sim time")
     ap.add_argument("--realtime", action="store_true", help="the plant paced in real time (default: lockstep)")
     ap.add_argument("--split", choices=("interface", "loop", "both"), default="both")
     ap.add_argument("--failsafe", type=int, default=0, metavar="N", help="N link-cut fail-safe trials instead (hardware path)")
+    ap.add_argument("--clock-offsets", default="", help="comma-separated rig clock offsets, s, instead (wall-clock path)")
+    ap.add_argument("--offset-run", type=float, default=20.0, help="wall s of each offset run after the verdict")
     a = ap.parse_args()
     os.system("uptime")
     twohost.remove_stale()
-    if a.failsafe:
+    if a.clock_offsets:
+        ok = clock_offsets([float(x) for x in a.clock_offsets.split(",")], a.offset_run) == 0
+    elif a.failsafe:
         ok = failsafe(a.failsafe)
     else:
         results = [traffic(sp, a.duration, a.realtime) for sp in (("interface", "loop") if a.split == "both" else (a.split,))]

@@ -81,6 +81,12 @@ command -v simavr >/dev/null 2>&1 || fw_missing+=(simavr)
 [ -f /usr/include/simavr/sim_avr.h ] || fw_missing+=(libsimavr-dev)
 command -v make >/dev/null 2>&1 || fw_missing+=(make)
 command -v cc >/dev/null 2>&1 || fw_missing+=(gcc libc6-dev)
+# Two-host tests (tests/twohost.py, issue 25): libfaketime offsets the rig side's wall clock
+# (Debian `faketime`, its preload library from `libfaketime`), tcpdump captures the host's own
+# interfaces (no packet of the namespaces may reach them); installed in the same apt-get call
+command -v faketime >/dev/null 2>&1 || fw_missing+=(faketime)
+[ -n "$(find /usr/lib -name libfaketime.so.1 -print -quit 2>/dev/null)" ] || fw_missing+=(libfaketime)
+command -v tcpdump >/dev/null 2>&1 || fw_missing+=(tcpdump)
 if [ "${#fw_missing[@]}" -gt 0 ]; then
   apt_cmd=()
   if [ "$(id -u)" -eq 0 ]; then
@@ -89,7 +95,7 @@ if [ "${#fw_missing[@]}" -gt 0 ]; then
     apt_cmd=(sudo env DEBIAN_FRONTEND=noninteractive)
   fi
   if [ "${#apt_cmd[@]}" -eq 0 ] || ! command -v apt-get >/dev/null 2>&1; then
-    echo "[setup] firmware toolchain missing: ${fw_missing[*]}; apt-get cannot run here (needs root or sudo)." >&2
+    echo "[setup] firmware toolchain / two-host test tools missing: ${fw_missing[*]}; apt-get cannot run here (needs root or sudo)." >&2
     echo "[setup] install it with: sudo apt-get update && sudo apt-get install -y ${fw_missing[*]}" >&2
     exit 1
   fi

@@ -1,12 +1,19 @@
-"""Raw packet capture for the traffic rules (DESIGN.md "DDS on these machines"): what reaches an
-interface of this host's network namespace (AF_PACKET, needs root; no tcpdump needed)."""
+"""Packet capture for the traffic rules (DESIGN.md "DDS on these machines"): what reaches an
+interface of this host's network namespace. :class:`Capture`: a raw AF_PACKET socket per interface
+(needs root, no tool); :class:`TcpDump`: tcpdump with a BPF filter (the Debian package), also
+inside a namespace (the positive control of the two-host tests). Both count what they see, so the
+two can be checked against each other."""
 
 from __future__ import annotations
 
 import os
+import shutil
+import signal
 import socket
 import struct
+import subprocess
 import threading
+import time
 from pathlib import Path
 
 TWO_HOST_NET = bytes([198, 18, 0])  # 198.18.0.0/24 (tests/twohost.py)
@@ -80,3 +87,48 @@ class Capture:
         self._stop.set()
         self._t.join(2.0)
         self.sock.close()
+
+
+# ----------------------------------------------------------------------------- tcpdump (issue 25)
+
+# what must never reach the host's own interfaces from the two-host tests: their subnet, and the
+# DDS discovery multicast group (Fast DDS's default, 239.255.0.1; ports 7400 + 250 * domain)
+TWO_HOST_LEAK_FILTER = "net 198.18.0.0/24 or dst host 239.255.0.1"
+
+
+class TcpDump:
+    """``tcpdump -i IFACE -n -l FILTER`` (needs root and the Debian package tcpdump), optionally
+    inside a network namespace; :meth:`close` stops it and returns the packet lines it printed.
+    ``-i any`` in the host's namespace covers every interface of it (lo, eth0, ...), not the
+    namespaces' (their veth ends live there)."""
+
+    def __init__(self, log: Path, bpf: str = TWO_HOST_LEAK_FILTER, iface: str = "any", netns: str | None = None,
+                 timeout: float = 10.0) -> None:
+        exe = shutil.which("tcpdump")
+        if exe is None:
+            raise AssertionError("tcpdump not found: install the Debian package tcpdump (scripts/setup.sh does)")
+        self.log, self.err = Path(log), Path(log).with_suffix(".err")
+        argv = [*(["ip", "netns", "exec", netns] if netns else []), exe, "-i", iface, "-n", "-l", "-tt", bpf]
+        with open(self.log, "wb") as out, open(self.err, "wb") as err:
+            self.popen = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL)
+        deadline = time.monotonic() + timeout
+        while b"listening on" not in self.err.read_bytes():  # capturing from here on
+            if self.popen.poll() is not None or time.monotonic() > deadline:
+                self.popen.kill()
+                raise AssertionError(f"tcpdump did not start: {argv}: {self.err.read_text(errors='replace')[-500:]}")
+            time.sleep(0.02)
+
+    def packets(self) -> list[str]:
+        """The packet lines printed so far."""
+        return [ln for ln in self.log.read_text(errors="replace").splitlines() if ln.strip()]
+
+    def close(self) -> list[str]:
+        """Stop the capture (SIGINT: tcpdump flushes) and return its packet lines."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGINT)
+            try:
+                self.popen.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(5.0)
+        return self.packets()

@@ -10,12 +10,13 @@ import os
 import re
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import linkcut
 import pytest
 import twohost
-from netcapture import Capture
+from netcapture import Capture, TcpDump
 
 from harness import Proc, executable, wait_for
 
@@ -24,6 +25,16 @@ pytestmark = pytest.mark.node  # starts processes (in namespaces)
 PROBE = Path(__file__).parent / "procs" / "link_probe.py"
 RATE_HZ = 50.0
 SPLIT_S = 10.0  # sim s of the split graph's scenario
+
+
+@pytest.fixture(scope="module", autouse=True)
+def host_tcpdump(tmp_path_factory) -> Iterator[TcpDump]:
+    """tcpdump on every interface of the host's own namespace (``-i any``) for all the tests of this
+    module: packets of 198.18.0.0/24 or to the DDS discovery group (netcapture.TWO_HOST_LEAK_FILTER).
+    The last test of the module asserts it saw none."""
+    cap = TcpDump(tmp_path_factory.mktemp("host_tcpdump") / "host.txt")
+    yield cap
+    cap.close()
 
 
 def _received(sub: Proc) -> list[tuple[int, int]]:
@@ -268,3 +279,88 @@ def test_split_loop_a_link_cut_leaves_the_rig_flying_the_station_names_the_gap(t
     assert m and float(m.group(1)) >= 0.9, lost
     assert _ended(slog) == ["recorder_station"], slog
     print(f"split loop, 1 s cut: rig {next(ln for ln in rlog.splitlines() if ln.startswith('[review] PASS:'))}; station: {lost}")
+
+
+# ----------------------------------------------------------------------------- clock offset between the hosts
+
+OFFSET_RUN_S = 6.0  # wall s of loop after the decision (about 300 samples at 50 Hz)
+STAMP_DROPS = ("stale_stamp", "future_stamp", "clock_offset_measuring", "clock_offset_refused")
+
+
+@pytest.mark.parametrize("offset_s", [0.5, -0.5])
+def test_a_rig_clock_half_a_second_off_is_measured_and_compensated(two_hosts, tmp_path, offset_s):
+    """Rig computer's wall clock +-0.5 s off the station's (libfaketime on interface_node): the
+    estimator and the controller measure the offset of their input stamps (clock_offset_ms in
+    /diagnostics, within 150 ms below the offset: the transport latency), compensate it, report OK
+    and drop nothing once decided, and the loop runs: the controller's commands reach the board."""
+    probe = twohost.wall_clock_split(two_hosts, tmp_path, offset_s)
+    for who in ("cekf:", "pid:"):
+        wait_for(lambda w=who: [s for s in twohost.statuses(probe, w) if s["values"].get("clock_offset_state") == "compensated"],
+                 60.0, f"{who}: the offset decided")
+    t_decided = time.monotonic()
+    wait_for(lambda: time.monotonic() - t_decided > OFFSET_RUN_S, OFFSET_RUN_S + 5, "the loop to run")
+    for who, drops in (("cekf:", STAMP_DROPS), ("pid:", ("stale_attitude", *STAMP_DROPS))):
+        comp = [s for s in twohost.statuses(probe, who) if s["values"].get("clock_offset_state") == "compensated"]
+        measured = float(comp[-1]["values"]["clock_offset_ms"]) / 1000.0
+        assert offset_s - 0.15 <= measured <= offset_s + 0.01, (who, measured)
+        assert f"clock offset {measured:+.3f} s compensated" in comp[-1]["message"] or comp[-1]["level"] != 0, comp[-1]
+        dropped = [sum(int(s["values"].get(k, 0)) for k in drops) for s in comp]
+        # never OK while dropping: an OK window drops no input for its stamp (other WARNs, e.g. a
+        # mag sample late under load, are the estimator's own and not asserted away)
+        ok_dropping = [(a, b) for a, b, s in zip(dropped, dropped[1:], comp[1:], strict=False) if s["level"] == 0 and b > a]
+        assert not ok_dropping, (who, ok_dropping)
+        assert [s for s in comp if s["level"] == 0], (who, [s["message"] for s in comp])  # it works: OK while compensating
+        assert not [s for s in comp if s["level"] == 2], (who, [s["message"] for s in comp if s["level"] == 2])
+        assert dropped[-3] == dropped[-1], (who, dropped)  # nothing dropped for its stamp in the last windows
+        print(f"clock offset {offset_s:+.1f} s: {who} measured {measured * 1000:+.1f} ms, {comp[-1]['message']}")
+    assert int(twohost.statuses(probe, "pid:")[-1]["values"]["commands"]) >= 100
+    assert [s for s in twohost.statuses(probe, "interface: fail-safe") if s["values"]["state"] == "active"]  # the board took them
+
+
+@pytest.mark.parametrize("offset_s", [5.0, -5.0])
+def test_a_rig_clock_five_seconds_off_is_refused_naming_the_offset(two_hosts, tmp_path, offset_s):
+    """Rig computer's wall clock +-5 s off: beyond clock_offset_limit (1 s) the estimator refuses
+    its imu samples with an ERROR that names the offset; it is never OK, publishes nothing, so the
+    controller sends nothing and the board gets no command (the interface's fail-safe)."""
+    probe = twohost.wall_clock_split(two_hosts, tmp_path, offset_s)
+    err = wait_for(lambda: [s for s in twohost.statuses(probe, "cekf:") if s["level"] == 2], 60.0, "the estimator's ERROR")[0]
+    assert err["values"]["clock_offset_state"] == "refused", err
+    measured = float(err["values"]["clock_offset_ms"]) / 1000.0
+    assert offset_s - 0.15 <= measured <= offset_s + 0.01, measured
+    assert f"clock offset {measured:+.3f} s" in err["message"] and "beyond clock_offset_limit 1 s" in err["message"], err
+    t_err = time.monotonic()
+    wait_for(lambda: time.monotonic() - t_err > 3.0, 5.0, "3 s after the refusal")
+    cekf = twohost.statuses(probe, "cekf:")
+    assert not [s for s in cekf if s["level"] == 0], "the estimator was OK with its inputs refused"
+    assert int(cekf[-1]["values"]["published"]) == 0 and cekf[-1]["level"] == 2, cekf[-1]
+    pid = twohost.statuses(probe, "pid:")
+    assert not [s for s in pid if s["level"] == 0] and int(pid[-1]["values"]["commands"]) == 0
+    # the board got no command of the controller (only the interface's own neutral lines): never active
+    assert not [s for s in twohost.statuses(probe, "interface: fail-safe") if s["values"]["state"] == "active"]
+    print(f"clock offset {offset_s:+.0f} s: {err['message']}")
+
+
+
+def test_no_packet_of_the_two_host_tests_left_the_namespaces(two_hosts, host_tcpdump, tmp_path):
+    """Keep this test last in the module. tcpdump on the host's interfaces (-i any) has run through
+    every test of this module before it (the fixture host_tcpdump) and through 100 messages across
+    the veth here: no packet of 198.18.0.0/24 and none to the DDS discovery group 239.255.0.1. The
+    same filter inside the rig's namespace (the control) sees this test's traffic, and the raw
+    AF_PACKET capture on each host interface agrees with tcpdump (0 of 198.18.0.0/24)."""
+    inside = TcpDump(tmp_path / "rig.txt", iface=two_hosts.rig.veth, netns=two_hosts.rig.netns)
+    raw = {n: Capture(n) for n in sorted(os.listdir("/sys/class/net"))}
+    try:
+        _, sub = _pub_sub(two_hosts)
+        wait_for(lambda: len(_received(sub)) >= 100, 30.0, "100 messages across the veth")
+    finally:
+        for c in raw.values():
+            c.close()
+        control = inside.close()
+    assert len(control) >= 100, f"the control capture in the rig's namespace saw {len(control)} packets"
+    assert [ln for ln in control if "239.255.0.1" in ln], "no discovery multicast inside the namespace: the filter is not tested"
+    leaked = host_tcpdump.packets()
+    assert not leaked, f"{len(leaked)} packets of the two-host tests on the host's interfaces: {leaked[:5]}"
+    raw_leaked = {n: c.two_host_net for n, c in raw.items() if c.two_host_net}
+    assert not raw_leaked, f"raw capture: packets of 198.18.0.0/24 on the host's interfaces: {raw_leaked}"
+    print(f"tcpdump: host interfaces 0 packets over the module's tests; inside the rig's namespace {len(control)} "
+          f"(of them {sum('239.255.0.1' in ln for ln in control)} to 239.255.0.1); raw capture on {sorted(raw)}: 0")

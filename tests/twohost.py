@@ -19,14 +19,16 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import json
 import os
 import signal
 import subprocess
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from harness import Proc, Procs
+from harness import Proc, Procs, executable, wait_for
 
 PREFIX = "heli2h-"
 SUBNET = "198.18.0.0/24"
@@ -171,3 +173,67 @@ class TwoHosts:
             for ns in self._made:
                 delete_netns(ns)
             self._made.clear()
+
+
+# ----------------------------------------------------------------------------- clock offset (issue 25)
+
+
+def faketime_lib() -> Path:
+    """libfaketime's preload library (Debian ``libfaketime``; scripts/setup.sh installs it)."""
+    found = sorted(Path("/usr/lib").glob("*/faketime/libfaketime.so.1")) + sorted(Path("/usr/lib").glob("faketime/libfaketime.so.1"))
+    if not found:
+        raise NetnsError("the clock-offset tests need libfaketime (Debian packages faketime, libfaketime): run scripts/setup.sh")
+    return found[0]
+
+
+def clock_offset_env(offset_s: float) -> dict[str, str]:
+    """Environment of a rig-side process whose wall clock (CLOCK_REALTIME) is ``offset_s`` ahead of
+    the station's (negative: behind), as on a rig computer whose clock is off. libfaketime 0.9.10
+    (Debian bookworm) as measured here (/tmp experiments, README "Two machines"):
+
+    - ``FAKETIME_DONT_FAKE_MONOTONIC=1``: only the wall clock. A real computer's offset is in its
+      wall clock; its monotonic clock is its own and never compared across hosts. Faked, libfaketime
+      makes CLOCK_MONOTONIC read the faked epoch time, and Python's ``threading.Event.wait(0.2)``
+      hung (602 s until killed).
+    - ``FAKETIME_FORCE_MONOTONIC_FIX=0``: the fix libfaketime turns on for this glibc rewrites the
+      timeouts of ``pthread_cond_timedwait``: interface_node under it, with the station's nodes
+      matched, read 54 of 484 board samples in 12 s (stalls up to 1.45 s); with 0, 590 at a 19.99 ms
+      mean period (emulator and interface in the rig's namespace, the station's cekf and pid matched).
+    - FAKETIME is a fixed offset from the environment: nothing to re-read (FAKETIME_NO_CACHE only
+      matters for a FAKETIME_TIMESTAMP_FILE that changes).
+    - Python's ``time.sleep`` fails with EINVAL under it in every setting tried (its absolute
+      CLOCK_MONOTONIC clock_nanosleep): only rclpy processes that wait in rcl or on
+      threading/select run under it; the firmware emulator (the board, which has no wall clock of
+      its own) runs without it."""
+    return {"LD_PRELOAD": str(faketime_lib()), "FAKETIME": f"{offset_s:+g}", "FAKETIME_DONT_FAKE_MONOTONIC": "1",
+            "FAKETIME_FORCE_MONOTONIC_FIX": "0"}
+
+
+PROBE = Path(__file__).parent / "procs" / "link_probe.py"
+
+
+def statuses(probe: Proc, prefix: str) -> list[dict]:
+    """The /diagnostics statuses the station's probe printed, of the node whose name starts ``prefix``."""
+    out = []
+    for line in probe.log().splitlines():
+        if line.startswith("{"):
+            st = json.loads(line)
+            if st["name"].startswith(prefix):
+                out.append(st)
+    return out
+
+
+def wall_clock_split(th: TwoHosts, tmp_path: Path, offset_s: float) -> Proc:
+    """The wall-clock path split at the interface: on the rig the firmware emulator (the board: no
+    wall clock of its own, not offset) and interface_node with its wall clock ``offset_s`` off
+    (libfaketime); on the station cekf_node, pid_node (no sim time) and a /diagnostics probe.
+    Watchdog and staleness at 25 samples, as the single-host hardware test (this VM's CPU stalls)."""
+    link = tmp_path / "ttyHELI"
+    probe = th.start(th.station, "diag_probe", [sys.executable, PROBE, "diag"])
+    th.start(th.station, "cekf", [executable("heli_estimator", "cekf_node")])
+    th.start(th.station, "pid", [executable("heli_controller", "pid_node"), "--ros-args", "-p", "stale_samples:=25"])
+    emu = th.start(th.rig, "emulator", [executable("heli_interface", "firmware_emulator"), "--link", link, "--rate", "50"])
+    wait_for(lambda: link.exists() or not emu.alive(), 30.0, "the emulator's pty link")
+    th.start(th.rig, "interface", [executable("heli_interface", "interface_node"), "--ros-args", "-p", f"serial.port:={link}",
+                                   "-p", "failsafe.timeout_samples:=25"], env=clock_offset_env(offset_s))
+    return probe

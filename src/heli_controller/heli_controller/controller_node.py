@@ -12,7 +12,10 @@ see README.md and config/pid.yaml.
 
 Stamps and time (README.md "Stamps, time jumps, diagnostics"): an attitude stamped more than
 ``stamp_window`` s ahead of or behind the node clock is rejected and counted (heli_msgs_py.stamps);
-a backward jump of the clock (rclpy jump callback) or a stamp regression restarts the controller and
+on the wall-clock path the offset of the attitude stamps' clock (the rig computer's: the estimator
+keeps the imu stamps) against the node clock is measured, shown (``clock_offset_*``), compensated
+in the staleness and stamp checks up to ``clock_offset_limit`` s and refused beyond it (ERROR
+naming it; heli_msgs_py.shell_offset); a backward jump of the clock (rclpy jump callback) or a stamp regression restarts the controller and
 the stamp state, so the loop resumes on the next sample. /diagnostics runs on the steady clock.
 """
 
@@ -36,7 +39,7 @@ from heli_controller.controller import NonFiniteOutput
 from heli_controller.excitation import add_and_saturate
 from heli_controller.node_params import RATE_SOURCES, excitation_of, param_specs
 from heli_controller.profiles import PROFILES
-from heli_msgs_py import actuator_limits, cdr, executor, shell_kit, stamps, topics
+from heli_msgs_py import actuator_limits, cdr, executor, shell_kit, shell_offset, stamps, topics
 from heli_msgs_py import diagnostics as diag
 from heli_msgs_py import params as prm
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, pid_state_names
@@ -47,7 +50,7 @@ from heli_msgs_py.quaternion import to_euler_zyx
 from heli_msgs_py.shell_clock import watch_time_jumps
 
 QUAT_NORM_TOL = 1e-3  # |q| within 1 +- this is renormalised; further off is rejected
-REJECTIONS = ("bad_attitude", "stale_attitude", *stamps.REJECTED, "bad_rates", "rates_missing")
+REJECTIONS = ("bad_attitude", "stale_attitude", *stamps.REJECTED, "bad_rates", "rates_missing", *shell_offset.DROPS)
 RATES_KEPT = 16  # body-rate samples kept for pairing with an attitude of the same stamp
 RESTARTS = ("time_jump", stamps.REGRESSION, "reset")
 
@@ -62,6 +65,8 @@ class ControllerNode(Node):
         self.rates: dict[int, np.ndarray] = {}  # stamp ns -> FLU body rates (rad/s), the last RATES_KEPT
         self.pending: tuple[int, np.ndarray, int] | None = None  # (stamp, q, |q|) waiting for its rates
         self.gate = stamps.StampGate(round(self.values["stamp_window"] * 1e9))
+        self.offset = shell_offset.ClockOffset(self.values["clock_offset_tolerance"], self.values["clock_offset_limit"],
+                                               enabled=not self.get_parameter("use_sim_time").value, inputs="attitude")
         self.ref_topic = np.zeros(3)
         self.profile_start_ns: int | None = None
         self.excitation = excitation_of(self.values)
@@ -117,6 +122,8 @@ class ControllerNode(Node):
                 self.excitation_start_ns = None
         if "stamp_window" in changed:
             self.gate.window_ns = round(changed["stamp_window"] * 1e9)
+        if "clock_offset_tolerance" in changed or "clock_offset_limit" in changed:
+            self.offset.configure(self.values["clock_offset_tolerance"], self.values["clock_offset_limit"])
         if "sample_period" in changed:
             self.destroy_timer(self._stale_timer)
             self._stale_timer = self.create_timer(self.values["sample_period"], self._check_stale)
@@ -219,6 +226,11 @@ class ControllerNode(Node):
             self.events.count("bad_attitude", f"quaternion {q.tolist()} (|q| = {n:.6g})")
             return
         now_ns = self.get_clock().now().nanoseconds
+        held = self.offset.observe(stamp_ns, now_ns)
+        if held:
+            self.events.count(held, self.offset.why())
+            return
+        now_ns += self.offset.correction_ns  # the rig's clock, as measured (0 unless compensated)
         self.last_age_s = (now_ns - stamp_ns) * 1e-9
         window = self._window_ns()
         if now_ns - stamp_ns > window:  # too old to act on: the output stops (the interface fails safe)
@@ -280,6 +292,8 @@ class ControllerNode(Node):
         if restart_profile:
             self.profile_start_ns = None
             self.excitation_start_ns = None
+        if event == "time_jump":  # the node clock stepped: the offset against it too
+            self.offset.reset()
         if event != stamps.REGRESSION:  # (the gate's verdict was counted by the caller)
             self.events.count(event, reason)
         self.get_logger().warn(f"{event}: {reason}")
@@ -308,7 +322,7 @@ class ControllerNode(Node):
         last = self.gate.latest_ns
         if last is None:
             return
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self.get_clock().now().nanoseconds + self.offset.correction_ns
         if now_ns - last > self._window_ns():
             try:
                 self._set_stale(True, f"no attitude for {(now_ns - last) * 1e-9:.3f} s")
@@ -339,10 +353,16 @@ class ControllerNode(Node):
         restarted = {k: d[k] for k in RESTARTS if d[k]}
         if d["nonfinite_output"]:
             return diag.ERROR, f"non-finite controller output x{d['nonfinite_output']}: not published, controller reset"
+        if self.offset.refused:
+            return diag.ERROR, self.offset.why()
+        if self.offset.holding:
+            return diag.WARN, self.offset.why()
         if self.stale:
             return diag.ERROR, "attitude stale: output stopped"
+        phase = "running" + (f", clock offset {self.offset.correction_ns * 1e-9:+.3f} s compensated"
+                             if self.offset.state == shell_offset.COMPENSATED else "")
         return shell_kit.loop_health(rx, cmds, self.commands, shell_kit.idle_s(self.wall_last_attitude), "attitudes", "attitude",
-                                     rejected, f"running, rejecting attitudes {rejected}", restarted)
+                                     rejected, f"{phase}, rejecting attitudes {rejected}", restarted, phase)
 
     def _publish_diag(self, roll: bool = False) -> None:
         """Publish /diagnostics; ``roll``: the timer's call, which starts the next window."""
@@ -357,6 +377,7 @@ class ControllerNode(Node):
             "profile": self.values["reference.profile"],
             "excitation": self.values["excitation.profile"],
             "stamp_window_s": self.gate.window_ns * 1e-9,
+            **self.offset.take_window(roll),
         }
         for k in ("stale", *REJECTIONS, "bad_reference", "excitation_saturated", "resumed", *RESTARTS, "nonfinite_output"):
             values[k] = self.events[k]

@@ -10,7 +10,7 @@ from typing import Any
 from heli_controller import controller as ctl
 from heli_controller.config import SAMPLE_PERIOD_RANGE, STALE_SAMPLES_RANGE, START_TIME_MAX
 from heli_controller.profiles import PROFILE_NAMES
-from heli_msgs_py import topics
+from heli_msgs_py import shell_offset, topics
 from heli_msgs_py.shell_kit import diagnostics_period_spec, stamp_window_spec
 from heli_msgs_py.spec import Spec, describe, in_range, one_of
 
@@ -37,6 +37,7 @@ def param_specs() -> list[Spec]:
         Spec("stale_samples", 3, "attitude older than stale_samples * sample_period (node clock) stops the output",
                   in_range(*STALE_SAMPLES_RANGE)),
         stamp_window_spec("attitude"),
+        *shell_offset.specs("attitude"),
         diagnostics_period_spec(),
     ]  # fmt: skip
     return specs

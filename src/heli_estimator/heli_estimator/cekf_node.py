@@ -8,7 +8,10 @@ is processed (at most ``mag_wait`` s later) means a gravity-only correction, cou
 
 Stamps and time (README.md "Stamps, time jumps, diagnostics"): imu and mag samples stamped
 more than ``stamp_window`` s ahead of or behind the node clock are rejected and counted
-(heli_msgs_py.stamps); a backward jump of the clock (rclpy jump callback) or a stamp
+(heli_msgs_py.stamps). On the wall-clock path the offset of the imu stamps' clock (the rig
+computer's) against the node clock is measured and shown (``clock_offset_*``), compensated in
+those checks up to ``clock_offset_limit`` s, refused beyond it (ERROR naming it;
+heli_msgs_py.shell_offset). A backward jump of the clock (rclpy jump callback) or a stamp
 regression resets the estimator (a new alignment, publishing from the next sample on).
 /diagnostics runs on the steady clock.
 """
@@ -30,7 +33,7 @@ from sensor_msgs.msg import Imu, JointState, MagneticField
 from heli_estimator import joint_aiding, registry
 from heli_estimator.base import orientation_covariance
 from heli_estimator.registry import LEGACY, TYPE_PARAM, EstimatorSettings, legacy_error, make_estimator
-from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, shell_kit, stamps, topics
+from heli_msgs_py import cdr, convert, diagnostics, executor, frames, params, qos, shell_kit, shell_offset, stamps, topics
 from heli_msgs_py import quaternion as quat
 from heli_msgs_py.joints import parse_chain, rpy_matrix
 from heli_msgs_py.joints import specs as joint_specs
@@ -53,6 +56,7 @@ def _specs() -> list[params.Param]:
     out += [
         params.Param("mag_wait", 0.01, "s (wall): longest wait for the imu/mag sample of an imu stamp", params.in_range(0.0, MAG_WAIT_MAX)),
         stamp_window_spec("imu/mag"),
+        *shell_offset.specs("imu/mag"),
         diagnostics_period_spec(),
         params.Param("frame_id", frames.IMU_FRAME, "frame_id of imu/data", params.frame_id),
         params.Param("estimator.joint_aiding", False, "eskf: aid the tilt with the gimbal joint sensors (joint_states of the same "
@@ -96,6 +100,8 @@ class CekfNode(Node):
         self.settings = _settings(self.values)
         self.est = make_estimator(self.settings)
         self.gate = stamps.StampGate(round(self.values["stamp_window"] * 1e9))
+        self.offset = shell_offset.ClockOffset(self.values["clock_offset_tolerance"], self.values["clock_offset_limit"],
+                                               enabled=not self.get_parameter("use_sim_time").value, inputs="imu")
         self.mags: dict[int, np.ndarray] = {}  # stamp ns -> field (T), recent only
         self.pending: tuple[int, np.ndarray, np.ndarray, float] | None = None  # imu waiting for its mag
         self.node_events = diagnostics.EventCounter()
@@ -150,6 +156,8 @@ class CekfNode(Node):
             self.diag_timer = self.create_timer(changes["diagnostics_period"], self._on_diag_timer, clock=self.steady)
         if "stamp_window" in changes:
             self.gate.window_ns = round(changes["stamp_window"] * 1e9)
+        if "clock_offset_tolerance" in changes or "clock_offset_limit" in changes:
+            self.offset.configure(self.values["clock_offset_tolerance"], self.values["clock_offset_limit"])
         if "frame_id" in changes:
             self._templates = {k: t for k, t in self._templates.items() if k[0] != "imu"}
         est_changes = sorted(k for k in changes if k in _EST_PARAMS)
@@ -192,7 +200,7 @@ class CekfNode(Node):
             self.flush_timer.cancel()
             self._process(p[0], p[1], p[2], m)
             return
-        now = self.get_clock().now().nanoseconds
+        now = self.get_clock().now().nanoseconds + self.offset.correction_ns
         if abs(stamp - now) > self.gate.window_ns:
             verdict = stamps.FUTURE if stamp > now else stamps.STALE
             self.node_events.count(f"mag_{verdict}", "imu/mag " + self.gate.why(verdict, stamp, now))
@@ -235,6 +243,11 @@ class CekfNode(Node):
             return
         stamp, g, a = d
         now = self.get_clock().now().nanoseconds
+        held = self.offset.observe(stamp, now)
+        if held:
+            self.node_events.count(held, self.offset.why())
+            return
+        now += self.offset.correction_ns  # the rig's clock, as measured (0 unless compensated)
         verdict = self.gate.check(stamp, now)
         if verdict != stamps.ACCEPT:
             self.node_events.count(verdict, self.gate.why(verdict, stamp, now))
@@ -268,6 +281,8 @@ class CekfNode(Node):
         self.flush_timer.cancel()
         if not keep_gate:
             self.gate.reset()
+        if event == "time_jump":  # the node clock stepped: the offset against it too
+            self.offset.reset()
         if event != stamps.REGRESSION:  # (the gate's verdict was counted by the caller)
             self.node_events.count(event, reason)
         self.get_logger().warn(f"{event}: {reason}")
@@ -340,6 +355,12 @@ class CekfNode(Node):
         phase = "aligning" if not self.est.aligned else "running"
         if self.node_events["state_nonfinite"] > node_win["state_nonfinite"]:
             return diagnostics.ERROR, "non-finite estimate: not published, estimator reset"
+        if self.offset.refused:
+            return diagnostics.ERROR, self.offset.why()
+        if self.offset.holding:
+            return diagnostics.WARN, self.offset.why()
+        if self.offset.state == shell_offset.COMPENSATED:
+            phase += f", clock offset {self.offset.correction_ns * 1e-9:+.3f} s compensated"
         return shell_kit.loop_health(rx, out, self.n_out, shell_kit.idle_s(self.wall_last_imu), "imu samples", "imu/data_raw",
                                      faults, f"{phase}, {sum(faults.values())} input faults {faults}", restarted, phase)
 
@@ -361,6 +382,7 @@ class CekfNode(Node):
             "rate_hz": self.n_out / el,
             "window_rate_hz": (self.n_out - self._win[3]) / max(now_wall - self._win[4], 1e-9),
             "stamp_window_s": self.gate.window_ns * 1e-9,
+            **self.offset.take_window(),
             "p_trace": float(np.trace(est.P)),
             "median_update_us": float(np.median(self.cost_ns)) / 1000.0 if self.cost_ns else 0.0,
             "gyro_bias": [round(b, 6) for b in est.bias],
