@@ -204,6 +204,19 @@ def stamp_gaps(stamps: np.ndarray, period: float) -> int:
     return int(np.sum(np.clip(n - 1, 0, None)))
 
 
+def longest_stamp_gap(stamps_ns: np.ndarray, period_ns: float) -> tuple[float, float] | None:
+    """The longest step between consecutive sample stamps that skips samples: (length s, s after
+    the first stamp where it ends); None if no sample is missing."""
+    s = np.sort(np.asarray(stamps_ns, dtype=float))
+    if s.size < 2:
+        return None
+    d = np.diff(s)
+    k = int(np.argmax(d))
+    if np.rint(d[k] / period_ns) < 2:
+        return None
+    return float(d[k] * 1e-9), float((s[k + 1] - s[0]) * 1e-9)
+
+
 def unanswered(sample_stamps: np.ndarray, cmd_stamps: np.ndarray) -> int:
     """Samples while the controller ran (from the first to the last sample it answered) with no
     command stamped with them. Samples before it started and after it stopped are the loop's

@@ -71,6 +71,7 @@ class Loop(TypedDict, total=False):
     unanswered_samples: int
     command_tail_s: float
     sample_gaps: int
+    longest_stamp_gap: dict[str, float]  # only when samples are missing: {"s": length, "at_s": where it ends}
     reported_misses: dict[str, int]
     missed_samples: int
 
@@ -248,6 +249,9 @@ def loop_figures(run: Run, rate_hz: float = 50.0) -> Loop:
         loop["command_tail_s"] = M.command_tail(sst, cst)
     if imu and len(imu):
         loop["sample_gaps"] = M.stamp_gaps(imu.arrays()[0], 1e9 / rate_hz)
+        gap = M.longest_stamp_gap(imu.arrays()[0], 1e9 / rate_hz) if loop["sample_gaps"] else None
+        if gap is not None:  # a link cut or a lost stretch of samples, named with its length
+            loop["longest_stamp_gap"] = {"s": gap[0], "at_s": gap[1]}
     loop["reported_misses"] = reported_misses(run)
     # missed = samples lost (stamp gaps) + samples the loop did not answer once it was closed
     # (no command stamped with them, or the command recorded after the next sample). The

@@ -23,6 +23,12 @@ def _f(v: Any, fmt: str = ".3f") -> str:
     return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
 
 
+def _longest(lp: dict[str, Any]) -> str:
+    """' (longest X s, ending at Y s)' of the loop's longest stamp gap, '' without one."""
+    g = lp.get("longest_stamp_gap")
+    return f" (longest {g['s']:.2f} s of sample stamps, ending {g['at_s']:.1f} s after the first)" if g else ""
+
+
 def checks(res: Results, max_ess_deg: float, max_rms_deg: float, rate_hz: float = 50.0) -> tuple[dict[str, bool], dict[str, str]]:
     """Pass/fail of the issue's criteria (absent data -> not in the dict), and the reason of
     every failed one."""
@@ -88,7 +94,8 @@ def checks(res: Results, max_ess_deg: float, max_rms_deg: float, rate_hz: float 
     if "missed_samples" in res["loop"]:
         lp = res["loop"]
         check("zero missed samples", lp["missed_samples"] == 0,
-              f"{lp['missed_samples']} missed: {lp.get('sample_gaps', 0)} stamp gaps, {lp.get('unanswered_samples', 0)} unanswered, "
+              f"{lp['missed_samples']} missed: {lp.get('sample_gaps', 0)} stamp gaps{_longest(lp)}, "
+              f"{lp.get('unanswered_samples', 0)} unanswered, "
               f"{lp.get('late_commands', 0)} late commands")
         if ig.get("clock") == "wall" and ig.get("planned_s") and "answered_until_s" in ig:
             # hardware: the launcher stops the controller first, --duration after the interface

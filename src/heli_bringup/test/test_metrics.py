@@ -146,3 +146,11 @@ def test_compare_table_matches_steps_by_axis_and_time():
     assert "- a: 1 steps, all settled with abs(e_ss) < 0.5 deg: yes" in md
     assert "- b: 1 steps, all settled with abs(e_ss) < 0.5 deg: NO (roll 2.0 s: e_ss +" in md  # still 5 % off at the end: e_ss > 0.5 deg
     assert "effort RMS / TV (U)" in md
+
+
+def test_the_longest_stamp_gap_is_named_with_its_length_and_place():
+    period = 20_000_000
+    st = np.concatenate([np.arange(0, 50) * period, np.arange(100, 150) * period])  # 50 samples missing after 0.98 s
+    gap = M.longest_stamp_gap(st, period)  # the step 0.98 s -> 2.00 s between the stamps on either side
+    assert gap is not None and abs(gap[0] - 1.02) < 1e-9 and abs(gap[1] - 2.0) < 1e-9
+    assert M.longest_stamp_gap(np.arange(0, 100) * period, period) is None  # nothing missing

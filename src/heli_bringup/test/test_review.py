@@ -173,6 +173,9 @@ def test_estimator_latency_and_misses(report):
     assert res["loop"]["unanswered_samples"] == 0 and res["loop"]["late_commands"] == 0
     assert res["loop"]["missed_samples"] == len(DROPPED)
     assert res["checks"]["zero missed samples"] is False
+    # the reason names the longest step of the stamps: 332 -> 335, 3 periods, ending 335 periods after sample 0
+    assert res["loop"]["longest_stamp_gap"] == pytest.approx({"s": 3 / RATE, "at_s": 335 / RATE})
+    assert "2 stamp gaps (longest 0.06 s of sample stamps, ending 6.7 s after the first)" in res["reasons"]["zero missed samples"]
     assert res["checks"]["every step: abs(e_ss) < 1.0 deg"] is True
     # report files
     for f in ["summary.md", "metrics.json", "fig_4_13_references.png", "fig_4_14_response.png", "fig_4_16_commands.png", "latency.png"]:
