@@ -100,8 +100,17 @@ def feed(n: int) -> None:
     rclpy.shutdown()
 
 
-@pytest.mark.parametrize("est_type", registry.types())  # every registered estimator.type (heli_rig.estimators)
-def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
+# every registered estimator.type (heli_rig.estimators) with its defaults, and the eskf with its opt-in
+# options on (issue 27: level_reference changes the rig frame's alignment, accel_noise_from_window the
+# adaptive R's start): node and batch must agree there too
+CASES = [(name, {}) for name in registry.types()] + [
+    ("eskf", {"eskf.level_reference": True, "eskf.accel_noise_from_window": True}),
+]
+
+
+@pytest.mark.parametrize(("est_type", "options"), CASES,
+                         ids=[name + "".join("-" + k.split(".")[-1] for k in opts) for name, opts in CASES])
+def test_cekf_node_matches_batch(procs, probe, est_type, options) -> None:
     """Every estimator.type: the node publishes what heli_estimator.batch.estimate computes."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import QuaternionStamped
@@ -120,7 +129,8 @@ def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
     imu = probe.collect(Imu, "imu/data", deep)
     diag = probe.collect(DiagnosticArray, "/diagnostics")
     procs.node("heli_estimator", "cekf_node", "-p", "use_sim_time:=true", "-p", f"alignment_samples:={ALIGN}", "-p", "mag_wait:=0.2",
-               "-p", "diagnostics_period:=0.5", "-p", f"estimator.type:={est_type}")
+               "-p", "diagnostics_period:=0.5", "-p", f"estimator.type:={est_type}",
+               *[a for k, v in options.items() for a in ("-p", f"{k}:={str(v).lower()}")])
     wait_for(lambda: probe.node.count_subscribers("/heli/imu/data_raw") > 0, 20, "cekf_node subscription")
     # a bad parameter is rejected with a reason, a good one accepted live
     res = probe.set_parameters("/heli/cekf", {"cekf.accel_gate": -1.0})
@@ -143,7 +153,11 @@ def test_cekf_node_matches_batch(procs, probe, est_type) -> None:
     for k in range(N):
         if missing(k) or k % 13 == 7:
             m_in[k] = np.nan
-    q_ref, p_ref = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type})
+    q_ref, p_ref = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type, **options})
+    for key in options:  # each option changes the estimate on these samples: the match is not the default's
+        q_without, _ = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type,
+                                                           **{k: v for k, v in options.items() if k != key}})
+        assert np.max(1 - np.abs(np.sum(q_without * q_ref, axis=1))) > 1e-6, key
     with probe.lock:
         got = {convert.quaternion_stamped_to_numpy(m)[0]: convert.quaternion_stamped_to_numpy(m)[1] for m in att}
         cov = {round(m.header.stamp.sec * 1e9) + m.header.stamp.nanosec: np.array(m.orientation_covariance) for m in imu}
