@@ -760,15 +760,9 @@ class LiveViewNode(Node):
         print("[live_view] stopped", flush=True)
 
 
-def _close(node: LiveViewNode) -> None:
-    node.close()
-
-
 def main(args: list[str] | None = None) -> None:
     """Entry point: serve until SIGINT/SIGTERM."""
-    rc = executor.run(LiveViewNode, "live_view", args, finalize=_close)
-    if rc:
-        raise SystemExit(rc)
+    executor.run_or_exit(LiveViewNode, "live_view", args, finalize=LiveViewNode.close)
 
 
 if __name__ == "__main__":

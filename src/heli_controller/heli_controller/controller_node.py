@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -87,12 +88,12 @@ class ControllerNode(Node):
         # the loop's hop: serialized in and out (heli_msgs_py.cdr), per-message cost down
         self.t_cmd = cdr.joint_state_template(ACTUATOR_CHANNELS)
         self.t_state = cdr.joint_state_template(self.names)
-        self.create_subscription(QuaternionStamped, topics.ATTITUDE, self._on_attitude, RELIABLE_SUB_QOS, raw=True)
+        self.create_subscription(QuaternionStamped, topics.ATTITUDE, self._guarded(self._attitude), RELIABLE_SUB_QOS, raw=True)
         self.create_subscription(Vector3Stamped, topics.ATTITUDE_REF, self._on_ref, RELIABLE_SUB_QOS)
         if self.controller.uses_rates:
             src = self.values["rates.source"]
             mtype = Imu if src == "imu" else Vector3Stamped
-            self.create_subscription(mtype, RATE_SOURCES[src], self._on_rates, RELIABLE_SUB_QOS, raw=True)
+            self.create_subscription(mtype, RATE_SOURCES[src], self._guarded(self._rates), RELIABLE_SUB_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._stale_timer = self.create_timer(self.values["sample_period"], self._check_stale)  # node (sim) clock
@@ -166,19 +167,17 @@ class ControllerNode(Node):
     def _window_ns(self) -> int:
         return round(self.values["stale_samples"] * self.values["sample_period"] * 1e9)
 
-    def _on_attitude(self, data: bytes) -> None:
-        try:
-            self._attitude(data)
-        except Exception as e:
-            if not self._shutting_down(e):
-                raise
+    def _guarded(self, handler: Callable[[bytes], None]) -> Callable[[bytes], None]:
+        """The subscription callback of ``handler``: an exception while the context shuts down is swallowed."""
 
-    def _on_rates(self, data: bytes) -> None:
-        try:
-            self._rates(data)
-        except Exception as e:
-            if not self._shutting_down(e):
-                raise
+        def callback(data: bytes) -> None:
+            try:
+                handler(data)
+            except Exception as e:
+                if not self._shutting_down(e):
+                    raise
+
+        return callback
 
     def _rates(self, data: bytes) -> None:
         """Body rates (FLU rad/s) by stamp; answers the attitude waiting for them."""
@@ -238,9 +237,8 @@ class ControllerNode(Node):
             self._set_stale(True, f"attitude {self.last_age_s:.3f} s old")
             return
         prev = self.gate.latest_ns
-        verdict = self.gate.check(stamp_ns, now_ns)
+        verdict = self.gate.screen(stamp_ns, now_ns, self.events)
         if verdict != stamps.ACCEPT:
-            self.events.count(verdict, self.gate.why(verdict, stamp_ns, now_ns))
             if verdict != stamps.REGRESSION:
                 return
             self._restart(verdict, "stamps went back: controller and stamp state restarted", keep_gate=True)
@@ -391,9 +389,7 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point (console_scripts pid_node); exit 2 on bad parameters."""
-    rc = executor.run(ControllerNode, "pid_node", args)
-    if rc:
-        raise SystemExit(rc)
+    executor.run_or_exit(ControllerNode, "pid_node", args)
 
 
 if __name__ == "__main__":

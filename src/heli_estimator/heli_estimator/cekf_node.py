@@ -248,9 +248,8 @@ class CekfNode(Node):
             self.node_events.count(held, self.offset.why())
             return
         now += self.offset.correction_ns  # the rig's clock, as measured (0 unless compensated)
-        verdict = self.gate.check(stamp, now)
+        verdict = self.gate.screen(stamp, now, self.node_events)
         if verdict != stamps.ACCEPT:
-            self.node_events.count(verdict, self.gate.why(verdict, stamp, now))
             if verdict != stamps.REGRESSION:
                 return
             self._restart(verdict, "imu stamps went back: estimator reset (re-aligning)", keep_gate=True)
@@ -406,9 +405,7 @@ class CekfNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point (console_scripts cekf_node); exit 2 on bad parameters."""
-    rc = executor.run(CekfNode, "cekf_node", args)
-    if rc:
-        raise SystemExit(rc)
+    executor.run_or_exit(CekfNode, "cekf_node", args)
 
 
 if __name__ == "__main__":

@@ -615,9 +615,7 @@ def _failsafe_on_exit(node: InterfaceNode) -> None:
 
 def main(args: list[str] | None = None) -> None:
     """Entry point: spin; on SIGINT/SIGTERM send the fail-safe before closing the device."""
-    rc = executor.run(InterfaceNode, "interface_node", args, finalize=_failsafe_on_exit)
-    if rc:
-        raise SystemExit(rc)
+    executor.run_or_exit(InterfaceNode, "interface_node", args, finalize=_failsafe_on_exit)
 
 
 if __name__ == "__main__":

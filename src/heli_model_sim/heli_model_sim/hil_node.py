@@ -402,15 +402,9 @@ def _raise_priority(rt: int) -> str:
         return f"{why}; nice -10 refused ({e}): default priority"
 
 
-def _finalize(node: HilNode) -> None:
-    node.close()
-
-
 def main(args: list[str] | None = None) -> None:
     """Entry point: spin until SIGINT / shutdown; exit 2 on bad parameters, files or a missing firmware build."""
-    rc = executor.run(HilNode, "hil_node", args, finalize=_finalize)
-    if rc:
-        raise SystemExit(rc)
+    executor.run_or_exit(HilNode, "hil_node", args, finalize=HilNode.close)
 
 
 if __name__ == "__main__":

@@ -441,9 +441,7 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point: spin until SIGINT / shutdown; exit 2 on bad parameters or files."""
-    rc = executor.run(PlantNode, "plant_node", args)
-    if rc:
-        raise SystemExit(rc)
+    executor.run_or_exit(PlantNode, "plant_node", args)
 
 
 if __name__ == "__main__":

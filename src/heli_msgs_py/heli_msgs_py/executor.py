@@ -360,7 +360,7 @@ def program_name() -> str:
 
 
 _LIFE = {"PARENT_PID_ENV", "PARENT_START_ENV", "PARENT_GRACE_ENV", "PARENT_POLL_S", "FLUSH_S", "install_stop_handlers",
-         "proc_start_time", "parent_env", "parent_alive", "help_requested", "usage", "run", "flush_publishers"}
+         "proc_start_time", "parent_env", "parent_alive", "help_requested", "usage", "run", "run_or_exit", "flush_publishers"}
 
 
 def __getattr__(name: str):

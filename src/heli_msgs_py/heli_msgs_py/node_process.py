@@ -187,6 +187,15 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
     return rc
 
 
+def run_or_exit(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
+                finalize: Callable[[Node], None] | None = None) -> None:
+    """:func:`run` as a console_scripts entry point: returns on a clean stop, else SystemExit
+    with run's exit code (2: bad parameters or files)."""
+    rc = run(make_node, name, args, finalize)
+    if rc:
+        raise SystemExit(rc)
+
+
 def flush_publishers(node: Node, timeout: float = FLUSH_S) -> bool:
     """Wait (at most ``timeout`` s in all) until every reliable publisher of ``node`` has its
     samples acknowledged, so the last words of a finalize reach their readers before the
@@ -204,4 +213,4 @@ def flush_publishers(node: Node, timeout: float = FLUSH_S) -> bool:
     return ok
 
 
-__all__ = ["flush_publishers", "help_requested", "install_stop_handlers", "parent_alive", "parent_env", "run", "usage"]
+__all__ = ["flush_publishers", "help_requested", "install_stop_handlers", "parent_alive", "parent_env", "run", "run_or_exit", "usage"]

@@ -6,7 +6,7 @@ resumes, as long as they are still there. Keep-last ``PUBLISHER_DEPTH`` holds 1 
 50 Hz topic in a lockstep run up to 40x faster than real time (2000 samples; a run goes
 ~15x here), so a 1 s stall of the recorder loses nothing (bench/bench_recorder_stall.py).
 Keep-last never blocks the publisher, so a stalled reader never slows the loop.
-Readers keep ``DEPTH`` (the recorder sizes its own, heli_bringup recorder.yaml).
+Readers keep ``DEPTH`` (the recorder sizes its own: queue_depth, heli_bringup recorder_node.py).
 """
 
 from __future__ import annotations
@@ -25,42 +25,29 @@ from heli_msgs_py import topics
 DEPTH = 10  # keep-last depth of the graph's subscriptions
 PUBLISHER_DEPTH = 2000  # keep-last depth of every writer (samples resent to a reader that stalled)
 
+
+def keep_last(reliability: ReliabilityPolicy, depth: int) -> QoSProfile:
+    """A volatile keep-last profile of ``depth`` samples (every profile of the graph is one)."""
+    return QoSProfile(reliability=reliability, history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 # Every publisher of the graph.
-PUBLISHER_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=PUBLISHER_DEPTH,
-    durability=DurabilityPolicy.VOLATILE,
-)
+PUBLISHER_QOS = keep_last(ReliabilityPolicy.RELIABLE, PUBLISHER_DEPTH)
 
 # Subscribers of control-loop topics (commands, attitude, references): reliable so
 # lockstep never loses the command that releases the next sample.
-RELIABLE_SUB_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=DEPTH,
-    durability=DurabilityPolicy.VOLATILE,
-)
+RELIABLE_SUB_QOS = keep_last(ReliabilityPolicy.RELIABLE, DEPTH)
 
 # Subscribers to sensor topics may use best effort (matches a reliable publisher).
-SENSOR_SUB_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=DEPTH,
-    durability=DurabilityPolicy.VOLATILE,
-)
+SENSOR_SUB_QOS = keep_last(ReliabilityPolicy.BEST_EFFORT, DEPTH)
 
 # The rig link (a graph split over two machines, launch_rig --part; README "Two machines"): a
 # station's reader of the rig's topics that only watches (the station's recorder of --split loop,
 # recorder reliability:=best_effort) takes them best effort: after a link cut it gets the live
 # stream again at once, with the cut as a gap of lost samples, instead of the writers' resend of
 # up to PUBLISHER_DEPTH samples per topic over the link.
-RIG_LINK = QoSProfile(
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=DEPTH,
-    durability=DurabilityPolicy.VOLATILE,
-)
+RIG_LINK = keep_last(ReliabilityPolicy.BEST_EFFORT, DEPTH)
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,11 @@ Clock jumps themselves are seen by the node's ``Clock.create_jump_callback``; it
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # no import at run time: this module stays free of ROS messages
+    from heli_msgs_py.diagnostics import EventCounter
+
 ACCEPT = "accept"
 FUTURE = "future_stamp"
 STALE = "stale_stamp"
@@ -68,6 +73,13 @@ class StampGate:
         self.latest_ns = stamp_ns
         self._behind = 0
         return ACCEPT
+
+    def screen(self, stamp_ns: int, now_ns: int, events: EventCounter) -> str:
+        """:meth:`check`; a verdict other than ACCEPT is counted in ``events`` with its reason."""
+        verdict = self.check(stamp_ns, now_ns)
+        if verdict != ACCEPT:
+            events.count(verdict, self.why(verdict, stamp_ns, now_ns))
+        return verdict
 
     def why(self, verdict: str, stamp_ns: int, now_ns: int) -> str:
         """One-line reason for a rejection or regression (for /diagnostics)."""

@@ -65,3 +65,15 @@ def test_reset_and_bad_arguments():
         StampGate(0)
     with pytest.raises(ValueError):
         StampGate(S, resync=0)
+
+
+def test_screen_counts_every_verdict_but_accept_with_its_reason():
+    from heli_msgs_py.diagnostics import EventCounter
+
+    g, ev = StampGate(S), EventCounter()
+    now = 100 * S
+    assert g.screen(now, now, ev) == ACCEPT
+    assert g.screen(now + 1000 * S, now, ev) == FUTURE
+    assert g.screen(now - TS, now, ev) == OUT_OF_ORDER
+    assert dict(ev) == {FUTURE: 1, OUT_OF_ORDER: 1}
+    assert "ahead of" in ev.last_reason[FUTURE] and "latest accepted 100.000 s" in ev.last_reason[OUT_OF_ORDER]
