@@ -48,14 +48,14 @@ GOAL_RMS, GOAL_JUMP = 0.25, 0.5
 
 
 def replay(t: np.ndarray, g: np.ndarray, a: np.ndarray, m: np.ndarray, ups: list) -> np.ndarray:
-    """The estimator over the samples, ``ups[k]`` (or None) handed in before sample k."""
+    """The estimator over the samples, ``ups[k]`` = (tilt, board rotation or None), or None, handed in before sample k."""
     est = make_estimator(EstimatorSettings.from_params(dict(RUN_CONFIG)))
     q = np.empty((len(t), 4))
     mrows = [None if np.all(np.isnan(r)) else r for r in m.tolist()]
     gl, al, tl = g.tolist(), a.tolist(), t.tolist()
     for k in range(len(t)):
         if ups[k] is not None:
-            est.joint_up = ups[k]
+            est.joint_up, est.joint_rot = ups[k]
         q[k] = est.step(tl[k], gl[k], al[k], mrows[k])[0]
     return q
 
@@ -90,7 +90,13 @@ def main(argv: list[str] | None = None) -> int:
     js = run.series[A(T.JOINT_STATES)]
     jst, _, jv = js.arrays()
     jidx = {int(s): i for i, s in enumerate(jst)}
-    ups = [joint_aiding.up_from_joints(dict(zip(js.names, jv[jidx[int(s)]], strict=True))) if int(s) in jidx else None for s in st]
+
+    def pair(angles: dict, yaw: bool = True) -> tuple | None:
+        up = joint_aiding.up_from_joints(angles)
+        return None if up is None else (up, joint_aiding.board_from_joints(angles) if yaw else None)
+
+    ups = [pair(dict(zip(js.names, jv[jidx[int(s)]], strict=True))) if int(s) in jidx else None for s in st]
+    ups_tilt = [pair(dict(zip(js.names, jv[jidx[int(s)]], strict=True)), False) if int(s) in jidx else None for s in st]
     print(f"bag {bag}: {st.size} samples, joint_states for {sum(u is not None for u in ups)}")
     ok = True
 
@@ -110,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"unaided angle RMS {e_off:.3f} deg; aided {e_aid:.3f} deg (roll {np.sqrt(np.mean(e_rp[:, 0] ** 2)):.3f}, pitch "
           f"{np.sqrt(np.mean(e_rp[:, 1] ** 2)):.3f}, yaw {np.sqrt(np.mean(yaw**2)):.3f} deg RMS)")
     verdict("aided angle RMS vs ground truth", e_aid <= GOAL_RMS, f"{e_aid:.3f} deg (goal <= {GOAL_RMS}; unaided {e_off:.3f})")
+    print(f"INFO tilt only (the yaw pot not used): angle RMS {rms_deg(replay(t, imu[:, 0:3], imu[:, 3:6], mag, ups_tilt), q_true):.3f} deg")
 
     # faults: true joints through the pots (with and without faults) and the nodes' reader
     rpy = quat.to_euler_zyx(q_true, check=False)
@@ -131,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
             counts = pots.read(tk, {"gimbal_pitch": float(rpy[k, 1]), "gimbal_roll": float(rpy[k, 0])})
             names, vals = reader.read(counts, imu[k, 0:3])
             flagged |= {(tk, n) for n in cfg.present if n not in names}
-            out.append(joint_aiding.up_from_joints(dict(zip(names, vals, strict=True))))
+            out.append(pair(dict(zip(names, vals, strict=True))))
         return out, flagged, list(pots.fault_log)
 
     ups_f, flagged, log = pot_ups(True)

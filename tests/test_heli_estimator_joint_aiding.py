@@ -37,6 +37,7 @@ def test_aided_samples_counted_and_reported(procs, probe):
     a0, m0 = int(v["joint_aided"]), int(v.get("joint_missing", 0))
     v2 = wait_for(lambda: (d := _estimator_values(diags)) and int(d.get("joint_aided", 0)) > a0 + 200 and d, 60, "200 more aided")
     assert int(v2.get("joint_missing", 0)) - m0 < 0.1 * (int(v2["joint_aided"]) - a0)
+    assert int(v2.get("joint_yaw_aided", 0)) > 200  # the plant's yaw pot too (joint_fields 3): the heading update
 
 
 def test_aiding_takes_the_mounting_rotation_of_its_parameters(procs, probe):

@@ -59,8 +59,9 @@ def _specs() -> list[params.Param]:
         *shell_offset.specs("imu/mag"),
         diagnostics_period_spec(),
         params.Param("frame_id", frames.IMU_FRAME, "frame_id of imu/data", params.frame_id),
-        params.Param("estimator.joint_aiding", False, "eskf: aid the tilt with the gimbal joint sensors (joint_states of the same "
-                     "stamp; heli_estimator.joint_aiding); off: joint_states are not read", read_only=True),
+        params.Param("estimator.joint_aiding", False, "eskf: aid the tilt (and the heading, with the yaw pot) with the gimbal "
+                     "joint sensors (joint_states of the same stamp; heli_estimator.joint_aiding); off: joint_states are not read",
+                     read_only=True),
         # the aiding's kinematic chain and board mounting: the sensor source's values (a `calibrate joints` file)
         *[s for s in joint_specs() if s.name in ("joints.chain", "joints.mount_rpy")],
     ]  # fmt: skip
@@ -123,7 +124,7 @@ class CekfNode(Node):
         # transport short of buffers while another reader is stalled) is resent, not a lockstep miss
         self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.RELIABLE_SUB_QOS, raw=True)
         self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.RELIABLE_SUB_QOS, raw=True)
-        self.joint_ups: dict[int, tuple[float, float, float] | None] | None = None  # stamp ns -> joint tilt (aiding on)
+        self.joint_ups: dict[int, tuple | None] | None = None  # stamp ns -> (joint tilt, board rotation or None) (aiding on)
         mount = tuple(float(x) for x in self.values["joints.mount_rpy"])
         self.joint_chain = parse_chain(self.values["joints.chain"])
         self.joint_mount = rpy_matrix(mount) if any(mount) else None  # None: identity (as before the parameter)
@@ -226,7 +227,10 @@ class CekfNode(Node):
         stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         ups = self.joint_ups
         assert ups is not None
-        ups[stamp] = joint_aiding.up_from_joints(dict(zip(msg.name, msg.position, strict=False)), self.joint_chain, self.joint_mount)
+        angles = dict(zip(msg.name, msg.position, strict=False))
+        up = joint_aiding.up_from_joints(angles, self.joint_chain, self.joint_mount)
+        # the yaw pot too: the board's rotation for the heading update (heli_estimator.joint_aiding)
+        ups[stamp] = None if up is None else (up, joint_aiding.board_from_joints(angles, self.joint_chain, self.joint_mount))
         while len(ups) > 50:
             del ups[next(iter(ups))]
         p = self.pending
@@ -299,7 +303,8 @@ class CekfNode(Node):
         t0 = time.perf_counter_ns()
         if self.joint_ups is not None:  # the joints read with this sample, if they came (else: unaided, counted)
             up = self.joint_ups.pop(stamp, None)
-            self.est.joint_up = up  # type: ignore[attr-defined]
+            self.est.joint_up = None if up is None else up[0]  # type: ignore[attr-defined]
+            self.est.joint_rot = None if up is None else up[1]  # type: ignore[attr-defined]
             if up is None:
                 self.node_events.count("joint_missing", f"no joint_states (pitch and roll) with stamp {stamp}")
         try:

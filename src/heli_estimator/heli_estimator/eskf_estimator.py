@@ -120,6 +120,11 @@ class EskfEstimator(EstimatorBase):
     joint_chi2: float = joint_aiding.CHI2_GATE
     joint_ref_filter: object = None  # the filter whose reference vertical the joints set (a new alignment: again)
     joint_window: tuple = ()  # (first window sample index, sum of the joint up vectors, n) of the alignment window
+    joint_rot: object = None  # the next sample's board rotation from all three joints (np 3x3, yaw pot present), set by the owner
+    joint_yaw_std: float = joint_aiding.YAW_STD  # rad
+    joint_yaw_chi2: float = joint_aiding.YAW_CHI2_GATE
+    joint_rot_window: tuple = ()  # (sum of the window's joint board rotations, n)
+    joint_rot_ref: object = None  # R_0: the filter's frame in the gimbal's base frame (None: tilt only)
     type_name: ClassVar[str] = "eskf"
     config: EskfConfig
 

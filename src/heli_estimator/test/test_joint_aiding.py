@@ -92,3 +92,56 @@ def test_up_from_joints_needs_pitch_and_roll() -> None:
     assert joint_aiding.up_from_joints({"gimbal_pitch": 0.1}) is None
     u = joint_aiding.up_from_joints({"gimbal_pitch": 0.0, "gimbal_roll": ROLL, "gimbal_yaw": 1.0})
     assert u is not None and abs(u[1] - math.sin(ROLL)) < 1e-12
+
+
+def _yaw_err_deg(q: np.ndarray, q_true: np.ndarray) -> np.ndarray:
+    e = quat.to_euler_zyx(q, check=False)[:, 2] - quat.to_euler_zyx(q_true, check=False)[:, 2]
+    return np.degrees(np.angle(np.exp(1j * e)))
+
+
+def _run_rot(t, g, a, m, ups, rots, **extra):
+    est = make_estimator(EstimatorSettings.from_params({**CFG, **extra}))
+    q = np.empty((len(t), 4))
+    for k in range(len(t)):
+        est.joint_up, est.joint_rot = ups[k], rots[k]
+        q[k] = est.step(float(t[k]), g[k].tolist(), a[k].tolist(), None if m is None else m[k].tolist())[0]
+    return q, est
+
+
+def test_the_yaw_pot_holds_the_heading_the_magnetometer_cannot() -> None:
+    """No magnetometer and a 0.002 rad/s gyro z bias: the unaided and the tilt-aided heading drift (~4 deg
+    over 40 s); with the yaw pot's board rotation (joint_rot, gimbal base yawed 30 deg) the heading holds."""
+    t, g, a, _, up = _board()
+    g = g + np.array([0.0, 0.0, 0.002])
+    base = quat.to_matrix(quat.from_euler_zyx(ROLL, 0.0, math.radians(30.0)))  # the board in the gimbal's base frame
+    q_rig = np.tile(quat.from_euler_zyx(0.0, 0.0, 0.0), (len(t), 1))  # rig frame: the board at the window's start
+    late = t > 20.0
+    q_tilt, _ = _run_rot(t, g, a, None, [up] * len(t), [None] * len(t))
+    q_yaw, est = _run_rot(t, g, a, None, [up] * len(t), [base] * len(t))
+    drift = float(np.max(np.abs(_yaw_err_deg(q_tilt[late], q_rig[late]))))
+    held = float(np.max(np.abs(_yaw_err_deg(q_yaw[late], q_rig[late]))))
+    assert drift > 2.0
+    assert held < 0.1, held
+    assert est.counters["joint_yaw_aided"] > 1500
+    assert np.allclose(est.joint_rot_ref, base, atol=1e-9)
+
+
+def test_yaw_aiding_with_level_reference_and_a_heading_spike() -> None:
+    """eskf.level_reference: the frame's heading is the board's initial yaw (R_0 = Rz(yaw_0)); a 5 deg
+    heading spike in one sample is rejected and counted."""
+    t, g, a, _, up = _board(1500)
+    g = g + np.array([0.0, 0.0, 0.002])
+    base = quat.to_matrix(quat.from_euler_zyx(ROLL, 0.0, math.radians(30.0)))
+    rots = [base] * len(t)
+    rots[1000] = quat.to_matrix(quat.from_euler_zyx(ROLL, 0.0, math.radians(35.0)))
+    q, est = _run_rot(t, g, a, None, [up] * len(t), rots, **{"eskf.level_reference": True})
+    late = t > 20.0
+    q_lvl = np.tile(quat.from_euler_zyx(ROLL, 0.0, 0.0), (int(late.sum()), 1))
+    assert float(np.max(np.abs(_yaw_err_deg(q[late], q_lvl)))) < 0.1
+    assert est.counters["joint_yaw_rejected"] == 1
+
+
+def test_board_from_joints_needs_all_three() -> None:
+    assert joint_aiding.board_from_joints({"gimbal_pitch": 0.0, "gimbal_roll": 0.1}) is None
+    r = joint_aiding.board_from_joints({"gimbal_pitch": 0.0, "gimbal_roll": 0.0, "gimbal_yaw": 0.5})
+    assert r is not None and abs(r[1, 0] - math.sin(0.5)) < 1e-12
