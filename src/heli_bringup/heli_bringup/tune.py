@@ -18,9 +18,7 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -149,20 +147,9 @@ def run(a: Any) -> int:
     print(f"tune: {a.controller} on {what}; {len(models)} models; spec {spec.source}", file=sys.stderr)
     res = T.search(values, ks, models, spec, st, progress)
     bar.close()
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with cli.output_folder(out) as tmp:
         (tmp / "gains.yaml").write_text(gains_text(res, a, what))
         write_report(tmp, res, spec, a, what, time.perf_counter() - w0)
-        if out.exists():
-            old = out.with_name(f".{out.name}.old.{os.getpid()}")
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     wall = time.perf_counter() - w0
     gains = ", ".join(f"{k.label} {k.get(res.values):.4g}" for k in ks)
     print(f"tune: {gains}")

@@ -224,12 +224,9 @@ class ControllerNode(Node):
         if not abs(n - 1.0) <= QUAT_NORM_TOL:
             self.events.count("bad_attitude", f"quaternion {q.tolist()} (|q| = {n:.6g})")
             return
-        now_ns = self.get_clock().now().nanoseconds
-        held = self.offset.observe(stamp_ns, now_ns)
-        if held:
-            self.events.count(held, self.offset.why())
+        now_ns = self.offset.screen(stamp_ns, self.get_clock().now().nanoseconds, self.events)
+        if now_ns is None:  # held while the clock offset is measured, or refused
             return
-        now_ns += self.offset.correction_ns  # the rig's clock, as measured (0 unless compensated)
         self.last_age_s = (now_ns - stamp_ns) * 1e-9
         window = self._window_ns()
         if now_ns - stamp_ns > window:  # too old to act on: the output stops (the interface fails safe)

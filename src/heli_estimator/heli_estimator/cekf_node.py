@@ -246,12 +246,9 @@ class CekfNode(Node):
         if d is None:
             return
         stamp, g, a = d
-        now = self.get_clock().now().nanoseconds
-        held = self.offset.observe(stamp, now)
-        if held:
-            self.node_events.count(held, self.offset.why())
+        now = self.offset.screen(stamp, self.get_clock().now().nanoseconds, self.node_events)
+        if now is None:  # held while the clock offset is measured, or refused
             return
-        now += self.offset.correction_ns  # the rig's clock, as measured (0 unless compensated)
         verdict = self.gate.screen(stamp, now, self.node_events)
         if verdict != stamps.ACCEPT:
             if verdict != stamps.REGRESSION:

@@ -16,10 +16,14 @@ Anything else that escapes ``work`` is a failure of the work: one line, exit 1.
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import sys
+import tempfile
 import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import NoReturn
 
 from heli_msgs_py.yaml_file import one_line
@@ -47,6 +51,26 @@ def inputs(what: str = "") -> Iterator[None]:
         raise
     except (OSError, ValueError, TypeError) as e:
         raise InputError(f"{what}: {one_line(e)}" if what else one_line(e)) from e
+
+
+@contextmanager
+def output_folder(out: Path) -> Iterator[Path]:
+    """A new folder beside ``out`` to write a tool's output in; when the block ends it takes the
+    place of ``out`` whole (an old ``out`` removed after the rename), on an exception it is removed
+    and ``out`` is left as it was (a tool refused half-way writes nothing)."""
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        yield tmp
+        if out.exists():
+            old = out.with_name(f".{out.name}.old.{os.getpid()}")
+            out.rename(old)
+            tmp.rename(out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -27,8 +27,12 @@ of the node clock, a parameter change) measures anew.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from heli_msgs_py.spec import Spec, in_range
+
+if TYPE_CHECKING:  # no import at run time: this module stays free of ROS messages
+    from heli_msgs_py.diagnostics import EventCounter
 
 SETTLE = 10  # inputs that decide the offset (0.2 s at 50 Hz)
 TOLERANCE_S = 0.02  # s: default |offset| taken as synchronised clocks (no correction)
@@ -110,6 +114,15 @@ class ClockOffset:
             self.correction_ns = v
             self.offset_ns = v
         return None
+
+    def screen(self, stamp_ns: int, recv_ns: int, events: EventCounter) -> int | None:
+        """:meth:`observe` as a shell uses it: the node clock to judge the input by (``recv_ns`` +
+        :attr:`correction_ns`), or None when it is dropped (counted in ``events`` with :meth:`why`)."""
+        held = self.observe(stamp_ns, recv_ns)
+        if held:
+            events.count(held, self.why())
+            return None
+        return recv_ns + self.correction_ns
 
     def _decide(self, offset_ns: int) -> None:
         self._seen.clear()

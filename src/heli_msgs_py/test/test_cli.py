@@ -51,3 +51,19 @@ def test_parser_usage_error_one_line(capsys):
     assert e.value.code == 2
     assert capsys.readouterr().err.splitlines() == ["tool: error: argument --n: invalid int value: 'many' (--help: usage)"]
     assert ap.parse_args(["--debug"]).debug is True
+
+
+def test_output_folder_replaces_the_old_one_whole_or_leaves_it(tmp_path):
+    out = tmp_path / "out"
+    with cli.output_folder(out) as d:
+        (d / "a.txt").write_text("1")
+        assert not out.exists()  # nothing at out until the block ends
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]
+    with pytest.raises(cli.Failed), cli.output_folder(out) as d:
+        (d / "b.txt").write_text("2")
+        raise cli.Failed("refused half-way")
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]  # the old one as it was
+    with cli.output_folder(out) as d:
+        (d / "c.txt").write_text("3")
+    assert sorted(p.name for p in out.iterdir()) == ["c.txt"]  # replaced whole, not merged
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folder left

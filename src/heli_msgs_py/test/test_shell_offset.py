@@ -137,3 +137,20 @@ def test_holding_while_measuring_is_a_warning_not_a_stop():
     assert c.holding and "measuring" in c.why()
     feed(c, S // 2, so.SETTLE)
     assert not c.holding and c.state == so.COMPENSATED
+
+
+def test_screen_gives_the_corrected_clock_or_counts_the_drop():
+    from heli_msgs_py.diagnostics import EventCounter
+
+    c, ev = so.ClockOffset(inputs="imu"), EventCounter()
+    off = S // 2
+    send = 1000 * S
+    assert c.screen(send + off, send + MS, ev) is None  # measuring: held, counted with the reason
+    assert dict(ev) == {so.DROP_MEASURING: 1} and "measuring the clock offset" in ev.last_reason[so.DROP_MEASURING]
+    feed(c, off, so.SETTLE, k0=1, t0=send)
+    assert c.state == so.COMPENSATED
+    k = so.SETTLE + 1
+    recv = send + k * TS + MS
+    assert c.screen(send + k * TS + off, recv, ev) == recv + c.correction_ns
+    assert sum(dict(ev).values()) == 1  # an input judged is not counted
+    assert so.ClockOffset(enabled=False).screen(0, 5 * S, ev) == 5 * S  # sim time: the node clock as it is

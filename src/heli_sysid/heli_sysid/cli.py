@@ -14,10 +14,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -92,8 +89,7 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
     bar.close()
     print(f"sysid: fit of {len(recs)} bag(s), {sum(r.meta.get('duration_s', len(r) * 0.02) for r in recs):.0f} s of data, "
           f"in {res.wall_s:.1f} s ({res.iterations} batched evaluations)", file=sys.stderr)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with cli.output_folder(out) as tmp:
         doc = load_mapping(base_path)  # as load_model_params read it
         new = P.yaml_with_values(doc, {k: res.value[k] for k in res.fitted})
         header = (f"# Fitted by sysid from {', '.join(str(b) for b in a.bag)} (prior {base_path}).\n"
@@ -106,16 +102,6 @@ def run(a: argparse.Namespace) -> tuple[Path, FitResult]:
             raise cli.Failed(f"fitted model refused, not written: {e}") from None
         write_report(tmp, res, base, recs, [str(b) for b in a.bag], str(base_path), time.perf_counter() - w0,
                      held_out=[(str(b), r) for b, r in held_out])
-        if out.exists():
-            old = out.with_name(f".{out.name}.old.{os.getpid()}")
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out, res
 
 
