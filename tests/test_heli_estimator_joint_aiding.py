@@ -59,10 +59,15 @@ def test_aiding_takes_the_mounting_rotation_of_its_parameters(procs, probe):
     def stamp(m) -> int:
         return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
 
-    with probe.lock:
-        truth = {stamp(m): m.quaternion for m in gt}
-        last = list(att)[-50:]
-    d = [to_euler_zyx(np.array([m.quaternion.w, m.quaternion.x, m.quaternion.y, m.quaternion.z]))[1]
-         - to_euler_zyx(np.array([q.w, q.x, q.y, q.z]))[1] for m in last if (q := truth.get(stamp(m))) is not None]
-    assert len(d) >= 20
+    def pitch_diffs() -> list[float]:
+        """Aided minus true pitch over the attitudes from the 200th on whose ground truth came (rad)."""
+        with probe.lock:
+            truth = {stamp(m): m.quaternion for m in gt}
+            late = list(att)[200:]
+        return [to_euler_zyx(np.array([m.quaternion.w, m.quaternion.x, m.quaternion.y, m.quaternion.z]))[1]
+                - to_euler_zyx(np.array([q.w, q.x, q.y, q.z]))[1] for m in late if (q := truth.get(stamp(m))) is not None]
+
+    # the probe's two subscriptions match on their own: wait for the truth of the late samples too
+    d = wait_for(lambda: x if len(x := pitch_diffs()) >= 30 else None, 60, "30 late attitudes with their ground truth",
+                 poll=0.1)
     assert 2.0 < abs(np.degrees(np.median(d))) < 3.5, np.degrees(np.median(d))
