@@ -1,6 +1,6 @@
 """Traffic of the graph split over two hosts (issue 25): bytes per second across the link.
 
-    source scripts/env.sh && python bench/bench_two_hosts.py [--duration 20] [--realtime] [--split interface|loop|both]
+    source scripts/env.sh && python bench/bench_two_hosts.py [--duration 60] [--realtime] [--split interface|loop|both]
     source scripts/env.sh && python bench/bench_two_hosts.py --failsafe 20
     source scripts/env.sh && python bench/bench_two_hosts.py --clock-offsets 0.5,-0.5,5,-5 [--offset-run 20]
 
@@ -26,7 +26,13 @@ from the emulator's command log, one process, one clock), the resumptions withou
 libfaketime; cekf_node + pid_node on the station) for ``--offset-run`` wall s after the offset is
 decided; prints what the estimator and the controller measured (clock_offset_ms: the offset minus
 the smallest transport latency), their verdict, the time from start to it, the stamp rejections
-after it and the controller's commands.
+after it and the controller's commands, and a PASS/FAIL line per offset: works, or refused at
+start-up with an ERROR naming it, never stuck in OK.
+
+Every mode: tcpdump on the host's own interfaces (``-i any``, tests/netcapture.TWO_HOST_LEAK_FILTER:
+198.18.0.0/24 or the DDS discovery group) through the whole bench; a PASS/FAIL line on its count.
+Each split's run: a PASS/FAIL line per half that reviewed (the graph's own review, with the fig.
+4.13 steps' worst abs(e_ss) from its metrics.json).
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 import twohost  # noqa: E402
+from netcapture import TWO_HOST_LEAK_FILTER, TcpDump  # noqa: E402
 
 from harness import executable, pick_domain_id, wait_for  # noqa: E402
 from heli_msgs_py.qos import RIG_LINK_BUDGET_BPS, RIG_LINK_TOPICS  # noqa: E402
@@ -103,6 +110,7 @@ def traffic(split: str, duration: float, realtime: bool) -> tuple[bool, dict[str
             for line in p.log().splitlines():
                 if "of sim time in" in line or line.startswith(("[review] PASS:", "[review] FAIL")):
                     print(f"  {who}: {line}")
+        review_ok = reviews(split, out, {"rig": rig, "station": station})
         holder = rig if split == "loop" else station
         size, count = payload_per_topic(out / ("rig" if split == "loop" else "station") / "bag", split)
         ran = re.search(r"ran ([0-9.]+) s of sim time", holder.log())
@@ -131,9 +139,37 @@ def traffic(split: str, duration: float, realtime: bool) -> tuple[bool, dict[str
         ok = both <= RIG_LINK_BUDGET_BPS
         print(f"{'PASS' if ok else 'FAIL'} --split {split}: wire both ways {both / 1000:.1f} kB/s per sim s within the rig "
               f"link's budget of {RIG_LINK_BUDGET_BPS / 1000:.0f} kB/s (qos.RIG_LINK_BUDGET_BPS)")
-        return rc == (0, 0) and ok, {k: v / 1000 for k, v in total.items()}
+        return rc == (0, 0) and ok and review_ok, {k: v / 1000 for k, v in total.items()}
     finally:
         th.close()
+
+
+def reviews(split: str, out: Path, halves: dict) -> bool:
+    """The graph's own review of the run: a PASS/FAIL line per half that reviewed (its launcher's
+    '[review] PASS: k of n checks passed'; the half holding the loop's bag must have one), with the
+    fig. 4.13 steps' worst abs(e_ss) and the missed samples from its report/metrics.json."""
+    loop_half = "rig" if split == "loop" else "station"
+    ok_all = True
+    for who, p in halves.items():
+        verdict = next((ln for ln in p.log().splitlines() if ln.startswith(("[review] PASS:", "[review] FAIL:"))), None)
+        if verdict is None:
+            if who == loop_half:
+                print(f"FAIL --split {split}: the {who} half (the loop's recording) printed no review verdict")
+                ok_all = False
+            continue
+        figs = ""
+        mj = out / who / "report" / "metrics.json"
+        if mj.exists():
+            m = json.loads(mj.read_text())
+            ess = [abs(st["ess"]) for st in m.get("steps", []) if st.get("steady") and st.get("ess") is not None]
+            lp = m.get("loop", {})
+            figs = (f" (fig. 4.13: {len(ess)} settled segments, worst abs(e_ss) {max(ess):.3f} deg; missed samples "
+                    f"{lp.get('missed_samples', '-')}, latency p99 {lp.get('latency_ms', {}).get('p99', float('nan')):.2f} ms)"
+                    if ess else "")
+        ok = verdict.startswith("[review] PASS:")
+        ok_all &= ok
+        print(f"{'PASS' if ok else 'FAIL'} --split {split}: the {who} half's review: {verdict.removeprefix('[review] ')}{figs}")
+    return ok_all
 
 
 def failsafe(n: int) -> bool:
@@ -192,8 +228,31 @@ def _verdict_at(probe, who: str) -> dict | None:
     return next((st for st in twohost.statuses(probe, who) if st["values"].get("clock_offset_state") in DECIDED), None)
 
 
-def offset_run(off: float, run_s: float) -> list[str]:
-    """Table rows of one rig clock offset (``off`` s): per node its verdict and figures."""
+def offset_verdict(probe) -> tuple[bool, str]:
+    """Issue 25: the run works (estimator and controller compensated or synced, OK in their last
+    windows (a late mag sample under load is a WARN of its own), the controller's commands
+    flowing) or is refused at start-up with an ERROR naming the offset (the estimator refused, and
+    neither node ever OK): never stuck in OK."""
+    cekf, pid = twohost.statuses(probe, "cekf:"), twohost.statuses(probe, "pid:")
+    ce = cekf[-1] if cekf else None
+    if ce and ce["values"].get("clock_offset_state") == "refused":
+        named = "clock offset" in ce["message"] and "beyond clock_offset_limit" in ce["message"]
+        never_ok = not [st for st in cekf + pid if st["level"] == 0]
+        commands = int(pid[-1]["values"].get("commands", 0)) if pid else 0
+        return (ce["level"] == 2 and named and never_ok and commands == 0,
+                f"refused: estimator ERROR naming the offset {'yes' if named else 'NO'}, never OK (estimator, controller) "
+                f"{'yes' if never_ok else 'NO'}, controller commands {commands}")
+    works = bool(ce and pid) and all(st[-1]["values"].get("clock_offset_state") in ("compensated", "synced")
+                                     and [x for x in st[-5:] if x["level"] == 0] for st in (cekf, pid))
+    commands = int(pid[-1]["values"].get("commands", 0)) if pid else 0
+    return (works and commands > 0,
+            f"works: estimator and controller compensated or synced, OK in their last 5 windows {'yes' if works else 'NO'}, "
+            f"controller commands {commands}")
+
+
+def offset_run(off: float, run_s: float, verdicts: list[tuple[float, bool, str]]) -> list[str]:
+    """Table rows of one rig clock offset (``off`` s): per node its verdict and figures; the
+    run's verdict (:func:`offset_verdict`) appended to ``verdicts``."""
     import time
 
     out = Path(tempfile.mkdtemp(prefix="bench_two_hosts_offset_"))
@@ -219,6 +278,7 @@ def offset_run(off: float, run_s: float) -> list[str]:
             rows.append(f"| {off:+g} s | {who[:-1]} | {v['clock_offset_state']} (level {dec[-1]['level']}) | "
                         f"{float(v['clock_offset_ms']):+.1f} | {after} | {drops} | {v.get('commands', v.get('published'))} | "
                         f"{dec[-1]['message'][:120]} |")
+        verdicts.append((off, *offset_verdict(probe)))
         return rows
     finally:
         th.close()
@@ -229,15 +289,18 @@ def clock_offsets(offsets: list[float], run_s: float) -> int:
     print("| rig clock offset | node | verdict | clock_offset_ms | verdict after (s) | stamp drops after it | "
           "commands / published | message |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    verdicts: list[tuple[float, bool, str]] = []
     for off in offsets:
-        for row in offset_run(off, run_s):
+        for row in offset_run(off, run_s, verdicts):
             print(row, flush=True)
-    return 0
+    for off, ok, text in verdicts:
+        print(f"{'PASS' if ok else 'FAIL'} rig clock {off:+g} s: {text}")
+    return 0 if len(verdicts) == len(offsets) and all(ok for _, ok, _ in verdicts) else 1
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=20.0, help="scenario, s of sim time")
+    ap.add_argument("--duration", type=float, default=60.0, help="scenario, s of sim time (60: the whole of fig. 4.13)")
     ap.add_argument("--realtime", action="store_true", help="the plant paced in real time (default: lockstep)")
     ap.add_argument("--split", choices=("interface", "loop", "both"), default="both")
     ap.add_argument("--failsafe", type=int, default=0, metavar="N", help="N link-cut fail-safe trials instead (hardware path)")
@@ -246,13 +309,20 @@ def main() -> int:
     a = ap.parse_args()
     os.system("uptime")
     twohost.remove_stale()
-    if a.clock_offsets:
-        ok = clock_offsets([float(x) for x in a.clock_offsets.split(",")], a.offset_run) == 0
-    elif a.failsafe:
-        ok = failsafe(a.failsafe)
-    else:
-        results = [traffic(sp, a.duration, a.realtime) for sp in (("interface", "loop") if a.split == "both" else (a.split,))]
-        ok = all(r[0] for r in results)
+    cap = TcpDump(Path(tempfile.mkdtemp(prefix="bench_two_hosts_tcpdump_")) / "host.txt")
+    try:
+        if a.clock_offsets:
+            ok = clock_offsets([float(x) for x in a.clock_offsets.split(",")], a.offset_run) == 0
+        elif a.failsafe:
+            ok = failsafe(a.failsafe)
+        else:
+            results = [traffic(sp, a.duration, a.realtime) for sp in (("interface", "loop") if a.split == "both" else (a.split,))]
+            ok = all(r[0] for r in results)
+    finally:
+        leaked = cap.close()
+    print(f"{'PASS' if not leaked else 'FAIL'} tcpdump on the host's interfaces (-i any, '{TWO_HOST_LEAK_FILTER}') through "
+          f"the whole bench: {len(leaked)} packets" + (f": {leaked[:3]}" if leaked else ""))
+    ok = ok and not leaked
     os.system("uptime")
     return 0 if ok else 1
 

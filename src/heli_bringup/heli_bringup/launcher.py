@@ -106,6 +106,19 @@ def split_graph(a: argparse.Namespace, nodes: list[NodeSpec], src: NodeSpec) -> 
     return keep, src if split.on_half(a.part, a.split, src.name) else None
 
 
+def start_after_readers(src: NodeSpec, watcher) -> None:
+    """A half's plant: its start counts (start_subscribers, start_clock_subscribers) raised to the
+    graph's readers discovered by now on either half. Otherwise, in ``--split loop``, the station's
+    recorder matched first stood in for the rig's own, and the rig's bag missed its first samples
+    (bench_two_hosts: 'run cut short: sensor stamps span 59.80 s')."""
+    names = {T.ESTIMATOR_NODE, T.RECORDER_NODE, *split.RECORDER_OF.values()}
+    for param, topic, who in (("start_subscribers", T.IMU_RAW, names),
+                              ("start_clock_subscribers", T.CLOCK, names | {T.CONTROLLER_NODE})):
+        if param in src.params:
+            seen = watcher.readers(T.absolute(topic), who)
+            src.params[param] = str(max(int(src.params[param]), len(seen)))
+
+
 def share_dir(pkg: str) -> Path | None:
     """share/<pkg> of the installed package (None if not installed)."""
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
@@ -325,6 +338,10 @@ class Watcher(BackgroundNode):
     def subscribed(self, topic: str, node: str) -> bool:
         """True if ``node`` (in /heli) has a subscription on ``topic``."""
         return any(i.node_name == node for i in self.node.get_subscriptions_info_by_topic(topic))
+
+    def readers(self, topic: str, names: set[str]) -> set[str]:
+        """The nodes among ``names`` (in /heli) with a subscription on ``topic`` that this watcher discovered."""
+        return {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)} & names
 
     def publishing(self, topic: str, node: str) -> bool:
         """True if ``node`` (in /heli) has a publisher on ``topic`` that this watcher discovered."""
@@ -782,6 +799,8 @@ def _main(a: argparse.Namespace) -> int:
                     print(f"[launch_rig] live view: {live_url(spec)} (Foxglove: Open connection, Foxglove WebSocket; "
                           f"layout src/heli_bringup/foxglove/heli_rig_layout.json){hint}", flush=True)
             if part_src is not None:
+                if a.part and "start_subscribers" in part_src.params:
+                    start_after_readers(part_src, watcher)
                 running.append(start(part_src, env, logs, a.nice))
             t_wall0 = time.monotonic()
             failure = _run_until_done(a, watcher, running, lambda: interrupted)
