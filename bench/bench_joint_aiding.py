@@ -12,8 +12,8 @@ alignment_samples 100):
   must be bit-identical (the aiding hook is inert when off);
 - aided: the same loop with each sample's recorded joint_states tilt (heli_estimator.joint_aiding)
   handed in before its step. Goal: angle RMS against ground truth <= 0.25 deg;
-- faults: the true joint angles through simulated pots with wiper dropouts (2 % of samples), an
-  open roll pot for 3 s, a noise burst for 2 s, through the same JointReader as the nodes; every
+- faults: the true joint angles through simulated pots (all three) with wiper dropouts (2 % of samples), an
+  open roll pot for 3 s, an open yaw pot for 3 s, a noise burst for 2 s, through the same JointReader as the nodes; every
   dropout and open-pot sample must be flagged, and the aided estimate with these faults must stay
   within 0.5 deg of the fault-free aided one.
 """
@@ -122,20 +122,22 @@ def main(argv: list[str] | None = None) -> int:
     rpy = quat.to_euler_zyx(q_true, check=False)
     t0 = float(t[0])
     faults = {"gimbal_pitch": PotFaults(dropout_prob=0.02, bursts=((t0 + 20.0, t0 + 22.0),)),
-              "gimbal_roll": PotFaults(dropout_prob=0.02, open_from_s=t0 + 30.0)}
-    mended = {**faults, "gimbal_roll": PotFaults(dropout_prob=0.02)}  # the open pot mended after 3 s
+              "gimbal_roll": PotFaults(dropout_prob=0.02, open_from_s=t0 + 30.0),
+              "gimbal_yaw": PotFaults(dropout_prob=0.02, open_from_s=t0 + 45.0)}
+    mended = {**faults, "gimbal_roll": PotFaults(dropout_prob=0.02)}  # the open roll pot mended after 3 s
+    mended2 = {**mended, "gimbal_yaw": PotFaults(dropout_prob=0.02)}  # the open yaw pot mended after 3 s
 
     def pot_ups(with_faults: bool) -> tuple[list, set, list]:
-        pots = SimulatedPots({"gimbal_pitch": PotTruth(), "gimbal_roll": PotTruth()}, seed=23, faults=faults if with_faults else {})
-        cfg = J.config_from_values({s.name: s.default for s in J.specs()}, 2)
+        pots = SimulatedPots({n: PotTruth() for n in J.ADC_JOINTS}, seed=23, faults=faults if with_faults else {})
+        cfg = J.config_from_values({s.name: s.default for s in J.specs()}, 3)
         reader = JointReader(cfg)
         flagged: set[tuple[float, str]] = set()
         out = []
         for k in range(st.size):
             tk = float(t[k])
             if with_faults and tk >= t0 + 33.0:
-                pots.faults = mended
-            counts = pots.read(tk, {"gimbal_pitch": float(rpy[k, 1]), "gimbal_roll": float(rpy[k, 0])})
+                pots.faults = mended2 if tk >= t0 + 48.0 else mended
+            counts = pots.read(tk, {"gimbal_pitch": float(rpy[k, 1]), "gimbal_roll": float(rpy[k, 0]), "gimbal_yaw": float(rpy[k, 2])})
             names, vals = reader.read(counts, imu[k, 0:3])
             flagged |= {(tk, n) for n in cfg.present if n not in names}
             out.append(pair(dict(zip(names, vals, strict=True))))

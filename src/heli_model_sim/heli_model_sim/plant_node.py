@@ -433,7 +433,7 @@ class PlantNode(Node):
             values[f"last_{k}_reason"] = reason
         st = [diagnostics.status(f"{self.get_name()}: plant", "heli_model_sim/plant_node", level, message, values)]
         if self.joints is not None:
-            j_level, j_msg, j_vals = self.joints.reader.health()
+            j_level, j_msg, j_vals = self.joints.health()
             st.append(diagnostics.status(f"{self.get_name()}: joints", "heli_model_sim/plant_node", getattr(diagnostics, j_level),
                                          j_msg, j_vals))
         self.pub_diag.publish(diagnostics.array(self.core.k * self.period_ns, st))

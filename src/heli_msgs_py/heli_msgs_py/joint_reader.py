@@ -127,12 +127,25 @@ class SimulatedJoints:
         self.cfg = config_from_values(values, int(values["joint_fields"]))
         self.pots = rig_pots(self.cfg.present, seed, bool(values["pot_errors"]), float(values["pot_dropout"]), noise_enabled)
         self.reader = JointReader(self.cfg, dt)
+        self.injected: Counter[str] = Counter()  # the faults' truth (pot_sim's fault_log), "injected.<joint>.<kind>"
 
     def sample(self, t: float, rpy_flu: Sequence[float], gyro: np.ndarray | None) -> tuple[list[str], list[float]]:
         """Checked calibrated angles (names, rad) of the pots at true attitude ``rpy_flu`` (FLU ZYX, rad) at ``t`` s."""
         from heli_msgs_py.pot_sim import joint_truth
 
-        return self.reader.read(self.pots.read(t, joint_truth(rpy_flu, self.cfg.chain)), gyro)
+        counts = self.pots.read(t, joint_truth(rpy_flu, self.cfg.chain))
+        log = self.pots.fault_log
+        if log:  # counted, not kept (a long run would grow the list)
+            for _, name, kind in log:
+                self.injected[f"injected.{name}.{kind}"] += 1
+            log.clear()
+        return self.reader.read(counts, gyro)
+
+    def health(self) -> tuple[str, str, dict[str, object]]:
+        """The reader's health with the injected faults' counts beside its detected ones (a simulation's truth)."""
+        level, message, values = self.reader.health()
+        values.update(sorted(self.injected.items()))
+        return level, message, values
 
     def reset(self) -> None:
         """Sim time back to 0: noise stream and fault checks restart."""

@@ -134,3 +134,21 @@ def test_monitor_flags_each_fault_and_passes_clean_motion() -> None:
     mon3 = PotMonitor(cal)
     kinds = {mon3.check(600, float(cal.to_rad(600)), joint_rate=0.5) for _ in range(30)}
     assert "stuck" in kinds
+
+
+def test_simulated_joints_report_the_injected_faults_beside_the_detected() -> None:
+    """plant_node's pots (SimulatedJoints): pot_sim's fault log counted as injected.<joint>.<kind> in the
+    health values (the truth of a simulation, beside the reader's faults.<joint>.<kind>), not kept as a list."""
+    from heli_msgs_py.joint_reader import SimulatedJoints, simulated_specs
+
+    values = {s.name: s.default for s in simulated_specs()}
+    values.update(joint_fields=3, pot_dropout=0.05)
+    sj = SimulatedJoints(values, seed=4, noise_enabled=True, dt=0.02)
+    for k in range(1000):
+        t = 0.02 * k
+        sj.sample(t, (0.2 * math.sin(t), 0.1 * math.cos(0.7 * t), 0.5 * math.sin(0.3 * t)), None)
+    _, _, v = sj.health()
+    assert not sj.pots.fault_log
+    for n in ("gimbal_pitch", "gimbal_roll", "gimbal_yaw"):
+        assert 20 < int(v[f"injected.{n}.dropout"]) < 90
+        assert v[f"faults.{n}.rail"] == v[f"injected.{n}.dropout"]
