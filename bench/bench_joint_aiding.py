@@ -1,6 +1,6 @@
 """Joint-aided eskf (issue 23) on the main job's vibrating board, offline, with PASS/FAIL lines; exit 1 on a miss.
 
-    source scripts/env.sh && python bench/bench_joint_aiding.py [--bag runs/<run>/bag] [--duration 60]
+    source scripts/env.sh && python bench/bench_joint_aiding.py [--bag runs/<run>/bag] [--duration 60] [--graph]
 
 Without ``--bag`` it first runs ``launch_rig --joints --duration D --no-review`` (the main job: the
 default profile on the plant with the rotor's vibration, the simulated pots read by plant_node) into
@@ -16,6 +16,11 @@ alignment_samples 100):
   open roll pot for 3 s, an open yaw pot for 3 s, a noise burst for 2 s, through the same JointReader as the nodes; every
   dropout and open-pot sample must be flagged, and the aided estimate with these faults must stay
   within 0.5 deg of the fault-free aided one.
+
+The replay's magnetometer: imu/mag is not recorded, so it is the plant's field through the truth plus white
+noise, without the node's heading bias: the offline aided yaw is optimistic. ``--graph`` also runs the real
+graph (launch_rig without pots, and with ``--joint-aiding``): the aided node's own RMS, and --joints'
+/heli/attitude bit-identical to the run without pots.
 """
 
 from __future__ import annotations
@@ -68,16 +73,27 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--bag", default="")
     ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--graph", action="store_true",
+                    help="also the real graph: launch_rig without pots and with --joint-aiding (lockstep, same seed); "
+                         "--joints' /heli/attitude must equal the one without pots, the aided one's RMS meet the goal")
     a = ap.parse_args(argv)
     bag = a.bag
-    if not bag:
-        out = Path(tempfile.mkdtemp(prefix="bench_joint_aiding_"))
-        launch = Path(__file__).resolve().parents[1] / "install" / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
-        cmd = [str(launch), "--joints", "--duration", str(a.duration), "--no-review", "--out", str(out / "run")]
+    out = Path(tempfile.mkdtemp(prefix="bench_joint_aiding_"))
+    launch = Path(__file__).resolve().parents[1] / "install" / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
+
+    def launch_rig(name: str, *opts: str) -> str:
+        cmd = [str(launch), *opts, "--duration", str(a.duration), "--no-review", "--out", str(out / name)]
         print("running:", " ".join(cmd), flush=True)
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-        bag = str(out / "run" / "bag")
+        return str(out / name / "bag")
+
+    if not bag:
+        bag = launch_rig("run", "--joints")
     run = load(bag, progress=False)
+    graph_ok = True
+    if a.graph:
+        plain, aided = launch_rig("no_pots"), launch_rig("aided", "--joint-aiding")
+        graph_ok = graph_figures(run, load(plain, progress=False), load(aided, progress=False))
     st, _, imu = run.series[A(T.IMU_RAW)].arrays()
     gst, _, gq = run.series[A(T.GROUND_TRUTH)].arrays()
     tidx = {int(s): i for i, s in enumerate(gst)}
@@ -156,7 +172,28 @@ def main(argv: list[str] | None = None) -> int:
     print(f"INFO aided (pots without faults): angle RMS vs ground truth {rms_deg(q_clean, q_true):.3f} deg")
     verdict("aided estimate with faults vs without", jump <= GOAL_JUMP, f"max {jump:.3f} deg (goal <= {GOAL_JUMP})")
     print(f"INFO aided with faults: angle RMS vs ground truth {rms_deg(q_fault, q_true):.3f} deg")
-    return 0 if ok else 1
+    return 0 if ok and graph_ok else 1
+
+
+def graph_figures(joints_run, plain_run, aided_run) -> bool:
+    """The real graph's verdicts (PASS/FAIL lines): aiding off == no pots bit for bit; the aided node's RMS."""
+    ok = True
+    sa, _, va = joints_run.series[A(T.ATTITUDE)].arrays()
+    sb, _, vb = plain_run.series[A(T.ATTITUDE)].arrays()
+    same = bool(np.array_equal(sa, sb) and np.array_equal(va, vb))
+    ok &= same
+    print(f"{'PASS' if same else 'FAIL'} graph: --joints (aiding off) /heli/attitude bit-identical to no pots: "
+          f"{len(sa)} and {len(sb)} samples{'' if same else ', differ'}")
+    st, _, q = aided_run.series[A(T.ATTITUDE)].arrays()
+    gst, _, gq = aided_run.series[A(T.GROUND_TRUTH)].arrays()
+    tidx = {int(s): i for i, s in enumerate(gst)}
+    k = [i for i, s in enumerate(st) if int(s) in tidx]
+    qt = gq[[tidx[int(st[i])] for i in k]]
+    e = rms_deg(q[k] / np.linalg.norm(q[k], axis=1, keepdims=True), qt / np.linalg.norm(qt, axis=1, keepdims=True))
+    ok &= e <= GOAL_RMS
+    print(f"{'PASS' if e <= GOAL_RMS else 'FAIL'} graph: launch_rig --joint-aiding, the node's angle RMS vs ground truth: "
+          f"{e:.3f} deg over {len(k)} samples (goal <= {GOAL_RMS})")
+    return ok
 
 
 if __name__ == "__main__":
