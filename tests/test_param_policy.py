@@ -22,7 +22,7 @@ def _specs() -> dict[str, list[P.Param]]:
     from heli_model_sim.hil_node import SPECS as hil
     from heli_model_sim.plant_node import SPECS as plant
 
-    return {"plant_node": plant, "cekf_node": cekf(), "pid_node": param_specs(), "interface_node": interface(),
+    return {"plant_node": plant, "estimator_node": cekf(), "controller_node": param_specs(), "interface_node": interface(),
             "recorder": recorder, "live_view": live_view, "hil_node": hil}
 
 
@@ -32,7 +32,7 @@ def _documented() -> dict[str, list[str]]:
     return {node: re.findall(r"`([^`]+)`", names) for node, names in rows}
 
 
-@pytest.mark.parametrize("node", ["plant_node", "cekf_node", "pid_node", "interface_node", "recorder", "live_view", "hil_node"])
+@pytest.mark.parametrize("node", ["plant_node", "estimator_node", "controller_node", "interface_node", "recorder", "live_view", "hil_node"])
 def test_start_up_set_in_interfaces_md_is_the_codes(node: str) -> None:
     specs = _specs()[node]
     assert _documented().get(node) == P.startup_names(specs)

@@ -1,4 +1,4 @@
-"""Controller node shell (executable pid_node, alias controller_node): any controller.type, event-driven on `attitude`.
+"""Controller node shell (executable controller_node, alias pid_node; node /heli/pid): any controller.type, event-driven on `attitude`.
 
 The controller (heli_controller.controller: 'pid' = three discrete PIDs + output driver,
 'lqr' = heli_controller.lqr) is pure; this shell holds the role-independent logic once:
@@ -385,8 +385,8 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point (console_scripts pid_node); exit 2 on bad parameters."""
-    executor.run_or_exit(ControllerNode, "pid_node", args)
+    """Entry point (console_scripts controller_node, alias pid_node); exit 2 on bad parameters."""
+    executor.run_or_exit(ControllerNode, "controller_node", args)
 
 
 if __name__ == "__main__":

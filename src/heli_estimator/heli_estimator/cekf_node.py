@@ -1,4 +1,5 @@
-"""cekf_node: the thin ROS shell around any heli_estimator Estimator (``estimator.type``, heli_estimator.registry).
+"""The estimator node (executable estimator_node, alias cekf_node; node /heli/cekf): the thin ROS
+shell around any heli_estimator Estimator (``estimator.type``, heli_estimator.registry).
 
 Subscribes imu/data_raw + imu/mag (paired by header stamp), publishes attitude,
 imu/data, attitude_rpy, imu/rpy/raw (TRIAD debug) and /diagnostics. One output per
@@ -140,7 +141,7 @@ class CekfNode(Node):
         self.diag_timer = self.create_timer(self.values["diagnostics_period"], self._on_diag_timer, clock=self.steady)
         self._jump = watch_time_jumps(self, self._on_time_jump)
         c = self.settings.common
-        self.get_logger().info(f"cekf_node: {TYPE_PARAM} {self.settings.type}, frame {c.reference_frame}, "
+        self.get_logger().info(f"estimator_node: {TYPE_PARAM} {self.settings.type}, frame {c.reference_frame}, "
                                f"aligning on {c.alignment_samples} samples")
 
     def destroy_node(self) -> None:
@@ -406,8 +407,8 @@ class CekfNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point (console_scripts cekf_node); exit 2 on bad parameters."""
-    executor.run_or_exit(CekfNode, "cekf_node", args)
+    """Entry point (console_scripts estimator_node, alias cekf_node); exit 2 on bad parameters."""
+    executor.run_or_exit(CekfNode, "estimator_node", args)
 
 
 if __name__ == "__main__":
