@@ -610,8 +610,8 @@ def hil_calibration(path: Path) -> Path:
     return path
 
 
-def parse(argv: list[str] | None) -> argparse.Namespace:
-    """Command-line options."""
+def parser() -> cli.ArgumentParser:
+    """launch_rig's options (rig.launch.py's launch arguments are taken from them)."""
     ap = cli.ArgumentParser(prog="launch_rig", description="Run the heli rig closed loop, record it, review it.")
     ap.add_argument("--hardware", action="store_true", help="interface_node (real rig / emulator) instead of plant_node")
     ap.add_argument("--hil", action="store_true",
@@ -675,6 +675,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--nice", type=int, default=0, metavar="N",
                     help="start the nodes at nice N (-20..19; < 0 needs CAP_SYS_NICE, refused = default priority): "
                          "a real-time run on a shared machine (bench_hil)")
+    return ap
+
+
+def parse(argv: list[str] | None) -> argparse.Namespace:
+    """Command-line options."""
+    ap = parser()
     a = ap.parse_args(argv)
     if not -20 <= a.nice <= 19:
         ap.error(f"--nice {a.nice}: must be in -20..19")

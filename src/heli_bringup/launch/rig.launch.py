@@ -7,7 +7,8 @@
 The nodes are the launcher's own graph (heli_bringup.launcher.graph, what ``launch_rig`` starts):
 the same executables, node names, namespace /heli, params files in the same order, parameters and
 DDS environment (loopback discovery, your ROS_DOMAIN_ID or a free one). Each launch argument is the
-``launch_rig`` option of the same name, parsed by the launcher's own parser.
+``launch_rig`` option of the same name (``-`` as ``_``), declared from and parsed by the launcher's
+own parser (its help, its default; flags take true/false).
 Differences from launch_rig (it is a supervisor, launch is not): all nodes start at once (the
 plant's start_subscribers holds lockstep sample 0 until cekf and the recorder are matched; launch_rig
 also waits for pid), the run goes on after ``duration`` (sim time stops there: plant end_time)
@@ -26,35 +27,36 @@ import yaml
 from heli_bringup import launcher
 from heli_msgs_py import topics as T
 
-# launch argument -> (default, launch_rig option it feeds, help). Flags take true/false.
-ARGUMENTS: dict[str, tuple[str, str, str]] = {
-    "hardware": ("false", "--hardware", "true: interface_node (real rig / emulator) instead of plant_node"),
-    "hil": ("false", "--hil", "true: firmware in the loop (implies hardware): hil_node runs the plant and the rig's firmware in simavr"),
-    "link": ("", "--link", "hardware: serial device of the interface (e.g. /dev/ttyUSB0)"),
-    "link_param": ("serial.port", "--link-param", "hardware: interface_node parameter that takes link"),
-    "duration": ("60.0", "--duration", "scenario length, s of sim time (the plant's end_time)"),
-    "out": ("", "--out", "run folder (the bag goes to OUT/bag); default runs/rig_<date>_<time>"),
-    "realtime": ("false", "--realtime", "true: plant paced in real time instead of lockstep"),
-    "rtf": ("1.0", "--rtf", "real-time factor with realtime:=true"),
-    "gains": ("tuned", "--gains", "PID gains: thesis = table 4.6, tuned = pid.yaml + pid_tuned.yaml"),
-    "controller": ("", "--controller", launcher.controller_help()),
-    "profile": ("", "--profile", "pid_node reference.profile (default from sim_pid.yaml: fig_4_13)"),
-    "live": ("false", "--live", "true: also start live_view (Foxglove WebSocket on 127.0.0.1:8765)"),
-    "joint_aiding": ("false", "--joint-aiding", "true: the pots and the estimator's joint aiding (estimator.joint_aiding)"),
-    "joints": ("false", "--joints", "true: gimbal joint pots (simulated by the plant; on hardware 3 ADC fields): /heli/joint_states"),
-    "joints_calibration": ("", "--joints-calibration", "joints.* params from `calibrate joints` for the sensor source (implies joints)"),
-    "excitation": ("", "--excitation", "pid_node excitation.profile (doublet, 3211, multisine, chirp) on a hover reference"),
-    "model_file": ("", "--model-file", "simulation: plant model YAML of belt_cpx.yaml's schema (e.g. sysid's model.yaml)"),
-    "nice": ("0", "--nice", "start the nodes at this nice value (< 0 needs CAP_SYS_NICE)"),
-    "set": ("", "--set", "extra parameters, space separated NODE:NAME:=VALUE items"),
-    "params_file": ("", "--params-file", "params files of the controller (/heli/pid, e.g. tune's gains.yaml), space separated: "
-                    "after the gains, before set"),
-    "part": ("", "--part", "rig or station: one half of a graph split over two machines (the same ROS_DOMAIN_ID on both)"),
-    "split": ("", "--split", "with part: interface (default) = the plant alone on the rig, the rest on the station; "
-                             "loop = source, estimator, controller and a recorder on the rig, a recorder on the station"),
-    "graph": ("", "--graph", "with part: the graph's name, the same on both halves (default from the domain and split)"),
-}
-FLAGS = frozenset({"hardware", "hil", "realtime", "live", "joints", "joint_aiding"})
+# launch_rig options that only its supervisor uses (no node of the graph changes with them): no
+# launch argument; every other option is one, named as the option with '_' for '-'
+SUPERVISOR_ONLY = frozenset({"--help", "--debug", "--no-review", "--check", "--spec",  # --spec: the review's
+                             "--startup-timeout", "--stall-timeout", "--cpu-latency-us", "--discovery-window", "--on-error"})
+
+
+def _arguments() -> tuple[dict[str, tuple[str, str, str]], frozenset[str], frozenset[str]]:
+    """(launch argument -> (default, the launch_rig option it feeds, help), the flags (true/false),
+    the repeatable ones (space separated items)), from launch_rig's own parser."""
+    args: dict[str, tuple[str, str, str]] = {}
+    flags, repeatable = set(), set()
+    for act in launcher.parser()._actions:
+        option = max(act.option_strings, key=len, default="")
+        if not option.startswith("--") or option in SUPERVISOR_ONLY:
+            continue
+        name = option[2:].replace("-", "_")
+        text = act.help or ""
+        if act.nargs == 0:  # store_true
+            flags.add(name)
+            default, text = "false", f"true: {text}"
+        elif isinstance(act.default, list) or act.default is None:
+            repeatable.add(name)
+            default, text = "", f"{text}; space separated items"
+        else:
+            default = str(act.default)
+        args[name] = (default, option, text)
+    return args, frozenset(flags), frozenset(repeatable)
+
+
+ARGUMENTS, FLAGS, REPEATABLE = _arguments()
 # set for every node even when the environment has them already: DESIGN.md "DDS on these machines"
 ALWAYS_SET = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")
 
@@ -69,7 +71,7 @@ def launcher_argv(values: dict[str, str]) -> list[str]:
                 raise ValueError(f"launch argument {name}:={v!r}: expected true or false")
             if v.lower() in ("true", "1"):
                 argv.append(option)
-        elif name in ("set", "params_file"):  # repeatable options
+        elif name in REPEATABLE:
             for item in shlex.split(v):
                 argv += [option, item]
         elif v:

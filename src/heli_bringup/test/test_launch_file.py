@@ -18,10 +18,6 @@ from heli_msgs_py import topics as T
 
 LAUNCH_FILE = Path(__file__).resolve().parents[1] / "launch" / "rig.launch.py"
 
-# launch_rig options that only its supervisor uses (no node of the graph changes with them)
-SUPERVISOR_ONLY = {"--no-review", "--check", "--spec",  # --spec: the review's
-                   "--startup-timeout", "--stall-timeout", "--cpu-latency-us", "--discovery-window", "--on-error"}
-
 # keyword arguments of launch_ros.actions.Node (Jazzy) and of the ExecuteProcess it extends
 NODE_KWARGS = {"executable", "package", "name", "namespace", "exec_name", "parameters", "remappings", "ros_arguments",
                "arguments", "additional_env", "output", "respawn", "respawn_delay", "cwd", "env", "sigterm_timeout",
@@ -97,12 +93,17 @@ def test_every_node_gets_the_dds_rules(monkeypatch):
 
 
 def test_every_launch_rig_option_is_a_launch_argument():
-    tree = ast.parse(inspect.getsource(launcher.parse))
+    tree = ast.parse(inspect.getsource(launcher.parser))
     options = {c.args[0].value for c in ast.walk(tree)
                if isinstance(c, ast.Call) and isinstance(c.func, ast.Attribute) and c.func.attr == "add_argument"}
     assert "--hardware" in options and "--cpu-latency-us" in options
     mirrored = {option for _default, option, _help in rig.ARGUMENTS.values()}
-    assert options - SUPERVISOR_ONLY == mirrored, "a launch_rig option changed: mirror it in rig.launch.py ARGUMENTS"
+    assert options - rig.SUPERVISOR_ONLY == mirrored
+    assert rig.SUPERVISOR_ONLY - {"--help", "--debug"} <= options, "SUPERVISOR_ONLY names an option launch_rig no longer has"
+    # each argument says what its option says: flags take true/false, repeatable ones space separated items
+    assert rig.ARGUMENTS["hardware"] == ("false", "--hardware", "true: interface_node (real rig / emulator) instead of plant_node")
+    assert rig.ARGUMENTS["duration"][:2] == ("60.0", "--duration") and rig.ARGUMENTS["model_file"][1] == "--model-file"
+    assert {"set", "params_file"} == rig.REPEATABLE and {"hardware", "hil", "live", "joints", "joint_aiding"} <= rig.FLAGS
 
 
 def test_flag_arguments_are_checked():

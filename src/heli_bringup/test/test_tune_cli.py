@@ -59,22 +59,23 @@ def test_bad_options_exit_2(tmp_path, capsys, args, what):
     assert rc == 2 and what in line and not out.exists()
 
 
+def _tune_with_spec(tmp_path: Path, text: str) -> tuple[int, Path]:
+    """tune --controller pid with a spec file of ``text``: (exit code, its --out folder)."""
+    spec, out = tmp_path / "spec.yaml", tmp_path / "out"
+    spec.write_text(text)
+    return main(["--controller", "pid", "--spec", str(spec), "--out", str(out), *FAST]), out
+
+
 def test_bad_spec_exit_2(tmp_path, capsys):
-    spec = tmp_path / "spec.yaml"
-    spec.write_text("roll: {overshoot_pct: -1, settling_s: 2.5, settling_band_pct: 5, ess_deg: 0.3}\n"
-                    "gain_margin_db: 6\nphase_margin_deg: 45\n")
-    out = tmp_path / "out"
-    rc = main(["--controller", "pid", "--spec", str(spec), "--out", str(out), *FAST])
+    rc, out = _tune_with_spec(tmp_path, "roll: {overshoot_pct: -1, settling_s: 2.5, settling_band_pct: 5, ess_deg: 0.3}\n"
+                                        "gain_margin_db: 6\nphase_margin_deg: 45\n")
     line = _one_error_line(capsys.readouterr().err)
     assert rc == 2 and "--spec" in line and "overshoot_pct" in line and not out.exists()
 
 
 def test_unmeetable_spec_writes_best_gains_names_misses_exit_1(tmp_path, capsys):
-    spec = tmp_path / "spec.yaml"
-    spec.write_text("yaw: {overshoot_pct: 0.0, settling_s: 0.05, settling_band_pct: 1.0, ess_deg: 0.0}\n"
-                    "gain_margin_db: 60.0\nphase_margin_deg: 89.0\n")
-    out = tmp_path / "out"
-    rc = main(["--controller", "pid", "--spec", str(spec), "--out", str(out), *FAST])
+    rc, out = _tune_with_spec(tmp_path, "yaw: {overshoot_pct: 0.0, settling_s: 0.05, settling_band_pct: 1.0, ess_deg: 0.0}\n"
+                                        "gain_margin_db: 60.0\nphase_margin_deg: 89.0\n")
     cap = capsys.readouterr()
     assert rc == 1
     assert "tune: spec not met: yaw step at" in cap.err and "tune: spec not met: yaw loop: gain margin" in cap.err
