@@ -15,6 +15,7 @@ synthetic cases are in test_faults_review_honest.py.
 from __future__ import annotations
 
 import json
+import re
 import signal
 
 import pytest
@@ -69,7 +70,16 @@ def test_hardware_link_loss_failsafe_error_fails_the_review(procs, tmp_path):
                                     "--set", "pid:stale_samples:=25"])
     wait_for(lambda: "interface publishing after" in lr.log() or not lr.alive(), 120.0, "the interface to publish")
     mcap = out / "bag" / "bag.mcap"
-    wait_for(lambda: (mcap.exists() and mcap.stat().st_size > 100_000) or not lr.alive(), 60.0, "samples in the bag")
+
+    def answered() -> int:
+        """Commands the emulator took so far (its once-a-second 'commands N ok' line): the loop is closed."""
+        ok = re.findall(r"commands (\d+) ok", emu.log())
+        return int(ok[-1]) if ok else 0
+
+    # the loop closed for 3 s (150 commands answered): samples are in the bag (a bag's size alone was
+    # met by a start-up bag with no sample yet, under load in CI)
+    wait_for(lambda: (answered() >= 150 and mcap.exists() and mcap.stat().st_size > 100_000) or not lr.alive(), 90.0,
+             "150 commands answered and samples in the bag")
     assert lr.alive(), lr.log()[-4000:]
     emu.signal(signal.SIGKILL)  # the link is lost: no samples, no commands reach the rig
     wait_for(lambda: not lr.alive(), 120.0, "launch_rig to stop", poll=0.2)
