@@ -38,14 +38,16 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from heli_controller.excitation import Excitation
 from heli_model_sim.model import load_model_params
-from heli_model_sim.model_params import default_model_file
+from heli_model_sim.model_params import ModelParams, default_model_file
 from heli_sysid import bags, cli
 from heli_sysid import parameters as P
 from heli_sysid.predict import rms_deg
@@ -78,6 +80,70 @@ def simulated_joints(seed: int, n_fields: int):
     return SimulatedJoints(values, seed, True, 0.02), cal.report()
 
 
+@dataclass
+class Twin:
+    """One truth's sysid twin (:func:`fit_twin`)."""
+
+    seed: int
+    truth: ModelParams  # the perturbed "true" model
+    true_values: dict[str, float]  # its candidate values
+    dir: Path  # the truth's folder: bags, twin/
+    twin_dir: Path  # sysid's output folder: model.yaml, intervals.yaml, report.md
+    res: Any  # heli_sysid FitResult (None when a cached twin was reused)
+    wall_s: float  # sysid end to end (nan: cached)
+    load_before: str
+    held_out: Path
+
+
+def perturbed_truth(seed: int, base: ModelParams | None = None) -> tuple[ModelParams, dict[str, float]]:
+    """Truth ``seed``: belt_cpx.yaml with every candidate of the default set x U(0.7, 1.3) (rng seed 100 + seed)."""
+    base = base if base is not None else load_model_params()
+    rng = np.random.default_rng(100 + seed)
+    tv = {k: P.value_of(base, k) * rng.uniform(0.7, 1.3) for k in P.DEFAULT_SET}
+    return P.with_values(base, tv), tv
+
+
+def fit_twin(seed: int, root: Path, duration: float = 60.0, max_nfev: int = 20, vibration: bool = False, joints: int = 0,
+             reuse: bool = False) -> Twin:
+    """Truth ``seed``'s bags (cached under ``root``) and their sysid twin (``reuse``: a twin already fitted there is kept)."""
+    truth, tv = perturbed_truth(seed)
+    d = Path(root) / f"seed{seed}{'_vib' if vibration else ''}{f'_joints{joints}' if joints else ''}_{duration:g}s"
+    d.mkdir(parents=True, exist_ok=True)
+    pots = None
+    if joints:
+        pots, cal_lines = simulated_joints(seed, joints)
+        print(f"\n== truth seed {seed}: pots calibrated from a simulated sweep: " + "; ".join(cal_lines))
+
+    def joints_for(run_seed: int, pots=pots):
+        if pots is not None:  # every run its own pot noise stream, the same pots and calibration
+            pots.pots.reset(seed=run_seed)
+            pots.reader.reset()
+        return pots
+
+    paths = []
+    for i, prof in enumerate(("multisine", "3211", "chirp")):
+        if (d / f"bag_{prof}").exists():
+            paths.append(str(d / f"bag_{prof}"))
+            continue
+        rec = closed_loop(truth, Excitation(prof, channels=ALL), duration, seed=10 * seed + i, reference=TRAIN_STEPS[i],
+                          vibration=vibration, joints=joints_for(10 * seed + i))
+        paths.append(str(bags.write(rec, d / f"bag_{prof}", t0_ns=1_000_000_000)))
+    held = d / "bag_heldout"
+    if not held.exists():
+        bags.write(closed_loop(truth, Excitation("doublet", channels=ALL, pulse=0.4), duration, seed=10 * seed + 7,
+                               reference=HELD_OUT_STEPS, vibration=vibration, joints=joints_for(10 * seed + 7)),
+                   held, t0_ns=1_000_000_000)
+    twin_dir = d / "twin"
+    if reuse and (twin_dir / "model.yaml").is_file() and (twin_dir / "intervals.yaml").is_file():
+        return Twin(seed, truth, tv, d, twin_dir, None, float("nan"), load(), held)
+    argv = [x for p in paths for x in ("--bag", p)] + ["--held-out", str(held), "--model-file", str(default_model_file()),
+                                                      "--out", str(twin_dir), "--no-progress", "--max-nfev", str(max_nfev)]
+    ld0 = load()
+    t0 = time.perf_counter()
+    _, res = cli.run(cli.parse(argv))
+    return Twin(seed, truth, tv, d, twin_dir, res, time.perf_counter() - t0, ld0, held)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", "--truths", type=int, nargs="+", default=[0, 1, 2], help="truth seeds (0-4: the README's)")
@@ -93,41 +159,8 @@ def main() -> int:
     summary = []
     verdicts = []
     for seed in a.seeds:
-        rng = np.random.default_rng(100 + seed)
-        tv = {k: P.value_of(base, k) * rng.uniform(0.7, 1.3) for k in keys}
-        truth = P.with_values(base, tv)
-        d = Path(a.out) / f"seed{seed}{'_vib' if a.vibration else ''}{f'_joints{a.joints}' if a.joints else ''}_{a.duration:g}s"
-        d.mkdir(parents=True, exist_ok=True)
-        pots = None
-        if a.joints:
-            pots, cal_lines = simulated_joints(seed, a.joints)
-            print(f"\n== truth seed {seed}: pots calibrated from a simulated sweep: " + "; ".join(cal_lines))
-
-        def joints_for(run_seed: int, pots=pots):
-            if pots is not None:  # every run its own pot noise stream, the same pots and calibration
-                pots.pots.reset(seed=run_seed)
-                pots.reader.reset()
-            return pots
-
-        paths = []
-        for i, prof in enumerate(("multisine", "3211", "chirp")):
-            if (d / f"bag_{prof}").exists():
-                paths.append(str(d / f"bag_{prof}"))
-                continue
-            rec = closed_loop(truth, Excitation(prof, channels=ALL), a.duration, seed=10 * seed + i, reference=TRAIN_STEPS[i],
-                              vibration=a.vibration, joints=joints_for(10 * seed + i))
-            paths.append(str(bags.write(rec, d / f"bag_{prof}", t0_ns=1_000_000_000)))
-        held = d / "bag_heldout"
-        if not held.exists():
-            bags.write(closed_loop(truth, Excitation("doublet", channels=ALL, pulse=0.4), a.duration, seed=10 * seed + 7,
-                                   reference=HELD_OUT_STEPS, vibration=a.vibration, joints=joints_for(10 * seed + 7)),
-                       held, t0_ns=1_000_000_000)
-        argv = [x for p in paths for x in ("--bag", p)] + ["--held-out", str(held), "--model-file", str(default_model_file()),
-                                                          "--out", str(d / "twin"), "--no-progress", "--max-nfev", str(a.max_nfev)]
-        ld0 = load()
-        t0 = time.perf_counter()
-        out, res = cli.run(cli.parse(argv))
-        wall = time.perf_counter() - t0
+        tw = fit_twin(seed, Path(a.out), a.duration, a.max_nfev, a.vibration, a.joints)
+        truth, tv, out, res, wall, ld0, held = tw.truth, tw.true_values, tw.twin_dir, tw.res, tw.wall_s, tw.load_before, tw.held_out
         ho = bags.load(held)
         print(f"attitude measurement: {ho.meta['attitude_source']}")
         twin = res.params(base)

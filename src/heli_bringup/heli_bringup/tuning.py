@@ -20,7 +20,7 @@ at their value. Every evaluation scores every model and takes the worst (plus a 
 *Evaluations.* (1) The linear pass: the controller objects themselves (make_controller) on the
 hover linearisation of each model (heli_model_sim.linearize, viscous friction in, Coulomb friction
 out) discretised with a zero-order hold, the one-sample command delay and the actuator limits; one
-short step experiment per axis (:func:`axis_profile`: the axis' small and large fig. 4.13 steps).
+step experiment per axis (:func:`axis_profile`: the axis' small and large fig. 4.13 steps, 10 s each).
 About 10-20 ms each. (2) The nonlinear check: heli_bringup.closed_loop with the estimator in the
 loop (board noise and vibration), the same delay, on the same experiments; a short Nelder-Mead on it
 refines an axis the linear pass got wrong. (3) The final check: the full fig. 4.13 profile, nonlinear,
@@ -227,6 +227,24 @@ def read_intervals(path: Path) -> dict[str, Interval]:
     return out
 
 
+# ----------------------------------------------------------------------------- controllers
+_CACHE: dict[tuple, Any] = {}
+_CACHE_SIZE = 4
+
+
+def fresh_controller(values: dict[str, Any]) -> Any:
+    """make_controller(values), built once per distinct parameter set (an LQR design solves a DARE: ~0.1 s)
+    and handed out as a deep copy of that unused object: every caller gets its own controller, reset."""
+    key = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in values.items()))
+    proto = _CACHE.get(key)
+    if proto is None:
+        proto = make_controller(values)
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = proto
+    return copy.deepcopy(proto)
+
+
 # ----------------------------------------------------------------------------- linear loop
 @dataclass(frozen=True)
 class LinearLoop:
@@ -259,7 +277,7 @@ def simulate_linear(values: dict[str, Any], lin: LinearLoop, profile: StepProfil
     """The controller objects on the linear loop (``delay`` whole samples from sample to action, actuator limits)."""
     lim = limits if limits is not None else actuator_limits.load()
     lo, hi = np.asarray(lim.lo[1:], dtype=float), np.asarray(lim.hi[1:], dtype=float)
-    ctl = make_controller({**values, "driver.collective": lin.collective})
+    ctl = fresh_controller({**values, "driver.collective": lin.collective})
     n = round(profile.duration / ts) + 1
     t = np.arange(n) * ts
     x = np.zeros(lin.ad.shape[0])
@@ -285,7 +303,7 @@ def controller_frf(values: dict[str, Any], w: np.ndarray, ts: float = TS, n: int
     """Frequency response (len(w), 3, 6) of the controller from [roll, pitch, yaw, p, q, r] to
     [U_lat, U_lon, U_ped] at ``w`` rad/s, from its impulse responses (``n`` samples, after one zero
     sample; the tail after n taken as constant: the integral terms); small inputs keep it linear."""
-    ctl = make_controller(values)
+    ctl = fresh_controller(values)
     z0 = np.zeros(3)
     ctl.update(z0, z0, z0, ts)  # primed: the first sample after a reset has no derivative / filter history
     zinv = np.exp(-1j * w * ts)
@@ -355,7 +373,7 @@ def margins(values: dict[str, Any], lin: LinearLoop, delay_s: float = TS, w: np.
 
 
 # ----------------------------------------------------------------------------- experiments, scores
-def axis_profile(axis: str, start: float = 1.0, dwell: float = 5.5) -> StepProfile:
+def axis_profile(axis: str, start: float = 1.0, dwell: float = 10.0) -> StepProfile:
     """One axis' fig. 4.13 steps, shortened: from 0 to its first fig. 4.13 value at ``start`` s, then to
     its most negative one (the largest step of that axis in fig. 4.13), ``dwell`` s each."""
     j = AXES.index(axis)
@@ -440,6 +458,7 @@ class Settings:
     delay_s: float = 0.0  # s beyond the lockstep graph's timing (TS: the command of k acts from k+1, N3 = N1 + 1)
     linear_evals: int = 100  # Nelder-Mead evaluations per axis in round 1 (nominal model; half that in the later rounds)
     rounds: int = 2  # rounds over the axes (the loops are coupled through the flapping)
+    dwell_s: float = 10.0  # s per step of the axis experiments (fig. 4.13 holds a step 6-30 s: a shorter window hides a slow tail)
     nonlinear_evals: int = 12  # Nelder-Mead evaluations per axis when the nonlinear check misses
     budget_s: float = 240.0  # wall s after which the refinement stops (the final check still runs)
     sensors: CL.Sensors = field(default_factory=CL.Sensors)  # the estimator in the loop (nonlinear runs)
@@ -487,7 +506,7 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
     groups = [(a, [k for k in ks if k.axis == a or (k.axis is None and a == axes[0])]) for a in axes] or [("all", list(ks))]
     if glob and not axes:
         groups = [("all", list(ks))]
-    profiles = {a: axis_profile(a) for a in AXES}
+    profiles = {a: axis_profile(a, dwell=st.dwell_s) for a in AXES}
     cur = dict(values)
     evals = {"linear": 0, "nonlinear": 0, "margins": 0}
     log: list[str] = []
@@ -520,7 +539,7 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
         def f(x: np.ndarray) -> float:
             v = with_gains(cur, group, x)
             try:
-                make_controller({**v, "driver.collective": models[0].hover_collective})
+                fresh_controller({**v, "driver.collective": models[0].hover_collective})
             except ValueError:
                 return 1e4  # e.g. LQR weights with no stabilising design
             c = nl_cost(v, axis) if nonlinear else lin_cost(v, axis)

@@ -1,0 +1,134 @@
+"""The tuner's figures (issue 24): one PID tune's wall time, and robustness on the perturbed truths of bench_sysid.
+
+(a) ``tune --controller pid`` on belt_cpx.yaml (the default +-20 % uncertainty set), wall time < 5 min.
+(b) For each truth of bench/bench_sysid.py (every sysid candidate x U(0.7, 1.3), seeds 0-4): its bags and
+    sysid twin (bench_sysid.fit_twin, cached in --out), ``tune --sysid TWIN --controller pid``, then the
+    tuned gains on the TRUE model: the full fig. 4.13 profile, nonlinear, estimator in the loop (board
+    noise and vibration), judged by the spec's step criteria, and the margins on the true model's
+    linearisation. Count the truths where every criterion is met (target >= 4 of 5); the same count for
+    today's hand-tuned gains (heli_controller config/pid_tuned.yaml).
+(c) The same for the LQR's weights (``--controller lqr``) against its default weights.
+(d) The main job with (a)'s gains file on the real graph: ``launch_rig --params-file DIR/gains.yaml --spec
+    spec_default.yaml --check`` in lockstep (and ``--realtime`` with ``--realtime``); PASS when the review's
+    checks, the spec's per-axis step checks included, all pass (launch_rig exit 0).
+
+    python bench/bench_tune.py [--truths 5] [--skip-time] [--skip-main] [--realtime] [--controllers pid lqr] [--out /tmp/bench_tune]
+
+PASS/FAIL lines; exit 1 on a miss. Times are on a shared machine: ``uptime`` is printed beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_sysid import fit_twin  # noqa: E402
+
+from heli_bringup import closed_loop as CL  # noqa: E402
+from heli_bringup import perf_spec as PS  # noqa: E402
+from heli_bringup import tuning as T  # noqa: E402
+from heli_bringup.tune import main as tune_main  # noqa: E402
+from heli_controller.config import default_params_file, load_params, tuned_params  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TIME_LIMIT_S = 300.0
+MIN_TRUTHS = 4  # of 5
+
+
+def uptime() -> str:
+    return os.popen("uptime").read().strip()
+
+
+def on_truth(values: dict, truth, spec: PS.PerfSpec, seed: int = 0) -> list[PS.Miss]:
+    """Misses of ``values`` on the true model: full fig. 4.13, nonlinear, estimator in the loop; margins on its linearisation."""
+    run = CL.simulate(values, model_params=truth, sensors=CL.Sensors(seed=seed))
+    misses = T.score(run, spec).misses
+    return misses + PS.evaluate_margins(T.margins(values, T.linear_loop(truth), 0.0), spec)
+
+
+def main_job(gains: Path, out: Path, realtime: bool) -> tuple[bool, list[str], float]:
+    """launch_rig with the gains file and the default spec, --check: (passed, the review's FAIL lines, wall s)."""
+    cmd = [str(ROOT / "scripts" / "heli-run"), "heli_bringup", "launch_rig", "--params-file", str(gains),
+           "--spec", str(PS.default_spec_path()), "--check", "--out", str(out), *(["--realtime"] if realtime else [])]
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    wall = time.perf_counter() - t0
+    log = p.stdout + p.stderr
+    (out.parent / f"{out.name}.log").write_text(log)
+    fails = [x.strip() for x in log.splitlines() if "[review] FAIL" in x or "FAILED" in x or "error" in x.lower()]
+    return p.returncode == 0, fails, wall
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--truths", type=int, default=5, help="truth seeds 0 .. N-1 of bench_sysid (default 5)")
+    ap.add_argument("--controllers", nargs="+", default=["pid", "lqr"])
+    ap.add_argument("--skip-time", action="store_true", help="skip (a) (and (d) unless --out holds nominal_pid/gains.yaml)")
+    ap.add_argument("--skip-main", action="store_true", help="skip (d)")
+    ap.add_argument("--realtime", action="store_true", help="(d) also in real time (60 s)")
+    ap.add_argument("--out", default="/tmp/bench_tune", help="bags, twins and tuned gains go here (cached across runs)")
+    ap.add_argument("--vibration", action="store_true", help="sysid bags recorded with rotor vibration on the board")
+    a = ap.parse_args()
+    root = Path(a.out)
+    root.mkdir(parents=True, exist_ok=True)
+    spec = PS.load_default_spec()
+    ok = True
+    if not a.skip_time:
+        print(f"(a) one PID tune on belt_cpx.yaml; {uptime()}", flush=True)
+        t0 = time.perf_counter()
+        rc = tune_main(["--controller", "pid", "--out", str(root / "nominal_pid"), "--no-progress"])
+        wall = time.perf_counter() - t0
+        good = wall < TIME_LIMIT_S
+        ok &= good
+        print(f"{'PASS' if good else 'FAIL'} (a) PID tune wall {wall:.1f} s < {TIME_LIMIT_S:.0f} s (tune exit {rc}); {uptime()}",
+              flush=True)
+    gains = root / "nominal_pid" / "gains.yaml"
+    if not a.skip_main and gains.is_file():
+        for rt in (False, True) if a.realtime else (False,):
+            mode = "real time" if rt else "lockstep"
+            good, fails, wall = main_job(gains, root / f"main_job_{'rt' if rt else 'lockstep'}", rt)
+            ok &= good
+            print(f"{'PASS' if good else 'FAIL'} (d) main job ({mode}, launch_rig --params-file {gains} --spec spec_default.yaml "
+                  f"--check): {wall:.0f} s wall; {uptime()}", flush=True)
+            for x in fails:
+                print(f"  {x}", flush=True)
+    for ctype in a.controllers:
+        before = {**tuned_params(), "controller.type": ctype}
+        met, met0, rows = 0, 0, []
+        for seed in range(a.truths):
+            tw = fit_twin(seed, root / "sysid", vibration=a.vibration, reuse=True)
+            truth, twin, wall_id = tw.truth, tw.twin_dir, tw.wall_s
+            out = tw.dir / f"tuned_{ctype}"
+            t0 = time.perf_counter()
+            rc = tune_main(["--controller", ctype, "--sysid", str(twin), "--out", str(out), "--no-progress"])
+            wall = time.perf_counter() - t0
+            after = load_params(default_params_file(), default_params_file("pid_tuned.yaml"), out / "gains.yaml")
+            m1, m0 = on_truth(after, truth, spec), on_truth(before, truth, spec)
+            met += not m1
+            met0 += not m0
+            rows.append((seed, rc, wall, wall_id, m1, m0))
+            print(f"truth {seed} {ctype}: sysid {wall_id:.0f} s (nan: cached), tune {wall:.0f} s (exit {rc}); on the true model: tuned "
+                  f"{len(m1)} misses {[str(x) for x in m1[:4]]}, today's {len(m0)} misses; {uptime()}", flush=True)
+        n = a.truths
+        need = MIN_TRUTHS if n == 5 else max(1, round(0.8 * n))
+        good = met >= need
+        ok &= good
+        label = "(b)" if ctype == "pid" else "(c)"
+        print(f"{'PASS' if good else 'FAIL'} {label} {ctype}: gains tuned on the twin meet the spec on the true model for "
+              f"{met} of {n} truths (need {need}); today's {'hand-tuned gains' if ctype == 'pid' else 'default weights'}: "
+              f"{met0} of {n}", flush=True)
+        for seed, rc, wall, wall_id, m1, m0 in rows:
+            crit = sorted({f"{x.axis} {x.criterion}" for x in m1})
+            print(f"  truth {seed}: sysid {wall_id:.0f} s, tune {wall:.0f} s (exit {rc}); tuned misses {len(m1)} {crit}; today's {len(m0)}")
+    print(f"uptime: {uptime()}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
