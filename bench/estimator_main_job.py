@@ -9,11 +9,11 @@ broadband accelerometer vibration set to each value (m/s^2 per axis per sample; 
 8 seeds of 60 s, the run's settings (and each ``--set`` variant): angle RMS from 2 s, tilt RMS from 20 s
 (the steady state: bench/estimator_steady_state.py predicts it) and the |roll| / |pitch| means of 6 s windows.
 
-Reads imu/data_raw, attitude and ground_truth (+ ground_truth/rates) of a bag
-(heli_bringup.review.load); imu/mag is not recorded by the fig. 4.13 run, so the field is made
-from the truth as plant_node makes it (the model's earth field in the rig frame, rotated into the
+Reads imu/data_raw, imu/mag, attitude and ground_truth (+ ground_truth/rates) of a bag
+(heli_bringup.review.load, imu/mag through bagio: the review skips it); a bag without imu/mag
+(older runs) gets the field made from the truth as plant_node makes it (the model's earth field in the rig frame, rotated into the
 body, + the board's mag noise, exact calibration: sen10724_sim.yaml), then replays the samples through ``batch.estimate`` with the run's
-estimator settings (sim_cekf.yaml: ``alignment_samples`` 100, rig frame) and prints, for the
+estimator settings (sim_cekf.yaml: ``alignment_samples`` 100, ``eskf.level_reference``, rig frame) and prints, for the
 recorded attitude and for the replay (and each ``--set`` variant):
 - the angle RMS against the ground truth from the first sample (the review's figure);
 - the roll / pitch offset at rest: mean error in the fig. 4.14 windows where the truth holds
@@ -40,7 +40,25 @@ from heli_msgs_py import quaternion as quat  # noqa: E402
 from heli_msgs_py import topics as T  # noqa: E402
 from heli_msgs_py.units import DEG_PER_RAD, wrap_angle  # noqa: E402
 
-RUN_CONFIG = {"alignment_samples": 100}  # src/heli_bringup/config/sim_cekf.yaml
+
+def _run_config() -> dict[str, Any]:
+    """The run's estimator settings: src/heli_bringup/config/sim_cekf.yaml, flattened (``eskf.level_reference``)."""
+    import yaml
+
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src", "heli_bringup", "config",
+                        "sim_cekf.yaml")
+    with open(path) as f:
+        params = yaml.safe_load(f)["/**"]["ros__parameters"]
+    out: dict[str, Any] = {}
+    for k, v in params.items():
+        if isinstance(v, dict):
+            out.update({f"{k}.{kk}": vv for kk, vv in v.items()})
+        else:
+            out[k] = v
+    return out
+
+
+RUN_CONFIG = _run_config()  # {"alignment_samples": 100, "eskf.level_reference": True}
 REST_RATE = 0.02  # rad/s: the truth holds still below this on every axis
 REST_MIN_S = 2.0
 
@@ -61,11 +79,17 @@ def rest_windows(t: np.ndarray, rates: np.ndarray) -> list[tuple[float, float]]:
 
 def synthetic_mag(run: Any, st: np.ndarray, q_true: np.ndarray) -> np.ndarray:
     """imu/mag (N, 3) T: the recorded one by stamp, else the plant's field through the truth + mag noise."""
-    ms = run.series.get(A(T.MAG))
-    if ms and len(ms):
-        mst, _, mv = ms.arrays()
-        idx = {int(s): v[:3] for s, v in zip(mst, mv, strict=True)}
+    from heli_bringup import bagio
+
+    idx = {}  # the review's loader skips imu/mag: read it here
+    for _topic, msgtype, _log, _pub, data in bagio.iter_raw(run.bag, [A(T.MAG)]):
+        msg = bagio.deserialize(data, msgtype)
+        f = msg.magnetic_field
+        idx[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = [f.x, f.y, f.z]
+    if idx:
+        print(f"imu/mag: recorded ({len(idx)} samples)")
         return np.array([idx.get(int(s), [np.nan] * 3) for s in st])
+    print("imu/mag: not recorded, made from the truth")
     from heli_model_sim.model import HeliModel
     from heli_model_sim.model_params import default_sensor_file, load_model_params
     from heli_msgs_py.sen10724_sim import load_sensor_config
@@ -171,7 +195,7 @@ def main() -> None:
     if all(int(s) in aidx for s in st[keep]):
         rows.append(("recorded attitude (cekf_node)", aq[[aidx[int(s)] for s in st[keep]]]))
     q_rep, _ = estimate(st * 1e-9, imu[:, 0:3], imu[:, 3:6], mag, config=dict(RUN_CONFIG))
-    rows.append(("replay, this checkout's defaults", q_rep[keep]))
+    rows.append((f"replay, the run's settings {RUN_CONFIG}", q_rep[keep]))
     if len(rows) == 2:
         d = float(np.max(np.abs(rows[0][1] - rows[1][1])))
         print(f"replay vs recorded attitude: max |dq| {d:.2e}" + ("" if d < 1e-9 else " (the run used other settings or code)"))

@@ -100,9 +100,9 @@ def feed(n: int) -> None:
     rclpy.shutdown()
 
 
-# every registered estimator.type (heli_rig.estimators) with its defaults, and the eskf with its opt-in
-# options on (issue 27: level_reference changes the rig frame's alignment, accel_noise_from_window the
-# adaptive R's start): node and batch must agree there too
+# every registered estimator.type (heli_rig.estimators) with its defaults, and the eskf as the simulated
+# scenario runs it (sim_cekf.yaml: issue 27's level_reference changes the rig frame's alignment;
+# accel_noise_from_window, the adaptive R's start, given explicitly): node and batch must agree there too
 CASES = [(name, {}) for name in registry.types()] + [
     ("eskf", {"eskf.level_reference": True, "eskf.accel_noise_from_window": True}),
 ]
@@ -156,7 +156,7 @@ def test_cekf_node_matches_batch(procs, probe, est_type, options) -> None:
     q_ref, p_ref = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type, **options})
     for key in options:  # each option changes the estimate on these samples: the match is not the default's
         q_without, _ = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type,
-                                                           **{k: v for k, v in options.items() if k != key}})
+                                                           **options, key: not options[key]})
         assert np.max(1 - np.abs(np.sum(q_without * q_ref, axis=1))) > 1e-6, key
     with probe.lock:
         got = {convert.quaternion_stamped_to_numpy(m)[0]: convert.quaternion_stamped_to_numpy(m)[1] for m in att}

@@ -63,14 +63,18 @@ class Run:
     seen: np.ndarray | None = None  # (N, 3) attitude the controller was fed (the estimate with ``sensors``; else = rpy)
 
 
+SIM_ESKF = {"eskf.level_reference": True, "eskf.accel_noise_from_window": True}  # config/sim_cekf.yaml (issue 27)
+
+
 @dataclass(frozen=True)
 class Sensors:
     """The estimator in the loop: simulated board -> calibration -> estimator (module docstring).
 
     ``estimator``: the estimator node's parameter dict (estimator.type, common fields, <type>.*;
-    {} = the defaults); ``alignment_samples`` and the hold default to sim_cekf.yaml / sim_plant.yaml's
-    (100 samples, 2 s). ``sensor_file``: '' = heli_model_sim's sen10724_sim.yaml. ``vibration``: the
-    rotor's vibration on (plant_node with rotors_on). ``seed``: the board's noise sequence."""
+    {} = the defaults, with sim_cekf.yaml's ``SIM_ESKF``); ``alignment_samples`` and the hold
+    default to sim_cekf.yaml / sim_plant.yaml's (100 samples, 2 s). ``sensor_file``: '' = heli_model_sim's
+    sen10724_sim.yaml. ``vibration``: the rotor's vibration on (plant_node with rotors_on). ``seed``: the
+    board's noise sequence."""
 
     estimator: tuple[tuple[str, Any], ...] = ()
     sensor_file: str = ""
@@ -94,7 +98,9 @@ class Sensors:
 
         board, noise = load_sensor_config(self.sensor_file or default_sensor_file())
         sensor = SimulatedSen10724(board, noise, seed=self.seed, noise_enabled=self.noise, imu_position=zdown.vec(mp.imu_position))
-        est = make_estimator({"alignment_samples": self.alignment_samples, **dict(self.estimator)})
+        # as sim_cekf.yaml (the graph's scenario file): the rig frame z along gravity, the adaptive accel
+        # noise from the window's vibration
+        est = make_estimator({"alignment_samples": self.alignment_samples, **SIM_ESKF, **dict(self.estimator)})
         return sensor, board, est
 
 

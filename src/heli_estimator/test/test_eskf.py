@@ -383,7 +383,7 @@ def test_accel_noise_from_window_starts_at_the_measured_vibration() -> None:
     est.step(t[50], gyro[50], acc[50], mag[50])
     sd = np.sqrt(est.eskf.accel_R)
     assert np.all(sd > 2.0) and np.all(sd < 4.0), sd
-    est0 = make_estimator(cfg)  # the default: the first innovation squared (one draw)
+    est0 = make_estimator({**cfg, "eskf.accel_noise_from_window": False})  # the first innovation squared (one draw)
     for k in range(51):
         est0.step(t[k], gyro[k], acc[k], mag[k])
     assert not np.allclose(est0.eskf.accel_R, est.eskf.accel_R, rtol=0.05)
