@@ -71,3 +71,18 @@ def test_aiding_takes_the_mounting_rotation_of_its_parameters(procs, probe):
     d = wait_for(lambda: x if len(x := pitch_diffs()) >= 30 else None, 60, "30 late attitudes with their ground truth",
                  poll=0.1)
     assert 2.0 < abs(np.degrees(np.median(d))) < 3.5, np.degrees(np.median(d))
+
+
+def test_aiding_on_without_pots_waits_for_nothing_and_keeps_the_mag(procs, probe):
+    """estimator.joint_aiding on a rig without pots (no joint_states at all): no sample waits for joints, and
+    the magnetometer is used as with the aiding off (before: every sample waited mag_wait for joints that never
+    came and was then processed without its mag: mag_missing = samples, heading gravity-only)."""
+    procs.node("heli_estimator", "cekf_node", "-p", "estimator.joint_aiding:=true", "-p", "diagnostics_period:=0.25", "-p",
+               "alignment_samples:=50", "-p", "use_sim_time:=true")
+    diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
+    procs.node("heli_model_sim", "plant_node", "-p", "pacing:=realtime", "-p", "real_time_factor:=2.0",
+               "-p", "hold_s:=1000.0")  # joint_fields 0: no pots
+    v = wait_for(lambda: (d := _estimator_values(diags)) and int(d.get("samples", 0)) > 300 and d, 90, "300 samples")
+    assert int(v.get("joint_aided", 0)) == 0
+    assert int(v.get("mag_missing", 0)) < 0.05 * int(v["samples"]), v.get("mag_missing")
+    assert int(v.get("full", 0)) > 0.5 * int(v["samples"]), v.get("full")

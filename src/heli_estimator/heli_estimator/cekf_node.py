@@ -126,6 +126,7 @@ class CekfNode(Node):
         self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.RELIABLE_SUB_QOS, raw=True)
         self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.RELIABLE_SUB_QOS, raw=True)
         self.joint_ups: dict[int, tuple | None] | None = None  # stamp ns -> (joint tilt, board rotation or None) (aiding on)
+        self.joints_seen = False  # aiding: a joint_states message came (from then on a sample waits for its joints)
         mount = tuple(float(x) for x in self.values["joints.mount_rpy"])
         self.joint_chain = parse_chain(self.values["joints.chain"])
         self.joint_mount = rpy_matrix(mount) if any(mount) else None  # None: identity (as before the parameter)
@@ -220,14 +221,16 @@ class CekfNode(Node):
         self._guarded(self._imu, data)
 
     def _joints_here(self, stamp: int) -> bool:
-        """Aiding off, or this stamp's joint_states came (an Imu sample waits for them as for its mag)."""
-        return self.joint_ups is None or stamp in self.joint_ups
+        """Aiding off, no joint_states yet (a rig without pots: no sample waits), or this stamp's came (once
+        joint_states flow, an Imu sample waits for them as for its mag)."""
+        return self.joint_ups is None or not self.joints_seen or stamp in self.joint_ups
 
     def _on_joints(self, msg: JointState) -> None:
         """joint_states (aiding on): the tilt for the Imu sample of the same stamp (the last 50 kept)."""
         stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         ups = self.joint_ups
         assert ups is not None
+        self.joints_seen = True
         angles = dict(zip(msg.name, msg.position, strict=False))
         up = joint_aiding.up_from_joints(angles, self.joint_chain, self.joint_mount)
         # the yaw pot too: the board's rotation for the heading update (heli_estimator.joint_aiding)
@@ -255,11 +258,11 @@ class CekfNode(Node):
             if verdict != stamps.REGRESSION:
                 return
             self._restart(verdict, "imu stamps went back: estimator reset (re-aligning)", keep_gate=True)
-        if self.pending is not None:  # the previous one never got its mag
+        if self.pending is not None:  # the previous one never got its mag (or, aiding, its joints: its mag if it came)
             p = self.pending
             self.pending = None
             self.flush_timer.cancel()
-            self._process(p[0], p[1], p[2], None)
+            self._process(p[0], p[1], p[2], self.mags.pop(p[0], None))
         if (stamp in self.mags and self._joints_here(stamp)) or self.values["mag_wait"] <= 0.0:
             self._process(stamp, g, a, self.mags.pop(stamp, None))
         else:
@@ -271,7 +274,7 @@ class CekfNode(Node):
         if self.pending is not None:
             p = self.pending
             self.pending = None
-            self._guarded(self._process, p[0], p[1], p[2], None)
+            self._guarded(self._process, p[0], p[1], p[2], self.mags.pop(p[0], None))  # aiding: the mag came, the joints not
 
     # ------------------------------------------------------------ restarts
     def _restart(self, event: str, reason: str, keep_gate: bool = False) -> None:
