@@ -43,13 +43,15 @@ def test_aided_samples_counted_and_reported(procs, probe):
 def test_aiding_takes_the_mounting_rotation_of_its_parameters(procs, probe):
     """joints.mount_rpy on cekf_node (the `calibrate joints` file's): the aiding's board tilt is R_gimbal R_mount,
     so a 0.05 rad (2.9 deg) pitch mounting given to the estimator of a square board moves its aided pitch
-    by about that much from the plant's truth (without the parameter it followed the gimbal)."""
+    by about that much from the plant's truth. In eskf.level_reference's frame (z along gravity, as the joints')
+    the aided estimate of a square board is the truth (within 0.1 deg): the 2.9 deg is the mount's alone. (In the
+    default rig frame a held board reads identity whatever the mount: the frame is the board at the start.)"""
     import numpy as np
 
     from heli_msgs_py.quaternion import to_euler_zyx
 
     procs.node("heli_estimator", "cekf_node", "-p", "estimator.joint_aiding:=true", "-p", "alignment_samples:=50",
-               "-p", "use_sim_time:=true", "-p", "joints.mount_rpy:=[0.0, 0.05, 0.0]")
+               "-p", "use_sim_time:=true", "-p", "joints.mount_rpy:=[0.0, 0.05, 0.0]", "-p", "eskf.level_reference:=true")
     att = probe.collect(QuaternionStamped, topics.ATTITUDE)
     gt = probe.collect(QuaternionStamped, topics.GROUND_TRUTH)
     procs.node("heli_model_sim", "plant_node", "-p", "pacing:=realtime", "-p", "real_time_factor:=2.0", "-p", "joint_fields:=3",

@@ -169,14 +169,37 @@ def set_up_reference(f, up_ref: Sequence[float]) -> None:
     f.e2 = tuple(np.cross(up, f.e1).tolist())
 
 
+def level_tilt_from_joints(f, up_ref: Sequence[float]) -> None:
+    """``eskf.level_reference``: the filter's initial tilt is the window's accelerometer mean; make it the
+    joints' (rotate the estimate so that its vertical in board axes is ``up_ref``), and the reference field
+    with it. Else a tilt difference beyond the gate (a board mounting the accelerometer sees and the joints'
+    ``joints.mount_rpy`` corrects: 2.9 deg in the node test) rejects every tilt update for good."""
+    u = np.asarray(f.up_body(), dtype=float)
+    uj = np.asarray(up_ref, dtype=float)
+    uj = uj / np.linalg.norm(uj)
+    c = np.cross(uj, u)  # body-frame rotation delta with Exp(-delta) u = uj
+    sn = float(np.linalg.norm(c))
+    if sn < 1e-12:
+        return
+    delta = c * (math.atan2(sn, float(u @ uj)) / sn)
+    m_body = np.asarray(_quat_matrix(f.q).T @ np.asarray(f.m_ref, dtype=float))  # the window's field in board axes
+    dx = [0.0] * f.n
+    dx[0:3] = delta.tolist()
+    f._inject(dx)
+    f.m_ref = tuple((_quat_matrix(f.q) @ m_body).tolist())
+    set_up_reference(f, f.up)  # e1, e2 from the new reference field
+
+
 def apply(est, up_meas: Sequence[float]) -> None:
     """The update on an EskfEstimator's filter, counted in its counters (joint_aided / joint_rejected).
-    In the rig frame the first measurement after an alignment sets the filter's reference vertical (not with
-    ``eskf.level_reference``: the frame's vertical is then gravity's, as the joints')."""
+    In the rig frame the first measurement after an alignment sets the filter's reference vertical; with
+    ``eskf.level_reference`` (the frame's vertical gravity's, as the joints') the filter's initial tilt instead."""
     if est.joint_ref_filter is not est.eskf:
         est.joint_ref_filter = est.eskf
-        level = getattr(est.config, "level_reference", False)  # (z along gravity already: the joints' frame)
-        if est.common.reference_frame == "rig" and not level and est.joint_window and est.joint_window[1] > 0:
+        level = getattr(est.config, "level_reference", False)
+        if est.common.reference_frame == "rig" and level:
+            level_tilt_from_joints(est.eskf, up_meas)  # this sample's joints: the estimate's time
+        elif est.common.reference_frame == "rig" and est.joint_window and est.joint_window[1] > 0:
             set_up_reference(est.eskf, est.joint_window[0])
         est.joint_rot_ref = yaw_reference(est) if est.joint_window else None
     res, chi2 = tilt_update(est.eskf, up_meas, est.joint_std, est.joint_chi2)

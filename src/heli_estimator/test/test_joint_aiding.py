@@ -145,3 +145,17 @@ def test_board_from_joints_needs_all_three() -> None:
     assert joint_aiding.board_from_joints({"gimbal_pitch": 0.0, "gimbal_roll": 0.1}) is None
     r = joint_aiding.board_from_joints({"gimbal_pitch": 0.0, "gimbal_roll": 0.0, "gimbal_yaw": 0.5})
     assert r is not None and abs(r[1, 0] - math.sin(0.5)) < 1e-12
+
+
+def test_level_reference_takes_the_joints_tilt_beyond_the_gate() -> None:
+    """eskf.level_reference with joints 3 deg off the accelerometer's tilt (a board mounting the joints' mount_rpy
+    corrects): the first joint measurement sets the filter's tilt (before, every tilt update was rejected by the
+    gate for good, the estimate kept the accelerometer's tilt)."""
+    t, g, a, m, _ = _board(1500, accel_bias=0.0)
+    off = quat.to_matrix(quat.from_euler_zyx(ROLL + math.radians(3.0), 0.0, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    q, est = _run(t, g, a, m, [tuple(off.tolist())] * len(t), **{"eskf.level_reference": True})
+    late = t > 10.0
+    e = np.degrees(quat.to_euler_zyx(q[late], check=False)[:, 0]) - math.degrees(ROLL + math.radians(3.0))
+    assert float(np.max(np.abs(e))) < 0.1, float(np.max(np.abs(e)))
+    assert est.counters.get("joint_rejected", 0) < 5
+    assert est.counters["joint_aided"] > 1000
