@@ -1,7 +1,7 @@
 """Benchmark family for the estimator at rest and in slow motion under calibration residuals (issue 27).
 
     python bench/bench_estimator_rest.py [--split report|tune] [--n 10] [--classes a,b] [--cost] [--per-seed]
-                                         [--baseline a205a20] [--set KEY=VALUE ...]
+                                         [--baseline a205a20] [--set KEY=VALUE ...] [--calibration-scale X]
 
 Cases from bench/estimator_family.py with the calibration residuals drawn per seed at a random
 size (``calibration_scale`` U(0.3, 1.5) x the family's errors: accel scale 2 % / offset 3 counts,
@@ -80,17 +80,22 @@ def dip_overrides(c: fam.Case) -> dict[str, Any]:
     return {"eskf.mag_dip": -math.asin(c.m_enu[2] / np.linalg.norm(c.m_enu)), "eskf.mag_dip_std": DIP_STD}
 
 
-def make_case(name: str, seed: int) -> fam.Case:
-    """The case of class ``name`` for ``seed``: residuals at a size drawn per seed (the family's own
-    draws for the vibration and disturbance classes)."""
+def make_case(name: str, seed: int, calibration_scale: float | None = None) -> fam.Case:
+    """The case of class ``name`` for ``seed``: residuals at a size drawn per seed, or at
+    ``calibration_scale`` x the family's (0: exact calibration; the family's own draws for the
+    vibration and disturbance classes either way)."""
     cls, force = CLASSES[name]
     if force is None:
         c = fam.make(cls, seed)
-    else:
-        k = float(np.random.default_rng([seed, 27, list(CLASSES).index(name)]).uniform(0.3, 1.5))
-        c = fam.make(cls, seed, {**force, "calibration_scale": k})
-        c.conditions["calibration x"] = round(k, 2)
-    c.cls = f"rest-{name}"  # (the peer cache's key: not the family bench's cases)
+        c.cls = f"rest-{name}"  # (the peer cache's key: not the family bench's cases)
+        return c
+    k = float(np.random.default_rng([seed, 27, list(CLASSES).index(name)]).uniform(0.3, 1.5))
+    fixed = calibration_scale is not None
+    if fixed:
+        k = float(calibration_scale)
+    c = fam.make(cls, seed, {**force, "calibration_scale": k})
+    c.conditions["calibration x"] = round(k, 2)
+    c.cls = f"rest-{name}" + (f"-cal{k:g}" if fixed else "")  # (the peer cache's key)
     return c
 
 
@@ -99,11 +104,12 @@ def errors_deg(c: fam.Case, q: np.ndarray) -> np.ndarray:
     return np.degrees(sc.errors(q[k], c.q_true[k])["total"])
 
 
-def run_ours(classes: list[str], seeds: list[int], overrides: dict[str, Any]) -> dict[str, list[np.ndarray]]:
+def run_ours(classes: list[str], seeds: list[int], overrides: dict[str, Any],
+             calibration_scale: float | None = None) -> dict[str, list[np.ndarray]]:
     out: dict[str, list[np.ndarray]] = {}
     for name in classes:
         for s in seeds:
-            c = make_case(name, s)
+            c = make_case(name, s, calibration_scale)
             q, _ = estimate(c.t, c.gyro, c.accel, c.mag, config={**OURS_BASE, **overrides})
             out.setdefault(name, []).append(errors_deg(c, q))
     return out
@@ -140,18 +146,21 @@ def main() -> int:
     ap.add_argument("--baseline", default="a205a20", help="git revision of the 'no worse than' rows ('' = none)")
     ap.add_argument("--cache", default="/tmp/heli_estimator_family_cache", help="peer output cache dir ('' = none)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="our config overrides (YAML values)")
+    ap.add_argument("--calibration-scale", type=float, default=None, metavar="X",
+                    help="residuals at X x the family's instead of the per-seed draw (0: exact calibration)")
     ap.add_argument("--dump-ours", default="", help=argparse.SUPPRESS)
     args = ap.parse_args()
     classes = args.classes.split(",")
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else SEEDS[args.split][: args.n or None]
     over = {kv.split("=", 1)[0]: _value(kv.split("=", 1)[1]) for kv in args.set}
     if args.dump_ours:  # the baseline's subprocess
-        res = {k: summary(v) for k, v in run_ours(classes, seeds, over).items()}
+        res = {k: summary(v) for k, v in run_ours(classes, seeds, over, args.calibration_scale).items()}
         with open(args.dump_ours, "w") as f:
             json.dump(res, f)
         return 0
     base = baseline(args.baseline, [c for c in classes if c in KEEP_CLASSES], seeds) if args.baseline else {}
-    print(f"split {args.split}: seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per class); ours {over or 'defaults'}")
+    print(f"split {args.split}: seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per class); ours {over or 'defaults'}"
+          + ("" if args.calibration_scale is None else f"; calibration residuals x {args.calibration_scale:g}"))
     print("| class | filter | median deg | p90 deg | RMS deg |")
     print("|---|---|---:|---:|---:|")
     res: dict[str, dict[str, dict[str, float]]] = {}
@@ -159,7 +168,7 @@ def main() -> int:
     for name in classes:
         errs: dict[str, list[np.ndarray]] = {"ours": [], DIP_ROW: [], **{p: [] for p in PEERS}}
         for i, s in enumerate(seeds):
-            c = make_case(name, s)
+            c = make_case(name, s, args.calibration_scale)
             q, _ = estimate(c.t, c.gyro, c.accel, c.mag, config={**OURS_BASE, **over})
             errs["ours"].append(errors_deg(c, q))
             q, _ = estimate(c.t, c.gyro, c.accel, c.mag, config={**OURS_BASE, **dip_overrides(c), **over})
