@@ -134,6 +134,8 @@ class EskfEstimator(EstimatorBase):
 
     def _reset_filter(self) -> None:
         self.eskf: ESKF | None = None
+        self.joint_window = ()  # a new alignment: its own joints (heli_estimator.joint_aiding)
+        self.joint_rot_window = ()
         self._buf: list[tuple[float, Vec3, Vec3, Vec3 | None]] = []
         self._mag_ok_time = 0.0  # s the field has looked undisturbed (norm, dip)
         self._mag_rej_time = 0.0  # s of consecutive innovation rejections

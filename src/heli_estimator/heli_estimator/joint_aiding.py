@@ -156,6 +156,17 @@ def yaw_reference(est) -> np.ndarray | None:
     return r0
 
 
+def _frame_in_base(f, rot: np.ndarray, level: bool) -> np.ndarray:
+    """R_0 from one sample (no joints in the alignment window): the board in the base times the estimate's
+    board in the frame, transposed (level frame: its heading only)."""
+    r0 = rot @ _quat_matrix(f.q).T
+    if not level:
+        return _mean_rotation(r0)
+    yaw0 = math.atan2(r0[1, 0], r0[0, 0])
+    c, s = math.cos(yaw0), math.sin(yaw0)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def set_up_reference(f, up_ref: Sequence[float]) -> None:
     """The filter's reference vertical (and the heading axes e1, e2 orthogonal to it) from the joints
     instead of the alignment window's accelerometer mean, whose calibration and vibration bias tilts
@@ -197,11 +208,16 @@ def apply(est, up_meas: Sequence[float]) -> None:
     if est.joint_ref_filter is not est.eskf:
         est.joint_ref_filter = est.eskf
         level = getattr(est.config, "level_reference", False)
+        f = est.eskf
         if est.common.reference_frame == "rig" and level:
-            level_tilt_from_joints(est.eskf, up_meas)  # this sample's joints: the estimate's time
+            level_tilt_from_joints(f, up_meas)  # this sample's joints: the estimate's time
         elif est.common.reference_frame == "rig" and est.joint_window and est.joint_window[1] > 0:
-            set_up_reference(est.eskf, est.joint_window[0])
+            set_up_reference(f, est.joint_window[0])
+        elif est.common.reference_frame == "rig":  # no joints in the window (they came later): the frame's
+            set_up_reference(f, (_quat_matrix(f.q) @ np.asarray(up_meas, dtype=float)).tolist())  # vertical from this sample's
         est.joint_rot_ref = yaw_reference(est) if est.joint_window else None
+        if est.joint_rot_ref is None and est.joint_rot is not None and est.common.reference_frame == "rig":
+            est.joint_rot_ref = _frame_in_base(f, np.asarray(est.joint_rot, dtype=float), level)
     res, chi2 = tilt_update(est.eskf, up_meas, est.joint_std, est.joint_chi2)
     if res == "ok":
         est.counters["joint_aided"] += 1

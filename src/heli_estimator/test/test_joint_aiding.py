@@ -159,3 +159,22 @@ def test_level_reference_takes_the_joints_tilt_beyond_the_gate() -> None:
     assert float(np.max(np.abs(e))) < 0.1, float(np.max(np.abs(e)))
     assert est.counters.get("joint_rejected", 0) < 5
     assert est.counters["joint_aided"] > 1000
+
+
+def test_joints_that_come_after_the_window_set_the_references() -> None:
+    """Joints only from sample 150 (after the 100-sample window; a subscription that matched late), 3 deg off the
+    accelerometer's vertical, the yaw pot too, no magnetometer and a 0.002 rad/s gyro z bias: the rig frame's vertical
+    and R_0 come from the first joint sample, so the still board stays at identity (tilt and heading) instead of
+    being pulled by the 3 deg or drifting in yaw: within 0.3 deg (the heading's drift over the 1 s before the joints,
+    0.002 rad/s, stays in; before: 1.69 deg)."""
+    t, g, a, _, _ = _board(1500, accel_bias=0.0)
+    g = g + np.array([0.0, 0.0, 0.002])
+    r = quat.to_matrix(quat.from_euler_zyx(ROLL + math.radians(3.0), 0.0, math.radians(20.0)))
+    up = tuple((r.T @ np.array([0.0, 0.0, 1.0])).tolist())
+    ups = [None] * 150 + [up] * (len(t) - 150)
+    rots = [None] * 150 + [r] * (len(t) - 150)
+    q, est = _run_rot(t, g, a, None, ups, rots)
+    late = t > 10.0
+    ang = np.degrees(quat.angle_between(q[late], np.tile([1.0, 0.0, 0.0, 0.0], (int(late.sum()), 1))))
+    assert float(np.max(ang)) < 0.3, float(np.max(ang))
+    assert est.counters["joint_aided"] > 1300 and est.counters["joint_yaw_aided"] > 1300
