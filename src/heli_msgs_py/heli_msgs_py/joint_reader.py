@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from heli_msgs_py.joint_faults import PotMonitor
-from heli_msgs_py.joints import DEFAULT_CHAIN, JointConfig, config_from_values, short
+from heli_msgs_py.joints import ADC_JOINTS, DEFAULT_CHAIN, JointConfig, config_from_values, short
 from heli_msgs_py.joints import specs as joint_specs
 from heli_msgs_py.spec import Spec, in_range
 
@@ -114,8 +114,31 @@ def simulated_specs() -> list[Spec]:
              "nominal: the default joints.* calibration fits them)", read_only=True),
         Spec("pot_dropout", 0.0, "per-sample probability of a wiper dropout to a rail (a fault the reader leaves out)",
              in_range(0.0, 1.0), read_only=True),
+        Spec("pot_open", "", "JOINT:FROM:TO: that pot open (reads a rail) from FROM to TO s of sim time, e.g. "
+             "gimbal_roll:30:33; empty = never", _pot_open_check, read_only=True),
         *joint_specs(),
     ]
+
+
+def parse_pot_open(text: str) -> tuple[str, float, float] | None:
+    """``JOINT:FROM:TO`` -> (joint, from s, to s); '' -> None; ValueError if malformed."""
+    if not str(text).strip():
+        return None
+    parts = str(text).strip().split(":")
+    if len(parts) != 3 or parts[0] not in ADC_JOINTS:
+        raise ValueError(f"pot_open {text!r}: expected JOINT:FROM:TO with JOINT one of {list(ADC_JOINTS)}")
+    t0, t1 = float(parts[1]), float(parts[2])
+    if not (math.isfinite(t0) and math.isfinite(t1) and 0.0 <= t0 < t1):
+        raise ValueError(f"pot_open {text!r}: need 0 <= FROM < TO (s)")
+    return parts[0], t0, t1
+
+
+def _pot_open_check(v: Any) -> str | None:
+    try:
+        parse_pot_open(v)
+    except ValueError as e:
+        return str(e)
+    return None
 
 
 class SimulatedJoints:
@@ -126,6 +149,16 @@ class SimulatedJoints:
 
         self.cfg = config_from_values(values, int(values["joint_fields"]))
         self.pots = rig_pots(self.cfg.present, seed, bool(values["pot_errors"]), float(values["pot_dropout"]), noise_enabled)
+        opened = parse_pot_open(str(values.get("pot_open", "")))
+        if opened is not None and opened[0] in self.cfg.present:
+            from dataclasses import replace
+
+            from heli_msgs_py.pot_sim import PotFaults
+
+            name, t0, t1 = opened
+            faults = dict(self.pots.faults)
+            faults[name] = replace(faults.get(name, PotFaults()), open_from_s=t0, open_until_s=t1)
+            self.pots.faults = faults
         self.reader = JointReader(self.cfg, dt)
         self.injected: Counter[str] = Counter()  # the faults' truth (pot_sim's fault_log), "injected.<joint>.<kind>"
 

@@ -58,6 +58,7 @@ class PotFaults:
 
     dropout_prob: float = 0.0  # per sample: a single reading at a rail
     open_from_s: float = math.inf  # from then on the pot reads a rail (an open track / connector)
+    open_until_s: float = math.inf  # ... until then (mended)
     stuck_from_s: float = math.inf  # from then on the wiper's reading stays where it was
     bursts: tuple[tuple[float, float], ...] = ()  # (start, end) s windows of extra noise
     burst_std_v: float = 0.05  # V rms within a burst
@@ -126,7 +127,7 @@ class SimulatedPots:
                     volts += f.burst_std_v * float(self.rng.standard_normal())
                     self.fault_log.append((t, name, "burst"))
             if f is not None:
-                if t >= f.open_from_s:
+                if f.open_from_s <= t < f.open_until_s:
                     volts = 0.0
                     self.fault_log.append((t, name, "open"))
                 elif t >= f.stuck_from_s:

@@ -152,3 +152,23 @@ def test_simulated_joints_report_the_injected_faults_beside_the_detected() -> No
     for n in ("gimbal_pitch", "gimbal_roll", "gimbal_yaw"):
         assert 20 < int(v[f"injected.{n}.dropout"]) < 90
         assert v[f"faults.{n}.rail"] == v[f"injected.{n}.dropout"]
+
+
+def test_simulated_joints_open_pot_for_a_while() -> None:
+    """plant_node's pot_open JOINT:FROM:TO: that pot reads a rail for the window, flagged every sample, then mended."""
+    from heli_msgs_py.joint_reader import SimulatedJoints, parse_pot_open, simulated_specs
+
+    values = {s.name: s.default for s in simulated_specs()}
+    values.update(joint_fields=3, pot_open="gimbal_roll:1:2")
+    sj = SimulatedJoints(values, seed=4, noise_enabled=True, dt=0.02)
+    present = []
+    for k in range(150):
+        names, _ = sj.sample(0.02 * k, (0.1, 0.05, 0.2), None)
+        present.append("gimbal_roll" in names)
+    _, _, v = sj.health()
+    assert int(v["injected.gimbal_roll.open"]) == 50 and int(v["faults.gimbal_roll.rail"]) == 50
+    assert all(present[:50]) and not any(present[50:100]) and all(present[100:])
+    assert parse_pot_open("") is None
+    for bad in ("gimbal_roll:2:1", "roll:1:2", "gimbal_roll:1"):
+        with pytest.raises(ValueError):
+            parse_pot_open(bad)
