@@ -38,6 +38,7 @@ def test_aided_samples_counted_and_reported(procs, probe):
     v2 = wait_for(lambda: (d := _estimator_values(diags)) and int(d.get("joint_aided", 0)) > a0 + 200 and d, 60, "200 more aided")
     assert int(v2.get("joint_missing", 0)) - m0 < 0.1 * (int(v2["joint_aided"]) - a0)
     assert int(v2.get("joint_yaw_aided", 0)) > 200  # the plant's yaw pot too (joint_fields 3): the heading update
+    assert v2["joint_aiding_axes"] == "tilt + heading"
 
 
 def test_aiding_takes_the_mounting_rotation_of_its_parameters(procs, probe):
@@ -86,5 +87,6 @@ def test_aiding_on_without_pots_waits_for_nothing_and_keeps_the_mag(procs, probe
                "-p", "hold_s:=1000.0")  # joint_fields 0: no pots
     v = wait_for(lambda: (d := _estimator_values(diags)) and int(d.get("samples", 0)) > 300 and d, 90, "300 samples")
     assert int(v.get("joint_aided", 0)) == 0
+    assert v["joint_aiding_axes"] == "tilt only"
     assert int(v.get("mag_missing", 0)) < 0.05 * int(v["samples"]), v.get("mag_missing")
     assert int(v.get("full", 0)) > 0.5 * int(v["samples"]), v.get("full")

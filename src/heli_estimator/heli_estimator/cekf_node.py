@@ -395,6 +395,9 @@ class CekfNode(Node):
         if self.joint_ups is not None:  # the review: the joint reference is then not independent
             vals["estimator.joint_aiding"] = True
             vals["joint_aided"] = est.counters.get("joint_aided", 0)
+            # what the joints aid: the heading too only with the yaw pot (and a rig frame); else the tilt only
+            heading = getattr(est, "joint_rot_ref", None) is not None
+            vals["joint_aiding_axes"] = "tilt + heading" if heading else "tilt only"
         for k in (*stamps.REJECTED, *RESTARTS, "state_nonfinite"):
             vals[k] = self.node_events[k]
         for k, v in sorted(est.counters.items()):
