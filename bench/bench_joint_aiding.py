@@ -78,10 +78,13 @@ def main(argv: list[str] | None = None) -> int:
                          "--joints' /heli/attitude must equal the one without pots, the aided one's RMS meet the goal")
     a = ap.parse_args(argv)
     bag = a.bag
-    out = Path(tempfile.mkdtemp(prefix="bench_joint_aiding_"))
     launch = Path(__file__).resolve().parents[1] / "install" / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
+    tmp: list[Path] = []
 
     def launch_rig(name: str, *opts: str) -> str:
+        if not tmp:  # a folder for the runs, made when the first one starts
+            tmp.append(Path(tempfile.mkdtemp(prefix="bench_joint_aiding_")))
+        out = tmp[0]
         cmd = [str(launch), *opts, "--duration", str(a.duration), "--no-review", "--out", str(out / name)]
         print("running:", " ".join(cmd), flush=True)
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
