@@ -15,6 +15,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 # the publishing thread sends (heli_msgs_py.dds.PUBLICATION_MODE); keeps one you already set
 export RMW_FASTRTPS_PUBLICATION_MODE="${RMW_FASTRTPS_PUBLICATION_MODE:-SYNCHRONOUS}"
+# Fast DDS writer timings ROS QoS does not set (heli_msgs_py.dds.profiles_file); keeps one you already set
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_heli_root/src/heli_msgs_py/config/fastdds_profiles.xml}"
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then
   ROS_DOMAIN_ID="$(python -m heli_msgs_py.dds)"
   export ROS_DOMAIN_ID

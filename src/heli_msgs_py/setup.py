@@ -9,7 +9,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
-        (f"share/{package_name}/config", ["config/actuator_limits.yaml"]),
+        (f"share/{package_name}/config", ["config/actuator_limits.yaml", "config/fastdds_profiles.xml"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -732,7 +732,7 @@ def _main(a: argparse.Namespace) -> int:
     graph_name = (a.graph or split.default_graph_name(domain, a.split)) if a.part else ""
     env = ros_env(domain, keep_range=bool(a.part))
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION",
-                                           "RMW_FASTRTPS_PUBLICATION_MODE")})
+                                           "RMW_FASTRTPS_PUBLICATION_MODE", dds.PROFILES_ENV)})
     nodes, src = graph(a, bag, hover)
     part_src: NodeSpec | None = src
     if a.part:

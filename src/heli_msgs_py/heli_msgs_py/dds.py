@@ -2,8 +2,10 @@
 
 Every ROS process we start gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
 ``ROS_DOMAIN_ID`` of its own run, so discovery and data stay on 127.0.0.1 and parallel
-runs never cross-talk; and synchronous publication (lower loop latency, measured in
-bench/bench_bringup.py) unless the environment says otherwise. Pure Python (no rclpy): usable before rclpy is imported.
+runs never cross-talk; synchronous publication (lower loop latency, measured in
+bench/bench_bringup.py) and the Fast DDS profile of :data:`PROFILES_FILE` (writer timings ROS QoS
+does not set: less CPU per message) unless the environment says otherwise. Pure Python (no
+rclpy): usable before rclpy is imported.
 """
 
 from __future__ import annotations
@@ -13,9 +15,26 @@ import random
 import socket
 import time
 from collections.abc import Mapping
+from pathlib import Path
 
 DOMAIN_RANGE = range(1, 101)  # ids whose ports never collide with the ephemeral range
 PUBLICATION_MODE = "SYNCHRONOUS"  # RMW_FASTRTPS_PUBLICATION_MODE of our processes (see ros_env)
+PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"  # Fast DDS 2.x reads its default profiles from this file
+PROFILES_FILE = "fastdds_profiles.xml"  # heli_msgs_py/config (installed to share/heli_msgs_py/config)
+
+
+def profiles_file() -> Path:
+    """The rig's Fast DDS profile (config/fastdds_profiles.xml: why each setting): the source
+    tree's copy beside this package, else the installed share/heli_msgs_py/config one."""
+    here = Path(__file__).resolve().parents[1] / "config" / PROFILES_FILE
+    if here.exists():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("heli_msgs_py")) / "config" / PROFILES_FILE
+    except Exception:  # noqa: BLE001 - no ament index: the source path (Fast DDS warns if it is missing)
+        return here
 
 
 def unicast_port(domain: int, participant: int = 0) -> int:
@@ -70,10 +89,15 @@ def ros_env(domain: int, base: Mapping[str, str] = os.environ, extra: Mapping[st
     # the publishing thread sends (rmw_fastrtps' default, ASYNCHRONOUS, hands every sample to
     # a sender thread: one more wake-up per message on the loop's path); a user's choice stays
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", PUBLICATION_MODE)
+    # writer timings (config/fastdds_profiles.xml: a reliable writer's per-sample NACK-suppression
+    # timer woke its process once per reader of every message); a user's own profile file stays
+    env.setdefault(PROFILES_ENV, str(profiles_file()))
     if extra:
         env.update(extra)
     return env
 
 
-if __name__ == "__main__":  # scripts/env.sh: print a free domain id
-    print(free_domain_id())
+if __name__ == "__main__":  # scripts/env.sh: print a free domain id (--profiles: the profile file)
+    import sys
+
+    print(profiles_file() if sys.argv[1:] == ["--profiles"] else free_domain_id())

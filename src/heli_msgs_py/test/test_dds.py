@@ -14,6 +14,22 @@ def test_ros_env_forces_loopback_and_domain():
     assert env["RMW_FASTRTPS_PUBLICATION_MODE"] == "SYNCHRONOUS"
     mine = dds.ros_env(42, base={"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"})
     assert mine["RMW_FASTRTPS_PUBLICATION_MODE"] == "ASYNCHRONOUS"  # a user's choice is kept
+    assert env[dds.PROFILES_ENV] == str(dds.profiles_file())
+    assert dds.ros_env(42, base={dds.PROFILES_ENV: "/my/profiles.xml"})[dds.PROFILES_ENV] == "/my/profiles.xml"
+
+
+def test_the_fastdds_profile_is_a_default_writer_profile():
+    """The file every process loads parses, and only tunes what ROS QoS does not set (a
+    reliability or history element here would be overridden by the node's QoS anyway)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(dds.profiles_file()).getroot()
+    ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    (w,) = root.findall("p:data_writer", ns)
+    assert w.get("is_default_profile") == "true"
+    nack = w.find("p:times/p:nackSupressionDuration", ns)
+    assert int(nack.find("p:sec", ns).text) == 0 and 0 < int(nack.find("p:nanosec", ns).text) <= 20_000_000
+    assert w.find("p:qos", ns) is None and root.find("p:data_reader", ns) is None
 
 
 def test_domain_id_from_environment_or_free():
