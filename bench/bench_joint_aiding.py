@@ -17,8 +17,9 @@ alignment_samples 100):
   dropout and open-pot sample must be flagged, and the aided estimate with these faults must stay
   within 0.5 deg of the fault-free aided one.
 
-The replay's magnetometer: imu/mag is not recorded, so it is the plant's field through the truth plus white
-noise, without the node's heading bias: the offline aided yaw is optimistic. ``--graph`` also runs the real
+The replay's magnetometer: the bag's imu/mag (estimator_main_job.synthetic_mag, which prints which); a bag
+without it (older runs) gets the plant's field through the truth plus white noise, without the node's heading
+bias: the offline aided yaw is optimistic there. ``--graph`` also runs the real
 graph (launch_rig without pots, and with ``--joint-aiding``): the aided node's own RMS, and --joints'
 /heli/attitude bit-identical to the run without pots.
 """

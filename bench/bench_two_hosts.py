@@ -245,9 +245,18 @@ def offset_verdict(probe) -> tuple[bool, str]:
     works = bool(ce and pid) and all(st[-1]["values"].get("clock_offset_state") in ("compensated", "synced")
                                      and [x for x in st[-5:] if x["level"] == 0] for st in (cekf, pid))
     commands = int(pid[-1]["values"].get("commands", 0)) if pid else 0
-    return (works and commands > 0,
+    dropping = len(ok_while_dropping(cekf)) + len(ok_while_dropping(pid))
+    return (works and commands > 0 and dropping == 0,
             f"works: estimator and controller compensated or synced, OK in their last 5 windows {'yes' if works else 'NO'}, "
-            f"controller commands {commands}")
+            f"OK windows that dropped inputs for their stamps {dropping}, controller commands {commands}")
+
+
+def ok_while_dropping(sts: list[dict]) -> list[dict]:
+    """The statuses (after the offset's decision) that are OK although their window dropped inputs for
+    their stamps (OFFSET_DROPS, counted since the start): issue 25's 'never OK while dropping'."""
+    dec = [st for st in sts if st["values"].get("clock_offset_state") in DECIDED]
+    d = [sum(int(st["values"].get(k, 0)) for k in OFFSET_DROPS) for st in dec]
+    return [st for a, b, st in zip(d, d[1:], dec[1:], strict=False) if st["level"] == 0 and b > a]
 
 
 def offset_run(off: float, run_s: float, verdicts: list[tuple[float, bool, str]]) -> list[str]:

@@ -283,7 +283,8 @@ def test_split_loop_a_link_cut_leaves_the_rig_flying_the_station_names_the_gap(t
 
 # ----------------------------------------------------------------------------- clock offset between the hosts
 
-OFFSET_RUN_S = 6.0  # wall s of loop after the decision (about 300 samples at 50 Hz)
+OFFSET_RUN_COMMANDS = 300  # the controller's commands after the decision (6 s of loop at 50 Hz)
+OFFSET_RUN_WINDOWS = 3  # /diagnostics windows of each node after the decision (or the refusal)
 STAMP_DROPS = ("stale_stamp", "future_stamp", "clock_offset_measuring", "clock_offset_refused")
 
 
@@ -297,10 +298,21 @@ def test_a_rig_clock_half_a_second_off_is_measured_and_compensated(two_hosts, tm
     for who in ("cekf:", "pid:"):
         wait_for(lambda w=who: [s for s in twohost.statuses(probe, w) if s["values"].get("clock_offset_state") == "compensated"],
                  60.0, f"{who}: the offset decided")
-    t_decided = time.monotonic()
-    wait_for(lambda: time.monotonic() - t_decided > OFFSET_RUN_S, OFFSET_RUN_S + 5, "the loop to run")
+    def compensated(who: str) -> list[dict]:
+        return [s for s in twohost.statuses(probe, who) if s["values"].get("clock_offset_state") == "compensated"]
+
+    def commands() -> int:
+        pid = twohost.statuses(probe, "pid:")
+        return int(pid[-1]["values"].get("commands", 0)) if pid else 0
+
+    # the loop runs for a count of commands and windows after the decision (a condition, not a wall time:
+    # this VM's CPU stalls under load)
+    c0, n0 = commands(), {w: len(compensated(w)) for w in ("cekf:", "pid:")}
+    wait_for(lambda: commands() >= c0 + OFFSET_RUN_COMMANDS and all(len(compensated(w)) >= n + OFFSET_RUN_WINDOWS
+                                                                   for w, n in n0.items()),
+             60.0, f"{OFFSET_RUN_COMMANDS} commands and {OFFSET_RUN_WINDOWS} windows of each node after the decision", poll=0.2)
     for who, drops in (("cekf:", STAMP_DROPS), ("pid:", ("stale_attitude", *STAMP_DROPS))):
-        comp = [s for s in twohost.statuses(probe, who) if s["values"].get("clock_offset_state") == "compensated"]
+        comp = compensated(who)
         measured = float(comp[-1]["values"]["clock_offset_ms"]) / 1000.0
         assert offset_s - 0.15 <= measured <= offset_s + 0.01, (who, measured)
         assert f"clock offset {measured:+.3f} s compensated" in comp[-1]["message"] or comp[-1]["level"] != 0, comp[-1]
@@ -313,7 +325,6 @@ def test_a_rig_clock_half_a_second_off_is_measured_and_compensated(two_hosts, tm
         assert not [s for s in comp if s["level"] == 2], (who, [s["message"] for s in comp if s["level"] == 2])
         assert dropped[-3] == dropped[-1], (who, dropped)  # nothing dropped for its stamp in the last windows
         print(f"clock offset {offset_s:+.1f} s: {who} measured {measured * 1000:+.1f} ms, {comp[-1]['message']}")
-    assert int(twohost.statuses(probe, "pid:")[-1]["values"]["commands"]) >= 100
     assert [s for s in twohost.statuses(probe, "interface: fail-safe") if s["values"]["state"] == "active"]  # the board took them
 
 
@@ -328,8 +339,11 @@ def test_a_rig_clock_five_seconds_off_is_refused_naming_the_offset(two_hosts, tm
     measured = float(err["values"]["clock_offset_ms"]) / 1000.0
     assert offset_s - 0.15 <= measured <= offset_s + 0.01, measured
     assert f"clock offset {measured:+.3f} s" in err["message"] and "beyond clock_offset_limit 1 s" in err["message"], err
-    t_err = time.monotonic()
-    wait_for(lambda: time.monotonic() - t_err > 3.0, 5.0, "3 s after the refusal")
+    # the nodes' next windows after the refusal (a count of their /diagnostics, not a wall time)
+    n_cekf = len(twohost.statuses(probe, "cekf:"))
+    wait_for(lambda: len(twohost.statuses(probe, "cekf:")) >= n_cekf + OFFSET_RUN_WINDOWS
+             and len(twohost.statuses(probe, "pid:")) >= OFFSET_RUN_WINDOWS, 30.0,
+             f"{OFFSET_RUN_WINDOWS} more estimator windows after the refusal and the controller's", poll=0.2)
     cekf = twohost.statuses(probe, "cekf:")
     assert not [s for s in cekf if s["level"] == 0], "the estimator was OK with its inputs refused"
     assert int(cekf[-1]["values"]["published"]) == 0 and cekf[-1]["level"] == 2, cekf[-1]
