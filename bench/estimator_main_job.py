@@ -47,18 +47,13 @@ def _run_config() -> dict[str, Any]:
 
     path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src", "heli_bringup", "config",
                         "sim_cekf.yaml")
+    from heli_msgs_py.param_tree import flatten
+
     with open(path) as f:
-        params = yaml.safe_load(f)["/**"]["ros__parameters"]
-    out: dict[str, Any] = {}
-    for k, v in params.items():
-        if isinstance(v, dict):
-            out.update({f"{k}.{kk}": vv for kk, vv in v.items()})
-        else:
-            out[k] = v
-    return out
+        return flatten(yaml.safe_load(f)["/**"]["ros__parameters"])  # dotted names at any depth, as rcl reads it
 
 
-RUN_CONFIG = _run_config()  # {"alignment_samples": 100, "eskf.level_reference": True}
+RUN_CONFIG = _run_config()  # e.g. {"alignment_samples": 100, "eskf.level_reference": True, "eskf.accel_noise_from_window": True}
 REST_RATE = 0.02  # rad/s: the truth holds still below this on every axis
 REST_MIN_S = 2.0
 
