@@ -122,9 +122,12 @@ class CekfNode(Node):
         # templates per (topic, frame_id): both frames are parameters that may change live
         self._templates: dict[tuple[str, str], cdr.Template] = {}
         # reliable readers (the contract's writers are reliable): a sample dropped on the way (a
-        # transport short of buffers while another reader is stalled) is resent, not a lockstep miss
-        self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.RELIABLE_SUB_QOS, raw=True)
+        # transport short of buffers while another reader is stalled) is resent, not a lockstep miss.
+        # mag first: an executor runs the ready subscriptions in creation order, so a wake-up that finds
+        # a sample's mag and imu both waiting processes it at once (imu first had it wait for its mag
+        # with the one-shot timer armed, whose reset woke the node once more: 0.45 per sample in lockstep)
         self.create_subscription(MagneticField, topics.MAG, self._on_mag, qos.RELIABLE_SUB_QOS, raw=True)
+        self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, qos.RELIABLE_SUB_QOS, raw=True)
         self.joint_ups: dict[int, tuple | None] | None = None  # stamp ns -> (joint tilt, board rotation or None) (aiding on)
         self.joints_seen = False  # aiding: a joint_states message came (from then on a sample waits for its joints)
         mount = tuple(float(x) for x in self.values["joints.mount_rpy"])

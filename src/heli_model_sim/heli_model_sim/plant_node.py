@@ -9,8 +9,10 @@ order: imu/mag, imu/data_raw (same stamp: the loop starts on these), /clock = t_
 ground_truth, ground_truth/rates, rotor_state (sample 0: /clock = 0 first). Pacing:
 
 - lockstep: the step k -> k+1 is done inside the actuator_cmd callback as soon as a
-  command stamped t_k arrives (event-driven). A one-shot wall-clock (steady) timer of
-  ``lockstep_timeout`` s counts a miss and steps with the last good command. After
+  command stamped t_k arrives (event-driven). ``lockstep_timeout`` wall (steady) s after a
+  sample without its command, a timer counts a miss and steps with the last good command
+  (the deadline is kept per sample as a time; the timer is not reset per sample: an rcl timer
+  reset wakes the node's wait once more, a whole wake-up per sample in a lockstep run). After
   ``stall_misses`` consecutive misses the commands count as stopped: level ERROR, and the
   plant no longer crawls at one sample per timeout but waits only one sample period per
   sample (real-time pace) until a command answers its sample again, which resumes lockstep.
@@ -148,6 +150,8 @@ class PlantNode(Node):
 
         self._make_messages()
         self.pace_timer: Any = None
+        self._pace_ns = 0  # lockstep: the timeout (ns) the pace timer's period stands for
+        self._sample_wall_ns = time.monotonic_ns()  # steady time of the last published sample (lockstep deadline)
         self.started = False
         self._diag_wall = time.monotonic()
         self._diag_samples = 0
@@ -236,7 +240,9 @@ class PlantNode(Node):
         else:
             # stalled: no crawl at one sample per timeout, one sample period per sample instead
             wait = min(v["lockstep_timeout"], self.period_s) if self.stalled else v["lockstep_timeout"]
-            self.pace_timer = self.create_timer(wait, self._on_timeout, clock=self.steady)
+            self._pace_ns = round(wait * NS_PER_S)
+            self._sample_wall_ns = time.monotonic_ns()
+            self.pace_timer = self.create_timer(wait, self._on_pace_timer, clock=self.steady)
 
     def _set_stalled(self, stalled: bool) -> None:
         if stalled == self.stalled:
@@ -276,6 +282,22 @@ class PlantNode(Node):
             self.events.count("late_commands", f"stamp {stamp_ns} ns < awaited {awaited} ns")
         else:
             self.events.count("stamp_mismatch", f"stamp {stamp_ns} ns > awaited {awaited} ns")
+
+    def _on_pace_timer(self) -> None:
+        """Lockstep: the timer fires at most one timeout after the last sample; a sample published
+        since moved the deadline, so the timer is set for what is left of it (one timer call per
+        timeout of wall time while commands answer, not a reset per sample)."""
+        t = self.pace_timer
+        left = self._sample_wall_ns + self._pace_ns - time.monotonic_ns()
+        if left > 0 and not self.ended:
+            t.timer_period_ns = left
+            t.reset()
+            return
+        if t.timer_period_ns != self._pace_ns:
+            t.timer_period_ns = self._pace_ns
+        self._on_timeout()
+        if self.pace_timer is t:  # (a stall or a recovery made a new timer: that one starts afresh)
+            t.reset()  # the next deadline: one timeout after the sample the miss published
 
     def _on_timeout(self) -> None:
         if self.ended:
@@ -360,8 +382,7 @@ class PlantNode(Node):
         rs = m.rotor_state
         self.pub_rotor.publish(self.t_rotor.message(stamp_ns, position=[float(rs[n]) for n in ROTOR_STATE_NAMES]))
         self.events.count("samples")
-        if self.values["pacing"] == "lockstep" and self.pace_timer is not None:
-            self.pace_timer.reset()  # one-shot timeout restarts at every published sample
+        self._sample_wall_ns = time.monotonic_ns()  # the lockstep deadline restarts at every published sample
 
     def _clock_due(self) -> bool:
         """/clock for sample k? (module docstring: every n-th in lockstep, and the last)."""
