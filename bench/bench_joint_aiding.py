@@ -20,8 +20,9 @@ alignment_samples 100):
 The replay's magnetometer: the bag's imu/mag (estimator_main_job.synthetic_mag, which prints which); a bag
 without it (older runs) gets the plant's field through the truth plus white noise, without the node's heading
 bias: the offline aided yaw is optimistic there. ``--graph`` also runs the real
-graph (launch_rig without pots, and with ``--joint-aiding``): the aided node's own RMS, and --joints'
-/heli/attitude bit-identical to the run without pots.
+graph (launch_rig without pots, with ``--joint-aiding``, and with the aiding on but no pots): the aided node's
+own RMS, and --joints' and the pot-less aided run's /heli/attitude and /heli/actuator_cmd bit-identical to the
+run without pots.
 """
 
 from __future__ import annotations
@@ -75,8 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bag", default="")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--graph", action="store_true",
-                    help="also the real graph: launch_rig without pots and with --joint-aiding (lockstep, same seed); "
-                         "--joints' /heli/attitude must equal the one without pots, the aided one's RMS meet the goal")
+                    help="also the real graph: launch_rig without pots, with --joint-aiding, and aiding on without pots (lockstep, "
+                         "same seed); --joints' and the pot-less aided run's attitude and commands must equal the run "
+                         "without pots, the aided one's RMS meet the goal")
     a = ap.parse_args(argv)
     bag = a.bag
     launch = Path(__file__).resolve().parents[1] / "install" / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
@@ -97,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     graph_ok = True
     if a.graph:
         plain, aided = launch_rig("no_pots"), launch_rig("aided", "--joint-aiding")
-        graph_ok = graph_figures(run, load(plain, progress=False), load(aided, progress=False))
+        on_no_pots = launch_rig("aiding_no_pots", "--set", "cekf:estimator.joint_aiding:=true")
+        graph_ok = graph_figures(run, load(plain, progress=False), load(aided, progress=False), load(on_no_pots, progress=False))
     st, _, imu = run.series[A(T.IMU_RAW)].arrays()
     gst, _, gq = run.series[A(T.GROUND_TRUTH)].arrays()
     tidx = {int(s): i for i, s in enumerate(gst)}
@@ -179,15 +182,27 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if ok and graph_ok else 1
 
 
-def graph_figures(joints_run, plain_run, aided_run) -> bool:
-    """The real graph's verdicts (PASS/FAIL lines): aiding off == no pots bit for bit; the aided node's RMS."""
+def identical(run, today) -> tuple[bool, str]:
+    """``run``'s outputs (the estimate and the controller's commands) bit for bit those of ``today``'s run."""
+    ok, parts = True, []
+    for topic in (T.ATTITUDE, T.ACTUATOR_CMD):
+        sa, _, va = run.series[A(topic)].arrays()
+        sb, _, vb = today.series[A(topic)].arrays()
+        same = bool(len(sa) > 0 and np.array_equal(sa, sb) and np.array_equal(va, vb))
+        ok &= same
+        parts.append(f"{A(topic)} {len(sa)} and {len(sb)} samples{'' if same else ', DIFFER'}")
+    return ok, "; ".join(parts)
+
+
+def graph_figures(joints_run, plain_run, aided_run, on_no_pots_run) -> bool:
+    """The real graph's verdicts (PASS/FAIL lines): aiding off, and aiding on without pots, == no pots bit for
+    bit (issue 23: 'with aiding off or no pots, the outputs are bit-identical to today'); the aided node's RMS."""
     ok = True
-    sa, _, va = joints_run.series[A(T.ATTITUDE)].arrays()
-    sb, _, vb = plain_run.series[A(T.ATTITUDE)].arrays()
-    same = bool(np.array_equal(sa, sb) and np.array_equal(va, vb))
-    ok &= same
-    print(f"{'PASS' if same else 'FAIL'} graph: --joints (aiding off) /heli/attitude bit-identical to no pots: "
-          f"{len(sa)} and {len(sb)} samples{'' if same else ', differ'}")
+    for what, r in (("--joints (aiding off)", joints_run), ("aiding on without pots (--set cekf:estimator.joint_aiding:=true)",
+                                                           on_no_pots_run)):
+        same, text = identical(r, plain_run)
+        ok &= same
+        print(f"{'PASS' if same else 'FAIL'} graph: {what} bit-identical to no pots: {text}")
     st, _, q = aided_run.series[A(T.ATTITUDE)].arrays()
     gst, _, gq = aided_run.series[A(T.GROUND_TRUTH)].arrays()
     tidx = {int(s): i for i, s in enumerate(gst)}
