@@ -12,7 +12,12 @@
     spec_default.yaml --check`` in lockstep (and ``--realtime`` with ``--realtime``); PASS when the review's
     checks, the spec's per-axis step checks included, all pass (launch_rig exit 0).
 
+(e) ``--reach``: how far the default spec's margins are reachable at all for a controller type on the nominal
+    linearisation, step criteria ignored: per axis, Nelder-Mead over that axis' knobs (3 starts) maximising
+    min(PM - 45 deg, 7.5 deg/dB x (GM - 6 dB)) among closed loops that settle; prints the best GM / PM.
+
     python bench/bench_tune.py [--truths 5] [--skip-time] [--skip-main] [--realtime] [--controllers pid lqr] [--out /tmp/bench_tune]
+    python bench/bench_tune.py --reach [--controllers pid]
 
 PASS/FAIL lines; exit 1 on a miss. Times are on a shared machine: ``uptime`` is printed beside them.
 """
@@ -61,8 +66,53 @@ def main_job(gains: Path, out: Path, realtime: bool) -> tuple[bool, list[str], f
     wall = time.perf_counter() - t0
     log = p.stdout + p.stderr
     (out.parent / f"{out.name}.log").write_text(log)
-    fails = [x.strip() for x in log.splitlines() if "[review] FAIL" in x or "FAILED" in x or "error" in x.lower()]
+    fails = [x.strip() for x in log.splitlines() if "[review] FAIL" in x or "FAILED" in x or " error: " in x]
     return p.returncode == 0, fails, wall
+
+
+def reach(ctype: str, spec: PS.PerfSpec) -> bool:
+    """(e): the best margins per axis of ``ctype`` on the nominal linearisation (step criteria ignored)."""
+    import math
+
+    import numpy as np
+    from scipy.optimize import minimize
+
+    from heli_controller.profiles import StepProfile
+    from heli_model_sim.model_params import load_model_params
+    from heli_msgs_py.channels import AXES
+
+    lin = T.linear_loop(load_model_params())
+    v0 = {**tuned_params(), "controller.type": ctype}
+    ok = True
+    for j, axis in enumerate(AXES):
+        ks = [k for k in T.knobs(ctype, v0) if k.axis == axis]
+        prof = StepProfile(((0.5, *[1e-3 if i == j else 0.0 for i in range(3)]),), 40.0)
+
+        def f(x, ks=ks, prof=prof, j=j, axis=axis):
+            v = T.with_gains(v0, ks, x)
+            try:
+                tail = T.simulate_linear(v, lin, prof, 0).rpy[-250:, j]
+            except ValueError:
+                return 1e3
+            if not (np.all(np.isfinite(tail)) and np.max(np.abs(tail - 1e-3)) < 1e-4):
+                return 1e3  # no settled closed loop: its crossings mean nothing
+            gm, pm = T.margins(v, lin, 0.0)[axis]
+            return -min(pm - spec.phase_margin_deg, 7.5 * (gm - spec.gain_margin_db))
+
+        best = None
+        for scale in (1.0, 0.2, 5.0):
+            x0 = T.log_gains(v0, ks) + math.log(scale)
+            r = minimize(f, x0, method="Nelder-Mead", options={"maxfev": 200, "initial_simplex": T._simplex(x0, 0.7)})
+            if best is None or r.fun < best.fun:
+                best = r
+        v = T.with_gains(v0, ks, best.x)
+        gm, pm = T.margins(v, lin, 0.0)[axis] if best.fun < 1e3 else (math.nan, math.nan)
+        good = gm >= spec.gain_margin_db and pm >= spec.phase_margin_deg
+        ok &= good
+        gains = ", ".join(f"{k.label} {k.get(v):.4g}" for k in ks)
+        print(f"{'PASS' if good else 'FAIL'} (e) {ctype} {axis}: best margins GM {gm:.1f} dB, PM {pm:.1f} deg "
+              f"(spec {spec.gain_margin_db:g} dB, {spec.phase_margin_deg:g} deg) at {gains}; {uptime()}", flush=True)
+    return ok
 
 
 def main() -> int:
@@ -72,12 +122,15 @@ def main() -> int:
     ap.add_argument("--skip-time", action="store_true", help="skip (a) (and (d) unless --out holds nominal_pid/gains.yaml)")
     ap.add_argument("--skip-main", action="store_true", help="skip (d)")
     ap.add_argument("--realtime", action="store_true", help="(d) also in real time (60 s)")
+    ap.add_argument("--reach", action="store_true", help="only (e): the best margins reachable per axis")
     ap.add_argument("--out", default="/tmp/bench_tune", help="bags, twins and tuned gains go here (cached across runs)")
     ap.add_argument("--vibration", action="store_true", help="sysid bags recorded with rotor vibration on the board")
     a = ap.parse_args()
     root = Path(a.out)
     root.mkdir(parents=True, exist_ok=True)
     spec = PS.load_default_spec()
+    if a.reach:
+        return 0 if all([reach(c, spec) for c in a.controllers]) else 1
     ok = True
     if not a.skip_time:
         print(f"(a) one PID tune on belt_cpx.yaml; {uptime()}", flush=True)
@@ -101,6 +154,7 @@ def main() -> int:
     for ctype in a.controllers:
         before = {**tuned_params(), "controller.type": ctype}
         met, met0, rows = 0, 0, []
+        steps_met, steps_met0 = 0, 0  # the step criteria alone (margins left out): what the review of a run can judge
         for seed in range(a.truths):
             tw = fit_twin(seed, root / "sysid", vibration=a.vibration, reuse=True)
             truth, twin, wall_id = tw.truth, tw.twin_dir, tw.wall_s
@@ -112,6 +166,8 @@ def main() -> int:
             m1, m0 = on_truth(after, truth, spec), on_truth(before, truth, spec)
             met += not m1
             met0 += not m0
+            steps_met += not [x for x in m1 if x.criterion not in PS.MARGIN_KEYS]
+            steps_met0 += not [x for x in m0 if x.criterion not in PS.MARGIN_KEYS]
             rows.append((seed, rc, wall, wall_id, m1, m0))
             print(f"truth {seed} {ctype}: sysid {wall_id:.0f} s (nan: cached), tune {wall:.0f} s (exit {rc}); on the true model: tuned "
                   f"{len(m1)} misses {[str(x) for x in m1[:4]]}, today's {len(m0)} misses; {uptime()}", flush=True)
@@ -123,6 +179,8 @@ def main() -> int:
         print(f"{'PASS' if good else 'FAIL'} {label} {ctype}: gains tuned on the twin meet the spec on the true model for "
               f"{met} of {n} truths (need {need}); today's {'hand-tuned gains' if ctype == 'pid' else 'default weights'}: "
               f"{met0} of {n}", flush=True)
+        print(f"     {ctype}: the step criteria alone (margins left out) met on the true model: tuned {steps_met} of {n}, "
+              f"today's {steps_met0} of {n}", flush=True)
         for seed, rc, wall, wall_id, m1, m0 in rows:
             crit = sorted({f"{x.axis} {x.criterion}" for x in m1})
             print(f"  truth {seed}: sysid {wall_id:.0f} s, tune {wall:.0f} s (exit {rc}); tuned misses {len(m1)} {crit}; today's {len(m0)}")

@@ -53,6 +53,8 @@ def parse(argv: list[str] | None) -> Any:
                     help="s from a sample to the action of its command beyond the lockstep graph's (0: the graph's timing; "
                          "0.02: one sample, as on hardware with a slow host)")
     ap.add_argument("--seed", type=int, default=0, help="board noise and model draws")
+    ap.add_argument("--experiments", choices=("axis", "fig_4_13"), default="axis",
+                    help="axis: one axis' steps at a time (fast); fig_4_13: the whole profile, the other axes' steps in each window")
     ap.add_argument("--evals", type=int, default=100, help="linear-pass evaluations per axis")
     ap.add_argument("--budget", type=float, default=240.0, help="wall s after which the nonlinear refinement stops")
     ap.add_argument("--no-progress", action="store_true")
@@ -135,7 +137,7 @@ def run(a: Any) -> int:
     out = Path(a.out).resolve()
     with cli.inputs("--out"):
         out.parent.mkdir(parents=True, exist_ok=True)
-    st = T.Settings(delay_s=a.delay, linear_evals=a.evals, budget_s=a.budget, sensors=CL.Sensors(seed=a.seed))
+    st = T.Settings(delay_s=a.delay, linear_evals=a.evals, experiments=a.experiments, budget_s=a.budget, sensors=CL.Sensors(seed=a.seed))
     n_axes = sum(1 for x in AXES if x in spec.axes)
     total = n_axes * (a.evals + (st.rounds - 1) * (a.evals // 2)) + 2 * len(models)
     bar = tqdm(total=total, desc="tune", unit="eval", disable=a.no_progress, file=sys.stderr)
@@ -183,8 +185,10 @@ def write_report(out: Path, res: T.Result, spec: PS.PerfSpec, a: Any, what: str,
              f"lockstep graph's: {a.delay * 1e3:.0f} ms. Wall time {wall_s:.1f} s ({res.evals['linear']} linear, "
              f"{res.evals['nonlinear']} nonlinear evaluations; load {' '.join(f'{x:.2f}' for x in os.getloadavg())}).\n",
              "Search (heli_bringup.tuning): Nelder-Mead on log-gains, axis by axis, on the hover linearisation of every "
-             "model (controller objects, zero-order hold, actuator limits) with each axis' fig. 4.13 steps shortened to one "
-             "14 s experiment; then the same experiments nonlinear (heli_bringup.closed_loop: plant core, simulated "
+             "model (controller objects, zero-order hold, actuator limits) with "
+             + ("each axis' fig. 4.13 steps as one experiment (10 s per step, the other axes held)" if a.experiments == "axis"
+                else "the whole fig. 4.13 profile, each axis scored on it (the other axes' steps inside its windows)")
+             + "; then the same experiments nonlinear (heli_bringup.closed_loop: plant core, simulated "
              "SEN-10724 with noise and rotor vibration, the estimator objects) with a short refinement where they miss; "
              "then the final check below: the full fig. 4.13 profile, nonlinear, estimator in the loop, every model.\n",
              "## Gains\n", "| gain | before | after |", "|---|---|---|"]

@@ -458,6 +458,8 @@ class Settings:
     delay_s: float = 0.0  # s beyond the lockstep graph's timing (TS: the command of k acts from k+1, N3 = N1 + 1)
     linear_evals: int = 100  # Nelder-Mead evaluations per axis in round 1 (nominal model; half that in the later rounds)
     rounds: int = 2  # rounds over the axes (the loops are coupled through the flapping)
+    experiments: str = "axis"  # 'axis': one axis steps at a time (axis_profile); 'fig_4_13': the whole profile, every axis
+    # scored on it, so another axis' step inside a step's window (fig. 4.13 has them) counts, as in the review
     dwell_s: float = 10.0  # s per step of the axis experiments (fig. 4.13 holds a step 6-30 s: a shorter window hides a slow tail)
     nonlinear_evals: int = 12  # Nelder-Mead evaluations per axis when the nonlinear check misses
     budget_s: float = 240.0  # wall s after which the refinement stops (the final check still runs)
@@ -506,7 +508,9 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
     groups = [(a, [k for k in ks if k.axis == a or (k.axis is None and a == axes[0])]) for a in axes] or [("all", list(ks))]
     if glob and not axes:
         groups = [("all", list(ks))]
-    profiles = {a: axis_profile(a, dwell=st.dwell_s) for a in AXES}
+    if st.experiments not in ("axis", "fig_4_13"):
+        raise ValueError(f"experiments must be 'axis' or 'fig_4_13', got {st.experiments!r}")
+    profiles = {a: axis_profile(a, dwell=st.dwell_s) if st.experiments == "axis" else st.final_profile for a in AXES}
     cur = dict(values)
     evals = {"linear": 0, "nonlinear": 0, "margins": 0}
     log: list[str] = []

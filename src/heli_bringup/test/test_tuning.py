@@ -117,3 +117,9 @@ def test_axis_profile_holds_the_fig_4_13_steps_of_one_axis():
     steps = [s[3] for s in p.steps]
     assert steps[0] != 0 and steps[1] == -steps[0] and all(s[1] == s[2] == 0 for s in p.steps)
     assert T.shifted(p, 2.0).steps[0][0] == p.steps[0][0] + 2.0
+
+
+def test_search_refuses_an_unknown_experiment_kind(base, spec):
+    v = tuned_params()
+    with pytest.raises(ValueError, match="experiments must be"):
+        T.search(v, T.knobs("pid", v), [base], spec, T.Settings(experiments="steps"))
