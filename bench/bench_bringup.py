@@ -16,6 +16,10 @@ worktree (``--compare-dir``, kept and reused when it already holds a set-up chec
 runs its ``scripts/setup.sh`` once, then alternates REV and this tree ``--repeat`` times
 each (REV first), each run from a clean environment with its own tree's ``scripts/env.sh``,
 and prints both medians and their ratio. Run it on a quiet machine (``uptime`` printed).
+The ratio is taken from each run's bag (same measure for both trees): sim s of
+/heli/imu/data_raw stamps per wall s of their DDS source timestamps (MCAP publish_time), first
+to last sample. The launcher's own "loop speed" line comes from the /clock its watcher saw and
+is missing when a fast run ends before the watcher matched /clock (a205a20 at 30x here).
 
 ``--recorder-nice N`` (an experiment, not what launch_rig does): every thread of the recorder
 at niceness N in every run, so that on busy cores the loop's nodes go first (the recorder is
@@ -40,8 +44,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = Path("install") / "heli_bringup" / "lib" / "heli_bringup" / "launch_rig"
 # variables a sourced workspace sets: removed before another tree's scripts/env.sh is sourced
+# (FASTRTPS_DEFAULT_PROFILES_FILE: this tree's Fast DDS profile, heli_msgs_py.dds; a tree from before it ran without one)
 WORKSPACE_ENV = ("PYTHONPATH", "AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH", "COLCON_PREFIX_PATH", "VIRTUAL_ENV",
-                 "LD_LIBRARY_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE", "ROS_DOMAIN_ID", "PS1", "_OLD_VIRTUAL_PATH", "_OLD_VIRTUAL_PS1")
+                 "LD_LIBRARY_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE", "ROS_DOMAIN_ID", "PS1", "_OLD_VIRTUAL_PATH", "_OLD_VIRTUAL_PS1",
+                 "FASTRTPS_DEFAULT_PROFILES_FILE")
 
 
 def main() -> int:
@@ -73,6 +79,12 @@ def main() -> int:
     return rc
 
 
+def _median(xs: list[float]) -> float:
+    """Median of the finite values (a run without a figure is left out, not sorted in as nan)."""
+    ok = [x for x in xs if x == x]
+    return statistics.median(ok) if ok else float("nan")
+
+
 def compare(a: argparse.Namespace, base: Path) -> int:
     """Alternate runs of REV and this tree; print both medians and the ratio."""
     rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", a.compare], capture_output=True, text=True)
@@ -86,6 +98,7 @@ def compare(a: argparse.Namespace, base: Path) -> int:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), short], check=True)
         print(f"[bench_bringup] setting up {short} in {tree} (scripts/setup.sh)", flush=True)
         subprocess.run(["bash", "scripts/setup.sh"], cwd=tree, env=clean_env(), check=True, stdout=subprocess.DEVNULL)
+    _BAG_SPEED[0] = True
     speeds: dict[str, list[float]] = {short: [], "this tree": []}
     cpu: dict[str, list[str]] = {short: [], "this tree": []}
     rc = 0
@@ -99,10 +112,10 @@ def compare(a: argparse.Namespace, base: Path) -> int:
             cpu[name].append(line)
     print(f"\n=== bench_bringup --compare {short}: {a.repeat} alternated runs each, {a.duration:g} s sim; {uptime()} ===")
     for name, xs in speeds.items():
-        print(f"{name:<10}: loop speed {', '.join(f'{x:.2f}' for x in xs)} -> median {statistics.median(xs):.2f}x real time")
+        print(f"{name:<10}: loop speed (bag) {', '.join(f'{x:.2f}' for x in xs)} -> median {_median(xs):.2f}x real time")
         for c in cpu[name]:
             print(f"{'':<12}CPU s per node: {c}")
-    old, new = statistics.median(speeds[short]), statistics.median(speeds["this tree"])
+    old, new = _median(speeds[short]), _median(speeds["this tree"])
     print(f"ratio (this tree / {short}): {new / old:.2f}   (issue 26 target >= 1.3)")
     return rc
 
@@ -179,6 +192,7 @@ def one_run(duration: float, out: Path, cpu_latency_us: int = 0, tree: Path = RO
     sim_s, wall_s, ratio = map(float, m.groups())
     ml = re.search(r"loop speed \(.*\): ([\d.]+)x real time", p.stdout)
     loop = float(ml.group(1)) if ml else float("nan")
+    bag_loop = bag_speed(out / "bag")
     mc = re.search(r"CPU s per node: (.*)", p.stdout)
     per = {k: float(v) for k, v in re.findall(r"(\w+) ([\d.]+) us/sample", p.stdout)}
     print("\n=== bench_bringup: lockstep speed ===")
@@ -187,6 +201,7 @@ def one_run(duration: float, out: Path, cpu_latency_us: int = 0, tree: Path = RO
     print(f"speed, whole run    : {ratio:.2f} sim s / wall s (incl. the plant's start-up and DDS discovery)")
     print(f"speed, loop         : {loop:.2f} sim s / wall s while samples flow   (target >= 10)  -> "
           f"{'OK' if loop >= 10 else 'BELOW TARGET'}")
+    print(f"speed, loop (bag)   : {bag_loop:.2f} sim s / wall s (imu/data_raw stamps per their DDS source times)")
     print(f"CPU s per node      : {mc.group(1) if mc else '?'}   (start-up included)")
     if per:
         tot = sum(per.values())
@@ -203,7 +218,33 @@ def one_run(duration: float, out: Path, cpu_latency_us: int = 0, tree: Path = RO
         print(f"checks              : {res.get('checks')}")
     print(f"launch_rig rc       : {p.returncode}; run folder {out}")
     line = (mc.group(1) if mc else "?") + ("; loop us/sample: " + ", ".join(f"{k} {v:.0f}" for k, v in per.items()) if per else "")
-    return (0 if p.returncode == 0 else 1), loop, line
+    return (0 if p.returncode == 0 else 1), (bag_loop if tree != ROOT or bag_speed_wanted() else loop), line
+
+
+_BAG_SPEED = [False]  # --compare: the runs' speed is the bag's (the same measure for both trees)
+
+
+def bag_speed_wanted() -> bool:
+    return _BAG_SPEED[0]
+
+
+def bag_speed(bag: Path) -> float:
+    """Sim s per wall s while samples flow, from a run's bag: (last - first) imu/data_raw header
+    stamp over (last - first) DDS source timestamp (MCAP publish_time); nan without a bag."""
+    try:
+        from heli_bringup import bagio
+
+        first = last = None
+        for _t, _ty, _log, pub, data in bagio.iter_raw(bag, ["/heli/imu/data_raw"]):
+            st = bagio.header_stamp_ns(data)
+            if first is None:
+                first = (st, pub)
+            last = (st, pub)
+    except Exception:  # noqa: BLE001 - no bag / unreadable: no figure
+        return float("nan")
+    if first is None or last is None or last[1] <= first[1]:
+        return float("nan")
+    return (last[0] - first[0]) / (last[1] - first[1])
 
 
 if __name__ == "__main__":
