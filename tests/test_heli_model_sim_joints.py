@@ -58,3 +58,22 @@ def test_plant_without_pots_has_no_joint_states(procs, probe):
     imus = probe.collect(Imu, topics.IMU_RAW)
     wait_for(lambda: len(imus) >= 50, 40, "50 Imu samples")
     assert f"{topics.NAMESPACE}/{topics.JOINT_STATES}" not in dict(probe.node.get_topic_names_and_types())
+
+
+def test_launch_rig_joints_records_the_pots_from_sample_0(procs, tmp_path):
+    """launch_rig --joints in lockstep: the plant starts once the recorder reads joint_states too
+    (start_joint_subscribers), so the bag has a joint_states message for every sample from sample 0
+    (before, the recorder matched on imu/data_raw alone and the bag lost the first 128-319 pots)."""
+    import yaml
+
+    from harness import executable
+
+    out = tmp_path / "run"
+    p = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--joints", "--duration", "4", "--out", out,
+                                   "--no-review"])
+    wait_for(lambda: not p.alive(), 180.0, "launch_rig to finish the 4 s run", poll=0.5)
+    assert p.popen.returncode == 0, p.log()[-4000:]
+    meta = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert counts["/heli/imu/data_raw"] == 201, counts
+    assert counts[topics.absolute(topics.JOINT_STATES)] == counts["/heli/imu/data_raw"], counts

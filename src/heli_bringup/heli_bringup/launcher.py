@@ -566,6 +566,8 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
             src.params[a.link_param] = a.link
     if a.joints:  # /heli/joint_states from the pots (heli_msgs_py.joints): recorded, scored by the review
         src.params["joint_fields" if sim else "serial.joint_fields"] = "3"
+        if sim:  # the recorder (and cekf aiding) matched on joint_states before sample 0, as on imu/data_raw
+            src.params["start_joint_subscribers"] = "2" if a.joint_aiding else "1"
     if a.joints_calibration:  # after `calibrate joints`: the pots' joints.* calibration (a params file, key /**)
         src.params_files.append(Path(a.joints_calibration).resolve())
     if a.joint_aiding:

@@ -96,6 +96,9 @@ SPECS = [
     Param("start_clock_subscribers", 0, "also wait until /clock has this many matched readers before sample 0 (a restart "
           "under running sim-time nodes: they see /clock = 0 and the jump back before the data)", in_range(0, 100),
           read_only=True),
+    Param("start_joint_subscribers", 0, "with joint_fields > 0, also wait until joint_states has this many matched readers "
+          "before sample 0 (launch_rig: the recorder, and cekf with the joint aiding on: the bag has the pots from sample 0)",
+          in_range(0, 100), read_only=True),
     Param("end_time", 0.0, "sim s at which the plant stops advancing (scenario end; 0 = run forever)", in_range(0.0, 1.0e6)),
     Param("lockstep_clock_every", 1, "lockstep: publish /clock on every n-th sample (1 = every sample)", in_range(1, 50)),
     *simulated_specs(),  # the gimbal pots (issue 23): joint_fields, pot_errors, pot_dropout, joints.*
@@ -163,7 +166,7 @@ class PlantNode(Node):
             f"plant up: pacing={v['pacing']} rtf={v['real_time_factor']} timeout={v['lockstep_timeout']} s, "
             f"dt={v['dt']} s, sample={self.period_s} s, hold={v['hold_s']} s, rotors_on={v['rotors_on']}, limits {lim}"
         )
-        if v["start_subscribers"] > 0 or v["start_clock_subscribers"] > 0:
+        if v["start_subscribers"] > 0 or v["start_clock_subscribers"] > 0 or (self.pub_joints and v["start_joint_subscribers"] > 0):
             # sample 0 only once the estimator (and recorder) will receive it and the controller
             # can answer: no sample is lost to DDS discovery, in either pacing mode
             self.start_timer = self.create_timer(0.01, self._start_when_matched, clock=self.steady)
@@ -173,7 +176,8 @@ class PlantNode(Node):
     def _start_when_matched(self) -> None:
         v = self.values
         if (self.pub_imu.get_subscription_count() >= v["start_subscribers"] and self.sub_cmd.get_publisher_count() >= 1
-                and self.pub_clock.get_subscription_count() >= v["start_clock_subscribers"]):
+                and self.pub_clock.get_subscription_count() >= v["start_clock_subscribers"]
+                and (self.pub_joints is None or self.pub_joints.get_subscription_count() >= v["start_joint_subscribers"])):
             self.destroy_timer(self.start_timer)
             self._start()
 
@@ -397,8 +401,9 @@ class PlantNode(Node):
         samples flow and commands answer)."""
         if not self.started:
             v = self.values
+            joints = f", {v['start_joint_subscribers']} joint_states readers" if self.pub_joints and v["start_joint_subscribers"] else ""
             return diagnostics.WARN, (f"waiting for {v['start_subscribers']} imu/data_raw readers, {v['start_clock_subscribers']} "
-                                      "/clock readers and an actuator_cmd writer")
+                                      f"/clock readers{joints} and an actuator_cmd writer")
         if new["nonfinite_resets"]:
             why = self.core.last_reason["nonfinite_resets"]
             return diagnostics.ERROR, f"{new['nonfinite_resets']} non-finite model states: model reset ({why})"
