@@ -9,14 +9,14 @@
     today's hand-tuned gains (heli_controller config/pid_tuned.yaml).
 (c) The same for the LQR's weights (``--controller lqr``) against its default weights.
 (d) The main job with (a)'s gains file on the real graph: ``launch_rig --params-file DIR/gains.yaml --spec
-    spec_default.yaml --check`` in lockstep (and ``--realtime`` with ``--realtime``); PASS when the review's
+    spec_default.yaml --check`` in lockstep and with ``--realtime`` (``--lockstep-only``: lockstep alone); PASS when the review's
     checks, the spec's per-axis step checks included, all pass (launch_rig exit 0).
 
 (e) ``--reach``: how far the default spec's margins are reachable at all for a controller type on the nominal
     linearisation, step criteria ignored: per axis, Nelder-Mead over that axis' knobs (3 starts) maximising
     min(PM - 45 deg, 7.5 deg/dB x (GM - 6 dB)) among closed loops that settle; prints the best GM / PM.
 
-    python bench/bench_tune.py [--truths 5] [--skip-time] [--skip-main] [--realtime] [--controllers pid lqr] [--out /tmp/bench_tune]
+    python bench/bench_tune.py [--truths 5] [--skip-time] [--skip-main] [--lockstep-only] [--controllers pid lqr] [--out /tmp/bench_tune]
     python bench/bench_tune.py --reach [--controllers pid]
 
 PASS/FAIL lines; exit 1 on a miss. Times are on a shared machine: ``uptime`` is printed beside them.
@@ -25,6 +25,7 @@ PASS/FAIL lines; exit 1 on a miss. Times are on a shared machine: ``uptime`` is 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -119,9 +120,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--truths", type=int, default=5, help="truth seeds 0 .. N-1 of bench_sysid (default 5)")
     ap.add_argument("--controllers", nargs="+", default=["pid", "lqr"])
-    ap.add_argument("--skip-time", action="store_true", help="skip (a) (and (d) unless --out holds nominal_pid/gains.yaml)")
+    ap.add_argument("--skip-time", action="store_true", help="skip (a); (d) then needs --out to hold nominal_pid/gains.yaml (else FAIL)")
     ap.add_argument("--skip-main", action="store_true", help="skip (d)")
-    ap.add_argument("--realtime", action="store_true", help="(d) also in real time (60 s)")
+    ap.add_argument("--lockstep-only", action="store_true", help="(d) in lockstep only (issue 24 wants lockstep and real time: "
+                    "the default runs both; a 60 s real-time run)")
     ap.add_argument("--reach", action="store_true", help="only (e): the best margins reachable per axis")
     ap.add_argument("--out", default="/tmp/bench_tune", help="bags, twins and tuned gains go here (cached across runs)")
     ap.add_argument("--vibration", action="store_true", help="sysid bags recorded with rotor vibration on the board")
@@ -137,13 +139,17 @@ def main() -> int:
         t0 = time.perf_counter()
         rc = tune_main(["--controller", "pid", "--out", str(root / "nominal_pid"), "--no-progress"])
         wall = time.perf_counter() - t0
-        good = wall < TIME_LIMIT_S
+        # a finished tune: exit 0 (spec met) or 1 (best gains written, spec missed); 2 = refused input, no tune
+        good = wall < TIME_LIMIT_S and rc in (0, 1) and (root / "nominal_pid" / "gains.yaml").is_file()
         ok &= good
         print(f"{'PASS' if good else 'FAIL'} (a) PID tune wall {wall:.1f} s < {TIME_LIMIT_S:.0f} s (tune exit {rc}); {uptime()}",
               flush=True)
     gains = root / "nominal_pid" / "gains.yaml"
-    if not a.skip_main and gains.is_file():
-        for rt in (False, True) if a.realtime else (False,):
+    if not a.skip_main and not gains.is_file():
+        ok = False
+        print(f"FAIL (d) main job: no tuned gains file {gains} (run without --skip-time first)", flush=True)
+    elif not a.skip_main:
+        for rt in (False,) if a.lockstep_only else (False, True):
             mode = "real time" if rt else "lockstep"
             good, fails, wall = main_job(gains, root / f"main_job_{'rt' if rt else 'lockstep'}", rt)
             ok &= good
@@ -172,7 +178,7 @@ def main() -> int:
             print(f"truth {seed} {ctype}: sysid {wall_id:.0f} s (nan: cached), tune {wall:.0f} s (exit {rc}); on the true model: tuned "
                   f"{len(m1)} misses {[str(x) for x in m1[:4]]}, today's {len(m0)} misses; {uptime()}", flush=True)
         n = a.truths
-        need = MIN_TRUTHS if n == 5 else max(1, round(0.8 * n))
+        need = MIN_TRUTHS if n == 5 else max(1, math.ceil(0.8 * n))  # at least 4 of 5, never a looser share
         good = met >= need
         ok &= good
         label = "(b)" if ctype == "pid" else "(c)"
