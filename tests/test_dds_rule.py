@@ -53,3 +53,33 @@ def test_pytest_in_a_package_directory_loads_the_root_conftest(pkg_dir):
                        cwd=pkg_dir, env=_bare_env(), capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert f"<module 'conftest' from '{ROOT_CONFTEST}'>" in r.stdout, r.stdout[-2000:]
+
+
+_PUBLISH_ONCE = ("import rclpy; from std_msgs.msg import String; rclpy.init(); n = rclpy.create_node('heli_profile_probe'); "
+                 "p = n.create_publisher(String, 'heli_profile_probe', 10); p.publish(String(data='x')); "
+                 "n.destroy_node(); rclpy.shutdown(); print('published')")
+
+
+def _publish_once(profiles: Path | None) -> subprocess.CompletedProcess:
+    from heli_msgs_py import dds
+
+    env = dds.ros_env(int(os.environ["ROS_DOMAIN_ID"]))
+    if profiles is not None:
+        env[dds.PROFILES_ENV] = str(profiles)
+    return subprocess.run([sys.executable, "-c", _PUBLISH_ONCE], env=env, capture_output=True, text=True, timeout=60)
+
+
+def test_fast_dds_loads_the_projects_profile_file_without_an_xml_error(tmp_path):
+    """Fast DDS itself reads heli_msgs_py's fastdds_profiles.xml (FASTRTPS_DEFAULT_PROFILES_FILE, set for every
+    rig process): a real rclpy publisher prints no XMLPARSER / XML error. The control: the same file with a
+    misspelt element makes Fast DDS print one (and the process still runs, which is why the output is checked)."""
+    from heli_msgs_py import dds
+
+    good = _publish_once(None)
+    out = good.stdout + good.stderr  # Fast DDS logs to stdout
+    assert good.returncode == 0 and "published" in good.stdout, out
+    assert "XMLPARSER" not in out and "Error" not in out, out
+    bad = tmp_path / "profiles.xml"
+    bad.write_text(dds.profiles_file().read_text().replace("nackSupressionDuration", "nackSuppressionDurationX"))
+    broken = _publish_once(bad)
+    assert "XMLPARSER" in broken.stdout + broken.stderr, (broken.returncode, broken.stdout, broken.stderr)
