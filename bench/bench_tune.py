@@ -17,7 +17,9 @@
     min(PM - 45 deg, 7.5 deg/dB x (GM - 6 dB)) among closed loops that settle; prints the best GM / PM.
 
     python bench/bench_tune.py [--truths 5] [--skip-time] [--skip-main] [--lockstep-only] [--controllers pid lqr] [--out /tmp/bench_tune]
-    python bench/bench_tune.py --reach [--controllers pid]
+    python bench/bench_tune.py --reach [--controllers pid] [--params FILE ...]
+    (--params: the starting params files instead of pid.yaml + pid_tuned.yaml, e.g. one with
+    ``<axis>.derivative_on: rate``: the settings they fix are kept, only the knobs move)
 
 PASS/FAIL lines; exit 1 on a miss. Times are on a shared machine: ``uptime`` is printed beside them.
 """
@@ -71,7 +73,7 @@ def main_job(gains: Path, out: Path, realtime: bool) -> tuple[bool, list[str], f
     return p.returncode == 0, fails, wall
 
 
-def reach(ctype: str, spec: PS.PerfSpec) -> bool:
+def reach(ctype: str, spec: PS.PerfSpec, params: list[str] | None = None) -> bool:
     """(e): the best margins per axis of ``ctype`` on the nominal linearisation (step criteria ignored)."""
     import math
 
@@ -83,7 +85,7 @@ def reach(ctype: str, spec: PS.PerfSpec) -> bool:
     from heli_msgs_py.channels import AXES
 
     lin = T.linear_loop(load_model_params())
-    v0 = {**tuned_params(), "controller.type": ctype}
+    v0 = {**(load_params(*params) if params else tuned_params()), "controller.type": ctype}
     ok = True
     for j, axis in enumerate(AXES):
         ks = [k for k in T.knobs(ctype, v0) if k.axis == axis]
@@ -127,12 +129,14 @@ def main() -> int:
     ap.add_argument("--reach", action="store_true", help="only (e): the best margins reachable per axis")
     ap.add_argument("--out", default="/tmp/bench_tune", help="bags, twins and tuned gains go here (cached across runs)")
     ap.add_argument("--vibration", action="store_true", help="sysid bags recorded with rotor vibration on the board")
+    ap.add_argument("--params", nargs="+", default=None, metavar="FILE",
+                    help="with --reach: starting params files (default heli_controller pid.yaml + pid_tuned.yaml)")
     a = ap.parse_args()
     root = Path(a.out)
     root.mkdir(parents=True, exist_ok=True)
     spec = PS.load_default_spec()
     if a.reach:
-        return 0 if all([reach(c, spec) for c in a.controllers]) else 1
+        return 0 if all([reach(c, spec, a.params) for c in a.controllers]) else 1
     ok = True
     if not a.skip_time:
         print(f"(a) one PID tune on belt_cpx.yaml; {uptime()}", flush=True)

@@ -28,10 +28,12 @@ DEEP = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.
 HOVER = load_model_params().hover_collective  # U_col: launch_rig passes the model's hover collective too
 CONTROLLERS = ctl.types()  # every registered controller.type (entry-point group heli_rig.controllers)
 TUNED = {"pid", "lqr"}  # the rig's own controllers, tuned for fig. 4.13: they must also meet its e_ss limit and decouple
+# extra cases (name -> controller.type, parameters): the PID with its D on the body rates (derivative_on 'rate')
+VARIANTS: dict[str, tuple[str, dict[str, str]]] = {"pid-rate": ("pid", {f"{a}.derivative_on": "rate" for a in AXES})}
 
 
-def lockstep_run(procs, probe, controller: str) -> Run:
-    """fig. 4.13 through plant_node + pid_node (controller.type ``controller``) over DDS."""
+def lockstep_run(procs, probe, controller: str, extra: dict[str, str] | None = None) -> Run:
+    """fig. 4.13 through plant_node + pid_node (controller.type ``controller``, ``extra`` parameters) over DDS."""
     states = probe.collect(JointState, topics.PID_STATE, DEEP)
     cmds = probe.collect(JointState, topics.ACTUATOR_CMD, DEEP)
     n = round(FIG_4_13.duration / 0.02) + 1
@@ -40,6 +42,7 @@ def lockstep_run(procs, probe, controller: str) -> Run:
         "--params-file", str(CONFIG / "pid.yaml"), "--params-file", str(CONFIG / "pid_tuned.yaml"),
         "-p", "use_sim_time:=true", "-p", "reference.profile:=fig_4_13", "-p", f"controller.type:={controller}",
         "-p", "rates.source:=vector3", "-p", f"driver.collective:={HOVER!r}", "-r", f"{topics.ATTITUDE}:={topics.GROUND_TRUTH}",
+        *[x for k, v in (extra or {}).items() for x in ("-p", f"{k}:={v}")],
     )  # fmt: skip
     wait_for(lambda: probe.node.count_subscribers(topics.absolute(topics.GROUND_TRUTH)) > 0, 20.0, "pid_node subscribed")
     wait_for(lambda: probe.node.count_publishers(topics.absolute(topics.PID_STATE)) > 0, 20.0, "pid_state publisher")
@@ -69,13 +72,14 @@ def lockstep_run(procs, probe, controller: str) -> Run:
     return Run(t, ref, y, u, np.zeros((n, 3), bool), np.zeros((n, 3, 3)), 0.0)
 
 
-@pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.parametrize("controller", [*CONTROLLERS, *VARIANTS])
 def test_node_in_lockstep_loop_matches_offline_closed_loop(procs, probe, controller):
-    run = lockstep_run(procs, probe, controller)
+    ctype, extra = VARIANTS.get(controller, (controller, {}))
+    run = lockstep_run(procs, probe, ctype, extra)
     node_ms = step_metrics(run)
-    print(f"\npid_node (controller.type {controller}) + plant_node (lockstep, DDS), fig. 4.13:\n" + table(node_ms))
-    values = tuned_params()
-    values["controller.type"] = controller
+    print(f"\npid_node (controller.type {ctype}, {extra}) + plant_node (lockstep, DDS), fig. 4.13:\n" + table(node_ms))
+    values = {**tuned_params(), **extra}
+    values["controller.type"] = ctype
     off = simulate(values)
     offline = step_metrics(off)
     assert len(node_ms) == len(offline) == 9

@@ -141,13 +141,18 @@ def test_live_parameters_rejection_and_stale_attitude(procs, probe):
         ({"roll.i_clamp_min": 0.8}, "roll.i_clamp_min (0.8) > roll.i_clamp_max (0.5)"),
         ({"yaw.antiwindup_strategy": "legacy"}, "yaw.antiwindup_strategy: must be one of"),
         ({"driver.pedal.min": 2.0}, "driver.pedal.min out of range"),
+        ({"roll.derivative_on": "gyro"}, "roll.derivative_on: must be one of"),
+        # started without the body-rate subscription: D on the rate cannot be switched on live
+        ({"pitch.derivative_on": "rate"}, "not subscribed to the rates"),
     ]
     assert probe.set_parameters(NODE, {"roll.i_clamp_max": 0.5})[0].successful  # (the service sets one at a time)
     for change, reason in bad:
         res = probe.set_parameters(NODE, change)
         assert not res[0].successful and reason in res[0].reason, (change, res[0].reason)
-    now = probe.get_parameters(NODE, ["roll.p", "roll.d", "roll.i_clamp_min", "yaw.antiwindup_strategy", "driver.pedal.min"])
+    now = probe.get_parameters(NODE, ["roll.p", "roll.d", "roll.i_clamp_min", "yaw.antiwindup_strategy", "driver.pedal.min",
+                                       "pitch.derivative_on"])
     assert now == {
+        "pitch.derivative_on": "measurement",
         "roll.p": 10.0,
         "roll.d": 0.0,
         "roll.i_clamp_min": -1000.0,

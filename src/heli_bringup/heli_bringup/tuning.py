@@ -143,10 +143,22 @@ def log_gains(values: dict[str, Any], ks: Sequence[Knob]) -> np.ndarray:
     return np.array([math.log(min(max(k.get(values), k.lo), k.hi)) for k in ks])
 
 
+AXIS_MODES: tuple[str, ...] = ("derivative_on",)  # per-axis settings the tuned gains of that axis depend on
+
+
 def gain_params(values: dict[str, Any], ks: Sequence[Knob]) -> dict[str, Any]:
-    """The parameters the knobs touch (whole lists), plus controller.type: what gains.yaml holds."""
+    """The parameters the knobs touch (whole lists), plus controller.type, plus the tuned axes'
+    :data:`AXIS_MODES` that differ from their declared default (gains tuned with ``derivative_on: rate``
+    carry it): what gains.yaml holds."""
     out = {k.name: values[k.name] for k in ks}
-    out["controller.type"] = values.get("controller.type", "pid")
+    ctype = values.get("controller.type", "pid")
+    specs = {sp.name: sp for sp in controller_class(ctype).specs()}
+    for axis in dict.fromkeys(k.axis for k in ks if k.axis):
+        for m in AXIS_MODES:
+            name = f"{axis}.{m}"
+            if name in specs and name in values and values[name] != specs[name].default:
+                out[name] = values[name]
+    out["controller.type"] = ctype
     return out
 
 

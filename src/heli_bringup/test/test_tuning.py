@@ -123,3 +123,12 @@ def test_search_refuses_an_unknown_experiment_kind(base, spec):
     v = tuned_params()
     with pytest.raises(ValueError, match="experiments must be"):
         T.search(v, T.knobs("pid", v), [base], spec, T.Settings(experiments="steps"))
+
+
+def test_gain_params_carry_a_non_default_derivative_mode():
+    """Gains tuned with derivative_on 'rate' are written with it (else the node would run them on the
+    measurement's difference); the default mode is not written."""
+    v = {**tuned_params(), "roll.derivative_on": "rate"}
+    ks = [k for k in T.knobs("pid", v) if k.axis in ("roll", "pitch")]
+    out = T.gain_params(v, ks)
+    assert out["roll.derivative_on"] == "rate" and "pitch.derivative_on" not in out and "yaw.derivative_on" not in out

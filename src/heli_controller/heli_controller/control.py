@@ -18,12 +18,15 @@ __all__ = ["NonFiniteOutput", "control_step"]
 
 
 def control_step(
-    pids: Mapping[str, Pid], driver: DriverConfig, ref: Sequence[float], rpy: Sequence[float], dt: float
+    pids: Mapping[str, Pid], driver: DriverConfig, ref: Sequence[float], rpy: Sequence[float], dt: float,
+    rates: Sequence[float] | None = None,
 ) -> tuple[list[float], list[float]]:
     """PIDs on FLU ZYX angles (rad) with sample time ``dt`` (s) -> (u = [U_col, U_lat, U_lon, U_ped],
-    pid_state values in channels.pid_state_names() order). Raises NonFiniteOutput (PID state is then
-    unreliable: the caller resets the PIDs)."""
-    outs = [pids[a].update(float(ref[i]), float(rpy[i]), dt) for i, a in enumerate(AXES)]
+    pid_state values in channels.pid_state_names() order). ``rates``: FLU body rates (p, q, r, rad/s),
+    the rate of roll, pitch, yaw for an axis with derivative_on 'rate' (ignored by the others).
+    Raises NonFiniteOutput (PID state is then unreliable: the caller resets the PIDs)."""
+    w = [None] * len(AXES) if rates is None else [float(x) for x in rates]
+    outs = [pids[a].update(float(ref[i]), float(rpy[i]), dt, w[i]) for i, a in enumerate(AXES)]
     u, limited = drive(driver, *(o.output for o in outs))
     vals: list[float] = []
     for o, lim in zip(outs, limited, strict=True):

@@ -61,8 +61,10 @@ class ControllerNode(Node):
     def __init__(self) -> None:
         super().__init__(topics.CONTROLLER_NODE, namespace=topics.NAMESPACE)
         self.events = EventCounter()
-        self.values = prm.declare(self, param_specs(), on_change=self._on_params, cross_check=ctl.check)
+        self._rates_subscribed: bool | None = None  # set once the controller exists (start-up check: any)
+        self.values = prm.declare(self, param_specs(), on_change=self._on_params, cross_check=self._check)
         self.controller = ctl.make_controller(self.values)
+        self._rates_subscribed = bool(self.controller.uses_rates)
         self.rates: dict[int, np.ndarray] = {}  # stamp ns -> FLU body rates (rad/s), the last RATES_KEPT
         self.pending: tuple[int, np.ndarray, int] | None = None  # (stamp, q, |q|) waiting for its rates
         self.gate = stamps.StampGate(round(self.values["stamp_window"] * 1e9))
@@ -90,7 +92,7 @@ class ControllerNode(Node):
         self.t_state = cdr.joint_state_template(self.names)
         self.create_subscription(QuaternionStamped, topics.ATTITUDE, self._guarded(self._attitude), RELIABLE_SUB_QOS, raw=True)
         self.create_subscription(Vector3Stamped, topics.ATTITUDE_REF, self._on_ref, RELIABLE_SUB_QOS)
-        if self.controller.uses_rates:
+        if self._rates_subscribed:
             src = self.values["rates.source"]
             mtype = Imu if src == "imu" else Vector3Stamped
             self.create_subscription(mtype, RATE_SOURCES[src], self._guarded(self._rates), RELIABLE_SUB_QOS, raw=True)
@@ -100,7 +102,7 @@ class ControllerNode(Node):
         self._diag_timer = self.create_timer(self.values["diagnostics_period"], self._on_diag_timer, clock=self.steady)
         self._jump = watch_time_jumps(self, self._on_time_jump)
         self.get_logger().info(f"controller up: type={self.values['controller.type']}, profile={self.values['reference.profile']}"
-                               + (f", rates from {RATE_SOURCES[self.values['rates.source']]}" if self.controller.uses_rates else ""))
+                               + (f", rates from {RATE_SOURCES[self.values['rates.source']]}" if self._rates_subscribed else ""))
 
     def destroy_node(self) -> None:
         """Unregister the jump callback, then the usual."""
@@ -112,6 +114,19 @@ class ControllerNode(Node):
         return not self.context.ok()
 
     # ---------------------------------------------------------------- parameters
+    def _check(self, values: dict[str, Any]) -> str | None:
+        """ctl.check, and (live) no change that makes the controller use body rates when the node
+        started without them (the rate subscription is made at start: e.g. a PID axis switched to
+        derivative_on 'rate'; start the node with it in the params file instead)."""
+        reason = ctl.check(values)
+        if reason or self._rates_subscribed is None or self._rates_subscribed:
+            return reason
+        needs = getattr(type(self.controller), "uses_rates_of", None)
+        if needs is not None and needs(values):
+            return ("these parameters make the controller use the body rates (derivative_on 'rate'), but the node "
+                    "started without them and is not subscribed to the rates: set them at start (params file)")
+        return None
+
     def _on_params(self, changed: dict[str, Any]) -> None:
         """Accepted changes (already validated): apply bumplessly before the next sample."""
         self.controller.configure(self.values)  # (LQR: the gain is recomputed here, after validation)

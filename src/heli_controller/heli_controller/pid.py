@@ -11,13 +11,18 @@ implemented per sample k (dt = Ts, or the measured sample interval) as::
     I[k]   = Ki Ts sum_{j<k} e[j]               (the *term* is stored: Ki changes are bumpless)
     D[k]   = Kd x'_f[k]   with x = e (derivative_on='error', eq. 2.21)
              or -Kd y'_f[k] (derivative_on='measurement', default: no kick on a setpoint step)
+             or -Kd w_f[k]  (derivative_on='rate': w = the axis' measured angular rate, rad/s,
+                             passed to update(); no kick on a setpoint step, no sample of lag)
              x'_f = first-order filtered difference, tau_d x'_f' + x'_f = dx/dt, backward Euler:
              x'_f[k] = (tau_d x'_f[k-1] + (x[k] - x[k-1])) / (tau_d + Ts)   (tau_d = 0: eq. 2.21)
+             w_f[k]  = (tau_d w_f[k-1] + Ts w[k]) / (tau_d + Ts)   (the same filter; tau_d = 0: w[k])
     u[k]   = P + I + D ;  output = clamp(u, u_clamp_min, u_clamp_max)
     I[k+1] = clamp(I[k] + Ki Ts e[k] + AW, i_clamp_min, i_clamp_max)
 
 c[0] (the output bias of eq. 2.21) is the driver offset (driver.py). On the first sample
-after a reset x[k-1] = x[k] (no derivative). Anti-windup AW: 'none' (only the i clamps),
+after a reset x[k-1] = x[k] (no derivative); the rate mode needs no history (its first
+sample already has D). For the rig's axes the rate is the FLU body rate (p, q, r for roll,
+pitch, yaw; pid_controller.py), the small-angle map the LQR's rate states use. Anti-windup AW: 'none' (only the i clamps),
 'conditional_integration' (do not integrate while the output is saturated and the error
 pushes further into saturation), 'back_calculation' (AW = Ts/Tt (output - u), Tt =
 tracking_time_constant, 0 -> sqrt(Kd/Ki), or Kp/Ki without D). |e| <= error_deadband
@@ -33,7 +38,8 @@ from heli_msgs_py.units import wrap_angle
 
 INF = math.inf
 ANTIWINDUP_STRATEGIES: tuple[str, ...] = ("none", "back_calculation", "conditional_integration")
-DERIVATIVE_MODES: tuple[str, ...] = ("measurement", "error")
+DERIVATIVE_MODES: tuple[str, ...] = ("measurement", "error", "rate")
+RATE_MODE = "rate"  # D on the measured angular rate (update(..., rate=w))
 
 
 @dataclass(frozen=True)
@@ -54,7 +60,7 @@ class PidGains:
     tracking_time_constant: float = 0.0  # Tt, s (back_calculation); 0 = default
     error_deadband: float = 0.0  # rad; |e| <= deadband does not integrate
     derivative_filter_time_constant: float = 0.0  # tau_d, s; 0 = raw difference (eq. 2.21)
-    derivative_on: str = "measurement"  # 'measurement' | 'error'
+    derivative_on: str = "measurement"  # 'measurement' | 'error' | 'rate' (update's rate, rad/s)
     wrap: bool = False  # angle error wrapped to (-pi, pi] (yaw)
 
     def validate(self) -> str | None:
@@ -138,7 +144,7 @@ class Pid:
         self._g = gains
         if hasattr(self, "_i"):
             self._i = min(max(self._i, gains.i_clamp_min), gains.i_clamp_max)
-            if gains.derivative_on != old.derivative_on:  # x changes meaning (e <-> y): no kick
+            if gains.derivative_on != old.derivative_on:  # x changes meaning (e <-> y <-> w): no kick
                 self._x_prev = None
                 self._dx_f = 0.0
 
@@ -150,26 +156,32 @@ class Pid:
         """Integrator reset (to ``i_term``) and forget the derivative history."""
         self._i = min(max(float(i_term), self._g.i_clamp_min), self._g.i_clamp_max)
         self._x_prev: float | None = None  # e[k-1] or y[k-1]
-        self._dx_f = 0.0  # filtered derivative of x (1/s units of x)
+        self._dx_f = 0.0  # filtered derivative of x (1/s units of x; the filtered rate in rate mode)
 
-    def update(self, reference: float, measurement: float, dt: float) -> PidOutput:
-        """One sample: returns the state incl. the (clamped) output. ``dt`` in s, > 0."""
+    def update(self, reference: float, measurement: float, dt: float, rate: float | None = None) -> PidOutput:
+        """One sample: returns the state incl. the (clamped) output. ``dt`` in s, > 0. ``rate``: the
+        axis' measured angular rate (rad/s), used (and required) only with derivative_on='rate'."""
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be finite and > 0, got {dt}")
         g = self._g
         e = reference - measurement
         if g.wrap:
             e = wrap_angle(e)
-        x = e if g.derivative_on == "error" else measurement
-        if self._x_prev is None:
-            dx = 0.0
-        else:
-            dx = x - self._x_prev
-            if g.wrap:
-                dx = wrap_angle(dx)
-        self._x_prev = x
         tau = g.derivative_filter_time_constant
-        self._dx_f = (tau * self._dx_f + dx) / (tau + dt)
+        if g.derivative_on == RATE_MODE:
+            if rate is None:
+                raise ValueError("derivative_on 'rate' needs the measured rate (update(..., rate=w))")
+            self._dx_f = (tau * self._dx_f + dt * float(rate)) / (tau + dt) if tau > 0 else float(rate)
+        else:
+            x = e if g.derivative_on == "error" else measurement
+            if self._x_prev is None:
+                dx = 0.0
+            else:
+                dx = x - self._x_prev
+                if g.wrap:
+                    dx = wrap_angle(dx)
+            self._x_prev = x
+            self._dx_f = (tau * self._dx_f + dx) / (tau + dt)
         p_term = g.p * e
         i_term = self._i
         d_term = g.d * self._dx_f if g.derivative_on == "error" else -g.d * self._dx_f

@@ -1,7 +1,10 @@
 """controller.type 'pid': three discrete PIDs (eq. 2.21) + the output driver (fig. 4.12); no ROS.
 
 Config block: ``<axis>.*`` gains and options (roll, pitch, yaw) and ``driver.*`` (config/pid.yaml,
-README "Parameters"). The PIDs use attitude only: body rates are ignored (uses_rates = False).
+README "Parameters"). The PIDs use attitude only (uses_rates = False), unless an axis has
+``derivative_on: rate``: its D term is then -Kd times the FLU body rate of that axis (p for roll,
+q for pitch, r for yaw, rad/s: the small-angle map of the Euler rates, the same body rates the
+LQR takes as its rate states), and the node waits for the rates of each sample (uses_rates = True).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from heli_controller.config import (
 from heli_controller.control import control_step
 from heli_controller.controller import Outputs
 from heli_controller.driver import DRIVEN_CHANNELS, Channel
-from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, Pid
+from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, RATE_MODE, Pid
 from heli_msgs_py import actuator_limits
 from heli_msgs_py.channels import AXES, PID_STATE_FIELDS
 from heli_msgs_py.spec import Spec, in_range, one_of
@@ -41,12 +44,21 @@ DRIVER_DEFAULTS: dict[str, Channel] = {
 class PidController:
     """Pid x3 (roll <- U_lat, pitch <- U_lon, yaw <- U_ped) + driver; U_col constant."""
 
-    uses_rates = False
-
     def __init__(self, values: dict[str, Any]) -> None:
         self.driver = driver_of(values)
         self.pids = {a: Pid(gains_of(values, a, self.driver)) for a in AXES}
         self._state = [0.0] * (len(AXES) * len(PID_STATE_FIELDS))
+
+    @property
+    def uses_rates(self) -> bool:
+        """True when an axis has derivative_on 'rate' (the current gains)."""
+        return any(p.gains.derivative_on == RATE_MODE for p in self.pids.values())
+
+    @staticmethod
+    def uses_rates_of(values: dict[str, Any]) -> bool:
+        """Whether a controller configured from ``values`` uses the body rates (the node subscribes to
+        them only at start: it refuses a live change that needs them when it did not)."""
+        return any(values.get(f"{a}.derivative_on") == RATE_MODE for a in AXES)
 
     @staticmethod
     def specs() -> list[Spec]:
@@ -68,7 +80,8 @@ class PidController:
                 Spec(f"{a}.tracking_time_constant", 0.0, f"{a} back-calculation Tt, s (0 = sqrt(Kd/Ki))", tc),
                 Spec(f"{a}.error_deadband", 0.0, f"{a}: |error| <= this (rad) does not integrate", in_range(0.0, math.pi)),
                 Spec(f"{a}.derivative_filter_time_constant", 0.0, f"{a} first-order D filter tau, s (0 = eq. 2.21 difference)", tc),
-                Spec(f"{a}.derivative_on", "measurement", f"{a}: one of {list(DERIVATIVE_MODES)}", one_of(*DERIVATIVE_MODES)),
+                Spec(f"{a}.derivative_on", "measurement", f"{a}: D on one of {list(DERIVATIVE_MODES)} ('rate': -Kd x the body "
+                     "rate of the axis, rad/s; set at start, the node then subscribes to the rates)", one_of(*DERIVATIVE_MODES)),
             ]  # fmt: skip
         # model-input ranges: the servo travel (heli_msgs_py.actuator_limits, share/heli_msgs_py/config/actuator_limits.yaml)
         lim = actuator_limits.load().as_dict()
@@ -103,8 +116,8 @@ class PidController:
             p.reset()
 
     def update(self, ref_rpy: Sequence[float], rpy: Sequence[float], rates: Sequence[float], dt: float) -> Outputs:
-        """control_step: PIDs on the FLU angles -> driver -> (U_col, U_lat, U_lon, U_ped)."""
-        u, self._state = control_step(self.pids, self.driver, ref_rpy, rpy, dt)
+        """control_step: PIDs on the FLU angles (and the body rates, rate mode) -> driver -> (U_col, U_lat, U_lon, U_ped)."""
+        u, self._state = control_step(self.pids, self.driver, ref_rpy, rpy, dt, rates if self.uses_rates else None)
         return (u[0], u[1], u[2], u[3])
 
     def state_values(self) -> list[float]:

@@ -117,3 +117,16 @@ def test_two_distributions_claiming_one_type_are_refused(tmp_path, monkeypatch):
     finally:
         monkeypatch.undo()
         plugins.refresh()
+
+
+def test_pid_rate_mode_takes_the_body_rates_per_axis():
+    """derivative_on 'rate' on every axis: the controller uses the rates (the node then waits for them), and each
+    axis' D term is -Kd times its own body rate (p roll, q pitch, r yaw); a bad mode is refused by check()."""
+    v = {**tuned_params(), **{f"{a}.derivative_on": "rate" for a in AXES}}
+    c = ctl.make_controller(v)
+    assert c.uses_rates and type(c).uses_rates_of(v) and not type(c).uses_rates_of(tuned_params())
+    w = [0.3, -0.2, 0.1]
+    c.update([0.0] * 3, [0.0] * 3, w, 0.02)
+    d = np.asarray(c.state_values()).reshape(len(AXES), -1)[:, 5]  # PID_STATE_FIELDS 'd'
+    assert d == pytest.approx([-v[f"{a}.d"] * w[i] for i, a in enumerate(AXES)], abs=1e-12)
+    assert "derivative_on must be one of" in ctl.check({**v, "pitch.derivative_on": "gyro"})

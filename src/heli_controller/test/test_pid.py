@@ -118,6 +118,7 @@ def test_derivative_filter_first_order():
         (dict(i_clamp_min=1.0, i_clamp_max=0.0), "i_clamp_min"),
         (dict(antiwindup_strategy="legacy"), "antiwindup_strategy must be one of"),
         (dict(derivative_on="both"), "derivative_on must be one of"),
+        (dict(derivative_on="rates"), "derivative_on must be one of"),
     ],
 )
 def test_invalid_gains_rejected_with_reason_and_old_kept(changes, reason):
@@ -126,3 +127,46 @@ def test_invalid_gains_rejected_with_reason_and_old_kept(changes, reason):
         pid.update_gains(**changes)
     assert reason in str(ei.value)
     assert pid.gains.p == 3.0 and pid.gains.validate() is None
+
+
+def test_derivative_on_rate_uses_the_given_rate():
+    """derivative_on 'rate': D = -Kd w (tau_d = 0) from the first sample, whatever the angle does."""
+    kd, dt = 2.0, 0.02
+    pid = Pid(PidGains(p=1.0, d=kd, derivative_on="rate"))
+    ys, ws = [0.0, 0.1, 0.1, -0.3], [0.5, -1.0, 0.0, 3.0]  # the rate is not the angle's difference
+    out = [pid.update(0.0, y, dt, rate=w) for y, w in zip(ys, ws, strict=True)]
+    assert [o.d for o in out] == pytest.approx([-kd * w for w in ws], abs=1e-12)
+    assert [o.output for o in out] == pytest.approx([-y - kd * w for y, w in zip(ys, ws, strict=True)], abs=1e-12)
+
+
+def test_derivative_on_rate_filtered_first_order():
+    tau, dt, kd = 0.1, 0.02, 1.0
+    pid = Pid(PidGains(d=kd, derivative_on="rate", derivative_filter_time_constant=tau))
+    d0 = pid.update(0.0, 0.0, dt, rate=1.0).d
+    d1 = pid.update(0.0, 0.0, dt, rate=1.0).d
+    assert d0 == pytest.approx(-kd * dt / (tau + dt))
+    assert d1 == pytest.approx(-kd * (tau * dt / (tau + dt) + dt) / (tau + dt))
+
+
+def test_no_derivative_kick_on_setpoint_step_with_derivative_on_rate():
+    pid = Pid(PidGains(p=1.0, d=5.0, derivative_on="rate"))
+    out = [pid.update(r, 0.0, 0.02, rate=0.0) for r in [0.0] * 5 + [1.0] * 5]
+    assert max(abs(o.d) for o in out) == 0.0
+    assert out[5].output == pytest.approx(1.0)  # only Kp * step
+
+
+def test_derivative_on_rate_needs_the_rate_and_other_modes_ignore_it():
+    with pytest.raises(ValueError, match="needs the measured rate"):
+        Pid(PidGains(d=1.0, derivative_on="rate")).update(0.0, 0.0, 0.02)
+    a, b = Pid(PidGains(p=2.0, i=0.5, d=0.1)), Pid(PidGains(p=2.0, i=0.5, d=0.1))
+    for y in (0.0, 0.3, -0.2):
+        assert a.update(0.1, y, 0.02) == b.update(0.1, y, 0.02, rate=7.0)  # measurement mode: bit-identical
+
+
+def test_switching_to_rate_mode_and_back_gives_no_kick():
+    pid = Pid(PidGains(p=0.0, d=1.0))
+    run(pid, [0.0] * 3, [0.0, 0.5, 1.0], 0.02)
+    pid.update_gains(derivative_on="rate")
+    assert pid.update(0.0, 1.0, 0.02, rate=0.0).d == 0.0
+    pid.update_gains(derivative_on="measurement")
+    assert pid.update(0.0, 3.0, 0.02).d == 0.0  # history restarted: no jump from the old y
