@@ -130,3 +130,13 @@ def test_pid_rate_mode_takes_the_body_rates_per_axis():
     d = np.asarray(c.state_values()).reshape(len(AXES), -1)[:, 5]  # PID_STATE_FIELDS 'd'
     assert d == pytest.approx([-v[f"{a}.d"] * w[i] for i, a in enumerate(AXES)], abs=1e-12)
     assert "derivative_on must be one of" in ctl.check({**v, "pitch.derivative_on": "gyro"})
+
+
+def test_pid_rate_params_file_sets_only_the_rate_mode():
+    """config/pid_rate.yaml (loaded after pid.yaml + pid_tuned.yaml): derivative_on 'rate' on every axis, nothing else."""
+    from heli_controller.config import default_params_file, load_params
+
+    base = tuned_params()
+    v = load_params(default_params_file(), default_params_file("pid_tuned.yaml"), default_params_file("pid_rate.yaml"))
+    assert {k for k in v if v[k] != base[k]} == {f"{a}.derivative_on" for a in AXES}
+    assert all(v[f"{a}.derivative_on"] == "rate" for a in AXES) and ctl.make_controller(v).uses_rates
