@@ -255,11 +255,15 @@ def test_split_loop_a_link_cut_leaves_the_rig_flying_the_station_names_the_gap(t
     flying: the rig half's own recording and review pass (--check, exit 0). The station's recorder
     names the gap with its length and the station's review fails its recording check for it (the
     station half runs --on-error report: its recorder's ERROR is reported, the run goes on, exit 1)."""
-    duration = 40.0
+    duration = 120.0  # lockstep runs 6-12x real time here: 10-20 s wall, the cut lands well inside the run
     rig = _launch_half(two_hosts, two_hosts.rig, tmp_path / "rig", "--check", split="loop", duration=duration)
     station = _launch_half(two_hosts, two_hosts.station, tmp_path / "station", "--on-error", "report", split="loop",
                            duration=duration)
-    wait_for(lambda: "t = 10.0 s sim" in station.log() or not station.alive(), 120.0, "the station to see 10 s of sim time")
+    # the loop has flown about 10 s of sim time when the rig's own bag holds 1.3 MB (about 127 kB per sim s);
+    # launch_rig's progress lines are no condition: their values are not round, and a fast run may print none
+    bag = tmp_path / "rig" / "bag" / "bag.mcap"
+    wait_for(lambda: (bag.exists() and bag.stat().st_size > 1_300_000) or not (rig.alive() and station.alive()), 120.0,
+             "the rig's loop to fly about 10 s of sim time")
     assert rig.alive() and station.alive(), rig.log()[-3000:] + station.log()[-3000:]
     two_hosts.link_down(two_hosts.rig)
     try:
