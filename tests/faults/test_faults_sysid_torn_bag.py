@@ -35,7 +35,10 @@ def cut(bag, dst, fraction: float):
 def test_sysid_on_a_torn_bag_of_a_real_run(procs, tmp_path, capsys):
     out = tmp_path / "run"
     lr = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--duration", "20", "--excitation", "multisine",
-                                    "--profile", "fig_4_13", "--set", "pid:excitation.channels:=all", "--out", out, "--no-review",
+                                    "--profile", "fig_4_13", "--set", "pid:excitation.channels:=all",
+                                    # chunks of 0.1 wall s: a lockstep run goes up to ~29x here, and at the recorder's
+                                    # 0.5 s a 20 s run is two chunks, whose first third of the bytes holds a few samples
+                                    "--set", "recorder:flush_period:=0.1", "--out", out, "--no-review",
                                     "--cpu-latency-us", "-1"])
     wait_for(lambda: not lr.alive(), 240.0, "launch_rig to finish", poll=0.2)
     assert lr.popen.returncode == 0, lr.log()[-4000:]
