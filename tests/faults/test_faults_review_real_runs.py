@@ -69,7 +69,6 @@ def test_hardware_link_loss_failsafe_error_fails_the_review(procs, tmp_path):
                                     "--out", out, "--cpu-latency-us", "-1", "--set", "interface:failsafe.timeout_samples:=25",
                                     "--set", "pid:stale_samples:=25"])
     wait_for(lambda: "interface publishing after" in lr.log() or not lr.alive(), 120.0, "the interface to publish")
-    mcap = out / "bag" / "bag.mcap"
 
     def answered() -> int:
         """Commands the emulator took so far (its once-a-second 'commands N ok' line): the loop is closed."""
@@ -78,8 +77,19 @@ def test_hardware_link_loss_failsafe_error_fails_the_review(procs, tmp_path):
 
     # the loop closed for 3 s (150 commands answered): samples are in the bag (a bag's size alone was
     # met by a start-up bag with no sample yet, under load in CI)
-    wait_for(lambda: (answered() >= 150 and mcap.exists() and mcap.stat().st_size > 100_000) or not lr.alive(), 90.0,
-             "150 commands answered and samples in the bag")
+    def recorded() -> int:
+        """imu/data_raw samples the recorder has flushed (its health record, rewritten at each flush)."""
+        from heli_bringup import recorder_health
+
+        h = recorder_health.read(out / "bag") or {}
+        return int(((h.get("flushed") or {}).get("/heli/imu/data_raw")) or 0)
+
+    # the loop closed for 3 s (150 commands answered) and the recorder holding samples: the precondition of
+    # the link loss. Neither a bag's size nor the commands alone: in fresh-clone CI runs the recorder had
+    # no /heli/imu/data_raw sample yet with both met (an open problem of the hardware path's start, the
+    # closing note of session 8)
+    wait_for(lambda: (answered() >= 150 and recorded() >= 100) or not lr.alive(), 90.0,
+             "150 commands answered and 100 samples in the bag")
     assert lr.alive(), lr.log()[-4000:]
     emu.signal(signal.SIGKILL)  # the link is lost: no samples, no commands reach the rig
     wait_for(lambda: not lr.alive(), 120.0, "launch_rig to stop", poll=0.2)
