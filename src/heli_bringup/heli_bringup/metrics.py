@@ -2,16 +2,23 @@
 
 Step criteria of the thesis, section 2.7 (fig. 2.5):
 - steady-state error e_ss = Ref - y_ss, with y_ss the mean output over the last
-  ``ss_window`` s of the step's segment (the output "em regime permanente");
+  ``ss_window`` s of the step's window (the output "em regime permanente");
 - overshoot = peak of the output beyond y_ss, in the direction of the step (>= 0),
   also given in % of the reference step |A|;
 - settling time (5 %) = time from the step until the output stays within
-  +-``band`` * |A| of y_ss for the rest of the segment (nan unless it stays there for
-  at least ``ss_window`` before the segment ends).
-- control effort of a segment: RMS of the input that axis drives (U_lat roll, U_lon pitch,
+  +-``band`` * |A| of y_ss for the rest of the window (nan unless it stays there for
+  at least ``ss_window`` before the window ends).
+- control effort of a step's window: RMS of the input that axis drives (U_lat roll, U_lon pitch,
   U_ped yaw; model units) and its total variation sum |u[k] - u[k-1]| (servo travel).
 A *segment* of an axis runs from one change of its reference to the next (or to the
 end of the run); its step is A = r_new - r_old (for the first segment, r - y(t0)).
+*Window* of a step (issue 24, the lead's decision of session 9): a step response is the answer
+to one input change, so its window ends at the next reference change of ANY axis (``ends``: the
+times of every axis' reference changes, :func:`reference_changes`), not only at this axis' next
+change; y_ss, e_ss, overshoot, settling and effort are all taken over the window. Without
+``ends`` the window is the segment (one axis alone). What another axis' later step does to this
+axis while it holds its reference is a separate figure: :func:`coupling_peaks` (peak deviation
+from the held reference, per step of another axis).
 Angles in, angles out (the caller picks rad or deg); times in s. :func:`axis_steps` is the
 one call of the offline closed loop (heli_bringup.closed_loop) and the review: rad in, deg out.
 """
@@ -34,7 +41,7 @@ class StepMetrics:
     axis: str
     index: int
     t_start: float  # s, time of the reference change
-    t_end: float  # s, end of the segment
+    t_end: float  # s, end of the step's window (the next reference change of any axis given in ``ends``)
     ref_before: float
     ref: float
     step: float  # A = ref - ref_before (first segment: ref - y(t_start))
@@ -43,14 +50,14 @@ class StepMetrics:
     overshoot: float  # >= 0, same unit as the angles; nan when |A| < min_step
     overshoot_pct: float  # 100 * overshoot / |A|; nan when |A| < min_step
     settling_time: float  # s after t_start; nan if never settled or |A| < min_step
-    steady: bool  # True if the segment is longer than ss_window (y_ss is meaningful)
-    effort_rms: float = float("nan")  # RMS of the driven input over the segment (nan: no input given)
-    effort_tv: float = float("nan")  # sum |u[k] - u[k-1]| over the segment
+    steady: bool  # True if the window is longer than ss_window (y_ss is meaningful)
+    effort_rms: float = float("nan")  # RMS of the driven input over the window (nan: no input given)
+    effort_tv: float = float("nan")  # sum |u[k] - u[k-1]| over the window
     band: float = 0.05  # the settling band settling_time was measured into, fraction of |A|
 
     @property
     def settled(self) -> bool:
-        """Inside the band around y_ss for good, for at least ss_window before the segment ends."""
+        """Inside the band around y_ss for good, for at least ss_window before the window ends."""
         return math.isfinite(self.settling_time)
 
     def meets(self, max_ess: float) -> bool:
@@ -93,12 +100,15 @@ def step_metrics(
     ref_tol: float = 1e-6,
     min_step: float | None = None,
     u: np.ndarray | None = None,
+    ends: np.ndarray | None = None,
 ) -> list[StepMetrics]:
     """Per-segment criteria for reference ``r`` and output ``y`` sampled at times ``t`` (s).
 
     ``ref_tol``: reference changes smaller than this are not steps. ``min_step``: steps
     smaller than this get no overshoot / settling time (default 10 * ref_tol). ``u``: the
-    input this axis drives, same samples (control effort).
+    input this axis drives, same samples (control effort). ``ends``: times (s) at which a
+    step's window ends (every axis' reference changes, :func:`reference_changes`): the window
+    of a segment starting at t0 ends at the first of them after t0, or at the segment's end.
     """
     t = np.asarray(t, dtype=float)
     r = np.asarray(r, dtype=float)
@@ -106,8 +116,13 @@ def step_metrics(
     if not (t.shape == r.shape == y.shape):
         raise ValueError(f"t, r, y shapes differ: {t.shape} {r.shape} {y.shape}")
     min_step = 10.0 * ref_tol if min_step is None else min_step
+    cut = np.sort(np.asarray(ends, dtype=float)) if ends is not None else np.zeros(0)
     out: list[StepMetrics] = []
-    for idx, (i0, i1) in enumerate(segments(r, ref_tol)):
+    for idx, (i0, seg_end) in enumerate(segments(r, ref_tol)):
+        i1 = seg_end
+        later = cut[cut > t[i0] + 1e-9]
+        if later.size:  # the window ends at the first sample at or after the next change of any axis
+            i1 = min(i1, max(i0 + 1, int(np.searchsorted(t, later[0] - 1e-9))))
         ts, ys = t[i0:i1], y[i0:i1]
         ref = float(r[i0])
         ref_before = float(r[i0 - 1]) if i0 > 0 else float(y[i0])
@@ -121,11 +136,64 @@ def step_metrics(
             pct = 100.0 * ov / abs(A)
             st = settling_time(ts, ys, y_ss, band * abs(A))
             if not ts[-1] - (ts[0] + st) >= ss_window:
-                st = float("nan")  # not shown to stay in the band for ss_window before the segment ends
+                st = float("nan")  # not shown to stay in the band for ss_window before the window ends
         else:
             ov = pct = st = float("nan")
         eff = control_effort(u[i0:i1]) if u is not None else (float("nan"), float("nan"))
         out.append(StepMetrics(axis, idx, float(ts[0]), t_end, ref_before, ref, A, y_ss, ref - y_ss, ov, pct, st, steady, *eff, band=band))
+    return out
+
+
+def reference_changes(t: np.ndarray, refs: np.ndarray, tol: float,
+                      names: tuple[str, ...] | None = None) -> list[tuple[float, tuple[str, ...]]]:
+    """The reference changes of several axes: ``refs`` (N, k) sampled at ``t`` -> [(time of the
+    first sample with the new reference, names of the axes that changed there)] in time order
+    (changes > ``tol``; ``names`` default '0', '1', ...). The times are the ``ends`` of
+    :func:`step_metrics` and the causes of :func:`coupling_peaks`."""
+    t = np.asarray(t, dtype=float)
+    refs = np.asarray(refs, dtype=float).reshape(t.size, -1)
+    names = names or tuple(str(j) for j in range(refs.shape[1]))
+    moved = np.abs(np.diff(refs, axis=0)) > tol  # (N-1, k)
+    return [(float(t[i + 1]), tuple(n for n, m in zip(names, moved[i], strict=True) if m)) for i in np.flatnonzero(moved.any(axis=1))]
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """What a step of other axes did to this axis while it held its reference: the peak deviation
+    of the output from the held reference over that step's window (to the next change of any axis)."""
+
+    axis: str  # the disturbed axis
+    cause: str  # the axes that stepped ('+'-joined)
+    t_start: float  # s, the other axes' step
+    t_end: float  # s, the next reference change of any axis (or the run's end)
+    ref: float  # the held reference
+    peak_dev: float  # max |y - ref| over [t_start, t_end), same unit as the angles
+    t_peak: float  # s, when it was reached
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def coupling_peaks(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray, changes: list[tuple[float, tuple[str, ...]]],
+                   ref_tol: float = 1e-6) -> list[Coupling]:
+    """Per change of :func:`reference_changes` where ``axis`` did not change its own reference
+    (``axis`` not among the changed ones, reference held within ``ref_tol``): the peak |y - r|
+    from that change to the next one (or the end of the samples)."""
+    t, r, y = (np.asarray(a, dtype=float) for a in (t, r, y))
+    out: list[Coupling] = []
+    times = [c[0] for c in changes]
+    for k, (tc, who) in enumerate(changes):
+        if axis in who or not who:
+            continue
+        te = times[k + 1] if k + 1 < len(times) else float(t[-1]) + 1e-9
+        sel = (t >= tc - 1e-9) & (t < te - 1e-9)
+        if not sel.any() or np.ptp(r[sel]) > ref_tol:
+            continue
+        e = np.abs(y[sel] - r[sel])
+        if not np.any(np.isfinite(e)):
+            continue
+        j = int(np.nanargmax(e))
+        out.append(Coupling(axis, "+".join(who), float(tc), float(min(te, t[-1])), float(r[sel][0]), float(e[j]), float(t[sel][j])))
     return out
 
 
@@ -142,14 +210,35 @@ REF_TOL_DEG = 1e-3  # reference changes below this (deg) are not steps
 
 
 def axis_steps(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray | None = None, ss_window: float = 1.0,
-               band: float = 0.05) -> list[StepMetrics]:
+               band: float = 0.05, ends: np.ndarray | None = None) -> list[StepMetrics]:
     """:func:`step_metrics` of one attitude axis from radians (yaw unwrapped onto the
     reference: no 2 pi jumps), reported in degrees; the one definition of the closed-loop
-    criteria for the offline loop and the review."""
+    criteria for the offline loop and the review. ``ends``: :func:`change_times` of every
+    axis' reference changes (a step's window ends at the next change of any axis)."""
     r = np.asarray(r, dtype=float)
     y = r + wrap_angle(np.asarray(y, dtype=float) - r)
     deg = 180.0 / math.pi
-    return step_metrics(axis, t, r * deg, y * deg, ss_window=ss_window, band=band, ref_tol=REF_TOL_DEG, u=u)
+    return step_metrics(axis, t, r * deg, y * deg, ss_window=ss_window, band=band, ref_tol=REF_TOL_DEG, u=u, ends=ends)
+
+
+def attitude_changes(t: np.ndarray, refs_rad: np.ndarray, axes: tuple[str, ...]) -> list[tuple[float, tuple[str, ...]]]:
+    """:func:`reference_changes` of attitude references in radians ((N, len(axes)), columns named
+    ``axes``), at the tolerance of :func:`axis_steps` (REF_TOL_DEG)."""
+    return reference_changes(t, np.asarray(refs_rad, dtype=float) * (180.0 / math.pi), REF_TOL_DEG, axes)
+
+
+def change_times(changes: list[tuple[float, tuple[str, ...]]]) -> np.ndarray:
+    """The times of :func:`reference_changes` / :func:`attitude_changes` (the ``ends`` of a step's window)."""
+    return np.array([c[0] for c in changes], dtype=float)
+
+
+def axis_coupling(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray,
+                  changes: list[tuple[float, tuple[str, ...]]]) -> list[Coupling]:
+    """:func:`coupling_peaks` of one attitude axis from radians (yaw unwrapped), in degrees."""
+    r = np.asarray(r, dtype=float)
+    y = r + wrap_angle(np.asarray(y, dtype=float) - r)
+    deg = 180.0 / math.pi
+    return coupling_peaks(axis, t, r * deg, y * deg, changes, ref_tol=REF_TOL_DEG)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,19 @@ A spec file (YAML) holds, per attitude axis, the thesis 2.7 step criteria, and t
 - ``settling_s``: s from the step until the response stays within +-``settling_band_pct`` % of
   |A| around y_ss (at most; thesis 2.7, heli_bringup.metrics);
 - ``ess_deg``: |e_ss| = |ref - y_ss| (at most), y_ss the mean of the step's last second;
+- ``coupling_deg`` (optional, per axis): peak |y - ref| of this axis while it holds its reference
+  and another axis steps (at most; over that step's window), see below;
 - ``gain_margin_db`` / ``phase_margin_deg``: of every loop, on the linearisation (at least).
+
+**The step's window (a deviation from a per-axis reading).** A step response is the answer to one
+input change, and the thesis 2.7 criteria are per step: a step's window runs from its reference
+change to the next reference change of ANY axis (or the run's end), not to this axis' own next
+change. Its y_ss (the last second of the window), e_ss, overshoot and settling are taken there; on
+fig. 4.13 the pitch step at 20 s is judged up to the roll step at 30 s, not to pitch's next change at
+40 s. What a later step of another axis does to an axis that holds its reference is a separate,
+reported figure: the peak deviation from the held reference over that step's window
+(heli_bringup.metrics.coupling_peaks; the review's spec section and the tune report list it per
+step), judged only where a spec gives ``coupling_deg`` (spec_default.yaml does not).
 
 An axis left out is not judged; ``description`` (a string) is allowed. Every limit is a finite
 number >= 0 (``settling_band_pct`` in (0, 100]). :func:`load_spec` refuses anything else with a
@@ -35,6 +47,7 @@ from heli_bringup import metrics as M
 
 AXIS_NAMES = ("roll", "pitch", "yaw")
 AXIS_KEYS = ("overshoot_pct", "settling_s", "settling_band_pct", "ess_deg")
+OPTIONAL_AXIS_KEYS = ("coupling_deg",)  # judged only when given
 MARGIN_KEYS = ("gain_margin_db", "phase_margin_deg")
 OTHER_KEYS = ("description",)
 MAX_FILE_BYTES = 64 * 1024  # a spec is a few lines
@@ -48,6 +61,7 @@ class AxisSpec:
     settling_s: float  # s after the step
     settling_band_pct: float  # % of |A| around the final value
     ess_deg: float  # deg, |ref - y_ss|
+    coupling_deg: float | None = None  # deg, peak |y - ref| while another axis steps (None: not judged)
 
     @property
     def band(self) -> float:
@@ -67,7 +81,8 @@ class PerfSpec:
 
     def to_dict(self) -> dict[str, Any]:
         """The file's form (YAML-ready)."""
-        d: dict[str, Any] = {a: {k: getattr(s, k) for k in AXIS_KEYS} for a, s in self.axes.items()}
+        d: dict[str, Any] = {a: {k: getattr(s, k) for k in (*AXIS_KEYS, *OPTIONAL_AXIS_KEYS) if getattr(s, k) is not None}
+                             for a, s in self.axes.items()}
         d.update(gain_margin_db=self.gain_margin_db, phase_margin_deg=self.phase_margin_deg)
         if self.description:
             d["description"] = self.description
@@ -84,6 +99,7 @@ class Miss:
     value: float  # measured (nan: never settled / not measurable)
     limit: float
     band_pct: float = float("nan")  # settling: the band it was measured into
+    cause: str = ""  # coupling_deg: the axes whose step disturbed this one
 
     def __str__(self) -> str:
         where = f"{self.axis} loop" if math.isnan(self.t_step) else f"{self.axis} step at {self.t_step:.1f} s"
@@ -97,6 +113,8 @@ class Miss:
             return f"{where}: settling into {band} {v:.2f} s > {lim:g} s"
         if c == "ess_deg":
             return f"{where}: |e_ss| {abs(v):.3f} deg > {lim:g} deg"
+        if c == "coupling_deg":
+            return f"{self.axis} held while {self.cause} stepped at {self.t_step:.1f} s: peak deviation {v:.2f} deg > {lim:g} deg"
         if c == "gain_margin_db":
             return f"{where}: gain margin {v:.1f} dB < {lim:g} dB"
         if c == "phase_margin_deg":
@@ -136,13 +154,14 @@ def spec_from_dict(doc: Any, source: str = "") -> PerfSpec:
         if not isinstance(block, dict):
             raise ValueError(f"{pre}{a}: expected a mapping of {', '.join(AXIS_KEYS)}, got {type(block).__name__}")
         for k in block:
-            if k not in AXIS_KEYS:
-                raise ValueError(f"{pre}{a}.{k}: unknown key (known: {', '.join(AXIS_KEYS)})")
+            if k not in AXIS_KEYS and k not in OPTIONAL_AXIS_KEYS:
+                raise ValueError(f"{pre}{a}.{k}: unknown key (known: {', '.join((*AXIS_KEYS, *OPTIONAL_AXIS_KEYS))})")
         missing = [k for k in AXIS_KEYS if k not in block]
         if missing:
             raise ValueError(f"{pre}{a}.{missing[0]}: missing (an axis needs {', '.join(AXIS_KEYS)})")
         vals = {k: _number(f"{pre}{a}.{k}", block[k], lo_open=(k == "settling_band_pct"), hi=100.0 if k == "settling_band_pct" else None)
                 for k in AXIS_KEYS}
+        vals.update({k: _number(f"{pre}{a}.{k}", block[k]) for k in OPTIONAL_AXIS_KEYS if k in block})
         axes[a] = AxisSpec(**vals)
     if not axes:
         raise ValueError(f"{pre}no axis: give at least one of {', '.join(AXIS_NAMES)}")
@@ -185,11 +204,12 @@ def load_default_spec() -> PerfSpec:
 
 
 def axis_steps(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray, spec: PerfSpec, u: np.ndarray | None = None,
-               ss_window: float = 1.0) -> list[M.StepMetrics]:
+               ss_window: float = 1.0, ends: np.ndarray | None = None) -> list[M.StepMetrics]:
     """metrics.axis_steps of one axis (rad in, deg out) with the spec's settling band for it (5 %
-    for an axis the spec does not judge)."""
+    for an axis the spec does not judge); ``ends``: every axis' reference change times (a step's
+    window ends at the next change of any axis: module docstring)."""
     s = spec.axes.get(axis)
-    return M.axis_steps(axis, t, r, y, u, ss_window=ss_window, band=s.band if s else 0.05)
+    return M.axis_steps(axis, t, r, y, u, ss_window=ss_window, band=s.band if s else 0.05, ends=ends)
 
 
 def judged(s: M.StepMetrics) -> bool:
@@ -217,6 +237,26 @@ def evaluate(steps: list[M.StepMetrics], spec: PerfSpec) -> list[Miss]:
             out.append(Miss(s.axis, s.t_start, "settling_s", s.settling_time, a.settling_s, a.settling_band_pct))
         if not abs(s.ess) <= a.ess_deg:
             out.append(Miss(s.axis, s.t_start, "ess_deg", s.ess, a.ess_deg))
+    return out
+
+
+def axis_coupling(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray,
+                  changes: list[tuple[float, tuple[str, ...]]]) -> list[M.Coupling]:
+    """metrics.axis_coupling (rad in, deg out): per step of other axes while ``axis`` holds its
+    reference, the peak deviation of ``axis`` from it until the next change of any axis."""
+    return M.axis_coupling(axis, t, r, y, changes)
+
+
+def evaluate_coupling(coupling: list[M.Coupling], spec: PerfSpec) -> list[Miss]:
+    """Misses of the optional per-axis ``coupling_deg`` (peak deviation while another axis steps,
+    at most): [] for axes without it."""
+    out: list[Miss] = []
+    for c in coupling:
+        a = spec.axes.get(c.axis)
+        if a is None or a.coupling_deg is None:
+            continue
+        if not c.peak_dev <= a.coupling_deg:
+            out.append(Miss(c.axis, c.t_start, "coupling_deg", c.peak_dev, a.coupling_deg, cause=c.cause))
     return out
 
 

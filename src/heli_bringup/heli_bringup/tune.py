@@ -205,7 +205,18 @@ def write_report(out: Path, res: T.Result, spec: PS.PerfSpec, a: Any, what: str,
             lines.append(f"| {s.axis} ({label}) | {s.t_start:.1f} | {s.ref_before:+.1f} -> {s.ref:+.1f} | "
                          f"{_f(s.overshoot_pct, '.1f')} ({ax.overshoot_pct:g}) | {_f(s.settling_time, '.2f')} ({ax.settling_s:g}) | "
                          f"{s.ess:+.3f} ({ax.ess_deg:g}) | {_f(et, '+.3f')} | {s.effort_rms:.4f} / {s.effort_tv:.3f} |")
-    lines.append("\ne_ss vs truth also holds the estimator's bias, which gains cannot remove (not judged).\n")
+    lines.append("\ne_ss vs truth also holds the estimator's bias, which gains cannot remove (not judged). A step's window ends at "
+                 "the next reference change of any axis (heli_bringup.perf_spec).\n")
+    lines += ["## Coupling, nominal model: a held axis' peak deviation while other axes step (deg)\n",
+              "To the next reference change of any axis; judged only where the spec gives `coupling_deg`.\n",
+              "| axis (held) | stepped | t (s) | before | after | limit |", "|---|---|---|---|---|---|"]
+    before = {(c.axis, round(c.t_start, 2)): c for c in res.final_before[0].coupling}
+    for c in res.final[0].coupling:
+        b = before.get((c.axis, round(c.t_start, 2)))
+        lim = spec.axes[c.axis].coupling_deg
+        lines.append(f"| {c.axis} | {c.cause} | {c.t_start:.1f} | {_f(b.peak_dev if b else math.nan, '.2f')} | {c.peak_dev:.2f} | "
+                     f"{'—' if lim is None else format(lim, 'g')} |")
+    lines.append("")
     lines += ["## Every model (full profile, nonlinear)\n",
               "| model | misses before | misses after | servo travel before / after (U) | GM dB r/p/y after (spec) | PM deg r/p/y after |",
               "|---|---|---|---|---|---|"]

@@ -412,21 +412,34 @@ class Score:
     ess_truth: list[float]  # e_ss against ground truth, same steps (deg)
     misses: list[PS.Miss]
     effort_tv: float  # servo travel: sum of the steps' total variation (U)
+    coupling: list[M.Coupling] = field(default_factory=list)  # held axes' peak deviation while others step (deg)
 
 
 def step_list(run: CL.Run, spec: PS.PerfSpec, axes: Sequence[str] = AXES, seen: bool = True) -> list[M.StepMetrics]:
     """The judged steps of ``axes`` measured on the attitude the controller saw (or ground truth)."""
     y = run.seen if seen and run.seen is not None else run.rpy
+    ends = M.change_times(M.attitude_changes(run.t, run.ref, AXES))  # a step's window ends at any axis' next change
     out = []
     for axis in (a for a in axes if a in spec.axes):
         i = AXES.index(axis)
         u = run.u[:, AXIS_CHANNEL[axis]]
-        out += [s for s in PS.axis_steps(axis, run.t, run.ref[:, i], y[:, i], spec, u) if PS.judged(s)]
+        out += [s for s in PS.axis_steps(axis, run.t, run.ref[:, i], y[:, i], spec, u, ends=ends) if PS.judged(s)]
     return sorted(out, key=lambda s: (s.t_start, AXES.index(s.axis)))
 
 
+def coupling_list(run: CL.Run, spec: PS.PerfSpec, axes: Sequence[str] = AXES, seen: bool = True) -> list[M.Coupling]:
+    """Per step of other axes, each judged held axis' peak deviation from its reference (deg; on the
+    attitude the controller saw, or ground truth), in time order."""
+    y = run.seen if seen and run.seen is not None else run.rpy
+    changes = M.attitude_changes(run.t, run.ref, AXES)
+    out = [c for axis in axes if axis in spec.axes
+           for c in PS.axis_coupling(axis, run.t, run.ref[:, AXES.index(axis)], y[:, AXES.index(axis)], changes)]
+    return sorted(out, key=lambda c: (c.t_start, AXES.index(c.axis)))
+
+
 def score(run: CL.Run, spec: PS.PerfSpec, axes: Sequence[str] = AXES, effort_weight: float = 0.02) -> Score:
-    """Cost (0 = every criterion met with the effort tie-breaker alone) and the misses of ``run``."""
+    """Cost (0 = every criterion met with the effort tie-breaker alone) and the misses of ``run``
+    (the step criteria, and ``coupling_deg`` where the spec gives it)."""
     steps = step_list(run, spec, axes)
     truth = {(s.axis, round(s.t_start, 2)): s.ess for s in step_list(run, spec, axes, seen=False)}
     if not steps or not np.all(np.isfinite(run.rpy)):
@@ -449,8 +462,13 @@ def score(run: CL.Run, spec: PS.PerfSpec, axes: Sequence[str] = AXES, effort_wei
         cost += 0.01 * float(np.sum(e)) * TS / abs(s.step)
         tv += s.effort_tv
         cost += effort_weight * s.effort_tv / abs(s.step)
-    misses = PS.evaluate(steps, spec)
-    return Score(cost, steps, [truth.get((s.axis, round(s.t_start, 2)), math.nan) for s in steps], misses, tv)
+    coup = coupling_list(run, spec, axes)
+    for c in coup:
+        lim = spec.axes[c.axis].coupling_deg
+        if lim is not None:
+            cost += max(0.0, c.peak_dev - lim) / max(lim, 0.1)
+    misses = PS.evaluate(steps, spec) + PS.evaluate_coupling(coup, spec)
+    return Score(cost, steps, [truth.get((s.axis, round(s.t_start, 2)), math.nan) for s in steps], misses, tv, coup)
 
 
 def margin_cost(mg: dict[str, tuple[float, float]], spec: PS.PerfSpec, axes: Sequence[str]) -> float:

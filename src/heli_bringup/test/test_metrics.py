@@ -154,3 +154,49 @@ def test_the_longest_stamp_gap_is_named_with_its_length_and_place():
     gap = M.longest_stamp_gap(st, period)  # the step 0.98 s -> 2.00 s between the stamps on either side
     assert gap is not None and abs(gap[0] - 1.02) < 1e-9 and abs(gap[1] - 2.0) < 1e-9
     assert M.longest_stamp_gap(np.arange(0, 100) * period, period) is None  # nothing missing
+
+
+def test_a_steps_window_ends_at_the_next_reference_change_of_any_axis():
+    """Issue 24 (session 9): a step response is the answer to one input change. Pitch steps at 2 s and
+    settles slowly (tau 1 s); roll steps at 5 s. With ``ends`` (every axis' changes) pitch's window
+    is [2, 5): y_ss is the mean of [4, 5) and settling is measured there; without, the segment to the end."""
+    t = np.arange(0, 15, DT)
+    r = np.where(t >= 2.0, 10.0, 0.0)
+    y = np.where(t >= 2.0, _first_order(t - 2.0, 10.0, 1.0), 0.0)
+    roll_r = np.where(t >= 5.0, 4.0, 0.0)
+    changes = M.reference_changes(t, np.column_stack([roll_r, r]), 1e-6, ("roll", "pitch"))
+    assert [(round(c[0], 3), c[1]) for c in changes] == [(2.0, ("pitch",)), (5.0, ("roll",))]
+    whole = M.step_metrics("pitch", t, r, y)[1]
+    win = M.step_metrics("pitch", t, r, y, ends=M.change_times(changes))[1]
+    assert whole.t_end == pytest.approx(t[-1]) and win.t_end == pytest.approx(5.0, abs=DT)
+    sel = (t >= 4.0 - DT / 2) & (t < 5.0 - DT / 2)
+    assert win.y_ss == pytest.approx(float(np.mean(y[sel])), abs=1e-3)  # the window's last second
+    assert win.ess == pytest.approx(10.0 * float(np.mean(np.exp(-(t[sel] - 2.0)))), abs=1e-3)  # not yet converged: 0.8 deg
+    assert abs(whole.ess) < 1e-3
+    # into 5 % of y_ss: 10 (1 - e^-s) >= 0.95 y_ss -> later than nothing, earlier than the whole run's tau ln 20
+    assert win.settling_time < whole.settling_time == pytest.approx(math.log(20.0), abs=2 * DT)
+    # a step shorter than ss_window before the next change is not steady
+    short = M.step_metrics("pitch", t, r, y, ends=np.array([2.5]))[1]
+    assert not short.steady and math.isnan(short.settling_time)
+
+
+def test_coupling_peaks_per_step_of_another_axis_while_this_one_holds():
+    t = np.arange(0, 20, DT)
+    yaw_r = np.where(t >= 2.0, 20.0, 0.0)
+    roll_r = np.where(t >= 10.0, 5.0, 0.0)
+    # roll kicked by the yaw step at 2 s (peak 1.5 deg at 3 s), then its own step at 10 s
+    roll_y = np.where(t < 10.0, 1.5 * np.exp(-((t - 3.0) ** 2)) * (t >= 2.0), 5.0)
+    changes = M.reference_changes(t, np.column_stack([roll_r, yaw_r]), 1e-6, ("roll", "yaw"))
+    (c,) = M.coupling_peaks("roll", t, roll_r, roll_y, changes)
+    assert (c.axis, c.cause, c.ref) == ("roll", "yaw", 0.0)
+    assert c.t_start == pytest.approx(2.0, abs=DT) and c.t_end == pytest.approx(10.0, abs=DT)
+    assert c.peak_dev == pytest.approx(1.5, abs=1e-6) and c.t_peak == pytest.approx(3.0, abs=DT)
+    # yaw holds 20 deg while roll steps at 10 s: its deviation there (to the run's end) is its own error
+    yaw_y = yaw_r - 0.25 * (t >= 12.0)
+    (cy,) = M.coupling_peaks("yaw", t, yaw_r, yaw_y, changes)
+    assert (cy.cause, cy.ref, cy.t_start) == ("roll", 20.0, pytest.approx(10.0, abs=DT))
+    assert cy.peak_dev == pytest.approx(0.25)
+    # in radians through axis_coupling (deg out)
+    (cr,) = M.axis_coupling("roll", t, np.radians(roll_r), np.radians(roll_y), M.attitude_changes(
+        t, np.radians(np.column_stack([roll_r, yaw_r])), ("roll", "yaw")))
+    assert cr.peak_dev == pytest.approx(1.5, abs=1e-6)

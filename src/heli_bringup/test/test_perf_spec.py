@@ -170,3 +170,15 @@ def test_margins():
     assert [(m.axis, m.criterion) for m in misses] == [("pitch", "gain_margin_db"), ("yaw", "phase_margin_deg")]
     assert str(misses[0]) == "pitch loop: gain margin 4.5 dB < 6 dB"
     assert str(misses[1]) == "yaw loop: phase margin nan deg < 45 deg"
+
+
+def test_coupling_deg_is_optional_and_judged_when_given(tmp_path):
+    s = P.load_spec(_write(tmp_path, _doc(roll={**AXIS, "coupling_deg": 1.0})))
+    assert s.axes["roll"].coupling_deg == 1.0 and s.axes["pitch"].coupling_deg is None
+    assert P.spec_from_dict(s.to_dict()).axes == s.axes
+    cs = [M.Coupling("roll", "yaw", 10.0, 20.0, 0.0, 1.5, 11.0), M.Coupling("roll", "pitch", 20.0, 30.0, 0.0, 1.0, 21.0),
+          M.Coupling("pitch", "roll", 30.0, 40.0, -10.0, 9.0, 31.0)]
+    (m,) = P.evaluate_coupling(cs, s)  # 1.0 meets its limit; pitch has none
+    assert str(m) == "roll held while yaw stepped at 10.0 s: peak deviation 1.50 deg > 1 deg"
+    with pytest.raises(ValueError, match=r"roll.coupling_deg: must be >= 0"):
+        P.load_spec(_write(tmp_path, _doc(roll={**AXIS, "coupling_deg": -1.0})))

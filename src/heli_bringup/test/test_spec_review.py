@@ -151,3 +151,16 @@ def test_cli_spec_check_exit_code(bag, tmp_path, capsys):
                       "--no-progress"])
     text = capsys.readouterr().out
     assert rc == 1 and "[review] FAIL  spec roll:" in text and "roll step at 2.0 s: overshoot" in text
+
+
+def test_coupling_of_a_held_axis_is_listed_and_judged_only_with_coupling_deg(bag, tmp_path):
+    """yaw holds 0 while roll and pitch step at 2 s: one coupling row (peak deviation 0, the estimate
+    sits on it); roll and pitch step themselves, so they have none. ``coupling_deg`` 0 on yaw is met."""
+    res = review.review(bag, tmp_path / "rep", progress=False,
+                        spec=_spec(tmp_path, yaw={**AXIS, "coupling_deg": 0.0}, pitch=AXIS))
+    (c,) = res["spec"]["coupling"]
+    assert (c["axis"], c["cause"], c["ref"]) == ("yaw", "roll+pitch", 0.0)
+    assert c["t_profile"] == pytest.approx(T_STEP, abs=1e-6) and c["peak_dev"] == pytest.approx(0.0, abs=1e-9)
+    assert c["misses"] == []
+    md = (tmp_path / "rep" / "summary.md").read_text()
+    assert "| yaw | roll+pitch | 2.0 | +0.0 | 0.00 | 0 |" in md

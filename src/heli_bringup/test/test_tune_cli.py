@@ -88,6 +88,7 @@ def test_unmeetable_spec_writes_best_gains_names_misses_exit_1(tmp_path, capsys)
     assert merged["yaw.p"] == pytest.approx(vals["yaw.p"])
     report = (out / "report.md").read_text()
     assert "NOT MET: yaw step at" in report and "| yaw.p |" in report
+    assert "## Coupling, nominal model" in report and "| yaw | roll | 30.0 |" in report  # yaw held while roll steps
     assert (out / "steps.png").stat().st_size > 1000
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -110,6 +111,29 @@ def test_score_zero_for_a_response_within_spec_and_misses_named(spec):
     sc = T.score(run(bad), spec, ("roll",))
     assert {m.criterion for m in sc.misses} >= {"overshoot_pct", "settling_s"} and sc.cost > 1.0
     assert all(m.axis == "roll" and m.t_step == pytest.approx(1.0) for m in sc.misses)
+
+
+def test_score_windows_end_at_any_axis_change_and_coupling_is_separate(spec):
+    """roll steps at 1 s and settles slowly (tau 1 s); pitch steps at 3 s and knocks roll by 2 deg. Roll's
+    window ends at 3 s (y_ss from [2, 3)); the knock is roll's coupling figure, judged only with coupling_deg."""
+    t = np.arange(0, 12.0, T.TS)
+    ref = np.zeros((t.size, 3))
+    ref[t >= 1.0, 0] = math.radians(10.0)
+    ref[t >= 3.0, 1] = math.radians(5.0)
+    y = ref.copy()
+    y[:, 0] = np.where(t >= 1.0, math.radians(10.0) * (1 - np.exp(-(t - 1.0) / 0.3)), 0.0)
+    y[:, 0] += math.radians(2.0) * np.exp(-((t - 4.0) ** 2) * 4.0) * (t >= 3.0)
+    z = np.zeros((t.size, 3))
+    run = CL.Run(t, ref, y, np.zeros((t.size, 4)), z.astype(bool), np.zeros((t.size, 3, 3)), 0.0, z, y)
+    sc = T.score(run, spec, ("roll", "pitch"))
+    (roll,) = [s for s in sc.steps if s.axis == "roll"]
+    assert roll.t_end == pytest.approx(3.0, abs=T.TS) and roll.overshoot_pct < 1.0  # the knock is not roll's overshoot
+    assert sc.misses == []
+    (c,) = [c for c in sc.coupling if c.axis == "roll"]
+    assert c.cause == "pitch" and c.peak_dev == pytest.approx(2.0, abs=0.01)
+    strict = PS.PerfSpec({**spec.axes, "roll": replace(spec.axes["roll"], coupling_deg=1.0)}, 6.0, 45.0)
+    sc2 = T.score(run, strict, ("roll", "pitch"))
+    assert [(m.axis, m.criterion, m.cause) for m in sc2.misses] == [("roll", "coupling_deg", "pitch")] and sc2.cost > sc.cost
 
 
 def test_axis_profile_holds_the_fig_4_13_steps_of_one_axis():
