@@ -215,6 +215,35 @@ class Running:
         except OSError:
             return ""
 
+    def cause(self) -> str:
+        """Why it stopped, in its own words: log_cause of its log ('' if it said nothing)."""
+        try:
+            return log_cause(self.log.read_text(errors="replace"))
+        except OSError:
+            return ""
+
+
+CAUSE_MAX = 400  # characters of a child's last ERROR line in the launcher's one-line failure
+
+
+def log_cause(text: str) -> str:
+    """A node's last ERROR / FATAL log line (rcutils ``[ERROR] [stamp] [logger]: message``: the
+    message), else the last line of a traceback; '' if neither. The launcher puts it in the first
+    line of its FAILED line: a child that exits on its error (the recorder on a full disk) may be
+    seen gone before its ERROR status reaches the launcher's /diagnostics reader, and the cause then
+    was only in the log tail below that line."""
+    lines = text.splitlines()
+    for ln in reversed(lines):
+        for tag in ("[ERROR]", "[FATAL]"):
+            i = ln.find(tag)
+            if i >= 0:
+                msg = ln[i + len(tag):]
+                j = msg.find("]: ")
+                return (msg[j + 3:] if j >= 0 else msg).strip()[:CAUSE_MAX]
+    if any(ln.startswith("Traceback") for ln in lines):
+        return next((ln.strip() for ln in reversed(lines) if ln.strip()), "")[:CAUSE_MAX]
+    return ""
+
 
 def start(spec: NodeSpec, env: dict[str, str], log_dir: Path, nice: int = 0) -> Running:
     """Start ``spec`` in its own process group (Ctrl-C reaches only the launcher), bound to
@@ -831,7 +860,8 @@ def _main(a: argparse.Namespace) -> int:
                 rc = stop(r)
                 print(f"[launch_rig] {'had exited' if exited else 'stopped'} {name}: exit code {rc}", flush=True)
                 if rc != 0 and not failure:
-                    failure = f"node {name} exited with {rc} when stopped; log {r.log}:\n{r.tail()}"
+                    why = r.cause()
+                    failure = f"node {name} exited with {rc} when stopped{': ' + why if why else ''}; log {r.log}:\n{r.tail()}"
         note = finish_after_recorder(bag)  # repairs a bag the recorder could not close
         if note:
             print(f"[launch_rig] {note}", flush=True)
@@ -923,7 +953,10 @@ def _dead(running: list[Running]) -> str:
     for r in running:
         rc = r.popen.poll()
         if rc is not None and not r.stopping:
-            return f"node {r.spec.name} ({r.spec.pkg}/{r.spec.exe}) died with exit code {rc}; log {r.log}:\n{r.tail()}"
+            # the process is gone: its log is complete, the cause in it goes in the first line
+            why = r.cause()
+            return (f"node {r.spec.name} ({r.spec.pkg}/{r.spec.exe}) died with exit code {rc}{': ' + why if why else ''}; "
+                    f"log {r.log}:\n{r.tail()}")
     return ""
 
 

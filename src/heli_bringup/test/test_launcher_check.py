@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from heli_bringup.launcher import review_failure
 
 
@@ -27,3 +29,40 @@ def test_live_url_from_the_params_file_and_the_overrides(tmp_path) -> None:
     assert live_url(spec) == "ws://127.0.0.1:9001"
     spec.params["port"] = "9100"  # --set live_view:port:=9100
     assert live_url(spec) == "ws://127.0.0.1:9100"
+
+
+RECORDER_LOG = """recorder --ros-args -r __node:=recorder
+[INFO] [1766550000.100000000] [heli.recorder]: recording to /tmp/run/bag
+[ERROR] [1766550003.200000000] [heli.recorder]: file size limit reached (EFBIG: File too large) writing /tmp/run/bag/bag.mcap: \
+recording stopped; the 5210 messages flushed before are kept
+[recorder] bag cut at its last flush (file size limit reached (EFBIG: File too large) ...): /tmp/run/bag (5210 messages)
+"""
+
+
+def test_the_cause_is_the_last_error_line_of_the_log() -> None:
+    from heli_bringup.launcher import log_cause
+
+    assert log_cause(RECORDER_LOG).startswith("file size limit reached (EFBIG: File too large) writing /tmp/run/bag/bag.mcap")
+    assert log_cause("[FATAL] [1.0] [heli.x]: gone\n[INFO] [2.0] [heli.x]: bye\n") == "gone"
+    assert log_cause("Traceback (most recent call last):\n  File \"x\", line 1\nOSError: [Errno 5] boom\n") == "OSError: [Errno 5] boom"
+    assert log_cause("[INFO] [1.0] [heli.x]: up\n") == ""
+
+
+@pytest.mark.node
+def test_a_child_that_exits_on_its_error_is_named_with_it_in_the_first_line(tmp_path) -> None:
+    """The launcher's one-line failure when it sees the child gone (before or without its ERROR
+    status): the child's own ERROR line is in it, not only in the log tail after it (a full disk
+    under the recorder: the FAILED line lacked EFBIG in some fresh-clone CI runs)."""
+    import subprocess
+    import sys
+
+    from heli_bringup.launcher import NodeSpec, Running, _dead
+
+    log = tmp_path / "recorder.log"
+    code = f"import sys; sys.stderr.write({RECORDER_LOG!r}); sys.exit(3)"
+    with open(log, "wb") as f:
+        p = subprocess.Popen([sys.executable, "-c", code], stdout=f, stderr=subprocess.STDOUT)
+    assert p.wait(30.0) == 3
+    first = _dead([Running(NodeSpec("recorder", "heli_bringup", "recorder"), p, log)]).splitlines()[0]
+    assert first.startswith("node recorder (heli_bringup/recorder) died with exit code 3: file size limit reached "
+                            "(EFBIG: File too large) writing /tmp/run/bag/bag.mcap"), first
