@@ -17,6 +17,7 @@
     min(PM - 45 deg, 7.5 deg/dB x (GM - 6 dB)) among closed loops that settle; prints the best GM / PM.
 
     python bench/bench_tune.py [--truths 5] [--skip-time] [--skip-main] [--lockstep-only] [--controllers pid lqr] [--out /tmp/bench_tune]
+                               [--tune-args '--experiments fig_4_13']
     python bench/bench_tune.py --reach [--controllers pid] [--params FILE ...]
     (--params: the starting params files instead of pid.yaml + pid_tuned.yaml, e.g. one with
     ``<axis>.derivative_on: rate``: the settings they fix are kept, only the knobs move)
@@ -129,19 +130,22 @@ def main() -> int:
     ap.add_argument("--reach", action="store_true", help="only (e): the best margins reachable per axis")
     ap.add_argument("--out", default="/tmp/bench_tune", help="bags, twins and tuned gains go here (cached across runs)")
     ap.add_argument("--vibration", action="store_true", help="sysid bags recorded with rotor vibration on the board")
+    ap.add_argument("--tune-args", default="", metavar="'ARGS'",
+                    help="extra tune options for every tune of (a)-(c), one string (e.g. '--experiments fig_4_13')")
     ap.add_argument("--params", nargs="+", default=None, metavar="FILE",
                     help="with --reach: starting params files (default heli_controller pid.yaml + pid_tuned.yaml)")
     a = ap.parse_args()
     root = Path(a.out)
     root.mkdir(parents=True, exist_ok=True)
     spec = PS.load_default_spec()
+    extra = a.tune_args.split()
     if a.reach:
         return 0 if all([reach(c, spec, a.params) for c in a.controllers]) else 1
     ok = True
     if not a.skip_time:
         print(f"(a) one PID tune on belt_cpx.yaml; {uptime()}", flush=True)
         t0 = time.perf_counter()
-        rc = tune_main(["--controller", "pid", "--out", str(root / "nominal_pid"), "--no-progress"])
+        rc = tune_main(["--controller", "pid", "--out", str(root / "nominal_pid"), "--no-progress", *extra])
         wall = time.perf_counter() - t0
         # a finished tune: exit 0 (spec met) or 1 (best gains written, spec missed); 2 = refused input, no tune
         good = wall < TIME_LIMIT_S and rc in (0, 1) and (root / "nominal_pid" / "gains.yaml").is_file()
@@ -170,7 +174,7 @@ def main() -> int:
             truth, twin, wall_id = tw.truth, tw.twin_dir, tw.wall_s
             out = tw.dir / f"tuned_{ctype}"
             t0 = time.perf_counter()
-            rc = tune_main(["--controller", ctype, "--sysid", str(twin), "--out", str(out), "--no-progress"])
+            rc = tune_main(["--controller", ctype, "--sysid", str(twin), "--out", str(out), "--no-progress", *extra])
             wall = time.perf_counter() - t0
             after = load_params(default_params_file(), default_params_file("pid_tuned.yaml"), out / "gains.yaml")
             m1, m0 = on_truth(after, truth, spec), on_truth(before, truth, spec)

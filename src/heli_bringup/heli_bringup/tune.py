@@ -47,6 +47,17 @@ def parse(argv: list[str] | None) -> Any:
     ap.add_argument("--params", nargs="*", default=None, metavar="FILE",
                     help="starting params files (default: heli_controller pid.yaml + pid_tuned.yaml, today's gains)")
     ap.add_argument("--gains", default="", help="comma list of parameters to tune (default: the type's preset, heli_bringup.tuning)")
+    ap.add_argument("--derivative-on", choices=("rate", "keep"), default="rate",
+                    help="pid: rate (default) = the D term on the measured body rates for every axis (heli_controller "
+                         "config/pid_rate.yaml after the starting params; gains.yaml then carries derivative_on: rate): the "
+                         "mode whose roll margins are reachable (bench_tune --reach); keep = the starting params' mode")
+    ap.add_argument("--filter", action="store_true",
+                    help="pid: tune each judged axis' D filter time constant (derivative_filter_time_constant) too")
+    ap.add_argument("--headroom", type=float, default=0.8,
+                    help="the search aims at the spec's overshoot, settling and e_ss limits x this (default 0.8; the verdict "
+                         "uses the spec): room for what the final check and the real graph add")
+    ap.add_argument("--margin-weight", type=float, default=1.0,
+                    help="weight of the loop margins' shortfall in the cost against the step criteria (default 1)")
     ap.add_argument("--models", type=int, default=3, help="models in the uncertainty set, the nominal one included (default 3)")
     ap.add_argument("--uncertainty", type=float, default=0.2, help="without --sysid: +- this fraction on inertia, friction, flapping")
     ap.add_argument("--delay", type=float, default=0.0,
@@ -84,6 +95,12 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         raise cli.InputError(f"--uncertainty must be in [0, 1), got {a.uncertainty}")
     if not 0.0 <= a.delay <= 0.2:
         raise cli.InputError(f"--delay must be in [0, 0.2] s, got {a.delay}")
+    if not (math.isfinite(a.margin_weight) and a.margin_weight >= 0.0):
+        raise cli.InputError(f"--margin-weight must be a finite number >= 0, got {a.margin_weight}")
+    if not 0.0 < a.headroom <= 1.0:
+        raise cli.InputError(f"--headroom must be in (0, 1], got {a.headroom}")
+    if a.filter and a.controller != "pid":
+        raise cli.InputError("--filter: only the pid has a derivative filter")
     with cli.inputs("--spec"):
         spec = PS.load_spec(a.spec) if a.spec else PS.load_default_spec()
     if a.sysid:
@@ -106,9 +123,14 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
     with cli.inputs("--params"):
         files = a.params if a.params is not None else [default_params_file(), default_params_file("pid_tuned.yaml")]
         values = load_params(*files)
+    if a.controller == "pid" and a.derivative_on == "rate":
+        values.update({f"{x}.derivative_on": "rate" for x in AXES})  # as config/pid_rate.yaml
     values["controller.type"] = a.controller
     with cli.inputs("--gains"):
-        ks = T.knobs(a.controller, values, [g.strip() for g in a.gains.split(",") if g.strip()] or None)
+        names = [g.strip() for g in a.gains.split(",") if g.strip()] or None
+        if a.filter:
+            names = [*(names or T.PRESETS["pid"]), *T.filter_knobs(values, [x for x in AXES if x in spec.axes])]
+        ks = T.knobs(a.controller, values, names)
     with cli.inputs("--params"):
         make_controller({**values, "driver.collective": base.hover_collective})
     return base, models, spec, values, ks, what
@@ -137,7 +159,8 @@ def run(a: Any) -> int:
     out = Path(a.out).resolve()
     with cli.inputs("--out"):
         out.parent.mkdir(parents=True, exist_ok=True)
-    st = T.Settings(delay_s=a.delay, linear_evals=a.evals, experiments=a.experiments, budget_s=a.budget, sensors=CL.Sensors(seed=a.seed))
+    st = T.Settings(delay_s=a.delay, linear_evals=a.evals, experiments=a.experiments, budget_s=a.budget, sensors=CL.Sensors(seed=a.seed),
+                    margin_weight=a.margin_weight, headroom=a.headroom)
     n_axes = sum(1 for x in AXES if x in spec.axes)
     total = n_axes * (a.evals + (st.rounds - 1) * (a.evals // 2)) + 2 * len(models)
     bar = tqdm(total=total, desc="tune", unit="eval", disable=a.no_progress, file=sys.stderr)

@@ -105,8 +105,11 @@ def knobs(ctype: str, values: dict[str, Any], names: Sequence[str] | None = None
         s = specs.get(n)
         if s is None or not _tunable(s):
             raise ValueError(f"{n!r} is not a tunable float gain of controller type {ctype!r}")
-        lo, hi = s.bounds
-        lo = max(lo, MIN_GAIN if lo <= 0 else lo)
+        if n.endswith(FILTER_SUFFIX):
+            lo, hi = FILTER_RANGE
+        else:
+            lo, hi = s.bounds
+            lo = max(lo, MIN_GAIN if lo <= 0 else lo)
         if isinstance(s.default, list):
             out += [Knob(n, j, AXES[j], lo, hi) for j in range(LIST_AXES)]
         else:
@@ -117,7 +120,18 @@ def knobs(ctype: str, values: dict[str, Any], names: Sequence[str] | None = None
     return out
 
 
+FILTER_SUFFIX = ".derivative_filter_time_constant"  # the PID's D filter tau (default 0): a knob when named (tune --filter)
+FILTER_RANGE = (1e-3, 0.1)  # s: log-scale search range of a D filter knob (1 ms ~ the raw difference at Ts = 20 ms)
+
+
+def filter_knobs(values: dict[str, Any], axes: Sequence[str] = AXES) -> list[str]:
+    """The D-filter time constants of ``axes`` as knob names (pid only: ``<axis>.derivative_filter_time_constant``)."""
+    return [f"{a}{FILTER_SUFFIX}" for a in axes if f"{a}{FILTER_SUFFIX}" in values]
+
+
 def _tunable(s: Any) -> bool:
+    if s.name.endswith(FILTER_SUFFIX):
+        return True  # default 0 (no filter): searched on FILTER_RANGE
     d = s.default
     ok = (isinstance(d, float) and d > 0) or (isinstance(d, list) and len(d) == LIST_AXES
                                              and all(isinstance(x, float) and x > 0 for x in d))
@@ -492,6 +506,9 @@ class Settings:
     # scored on it, so another axis' step inside a step's window (fig. 4.13 has them) counts, as in the review
     dwell_s: float = 10.0  # s per step of the axis experiments (fig. 4.13 holds a step 6-30 s: a shorter window hides a slow tail)
     nonlinear_evals: int = 12  # Nelder-Mead evaluations per axis when the nonlinear check misses
+    margin_weight: float = 1.0  # weight of the margin shortfall (relative, per loop) against the step criteria's cost
+    headroom: float = 0.8  # the search aims at the step limits x this (overshoot, settling, e_ss): a margin for what the
+    # final check and the real graph add (other noise seeds, timing); the verdict uses the spec itself
     budget_s: float = 240.0  # wall s after which the refinement stops (the final check still runs)
     sensors: CL.Sensors = field(default_factory=CL.Sensors)  # the estimator in the loop (nonlinear runs)
     final_profile: StepProfile = FIG_4_13
@@ -542,6 +559,7 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
         raise ValueError(f"experiments must be 'axis' or 'fig_4_13', got {st.experiments!r}")
     profiles = {a: axis_profile(a, dwell=st.dwell_s) if st.experiments == "axis" else st.final_profile for a in AXES}
     cur = dict(values)
+    target = tightened(spec, st.headroom)
     evals = {"linear": 0, "nonlinear": 0, "margins": 0}
     log: list[str] = []
 
@@ -555,7 +573,7 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
                     run = simulate_linear(v, lin, profiles[a], delay_n, limits=lim)
                 except (ValueError, ArithmeticError):
                     return 1e4
-                c += score(run, spec, (a,)).cost
+                c += score(run, target, (a,)).cost
             worst, tot = max(worst, c), tot + c
         evals["linear"] += 1
         tick("linear", 1)
@@ -565,7 +583,8 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
         sel = list(AXES) if axis == "all" else [axis]
         evals["margins"] += 1
         try:
-            return margin_cost(margins(v, lins[0], st.delay_s), spec, [a for a in sel if a in spec.axes])  # nominal (all: final)
+            return st.margin_weight * margin_cost(margins(v, lins[0], st.delay_s), spec,
+                                                  [a for a in sel if a in spec.axes])  # nominal (all: final)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return 10.0
 
@@ -587,7 +606,7 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
             c = 0.0
             for a in sel:
                 run = CL.simulate(v, shifted(profiles[a], HOLD_S), model_params=m, delay_s=st.delay_s, sensors=st.sensors, limits=lim)
-                c += score(run, spec, (a,)).cost
+                c += score(run, target, (a,)).cost
             worst, tot = max(worst, c), tot + c
         evals["nonlinear"] += 1
         tick("nonlinear", 1)
@@ -637,6 +656,15 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
         misses += [x for x in PS.evaluate_margins(mg, spec) if all((x.axis, x.criterion) != (y.axis, y.criterion) for y in misses)]
     tuned = list(dict.fromkeys(k for _, g in groups for k in g))  # the knobs of the judged axes
     return Result(cur, tuned, dict(values), final, final_before, mgs, mgs0, misses, runs, evals, time.perf_counter() - w0, log)
+
+
+def tightened(spec: PS.PerfSpec, factor: float) -> PS.PerfSpec:
+    """``spec`` with every axis' overshoot, settling and e_ss limit x ``factor`` (the search's target; band, coupling and margins kept)."""
+    if not 0.0 < factor <= 1.0:
+        raise ValueError(f"headroom must be in (0, 1], got {factor!r}")
+    axes = {a: replace(x, overshoot_pct=x.overshoot_pct * factor, settling_s=x.settling_s * factor, ess_deg=x.ess_deg * factor)
+            for a, x in spec.axes.items()}
+    return replace(spec, axes=axes)
 
 
 def _simplex(x0: np.ndarray, step: float) -> np.ndarray:

@@ -78,11 +78,13 @@ def test_unmeetable_spec_writes_best_gains_names_misses_exit_1(tmp_path, capsys)
                                         "gain_margin_db: 60.0\nphase_margin_deg: 89.0\n")
     cap = capsys.readouterr()
     assert rc == 1
-    assert "tune: spec not met: yaw step at" in cap.err and "tune: spec not met: yaw loop: gain margin" in cap.err
+    assert "tune: spec not met: yaw step at" in cap.err and "tune: spec not met: yaw loop: phase margin" in cap.err
     assert "tune: failed:" in cap.err
     text = (out / "gains.yaml").read_text()
     vals = param_io.load(text, NODE_FQN)
-    assert set(vals) == {"yaw.p", "yaw.i", "yaw.d", "controller.type"}  # only the judged axis' gains
+    # only the judged axis' gains, with the D on the body rates (tune's default for the pid)
+    assert set(vals) == {"yaw.p", "yaw.i", "yaw.d", "yaw.derivative_on", "controller.type"}
+    assert vals["yaw.derivative_on"] == "rate"
     assert text.splitlines()[2] == f"{NODE_FQN}:"
     merged = load_params(default_params_file(), out / "gains.yaml")  # a params file the node loads
     assert merged["yaw.p"] == pytest.approx(vals["yaw.p"])

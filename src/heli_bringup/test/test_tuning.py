@@ -156,3 +156,31 @@ def test_gain_params_carry_a_non_default_derivative_mode():
     ks = [k for k in T.knobs("pid", v) if k.axis in ("roll", "pitch")]
     out = T.gain_params(v, ks)
     assert out["roll.derivative_on"] == "rate" and "pitch.derivative_on" not in out and "yaw.derivative_on" not in out
+
+
+def test_derivative_filter_is_a_knob_when_named_and_reaches_the_controller():
+    v = tuned_params()
+    names = [*T.PRESETS["pid"], *T.filter_knobs(v, ("roll",))]
+    ks = T.knobs("pid", v, names)
+    (f,) = [k for k in ks if k.name == "roll.derivative_filter_time_constant"]
+    assert (f.axis, f.lo, f.hi) == ("roll", *T.FILTER_RANGE)
+    assert T.log_gains(v, [f])[0] == pytest.approx(math.log(T.FILTER_RANGE[0]))  # 0 (no filter) starts at the bottom
+    w = T.with_gains(v, [f], [math.log(0.03)])
+    assert w["roll.derivative_filter_time_constant"] == pytest.approx(0.03)
+    assert T.gain_params(w, ks)["roll.derivative_filter_time_constant"] == pytest.approx(0.03)
+    # it reaches the controller: the filter's lag costs the roll loop phase (lockstep timing, hand-tuned gains:
+    # PM 13.6 deg raw, ~5 deg with tau_d 30 ms)
+    lin = T.linear_loop(load_model_params())
+    pm_raw, pm_filtered = T.margins(v, lin, 0.0)["roll"][1], T.margins(w, lin, 0.0)["roll"][1]
+    assert pm_filtered < pm_raw - 3.0
+
+
+def test_search_target_is_the_spec_tightened_by_the_headroom(spec):
+    t = T.tightened(spec, 0.8)
+    for a, x in spec.axes.items():
+        y = t.axes[a]
+        assert (y.overshoot_pct, y.settling_s, y.ess_deg) == pytest.approx((0.8 * x.overshoot_pct, 0.8 * x.settling_s, 0.8 * x.ess_deg))
+        assert y.settling_band_pct == x.settling_band_pct
+    assert (t.gain_margin_db, t.phase_margin_deg) == (spec.gain_margin_db, spec.phase_margin_deg)
+    with pytest.raises(ValueError, match="headroom"):
+        T.tightened(spec, 0.0)
