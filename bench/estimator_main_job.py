@@ -19,11 +19,19 @@ recorded attitude and for the replay (and each ``--set`` variant):
 - the roll / pitch offset at rest: mean error in the fig. 4.14 windows where the truth holds
   still (|rate| < 0.02 rad/s for >= 2 s; the review's hold segments), and its RMS over them.
 The replay of the recorded settings must equal the recorded attitude (the node == batch).
+
+``--accel-residual [PNG]``: what the accelerometer tells beyond the truth in that bag (issue 27: is the hold
+offset a DC component of the simulated specific force, which an accelerometer-bias state would learn, or the
+vibration's low-frequency content?): the residual ``a - R^T (0, 0, g)`` (the plant's imu_position is 0: no lever
+terms) per axis: its whole-run mean against the white standard error, the std of its block means x sqrt(block)
+(flat for white noise, rising for a drift or a DC part), its spectrum in bands relative to its mean level, the
+4 s window tilt of the mean accelerometer against the truth, and the 4 s means of gyro - truth rate; PNG: a plot.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from typing import Any
@@ -148,12 +156,72 @@ def still_board(levels: list[float], seeds: int = 8, variants: list[dict[str, An
                   f"{np.median(offs):.3f} / {np.percentile(offs, 90):.3f} / {max(offs):.3f} |", flush=True)
 
 
+def accel_residual(t: np.ndarray, imu: np.ndarray, q_true: np.ndarray, png: str) -> None:
+    """The accelerometer's and gyro's residuals against the truth (see the module docstring)."""
+    g = 9.80665
+    R = quat.to_matrix(q_true)  # body -> rig
+    a, w = imu[:, 3:6], imu[:, 0:3]
+    res = a - np.einsum("nji,j->ni", R, [0.0, 0.0, g])
+    dR = np.gradient(R, t, axis=0)
+    om = np.einsum("nji,njk->nik", R, dR)  # R^T R' = [w]x
+    w_true = np.stack([om[:, 2, 1], om[:, 0, 2], om[:, 1, 0]], axis=1)
+    n = len(t)
+    print(f"accelerometer residual a - R^T g over {n} samples ({t[-1] - t[0]:.0f} s), x / y / z m/s^2:")
+    print(f"  mean {np.array2string(res.mean(0), precision=4)}; std {np.array2string(res.std(0), precision=3)}")
+    blocks = (1, 10, 50, 100, 250, 500)
+    lev = []
+    for b in blocks:
+        m = n // b
+        bm = res[: m * b].reshape(m, b, 3).mean(1)
+        lev.append(bm.std(0) * math.sqrt(b))
+        print(f"  block means of {b:3d} samples ({b * 0.02:4.1f} s): std x sqrt({b}) {np.array2string(lev[-1], precision=3)}")
+    f = np.fft.rfftfreq(n, float(np.median(np.diff(t))))
+    psd = np.abs(np.fft.rfft(res - res.mean(0), axis=0)) ** 2 / (res.var(0) * n)
+    for lo, hi in ((0.02, 0.5), (0.5, 2.0), (2.0, 10.0), (12.5, 14.0), (14.0, 22.0), (22.0, 25.0)):
+        k = (f >= lo) & (f < hi)
+        print(f"  spectrum {lo:5.2f}-{hi:5.2f} Hz / mean level: {np.array2string(psd[k].mean(0), precision=2)}")
+    print("  4 s windows: tilt of the mean accelerometer from the truth's vertical (deg, body x / y) | gyro - truth rate"
+          " mean (mrad/s, x / y / z)")
+    for t0 in range(0, int(t[-1]), 4):
+        k = (t >= t0) & (t < t0 + 4)
+        am, gm = a[k].mean(0), (R[k][:, 2, :]).mean(0)
+        e = np.degrees(np.cross(gm / np.linalg.norm(gm), am / np.linalg.norm(am)))
+        dw = 1e3 * (w[k] - w_true[k]).mean(0)
+        print(f"    {t0:2d}-{t0 + 4:2d} s  {e[0]:+.2f} / {e[1]:+.2f} | {dw[0]:+.2f} / {dw[1]:+.2f} / {dw[2]:+.2f}")
+    if png:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+        for i, lab in enumerate("xyz"):
+            ax[0].semilogx(np.array(blocks) * 0.02, [v[i] for v in lev], "o-", label=f"{lab}")
+            k = f > 0
+            fs = np.convolve(psd[k, i], np.ones(25) / 25, mode="same")
+            ax[1].semilogy(f[k], fs, lw=0.8, label=lab)
+        ax[0].axhline(0.8, color="k", ls=":", label="plant's broadband 0.8 (white)")
+        ax[0].set_xlabel("block length s")
+        ax[0].set_ylabel("std of block means x sqrt(samples), m/s^2")
+        ax[0].set_title("flat = white: no DC part, no drift")
+        ax[0].legend(fontsize=8)
+        ax[1].set_xlabel("Hz")
+        ax[1].set_ylabel("spectrum / its mean (0.5 Hz smoothing)")
+        ax[1].set_title("accelerometer residual, fig. 4.13 run")
+        ax[1].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(png, dpi=90)
+        print(f"wrote {png}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("bag", nargs="?")
     ap.add_argument("--still-board", default="", metavar="M_S2,...", help="no bag: a still board, these broadband levels")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
                     help="a replay variant with these estimator settings (YAML values)")
+    ap.add_argument("--accel-residual", nargs="?", const="", default=None, metavar="PNG",
+                    help="the bag's accelerometer residual against the truth (and a plot to PNG)")
     args = ap.parse_args()
     if args.still_board:
         variants = [{kv.split("=", 1)[0]: _value(kv.split("=", 1)[1]) for kv in v.split(",")} for v in args.set]
@@ -181,6 +249,9 @@ def main() -> None:
         rates = np.array([rv[ridx[int(s)]][:3] if int(s) in ridx else [np.inf] * 3 for s in st[keep]])
     else:  # from the truth quaternions
         rates = np.gradient(np.unwrap(quat.to_euler_zyx(q_true, check=False), axis=0), t[keep], axis=0)
+    if args.accel_residual is not None:
+        accel_residual(t, imu, q_true, args.accel_residual)
+        return
     wins = rest_windows(t[keep], rates)
     print(f"bag {args.bag}: {st.size} samples, truth at rest (|rate| < {REST_RATE} rad/s for >= {REST_MIN_S} s): "
           + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in wins))
