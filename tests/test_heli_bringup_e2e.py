@@ -72,8 +72,10 @@ def test_hardware_graph_on_firmware_emulator(procs, tmp_path):
     st = json.loads(stats.read_text())
     assert st["commands_ok"] > 100, st
     counts = _bag_counts(out / "bag")
-    # The interface starts last and streams at once; the recorder matches its writers after
-    # DDS discovery (measured 0.5-2.7 s here under load), so the first samples may be missing.
+    # The interface starts last and holds its stream until cekf and the recorder are matched on
+    # imu/data_raw (start_subscribers 2: DDS discovery, 2.4-3.3 s here under load): the bag has the
+    # stream from its first sample; the emulator's samples before it were read, not published.
+    assert "stream started: 2 of 2 imu/data_raw readers matched" in (out / "logs" / "interface.log").read_text()
     assert counts["/heli/imu/data_raw"] >= 0.6 * st["samples_sent"], (counts, st)
     assert counts["/heli/imu/data_raw"] >= 12 * 50 * 0.5, counts
     # while the controller runs (its first to its last command), it answers the samples: the interface
@@ -117,6 +119,11 @@ def test_hardware_graph_on_the_firmware_in_simavr(procs, tmp_path):
     res = json.loads((out / "report" / "metrics.json").read_text())
     counts = _bag_counts(out / "bag")
     assert counts["/heli/ground_truth"] >= 0.95 * counts["/heli/imu/data_raw"], counts  # truth for (almost) every sample
+    # from the first sample: hil_node took the samples once the recorder was matched on its truth topics
+    # (start_truth_subscribers), the interface streamed once hil_node, cekf and the recorder were matched
+    # (start_subscribers 3); a fresh-clone CI run of main had no /heli/ground_truth at all in this bag
+    first = review.load(out / "bag", topics=["/heli/imu/data_raw", "/heli/ground_truth"]).series
+    assert first["/heli/ground_truth"].stamp[0] == first["/heli/imu/data_raw"].stamp[0], counts
     assert res["response_source"] == "ground_truth"
     run = review.load(out / "bag", topics=["/diagnostics", "/heli/actuator_cmd"])
     hil = [st for _, sts in run.diagnostics for st in sts if st["name"].endswith(": hil")]
@@ -135,10 +142,11 @@ def test_hardware_graph_on_the_firmware_in_simavr(procs, tmp_path):
           f"missed samples {res['loop']['missed_samples']}")
     assert res["estimator"]["cekf"]["angle"]["rms"] < 2.0, res["estimator"]
     # not here: the step criterion (bench_hil), zero missed samples (this VM's stalls; bounded below), and
-    # the end-of-run timing checks of a hardware run (the launcher counts --duration from discovering the
-    # interface's publisher, which on this loaded VM came up to 2 s after the recorder's first sample:
-    # "controller answered to the end", and the interface's own fail-safe ERROR after the controller stopped
-    # first); the board's latch while the controller flew is asserted above
+    # the end-of-run timing checks of a hardware run ("controller answered to the end", and the interface's
+    # own fail-safe ERROR after the controller stopped first; the launcher counted --duration from
+    # discovering the interface's publisher, on this loaded VM up to 2 s after the recorder's first sample,
+    # and since the interface holds its stream from that stream's start: not yet measured over CI runs);
+    # the board's latch while the controller flew is asserted above
     failed = {k for k, ok in res["checks"].items() if not ok} - {"zero missed samples", "every step: abs(e_ss) < 1.0 deg",
                                                                "controller answered to the end", "no node ERROR in /diagnostics"}
     assert not failed, res["failures"]

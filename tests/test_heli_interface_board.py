@@ -176,3 +176,63 @@ def test_board_without_hash_lines_gets_no_arm_and_no_board_status(procs, probe, 
         assert not any(ln.startswith(b"#") for ln in board.rx)
     finally:
         board.close()
+
+
+def link_status(diags) -> tuple[int, str, dict] | None:
+    for arr in reversed(list(diags)):
+        for st in arr.status:
+            if st.name.endswith(": link"):
+                lv = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+                return lv, st.message, values_of(st)
+    return None
+
+
+def test_the_run_starts_when_its_readers_listen_first_sample_to_the_recorder(procs, probe, tmp_path):
+    """start_subscribers (launch_rig's hardware runs: cekf + recorder): the stream is held (samples
+    read, none published, not armed; WARN) until imu/data_raw has that many matched readers; then the
+    first sample the interface publishes is its publication number 1 at this reader (a late reader
+    missed none: in a fresh-clone CI run of a293e5f the recorder had no imu/data_raw sample after 180
+    commands answered),
+    and the arm follows the loop (board.arm_on_start)."""
+    board = RawBoard(tmp_path / "tty")
+    try:
+        diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
+        node = interface(procs, tmp_path / "tty", "-p", "board.arm_on_start:=true", "-p", "start_subscribers:=1")
+        wait_for(lambda: link_status(diags), 30, "the link status")
+        n_rx = len(board.rx)
+        wait_for(lambda: len(board.rx) >= n_rx + 50, 20, "50 more host lines (1 s of samples read)")
+        held = link_status(diags)
+        assert board.arms() == 0
+        # the reader (a controller answering each sample, as in the test above); its first sample's number
+        pub = probe.publisher(type(command_msg(0, [0, 0, 0, 0])), topics.ACTUATOR_CMD)
+        seqs: list[int] = []
+
+        def on_imu(m, info) -> None:
+            seqs.append(int(info["publication_sequence_number"]))
+            pub.publish(command_msg(imu_to_numpy(m)[0], [0.1, 0, 0, 0]))
+
+        probe.node.create_subscription(Imu, topics.IMU_RAW, on_imu, 10)
+        wait_for(lambda: board.arms() == 1, 30, "the re-arm line once the loop runs")
+        assert seqs[:50] == list(range(1, 51)), seqs[:60]  # nothing was published before this reader listened, none lost
+        assert held[0] == 1 and "stream held" in held[1] and held[2]["stream_held"] == "True", held  # WARN while it waited
+        wait_for(lambda: (s := link_status(diags)) and s[2]["stream_held"] == "False", 10, "link status: stream not held")
+        assert "stream started: 1 of 1 imu/data_raw readers matched after " in node.log(), node.log()
+    finally:
+        board.close()
+
+
+def test_a_stream_held_past_start_timeout_is_an_error_and_never_arms(procs, probe, tmp_path):
+    board = RawBoard(tmp_path / "tty")
+    try:
+        diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
+        got = probe.collect(Imu, topics.IMU_RAW)  # one reader of the 3 it waits for
+        node = interface(procs, tmp_path / "tty", "-p", "board.arm_on_start:=true", "-p", "start_subscribers:=3",
+                         "-p", "start_timeout_s:=1.0")
+        st = wait_for(lambda: (s := link_status(diags)) and s[0] == 2 and s, 30, "link ERROR after start_timeout_s")
+        assert "stream held" in st[1] and "1 of 3 imu/data_raw readers matched" in st[1], st
+        assert "no sample published, outputs neutral, not armed" in node.log(), node.log()
+        n_rx = len(board.rx)
+        wait_for(lambda: len(board.rx) >= n_rx + 25, 20, "25 more host lines")
+        assert board.arms() == 0 and not got
+    finally:
+        board.close()

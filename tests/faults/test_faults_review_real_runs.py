@@ -75,8 +75,6 @@ def test_hardware_link_loss_failsafe_error_fails_the_review(procs, tmp_path):
         ok = re.findall(r"commands (\d+) ok", emu.log())
         return int(ok[-1]) if ok else 0
 
-    # the loop closed for 3 s (150 commands answered): samples are in the bag (a bag's size alone was
-    # met by a start-up bag with no sample yet, under load in CI)
     def recorded() -> int:
         """imu/data_raw samples the recorder has flushed (its health record, rewritten at each flush)."""
         from heli_bringup import recorder_health
@@ -84,12 +82,13 @@ def test_hardware_link_loss_failsafe_error_fails_the_review(procs, tmp_path):
         h = recorder_health.read(out / "bag") or {}
         return int(((h.get("flushed") or {}).get("/heli/imu/data_raw")) or 0)
 
-    # the loop closed for 3 s (150 commands answered) and the recorder holding samples: the precondition of
-    # the link loss. Neither a bag's size nor the commands alone: in fresh-clone CI runs the recorder had
-    # no /heli/imu/data_raw sample yet with both met (an open problem of the hardware path's start, the
-    # closing note of session 8)
-    wait_for(lambda: (answered() >= 150 and recorded() >= 100) or not lr.alive(), 90.0,
-             "150 commands answered and 100 samples in the bag")
+    # the loop closed for 3 s (150 commands answered); the interface streams only once cekf and the
+    # recorder are matched on imu/data_raw (start_subscribers, set by launch_rig), so the recorder has
+    # every one of those samples: flushed within its next flushes (flush_period 0.5 s). In fresh-clone
+    # CI runs of a293e5f, before that hold, it had none with 180 commands answered.
+    wait_for(lambda: answered() >= 150 or not lr.alive(), 90.0, "150 commands answered")
+    assert lr.alive(), lr.log()[-4000:]
+    wait_for(lambda: recorded() >= 100, 5.0, "100 imu/data_raw samples in the bag with 150 commands answered")
     assert lr.alive(), lr.log()[-4000:]
     emu.signal(signal.SIGKILL)  # the link is lost: no samples, no commands reach the rig
     wait_for(lambda: not lr.alive(), 120.0, "launch_rig to stop", poll=0.2)

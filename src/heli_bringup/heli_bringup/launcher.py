@@ -309,6 +309,7 @@ class Watcher(BackgroundNode):
         # so it polls (depth 1) every 20 ms instead of waking for each (CPU for the loop)
         self.errors = ErrorEpisodes()  # ERROR episodes per status name (heli_bringup.error_watch)
         self.own_recorder = own_recorder  # another recorder's ERROR (the other half's) is not this run's
+        self.stream_wall: float | None = None  # the interface's first link status with its stream started (not held)
         super().__init__(name, T.NAMESPACE, poll_period=0.02, parameters=parameters)
         try:
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -323,6 +324,9 @@ class Watcher(BackgroundNode):
         for st in m.status:
             if st.hardware_id.startswith("heli_model_sim"):
                 self._plant_sim_time(st)
+            if self.stream_wall is None and st.name == f"{T.INTERFACE_NODE}: link" and any(
+                    kv.key == "stream_held" and kv.value == "False" for kv in st.values):
+                self.stream_wall = now  # held until its readers matched (start_subscribers): the run starts now
             if foreign_recorder(st.name, st.hardware_id, self.own_recorder):
                 continue
             level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)  # a byte field
@@ -582,11 +586,19 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
         if (cfg / "hw_interface.yaml").exists():
             src.params_files.append(cfg / "hw_interface.yaml")
         src.params["board.arm_on_start"] = "true"  # starting the run is the operator's arm of the rig firmware
+        # the stream (and so the arm) starts once cekf and the recorder (and hil_node: the truth) are matched on
+        # imu/data_raw: the bag holds the run from its first sample, as the plant's start_subscribers in simulation
+        src.params["start_subscribers"] = "3" if a.hil else "2"
+        if a.part:  # a half: the other half's readers come with it (its whole start-up), not within the default wait
+            src.params["start_timeout_s"] = str(min(max(a.startup_timeout, 10.0), 3600.0))
         if a.hil:
             link = a.link or str(bag.parent / "hil_tty")
             cal = hil_calibration(bag.parent / "hil_board_calibration.yaml")
+            # hil_node takes the samples (and publishes their truth) once the recorder is matched on its truth topics
             hil = NodeSpec(T.HIL_NODE, "heli_model_sim", "hil_node", package_params("heli_model_sim", T.HIL_NODE),
-                           {"link": link, "calibration_file": str(cal)})
+                           {"link": link, "calibration_file": str(cal), "start_truth_subscribers": "1"})
+            if a.part:
+                hil.params["start_timeout_s"] = src.params["start_timeout_s"]
             if a.model_file:  # the plant model hil_node runs (the controller holds its hover collective)
                 hil.params["model_file"] = str(Path(a.model_file).resolve())
             src.params["serial.port"] = link
@@ -595,8 +607,8 @@ def graph(a: argparse.Namespace, bag: Path, hover: float | None = None) -> tuple
             src.params[a.link_param] = a.link
     if a.joints:  # /heli/joint_states from the pots (heli_msgs_py.joints): recorded, scored by the review
         src.params["joint_fields" if sim else "serial.joint_fields"] = "3"
-        if sim:  # the recorder (and cekf aiding) matched on joint_states before sample 0, as on imu/data_raw
-            src.params["start_joint_subscribers"] = "2" if a.joint_aiding else "1"
+        # the recorder (and cekf aiding) matched on joint_states before sample 0, as on imu/data_raw
+        src.params["start_joint_subscribers"] = "2" if a.joint_aiding else "1"
     if a.joints_calibration:  # after `calibrate joints`: the pots' joints.* calibration (a params file, key /**)
         src.params_files.append(Path(a.joints_calibration).resolve())
     if a.joint_aiding:
@@ -964,9 +976,10 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
     """Wait for the scenario's end; return a failure description or ''.
 
     On hardware the ``--duration`` wall seconds count from when the interface's imu/data_raw
-    publisher is discovered (the rig streams from its start; DDS discovery of the new
-    participant takes 0.5-3 s here, and samples before it reach no one), so the recording
-    holds the whole duration.
+    publisher is discovered and its link status says its stream started (``stream_held``
+    False: it holds the stream until cekf, the recorder and, on --hil, hil_node are matched on
+    imu/data_raw, its start_subscribers; DDS matching of the new participant took 0.5-3.3 s
+    here), so the recording holds the whole duration.
 
     A node's ERROR in /diagnostics counts from when the loop runs (first /clock; on hardware
     the interface's publisher); an ERROR from before then counts if it lasts
@@ -1012,11 +1025,13 @@ def _run_until_done(a: argparse.Namespace, w: Watcher, running: list[Running], i
             print(f"[launch_rig] {err} (--on-error report: the run goes on, and fails)", flush=True)
         if a.hardware:
             if t_hw is None:
-                if w.publishing(T.absolute(T.IMU_RAW), T.INTERFACE_NODE):
+                if w.publishing(T.absolute(T.IMU_RAW), T.INTERFACE_NODE) and w.stream_wall is not None:
                     t_hw = now
-                    print(f"[launch_rig] interface publishing after {now - t0:.1f} s: {a.duration:.0f} s run starts", flush=True)
+                    print(f"[launch_rig] interface publishing after {now - t0:.1f} s (its stream started: "
+                          f"imu/data_raw readers matched): {a.duration:.0f} s run starts", flush=True)
                 elif now - t0 > a.startup_timeout:
-                    return f"no imu/data_raw publisher from {T.INTERFACE_NODE} after {a.startup_timeout:.0f} s{w.errors.open_now()}"
+                    what = "publisher" if not w.publishing(T.absolute(T.IMU_RAW), T.INTERFACE_NODE) else "stream (held: readers)"
+                    return f"no imu/data_raw {what} from {T.INTERFACE_NODE} after {a.startup_timeout:.0f} s{w.errors.open_now()}"
             elif now - t_hw >= a.duration and (res := end()) is not None:
                 return res
         else:

@@ -66,3 +66,24 @@ def test_a_child_that_exits_on_its_error_is_named_with_it_in_the_first_line(tmp_
     first = _dead([Running(NodeSpec("recorder", "heli_bringup", "recorder"), p, log)]).splitlines()[0]
     assert first.startswith("node recorder (heli_bringup/recorder) died with exit code 3: file size limit reached "
                             "(EFBIG: File too large) writing /tmp/run/bag/bag.mcap"), first
+
+
+def test_hardware_runs_start_the_stream_once_its_readers_listen(tmp_path) -> None:
+    """launch_rig's hardware graphs: the interface holds its stream (and the arm) until cekf and the
+    recorder (and hil_node) are matched on imu/data_raw, the recorder (and cekf's aiding) on
+    joint_states; hil_node takes samples once the recorder is matched on its truth topics."""
+    from heli_bringup.launcher import graph, parse
+
+    def params(*argv: str) -> dict[str, dict[str, str]]:
+        nodes, src = graph(parse(list(argv)), tmp_path / "bag")
+        return {n.name: n.params for n in [*nodes, src]}
+
+    hw = params("--hardware")["interface"]
+    assert (hw["start_subscribers"], hw["board.arm_on_start"]) == ("2", "true") and "start_joint_subscribers" not in hw
+    hil = params("--hil", "--joints")
+    assert (hil["interface"]["start_subscribers"], hil["interface"]["start_joint_subscribers"]) == ("3", "1")
+    assert hil["hil"]["start_truth_subscribers"] == "1"
+    assert params("--hardware", "--joint-aiding")["interface"]["start_joint_subscribers"] == "2"
+    assert params("--joints")["plant"]["start_joint_subscribers"] == "1"  # simulation: as before
+    rig = params("--hardware", "--part", "rig", "--startup-timeout", "90")["interface"]
+    assert rig["start_timeout_s"] == "90.0"  # a half: the other half's readers come with its start-up

@@ -18,6 +18,12 @@ re-arm line only on an operator's arm action: ``~/clear_failsafe`` (also for a b
 booted latched while the host has not tripped) or ``board.arm_on_start`` (launch_rig's hardware
 runs, tests, benches); never on a connect or reconnect alone. A board without ``#`` lines
 (the thesis Arduino, firmware_emulator) sees nothing new.
+
+The run's start (``start_subscribers``, ``start_joint_subscribers``; 0 = at once): the stream is
+held -- samples read, none published, no command taken, no arm -- until imu/data_raw (and
+joint_states) has that many matched readers, as plant_node's ``start_subscribers``: on a real rig
+nothing is armed before the recorder and the estimator listen, and the bag has the first sample.
+The ``link`` status is WARN while it waits, ERROR after ``start_timeout_s`` (it stays held).
 """
 
 from __future__ import annotations
@@ -53,6 +59,7 @@ from heli_msgs_py.shell_kit import DIAGNOSTICS_PERIOD, DIAGNOSTICS_PERIOD_RANGE,
 
 DEPRECATED_PERIOD = "diagnostics_period_s"  # the interface's spelling before issue 26 (the other nodes: diagnostics_period)
 ARM_SETTLE_S = 1.0  # board.arm_on_start: s of live outputs (valid commands flowing) before the arm
+START_TIMEOUT_S = 10.0  # default start_timeout_s: wall s of a held stream before the wait is an ERROR
 
 
 def _cal_check(v: str) -> str | None:
@@ -106,6 +113,14 @@ def _specs() -> list[Param]:
         Param("board.arm_on_start", False, "send the rig firmware's re-arm line once, when the board reports and the outputs have "
               f"been live for {ARM_SETTLE_S:g} s (an operator's arm at start: launch_rig's hardware runs, benches); never again "
               "on a reconnect", read_only=True),
+        Param("start_subscribers", 0, "hold the stream (no sample published, outputs neutral, no arm) until imu/data_raw has "
+              "this many matched readers (0 = stream at once; launch_rig: cekf + recorder, + hil_node on --hil)",
+              in_range(0, 100), read_only=True),
+        Param("start_joint_subscribers", 0, "with serial.joint_fields > 0, also hold it until joint_states has this many "
+              "matched readers (launch_rig --joints: the recorder, and cekf with the joint aiding on)", in_range(0, 100),
+              read_only=True),
+        Param("start_timeout_s", START_TIMEOUT_S, "wall s of a held stream after which the wait is an ERROR in /diagnostics "
+              "(the stream stays held: never armed before its readers listen)", in_range(0.1, 3600.0)),
         Param("command.stamp_max_age_s", 0.1, "s: reject a command stamped older than the latest sample minus this", in_range(0.001, 10.0)),
         Param("command.stamp_max_lead_s", 0.02, "s: reject a command stamped later than the latest sample plus this", in_range(0.0, 1.0)),
     ]
@@ -207,6 +222,10 @@ class InterfaceNode(Node):
         self._arm_on_start = bool(self.p["board.arm_on_start"])  # pending: waits for the loop to run (ARM_SETTLE_S)
         self._active_since_ns: int | None = None  # the watchdog is active (outputs live) since
         self.board_arms = 0
+        # the stream is held (samples read, none published, commands not taken, no arm) until its readers match
+        self._held_since_ns: int | None = time.monotonic_ns()
+        self._held_samples = 0
+        self._held_timed_out = False
 
         self.pub_imu = self.create_publisher(Imu, topics.IMU_RAW, PUBLISHER_QOS)
         self.pub_mag = self.create_publisher(MagneticField, topics.MAG, PUBLISHER_QOS)
@@ -221,6 +240,8 @@ class InterfaceNode(Node):
         n_joints = int(self.p.get("serial.joint_fields", 0)) if self.kind == "serial" else 0
         self.joints = JointReader(joints.config_from_values(self.p, n_joints), self.period_s)
         self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, PUBLISHER_QOS) if n_joints else None
+        if not self._wanted_readers():
+            self._held_since_ns = None  # 0 readers asked for: stream at once
         self.backend.on_up = self._on_link_up
         self.backend.on_error = self._link_error
         self.backend.open()
@@ -358,6 +379,39 @@ class InterfaceNode(Node):
             self._wake.wait(max(min(wake) - time.monotonic_ns(), 200_000) / 1e9)
             self._wake.clear()
 
+    # --- the stream's start: its readers matched (start_subscribers) ---------------------------------
+    def _wanted_readers(self) -> list[tuple[str, Any, int]]:
+        """(topic, publisher, matched readers it waits for) of the held stream's topics."""
+        out = [(topics.IMU_RAW, self.pub_imu, int(self.p["start_subscribers"]))]
+        if self.pub_joints is not None:
+            out.append((topics.JOINT_STATES, self.pub_joints, int(self.p["start_joint_subscribers"])))
+        return [w for w in out if w[2] > 0]
+
+    def _readers_text(self) -> str:
+        return ", ".join(f"{pub.get_subscription_count()} of {n} {topic} readers" for topic, pub, n in self._wanted_readers())
+
+    def _stream_held(self) -> bool:
+        """True while the stream waits for its readers (reader thread, with each sample); at
+        the first sample they are all matched it starts, said once in the log."""
+        since = self._held_since_ns
+        if since is None:
+            return False
+        if all(pub.get_subscription_count() >= n for _, pub, n in self._wanted_readers()):
+            self._held_since_ns = None
+            self.get_logger().info(f"stream started: {self._readers_text()} matched after {(time.monotonic_ns() - since) / 1e9:.2f} s "
+                                   f"({self._held_samples} samples read before, not published)")
+            self._diag_now = True
+            self._wake.set()
+            return False
+        self._held_samples += 1
+        if not self._held_timed_out and time.monotonic_ns() - since > float(self.p["start_timeout_s"]) * 1e9:
+            self._held_timed_out = True
+            self.get_logger().error(f"stream held for {self.p['start_timeout_s']:g} s: {self._readers_text()} matched; "
+                                    "no sample published, outputs neutral, not armed (is the recorder / estimator up?)")
+            self._diag_now = True
+            self._wake.set()
+        return True
+
     # --- the rig firmware's arm (operator actions only) -------------------------------------------
     def _board(self) -> Any:
         """The backend's BoardState when the board reports one since the link came up, else None."""
@@ -375,6 +429,8 @@ class InterfaceNode(Node):
         if self._board() is None:
             return
         if self._arm_on_start:
+            if self._held_since_ns is not None:
+                return  # the run has not started: its readers do not listen yet
             # the run's start: arm once the loop runs (outputs live for ARM_SETTLE_S), so the board's
             # own 100 ms watchdog does not latch it again in the start-up transient of the graph
             with self.lock:
@@ -419,6 +475,8 @@ class InterfaceNode(Node):
                 self._send_neutral()  # one neutral line per sample while not live
             elif self.last_u is not None and self.esc.state == "ramping":
                 self._send(self.mapper.map(self.last_u, throttle))  # keep the ramp moving between commands
+        if self._stream_held():
+            return  # read (the link and its watchdog live), not published: the run starts once its readers listen
         sa, sg, sm = (float(self.p[k]) for k in ("linear_acceleration_stddev", "angular_velocity_stddev", "magnetic_field_stddev"))
         fid = self.p["frame_id"]
         if self.pub_joints is not None:  # the pots read with this sample, calibrated, faults left out (heli_msgs_py.joint_reader);
@@ -455,6 +513,9 @@ class InterfaceNode(Node):
             return
         with self.lock:
             if self._final:
+                return
+            if self._held_since_ns is not None:  # no sample published yet: no command can answer one
+                self.events.count("commands_not_live", "stream held: waiting for its readers")
                 return
             kind = stamp_verdict(
                 stamp,
@@ -522,6 +583,7 @@ class InterfaceNode(Node):
                 "last_valid_sample_age_ms": -1.0 if age_ms is None else age_ms,
                 "link_errors": ev.get("link_errors", 0),
                 "publish_errors": ev.get("publish_errors", 0),
+                "stream_held": self._held_since_ns is not None,
                 **st.values,
             }
             if "link_errors" in self.events.last_reason:
@@ -537,6 +599,11 @@ class InterfaceNode(Node):
             elif age_ms > timeout_ms:
                 level = diag.ERROR
                 msg = f"no valid sample for {age_ms:.0f} ms ({delta.get('backend.dropped_inputs', 0)} lines dropped in the last period)"
+            elif self._held_since_ns is not None:
+                held_s = (now - self._held_since_ns) / 1e9
+                level = diag.ERROR if held_s > float(self.p["start_timeout_s"]) else diag.WARN
+                msg = (f"stream held {held_s:.1f} s (start_timeout_s {self.p['start_timeout_s']:g}): waiting for "
+                       f"{self._readers_text()} matched; {self._held_samples} samples read, none published, no arm")
             elif drops:
                 level, msg = diag.WARN, f"streaming, {drops} lines/writes dropped in the last period"
             else:

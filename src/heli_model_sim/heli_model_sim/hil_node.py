@@ -95,6 +95,12 @@ SPECS = [
     Param("diagnostics_period", 1.0, "wall s between /diagnostics messages", in_range(0.05, 60.0), read_only=True),
     Param("log_dir", "", "write rx.csv, pulses.csv, board.csv here (benches; '' = none)", _PATH, read_only=True),
     Param("reopen_gap_s", 0.5, "s without a pty after SIGUSR1", in_range(0.0, 60.0)),
+    Param("start_truth_subscribers", 0, "subscribe imu/data_raw (the samples the truth is published for) only once "
+          "ground_truth, ground_truth/rates and rotor_state each have this many matched readers (launch_rig --hil: the "
+          "recorder; with the interface's start_subscribers counting this node, the bag has truth from the first "
+          "sample; 0 = at once)", in_range(0, 100), read_only=True),
+    Param("start_timeout_s", 10.0, "wall s of that wait after which it is an ERROR in /diagnostics (it goes on waiting)",
+          in_range(0.1, 3600.0)),
 ]
 
 
@@ -141,7 +147,14 @@ class HilNode(Node):
         self.pub_rates = self.create_publisher(Vector3Stamped, topics.GROUND_TRUTH_RATES, PUBLISHER_QOS)
         self.pub_rotor = self.create_publisher(JointState, topics.ROTOR_STATE, PUBLISHER_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, PUBLISHER_QOS)
-        self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, RELIABLE_SUB_QOS)
+        self.sub_imu: Any = None
+        self._truth_wait_ns: int | None = None  # waiting for the truth topics' readers since (monotonic ns)
+        self._truth_timed_out = False
+        if int(v["start_truth_subscribers"]) > 0:
+            self._truth_wait_ns = time.monotonic_ns()
+            self.start_timer = self.create_timer(0.01, self._subscribe_when_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._subscribe_samples()
         self.t_gt = cdr.quaternion_stamped_template(frames.REFERENCE_FRAME)
         self.t_rates = cdr.vector3_stamped_template(frames.BODY_FRAME)
         self.t_rotor = cdr.joint_state_template(ROTOR_STATE_NAMES)
@@ -305,6 +318,33 @@ class HilNode(Node):
         self.get_logger().info(f"pty reopened: {self.pty.slave_name} -> {self.p['link']}")
 
     # --- ground truth -------------------------------------------------------------------------
+    def _truth_readers(self) -> str:
+        n = int(self.p["start_truth_subscribers"])
+        return ", ".join(f"{pub.get_subscription_count()} of {n} {t} readers" for t, pub in
+                         ((topics.GROUND_TRUTH, self.pub_gt), (topics.GROUND_TRUTH_RATES, self.pub_rates),
+                          (topics.ROTOR_STATE, self.pub_rotor)))
+
+    def _subscribe_when_matched(self) -> None:
+        """start_truth_subscribers: the samples are taken (and truth published for them) once the
+        truth topics' readers are matched (steady timer, executor thread)."""
+        n = int(self.p["start_truth_subscribers"])
+        since = self._truth_wait_ns
+        if since is None:
+            return
+        if all(pub.get_subscription_count() >= n for pub in (self.pub_gt, self.pub_rates, self.pub_rotor)):
+            self.destroy_timer(self.start_timer)
+            self.get_logger().info(f"truth readers matched after {(time.monotonic_ns() - since) / 1e9:.2f} s "
+                                   f"({self._truth_readers()}): subscribing imu/data_raw")
+            self._truth_wait_ns = None
+            self._subscribe_samples()
+        elif not self._truth_timed_out and time.monotonic_ns() - since > float(self.p["start_timeout_s"]) * 1e9:
+            self._truth_timed_out = True
+            self.get_logger().error(f"truth readers not matched after {self.p['start_timeout_s']:g} s ({self._truth_readers()}): "
+                                    "imu/data_raw not subscribed yet (is the recorder up?)")
+
+    def _subscribe_samples(self) -> None:
+        self.sub_imu = self.create_subscription(Imu, topics.IMU_RAW, self._on_imu, RELIABLE_SUB_QOS)
+
     def _on_imu(self, msg: Imu) -> None:
         stamp, gyro, accel = imu_to_numpy(msg)
         with self.lock:
@@ -360,8 +400,14 @@ class HilNode(Node):
         self.rtf_last = rtf
         with self.lock:
             self._write_stats()
+        waited = None if self._truth_wait_ns is None else (time.monotonic_ns() - self._truth_wait_ns) / 1e9
+        vals["truth_readers_wait"] = waited is not None
         if cpu_state in (7, 8):
             level, msg = diagnostics.ERROR, f"AVR core stopped (simavr state {cpu_state})"
+        elif waited is not None:
+            level = diagnostics.ERROR if waited > float(self.p["start_timeout_s"]) else diagnostics.WARN
+            msg = (f"waiting {waited:.1f} s (start_timeout_s {self.p['start_timeout_s']:g}) for {self._truth_readers()} "
+                   "matched: imu/data_raw not subscribed, no ground truth yet")
         elif new_slips or lag_mean > BEHIND_S:
             level, msg = diagnostics.WARN, (f"behind the wall clock: real-time factor {rtf:.2f}, mean lag {lag_mean * 1e3:.1f} ms, "
                                             f"{new_slips} slips in the last period ({self.pacer.slipped_s:.2f} s slipped in all)")
