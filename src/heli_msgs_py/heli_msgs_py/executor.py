@@ -176,6 +176,10 @@ class LeanExecutor:
         self._services: list = []
         self._guards: list[GuardCondition] = []
         self._waitables: list = []
+        self._sub_items: list = []
+        self._timer_items: list = []
+        self._service_items: list = []
+        self._guard_items: list = []
         self._n = 0
 
     def _entities(self) -> tuple[list, ...]:
@@ -213,6 +217,13 @@ class LeanExecutor:
         self._timer_handles = [x.handle for x in self._timers]
         self._service_handles = [x.handle for x in self._services]
         self._guard_handles = [x.handle for x in self._guards] + [self._wake.handle]
+        # what dispatch needs per entity, looked up once here instead of per wake (pybind
+        # attribute reads): (rcl pointer, handle, entity[, message-only callback]), in creation order
+        only = Subscription.CallbackType.MessageOnly
+        self._sub_items = [(x.handle.pointer, x.handle, x, x._callback_type is only) for x in self._subs]
+        self._timer_items = [(x.handle.pointer, x.handle, x) for x in self._timers]
+        self._service_items = [(x.handle.pointer, x.handle, x) for x in self._services]
+        self._guard_items = [(x.handle.pointer, x) for x in self._guards if x.callback is not None]
         self._seen = tuple(list(x) for x in self._entities())
 
     def spin_once(self, timeout_ns: int = _POLL_NS) -> None:
@@ -245,38 +256,44 @@ class LeanExecutor:
         ws.wait(timeout_ns)
         if self.stop or not self.context.ok():
             return
-        ready_w = [w for w in waitables if w.is_ready(ws)]
-        timers = ws.get_ready_entities("timer")
+        ready_w = [w for w in waitables if w.is_ready(ws)] if waitables else ()
+        if self._timer_items:
+            timers = ws.get_ready_entities("timer")
+            if timers:
+                for p, h, t in self._timer_items:
+                    if p in timers and h.is_timer_ready():
+                        h.call_timer()
+                        t.callback()
         subs = ws.get_ready_entities("subscription")
-        services = ws.get_ready_entities("service")
-        guards = ws.get_ready_entities("guard_condition")
-        for t in self._timers:
-            if t.handle.pointer in timers and t.handle.is_timer_ready():
-                t.handle.call_timer()
-                t.callback()
-        drain = self.batch_ns > 0
-        for s in self._subs:
-            if s.handle.pointer in subs:
-                only_msg = s._callback_type is Subscription.CallbackType.MessageOnly
-                while True:
-                    info = s.handle.take_message(s.msg_type, s.raw)
-                    if info is None:
-                        break
-                    if only_msg:
-                        s.callback(info[0])
-                    else:
-                        s.callback(*info)
-                    if not drain:
-                        break
-        for s in self._services:
-            if s.handle.pointer in services:
-                request, header = s.handle.service_take_request(s.srv_type.Request)
-                if header is None:
-                    continue
-                s.send_response(s.callback(request, s.srv_type.Response()), header)
-        for g in self._guards:
-            if g.handle.pointer in guards and g.callback is not None:
-                g.callback()
+        if subs:
+            drain = self.batch_ns > 0
+            for p, h, s, only_msg in self._sub_items:
+                if p in subs:
+                    while True:
+                        info = h.take_message(s.msg_type, s.raw)
+                        if info is None:
+                            break
+                        if only_msg:
+                            s.callback(info[0])
+                        else:
+                            s.callback(*info)
+                        if not drain:
+                            break
+        if self._service_items:
+            services = ws.get_ready_entities("service")
+            if services:
+                for p, h, s in self._service_items:
+                    if p in services:
+                        request, header = h.service_take_request(s.srv_type.Request)
+                        if header is None:
+                            continue
+                        s.send_response(s.callback(request, s.srv_type.Response()), header)
+        if self._guard_items:
+            guards = ws.get_ready_entities("guard_condition")
+            if guards:
+                for p, g in self._guard_items:
+                    if p in guards:
+                        g.callback()
         for w in ready_w:
             data = w.take_data()
             res = w.execute(data)
