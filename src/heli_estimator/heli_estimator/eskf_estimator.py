@@ -52,6 +52,7 @@ class EskfConfig(ConfigBlock):
     mag_update: str = "heading"  # heading (rotation about the vertical only) | vector (ablation)
     mag_chi2: float = 10.8  # chi-square gate of the heading innovation (1 dof; 0: off)
     mag_dip: float = 0.0  # rad, the earth field's inclination (NED: down positive), used with mag_dip_std > 0
+    mag_dip_from_window: bool = False  # with mag_dip_std > 0: the dip row against the alignment window's dip, not mag_dip
     mag_dip_std: float = 0.0  # rad, noise of the dip row (0: the dip is learnt in the alignment, never corrects the tilt)
     mag_trust_delay: float = 0.5  # s of an undisturbed field (norm, dip) before the heading is corrected again
     mag_reject_timeout: float = 10.0  # s of innovation-only rejections with an undisturbed field: accept again
@@ -235,7 +236,9 @@ class EskfEstimator(EstimatorBase):
             P0[-1, -1] = c.gyro_delay_std**2
         f = ESKF(q0, b0, P0, g_ref, m_ref, self.g_norm, c.imu_position, c.gyro_delay, lever, delay, scale)
         f.m_norm, f.dip_ref = self.m_norm, self.dip_ref
-        if c.mag_dip_std > 0.0:  # the field's dip known: a reference of its own, not the accelerometer's
+        if c.mag_dip_std > 0.0 and c.mag_dip_from_window:  # the window's dip as a second vertical in other poses
+            f.dip_var = c.mag_dip_std**2
+        elif c.mag_dip_std > 0.0:  # the field's dip known: a reference of its own, not the accelerometer's
             f.dip_ref = c.mag_dip
             f.dip_var = c.mag_dip_std**2
             up, e1 = np.array(f.up), np.array(f.e1)  # (the vector update's reference field too)

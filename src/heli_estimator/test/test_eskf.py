@@ -389,6 +389,27 @@ def test_accel_noise_from_window_starts_at_the_measured_vibration() -> None:
     assert not np.allclose(est0.eskf.accel_R, est.eskf.accel_R, rtol=0.05)
 
 
+def test_dip_from_window_is_a_second_vertical_under_vibration() -> None:
+    """``eskf.mag_dip_from_window`` (with ``eskf.mag_dip_std``): the dip row against the alignment window's dip
+    (no field model given): the reference is the window's, and under 0.8 m/s^2 of accelerometer noise after the
+    window the field holds the tilt about the field's east axis better than the accelerometer alone."""
+    q_true = quat.from_euler_zyx(0.3, -0.2, 1.0)
+    cfg = {"reference_frame": "enu", "alignment_samples": 50}
+    opt = {**cfg, "eskf.mag_dip_std": 0.01, "eskf.mag_dip_from_window": True, "eskf.mag_dip": 1.2}  # mag_dip unused
+    rms, rms_dip = [], []
+    for s in range(4):
+        t, gyro, acc, mag = _static_samples(q_true, 3000, seed=s)
+        acc[50:] += np.random.default_rng(50 + s).normal(0.0, 0.8, (len(t) - 50, 3))
+        q, _, est = estimate(t, gyro, acc, mag, config=opt, return_estimator=True)
+        f = est.eskf
+        assert f.dip_var == pytest.approx(1e-4) and f.dip_ref == est.dip_ref  # the window's dip, not mag_dip
+        assert abs(f.dip_ref - 1.2) > 0.1
+        q0, _ = estimate(t, gyro, acc, mag, config=cfg)
+        rms.append(np.sqrt(np.mean(np.degrees(quat.angle_between(q0, q_true))[500:] ** 2)))
+        rms_dip.append(np.sqrt(np.mean(np.degrees(quat.angle_between(q, q_true))[500:] ** 2)))
+    assert np.mean(rms_dip) < 0.85 * np.mean(rms), (rms, rms_dip)  # (0.34 / 0.25 deg here)
+
+
 @pytest.mark.slow
 def test_million_updates_eskf_p_spd_unit_q() -> None:
     """10^6 predict + correct updates of the ESKF core (10 states) on noisy moving data: P symmetric
