@@ -20,6 +20,11 @@ recorded attitude and for the replay (and each ``--set`` variant):
   still (|rate| < 0.02 rad/s for >= 2 s; the review's hold segments), and its RMS over them.
 The replay of the recorded settings must equal the recorded attitude (the node == batch).
 
+``--closed-loop FIRST:END``: no bag; the fig. 4.13 run offline (heli_bringup.closed_loop.simulate with the estimator
+in the loop, ``Sensors``: the plant's board, rotor vibration, sim_cekf.yaml's settings + each ``--set``) for each board
+seed: the angle RMS over the run (the review's figure) and the worst roll / pitch mean error in the fig. 4.13 holds
+(4-10, 16-20, 24-30, 33-40, 46-48, 57-60 s), as median / max over the seeds (about 1 s per run).
+
 ``--accel-residual [PNG]``: what the accelerometer tells beyond the truth in that bag (issue 27: is the hold
 offset a DC component of the simulated specific force, which an accelerometer-bias state would learn, or the
 vibration's low-frequency content?): the residual ``a - R^T (0, 0, g)`` (the plant's imu_position is 0: no lever
@@ -214,12 +219,38 @@ def accel_residual(t: np.ndarray, imu: np.ndarray, q_true: np.ndarray, png: str)
         print(f"wrote {png}")
 
 
+HOLDS = ((4.0, 10.0), (16.0, 20.0), (24.0, 30.0), (33.0, 40.0), (46.0, 48.0), (57.0, 60.0))  # fig. 4.13 (s)
+
+
+def closed_loop(seeds: list[int], variants: list[dict[str, Any]]) -> None:
+    """The fig. 4.13 run offline per board seed (see the module docstring), per settings variant."""
+    from heli_bringup.closed_loop import Sensors, simulate
+
+    print(f"| settings (sim_cekf.yaml +) | angle RMS deg: median / mean / max over {len(seeds)} seeds | seeds <= 0.4 |"
+          " worst hold offset deg: median / max |")
+    print("|---|---:|---:|---:|")
+    for v in variants:
+        rms, worst = [], []
+        for s in seeds:
+            run = simulate(sensors=Sensors.of(v, seed=s))
+            qt = quat.from_euler_zyx(run.rpy[:, 0], run.rpy[:, 1], run.rpy[:, 2])
+            qe = quat.from_euler_zyx(run.seen[:, 0], run.seen[:, 1], run.seen[:, 2])
+            ang = quat.angle_between(qe, qt) * DEG_PER_RAD
+            rms.append(float(np.sqrt(np.mean(ang**2))))
+            e = wrap_angle(run.seen - run.rpy) * DEG_PER_RAD
+            worst.append(max(float(np.max(np.abs(e[(run.t >= a) & (run.t < b), 0:2].mean(axis=0)))) for a, b in HOLDS))
+        r, w = np.array(rms), np.array(worst)
+        print(f"| {v or '-'} | {np.median(r):.3f} / {r.mean():.3f} / {r.max():.3f} | {int(np.sum(r <= 0.4))} of {r.size} |"
+              f" {np.median(w):.3f} / {w.max():.3f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("bag", nargs="?")
     ap.add_argument("--still-board", default="", metavar="M_S2,...", help="no bag: a still board, these broadband levels")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
                     help="a replay variant with these estimator settings (YAML values)")
+    ap.add_argument("--closed-loop", default="", metavar="FIRST:END", help="no bag: the fig. 4.13 run offline, these board seeds")
     ap.add_argument("--accel-residual", nargs="?", const="", default=None, metavar="PNG",
                     help="the bag's accelerometer residual against the truth (and a plot to PNG)")
     args = ap.parse_args()
@@ -227,8 +258,13 @@ def main() -> None:
         variants = [{kv.split("=", 1)[0]: _value(kv.split("=", 1)[1]) for kv in v.split(",")} for v in args.set]
         still_board([float(x) for x in args.still_board.split(",")], variants=[{}, *variants])
         return
+    if args.closed_loop:
+        a, b = (int(x) for x in args.closed_loop.split(":"))
+        variants = [{kv.split("=", 1)[0]: _value(kv.split("=", 1)[1]) for kv in v.split(",")} for v in args.set]
+        closed_loop(list(range(a, b)), [{}, *variants])
+        return
     if not args.bag:
-        ap.error("a bag or --still-board")
+        ap.error("a bag, --still-board or --closed-loop")
     run = load(args.bag, progress=False)
     st, _, imu = run.series[A(T.IMU_RAW)].arrays()
     o = np.argsort(st, kind="stable")
