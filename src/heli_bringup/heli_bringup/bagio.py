@@ -219,6 +219,29 @@ class BagWriter:
         self.start_ns = log if self.start_ns is None else min(self.start_ns, log)
         self.end_ns = max(self.end_ns, log)
 
+    def write_many(self, records: Iterable[tuple[int, int, str, bytes]]) -> None:
+        """:meth:`write` for many ``(log_time_ns, publish_time_ns, topic, data)`` of registered
+        topics, in order (a publish time of 0 = the log time): the same records, with the
+        per-call checks and look-ups done once (the recorder's batches). Raises
+        :class:`BagWriteError` once writing failed; what was written before the failure counts."""
+        self._check()
+        add = self._w.add_message
+        topics, counts = self._topics, self.counts
+        lo, hi = self.start_ns, self.end_ns
+        try:
+            for log, pub, topic, data in records:
+                add(topics[topic].channel_id, log_time=log, data=data if type(data) is bytes else bytes(data),
+                    publish_time=pub or log, sequence=counts[topic])
+                counts[topic] += 1
+                if lo is None or log < lo:
+                    lo = log
+                if log > hi:
+                    hi = log
+        except OSError as e:
+            raise self._fail(e) from None
+        finally:
+            self.start_ns, self.end_ns = lo, hi
+
     def flush(self) -> None:
         """Close the pending MCAP chunk (if it holds messages), flush and fsync the file;
         remember the file size and per-topic counts at this point.

@@ -48,6 +48,7 @@ from __future__ import annotations
 import datetime as _dt
 import importlib
 import json
+import operator
 import sys
 import time
 from collections import Counter
@@ -70,6 +71,7 @@ from heli_msgs_py.qos import PUBLISHER_QOS
 from heli_msgs_py.timeutil import stamp_to_ns
 
 MAX_TOPICS = 256  # entries of the ``topics`` parameter
+_RX_TIME = operator.itemgetter(0)  # a pending record's reception time
 EXIT_WRITE_FAILED = 3  # exit code after a bag write failure (disk full, ...)
 
 
@@ -184,8 +186,9 @@ class RecorderNode(Node):
         self._subs: dict[str, _Sub] = {}
         self._pinned: dict[str, str] = {}  # topic -> the one type it is recorded as
         self._skipped: set[str] = set()
-        # (receive ns, send ns, topic, type, data) taken since the last batch (executor batching)
-        self._pending: list[tuple[int, int, str, str, bytes]] = []
+        # (receive ns, send ns, topic, data) taken since the last batch (executor batching)
+        self._pending: list[tuple[int, int, str, bytes]] = []
+        self._in_bag: set[str] = set()  # topics with a channel in the bag
         self.spin_batch_s = float(self.values["batch_period"])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_pub = self.create_publisher(diag.DiagnosticArray, T.DIAGNOSTICS, PUBLISHER_QOS)
@@ -342,7 +345,10 @@ class RecorderNode(Node):
                                           "after the one before)", gap)
                     th.on_receive(t, gap, self.health.gap_warn_s)
         if self.spin_batch_s > 0.0:
-            self._pending.append((t, pub, topic, msgtype, data))
+            # the topic's channel at its first message (as rosbag2: its publishers' QoS then), the
+            # message itself with the batch of this wake
+            if topic in self._in_bag or self._add_topic(topic, msgtype):
+                self._pending.append((t, pub, topic, data))
         else:
             self._write(t, pub, topic, msgtype, data)
 
@@ -350,21 +356,36 @@ class RecorderNode(Node):
         """Write what this wake took, in reception order (called by the executor)."""
         if self._pending:
             batch, self._pending = self._pending, []
-            batch.sort(key=lambda r: r[0])
-            for rec in batch:
-                self._write(*rec)
+            if self.bag.failed:
+                return
+            batch.sort(key=_RX_TIME)
+            try:
+                self.bag.write_many(batch)
+            except bagio.BagWriteError:
+                self._write_failed()
+
+    def _add_topic(self, topic: str, msgtype: str) -> bool:
+        """The bag's channel for ``topic`` with its publishers' offered QoS; False if the bag failed."""
+        if self.bag.failed:
+            return False
+        infos = self.get_publishers_info_by_topic(topic)
+        offered = [qos_spec(i.qos_profile) for i in infos if i.topic_type == msgtype]
+        if not offered:
+            offered = [qos_spec(PUBLISHER_QOS)]
+            self.events.count("qos_fallback", f"{topic}: no publisher info yet, stored the contract QoS")
+        try:
+            self.bag.add_topic(topic, msgtype, offered)
+        except bagio.BagWriteError:
+            self._write_failed()
+            return False
+        self._in_bag.add(topic)
+        return True
 
     def _write(self, t: int, pub: int, topic: str, msgtype: str, data: bytes) -> None:
-        if self.bag.failed:
+        """One message at once (batch_period 0)."""
+        if self.bag.failed or not (topic in self._in_bag or self._add_topic(topic, msgtype)):
             return
         try:
-            if not self.bag.has_topic(topic):
-                infos = self.get_publishers_info_by_topic(topic)
-                offered = [qos_spec(i.qos_profile) for i in infos if i.topic_type == msgtype]
-                if not offered:
-                    offered = [qos_spec(PUBLISHER_QOS)]
-                    self.events.count("qos_fallback", f"{topic}: no publisher info yet, stored the contract QoS")
-                self.bag.add_topic(topic, msgtype, offered)
             self.bag.write(topic, t, data, pub or None)
         except bagio.BagWriteError:
             self._write_failed()
