@@ -320,6 +320,7 @@ class ESKF:
         self.chi2_mag = 0.0
         self.m_norm = 1.0  # T, |m| of the reference field (the vector variant, the norm gate)
         self.dip_ref = 0.0  # rad, dip of the reference field (down positive)
+        self.dip_norm_k = 0.0  # rad per relative field-norm error, added to the dip row's std (in quadrature)
         self.dip_var = 0.0  # rad^2, noise of the dip row (0: no dip row; dip_ref is then the alignment's)
         self.field_gates: tuple[float, float] | None = None  # (norm tolerance, dip tolerance rad), None: no field check
         self.field_err = (0.0, 0.0)  # last field_check
@@ -632,7 +633,11 @@ class ESKF:
                     nu_d, row = self.dip_row(m_b, u)
                     nus.append(nu_d)
                     flat += row
-                    R.append(self.dip_var)
+                    r_d = self.dip_var
+                    if self.dip_norm_k > 0.0:  # the field's norm error here: its calibration residual at this pose
+                        en = self.field_err[0] if self.field_gates is not None else self.field_check(m_b, u)[0]
+                        r_d += (self.dip_norm_k * en) ** 2
+                    R.append(r_d)
                     nm_rows = 2
         m = na + nm_rows
         if not m:

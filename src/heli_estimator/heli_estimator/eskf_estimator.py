@@ -53,6 +53,7 @@ class EskfConfig(ConfigBlock):
     mag_chi2: float = 10.8  # chi-square gate of the heading innovation (1 dof; 0: off)
     mag_dip: float = 0.0  # rad, the earth field's inclination (NED: down positive), used with mag_dip_std > 0
     mag_dip_from_window: bool = False  # with mag_dip_std > 0: the dip row against the alignment window's dip, not mag_dip
+    mag_dip_norm_scale: float = 0.0  # rad: the dip row's std + this x the field's relative norm error (in quadrature)
     mag_dip_std: float = 0.0  # rad, noise of the dip row (0: the dip is learnt in the alignment, never corrects the tilt)
     mag_trust_delay: float = 0.5  # s of an undisturbed field (norm, dip) before the heading is corrected again
     mag_reject_timeout: float = 10.0  # s of innovation-only rejections with an undisturbed field: accept again
@@ -81,6 +82,7 @@ class EskfConfig(ConfigBlock):
         "mag_chi2": (0.0, 1e6),
         "mag_dip": (-math.pi / 2, math.pi / 2),  # rad
         "mag_dip_std": (0.0, 1.0),  # rad
+        "mag_dip_norm_scale": (0.0, 100.0),  # rad per relative norm error
         "mag_trust_delay": (0.0, 60.0),  # s
         "mag_reject_timeout": (0.0, 3600.0),  # s
     }
@@ -98,7 +100,8 @@ class EskfConfig(ConfigBlock):
             self, positive=("gyro_bias_max", "gyro_std", "accel_std", "mag_std"),
             nonneg=("mag_norm_gate", "mag_dip_gate", "lever_arm_std", "gyro_delay", "gyro_delay_std", "accel_delay",
                     "gyro_scale_std", "gyro_scale_state_std", "gyro_bias_walk", "gyro_bias_std0", "attitude_std0",
-                    "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_dip_std", "mag_trust_delay", "mag_reject_timeout"))
+                    "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_dip_std", "mag_dip_norm_scale", "mag_trust_delay",
+                    "mag_reject_timeout"))
 
 
 def level_references(g: np.ndarray, m: np.ndarray) -> tuple[tuple[float, float, float, float], np.ndarray, np.ndarray]:
@@ -162,6 +165,7 @@ class EskfEstimator(EstimatorBase):
         f.use_wdot = c.lever_arm_wdot
         f.mag_vector = c.mag_update == "vector"
         f.field_gates = (c.mag_norm_gate, c.mag_dip_gate) if c.gates else None
+        f.dip_norm_k = c.mag_dip_norm_scale
 
     def _align_sample(self, g: Vec3, a: Vec3, m: Vec3 | None, dt: float) -> None:
         self._n += 1

@@ -410,6 +410,27 @@ def test_dip_from_window_is_a_second_vertical_under_vibration() -> None:
     assert np.mean(rms_dip) < 0.85 * np.mean(rms), (rms, rms_dip)  # (0.34 / 0.25 deg here)
 
 
+def test_dip_row_noise_grows_with_the_field_norm_error() -> None:
+    """``eskf.mag_dip_norm_scale`` k: the dip row's variance is mag_dip_std^2 + (k | |m| / m_norm - 1 |)^2 (a field
+    off in norm here is off in dip too: its calibration residual at this pose), so the same dip innovation tilts
+    the estimate less when the field's norm is off; with k = 0 (the default) the norm does not matter."""
+    q0 = quat.from_euler_zyx(0.2, -0.3, 0.7)
+
+    def tilt_step(k: float, norm: float) -> float:
+        f = make_filter(False, False, q=q0)
+        f.m_norm, f.dip_var, f.dip_norm_k = float(np.linalg.norm(M_ENU)), 0.01**2, k
+        f.dip_ref = math.asin(-np.dot(M_ENU, UP) / np.linalg.norm(M_ENU)) + 0.01  # a 0.01 rad dip innovation
+        f.field_gates = (0.05, 0.1)
+        m_b = norm * np.array(eskf.rotate_inv(f.q, M_ENU))
+        f.correct(None, m_b, DT)
+        assert f.field_err[0] == pytest.approx(abs(norm - 1.0), abs=1e-9)
+        return math.degrees(quat.angle_between(np.array(f.q), q0))
+
+    assert tilt_step(0.0, 1.03) == pytest.approx(tilt_step(0.0, 1.0), rel=1e-9)
+    assert tilt_step(3.0, 1.0) == pytest.approx(tilt_step(0.0, 1.0), rel=1e-9)  # a matching norm: no change
+    assert tilt_step(3.0, 1.03) < 0.5 * tilt_step(3.0, 1.0)  # std 0.01 -> sqrt(0.01^2 + 0.09^2) rad
+
+
 @pytest.mark.slow
 def test_million_updates_eskf_p_spd_unit_q() -> None:
     """10^6 predict + correct updates of the ESKF core (10 states) on noisy moving data: P symmetric
