@@ -1,6 +1,7 @@
 """Samples lost when the recorder stalls (SIGSTOP, SIGCONT) during a lockstep run.
 
     source scripts/env.sh && python bench/bench_recorder_stall.py [--trials 3] [--stall 1.0] [--duration 40]
+    source scripts/env.sh && python bench/bench_recorder_stall.py --stall-sim 30 --duration 60
 
 Each trial runs ``launch_rig`` (the whole graph in lockstep), waits until the plant has
 run ``--at`` s of sim time, stops the recorder process for ``--stall`` wall s, resumes it,
@@ -8,6 +9,9 @@ and lets the run finish. Then it counts, per recorded topic with a fixed sample 
 the samples missing from the bag (stamp gaps of imu/data_raw, imu/mag, ground_truth,
 attitude, actuator_cmd, pid_state at 50 Hz of sim time) and prints the recorder's own
 loss report (bag sidecar) and the review's verdict. Goal (issue 11): 0 samples lost.
+``--stall-sim S``: the recorder stays stopped until launch_rig reports the loop ``S`` sim s further
+(its progress lines come every 10 sim s: S a multiple of 10), a stall of the same size in samples
+(S x 50 per topic) whatever the loop's speed on a busy machine (``--stall 1`` at 29x is 29 sim s).
 ``--synthetic-rate HZ``: the recorder alone under a source of three 50 Hz-stamped topics at
 HZ each (HZ / 50 = the lockstep speed it stands for), for speeds this machine's graph does
 not reach; lost = samples missing from the bag of the 4 * HZ published per topic.
@@ -74,19 +78,29 @@ def trial(out: Path, a: argparse.Namespace) -> dict:
     with open(log, "wb") as f:
         p = subprocess.Popen([str(LAUNCH), "--duration", str(a.duration), "--out", str(out / "run")], stdout=f,
                              stderr=subprocess.STDOUT)
-    stalled = False
+    stalled = late = False
     try:
         while p.poll() is None:
-            if not stalled and sim_time(log) >= a.at:
+            if not stalled and not late and sim_time(log) >= a.at + 10.0:
+                late = True  # launch_rig's watcher matched /clock late: no progress line at --at (no stall)
+            if not stalled and not late and sim_time(log) >= a.at:
                 pid = child_pid(p.pid, "recorder")
                 if pid is None:
                     raise RuntimeError("recorder process not found")
+                t_sim = sim_time(log)
                 os.kill(pid, signal.SIGSTOP)
                 t0 = time.monotonic()
-                time.sleep(a.stall)
-                os.kill(pid, signal.SIGCONT)
+                try:
+                    if a.stall_sim > 0:
+                        while p.poll() is None and sim_time(log) < t_sim + a.stall_sim - 0.5:
+                            time.sleep(0.005)
+                    else:
+                        time.sleep(a.stall)
+                finally:
+                    os.kill(pid, signal.SIGCONT)
                 stalled = True
-                print(f"  recorder {pid} stopped for {time.monotonic() - t0:.3f} s at t >= {a.at} s sim", flush=True)
+                print(f"  recorder {pid} stopped for {time.monotonic() - t0:.3f} s at t >= {a.at} s sim "
+                      f"(until t = {sim_time(log):.1f} s sim)", flush=True)
             time.sleep(0.05)
     finally:
         if p.poll() is None:
@@ -154,22 +168,30 @@ def main() -> int:
                     help="instead of launch_rig: the recorder alone and a source of 3 topics at this rate (Hz; 750 = 15x)")
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--stall", type=float, default=1.0, help="wall s the recorder is stopped")
+    ap.add_argument("--stall-sim", type=float, default=0.0,
+                    help="instead of --stall: keep the recorder stopped until the loop ran this many more sim s")
     ap.add_argument("--at", type=float, default=10.0, help="sim s at which the stall starts")
     ap.add_argument("--duration", type=float, default=40.0, help="sim s of each run")
     ap.add_argument("--out", default="", help="folder for the runs (default: a temporary one)")
     a = ap.parse_args()
     base = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_recorder_stall_"))
-    lost = []
+    lost, bad = [], []
     for i in range(a.trials):
         r = synthetic_trial(base / f"trial{i}", a) if a.synthetic_rate > 0 else trial(base / f"trial{i}", a)
         n = sum(r["gaps"].values())
         lost.append(n)
-        print(f"trial {i}: rc {r['rc']}, loop {r.get('speed')}, samples lost {n} {r['gaps']}, recorder reported lost "
+        if n or r.get("recorder_lost") or r.get("review", "PASS") != "PASS":  # a loss, or a short bag (review)
+            bad.append(i)
+        print(f"trial {i}: rc {r['rc']}, {'' if r.get('stalled', True) else 'NO STALL (no progress line), '}loop {r.get('speed')}, "
+              f"samples lost {n} {r['gaps']}, recorder reported lost "
               f"{r.get('recorder_lost')} ({r.get('recorder_level')}), review {r.get('review')}", flush=True)
-    print(f"\n=== bench_recorder_stall: {a.trials} trials, {a.stall} s stall ===")
+    size = f"{a.stall_sim:g} sim s" if a.stall_sim > 0 else f"{a.stall} s"
+    print(f"\n=== bench_recorder_stall: {a.trials} trials, {size} stall ===")
     print(f"samples lost per trial (all periodic topics): {lost}   (goal 0) -> {'OK' if not any(lost) else 'LOSS'}")
+    print(f"trials with a loss, a recorder-reported loss or a review FAIL (a short bag): {len(bad)} of {a.trials} {bad}"
+          f" -> {'PASS' if not bad else 'FAIL'}")
     print(f"runs in {base}")
-    return 0 if not any(lost) else 1
+    return 0 if not bad else 1
 
 
 if __name__ == "__main__":

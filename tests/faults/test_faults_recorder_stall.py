@@ -94,18 +94,18 @@ def test_lost_samples_are_counted_reported_and_fail_the_review(procs, probe, tmp
 @pytest.mark.slow
 def test_lockstep_graph_with_stalled_recorder_loses_nothing(procs, tmp_path):
     """The whole graph in lockstep (launch_rig, 60 s scenario): the recorder stopped for 1 s
-    once the run is 10 s in; the bag is complete and the review passes every check, or the loss is
-    named by the review. Open (session 8): on a quiet machine, where the loop now runs ~29x real time,
-    some runs lose samples across the stall: 15-46 of a few topics (counted by DDS sequence number,
-    an ERROR of the recorder: the review fails 'no samples lost before the bag'), or, once in 9, the
-    bag's last 11 s (the recorder stopped before it had caught up: the review fails 'run covers its
-    planned duration'). A 0.5 s stall or a writer history of 5000 did the same. Such a loss must never
-    be silent: that is what this test holds until it is mended (bench/bench_recorder_stall.py)."""
+    once the run is 10 s in; the bag is complete and the review passes every check. At ~29x real
+    time (a quiet machine) the stall is 29 s of sim, 1450 samples per topic: the writers resend them
+    from their 2000-sample history once a heartbeat tells the recorder what it missed, and one
+    comes every 100 ms (heli_msgs_py config/fastdds_profiles.xml heartbeatPeriod; with Fast DDS's 3 s
+    about half the runs lost 1-46 samples or the bag's tail: session 8, a293e5f).
+    bench/bench_recorder_stall.py repeats it (--stall-sim: the same stall in samples at any speed)."""
     out = tmp_path / "run"
     lr = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--duration", "60", "--out", out, "--no-review"])
 
-    pid = wait_for(lambda: sim_s(lr.log()) >= 10.0 and child_pid(lr.popen.pid, "recorder"), 300.0,
+    pid = wait_for(lambda: (sim_s(lr.log()) >= 10.0 and child_pid(lr.popen.pid, "recorder")) or not lr.alive(), 300.0,
                    "launch_rig 10 s into the run", poll=0.02)
+    assert pid is not True, "launch_rig ended before it reported 10 s of sim (no progress line):\n" + lr.log()[-3000:]
     os.kill(pid, signal.SIGSTOP)
     try:
         time.sleep(1.0)  # the fault: the recorder stopped for 1 s
@@ -114,16 +114,8 @@ def test_lockstep_graph_with_stalled_recorder_loses_nothing(procs, tmp_path):
     wait_for(lambda: not lr.alive(), 300.0, "launch_rig to finish", poll=0.2)
     assert lr.popen.returncode == 0, lr.log()[-4000:]
     bag = out / "bag"
-    complete = stamps(bag) == [k * 20_000_000 for k in range(3001)]
     h = health(bag)
-    assert h["closed"] is True, json.dumps(h)[:2000]
+    assert h["lost_total"] == 0 and h["closed"] is True, json.dumps(h)[:2000]
+    assert stamps(bag) == [k * 20_000_000 for k in range(3001)]
     res = review.review(bag, out / "report", progress=False)
-    if complete and h["lost_total"] == 0:
-        assert all(res["checks"].values()), res["failures"]
-        return
-    # a loss (the open problem of the docstring): never silent, the review names it
-    named = [k for k in ("no samples lost before the bag", "run covers its planned duration") if res["checks"].get(k) is False]
-    assert named, (complete, json.dumps(h)[:2000], res["failures"])
-    if h["lost_total"]:
-        assert h["level"] == "ERROR" and f"{h['lost_total']} samples lost" in str(res["failures"]), res["failures"]
-    print(f"recorder stall: complete {complete}, {h['lost_total']} samples lost; the review fails {named}")
+    assert all(res["checks"].values()), res["failures"]

@@ -4,7 +4,7 @@ Every ROS process we start gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and 
 ``ROS_DOMAIN_ID`` of its own run, so discovery and data stay on 127.0.0.1 and parallel
 runs never cross-talk; synchronous publication (lower loop latency, measured in
 bench/bench_bringup.py) and the Fast DDS profile of :data:`PROFILES_FILE` (writer timings ROS QoS
-does not set: less CPU per message) unless the environment says otherwise. Pure Python (no
+does not set: less CPU per message, a stalled reader's repair in time) unless the environment says otherwise. Pure Python (no
 rclpy): usable before rclpy is imported.
 """
 
@@ -90,7 +90,8 @@ def ros_env(domain: int, base: Mapping[str, str] = os.environ, extra: Mapping[st
     # a sender thread: one more wake-up per message on the loop's path); a user's choice stays
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", PUBLICATION_MODE)
     # writer timings (config/fastdds_profiles.xml: a reliable writer's per-sample NACK-suppression
-    # timer woke its process once per reader of every message); a user's own profile file stays
+    # timer woke its process once per reader of every message; a 100 ms heartbeat so that a stalled
+    # reader is resent what it missed in time); a user's own profile file stays
     env.setdefault(PROFILES_ENV, str(profiles_file()))
     if extra:
         env.update(extra)

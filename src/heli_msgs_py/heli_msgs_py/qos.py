@@ -2,9 +2,11 @@
 
 Writer history: a reliable reader that stalls (the recorder under SIGSTOP, a slow disk, a
 loaded machine) is sent the samples it missed again from the writer's history when it
-resumes, as long as they are still there. Keep-last ``PUBLISHER_DEPTH`` holds 1 s of a
-50 Hz topic in a lockstep run up to 40x faster than real time (2000 samples; a run goes
-~15x here), so a 1 s stall of the recorder loses nothing (bench/bench_recorder_stall.py).
+resumes, as long as they are still there. Keep-last ``PUBLISHER_DEPTH`` holds 40 s of sim of a
+50 Hz topic (2000 samples): a 1 s stall at ~29x (a quiet machine's lockstep run) is 29 s of it, and
+the writers resend the rest within the 11 s (0.38 s wall) left because their heartbeat, which tells
+the reader what to ask again, comes every 100 ms (config/fastdds_profiles.xml; Fast DDS's 3 s came
+too late: session 8's losses). Measured: bench/bench_recorder_stall.py --stall-sim 30.
 Keep-last never blocks the publisher, so a stalled reader never slows the loop.
 Readers keep ``DEPTH`` (the recorder sizes its own: queue_depth, heli_bringup recorder_node.py).
 """

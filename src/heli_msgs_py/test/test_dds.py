@@ -19,7 +19,7 @@ def test_ros_env_forces_loopback_and_domain():
 
 
 def test_the_fastdds_profile_is_a_default_writer_profile():
-    """The file every process loads parses, and only tunes what ROS QoS does not set (a
+    """The file every process loads parses, and only tunes what ROS QoS does not set (writer timings; a
     reliability or history element here would be overridden by the node's QoS anyway)."""
     import xml.etree.ElementTree as ET
 
@@ -29,6 +29,9 @@ def test_the_fastdds_profile_is_a_default_writer_profile():
     assert w.get("is_default_profile") == "true"
     nack = w.find("p:times/p:nackSupressionDuration", ns)
     assert int(nack.find("p:sec", ns).text) == 0 and 0 < int(nack.find("p:nanosec", ns).text) <= 20_000_000
+    # a stalled reader learns what to ask again within 100 ms (Fast DDS's default 3 s outlasted a 29x run)
+    hb = w.find("p:times/p:heartbeatPeriod", ns)
+    assert int(hb.find("p:sec", ns).text) == 0 and 0 < int(hb.find("p:nanosec", ns).text) <= 100_000_000
     assert w.find("p:qos", ns) is None and root.find("p:data_reader", ns) is None
 
 
