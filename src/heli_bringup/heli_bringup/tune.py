@@ -64,8 +64,9 @@ def parse(argv: list[str] | None) -> Any:
                     help="s from a sample to the action of its command beyond the lockstep graph's (0: the graph's timing; "
                          "0.02: one sample, as on hardware with a slow host)")
     ap.add_argument("--seed", type=int, default=0, help="board noise and model draws")
-    ap.add_argument("--experiments", choices=("axis", "fig_4_13"), default="axis",
-                    help="axis: one axis' steps at a time (fast); fig_4_13: the whole profile, the other axes' steps in each window")
+    ap.add_argument("--experiments", choices=("axis", "fig_4_13"), default="fig_4_13",
+                    help="fig_4_13 (default): every axis scored on the whole profile, the windows the review judges (a step's "
+                         "ends at the next change of any axis); axis: one axis' steps at a time, 10 s each (faster per evaluation)")
     ap.add_argument("--evals", type=int, default=100, help="linear-pass evaluations per axis")
     ap.add_argument("--budget", type=float, default=240.0, help="wall s after which the nonlinear refinement stops")
     ap.add_argument("--no-progress", action="store_true")

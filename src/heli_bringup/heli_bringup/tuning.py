@@ -502,7 +502,7 @@ class Settings:
     delay_s: float = 0.0  # s beyond the lockstep graph's timing (TS: the command of k acts from k+1, N3 = N1 + 1)
     linear_evals: int = 100  # Nelder-Mead evaluations per axis in round 1 (nominal model; half that in the later rounds)
     rounds: int = 2  # rounds over the axes (the loops are coupled through the flapping)
-    experiments: str = "axis"  # 'axis': one axis steps at a time (axis_profile); 'fig_4_13': the whole profile, every axis
+    experiments: str = "fig_4_13"  # 'axis': one axis steps at a time (axis_profile); 'fig_4_13': the whole profile, every axis
     # scored on it, so another axis' step inside a step's window (fig. 4.13 has them) counts, as in the review
     dwell_s: float = 10.0  # s per step of the axis experiments (fig. 4.13 holds a step 6-30 s: a shorter window hides a slow tail)
     nonlinear_evals: int = 12  # Nelder-Mead evaluations per axis when the nonlinear check misses
