@@ -99,13 +99,21 @@ def test_lockstep_graph_with_stalled_recorder_loses_nothing(procs, tmp_path):
     from their 2000-sample history once a heartbeat tells the recorder what it missed, and one
     comes every 100 ms (heli_msgs_py config/fastdds_profiles.xml heartbeatPeriod; with Fast DDS's 3 s
     about half the runs lost 1-46 samples or the bag's tail: session 8, a293e5f).
-    bench/bench_recorder_stall.py repeats it (--stall-sim: the same stall in samples at any speed)."""
-    out = tmp_path / "run"
-    lr = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--duration", "60", "--out", out, "--no-review"])
-
-    pid = wait_for(lambda: (sim_s(lr.log()) >= 10.0 and child_pid(lr.popen.pid, "recorder")) or not lr.alive(), 300.0,
-                   "launch_rig 10 s into the run", poll=0.02)
-    assert pid is not True, "launch_rig ended before it reported 10 s of sim (no progress line):\n" + lr.log()[-3000:]
+    bench/bench_recorder_stall.py repeats it (--stall-sim: the same stall in samples at any speed).
+    The stall is timed by launch_rig's progress lines; a run whose watcher matched /clock too late to
+    print one at 10-30 s of sim (a whole run is ~2 s) had no fault and is run again (at most 3 runs)."""
+    for attempt in range(3):  # the fault needs launch_rig's progress line at 10-30 s of sim (see below)
+        out = tmp_path / f"run{attempt}"
+        lr = procs.start("launch_rig", [executable("heli_bringup", "launch_rig"), "--duration", "60", "--out", out, "--no-review"])
+        pid = wait_for(lambda lr=lr: (sim_s(lr.log()) >= 10.0 and child_pid(lr.popen.pid, "recorder")) or not lr.alive(), 300.0,
+                       "launch_rig 10 s into the run", poll=0.02)
+        if pid is not True and sim_s(lr.log()) <= 30.0:
+            break
+        # launch_rig's watcher matched /clock late (its first progress line after 30 s of sim, or none in a
+        # run of ~2 s: 2 of ~40 runs here): no fault injected in time, the run says nothing; another run
+        wait_for(lambda lr=lr: not lr.alive(), 300.0, "launch_rig to finish", poll=0.2)
+    else:
+        pytest.fail("3 runs of launch_rig without a progress line at 10-30 s of sim:\n" + lr.log()[-3000:])
     os.kill(pid, signal.SIGSTOP)
     try:
         time.sleep(1.0)  # the fault: the recorder stopped for 1 s
