@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +52,10 @@ def test_sim_fig_4_13_closed_loop_recorded_and_reviewed(procs, tmp_path):
     # lockstep: /clock on every n-th sample (sim_plant.yaml) and the last one
     assert counts["/heli/imu/data_raw"] == 3001 and counts["/clock"] == len({*range(0, 3001, clock_every), 3000})
     assert counts["/heli/actuator_cmd"] >= 3000 and counts["/heli/pid_state"] >= 3000
+    # sample 0 waited for the launcher's own /clock reader too (recorder, estimator, controller + 1),
+    # so its progress and loop-speed figures exist even for a run of a few wall seconds
+    assert "start_clock_subscribers:=4" in (out / "logs" / "plant.log").read_text()
+    assert re.search(r"loop speed .*: [0-9.]+x real time", p.log()), p.log()[-3000:]
 
 
 def test_hardware_graph_on_firmware_emulator(procs, tmp_path):

@@ -780,6 +780,9 @@ def _main(a: argparse.Namespace) -> int:
     part_src: NodeSpec | None = src
     if a.part:
         nodes, part_src = split_graph(a, nodes, src)
+    elif "start_clock_subscribers" in src.params:  # + this launcher's watcher (its progress lines and the
+        # end after --duration s of sim): a lockstep run of a few wall s could end before it matched /clock
+        src.params["start_clock_subscribers"] = str(int(src.params["start_clock_subscribers"]) + 1)
     rec_name = next((n.name for n in nodes if n.name.startswith(T.RECORDER_NODE)), T.RECORDER_NODE)
     lock = DomainLock(domain, part=a.part)
     held_by = lock.acquire()
