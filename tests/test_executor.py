@@ -118,6 +118,40 @@ def test_batching_drains_every_queued_message_once_per_wake(probe):
         assert len(batches) <= 10, batches
 
 
+def test_a_subscription_destroyed_by_a_timer_of_the_same_wake_is_skipped(probe):
+    """A timer callback that destroys a subscription which is ready in the same wake (live_view
+    drops a topic no client watches from its discovery timer): the wake skips it instead of
+    taking from the destroyed handle (main 0027684: RCLError 'subscription pointer is invalid',
+    live_view died in a fresh-clone CI run), and the loop goes on serving the rest."""
+    got: list[int] = []
+    kept: list[int] = []
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = rclpy.create_node("lean_gone", namespace="/heli", context=ctx)
+    try:
+        doomed = node.create_subscription(Int64, "lean_gone_in", lambda m: got.append(m.data), PUBLISHER_QOS)
+        node.create_subscription(Int64, "lean_kept_in", lambda m: kept.append(m.data), PUBLISHER_QOS)
+        ex = LeanExecutor(node)
+        ex.spin_once(0)  # the wait set built with both subscriptions
+        pub = probe.publisher(Int64, "lean_gone_in")
+        pub_kept = probe.publisher(Int64, "lean_kept_in")
+        wait_for(lambda: pub.get_subscription_count() > 0 and pub_kept.get_subscription_count() > 0, 20, "subscriptions matched")
+        pub.publish(Int64(data=1))
+        assert pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10)), "the message never reached the subscription"
+        timer = node.create_timer(0.001, lambda: node.destroy_subscription(doomed))
+        wait_for(lambda: timer.time_until_next_call() <= 0, 10, "the timer due", poll=0.001)
+        # the timer's creation changed the entities: this wake rebuilds with the timer, both ready
+        ex.spin_once(1_000_000_000)
+        assert doomed not in node.subscriptions and got == [], got
+        timer.cancel()
+        pub_kept.publish(Int64(data=7))
+        wait_for(lambda: (ex.spin_once(10_000_000), kept)[1] == [7], 10, "the other subscription still served")
+        ex.destroy()
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
 def test_stop_request_returns_spin_between_callbacks(probe):
     """StopRequest (what SIGINT/SIGTERM set in executor.run) ends spin from another thread
     while the context stays valid (the node's finalize still publishes)."""

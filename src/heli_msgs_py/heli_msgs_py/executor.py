@@ -38,7 +38,7 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import rclpy
@@ -147,6 +147,11 @@ def _entity_lists(node: Node) -> tuple[list, ...] | None:
     except AttributeError:
         return None
     return lists if all(isinstance(x, list) for x in lists) else None
+
+
+def _alive(entity: object, entities: Iterable[object]) -> bool:
+    """Is ``entity`` still one of the node's ``entities`` (by identity)?"""
+    return any(x is entity for x in entities)
 
 
 class LeanExecutor:
@@ -261,8 +266,15 @@ class LeanExecutor:
             timers = ws.get_ready_entities("timer")
             if timers:
                 for p, h, t in self._timer_items:
-                    if p in timers and h.is_timer_ready():
-                        h.call_timer()
+                    if p in timers:
+                        try:
+                            if not h.is_timer_ready():
+                                continue
+                            h.call_timer()
+                        except SHUTDOWN_ERRORS:
+                            if _alive(t, self.node.timers):
+                                raise
+                            continue  # destroyed by a callback of this wake (the next wake rebuilds)
                         t.callback()
         subs = ws.get_ready_entities("subscription")
         if subs:
@@ -270,7 +282,14 @@ class LeanExecutor:
             for p, h, s, only_msg in self._sub_items:
                 if p in subs:
                     while True:
-                        info = h.take_message(s.msg_type, s.raw)
+                        try:
+                            info = h.take_message(s.msg_type, s.raw)
+                        except SHUTDOWN_ERRORS:
+                            # destroyed by a callback of this wake (live_view drops an unwatched topic from
+                            # its discovery timer): skipped, the next wake rebuilds without it
+                            if _alive(s, self.node.subscriptions):
+                                raise
+                            break
                         if info is None:
                             break
                         if only_msg:
@@ -284,7 +303,12 @@ class LeanExecutor:
             if services:
                 for p, h, s in self._service_items:
                     if p in services:
-                        request, header = h.service_take_request(s.srv_type.Request)
+                        try:
+                            request, header = h.service_take_request(s.srv_type.Request)
+                        except SHUTDOWN_ERRORS:
+                            if _alive(s, self.node.services):
+                                raise
+                            continue
                         if header is None:
                             continue
                         s.send_response(s.callback(request, s.srv_type.Response()), header)
