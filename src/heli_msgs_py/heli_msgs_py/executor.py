@@ -176,10 +176,6 @@ class LeanExecutor:
         self._lists = _entity_lists(node)  # the same list objects for the node's life (entities added/removed in place)
         self._seen: tuple[list, ...] = ()  # copies of the entity lists the wait set was built from
         self._ws = None
-        self._subs: list[Subscription] = []
-        self._timers: list = []
-        self._services: list = []
-        self._guards: list[GuardCondition] = []
         self._waitables: list = []
         self._sub_items: list = []
         self._timer_items: list = []
@@ -196,19 +192,10 @@ class LeanExecutor:
 
     def _rebuild(self) -> None:
         n = self.node
-        self._subs = list(n.subscriptions)
-        self._timers = list(n.timers)
-        self._services = list(n.services)
-        self._guards = list(n.guards)
+        subs, timers, services, guards = list(n.subscriptions), list(n.timers), list(n.services), list(n.guards)
         self._waitables = list(n.waitables)
         n_events = 0
-        n_subs, n_guards, n_timers, n_clients, n_services = (
-            len(self._subs),
-            len(self._guards) + 1,
-            len(self._timers),
-            0,
-            len(self._services),
-        )
+        n_subs, n_guards, n_timers, n_clients, n_services = len(subs), len(guards) + 1, len(timers), 0, len(services)
         for w in self._waitables:
             c = w.get_num_entities()
             n_subs += c.num_subscriptions
@@ -218,17 +205,17 @@ class LeanExecutor:
             n_services += c.num_services
             n_events += c.num_events
         self._ws = _rclpy.WaitSet(n_subs, n_guards, n_timers, n_clients, n_services, n_events, self.context.handle)
-        self._sub_handles = [x.handle for x in self._subs]
-        self._timer_handles = [x.handle for x in self._timers]
-        self._service_handles = [x.handle for x in self._services]
-        self._guard_handles = [x.handle for x in self._guards] + [self._wake.handle]
+        self._sub_handles = [x.handle for x in subs]
+        self._timer_handles = [x.handle for x in timers]
+        self._service_handles = [x.handle for x in services]
+        self._guard_handles = [x.handle for x in guards] + [self._wake.handle]
         # what dispatch needs per entity, looked up once here instead of per wake (pybind
         # attribute reads): (rcl pointer, handle, entity[, message-only callback]), in creation order
         only = Subscription.CallbackType.MessageOnly
-        self._sub_items = [(x.handle.pointer, x.handle, x, x._callback_type is only) for x in self._subs]
-        self._timer_items = [(x.handle.pointer, x.handle, x) for x in self._timers]
-        self._service_items = [(x.handle.pointer, x.handle, x) for x in self._services]
-        self._guard_items = [(x.handle.pointer, x) for x in self._guards if x.callback is not None]
+        self._sub_items = [(x.handle.pointer, x.handle, x, x._callback_type is only) for x in subs]
+        self._timer_items = [(x.handle.pointer, x.handle, x) for x in timers]
+        self._service_items = [(x.handle.pointer, x.handle, x) for x in services]
+        self._guard_items = [(x.handle.pointer, x) for x in guards if x.callback is not None]
         self._seen = tuple(list(x) for x in self._entities())
 
     def spin_once(self, timeout_ns: int = _POLL_NS) -> None:
