@@ -55,7 +55,7 @@ from heli_msgs_py.joint_reader import JointReader
 from heli_msgs_py.params import Param, declare, frame_id, in_range, one_of, text
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import RAW_FIELDS, CalibrationError, Sen10724Calibration
-from heli_msgs_py.shell_kit import DIAGNOSTICS_PERIOD, DIAGNOSTICS_PERIOD_RANGE, diagnostics_period_spec
+from heli_msgs_py.shell_kit import DIAGNOSTICS_PERIOD, DIAGNOSTICS_PERIOD_RANGE, ReaderWait, diagnostics_period_spec
 
 DEPRECATED_PERIOD = "diagnostics_period_s"  # the interface's spelling before issue 26 (the other nodes: diagnostics_period)
 ARM_SETTLE_S = 1.0  # board.arm_on_start: s of live outputs (valid commands flowing) before the arm
@@ -223,9 +223,7 @@ class InterfaceNode(Node):
         self._active_since_ns: int | None = None  # the watchdog is active (outputs live) since
         self.board_arms = 0
         # the stream is held (samples read, none published, commands not taken, no arm) until its readers match
-        self._held_since_ns: int | None = time.monotonic_ns()
         self._held_samples = 0
-        self._held_timed_out = False
 
         self.pub_imu = self.create_publisher(Imu, topics.IMU_RAW, PUBLISHER_QOS)
         self.pub_mag = self.create_publisher(MagneticField, topics.MAG, PUBLISHER_QOS)
@@ -240,8 +238,7 @@ class InterfaceNode(Node):
         n_joints = int(self.p.get("serial.joint_fields", 0)) if self.kind == "serial" else 0
         self.joints = JointReader(joints.config_from_values(self.p, n_joints), self.period_s)
         self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, PUBLISHER_QOS) if n_joints else None
-        if not self._wanted_readers():
-            self._held_since_ns = None  # 0 readers asked for: stream at once
+        self.start_wait = ReaderWait(self._wanted_readers())  # 0 readers asked for: stream at once
         self.backend.on_up = self._on_link_up
         self.backend.on_error = self._link_error
         self.backend.open()
@@ -385,28 +382,25 @@ class InterfaceNode(Node):
         out = [(topics.IMU_RAW, self.pub_imu, int(self.p["start_subscribers"]))]
         if self.pub_joints is not None:
             out.append((topics.JOINT_STATES, self.pub_joints, int(self.p["start_joint_subscribers"])))
-        return [w for w in out if w[2] > 0]
-
-    def _readers_text(self) -> str:
-        return ", ".join(f"{pub.get_subscription_count()} of {n} {topic} readers" for topic, pub, n in self._wanted_readers())
+        return out
 
     def _stream_held(self) -> bool:
         """True while the stream waits for its readers (reader thread, with each sample); at
         the first sample they are all matched it starts, said once in the log."""
-        since = self._held_since_ns
-        if since is None:
+        w = self.start_wait
+        if not w.waiting:
             return False
-        if all(pub.get_subscription_count() >= n for _, pub, n in self._wanted_readers()):
-            self._held_since_ns = None
-            self.get_logger().info(f"stream started: {self._readers_text()} matched after {(time.monotonic_ns() - since) / 1e9:.2f} s "
+        held_s = w.held_s()
+        event = w.poll(float(self.p["start_timeout_s"]))
+        if event == "matched":
+            self.get_logger().info(f"stream started: {w.text()} matched after {held_s:.2f} s "
                                    f"({self._held_samples} samples read before, not published)")
             self._diag_now = True
             self._wake.set()
             return False
         self._held_samples += 1
-        if not self._held_timed_out and time.monotonic_ns() - since > float(self.p["start_timeout_s"]) * 1e9:
-            self._held_timed_out = True
-            self.get_logger().error(f"stream held for {self.p['start_timeout_s']:g} s: {self._readers_text()} matched; "
+        if event == "timeout":
+            self.get_logger().error(f"stream held for {self.p['start_timeout_s']:g} s: {w.text()} matched; "
                                     "no sample published, outputs neutral, not armed (is the recorder / estimator up?)")
             self._diag_now = True
             self._wake.set()
@@ -429,7 +423,7 @@ class InterfaceNode(Node):
         if self._board() is None:
             return
         if self._arm_on_start:
-            if self._held_since_ns is not None:
+            if self.start_wait.waiting:
                 return  # the run has not started: its readers do not listen yet
             # the run's start: arm once the loop runs (outputs live for ARM_SETTLE_S), so the board's
             # own 100 ms watchdog does not latch it again in the start-up transient of the graph
@@ -514,7 +508,7 @@ class InterfaceNode(Node):
         with self.lock:
             if self._final:
                 return
-            if self._held_since_ns is not None:  # no sample published yet: no command can answer one
+            if self.start_wait.waiting:  # no sample published yet: no command can answer one
                 self.events.count("commands_not_live", "stream held: waiting for its readers")
                 return
             kind = stamp_verdict(
@@ -583,7 +577,7 @@ class InterfaceNode(Node):
                 "last_valid_sample_age_ms": -1.0 if age_ms is None else age_ms,
                 "link_errors": ev.get("link_errors", 0),
                 "publish_errors": ev.get("publish_errors", 0),
-                "stream_held": self._held_since_ns is not None,
+                "stream_held": self.start_wait.waiting,
                 **st.values,
             }
             if "link_errors" in self.events.last_reason:
@@ -599,11 +593,11 @@ class InterfaceNode(Node):
             elif age_ms > timeout_ms:
                 level = diag.ERROR
                 msg = f"no valid sample for {age_ms:.0f} ms ({delta.get('backend.dropped_inputs', 0)} lines dropped in the last period)"
-            elif self._held_since_ns is not None:
-                held_s = (now - self._held_since_ns) / 1e9
+            elif self.start_wait.waiting:
+                held_s = self.start_wait.held_s()
                 level = diag.ERROR if held_s > float(self.p["start_timeout_s"]) else diag.WARN
                 msg = (f"stream held {held_s:.1f} s (start_timeout_s {self.p['start_timeout_s']:g}): waiting for "
-                       f"{self._readers_text()} matched; {self._held_samples} samples read, none published, no arm")
+                       f"{self.start_wait.text()} matched; {self._held_samples} samples read, none published, no arm")
             elif drops:
                 level, msg = diag.WARN, f"streaming, {drops} lines/writes dropped in the last period"
             else:

@@ -62,6 +62,7 @@ from heli_msgs_py.pot_sim import rig_pots
 from heli_msgs_py.qos import PUBLISHER_QOS, RELIABLE_SUB_QOS
 from heli_msgs_py.sen10724 import Sen10724Calibration
 from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config
+from heli_msgs_py.shell_kit import ReaderWait
 
 _PATH = text(max_len=4096, allow_empty=True)
 BEHIND_S = 0.005  # s: a mean lag over a diagnostics period above this is "behind" (WARN)
@@ -148,10 +149,10 @@ class HilNode(Node):
         self.pub_rotor = self.create_publisher(JointState, topics.ROTOR_STATE, PUBLISHER_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, PUBLISHER_QOS)
         self.sub_imu: Any = None
-        self._truth_wait_ns: int | None = None  # waiting for the truth topics' readers since (monotonic ns)
-        self._truth_timed_out = False
-        if int(v["start_truth_subscribers"]) > 0:
-            self._truth_wait_ns = time.monotonic_ns()
+        n = int(v["start_truth_subscribers"])
+        self.truth_wait = ReaderWait([(t, pub, n) for t, pub in ((topics.GROUND_TRUTH, self.pub_gt),
+                                      (topics.GROUND_TRUTH_RATES, self.pub_rates), (topics.ROTOR_STATE, self.pub_rotor))])
+        if self.truth_wait.waiting:
             self.start_timer = self.create_timer(0.01, self._subscribe_when_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._subscribe_samples()
@@ -318,28 +319,20 @@ class HilNode(Node):
         self.get_logger().info(f"pty reopened: {self.pty.slave_name} -> {self.p['link']}")
 
     # --- ground truth -------------------------------------------------------------------------
-    def _truth_readers(self) -> str:
-        n = int(self.p["start_truth_subscribers"])
-        return ", ".join(f"{pub.get_subscription_count()} of {n} {t} readers" for t, pub in
-                         ((topics.GROUND_TRUTH, self.pub_gt), (topics.GROUND_TRUTH_RATES, self.pub_rates),
-                          (topics.ROTOR_STATE, self.pub_rotor)))
-
     def _subscribe_when_matched(self) -> None:
         """start_truth_subscribers: the samples are taken (and truth published for them) once the
         truth topics' readers are matched (steady timer, executor thread)."""
-        n = int(self.p["start_truth_subscribers"])
-        since = self._truth_wait_ns
-        if since is None:
+        w = self.truth_wait
+        if not w.waiting:
             return
-        if all(pub.get_subscription_count() >= n for pub in (self.pub_gt, self.pub_rates, self.pub_rotor)):
+        held_s = w.held_s()
+        event = w.poll(float(self.p["start_timeout_s"]))
+        if event == "matched":
             self.destroy_timer(self.start_timer)
-            self.get_logger().info(f"truth readers matched after {(time.monotonic_ns() - since) / 1e9:.2f} s "
-                                   f"({self._truth_readers()}): subscribing imu/data_raw")
-            self._truth_wait_ns = None
+            self.get_logger().info(f"truth readers matched after {held_s:.2f} s ({w.text()}): subscribing imu/data_raw")
             self._subscribe_samples()
-        elif not self._truth_timed_out and time.monotonic_ns() - since > float(self.p["start_timeout_s"]) * 1e9:
-            self._truth_timed_out = True
-            self.get_logger().error(f"truth readers not matched after {self.p['start_timeout_s']:g} s ({self._truth_readers()}): "
+        elif event == "timeout":
+            self.get_logger().error(f"truth readers not matched after {self.p['start_timeout_s']:g} s ({w.text()}): "
                                     "imu/data_raw not subscribed yet (is the recorder up?)")
 
     def _subscribe_samples(self) -> None:
@@ -400,13 +393,13 @@ class HilNode(Node):
         self.rtf_last = rtf
         with self.lock:
             self._write_stats()
-        waited = None if self._truth_wait_ns is None else (time.monotonic_ns() - self._truth_wait_ns) / 1e9
+        waited = self.truth_wait.held_s() if self.truth_wait.waiting else None
         vals["truth_readers_wait"] = waited is not None
         if cpu_state in (7, 8):
             level, msg = diagnostics.ERROR, f"AVR core stopped (simavr state {cpu_state})"
         elif waited is not None:
             level = diagnostics.ERROR if waited > float(self.p["start_timeout_s"]) else diagnostics.WARN
-            msg = (f"waiting {waited:.1f} s (start_timeout_s {self.p['start_timeout_s']:g}) for {self._truth_readers()} "
+            msg = (f"waiting {waited:.1f} s (start_timeout_s {self.p['start_timeout_s']:g}) for {self.truth_wait.text()} "
                    "matched: imu/data_raw not subscribed, no ground truth yet")
         elif new_slips or lag_mean > BEHIND_S:
             level, msg = diagnostics.WARN, (f"behind the wall clock: real-time factor {rtf:.2f}, mean lag {lag_mean * 1e3:.1f} ms, "

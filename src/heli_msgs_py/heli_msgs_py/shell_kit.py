@@ -57,3 +57,41 @@ def loop_health(received: int, answered: int, answered_total: int, idle: float, 
     if restarted:
         return diag.WARN, f"{phase}, restarted {dict(restarted)}"
     return diag.OK, phase
+
+
+class ReaderWait:
+    """A node's start held until its publishers have matched readers (launch_rig's start counts:
+    interface_node's start_subscribers, hil_node's start_truth_subscribers). ``wanted``: (topic,
+    publisher, readers) -- anything with ``get_subscription_count()`` -- those asking for 0 left
+    out; with none left it is not waiting at all. Times are monotonic wall ns."""
+
+    def __init__(self, wanted: list[tuple[str, Any, int]]) -> None:
+        self.wanted = [w for w in wanted if w[2] > 0]
+        self.since_ns: int | None = time.monotonic_ns() if self.wanted else None
+        self.timed_out = False  # the timeout was reported (once)
+
+    @property
+    def waiting(self) -> bool:
+        return self.since_ns is not None
+
+    def held_s(self) -> float:
+        """s waited so far (0 once started)."""
+        return 0.0 if self.since_ns is None else (time.monotonic_ns() - self.since_ns) / 1e9
+
+    def text(self) -> str:
+        """'<matched> of <wanted> <topic> readers, ...' now."""
+        return ", ".join(f"{pub.get_subscription_count()} of {n} {topic} readers" for topic, pub, n in self.wanted)
+
+    def poll(self, timeout_s: float) -> str:
+        """One look: 'matched' the first time every publisher has its readers (the wait ends;
+        :meth:`held_s` before the call is how long it took), 'timeout' the first time the wait is
+        over ``timeout_s``, else '' (also once started)."""
+        if self.since_ns is None:
+            return ""
+        if all(pub.get_subscription_count() >= n for _, pub, n in self.wanted):
+            self.since_ns = None
+            return "matched"
+        if not self.timed_out and self.held_s() > timeout_s:
+            self.timed_out = True
+            return "timeout"
+        return ""
