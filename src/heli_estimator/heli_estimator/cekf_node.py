@@ -321,8 +321,9 @@ class CekfNode(Node):
             del self.cost_ns[:1000]
         for k in [k for k in self.mags if k <= stamp]:
             del self.mags[k]
-        cov = orientation_covariance(q, P).reshape(9).tolist()
-        if not (math.isfinite(sum(q)) and math.isfinite(sum(cov))):  # never published: a new alignment
+        # P finite, so is its 3x3 orientation block J P J^T (|J| <= 2): checked here, the block
+        # itself made after the attitude's publish (only imu/data carries it)
+        if not (math.isfinite(sum(q)) and math.isfinite(float(P.sum()))):  # never published: a new alignment
             self.est.reset()
             self.node_events.count("state_nonfinite", f"estimate {np.asarray(q).tolist()} not finite at stamp {stamp}: not published, "
                                    "estimator reset (re-aligning)")
@@ -332,6 +333,7 @@ class CekfNode(Node):
         ref = frames.REFERENCE_FRAME if self.est.common.reference_frame == "rig" else frames.WORLD_ENU
         q_xyzw = cdr.xyzw(q)
         self.pub_att.publish(self._template("attitude", ref, cdr.quaternion_stamped_template).message(stamp, quaternion=q_xyzw))
+        cov = orientation_covariance(q, P).reshape(9).tolist()
         t = self._template("imu", self.values["frame_id"], _imu_data_template)
         self.pub_imu.publish(t.message(stamp, orientation=q_xyzw, orientation_covariance=cov, angular_velocity=g.tolist(),
                                        linear_acceleration=a.tolist()))

@@ -183,6 +183,9 @@ class HeliModel:
     @property
     def specific_force(self) -> np.ndarray:
         """Body FLU specific force at the IMU, m/s^2 (REP-145: +g up at rest)."""
+        return np.array(self._specific_force_flu())
+
+    def _specific_force_flu(self) -> tuple[float, float, float]:
         p = self.params
         wx, wy, wz = (0.0, 0.0, 0.0) if self.held else self._s[4:7]
         ax, ay, az = self._wdot
@@ -195,12 +198,19 @@ class HeliModel:
             ax * ry - ay * rx + wx * cy - wy * cx,
         )
         gb = _rt_apply(self._s[:4], (0.0, 0.0, p.g))
-        return np.array(zdown.vec((acc[0] - gb[0], acc[1] - gb[1], acc[2] - gb[2])))
+        return zdown.vec((acc[0] - gb[0], acc[1] - gb[1], acc[2] - gb[2]))
 
     @property
     def magnetic_field(self) -> np.ndarray:
         """Body FLU magnetic field, T (earth field of the YAML, rotated)."""
         return np.array(zdown.vec(_rt_apply(self._s[:4], self._field_rig)))
+
+    def outputs_finite(self) -> bool:
+        """Every value a sample publishes is finite: state (attitude, rates), specific force,
+        field and rotor state (the same floats the properties return, without their arrays)."""
+        r = self._rotor
+        vals = (*self._s, *self._specific_force_flu(), *_rt_apply(self._s[:4], self._field_rig), r.thrust, self._t_tr, r.inflow)
+        return all(map(math.isfinite, vals))
 
     @property
     def earth_field_rig(self) -> np.ndarray:

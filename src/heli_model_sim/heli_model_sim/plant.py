@@ -117,8 +117,4 @@ class PlantCore:
 
     def outputs_finite(self) -> bool:
         """Every value a sample publishes is finite (state, rates, specific force, field, rotor)."""
-        m = self.model
-        if not all(math.isfinite(x) for x in m.state_zdown):
-            return False
-        vals = (*m.specific_force, *m.magnetic_field, *m.rotor_state.values())
-        return all(math.isfinite(float(x)) for x in vals)
+        return self.model.outputs_finite()

@@ -29,6 +29,7 @@ from heli_msgs_py.timeutil import NS_PER_S, stamp_to_ns
 ENCAPSULATION_LE = b"\x00\x01\x00\x00"  # CDR_LE, options 0
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
+_QUAT = struct.Struct("<4d")
 
 
 class CdrError(ValueError):
@@ -289,34 +290,94 @@ class Reader:
         return self.doubles(n) if n else np.zeros(0)
 
 
+class _HeaderLayout:
+    """Where the float64 of a header + float64-only message start, learnt from its last
+    well-formed message (one per decoder). A message of the same size whose bytes from the
+    frame_id's length up to that offset are the same (every message of one publisher: same
+    frame_id) has them at the same offsets: read there, the values are the full read's, without
+    parsing the header's string again. Anything else takes the full read (and its errors)."""
+
+    __slots__ = ("lay",)
+
+    def __init__(self) -> None:
+        self.lay: tuple[int, bytes, int] | None = None  # (size, data[12:off], off), replaced as one
+
+    def offset(self, data: bytes) -> int:
+        """The learnt offset of the first float64 if ``data`` has that layout, else -1."""
+        lay = self.lay
+        if lay is not None and type(data) is bytes and len(data) == lay[0] and data[12:lay[2]] == lay[1] \
+                and data[0:2] == ENCAPSULATION_LE[0:2]:
+            return lay[2]
+        return -1
+
+    def read_header(self, data: bytes) -> tuple[Reader, int, int]:
+        """Full read of the header: (reader at the first float64, stamp ns, its offset)."""
+        r = Reader(data)
+        stamp, _ = r.header()
+        r._align(8)
+        return r, stamp, r.pos
+
+    def remember(self, data: bytes, off: int) -> None:
+        """``data`` was read in full, to its last byte, with its first float64 at ``off``."""
+        if type(data) is bytes:
+            self.lay = (len(data), data[12:off], off)
+
+
+_IMU_LAYOUT = _HeaderLayout()
+_MAG_LAYOUT = _HeaderLayout()
+_QUATERNION_LAYOUT = _HeaderLayout()
+
+
+def _stamp_at_4(data: bytes) -> int:
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * NS_PER_S + nsec
+
+
+def _f8(data: bytes, n: int, off: int) -> np.ndarray:
+    return np.frombuffer(data, dtype="<f8", count=n, offset=off).copy()
+
+
 def imu_to_numpy(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
     """Serialized sensor_msgs/Imu -> (stamp_ns, angular_velocity (3,), linear_acceleration (3,))
     as convert.imu_to_numpy."""
-    r = Reader(data)
-    stamp, _ = r.header()
+    off = _IMU_LAYOUT.offset(data)
+    if off >= 0:  # orientation 4, covariance 9, then g 3, covariance 9, then a 3
+        return _stamp_at_4(data), _f8(data, 3, off + 104), _f8(data, 3, off + 200)
+    r, stamp, off = _IMU_LAYOUT.read_header(data)
     r.skip_doubles(13)  # orientation, its covariance
     g = r.doubles(3)
     r.skip_doubles(9)
     a = r.doubles(3)
     r.skip_doubles(9)  # a truncated covariance is a malformed message too
+    if r.pos == len(data):
+        _IMU_LAYOUT.remember(data, off)
     return stamp, g, a
 
 
 def mag_to_numpy(data: bytes) -> tuple[int, np.ndarray]:
     """Serialized sensor_msgs/MagneticField -> (stamp_ns, field T (3,)) as convert.mag_to_numpy."""
-    r = Reader(data)
-    stamp, _ = r.header()
+    off = _MAG_LAYOUT.offset(data)
+    if off >= 0:
+        return _stamp_at_4(data), _f8(data, 3, off)
+    r, stamp, off = _MAG_LAYOUT.read_header(data)
     f = r.doubles(3)
     r.skip_doubles(9)
+    if r.pos == len(data):
+        _MAG_LAYOUT.remember(data, off)
     return stamp, f
 
 
 def quaternion_stamped_to_numpy(data: bytes) -> tuple[int, np.ndarray]:
     """Serialized geometry_msgs/QuaternionStamped -> (stamp_ns, q wxyz (4,)), unchecked (the
     caller validates the norm)."""
-    r = Reader(data)
-    stamp, _ = r.header()
+    off = _QUATERNION_LAYOUT.offset(data)
+    if off >= 0:
+        x, y, z, w = _QUAT.unpack_from(data, off)
+        return _stamp_at_4(data), np.array([w, x, y, z])
+    r, stamp, off = _QUATERNION_LAYOUT.read_header(data)
     x, y, z, w = r.doubles(4)
+    if r.pos == len(data):
+        _QUATERNION_LAYOUT.remember(data, off)
     return stamp, np.array([w, x, y, z])
 
 

@@ -113,10 +113,19 @@ class SensorCalibration:
     matrix: np.ndarray = field(default_factory=lambda: np.eye(3))  # SI per count
     axis_map: np.ndarray = field(default_factory=lambda: np.eye(3))  # board -> body
 
+    # (matrix, axis_map, full) of the last ``full``: the product is made again only when a field
+    # is given another array (held here, so its id cannot be reused; nothing edits them in place)
+    _full: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
+
     @property
     def full(self) -> np.ndarray:
         """axis_map @ matrix: SI body vector per count (board axes)."""
-        return self.axis_map @ self.matrix
+        c = self._full
+        if c is None or c[0] is not self.matrix or c[1] is not self.axis_map:
+            full = self.axis_map @ self.matrix
+            full.setflags(write=False)  # shared by every caller: read-only
+            c = self._full = (self.matrix, self.axis_map, full)
+        return c[2]
 
     def to_si(self, raw: np.ndarray) -> np.ndarray:
         """Counts (..., 3) board axes -> SI (..., 3) body axes."""

@@ -25,6 +25,10 @@ def tesla_to_ut(x: np.ndarray | float) -> np.ndarray | float:
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap an angle (rad) to (-pi, pi]."""
+    if type(a) is float:  # one angle (the controllers' per-sample path): Python's float % is numpy's
+        # floor modulo (fmod, then + the divisor when the signs differ), so the result is the same
+        w = (a + math.pi) % (2.0 * math.pi) - math.pi
+        return math.pi if w == -math.pi else w
     w = np.mod(np.asarray(a, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
     w = np.where(w == -math.pi, math.pi, w)
     return float(w) if np.ndim(w) == 0 else w

@@ -160,6 +160,58 @@ def test_command_layout_read_equals_the_full_read() -> None:
         assert cdr.command_to_numpy(extra)[1].tolist() == full(extra)[1]
 
 
+def _full_header_read(data: bytes, n_skip_first: int, reads: tuple[tuple[int, int], ...]) -> tuple:
+    """The Reader's own walk: header, then (skip, count) float64 blocks."""
+    r = cdr.Reader(data)
+    stamp, _ = r.header()
+    out = [stamp]
+    r.skip_doubles(n_skip_first)
+    for skip, n in reads:
+        out.append(r.doubles(n).tolist())
+        r.skip_doubles(skip)
+    return tuple(out)
+
+
+def test_header_layout_reads_equal_the_full_read() -> None:
+    """imu/mag/quaternion messages after the first of a layout (read at the learnt offsets) decode
+    exactly as the Reader's full walk; another frame_id or size, a cut message, another
+    encapsulation and a bytearray take the full read (and its errors)."""
+    def imu(d: bytes) -> tuple:
+        st, g, a = cdr.imu_to_numpy(d)
+        return st, g.tolist(), a.tolist()
+
+    def mag(d: bytes) -> tuple:
+        st, f = cdr.mag_to_numpy(d)
+        return st, f.tolist()
+
+    def quat(d: bytes) -> tuple:
+        st, q = cdr.quaternion_stamped_to_numpy(d)
+        return st, q.tolist()
+
+    for frame in FRAMES:  # each frame_id relearns the layout, the next messages use it
+        ti, tm, tq = cdr.imu_template(frame), cdr.mag_template(frame), cdr.quaternion_stamped_template(frame)
+        for _ in range(20):
+            di = ti.message(_stamp(), orientation=_v(4), angular_velocity=_v(3), linear_acceleration=_v(3))
+            assert imu(di) == _full_header_read(di, 13, ((9, 3), (9, 3)))
+            dm = tm.message(_stamp(), magnetic_field=_v(3))
+            assert mag(dm) == _full_header_read(dm, 0, ((9, 3),))
+            dq = tq.message(_stamp(), quaternion=_v(4))
+            x, y, z, w = _full_header_read(dq, 0, ((0, 4),))[1]
+            assert quat(dq) == (cdr.Reader(dq).stamp_ns(), [w, x, y, z])
+        assert cdr._IMU_LAYOUT.lay is not None and cdr._IMU_LAYOUT.lay[0] == len(di)
+        for bad in (di[:-8], di[:40], b"\x00\x00" + di[2:]):
+            with pytest.raises(cdr.CdrError):
+                cdr.imu_to_numpy(bad)
+        with pytest.raises(cdr.CdrError):
+            cdr.quaternion_stamped_to_numpy(dq[:-1])
+        assert imu(bytearray(di)) == imu(di) and quat(memoryview(dq)) == quat(dq)
+    # rclpy's own bytes (its padding, maybe spare bytes) decode as what was set
+    m = convert.imu_msg(7_000_000_001, (0.1, 0.2, 0.3), (0.0, 0.1, 9.8), "imu_link")
+    d = serialize_message(m)
+    for _ in range(2):
+        assert imu(d) == (7_000_000_001, [0.1, 0.2, 0.3], [0.0, 0.1, 9.8])
+
+
 def test_malformed_data_raises_cdr_error() -> None:
     good = serialize_message(convert.imu_msg(1, (0.0, 0.0, 0.0), (0.0, 0.0, 9.8), "imu_link"))
     for n in (0, 3, 10, 30, len(good) - 1):

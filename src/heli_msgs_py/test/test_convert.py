@@ -91,6 +91,20 @@ def test_wrap_angle():
     assert np.allclose(units.wrap_angle(np.array([0.1, 2 * math.pi + 0.1])), [0.1, 0.1])
 
 
+def test_wrap_angle_float_path_is_the_array_path():
+    """One float (the controllers' per-sample path) wraps to exactly the array path's value."""
+    edges = [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0, -0.0, 1e300, -1e-300,
+             math.nextafter(math.pi, 0.0), math.nextafter(-math.pi, 0.0), math.nextafter(math.pi, 4.0)]
+    xs = np.concatenate([np.random.default_rng(3).uniform(-60.0, 60.0, 20000), edges])
+    arr = units.wrap_angle(xs)
+    one = np.array([units.wrap_angle(float(x)) for x in xs])
+    assert np.array_equal(one, arr)
+    assert isinstance(units.wrap_angle(1.0), float)
+    with np.errstate(invalid="ignore"):
+        assert all(math.isnan(units.wrap_angle(v)) and math.isnan(units.wrap_angle(np.array([v]))[0])
+                   for v in (math.nan, math.inf, -math.inf))
+
+
 def test_topic_names():
     assert absolute("imu/data_raw") == "/heli/imu/data_raw"
     assert absolute("/clock") == "/clock"

@@ -49,6 +49,22 @@ def test_thesis_tables_4_3_to_4_5():
     assert mag == pytest.approx([0.0, 0.0, 0.0], abs=1e-15)
 
 
+def test_full_follows_a_new_matrix_and_is_read_only():
+    """``full`` is kept between calls (per-sample conversions): a field given a new array is seen
+    at once, and the shared product cannot be edited in place."""
+    cal = thesis_cal()
+    sc = cal.accel
+    first = sc.full
+    assert sc.full is first and np.array_equal(first, sc.axis_map @ sc.matrix)
+    with pytest.raises(ValueError):
+        first[0, 0] = 1.0
+    sc.matrix = sc.matrix * 2.0
+    assert np.array_equal(sc.full, 2.0 * first)
+    sc.axis_map = np.eye(3)
+    assert np.array_equal(sc.full, sc.matrix)
+    assert cal.raw_to_si(np.ones(9))[1] == pytest.approx((1.0 - sc.bias) @ sc.matrix.T)
+
+
 def test_inverse_roundtrip_vectorised():
     cal = thesis_cal()
     rng = np.random.default_rng(1)
