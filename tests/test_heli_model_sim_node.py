@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import itertools
+import signal
 import threading
 import time
 
@@ -19,6 +20,7 @@ from heli_model_sim.model_params import load_model_params
 from heli_msgs_py import convert, topics
 from heli_msgs_py.channels import ACTUATOR_CHANNELS
 from heli_msgs_py.diagnostics import values_of
+from heli_msgs_py.qos import RELIABLE_SUB_QOS
 from heli_msgs_py.quaternion import angle_between
 from heli_msgs_py.timeutil import stamp_to_ns
 
@@ -158,6 +160,49 @@ def test_realtime_pacing_advances_without_commands(procs, probe) -> None:
     for value in ("sideways", "lockstep"):
         res = probe.set_parameters(f"{topics.NAMESPACE}/{topics.PLANT_NODE}", {"pacing": value})
         assert not res[0].successful and "read-only" in res[0].reason, res[0].reason
+
+
+def test_a_stalled_realtime_plant_slips_sim_time_instead_of_bursting_the_owed_samples(procs, probe) -> None:
+    """The plant process stopped for 0.4 s (SIGSTOP: what a host CPU stall does to it) must not publish
+    the ~20 owed samples at once when it runs again (the old catch-up: the model stepped them all with
+    one held command, /clock jumped that far ahead of the estimator's answers and the controller stopped
+    on 'attitude stale', session 9): at most realtime_max_catch_up (2) at once, consecutive stamps, sim
+    time slipped and counted. Publish times are the plant's own (DDS source timestamps)."""
+    plant = procs.node("heli_model_sim", "plant_node", "-p", "pacing:=realtime", "-p", "diagnostics_period:=0.5")
+    pubs: list[tuple[int, int]] = []  # (stamp ns, source timestamp ns) of imu/data_raw
+
+    def on_imu(m: Imu, info: object) -> None:
+        with probe.lock:
+            pubs.append((stamp_to_ns(m.header.stamp), int(info["source_timestamp"])))
+
+    probe.node.create_subscription(Imu, topics.IMU_RAW, on_imu, RELIABLE_SUB_QOS)
+    diags = probe.collect(DiagnosticArray, topics.DIAGNOSTICS)
+    wait_for(lambda: len(pubs) >= 25, 20, "25 real-time samples")
+    plant.signal(signal.SIGSTOP)
+    try:
+        with probe.lock:
+            n0 = len(pubs)
+        time.sleep(0.4)  # the injected stall itself (not a wait for a condition)
+    finally:
+        plant.signal(signal.SIGCONT)
+    wait_for(lambda: len(pubs) >= n0 + 25, 20, "25 samples after the stall")
+    with probe.lock:
+        got = sorted(pubs)
+    steps = [b[0] - a[0] for a, b in itertools.pairwise(got)]
+    assert all(x == PERIOD_NS for x in steps), f"stamps not consecutive: {[(i, x) for i, x in enumerate(steps) if x != PERIOD_NS]}"
+    gaps = [b[1] - a[1] for a, b in itertools.pairwise(got)]
+    i = max(range(len(gaps)), key=gaps.__getitem__)  # the stall: the largest publish-time gap
+    assert gaps[i] > 300_000_000, f"no stall seen in the publish times (largest gap {gaps[i] * 1e-6:.1f} ms)"
+    t1 = got[i + 1][1]
+    burst = sum(1 for _, t in got[i + 1:] if t - t1 < 10_000_000)  # samples published within 10 ms after the stall
+    assert burst <= 3, f"{burst} samples published within 10 ms after the stall (a catch-up burst)"
+    # and the pace after it is the sample period again: the pacing timer re-phased to the new anchor (off by half a
+    # period the ticks' rounding alternates 0 and 2 samples, and every second command is late for its sample)
+    pairs = sum(1 for g in gaps[i + 1:i + 26] if g < 5_000_000)
+    assert pairs <= 6, f"{pairs} of the 25 samples after the stall published < 5 ms after the one before"
+    wait_for(lambda: int(plant_diag(diags, probe.lock).get("realtime_slips", 0)) >= 1, 10, "the slip in /diagnostics")
+    d = plant_diag(diags, probe.lock)
+    assert float(d["realtime_slipped_s"]) >= 0.3, d
 
 
 def test_parameters_have_finite_published_ranges_and_live_ones_act(procs, probe) -> None:

@@ -8,6 +8,10 @@
     core.k, core.model.time       # sample index, sim s (= k * period)
     core.counts                   # saturated_commands, saturated_<channel>, nonfinite_resets
 
+    sched = RealtimeSchedule(period_s=0.02, real_time_factor=1.0, max_catch_up=2)
+    sched.start(time.monotonic(), core.k)
+    for _ in range(sched.owed(time.monotonic(), core.k)): core.advance()   # per tick of the pacing timer
+
 Inputs are clipped at the physical limits of the real actuators (heli_msgs_py.actuator_limits,
 the same source interface_node uses), so the simulated rig cannot do what the real one cannot.
 The model core itself is finite for any finite input (heli_model_sim.model); should a step
@@ -24,6 +28,60 @@ from collections.abc import Sequence
 
 from heli_model_sim.model import HeliModel, NonFiniteStateError
 from heli_msgs_py.actuator_limits import ActuatorLimits
+
+DEFAULT_MAX_CATCH_UP = 2  # samples a late real-time tick publishes at once (plant_node realtime_max_catch_up)
+
+
+class RealtimeSchedule:
+    """Real-time pacing of the samples without ROS (plant_node ``pacing: realtime``).
+
+    Sample k is due at wall time ``t0 + (k - k0) * period_s / real_time_factor`` (anchor ``(t0, k0)``).
+    :meth:`owed` says how many samples a tick of the pacing timer publishes now:
+
+    - a lag of up to ``max_catch_up`` samples (the OS woke the tick late; rcl skips periods) is caught
+      up at once, so sim time stays locked to wall time x real_time_factor;
+    - a longer lag means the plant process itself did not run (a CPU stall of the host): the schedule
+      re-anchors at this moment and one sample is published, so sim time slips by the stall (counted:
+      ``slips``, ``slipped_s``). Publishing the owed samples in a burst instead would step the model
+      through the whole stall with one held command (an open loop the rig never has: its physics does
+      not wait for a computer) and put /clock that far ahead of the estimator's answers, which reach
+      the controller one hop later: it judged them older than its stale window and stopped on
+      'attitude stale' (issue 24, session 9: a 320 ms plant stall at load 2).
+    """
+
+    def __init__(self, period_s: float, real_time_factor: float, max_catch_up: int = DEFAULT_MAX_CATCH_UP) -> None:
+        if not (0.0 < period_s < math.inf and 0.0 < real_time_factor < math.inf and max_catch_up >= 1):
+            raise ValueError(f"period_s and real_time_factor must be > 0, max_catch_up >= 1: {period_s}, "
+                             f"{real_time_factor}, {max_catch_up}")
+        self.period_s = float(period_s)
+        self.real_time_factor = float(real_time_factor)
+        self.max_catch_up = int(max_catch_up)
+        self.t0, self.k0 = 0.0, 0
+        self.slips = 0
+        self.slipped_s = 0.0  # sim s not run in real time (the lag dropped at the slips)
+        self.last_slip = ""
+
+    def start(self, now_s: float, k: int) -> None:
+        """Anchor the schedule: sample ``k`` is due at wall time ``now_s``."""
+        self.t0, self.k0 = float(now_s), int(k)
+
+    def due(self, now_s: float) -> int:
+        """The sample the wall clock asks for at ``now_s`` (rounded to the nearest)."""
+        return self.k0 + int((now_s - self.t0) * self.real_time_factor / self.period_s + 0.5)
+
+    def owed(self, now_s: float, k: int) -> int:
+        """Samples to publish at ``now_s`` when sample ``k`` was the last one published (0: none
+        due yet); a lag beyond ``max_catch_up`` slips (class docstring) and returns 1."""
+        owed = self.due(now_s) - int(k)
+        if owed <= self.max_catch_up:
+            return max(owed, 0)
+        lag_s = (owed - 1) * self.period_s
+        self.slips += 1
+        self.slipped_s += lag_s
+        self.last_slip = (f"{owed} samples due at once ({lag_s * 1e3:.0f} ms of sim time late: the plant did not run): "
+                          f"sim time slipped, schedule re-anchored")
+        self.start(now_s, int(k) + 1)
+        return 1
 
 
 class PlantCore:

@@ -17,7 +17,9 @@ ground_truth, ground_truth/rates, rotor_state (sample 0: /clock = 0 first). Paci
   plant no longer crawls at one sample per timeout but waits only one sample period per
   sample (real-time pace) until a command answers its sample again, which resumes lockstep.
 - realtime: a steady timer steps every sample_period / real_time_factor wall s with the
-  latest good command; ``stall_misses`` samples without any command -> ERROR.
+  latest good command; ``stall_misses`` samples without any command -> ERROR. A tick late by
+  up to ``realtime_max_catch_up`` samples catches up at once; a longer lag (the plant itself was
+  not run) slips sim time instead (heli_model_sim.plant.RealtimeSchedule; counted, WARN).
 
 Commands are saturated at the actuators' physical limits (heli_msgs_py.actuator_limits,
 the same file interface_node uses) and counted. Restart and ``~/reset`` put sim time back
@@ -50,7 +52,7 @@ from std_srvs.srv import Trigger
 from heli_model_sim import zdown
 from heli_model_sim.model import MAX_DT, HeliModel
 from heli_model_sim.model_params import default_sensor_file, load_model_params
-from heli_model_sim.plant import PlantCore
+from heli_model_sim.plant import DEFAULT_MAX_CATCH_UP, PlantCore, RealtimeSchedule
 from heli_msgs_py import actuator_limits, cdr, convert, diagnostics, executor, frames, topics
 from heli_msgs_py.channels import ACTUATOR_CHANNELS, ROTOR_STATE_NAMES
 from heli_msgs_py.joint_reader import SimulatedJoints, simulated_specs
@@ -61,7 +63,6 @@ from heli_msgs_py.sen10724_sim import SimulatedSen10724, load_sensor_config, si_
 from heli_msgs_py.timeutil import NS_PER_S
 
 HOVER = load_model_params().hover_collective  # U_col of the default model (belt_cpx.yaml, thesis 4.5.2)
-MAX_CATCH_UP = 25  # samples (0.5 s at 50 Hz) a late real-time tick may publish at once
 LIMITS = actuator_limits.load()  # the default limits (initial_command's published range); the node loads its file
 _U_LO, _U_HI = min(LIMITS.lo), max(LIMITS.hi)
 _PATH = text(max_len=4096, allow_empty=True)
@@ -71,6 +72,9 @@ SPECS = [
     Param("pacing", "lockstep", "lockstep | realtime (set at start-up: launch_rig starts the graph for one)",
           one_of("lockstep", "realtime"), read_only=True),
     Param("real_time_factor", 1.0, "realtime pacing: sim s per wall s", in_range(1e-3, 1000.0)),
+    Param("realtime_max_catch_up", DEFAULT_MAX_CATCH_UP, "realtime pacing: samples a late tick publishes at once; a longer "
+          "lag (the plant process did not run) slips sim time instead of stepping the stall with one held command "
+          "(counted realtime_slips, WARN)", in_range(1, 1000)),
     Param("lockstep_timeout", 0.5, "wall s to wait for the command answering a sample (then a miss)", in_range(1e-3, 60.0)),
     Param("stall_misses", 25, "consecutive misses (lockstep) or samples without a command (realtime) after which the "
           "commands count as stopped: ERROR, and lockstep waits one sample period instead of lockstep_timeout",
@@ -224,7 +228,7 @@ class PlantNode(Node):
         if "stall_misses" in changed:
             n = self.consecutive_misses if self.values["pacing"] == "lockstep" else self.since_command
             self._set_stalled(n >= changed["stall_misses"])
-        if {"real_time_factor", "lockstep_timeout"} & set(changed) and self.started:
+        if {"real_time_factor", "lockstep_timeout", "realtime_max_catch_up"} & set(changed) and self.started:
             self._make_pace_timer()
         if "end_time" in changed and self.ended and not self._at_end():
             # a later (or no) end: sim time runs on from the last sample, on a fresh schedule
@@ -239,7 +243,9 @@ class PlantNode(Node):
             self.destroy_timer(self.pace_timer)
         if v["pacing"] == "realtime":
             # the schedule is anchored at this moment and sample k is due at k * period / rtf
-            self.rt_anchor = (time.monotonic(), self.core.k)
+            self.schedule = RealtimeSchedule(self.period_s, v["real_time_factor"], v["realtime_max_catch_up"])
+            self._slipped_s = 0.0
+            self.schedule.start(time.monotonic(), self.core.k)
             self.pace_timer = self.create_timer(self.period_s / v["real_time_factor"], self._on_realtime_tick, clock=self.steady)
         else:
             # stalled: no crawl at one sample per timeout, one sample period per sample instead
@@ -313,16 +319,20 @@ class PlantNode(Node):
         self._advance()
 
     def _on_realtime_tick(self) -> None:
-        """Advance to the sample due now. A late tick (the OS woke us late; rcl then skips
-        periods) publishes the samples it owes at once, so sim time stays locked to wall
-        time x real_time_factor; more than MAX_CATCH_UP owed re-anchors the schedule instead."""
-        t0, k0 = self.rt_anchor
-        due = k0 + int((time.monotonic() - t0) * self.values["real_time_factor"] / self.period_s + 0.5)
-        owed = due - self.core.k
-        if owed > MAX_CATCH_UP:
-            self.events.count("realtime_overruns", f"{owed} samples late: schedule re-anchored")
-            self.rt_anchor = (time.monotonic(), self.core.k + 1)
-            owed = 1
+        """Advance to the sample due now: a tick late by up to ``realtime_max_catch_up`` samples
+        (the OS woke us late; rcl then skips periods) publishes them at once, so sim time stays
+        locked to wall time x real_time_factor; a longer lag slips sim time (RealtimeSchedule)."""
+        sched = self.schedule
+        slips = sched.slips
+        owed = sched.owed(time.monotonic(), self.core.k)
+        if sched.slips != slips:
+            self.events.count("realtime_slips", sched.last_slip)
+            self.events.count("realtime_slipped_ms", n=round((sched.slipped_s - self._slipped_s) * 1e3))
+            self._slipped_s = sched.slipped_s
+            self.get_logger().warning(f"sim t={self.model.time:.2f} s: {sched.last_slip}", throttle_duration_sec=1.0)
+            # the timer's phase to the new anchor (as at its creation): off by half a period, the ticks'
+            # rounding would alternate 0 and 2 samples, each second command then late for its sample
+            self.pace_timer.reset()
         for _ in range(owed):
             self._advance()
         if self.since_command >= self.values["stall_misses"]:
@@ -426,7 +436,7 @@ class PlantNode(Node):
         n = self.events["samples"] - self._diag_samples
         sim = self.model.time - self._diag_sim
         self._diag_wall, self._diag_samples, self._diag_sim = now, self.events["samples"], self.model.time
-        counts = {k: self.events[k] for k in ("misses", "rejected_commands", "late_commands", "stamp_mismatch")}
+        counts = {k: self.events[k] for k in ("misses", "rejected_commands", "late_commands", "stamp_mismatch", "realtime_slips")}
         counts.update({k: self.core.counts[k] for k in ("saturated_commands", "nonfinite_resets")})
         new = {k: c - self._diag_prev.get(k, 0) for k, c in counts.items()}
         self._diag_prev = counts
@@ -445,6 +455,8 @@ class PlantNode(Node):
             "rejected_commands": self.events["rejected_commands"],
             "late_commands": self.events["late_commands"],
             "stamp_mismatch": self.events["stamp_mismatch"],
+            "realtime_slips": self.events["realtime_slips"],
+            "realtime_slipped_s": self.events["realtime_slipped_ms"] * 1e-3,
             "saturated_commands": self.core.counts["saturated_commands"],
             **{f"saturated_{c}": self.core.counts[f"saturated_{c}"] for c in ACTUATOR_CHANNELS},
             "nonfinite_resets": self.core.counts["nonfinite_resets"],

@@ -1,5 +1,6 @@
 """PlantCore (plant_node's stepping without ROS): saturation at the actuator limits, the
-non-finite guard, exact sample times, reset to sim time 0, hold."""
+non-finite guard, exact sample times, reset to sim time 0, hold; RealtimeSchedule (realtime
+pacing): late ticks caught up, a stall of the plant slipped, not burst."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import math
 import pytest
 
 from heli_model_sim.model import HeliModel, load_model_params
-from heli_model_sim.plant import PlantCore
+from heli_model_sim.plant import PlantCore, RealtimeSchedule
 from heli_msgs_py import actuator_limits
 
 P = load_model_params()
@@ -71,3 +72,32 @@ def test_a_non_finite_step_is_counted_reset_and_never_returned() -> None:
     assert max(abs(x) for x in c.model.rates) < 1.0  # from the initial attitude at rest
     assert c.u == HOVER  # the command in force when it failed is dropped
     assert c.advance() is True and c.counts["nonfinite_resets"] == 1
+
+
+def test_realtime_schedule_catches_up_a_late_tick_and_slips_a_stall_instead_of_a_burst() -> None:
+    s = RealtimeSchedule(0.02, 1.0, max_catch_up=2)
+    s.start(100.0, 0)  # sample 0 published at wall 100 s
+    assert s.owed(100.005, 0) == 0  # nothing due yet
+    assert s.owed(100.021, 0) == 1  # on time
+    assert s.owed(100.065, 1) == 2  # a tick 25 ms late: samples 2 and 3 at once, still locked to wall time
+    assert s.slips == 0
+    # the plant process did not run for 320 ms (session 9, load 2): 16 samples due at once. Not a burst of 16
+    # stepped with one held command: one sample, and sim time slips by the stall (counted)
+    assert s.owed(100.380, 3) == 1 and s.slips == 1
+    assert s.slipped_s == pytest.approx(15 * 0.02)
+    assert "16 samples due at once" in s.last_slip
+    # the schedule goes on from there at the real-time pace, sample 4 anchored at 100.380 s
+    assert s.owed(100.385, 4) == 0
+    assert s.owed(100.401, 4) == 1
+    assert s.owed(100.421, 5) == 1 and s.slips == 1
+
+
+def test_realtime_schedule_scales_with_the_real_time_factor_and_checks_its_arguments() -> None:
+    s = RealtimeSchedule(0.02, 4.0, max_catch_up=3)
+    s.start(0.0, 10)
+    assert s.owed(0.005, 10) == 1  # 20 ms of sim time every 5 wall ms
+    assert s.owed(0.015, 11) == 2
+    assert s.owed(0.100, 13) == 1 and s.slips == 1  # sample 30 due: 17 owed > 3
+    for bad in ((0.0, 1.0, 2), (0.02, 0.0, 2), (0.02, 1.0, 0), (math.inf, 1.0, 2)):
+        with pytest.raises(ValueError):
+            RealtimeSchedule(*bad)
