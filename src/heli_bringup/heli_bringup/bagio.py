@@ -204,20 +204,10 @@ class BagWriter:
 
         ``log_time_ns``: when it was received (rosbag2's recv_timestamp, MCAP log_time);
         ``publish_time_ns``: when it was sent (the DDS source timestamp, rosbag2's
-        send_timestamp, MCAP publish_time), default = log time.
+        send_timestamp, MCAP publish_time); None or 0 (no source timestamp) = the log time.
         Raises :class:`BagWriteError` once writing failed.
         """
-        self._check()
-        t = self._topics[topic]
-        log = int(log_time_ns)
-        pub = log if publish_time_ns is None else int(publish_time_ns)
-        try:
-            self._w.add_message(t.channel_id, log_time=log, data=bytes(data), publish_time=pub, sequence=self.counts[topic])
-        except OSError as e:
-            raise self._fail(e) from None
-        self.counts[topic] += 1
-        self.start_ns = log if self.start_ns is None else min(self.start_ns, log)
-        self.end_ns = max(self.end_ns, log)
+        self.write_many(((int(log_time_ns), int(publish_time_ns or 0), topic, data),))
 
     def write_many(self, records: Iterable[tuple[int, int, str, bytes]]) -> None:
         """:meth:`write` for many ``(log_time_ns, publish_time_ns, topic, data)`` of registered

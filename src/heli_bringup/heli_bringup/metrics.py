@@ -215,10 +215,17 @@ def axis_steps(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.nda
     reference: no 2 pi jumps), reported in degrees; the one definition of the closed-loop
     criteria for the offline loop and the review. ``ends``: :func:`change_times` of every
     axis' reference changes (a step's window ends at the next change of any axis)."""
+    r_deg, y_deg = _unwrapped_deg(r, y)
+    return step_metrics(axis, t, r_deg, y_deg, ss_window=ss_window, band=band, ref_tol=REF_TOL_DEG, u=u, ends=ends)
+
+
+def _unwrapped_deg(r: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reference and measurement (rad) in degrees, the measurement unwrapped onto the reference
+    (yaw: no 2 pi jumps)."""
     r = np.asarray(r, dtype=float)
     y = r + wrap_angle(np.asarray(y, dtype=float) - r)
     deg = 180.0 / math.pi
-    return step_metrics(axis, t, r * deg, y * deg, ss_window=ss_window, band=band, ref_tol=REF_TOL_DEG, u=u, ends=ends)
+    return r * deg, y * deg
 
 
 def attitude_changes(t: np.ndarray, refs_rad: np.ndarray, axes: tuple[str, ...]) -> list[tuple[float, tuple[str, ...]]]:
@@ -235,10 +242,8 @@ def change_times(changes: list[tuple[float, tuple[str, ...]]]) -> np.ndarray:
 def axis_coupling(axis: str, t: np.ndarray, r: np.ndarray, y: np.ndarray,
                   changes: list[tuple[float, tuple[str, ...]]]) -> list[Coupling]:
     """:func:`coupling_peaks` of one attitude axis from radians (yaw unwrapped), in degrees."""
-    r = np.asarray(r, dtype=float)
-    y = r + wrap_angle(np.asarray(y, dtype=float) - r)
-    deg = 180.0 / math.pi
-    return coupling_peaks(axis, t, r * deg, y * deg, changes, ref_tol=REF_TOL_DEG)
+    r_deg, y_deg = _unwrapped_deg(r, y)
+    return coupling_peaks(axis, t, r_deg, y_deg, changes, ref_tol=REF_TOL_DEG)
 
 
 @dataclass(frozen=True)

@@ -188,7 +188,6 @@ class RecorderNode(Node):
         self._skipped: set[str] = set()
         # (receive ns, send ns, topic, data) taken since the last batch (executor batching)
         self._pending: list[tuple[int, int, str, bytes]] = []
-        self._in_bag: set[str] = set()  # topics with a channel in the bag
         self.spin_batch_s = float(self.values["batch_period"])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_pub = self.create_publisher(diag.DiagnosticArray, T.DIAGNOSTICS, PUBLISHER_QOS)
@@ -347,7 +346,7 @@ class RecorderNode(Node):
         if self.spin_batch_s > 0.0:
             # the topic's channel at its first message (as rosbag2: its publishers' QoS then), the
             # message itself with the batch of this wake
-            if topic in self._in_bag or self._add_topic(topic, msgtype):
+            if self.bag.has_topic(topic) or self._add_topic(topic, msgtype):
                 self._pending.append((t, pub, topic, data))
         else:
             self._write(t, pub, topic, msgtype, data)
@@ -378,15 +377,14 @@ class RecorderNode(Node):
         except bagio.BagWriteError:
             self._write_failed()
             return False
-        self._in_bag.add(topic)
         return True
 
     def _write(self, t: int, pub: int, topic: str, msgtype: str, data: bytes) -> None:
         """One message at once (batch_period 0)."""
-        if self.bag.failed or not (topic in self._in_bag or self._add_topic(topic, msgtype)):
+        if self.bag.failed or not (self.bag.has_topic(topic) or self._add_topic(topic, msgtype)):
             return
         try:
-            self.bag.write(topic, t, data, pub or None)
+            self.bag.write(topic, t, data, pub)
         except bagio.BagWriteError:
             self._write_failed()
 
