@@ -20,8 +20,9 @@ benchmark), in two variants:
   direction the same first 50 samples show (dip of the mean field against the mean accelerometer,
   declination 0: ``bench_estimator_family.alignment_field``); imufusion needs none.
 - **field given** (reported): "ahrs EKF" is handed the true field direction, and so is the row
-  "ours, field dip given" (``eskf.mag_dip`` = the case's inclination, ``eskf.mag_dip_std`` 0.01 rad:
-  a second vertical reference; the heading reference is north in both).
+  "ours, field dip given" (``eskf.mag_dip`` = the case's inclination, ``eskf.mag_dip_std`` 0.01 rad,
+  ``eskf.mag_dip_from_window`` false, ``eskf.mag_dip_norm_scale`` 0: a second vertical reference; the
+  heading reference is north in both).
 Errors (deg, total rotation angle) from 1 s on, pooled over the class's seeds: median, p90, RMS.
 ``--baseline REV``: ours at that git revision too (its src/heli_estimator exported by ``git
 archive`` and run in a subprocess on the same cases). PASS/FAIL lines for issue 27's targets; exit
@@ -77,7 +78,8 @@ FAIR = (("ours", EKF_LEARNT, True), (DIP_ROW, "ahrs EKF", False))
 
 def dip_overrides(c: fam.Case) -> dict[str, Any]:
     """Our settings with the field's inclination known, as ahrs EKF is given the field direction."""
-    return {"eskf.mag_dip": -math.asin(c.m_enu[2] / np.linalg.norm(c.m_enu)), "eskf.mag_dip_std": DIP_STD}
+    return {"eskf.mag_dip": -math.asin(c.m_enu[2] / np.linalg.norm(c.m_enu)), "eskf.mag_dip_std": DIP_STD,
+            "eskf.mag_dip_from_window": False, "eskf.mag_dip_norm_scale": 0.0}
 
 
 def make_case(name: str, seed: int, calibration_scale: float | None = None) -> fam.Case:

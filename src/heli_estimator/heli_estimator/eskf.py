@@ -42,7 +42,9 @@ estimate. The ``vector`` variant (ablation) uses ``nu = m_b - R^T m_ref``, ``[m_
 Dip (optional, the field's inclination known, e.g. from a field model): ``dip = asin(-up_b . m_hat)``
 against the known one, ``H = -(m_hat x up_b)^T / cos(dip)``: a second vertical reference, independent
 of the accelerometer's calibration (which alone sets the tilt at rest: an offset of ``da`` perpendicular
-to g moves it by ``da / g`` whatever the gains).
+to g moves it by ``da / g`` whatever the gains). Against the alignment window's dip (the owner's default) it
+acts only through ``dip_gate``: while the adaptive accel R is high and the board has been at rest (a rate EMA
+run in :meth:`predict`).
 
 Accel and heading rows are one update: one Cholesky solve (LAPACK ``dposv``) of
 ``S = H P H^T + R``; the chi-square values come from the same factor (its leading 3x3 block
@@ -322,8 +324,15 @@ class ESKF:
         self.dip_ref = 0.0  # rad, dip of the reference field (down positive)
         self.dip_norm_k = 0.0  # rad per relative field-norm error, added to the dip row's std (in quadrature)
         self.dip_var = 0.0  # rad^2, noise of the dip row (0: no dip row; dip_ref is then the alignment's)
+        # the dip row only while (sum of the adaptive accel R > r_min) and the 0.2 s mean bias-corrected rate
+        # has been below sqrt(rate2) for still_time s (rate2 0: no rest condition); None: always
+        self.dip_gate: tuple[float, float, float] | None = None  # (r_min (m/s^2)^2, rate2 (rad/s)^2, still_time s)
+        self.rest_rate2 = 0.0  # (rad/s)^2, dip_gate's rate2 (set with it: the rest detector runs in predict)
+        self.rest_w = [0.0, 0.0, 0.0]  # rad/s, 0.2 s EMA of the bias-corrected rate (with dip_gate)
+        self.rest_time = 0.0  # s the EMA has been below sqrt(rate2); -1 while above
         self.field_gates: tuple[float, float] | None = None  # (norm tolerance, dip tolerance rad), None: no field check
         self.field_err = (0.0, 0.0)  # last field_check
+        self._field_nm_sd = (1.0, 0.0)  # its |m_b| and sin(dip)
         self._phi = np.eye(self.n)
         self._phi_top = self._phi[0:3].reshape(-1)  # a view: rows 0..2, the only ones that change
         self._q_dt = -1.0  # dt of the cached constant part of Q (recomputed when dt or a noise changes)
@@ -404,6 +413,16 @@ class ESKF:
             s0 = s1 = s2 = 1.0
             wx, wy, wz = ux, uy, uz
             self.w_a = (gx - b0 + d * d3x, gy - b1 + d * d3y, gz - b2 + d * d3z)
+        rate2 = self.rest_rate2
+        if rate2 > 0.0:  # the dip row's rest detector
+            rw = self.rest_w
+            k = 5.0 * dt if dt < 0.2 else 1.0  # EMA, 0.2 s
+            ex, ey, ez = rw[0] + k * (wx - rw[0]), rw[1] + k * (wy - rw[1]), rw[2] + k * (wz - rw[2])
+            rw[0], rw[1], rw[2] = ex, ey, ez
+            if ex * ex + ey * ey + ez * ez < rate2:
+                self.rest_time = dt if self.rest_time < 0.0 else self.rest_time + dt
+            else:
+                self.rest_time = -1.0
         x, y, z = wx * dt, wy * dt, wz * dt  # phi
         n2 = x * x + y * y + z * z
         if n2 < SMALL_ANGLE * SMALL_ANGLE:
@@ -553,17 +572,24 @@ class ESKF:
         row[0], row[1], row[2] = u0, u1, u2
         return -math.atan2(y, x), row, self.mag_var / h2 + tilt_var
 
-    def dip_row(self, m_b: Sequence[float], u: Sequence[float] | None = None) -> tuple[float, list[float]]:
+    def dip_row(self, m_b: Sequence[float], u: Sequence[float] | None = None,
+                nm_sd: tuple[float, float] | None = None) -> tuple[float, list[float]]:
         """Innovation (rad) and H row (n) of the field's dip against the filter's vertical, with ``dip_ref``
         known (not learnt from the accelerometer): ``dip = asin(-up_b . m_b / |m_b|)``,
-        ``d dip / d dtheta = -(m_hat x up_b) / cos(dip)`` (``up_b(dtheta) = up_b + up_b x dtheta``)."""
+        ``d dip / d dtheta = -(m_hat x up_b) / cos(dip)`` (``up_b(dtheta) = up_b + up_b x dtheta``);
+        ``nm_sd``: (|m_b|, sin dip) of :meth:`field_check` for the same ``m_b`` and ``u``, if at hand."""
         if u is None:
             u = rotate_inv(self.q, self.up)
         mx, my, mz = m_b
-        k = 1.0 / math.sqrt(mx * mx + my * my + mz * mz)
-        mx, my, mz = mx * k, my * k, mz * k
-        sd = -(u[0] * mx + u[1] * my + u[2] * mz)
-        sd = -1.0 if sd < -1.0 else (1.0 if sd > 1.0 else sd)
+        if nm_sd is None:
+            k = 1.0 / math.sqrt(mx * mx + my * my + mz * mz)
+            mx, my, mz = mx * k, my * k, mz * k
+            sd = -(u[0] * mx + u[1] * my + u[2] * mz)
+            sd = -1.0 if sd < -1.0 else (1.0 if sd > 1.0 else sd)
+        else:
+            k = 1.0 / nm_sd[0]
+            mx, my, mz = mx * k, my * k, mz * k
+            sd = nm_sd[1]
         c = -1.0 / max(math.sqrt(1.0 - sd * sd), 1e-6)
         row = [0.0] * self.n
         row[0], row[1], row[2] = c * (my * u[2] - mz * u[1]), c * (mz * u[0] - mx * u[2]), c * (mx * u[1] - my * u[0])
@@ -585,7 +611,9 @@ class ESKF:
         if u is None:
             u = rotate_inv(self.q, self.up)
         sd = -(u[0] * mx + u[1] * my + u[2] * mz) / nm
-        return abs(nm / self.m_norm - 1.0), abs(math.asin(-1.0 if sd < -1.0 else (1.0 if sd > 1.0 else sd)) - self.dip_ref)
+        sd = -1.0 if sd < -1.0 else (1.0 if sd > 1.0 else sd)
+        self._field_nm_sd = (nm, sd)  # (the dip row of the same sample)
+        return abs(nm / self.m_norm - 1.0), abs(math.asin(sd) - self.dip_ref)
 
     def correct(self, a_m: Sequence[float] | None, m_b: Sequence[float] | None, dt: float, mag_chi2: float = 0.0,
                 use_heading: bool = True) -> tuple[str, str]:
@@ -629,8 +657,11 @@ class ESKF:
                 flat += row
                 R = [r_h]
                 nm_rows = 1
-                if self.dip_var > 0.0:  # a known field dip: a second vertical reference (tilt about east)
-                    nu_d, row = self.dip_row(m_b, u)
+                dg = self.dip_gate
+                if self.dip_var > 0.0 and (dg is None or (self.accel_R[0] + self.accel_R[1] + self.accel_R[2] > dg[0]
+                                                          and (dg[1] <= 0.0 or self.rest_time >= dg[2]))):
+                    # a known field dip: a second vertical reference (tilt about east)
+                    nu_d, row = self.dip_row(m_b, u, self._field_nm_sd if self.field_gates is not None else None)
                     nus.append(nu_d)
                     flat += row
                     r_d = self.dip_var
@@ -691,8 +722,10 @@ class ESKF:
         if nm_rows:
             if nm_rows == 1:
                 self.chi2_mag = nus[na] * nus[na] / (sd[na] + R[na])
-            else:
-                self.chi2_mag = float(np.dot(nus[na:], np.linalg.solve(S[na:, na:], nus[na:])))
+            else:  # heading and dip: the 2x2 block's inverse written out
+                a, b, d = sd[na] + R[na], S.item(na, na + 1), sd[na + 1] + R[na + 1]
+                h, p = nus[na], nus[na + 1]
+                self.chi2_mag = float((d * h * h - 2.0 * b * h * p + a * p * p) / (a * d - b * b))
             if 0.0 < mag_chi2 + DIP_CHI2_EXTRA * (nm_rows == 2) < self.chi2_mag:
                 res_m = "rejected"
                 hi = na

@@ -51,10 +51,16 @@ class EskfConfig(ConfigBlock):
     mag_std: float = 3e-7  # T per axis
     mag_update: str = "heading"  # heading (rotation about the vertical only) | vector (ablation)
     mag_chi2: float = 10.8  # chi-square gate of the heading innovation (1 dof; 0: off)
-    mag_dip: float = 0.0  # rad, the earth field's inclination (NED: down positive), used with mag_dip_std > 0
-    mag_dip_from_window: bool = False  # with mag_dip_std > 0: the dip row against the alignment window's dip, not mag_dip
-    mag_dip_norm_scale: float = 0.0  # rad: the dip row's std + this x the field's relative norm error (in quadrature)
-    mag_dip_std: float = 0.0  # rad, noise of the dip row (0: the dip is learnt in the alignment, never corrects the tilt)
+    mag_dip: float = 0.0  # rad, the earth field's inclination (NED: down positive), with mag_dip_std > 0 and not mag_dip_from_window
+    mag_dip_from_window: bool = True  # with mag_dip_std > 0: the dip row against the alignment window's dip, not mag_dip
+    mag_dip_norm_scale: float = 3.0  # rad: the dip row's std + this x the field's relative norm error (in quadrature)
+    mag_dip_std: float = 0.01  # rad, noise of the dip row (0: the dip is learnt in the alignment, never corrects the tilt)
+    # the window's dip row acts only where its evidence is good (issue 27): a quiet window, a vibrating
+    # accelerometer, a board at rest (0: that gate off)
+    mag_dip_window_std_max: float = 0.005  # rad: no window dip row if the window's dip standard error is above this
+    mag_dip_min_accel_std: float = 0.2  # m/s^2: only while the adaptive accel noise (rms over the axes) is above this
+    mag_dip_still_rate: float = 0.1  # rad/s: only while the 0.2 s mean bias-corrected rate is below this
+    mag_dip_still_time: float = 1.0  # s: ... and has been for this long
     mag_trust_delay: float = 0.5  # s of an undisturbed field (norm, dip) before the heading is corrected again
     mag_reject_timeout: float = 10.0  # s of innovation-only rejections with an undisturbed field: accept again
     accel_noise_from_window: bool = False  # the adaptive accel noise starts at the window's variance (else the first innovation^2)
@@ -83,6 +89,10 @@ class EskfConfig(ConfigBlock):
         "mag_dip": (-math.pi / 2, math.pi / 2),  # rad
         "mag_dip_std": (0.0, 1.0),  # rad
         "mag_dip_norm_scale": (0.0, 100.0),  # rad per relative norm error
+        "mag_dip_window_std_max": (0.0, 1.0),  # rad
+        "mag_dip_min_accel_std": (0.0, 100.0),  # m/s^2
+        "mag_dip_still_rate": (0.0, 10.0),  # rad/s
+        "mag_dip_still_time": (0.0, 60.0),  # s
         "mag_trust_delay": (0.0, 60.0),  # s
         "mag_reject_timeout": (0.0, 3600.0),  # s
     }
@@ -100,7 +110,8 @@ class EskfConfig(ConfigBlock):
             self, positive=("gyro_bias_max", "gyro_std", "accel_std", "mag_std"),
             nonneg=("mag_norm_gate", "mag_dip_gate", "lever_arm_std", "gyro_delay", "gyro_delay_std", "accel_delay",
                     "gyro_scale_std", "gyro_scale_state_std", "gyro_bias_walk", "gyro_bias_std0", "attitude_std0",
-                    "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_dip_std", "mag_dip_norm_scale", "mag_trust_delay",
+                    "accel_adapt_tau", "accel_chi2", "mag_chi2", "mag_dip_std", "mag_dip_norm_scale", "mag_dip_window_std_max",
+                    "mag_dip_min_accel_std", "mag_dip_still_rate", "mag_dip_still_time", "mag_trust_delay",
                     "mag_reject_timeout"))
 
 
@@ -143,6 +154,7 @@ class EskfEstimator(EstimatorBase):
         self._buf: list[tuple[float, Vec3, Vec3, Vec3 | None]] = []
         self._mag_ok_time = 0.0  # s the field has looked undisturbed (norm, dip)
         self._mag_rej_time = 0.0  # s of consecutive innovation rejections
+        self._dip_window = False  # the window's dip row is on (eskf.mag_dip_from_window, a quiet window)
 
     def _load(self) -> None:
         f = self.eskf
@@ -166,6 +178,9 @@ class EskfEstimator(EstimatorBase):
         f.mag_vector = c.mag_update == "vector"
         f.field_gates = (c.mag_norm_gate, c.mag_dip_gate) if c.gates else None
         f.dip_norm_k = c.mag_dip_norm_scale
+        if self._dip_window:  # the window's dip row acts only where its evidence is good (ESKF.dip_gate)
+            f.dip_gate = (3.0 * c.mag_dip_min_accel_std**2, c.mag_dip_still_rate**2, c.mag_dip_still_time)
+            f.rest_rate2 = f.dip_gate[1]
 
     def _align_sample(self, g: Vec3, a: Vec3, m: Vec3 | None, dt: float) -> None:
         self._n += 1
@@ -240,9 +255,17 @@ class EskfEstimator(EstimatorBase):
             P0[-1, -1] = c.gyro_delay_std**2
         f = ESKF(q0, b0, P0, g_ref, m_ref, self.g_norm, c.imu_position, c.gyro_delay, lever, delay, scale)
         f.m_norm, f.dip_ref = self.m_norm, self.dip_ref
+        self._dip_window = False
         if c.mag_dip_std > 0.0 and c.mag_dip_from_window:  # the window's dip as a second vertical in other poses
-            f.dip_var = c.mag_dip_std**2
-        elif c.mag_dip_std > 0.0:  # the field's dip known: a reference of its own, not the accelerometer's
+            # ... as good as the window's vertical and field: their standard errors (a window under vibration
+            # has a dip off by its noise for good: no reference then)
+            var_dip = max(float(np.sum(A.var(axis=0))), 3.0 * c.accel_std**2) / (n * self.g_norm**2)
+            if Ms:
+                var_dip += max(float(np.sum(np.var(Ms, axis=0))), 3.0 * c.mag_std**2) / (len(Ms) * self.m_norm**2)
+            if c.mag_dip_window_std_max <= 0.0 or var_dip <= c.mag_dip_window_std_max**2:
+                f.dip_var = c.mag_dip_std**2
+                self._dip_window = True
+        elif c.mag_dip_std > 0.0 and not c.mag_dip_from_window:  # the field's dip known: a reference of its own
             f.dip_ref = c.mag_dip
             f.dip_var = c.mag_dip_std**2
             up, e1 = np.array(f.up), np.array(f.e1)  # (the vector update's reference field too)

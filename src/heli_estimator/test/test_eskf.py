@@ -390,12 +390,13 @@ def test_accel_noise_from_window_starts_at_the_measured_vibration() -> None:
 
 
 def test_dip_from_window_is_a_second_vertical_under_vibration() -> None:
-    """``eskf.mag_dip_from_window`` (with ``eskf.mag_dip_std``): the dip row against the alignment window's dip
-    (no field model given): the reference is the window's, and under 0.8 m/s^2 of accelerometer noise after the
-    window the field holds the tilt about the field's east axis better than the accelerometer alone."""
+    """``eskf.mag_dip_from_window`` (default, with ``eskf.mag_dip_std``): the dip row against the alignment
+    window's dip (no field model given): the reference is the window's, and under 0.8 m/s^2 of accelerometer
+    noise after the window, on a board at rest, the field holds the tilt about the field's east axis better
+    than the accelerometer alone (the row's gates open: the accelerometer vibrates, the rate is still)."""
     q_true = quat.from_euler_zyx(0.3, -0.2, 1.0)
     cfg = {"reference_frame": "enu", "alignment_samples": 50}
-    opt = {**cfg, "eskf.mag_dip_std": 0.01, "eskf.mag_dip_from_window": True, "eskf.mag_dip": 1.2}  # mag_dip unused
+    opt = {**cfg, "eskf.mag_dip": 1.2}  # mag_dip unused
     rms, rms_dip = [], []
     for s in range(4):
         t, gyro, acc, mag = _static_samples(q_true, 3000, seed=s)
@@ -404,16 +405,55 @@ def test_dip_from_window_is_a_second_vertical_under_vibration() -> None:
         f = est.eskf
         assert f.dip_var == pytest.approx(1e-4) and f.dip_ref == est.dip_ref  # the window's dip, not mag_dip
         assert abs(f.dip_ref - 1.2) > 0.1
-        q0, _ = estimate(t, gyro, acc, mag, config=cfg)
+        q0, _ = estimate(t, gyro, acc, mag, config={**cfg, "eskf.mag_dip_std": 0.0})
         rms.append(np.sqrt(np.mean(np.degrees(quat.angle_between(q0, q_true))[500:] ** 2)))
         rms_dip.append(np.sqrt(np.mean(np.degrees(quat.angle_between(q, q_true))[500:] ** 2)))
     assert np.mean(rms_dip) < 0.85 * np.mean(rms), (rms, rms_dip)  # (0.34 / 0.25 deg here)
 
 
+def test_window_dip_row_acts_only_where_its_evidence_is_good() -> None:
+    """The window's dip row (defaults) changes nothing where it would not help (issue 27): with a quiet
+    accelerometer (it is the better vertical), in continuous motion (the dip's calibration residual changes with
+    the pose), and after a vibrating window (its dip is off by the window's noise for good: no row at all);
+    with those gates off it does act on the same samples."""
+    q_true = quat.from_euler_zyx(0.3, -0.2, 1.0)
+    cfg = {"reference_frame": "enu", "alignment_samples": 50}
+    off = {**cfg, "eskf.mag_dip_std": 0.0}
+
+    def same(t, gyro, acc, mag, **over) -> bool:
+        q, _ = estimate(t, gyro, acc, mag, config={**cfg, **over})
+        q0, _ = estimate(t, gyro, acc, mag, config=off)
+        return bool(np.array_equal(q, q0))
+
+    t, gyro, acc, mag = _static_samples(q_true, 1500, seed=3)  # quiet accelerometer, at rest
+    assert same(t, gyro, acc, mag)
+    assert not same(t, gyro, acc, mag, **{"eskf.mag_dip_min_accel_std": 0.0})
+    # continuous motion (0.3 rad/s about x, 1 rad/s), vibrating accelerometer after the window
+    ang = np.where(t > 1.0, 0.3 * np.sin(t - 1.0), 0.0)
+    rot = [quat.multiply(q_true, quat.from_euler_zyx(a, 0.0, 0.0)) for a in ang]
+    w = np.zeros((len(t), 3))
+    w[:, 0] = np.gradient(ang, DT)
+    rng = np.random.default_rng(4)
+    acc = np.array([quat.to_matrix(q).T @ [0, 0, G] for q in rot]) + rng.normal(0, 0.04, (len(t), 3))
+    acc[50:] += rng.normal(0.0, 0.8, (len(t) - 50, 3))
+    mag = np.array([quat.to_matrix(q).T @ M_ENU for q in rot]) + rng.normal(0, 3e-7, (len(t), 3))
+    gyro = w + rng.normal(0, 0.0066, (len(t), 3))
+    assert same(t, gyro, acc, mag)
+    assert not same(t, gyro, acc, mag, **{"eskf.mag_dip_still_rate": 0.0})
+    # a vibrating window: no window dip row
+    t, gyro, acc, mag = _static_samples(q_true, 1500, seed=5)
+    acc += np.random.default_rng(6).normal(0.0, 0.8, acc.shape)
+    _, _, est = estimate(t, gyro, acc, mag, config=cfg, return_estimator=True)
+    assert est.eskf.dip_var == 0.0
+    assert same(t, gyro, acc, mag)
+    _, _, est = estimate(t, gyro, acc, mag, config={**cfg, "eskf.mag_dip_window_std_max": 0.0}, return_estimator=True)
+    assert est.eskf.dip_var == pytest.approx(1e-4)
+
+
 def test_dip_row_noise_grows_with_the_field_norm_error() -> None:
     """``eskf.mag_dip_norm_scale`` k: the dip row's variance is mag_dip_std^2 + (k | |m| / m_norm - 1 |)^2 (a field
     off in norm here is off in dip too: its calibration residual at this pose), so the same dip innovation tilts
-    the estimate less when the field's norm is off; with k = 0 (the default) the norm does not matter."""
+    the estimate less when the field's norm is off; with k = 0 the norm does not matter."""
     q0 = quat.from_euler_zyx(0.2, -0.3, 0.7)
 
     def tilt_step(k: float, norm: float) -> float:
