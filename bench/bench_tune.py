@@ -17,6 +17,7 @@
     min(PM - 45 deg, 7.5 deg/dB x (GM - 6 dB)) among closed loops that settle; prints the best GM / PM.
 
     python bench/bench_tune.py [--truths 5] [--skip-time] [--skip-main] [--lockstep-only] [--controllers pid lqr] [--out /tmp/bench_tune]
+                               [--reuse-tuned] [--board-seeds 1]
                                [--tune-args '--experiments fig_4_13']
     python bench/bench_tune.py --reach [--controllers pid] [--params FILE ...]
     (--params: the starting params files instead of pid.yaml + pid_tuned.yaml, e.g. one with
@@ -54,11 +55,49 @@ def uptime() -> str:
     return os.popen("uptime").read().strip()
 
 
+COULOMB_A_DEG = 0.5  # deg: the describing function's amplitude for the Coulomb-equivalent margins (README "Tuner")
+
+
 def on_truth(values: dict, truth, spec: PS.PerfSpec, seed: int = 0) -> list[PS.Miss]:
     """Misses of ``values`` on the true model: full fig. 4.13, nonlinear, estimator in the loop; margins on its linearisation."""
     run = CL.simulate(values, model_params=truth, sensors=CL.Sensors(seed=seed))
     misses = T.score(run, spec).misses
     return misses + PS.evaluate_margins(T.margins(values, T.linear_loop(truth), 0.0), spec)
+
+
+def margin_figures(values: dict, truth) -> tuple[str, bool]:
+    """The margins on the true model's linearisation (the spec's: Coulomb off) and, beside them, with the Coulomb
+    friction's describing function at COULOMB_A_DEG and each loop's crossover (not judged): (text, the second met)."""
+    mg = T.margins(values, T.linear_loop(truth), 0.0)
+    mc, wc = T.margins_coulomb(values, truth, math.radians(COULOMB_A_DEG))
+
+    def f(m):
+        return " ".join(f"{a} {g:.1f}/{p:.1f}" for a, (g, p) in m.items())
+
+    spec = PS.load_default_spec()
+    ok = not PS.evaluate_margins(mc, spec)
+    return (f"margins GM dB/PM deg {f(mg)} (Coulomb off, judged); with Coulomb's describing function at "
+            f"{COULOMB_A_DEG:g} deg and the crossovers {'/'.join(f'{w:.1f}' for w in wc)} rad/s: {f(mc)} "
+            f"({'would meet' if ok else 'would miss'} 6 dB / 45 deg; not judged)"), ok
+
+
+def miss_text(m: PS.Miss) -> str:
+    """One miss with how far past its limit (perf_spec.Miss.excess), e.g. 'pitch step at 40.0 s: |e_ss| 0.390 deg > 0.3 deg (+0.090)'."""
+    return f"{m}" + ("" if not math.isfinite(m.excess) else f" (by {m.excess:.3g})")
+
+
+def diagnosis(misses: list[PS.Miss]) -> str:
+    """The misses grouped by kind: step criteria per criterion (count, the largest excess), then the margins."""
+    kinds = {}
+    for m in misses:
+        key = ("margins " if m.criterion in PS.MARGIN_KEYS else "steps ") + m.criterion
+        kinds.setdefault(key, []).append(m)
+    parts = []
+    for key, ms in sorted(kinds.items(), key=lambda kv: (kv[0].startswith("margins"), kv[0])):
+        worst = max(ms, key=lambda m: m.excess)
+        axes = "/".join(dict.fromkeys(m.axis for m in ms))
+        parts.append(f"{key.split()[1]} x{len(ms)} ({axes}; worst by {worst.excess:.3g})")
+    return "; ".join(parts) or "none"
 
 
 def main_job(gains: Path, out: Path, realtime: bool) -> tuple[bool, list[str], float]:
@@ -129,6 +168,10 @@ def main() -> int:
                     "the default runs both; a 60 s real-time run)")
     ap.add_argument("--reach", action="store_true", help="only (e): the best margins reachable per axis")
     ap.add_argument("--out", default="/tmp/bench_tune", help="bags, twins and tuned gains go here (cached across runs)")
+    ap.add_argument("--reuse-tuned", action="store_true",
+                    help="(b)/(c): keep a truth's tuned gains already in --out (tuned_<type>/gains.yaml) instead of tuning again")
+    ap.add_argument("--board-seeds", type=int, default=1,
+                    help="(b)/(c): also judge the steps with board noise seeds 1 .. N-1 (printed, not counted; default 1: seed 0 only)")
     ap.add_argument("--vibration", action="store_true", help="sysid bags recorded with rotor vibration on the board")
     ap.add_argument("--tune-args", default="", metavar="'ARGS'",
                     help="extra tune options for every tune of (a)-(c), one string (e.g. '--experiments fig_4_13')")
@@ -169,13 +212,17 @@ def main() -> int:
         before = {**tuned_params(), "controller.type": ctype}
         met, met0, rows = 0, 0, []
         steps_met, steps_met0 = 0, 0  # the step criteria alone (margins left out): what the review of a run can judge
+        steps_coulomb = 0  # tuned: the steps met and the margins met with the Coulomb-equivalent damping (not judged)
         for seed in range(a.truths):
             tw = fit_twin(seed, root / "sysid", vibration=a.vibration, reuse=True)
             truth, twin, wall_id = tw.truth, tw.twin_dir, tw.wall_s
             out = tw.dir / f"tuned_{ctype}"
             t0 = time.perf_counter()
-            rc = tune_main(["--controller", ctype, "--sysid", str(twin), "--out", str(out), "--no-progress", *extra])
-            wall = time.perf_counter() - t0
+            if a.reuse_tuned and (out / "gains.yaml").is_file():
+                rc, wall = "cached", math.nan
+            else:
+                rc = tune_main(["--controller", ctype, "--sysid", str(twin), "--out", str(out), "--no-progress", *extra])
+                wall = time.perf_counter() - t0
             after = load_params(default_params_file(), default_params_file("pid_tuned.yaml"), out / "gains.yaml")
             m1, m0 = on_truth(after, truth, spec), on_truth(before, truth, spec)
             met += not m1
@@ -184,7 +231,18 @@ def main() -> int:
             steps_met0 += not [x for x in m0 if x.criterion not in PS.MARGIN_KEYS]
             rows.append((seed, rc, wall, wall_id, m1, m0))
             print(f"truth {seed} {ctype}: sysid {wall_id:.0f} s (nan: cached), tune {wall:.0f} s (exit {rc}); on the true model: tuned "
-                  f"{len(m1)} misses {[str(x) for x in m1[:4]]}, today's {len(m0)} misses; {uptime()}", flush=True)
+                  f"{len(m1)} misses, today's {len(m0)} misses; {uptime()}", flush=True)
+            for label, ms, v in (("tuned", m1, after), ("today's", m0, before)):
+                print(f"  truth {seed} {ctype} {label}: {diagnosis(ms)}", flush=True)
+                for x in ms:
+                    print(f"    {miss_text(x)}", flush=True)
+                text, ok_c = margin_figures(v, truth)
+                print(f"    {text}", flush=True)
+                if label == "tuned":
+                    steps_coulomb += ok_c and not [x for x in ms if x.criterion not in PS.MARGIN_KEYS]
+                for bs in range(1, a.board_seeds):  # the same gains and truth, other board noise sequences: the steps only
+                    mb = [x for x in on_truth(v, truth, spec, seed=bs) if x.criterion not in PS.MARGIN_KEYS]
+                    print(f"    board seed {bs}: steps {'met' if not mb else 'missed: ' + '; '.join(miss_text(x) for x in mb)}", flush=True)
         n = a.truths
         need = MIN_TRUTHS if n == 5 else max(1, math.ceil(0.8 * n))  # at least 4 of 5, never a looser share
         good = met >= need
@@ -195,6 +253,8 @@ def main() -> int:
               f"{met0} of {n}", flush=True)
         print(f"     {ctype}: the step criteria alone (margins left out) met on the true model: tuned {steps_met} of {n}, "
               f"today's {steps_met0} of {n}", flush=True)
+        print(f"     {ctype}: (not judged) tuned steps met and the margins met with the Coulomb-equivalent damping "
+              f"({COULOMB_A_DEG:g} deg at each loop's crossover): {steps_coulomb} of {n}", flush=True)
         for seed, rc, wall, wall_id, m1, m0 in rows:
             crit = sorted({f"{x.axis} {x.criterion}" for x in m1})
             print(f"  truth {seed}: sysid {wall_id:.0f} s, tune {wall:.0f} s (exit {rc}); tuned misses {len(m1)} {crit}; today's {len(m0)}")

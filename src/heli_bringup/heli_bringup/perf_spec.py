@@ -101,6 +101,15 @@ class Miss:
     band_pct: float = float("nan")  # settling: the band it was measured into
     cause: str = ""  # coupling_deg: the axes whose step disturbed this one
 
+    @property
+    def excess(self) -> float:
+        """How far past its limit, in the criterion's unit (> 0; inf: never settled / not measurable):
+        value - limit for the at-most criteria (|e_ss| for ess_deg), limit - value for the margins."""
+        v = abs(self.value) if self.criterion == "ess_deg" else self.value
+        if math.isnan(v):
+            return math.inf
+        return self.limit - v if self.criterion in MARGIN_KEYS else v - self.limit
+
     def __str__(self) -> str:
         where = f"{self.axis} loop" if math.isnan(self.t_step) else f"{self.axis} step at {self.t_step:.1f} s"
         c, v, lim = self.criterion, self.value, self.limit

@@ -52,7 +52,18 @@ def parse(argv: list[str] | None) -> Any:
                          "config/pid_rate.yaml after the starting params; gains.yaml then carries derivative_on: rate): the "
                          "mode whose roll margins are reachable (bench_tune --reach); keep = the starting params' mode")
     ap.add_argument("--filter", action="store_true",
-                    help="pid: tune each judged axis' D filter time constant (derivative_filter_time_constant) too")
+                    help="pid: tune each judged axis' D filter time constant (derivative_filter_time_constant) too; "
+                         "lqr: the rate filter's (lqr.rate_filter_time_constant, one for every axis, with roll's knobs)")
+    ap.add_argument("--starts", type=int, default=0,
+                    help="multi-start: per axis, the linear cost on N quasi-random points of its knobs within +-"
+                         "--start-decades of the starting gains; the search starts from the best (default 0: off)")
+    ap.add_argument("--linear-noise", action="store_true",
+                    help="the linear pass feeds the controller the board's rate noise and rotor vibration (as the nonlinear "
+                         "check): gains the noise drives into the actuator limits pay for it there")
+    ap.add_argument("--margins-every-model", action="store_true",
+                    help="the margins' cost on the worst model of the set in the linear rounds after the first (default: the "
+                         "nominal model's; the verdict judges every model's margins)")
+    ap.add_argument("--start-decades", type=float, default=1.0, help="the multi-start box, decades either side (default 1)")
     ap.add_argument("--headroom", type=float, default=0.8,
                     help="the search aims at the spec's overshoot, settling and e_ss limits x this (default 0.8; the verdict "
                          "uses the spec): room for what the final check and the real graph add")
@@ -100,8 +111,12 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         raise cli.InputError(f"--margin-weight must be a finite number >= 0, got {a.margin_weight}")
     if not 0.0 < a.headroom <= 1.0:
         raise cli.InputError(f"--headroom must be in (0, 1], got {a.headroom}")
-    if a.filter and a.controller != "pid":
-        raise cli.InputError("--filter: only the pid has a derivative filter")
+    if a.filter and a.controller not in ("pid", "lqr"):
+        raise cli.InputError("--filter: only the pid (D filter) and the lqr (rate filter) have a filter knob")
+    if not 0 <= a.starts <= 1024:
+        raise cli.InputError(f"--starts must be in [0, 1024], got {a.starts}")
+    if not (math.isfinite(a.start_decades) and 0.0 < a.start_decades <= 6.0):
+        raise cli.InputError(f"--start-decades must be in (0, 6], got {a.start_decades}")
     with cli.inputs("--spec"):
         spec = PS.load_spec(a.spec) if a.spec else PS.load_default_spec()
     if a.sysid:
@@ -130,7 +145,7 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
     with cli.inputs("--gains"):
         names = [g.strip() for g in a.gains.split(",") if g.strip()] or None
         if a.filter:
-            names = [*(names or T.PRESETS["pid"]), *T.filter_knobs(values, [x for x in AXES if x in spec.axes])]
+            names = [*(names or T.PRESETS[a.controller]), *T.filter_knobs(values, [x for x in AXES if x in spec.axes])]
         ks = T.knobs(a.controller, values, names)
     with cli.inputs("--params"):
         make_controller({**values, "driver.collective": base.hover_collective})
@@ -161,7 +176,8 @@ def run(a: Any) -> int:
     with cli.inputs("--out"):
         out.parent.mkdir(parents=True, exist_ok=True)
     st = T.Settings(delay_s=a.delay, linear_evals=a.evals, experiments=a.experiments, budget_s=a.budget, sensors=CL.Sensors(seed=a.seed),
-                    margin_weight=a.margin_weight, headroom=a.headroom)
+                    margin_weight=a.margin_weight, headroom=a.headroom, starts=a.starts, start_decades=a.start_decades,
+                    linear_noise=a.linear_noise, margins_all_models=a.margins_every_model)
     n_axes = sum(1 for x in AXES if x in spec.axes)
     total = n_axes * (a.evals + (st.rounds - 1) * (a.evals // 2)) + 2 * len(models)
     bar = tqdm(total=total, desc="tune", unit="eval", disable=a.no_progress, file=sys.stderr)

@@ -105,7 +105,7 @@ def knobs(ctype: str, values: dict[str, Any], names: Sequence[str] | None = None
         s = specs.get(n)
         if s is None or not _tunable(s):
             raise ValueError(f"{n!r} is not a tunable float gain of controller type {ctype!r}")
-        if n.endswith(FILTER_SUFFIX):
+        if n.endswith(FILTER_SUFFIX) or n == LQR_RATE_FILTER:
             lo, hi = FILTER_RANGE
         else:
             lo, hi = s.bounds
@@ -122,15 +122,19 @@ def knobs(ctype: str, values: dict[str, Any], names: Sequence[str] | None = None
 
 FILTER_SUFFIX = ".derivative_filter_time_constant"  # the PID's D filter tau (default 0): a knob when named (tune --filter)
 FILTER_RANGE = (1e-3, 0.1)  # s: log-scale search range of a D filter knob (1 ms ~ the raw difference at Ts = 20 ms)
+LQR_RATE_FILTER = "lqr.rate_filter_time_constant"  # the LQR's low-pass of the measured rates (default 50 ms): one knob, every axis
 
 
 def filter_knobs(values: dict[str, Any], axes: Sequence[str] = AXES) -> list[str]:
-    """The D-filter time constants of ``axes`` as knob names (pid only: ``<axis>.derivative_filter_time_constant``)."""
+    """The filter time constants as knob names: the pid's D filters of ``axes``
+    (``<axis>.derivative_filter_time_constant``), the lqr's rate filter (one for every axis)."""
+    if values.get("controller.type") == "lqr":
+        return [LQR_RATE_FILTER] if LQR_RATE_FILTER in values else []
     return [f"{a}{FILTER_SUFFIX}" for a in axes if f"{a}{FILTER_SUFFIX}" in values]
 
 
 def _tunable(s: Any) -> bool:
-    if s.name.endswith(FILTER_SUFFIX):
+    if s.name.endswith(FILTER_SUFFIX) or s.name == LQR_RATE_FILTER:
         return True  # default 0 (no filter): searched on FILTER_RANGE
     d = s.default
     ok = (isinstance(d, float) and d > 0) or (isinstance(d, list) and len(d) == LIST_AXES
@@ -298,9 +302,27 @@ def linear_loop(p: ModelParams, ts: float = TS) -> LinearLoop:
     return LinearLoop(a, b, ad, bde[:, :3], bde[:, 3], float(p.hover_collective))
 
 
+def board_rate_noise(p: ModelParams, n: int, seed: int = 0, ts: float = TS) -> np.ndarray:
+    """(n, 3) rad/s: the measured body rates' error of the simulated board (closed_loop.Sensors: SEN-10724 noise,
+    the rotor's vibration at ``p``'s rotor speed, the board's calibration) with the gimbal at rest, FLU: what the
+    nonlinear check's controller gets on top of the true rates, for the linear pass (Settings.linear_noise)."""
+    from heli_model_sim.model import HeliModel
+
+    sensor, board, _ = CL.Sensors(seed=seed).build(p)
+    m = HeliModel(p, dt=0.002)
+    m.reset(rpy=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0))
+    m.held = True
+    out = np.zeros((n, 3))
+    for k in range(n):
+        raw = sensor.sample(ts, m.rates, m.specific_force, m.magnetic_field, rotor_speed=p.rotor_speed)
+        out[k] = np.asarray(board.raw_to_si(raw)[0], dtype=float) - m.rates
+    return out
+
+
 def simulate_linear(values: dict[str, Any], lin: LinearLoop, profile: StepProfile, delay: int = 1, ts: float = TS,
-                    limits: Any = None) -> CL.Run:
-    """The controller objects on the linear loop (``delay`` whole samples from sample to action, actuator limits)."""
+                    limits: Any = None, rate_noise: np.ndarray | None = None) -> CL.Run:
+    """The controller objects on the linear loop (``delay`` whole samples from sample to action, actuator limits);
+    ``rate_noise`` (n, 3) rad/s is added to the rates the controller gets (:func:`board_rate_noise`)."""
     lim = limits if limits is not None else actuator_limits.load()
     lo, hi = np.asarray(lim.lo[1:], dtype=float), np.asarray(lim.hi[1:], dtype=float)
     ctl = fresh_controller({**values, "driver.collective": lin.collective})
@@ -312,7 +334,7 @@ def simulate_linear(values: dict[str, Any], lin: LinearLoop, profile: StepProfil
     big = 10.0  # rad: diverged
     for k in range(n):
         r = profile.at(t[k])
-        uk = ctl.update(r, x[0:3], x[3:6], ts)
+        uk = ctl.update(r, x[0:3], x[3:6] if rate_noise is None else x[3:6] + rate_noise[k], ts)
         ref[k], y[k], u[k] = r, x[0:3], uk
         queue.append(np.clip(np.asarray(uk[1:], dtype=float), lo, hi))
         act = queue.pop(0)
@@ -363,14 +385,31 @@ def loop_margins(kf: np.ndarray, pf: np.ndarray, w: np.ndarray) -> dict[str, tup
     GM: the smallest |20 log10 |L|| where L crosses the negative real axis (an increase or a decrease of the
     loop gain by that much reaches instability; inf: no crossing); PM: 180 - |arg L| at the smallest margin
     of the crossings of |L| = 1 (inf: none). Negative feedback convention: closed loop 1 / (1 + L)."""
+    return {axis: _margins(lj) for axis, lj in loop_transfers(kf, pf).items()}
+
+
+def loop_transfers(kf: np.ndarray, pf: np.ndarray) -> dict[str, np.ndarray]:
+    """Per loop j: L_j(w), the loop broken at actuator input j with the other loops closed (:func:`loop_margins`)."""
     mk = np.einsum("wij,wjk->wik", kf, pf)  # u -> u (3 x 3), the controller's sign included
-    out: dict[str, tuple[float, float]] = {}
+    out: dict[str, np.ndarray] = {}
     for j, axis in enumerate(AXES):
         o = [i for i in range(3) if i != j]
         moo, moj, mjo = mk[:, o][:, :, o], mk[:, o][:, :, [j]], mk[:, [j]][:, :, o]
-        lj = -(mk[:, j, j] + (mjo @ np.linalg.solve(np.eye(2)[None] - moo, moj))[:, 0, 0])
-        out[axis] = _margins(lj)
+        out[axis] = -(mk[:, j, j] + (mjo @ np.linalg.solve(np.eye(2)[None] - moo, moj))[:, 0, 0])
     return out
+
+
+def phase_crossover_w(lj: np.ndarray, w: np.ndarray) -> float:
+    """The gain crossover (|L| = 1) that sets the phase margin, rad/s (nan: no crossing)."""
+    mag = np.abs(lj)
+    best, wc = math.inf, math.nan
+    for k in np.flatnonzero(np.sign(mag[:-1] - 1) != np.sign(mag[1:] - 1)):
+        f = (mag[k] - 1) / (mag[k] - mag[k + 1])
+        z = lj[k] + f * (lj[k + 1] - lj[k])
+        pm = 180.0 - abs(math.degrees(math.atan2(z.imag, z.real)))
+        if pm < best:
+            best, wc = pm, float(w[k] + f * (w[k + 1] - w[k]))
+    return wc
 
 
 def _margins(lj: np.ndarray) -> tuple[float, float]:
@@ -396,6 +435,30 @@ def margins(values: dict[str, Any], lin: LinearLoop, delay_s: float = TS, w: np.
     """Per-axis (gain margin dB, phase margin deg) of the controller of ``values`` on ``lin``."""
     v = {**values, "driver.collective": lin.collective}
     return loop_margins(controller_frf(v, w), plant_frf(lin, w, delay_s=delay_s), w)
+
+
+def coulomb_equivalent(p: ModelParams, amplitude_rad: float, w: Sequence[float]) -> ModelParams:
+    """``p`` with each axis' viscous friction + the describing function of its Coulomb friction for a sinusoidal
+    angle of amplitude ``amplitude_rad`` at ``w[axis]`` rad/s: b_eq = 4 F_c / (pi A w) (the first harmonic of
+    F_c sign(theta') for theta' = A w cos(w t), valid while A w >> coulomb_smoothing). Coulomb kept; an axis with
+    w nan or <= 0 gets nothing added."""
+    if not amplitude_rad > 0:
+        raise ValueError(f"amplitude must be > 0 rad, got {amplitude_rad!r}")
+    add = [4.0 * fc / (math.pi * amplitude_rad * wi) if math.isfinite(wi) and wi > 0 else 0.0 for fc, wi in zip(p.coulomb, w, strict=True)]
+    return replace(p, viscous=tuple(float(b + a) for b, a in zip(p.viscous, add, strict=True)))
+
+
+def margins_coulomb(values: dict[str, Any], p: ModelParams, amplitude_rad: float, delay_s: float = 0.0,
+                    w: np.ndarray = FREQS) -> tuple[dict[str, tuple[float, float]], tuple[float, float, float]]:
+    """The margins on the linearisation with :func:`coulomb_equivalent` at each loop's own phase crossover (found on
+    the linearisation without it, Coulomb off): (per-axis (GM dB, PM deg), the crossovers rad/s). Not the spec's
+    margins (those are :func:`margins` on :func:`linear_loop`, Coulomb off): a figure beside them (heli_bringup README)."""
+    v = {**values, "driver.collective": p.hover_collective}
+    kf = controller_frf(v, w)
+    lts = loop_transfers(kf, plant_frf(linear_loop(p), w, delay_s=delay_s))
+    wc = tuple(phase_crossover_w(lts[a], w) for a in AXES)
+    lin = linear_loop(coulomb_equivalent(p, amplitude_rad, wc))
+    return loop_margins(kf, plant_frf(lin, w, delay_s=delay_s), w), wc  # type: ignore[return-value]
 
 
 # ----------------------------------------------------------------------------- experiments, scores
@@ -509,6 +572,13 @@ class Settings:
     margin_weight: float = 1.0  # weight of the margin shortfall (relative, per loop) against the step criteria's cost
     headroom: float = 0.8  # the search aims at the step limits x this (overshoot, settling, e_ss): a margin for what the
     # final check and the real graph add (other noise seeds, timing); the verdict uses the spec itself
+    margins_all_models: bool = False  # the margins' cost on the worst model the linear pass scores (round 1: the nominal
+    # one; later rounds: every model; the verdict judges every model's margins); False: the nominal model's alone
+    linear_noise: bool = False  # the linear pass' controller gets the board's rate noise and vibration (board_rate_noise):
+    # gains the noise drives into the actuator limits then pay for it there, as in the nonlinear check
+    starts: int = 0  # multi-start: before round 1, each axis' cost on this many quasi-random points (Sobol) of its knobs
+    # within +-start_decades of the starting gains (log scale, the knob bounds); round 1 starts from the best of them
+    start_decades: float = 1.0
     budget_s: float = 240.0  # wall s after which the refinement stops (the final check still runs)
     sensors: CL.Sensors = field(default_factory=CL.Sensors)  # the estimator in the loop (nonlinear runs)
     final_profile: StepProfile = FIG_4_13
@@ -550,6 +620,10 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
     delay_n = max(0, round(st.delay_s / TS))
     lins = [linear_loop(m) for m in models]
     lim = actuator_limits.load()
+    noise = None
+    if st.linear_noise:
+        n_max = round(max(p.duration for p in (axis_profile(a, dwell=st.dwell_s) for a in AXES)) / TS) + 1
+        noise = board_rate_noise(models[0], max(n_max, round(st.final_profile.duration / TS) + 1), st.sensors.seed)
     axes = [a for a in AXES if a in spec.axes and any(k.axis == a for k in ks)]
     glob = [k for k in ks if k.axis is None]
     groups = [(a, [k for k in ks if k.axis == a or (k.axis is None and a == axes[0])]) for a in axes] or [("all", list(ks))]
@@ -570,7 +644,7 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
             c = 0.0
             for a in sel:
                 try:
-                    run = simulate_linear(v, lin, profiles[a], delay_n, limits=lim)
+                    run = simulate_linear(v, lin, profiles[a], delay_n, limits=lim, rate_noise=noise)
                 except (ValueError, ArithmeticError):
                     return 1e4
                 c += score(run, target, (a,)).cost
@@ -582,9 +656,10 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
     def mg_cost(v: dict[str, Any], axis: str) -> float:
         sel = list(AXES) if axis == "all" else [axis]
         evals["margins"] += 1
-        try:
-            return st.margin_weight * margin_cost(margins(v, lins[0], st.delay_s), spec,
-                                                  [a for a in sel if a in spec.axes])  # nominal (all: final)
+        judged = [a for a in sel if a in spec.axes]
+        try:  # the worst model of those the linear pass scores (round 1: the nominal one; later rounds: every model)
+            return st.margin_weight * max(margin_cost(margins(v, lin, st.delay_s), spec, judged)
+                                          for lin in (lins[:n_lin] if st.margins_all_models else lins[:1]))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return 10.0
 
@@ -620,6 +695,16 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
             x0 = log_gains(cur, group)
             f = objective(group, axis, nonlinear=False)
             c0 = f(x0)
+            if rnd == 0 and st.starts > 0:
+                pts = start_points(x0, group, st.starts, st.start_decades, seed=[g[0] for g in groups].index(axis))
+                costs = [c0, *(f(x) for x in pts[1:])]
+                i = int(np.argmin(costs))
+                at = ", ".join(f"{k.label} {math.exp(xi):.4g}" for k, xi in zip(group, pts[i], strict=True))
+                log.append(f"multi-start {axis}: {len(pts)} points within +-{st.start_decades:g} decades, cost {c0:.3f} -> "
+                           f"{costs[i]:.3f} (start {at})")
+                if costs[i] < c0:
+                    x0, c0 = pts[i], costs[i]
+                    cur = with_gains(cur, group, x0)
             r = minimize(f, x0, method="Nelder-Mead", options={"maxfev": st.linear_evals if rnd == 0 else st.linear_evals // 2,
                                                                "xatol": 0.02, "fatol": 1e-4,
                                                                "initial_simplex": _simplex(x0, 0.5 if rnd == 0 else 0.15)})
@@ -665,6 +750,20 @@ def tightened(spec: PS.PerfSpec, factor: float) -> PS.PerfSpec:
     axes = {a: replace(x, overshoot_pct=x.overshoot_pct * factor, settling_s=x.settling_s * factor, ess_deg=x.ess_deg * factor)
             for a, x in spec.axes.items()}
     return replace(spec, axes=axes)
+
+
+def start_points(x0: np.ndarray, ks: Sequence[Knob], n: int, decades: float = 1.0, seed: int = 0) -> np.ndarray:
+    """(n, len(x0)) log-gains: ``x0`` first, then n - 1 scrambled-Sobol points of the box x0 +- ``decades``
+    (natural-log units: decades x ln 10) clipped to the knobs' bounds; deterministic for a seed."""
+    from scipy.stats import qmc
+
+    x0 = np.asarray(x0, dtype=float)
+    lo = np.maximum(x0 - decades * math.log(10.0), [math.log(k.lo) for k in ks])
+    hi = np.minimum(x0 + decades * math.log(10.0), [math.log(k.hi) for k in ks])
+    if n <= 1:
+        return x0[None, :].copy()
+    u = qmc.Sobol(d=x0.size, scramble=True, seed=seed).random(int(2 ** math.ceil(math.log2(n - 1))))[: n - 1]
+    return np.vstack([x0, lo + u * (hi - lo)])
 
 
 def _simplex(x0: np.ndarray, step: float) -> np.ndarray:

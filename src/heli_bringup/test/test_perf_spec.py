@@ -172,6 +172,15 @@ def test_margins():
     assert str(misses[1]) == "yaw loop: phase margin nan deg < 45 deg"
 
 
+def test_excess_is_how_far_past_the_limit_in_the_criterions_unit():
+    assert P.Miss("pitch", 40.0, "ess_deg", -0.39, 0.3).excess == pytest.approx(0.09)
+    assert P.Miss("roll", 30.0, "overshoot_pct", 13.0, 10.0).excess == pytest.approx(3.0)
+    assert P.Miss("roll", 30.0, "settling_s", 3.2, 2.5, 5.0).excess == pytest.approx(0.7)
+    assert P.Miss("roll", 30.0, "settling_s", float("nan"), 2.5, 5.0).excess == math.inf  # never settled
+    assert P.Miss("roll", float("nan"), "phase_margin_deg", 17.0, 45.0).excess == pytest.approx(28.0)
+    assert P.Miss("yaw", float("nan"), "gain_margin_db", 4.5, 6.0).excess == pytest.approx(1.5)
+
+
 def test_coupling_deg_is_optional_and_judged_when_given(tmp_path):
     s = P.load_spec(_write(tmp_path, _doc(roll={**AXIS, "coupling_deg": 1.0})))
     assert s.axes["roll"].coupling_deg == 1.0 and s.axes["pitch"].coupling_deg is None

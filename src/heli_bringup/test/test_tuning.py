@@ -184,3 +184,75 @@ def test_search_target_is_the_spec_tightened_by_the_headroom(spec):
     assert (t.gain_margin_db, t.phase_margin_deg) == (spec.gain_margin_db, spec.phase_margin_deg)
     with pytest.raises(ValueError, match="headroom"):
         T.tightened(spec, 0.0)
+
+
+def test_start_points_span_the_box_around_the_start_within_the_bounds():
+    v = {**tuned_params(), "controller.type": "lqr"}
+    ks = [k for k in T.knobs("lqr", v) if k.axis == "roll"]
+    x0 = T.log_gains(v, ks)
+    pts = T.start_points(x0, ks, 16, decades=1.0, seed=3)
+    assert pts.shape == (16, len(ks)) and np.array_equal(pts[0], x0)
+    lo = np.maximum(x0 - math.log(10.0), [math.log(k.lo) for k in ks])
+    hi = np.minimum(x0 + math.log(10.0), [math.log(k.hi) for k in ks])
+    assert np.all(pts >= lo - 1e-12) and np.all(pts <= hi + 1e-12)
+    assert np.all(pts[1:].max(axis=0) - pts[1:].min(axis=0) > 0.5 * (hi - lo))  # spread over the box, not clustered
+    assert np.array_equal(pts, T.start_points(x0, ks, 16, decades=1.0, seed=3))  # deterministic
+    assert T.start_points(x0, ks, 1).shape == (1, len(ks))
+
+
+def test_lqr_rate_filter_is_one_knob_when_named_and_costs_phase():
+    """The LQR's rate low-pass (default 50 ms) is not in its design: its lag costs the loops phase (hand-tuned
+    weights on belt_cpx.yaml: roll PM 24 deg with it, 53 deg without)."""
+    v = {**tuned_params(), "controller.type": "lqr"}
+    assert T.filter_knobs(v) == [T.LQR_RATE_FILTER]
+    ks = T.knobs("lqr", v, [*T.PRESETS["lqr"], *T.filter_knobs(v)])
+    (f,) = [k for k in ks if k.name == T.LQR_RATE_FILTER]
+    assert (f.axis, f.lo, f.hi) == (None, *T.FILTER_RANGE)
+    lin = T.linear_loop(load_model_params())
+    w = T.with_gains(v, [f], [math.log(T.FILTER_RANGE[0])])
+    assert T.margins(w, lin, 0.0)["roll"][1] > T.margins(v, lin, 0.0)["roll"][1] + 15.0
+
+
+def test_coulomb_equivalent_is_the_describing_function_of_the_friction(base):
+    a, w = math.radians(0.5), (16.0, 20.0, math.nan)
+    q = T.coulomb_equivalent(base, a, w)
+    for j in range(2):
+        assert q.viscous[j] == pytest.approx(base.viscous[j] + 4 * base.coulomb[j] / (math.pi * a * w[j]))
+    assert q.viscous[2] == base.viscous[2] and q.coulomb == base.coulomb  # no crossover: nothing added
+    with pytest.raises(ValueError, match="amplitude"):
+        T.coulomb_equivalent(base, 0.0, w)
+
+
+def test_phase_crossover_is_where_the_loop_gain_is_one():
+    w = np.logspace(-1, 2, 2000)
+    s = 1j * w
+    lj = 4.0 / (s * (s + 1.0))  # |L| = 1 at w^4 + w^2 = 16: w = 1.8872 rad/s
+    assert T.phase_crossover_w(lj, w) == pytest.approx(math.sqrt((-1 + math.sqrt(65)) / 2), rel=1e-3)
+    assert math.isnan(T.phase_crossover_w(0.1 / (s + 1.0), w))
+
+
+def test_margins_with_the_coulomb_equivalent_add_damping_at_the_crossover(base):
+    """No Coulomb friction: the same margins as the spec's; with it (hand-tuned PID, belt_cpx.yaml) the
+    describing function's damping only adds phase, and less at a larger amplitude."""
+    v = tuned_params()
+    ref = T.margins(v, T.linear_loop(base), 0.0)
+    same, wc = T.margins_coulomb(v, replace(base, coulomb=(0.0, 0.0, 0.0)), math.radians(0.5))
+    assert all(same[a] == pytest.approx(ref[a]) for a in ref) and all(w > 0 for w in wc)
+    small, _ = T.margins_coulomb(v, base, math.radians(0.1))
+    big, _ = T.margins_coulomb(v, base, math.radians(2.0))
+    assert small["roll"][1] > big["roll"][1] > ref["roll"][1]
+
+
+def test_board_rate_noise_is_the_boards_gyro_error_at_rest_and_reaches_the_linear_loop(base):
+    n = 500
+    nz = T.board_rate_noise(base, n, seed=1)
+    assert nz.shape == (n, 3) and np.array_equal(nz, T.board_rate_noise(base, n, seed=1))
+    # sen10724_sim.yaml: white 0.0066 rad/s, the 1P tone's 0.04 rad/s on roll and pitch (none about z)
+    assert 0.015 < nz[:, 0].std() < 0.04 and 0.015 < nz[:, 1].std() < 0.04 and 0.003 < nz[:, 2].std() < 0.012
+    v = {**tuned_params(), "roll.derivative_on": "rate"}
+    lin = T.linear_loop(base)
+    prof = StepProfile(((0.5, 0.05, 0.0, 0.0),), n * T.TS - T.TS)
+    clean = T.simulate_linear(v, lin, prof, 0)
+    assert np.array_equal(T.simulate_linear(v, lin, prof, 0, rate_noise=np.zeros((n, 3))).u, clean.u)
+    noisy = T.simulate_linear(v, lin, prof, 0, rate_noise=nz)
+    assert np.abs(np.diff(noisy.u[:, 1])).sum() > 2 * np.abs(np.diff(clean.u[:, 1])).sum()  # Kd x gyro noise: more servo travel
