@@ -130,13 +130,13 @@ def time_ours(c: fam.Case, overrides: Mapping[str, Any]) -> tuple[float, np.ndar
     return float(np.median(cost[c.t >= c.score_from])) / 1000.0, out
 
 
-def cpu_cost(c: fam.Case, repeats: int = 7) -> tuple[float, float]:
-    """CPU time per update (us) of ours (Estimator.step) and of ahrs EKF on ``c``, interleaved,
+def cpu_cost(c: fam.Case, repeats: int = 7, overrides: dict[str, Any] | None = None) -> tuple[float, float]:
+    """CPU time per update (us) of ours (Estimator.step, with ``overrides``) and of ahrs EKF on ``c``, interleaved,
     best of ``repeats`` each: the cost ratio in one process, less sensitive to other load than wall time."""
     t, g, a, m = c.t.tolist(), c.gyro.tolist(), c.accel.tolist(), c.mag.tolist()
     ours, ekf = [], []
     for _ in range(repeats):
-        est = make_estimator(dict(OURS_BASE))
+        est = make_estimator({**OURS_BASE, **(overrides or {})})
         t0 = time.process_time_ns()
         for k in range(len(t)):
             est.step(t[k], g[k], a[k], m[k])

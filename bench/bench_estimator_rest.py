@@ -30,7 +30,8 @@ archive`` and run in a subprocess on the same cases). PASS/FAIL lines for issue 
 - static and slow classes (with and without vibration), field learnt: ours median and p90 <= ahrs
   EKF's (field from alignment); the field-given pair is printed the same way, not in the exit code;
 - vibration and magnetic disturbance: ours RMS, median, p90 <= the baseline's (+0.5 % rounding);
-- ``--cost``: CPU time per update ours / ahrs EKF <= 1/3 (interleaved, best of 7, first seed).
+- ``--cost``: CPU time per update ours (with the ``--set`` overrides) / ahrs EKF <= 1/3 (interleaved, best of 7,
+  first seed).
 """
 
 from __future__ import annotations
@@ -178,7 +179,7 @@ def main() -> int:
             for p in PEERS:
                 errs[p].append(errors_deg(c, cached_peer(p, c, args.cache or None)[0]))
             if i == 0 and args.cost:
-                cpu[name] = cpu_cost(c)
+                cpu[name] = cpu_cost(c, overrides=over)
             if args.per_seed:
                 print(f"  {name} seed {s}: " + " | ".join(f"{k} {np.sqrt(np.mean(v[-1] ** 2)):.2f}" for k, v in errs.items())
                       + f"\n      {c.conditions}", flush=True)
