@@ -2,8 +2,11 @@
 
 For each gains variant (``--gains FILE``, e.g. ``tune --controller pid``'s gains.yaml with the D term on the body rates,
 and the main job's default gains) and each injected stall (none; the plant process stopped ``--stall-plant`` s; the
-estimator stopped ``--stall-est`` s; SIGSTOP / SIGCONT, what a host CPU stall does to a process) one real-time
+estimator stopped ``--stall-est`` s; the whole graph -- plant, estimator, controller, recorder -- stopped ``--stall-all``
+s at once, what this VM's host does to both CPUs, bench/vcpu_stalls.py; SIGSTOP / SIGCONT) one real-time
 ``launch_rig --realtime --duration D --on-error report`` run; the stall starts ``--at`` wall s after the plant started.
+The plant and whole-graph stalls run once more per variant with ``--set plant:realtime_max_catch_up:=OLD``
+(``--old-catch-up``, 25: the catch-up before 7b7fd8c), which reproduces session 9's stop.
 Per run, from the bag (DDS publish times, wall): the estimator's hop (imu/data_raw -> attitude) and the controller's
 (attitude -> actuator_cmd) p99 / max, the largest wall gap between two attitudes, the plant's lateness against its
 schedule, the plant's realtime slips, and the controller's stale events (its log).
@@ -12,12 +15,14 @@ PASS lines (exit 1 on a FAIL):
 - no stall: no stale event (a run at this machine's load may still meet a host CPU stall: the hops say which);
 - plant stall: no stale event: the plant slips sim time (plant_node realtime_max_catch_up; before, its burst of the
   owed samples put /clock ahead of the estimator's answers and the controller stopped);
+- whole-graph stall: no stale event (no /clock while the graph is stopped; the plant slips after it);
+- with the old catch-up, plant and whole-graph stalls: the controller stops (the burst puts /clock ahead);
 - estimator stall longer than the stale window (3 x 20 ms): the controller stops (its fail-safe, on an attitude that
   really is late);
 - the same verdicts for every gains variant.
 
     python bench/bench_stale.py --gains DIR/gains.yaml [--duration 20] [--at 8] [--stall-plant 0.3] [--stall-est 0.1]
-                                [--repeat 1] [--out /tmp/bench_stale]
+                                [--stall-all 0.15] [--old-catch-up 25] [--repeat 1] [--out /tmp/bench_stale]
     python bench/bench_stale.py --analyse RUN_DIR ...      (the same figures for existing run folders)
 """
 
@@ -85,10 +90,15 @@ def line(name: str, r: dict) -> str:
             f"stale: {'; '.join(r['stale']) or 'none'}")
 
 
-def run_one(out: Path, gains: Path | None, who: str, stall_s: float, at_s: float, duration: float) -> dict:
-    """One real-time run; ``who`` (plant, cekf or '') stopped for ``stall_s`` s ``at_s`` wall s after the plant started."""
+GRAPH = ("plant", "cekf", "pid", "recorder")
+
+
+def run_one(out: Path, gains: Path | None, who: str, stall_s: float, at_s: float, duration: float, catch_up: int = 0) -> dict:
+    """One real-time run; ``who`` (plant, cekf, all or '') stopped for ``stall_s`` s ``at_s`` wall s after the plant
+    started; ``catch_up`` > 0: the plant's realtime_max_catch_up."""
     cmd = [str(ROOT / "scripts" / "heli-run"), "heli_bringup", "launch_rig", "--realtime", "--duration", str(duration),
-           "--on-error", "report", "--no-review", "--out", str(out), *(["--params-file", str(gains)] if gains else [])]
+           "--on-error", "report", "--no-review", "--out", str(out), *(["--params-file", str(gains)] if gains else []),
+           *(["--set", f"plant:realtime_max_catch_up:={catch_up}"] if catch_up else [])]
     out.parent.mkdir(parents=True, exist_ok=True)
     log_path = out.parent / f"{out.name}.log"
     with open(log_path, "w") as log:
@@ -100,13 +110,16 @@ def run_one(out: Path, gains: Path | None, who: str, stall_s: float, at_s: float
             pids = {m[0]: int(m[1]) for m in re.findall(r"started (\w+) \(pid (\d+)", log_path.read_text(errors="replace"))}
             time.sleep(0.1)
         t_plant = time.monotonic()
-        if who and who in pids:
+        targets = [pids[n] for n in (GRAPH if who == "all" else (who,)) if n in pids] if who else []
+        if targets:
             time.sleep(max(at_s - (time.monotonic() - t_plant), 0.0))  # the injection's moment, not a wait for a condition
-            os.kill(pids[who], signal.SIGSTOP)
+            for pid in targets:
+                os.kill(pid, signal.SIGSTOP)
             try:
                 time.sleep(stall_s)  # the injected stall itself
             finally:
-                os.kill(pids[who], signal.SIGCONT)
+                for pid in reversed(targets):
+                    os.kill(pid, signal.SIGCONT)
         p.wait(timeout=duration * 3 + 120)
     finally:
         if p.poll() is None:
@@ -122,6 +135,9 @@ def main() -> int:
     ap.add_argument("--at", type=float, default=8.0, help="wall s after the plant's start when the stall starts (default 8)")
     ap.add_argument("--stall-plant", type=float, default=0.3, help="s the plant is stopped (default 0.3; 0: not run)")
     ap.add_argument("--stall-est", type=float, default=0.1, help="s the estimator is stopped (default 0.1; 0: not run)")
+    ap.add_argument("--stall-all", type=float, default=0.15, help="s the whole graph is stopped (default 0.15; 0: not run)")
+    ap.add_argument("--old-catch-up", type=int, default=25, help="the plant and graph stalls again with this realtime_max_catch_up "
+                    "(default 25, the catch-up before 7b7fd8c; 0: not run)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_stale"))
     ap.add_argument("--analyse", nargs="+", type=Path, metavar="RUN_DIR", help="only print the figures of these run folders")
@@ -134,27 +150,34 @@ def main() -> int:
         print(f"FAIL: --gains FILE needed (a tune's gains.yaml), got {a.gains}", flush=True)
         return 1
     variants = {"tuned": a.gains.resolve(), "default": None}
-    cases = [("none", "", 0.0)] + ([("plant", "plant", a.stall_plant)] if a.stall_plant > 0 else []) \
-        + ([("estimator", "cekf", a.stall_est)] if a.stall_est > 0 else [])
+    cases = [("none", "", 0.0, 0)] + ([("plant", "plant", a.stall_plant, 0)] if a.stall_plant > 0 else []) \
+        + ([("estimator", "cekf", a.stall_est, 0)] if a.stall_est > 0 else []) \
+        + ([("graph", "all", a.stall_all, 0)] if a.stall_all > 0 else [])
+    if a.old_catch_up:
+        cases += [(f"{c}-catchup{a.old_catch_up}", w, st, a.old_catch_up) for c, w, st, _ in cases if c in ("plant", "graph")]
     ok = True
     verdicts: dict[tuple[str, str], list[bool]] = {}
     for i in range(a.repeat):
-        for case, who, st in cases:
+        for case, who, st, catch_up in cases:
             for name, gains in variants.items():  # alternated: both variants see the same hour's load
                 tag = f"{case}_{name}_{i}"
                 load0 = uptime()
-                r = run_one(a.out / tag, gains, who, st, a.at, a.duration)
+                r = run_one(a.out / tag, gains, who, st, a.at, a.duration, catch_up)
                 print(line(tag, r) + f"; {load0}", flush=True)
                 stale = bool(r["stale"])
+                what = {"plant": "plant", "all": "graph", "cekf": "estimator"}.get(who, "")
                 if case == "estimator":
                     good, want = stale, f"the controller stops on the {st * 1e3:.0f} ms late attitude (fail-safe)"
+                elif catch_up:
+                    good, want = stale, (f"with realtime_max_catch_up {catch_up} ({what} stopped {st * 1e3:.0f} ms) the "
+                                         "controller stops: the plant's burst puts /clock ahead of the attitudes")
                 else:
-                    good, want = not stale, "no stale attitude" + (f" (plant stopped {st * 1e3:.0f} ms: sim time slips)"
-                                                                   if case == "plant" else "")
+                    good, want = not stale, "no stale attitude" + (f" ({what} stopped {st * 1e3:.0f} ms: sim time slips)"
+                                                                   if what else "")
                 verdicts.setdefault((case, name), []).append(stale)
                 ok &= good
                 print(f"{'PASS' if good else 'FAIL'} {tag}: {want}", flush=True)
-    for case, _, _ in cases:
+    for case, *_ in cases:
         same = verdicts[(case, "tuned")] == verdicts[(case, "default")]
         ok &= same
         print(f"{'PASS' if same else 'FAIL'} {case}: tuned rate-mode and default gains stale alike "
