@@ -13,9 +13,12 @@ schedule, the plant's realtime slips, and the controller's stale events (its log
 
 PASS lines (exit 1 on a FAIL):
 - no stall: no stale event (a run at this machine's load may still meet a host CPU stall: the hops say which);
-- plant stall: no stale event: the plant slips sim time (plant_node realtime_max_catch_up; before, its burst of the
-  owed samples put /clock ahead of the estimator's answers and the controller stopped);
-- whole-graph stall: no stale event (no /clock while the graph is stopped; the plant slips after it);
+- plant stall: no stale event and the plant's log shows its slip: the plant slips sim time (plant_node
+  realtime_max_catch_up; before, its burst of the owed samples put /clock ahead of the estimator's answers and the
+  controller stopped);
+- whole-graph stall: no stale event, the plant's slip logged (no /clock while the graph is stopped; the plant slips
+  after it);
+- every injected stall: each process to stop was found in the launcher's log (else FAIL: nothing was stopped);
 - with the old catch-up, plant and whole-graph stalls: the controller stops (the burst puts /clock ahead);
 - estimator stall longer than the stale window (3 x 20 ms): the controller stops (its fail-safe, on an attitude that
   really is late);
@@ -110,7 +113,9 @@ def run_one(out: Path, gains: Path | None, who: str, stall_s: float, at_s: float
             pids = {m[0]: int(m[1]) for m in re.findall(r"started (\w+) \(pid (\d+)", log_path.read_text(errors="replace"))}
             time.sleep(0.1)
         t_plant = time.monotonic()
-        targets = [pids[n] for n in (GRAPH if who == "all" else (who,)) if n in pids] if who else []
+        want = (GRAPH if who == "all" else (who,)) if who else ()
+        targets = [pids[n] for n in want if n in pids]
+        missing = [n for n in want if n not in pids]  # not in the launcher's log: not stopped (the verdict FAILs)
         if targets:
             time.sleep(max(at_s - (time.monotonic() - t_plant), 0.0))  # the injection's moment, not a wait for a condition
             for pid in targets:
@@ -125,7 +130,7 @@ def run_one(out: Path, gains: Path | None, who: str, stall_s: float, at_s: float
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGINT)
             p.wait(timeout=30)
-    return analyse(out)
+    return {**analyse(out), "not_stopped": missing}
 
 
 def main() -> int:
@@ -171,9 +176,12 @@ def main() -> int:
                 elif catch_up:
                     good, want = stale, (f"with realtime_max_catch_up {catch_up} ({what} stopped {st * 1e3:.0f} ms) the "
                                          "controller stops: the plant's burst puts /clock ahead of the attitudes")
+                elif what:  # the stall was there and slipped: a run without it would pass 'no stale' by itself
+                    good, want = not stale and r["slips"] >= 1, f"no stale attitude ({what} stopped {st * 1e3:.0f} ms: sim time slips)"
                 else:
-                    good, want = not stale, "no stale attitude" + (f" ({what} stopped {st * 1e3:.0f} ms: sim time slips)"
-                                                                   if what else "")
+                    good, want = not stale, "no stale attitude"
+                if r["not_stopped"]:
+                    good, want = False, f"{want}; not stopped (no pid in the launcher's log): {', '.join(r['not_stopped'])}"
                 verdicts.setdefault((case, name), []).append(stale)
                 ok &= good
                 print(f"{'PASS' if good else 'FAIL'} {tag}: {want}", flush=True)

@@ -93,6 +93,27 @@ def test_repair_after_kill_keeps_every_flushed_message(tmp_path, tail):
     assert again.status == "complete" and (bag / "killed.mcap").read_bytes() == before
 
 
+def test_write_is_write_many_of_one_record(tmp_path):
+    """BagWriter.write = write_many of one record: a publish time of None or 0 (no DDS source timestamp) is
+    stored as the log time by both, a given one as it is; sequence numbers, counts and the time span agree."""
+    bags = []
+    for name, one in (("single", True), ("many", False)):
+        bw = bagio.BagWriter(tmp_path / name, sync=False, reserve_bytes=0)
+        bw.add_topic("/heli/a", V3S, [bagio.QosSpec()])
+        recs = [(2 * 10**9, 0), (10**9, None), (3 * 10**9, 3 * 10**9 - 5)]
+        if one:
+            for k, (log, pub) in enumerate(recs):
+                bw.write("/heli/a", log, memoryview(_msg(k)), pub)
+        else:
+            bw.write_many((log, pub or 0, "/heli/a", memoryview(_msg(k))) for k, (log, pub) in enumerate(recs))
+        assert bw.counts == {"/heli/a": 3} and (bw.start_ns, bw.end_ns) == (10**9, 3 * 10**9)
+        bw.close()
+        bags.append([(log, pub, d) for _t, _ty, log, pub, d in bagio.iter_raw(tmp_path / name)])
+    assert bags[0] == bags[1]
+    assert [(log, pub) for log, pub, _ in bags[0]] == [(2 * 10**9, 2 * 10**9), (10**9, 10**9), (3 * 10**9, 3 * 10**9 - 5)]
+    assert [d for *_, d in bags[0]] == [_msg(k) for k in range(3)]
+
+
 def test_repair_of_a_bag_with_no_complete_chunk(tmp_path):
     bw = bagio.BagWriter(tmp_path / "src", sync=False, reserve_bytes=0)
     bw.add_topic("/heli/a", V3S, [bagio.QosSpec()])
