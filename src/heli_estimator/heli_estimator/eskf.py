@@ -722,10 +722,12 @@ class ESKF:
         if nm_rows:
             if nm_rows == 1:
                 self.chi2_mag = nus[na] * nus[na] / (sd[na] + R[na])
-            else:  # heading and dip: the 2x2 block's inverse written out
+            elif nm_rows == 2:  # heading and dip: the 2x2 block's inverse written out
                 a, b, d = sd[na] + R[na], S.item(na, na + 1), sd[na + 1] + R[na + 1]
                 h, p = nus[na], nus[na + 1]
                 self.chi2_mag = float((d * h * h - 2.0 * b * h * p + a * p * p) / (a * d - b * b))
+            else:  # the whole field vector (mag_vector, 3 rows)
+                self.chi2_mag = float(np.dot(nus[na:], np.linalg.solve(S[na:, na:], nus[na:])))
             if 0.0 < mag_chi2 + DIP_CHI2_EXTRA * (nm_rows == 2) < self.chi2_mag:
                 res_m = "rejected"
                 hi = na

@@ -515,3 +515,33 @@ def test_million_updates_eskf_p_spd_unit_q() -> None:
     assert min_eig > 0.0
     assert np.all(np.isfinite(f.P))
     assert quat.angle_between(np.array(f.q), np.array(q)) < 0.01
+
+
+@pytest.mark.parametrize("update", ["heading", "vector"])
+def test_field_chi2_is_the_whole_field_block(update: str) -> None:
+    """``chi2_mag`` = nu^T S^-1 nu over every field row of the update: heading + the window's dip row (2 rows, the
+    2x2 inverse written out) and the ablation's whole field vector (3 rows), the accelerometer's rows beside them."""
+    q_true = quat.from_euler_zyx(0.3, -0.2, 1.0)
+    t, gyro, acc, mag = _static_samples(q_true, 300, seed=2)
+    _, _, est = estimate(t, gyro, acc, mag, config={"reference_frame": "enu", "alignment_samples": 50,
+                                                     "eskf.mag_update": update}, return_estimator=True)
+    f = est.eskf
+    f.field_gates, f.dip_gate = None, None  # the rows themselves, no gate in the way
+    assert f.mag_vector == (update == "vector") and f.dip_var > 0.0
+    a_m, m_b = acc[-1], mag[-1] + np.array([1e-6, -2e-6, 3e-6])  # a field off in every body axis
+    u = f.up_body()
+    _, rows_a = f.accel_rows(a_m, u)
+    if update == "vector":
+        nu_m, rows_m = f.magvec_rows(m_b)
+        nu_m, rows_m, r_m = list(nu_m), list(rows_m), [f.mag_var] * 3
+    else:
+        nu_h, row_h, r_h = f.heading_row(m_b, u)
+        nu_d, row_d = f.dip_row(m_b, u)
+        en = abs(np.linalg.norm(m_b) / f.m_norm - 1.0)
+        nu_m, rows_m, r_m = [nu_h, nu_d], [row_h, row_d], [r_h, f.dip_var + (f.dip_norm_k * en) ** 2]
+    H = np.array([*rows_a, *rows_m])
+    S = H @ f.P @ H.T + np.diag([*f.accel_R, *r_m])  # the accel R before this sample's adaptation: field block only
+    nu = np.array(nu_m)
+    want = float(nu @ np.linalg.solve(S[3:, 3:], nu))
+    f.correct(a_m, m_b, DT, mag_chi2=0.0)
+    assert f.chi2_mag == pytest.approx(want, rel=1e-9)
