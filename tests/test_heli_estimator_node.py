@@ -4,6 +4,9 @@ Run as a script (``python tests/test_heli_estimator_node.py --feed N``) it is th
 publisher: it sends N imu/mag samples in lockstep (next sample after the attitude of
 the previous one), with some mags missing, some NaN, some sent after their imu sample, and
 the sim-time /clock (cekf_node runs with use_sim_time and rejects stamps outside its window).
+The board rests (the alignment), rolls and comes to rest tilted with a vibrating accelerometer: the eskf
+corrects the heading with the magnetometer while moving and, at that rest, adds its window dip row, so the
+node's pairing of imu/mag by stamp reaches the eskf's magnetometer path too (counted in the test).
 """
 
 from __future__ import annotations
@@ -15,22 +18,37 @@ import pytest
 
 from heli_estimator import registry
 
-N = 260
+N = 330
 ALIGN = 60
+REST0 = 70  # samples at rest (the alignment window inside them: quiet, tilted by PITCH0)
+MOVE = 150  # samples of the roll, then at rest at ROLL with the accelerometer vibrating (VIB)
+PITCH0, ROLL, VIB = 0.05, 0.5, 0.35  # rad, rad, m/s^2 per axis
 
 
 def samples(n: int = N) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Deterministic noisy samples (t s, gyro, accel, mag; NaN rows = mag not sent / NaN)."""
+    """Deterministic noisy samples (t s, gyro, accel, mag; NaN rows = mag not sent / NaN).
+
+    Attitude R = R_y(PITCH0) R_x(ang): at rest, a roll (rate 0 at both ends) to ROLL, at rest there
+    with accelerometer vibration. The eskf's window dip row acts only after a quiet window, while its
+    adaptive accel noise is high and after 1 s at rest (eskf.mag_dip_*): the last ~1.2 s of the run.
+    """
     rng = np.random.default_rng(11)
-    t = 100.0 + np.arange(n) * 0.02
-    ang = 0.4 * np.sin(np.arange(n) * 0.02 * 2.0)
+    k = np.arange(n)
+    t = 100.0 + k * 0.02
+    tau = np.clip((k - REST0) / MOVE, 0.0, 1.0)
+    ang = ROLL * (0.5 - 0.5 * np.cos(np.pi * tau)) + 0.25 * np.sin(2 * np.pi * tau)
     w = np.zeros((n, 3))
-    w[1:, 0] = np.diff(ang) / 0.02
+    w[1:, 0] = np.diff(ang) / 0.02  # body rate of R_y(PITCH0) R_x(ang): ang' about x
+    cp, sp = np.cos(PITCH0), np.sin(PITCH0)
     c, s = np.cos(ang), np.sin(ang)
+    o, z = np.ones(n), np.zeros(n)
+    rx = np.stack([np.stack([o, z, z], 1), np.stack([z, c, -s], 1), np.stack([z, s, c], 1)], 1)
+    r = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]]) @ rx  # body -> reference
     g = np.array([0, 0, 9.80665])
     m = np.array([0, 2.1e-5, -0.8e-5])
-    acc = np.stack([0 * ang, g[2] * s, g[2] * c], axis=1) + rng.normal(0, 0.04, (n, 3))
-    mag = np.stack([0 * ang, c * m[1] + s * m[2], -s * m[1] + c * m[2]], axis=1) + rng.normal(0, 3e-7, (n, 3))
+    vib = np.where(k >= REST0 + MOVE, VIB, 0.04)[:, None]
+    acc = np.einsum("nji,j->ni", r, g) + rng.normal(0, 1, (n, 3)) * vib  # R^T g
+    mag = np.einsum("nji,j->ni", r, m) + rng.normal(0, 3e-7, (n, 3))
     gyro = w + 0.003 + rng.normal(0, 0.0066, (n, 3))
     return t, gyro, acc, mag
 
@@ -110,8 +128,9 @@ CASES = [(name, {}) for name in registry.types()] + [
 
 @pytest.mark.parametrize(("est_type", "options"), CASES,
                          ids=[name + "".join("-" + k.split(".")[-1] for k in opts) for name, opts in CASES])
-def test_cekf_node_matches_batch(procs, probe, est_type, options) -> None:
-    """Every estimator.type: the node publishes what heli_estimator.batch.estimate computes."""
+def test_cekf_node_matches_batch(procs, probe, monkeypatch, est_type, options) -> None:
+    """Every estimator.type: the node publishes what heli_estimator.batch.estimate computes, with the same
+    counters; the eskf with magnetometer corrections (heading, the window dip row) on most samples."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import QuaternionStamped
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -120,6 +139,7 @@ def test_cekf_node_matches_batch(procs, probe, est_type, options) -> None:
     from harness import wait_for
     from heli_estimator.base import orientation_covariance
     from heli_estimator.batch import estimate
+    from heli_estimator.eskf import ESKF
     from heli_msgs_py import convert, diagnostics
 
     # every message of the run: a reader deeper than the run, so a probe that lags on a loaded machine
@@ -153,15 +173,51 @@ def test_cekf_node_matches_batch(procs, probe, est_type, options) -> None:
     for k in range(N):
         if missing(k) or k % 13 == 7:
             m_in[k] = np.nan
-    q_ref, p_ref = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type, **options})
-    for key in options:  # each option changes the estimate on these samples: the match is not the default's
+    dip_rows = [0]  # the eskf's dip rows put into an update in the batch run
+    dip_row = ESKF.dip_row
+
+    def counted(self, *a, **kw):
+        dip_rows[0] += 1
+        return dip_row(self, *a, **kw)
+
+    with monkeypatch.context() as mp:
+        mp.setattr(ESKF, "dip_row", counted)
+        q_ref, p_ref, est_ref = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type,
+                                                                     **options}, return_estimator=True)
+    # each option changes the estimate on these samples: the match is not the default's (by >= 3e-4 rad somewhere,
+    # 1e-8 in 1 - |q.q'|, four orders above the match's 1e-12; accel_noise_from_window: 1.2e-7 after a quiet window)
+    for key in options:
         q_without, _ = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type,
                                                            **options, key: not options[key]})
-        assert np.max(1 - np.abs(np.sum(q_without * q_ref, axis=1))) > 1e-6, key
+        assert np.max(1 - np.abs(np.sum(q_without * q_ref, axis=1))) > 1e-8, key
     with probe.lock:
         got = {convert.quaternion_stamped_to_numpy(m)[0]: convert.quaternion_stamped_to_numpy(m)[1] for m in att}
         cov = {round(m.header.stamp.sec * 1e9) + m.header.stamp.nanosec: np.array(m.orientation_covariance) for m in imu}
         n_imu = len(imu)
+
+    def counts():
+        with probe.lock:
+            for d in reversed(diag):
+                for st in d.status:
+                    v = diagnostics.values_of(st)
+                    if v.get("samples") == str(N):
+                        return v
+        return None
+
+    v = wait_for(counts, 10, "diagnostics after all samples")
+    # the node's estimator took the same branches as the batch one: corrections with / without the magnetometer,
+    # its gates (checked before the attitudes: a pairing fault shows here first). Mag missing / invalid: the
+    # batch's NaN rows are the node's missing + NaN samples (below)
+    same = {k: c for k, c in est_ref.counters.items() if k not in ("mag_missing", "mag_invalid")}
+    assert {k: int(v.get(k, 0)) for k in same} == same, {k: v.get(k) for k in same}
+    if est_type == "eskf":  # the samples reach its magnetometer path: heading on most, the dip row at the last rest
+        mag_corrected = est_ref.counters["full"] + est_ref.counters["heading_only"]
+        assert mag_corrected >= 0.6 * (N - ALIGN), dict(est_ref.counters)
+        assert dip_rows[0] >= 20, dip_rows
+        q_nodip, _ = estimate(t, gyro, acc, m_in, config={"alignment_samples": ALIGN, "estimator.type": est_type, **options,
+                                                          "eskf.mag_dip_std": 0.0})
+        off = 1 - np.abs(np.sum(q_nodip * q_ref, axis=1))  # without the dip row: the same until the last rest
+        assert np.max(off) > 1e-9 and int(np.argmax(off > 1e-12)) >= REST0 + MOVE, (np.max(off), int(np.argmax(off > 1e-12)))
     stamps = [round(x * 1e9) for x in t]
     assert len(got) == N and set(got) == set(stamps)  # one attitude per imu sample, also while aligning
     q_node = np.array([got[s] for s in stamps])
@@ -176,16 +232,6 @@ def test_cekf_node_matches_batch(procs, probe, est_type, options) -> None:
     c_node = np.array([cov[s] for s in stamps])
     assert np.allclose(c_node, c_ref, rtol=1e-9, atol=1e-18), np.max(np.abs(c_node - c_ref))
 
-    def counts():
-        with probe.lock:
-            for d in reversed(diag):
-                for st in d.status:
-                    v = diagnostics.values_of(st)
-                    if v.get("samples") == str(N):
-                        return v
-        return None
-
-    v = wait_for(counts, 10, "diagnostics after all samples")
     assert int(v["mag_missing"]) + int(v["mag_invalid"]) == sum(1 for k in range(N) if missing(k) or k % 13 == 7)
     assert v["aligning"] == "False" and v["estimator.type"] == est_type
     if est_type != "gyro_only":  # the others correct: gravity-only where the mag was missing
