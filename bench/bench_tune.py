@@ -18,7 +18,7 @@
 
     python bench/bench_tune.py [--truths 5] [--skip-time] [--skip-main] [--lockstep-only] [--controllers pid lqr] [--out /tmp/bench_tune]
                                [--reuse-tuned] [--board-seeds 1]
-                               [--tune-args '--experiments fig_4_13']
+                               [--tune-args '--experiments fig_4_13'] [--lqr-tune-args '--filter --starts 32']
     python bench/bench_tune.py --reach [--controllers pid] [--params FILE ...]
     (--params: the starting params files instead of pid.yaml + pid_tuned.yaml, e.g. one with
     ``<axis>.derivative_on: rate``: the settings they fix are kept, only the knobs move)
@@ -175,6 +175,8 @@ def main() -> int:
     ap.add_argument("--vibration", action="store_true", help="sysid bags recorded with rotor vibration on the board")
     ap.add_argument("--tune-args", default="", metavar="'ARGS'",
                     help="extra tune options for every tune of (a)-(c), one string (e.g. '--experiments fig_4_13')")
+    ap.add_argument("--lqr-tune-args", default=None, metavar="'ARGS'",
+                    help="(c): the lqr's tune options instead of --tune-args (e.g. '--filter --starts 32 --linear-noise')")
     ap.add_argument("--params", nargs="+", default=None, metavar="FILE",
                     help="with --reach: starting params files (default heli_controller pid.yaml + pid_tuned.yaml)")
     a = ap.parse_args()
@@ -221,7 +223,8 @@ def main() -> int:
             if a.reuse_tuned and (out / "gains.yaml").is_file():
                 rc, wall = "cached", math.nan
             else:
-                rc = tune_main(["--controller", ctype, "--sysid", str(twin), "--out", str(out), "--no-progress", *extra])
+                args = (a.lqr_tune_args.split() if ctype == "lqr" and a.lqr_tune_args is not None else extra)
+                rc = tune_main(["--controller", ctype, "--sysid", str(twin), "--out", str(out), "--no-progress", *args])
                 wall = time.perf_counter() - t0
             after = load_params(default_params_file(), default_params_file("pid_tuned.yaml"), out / "gains.yaml")
             m1, m0 = on_truth(after, truth, spec), on_truth(before, truth, spec)

@@ -79,6 +79,8 @@ def parse(argv: list[str] | None) -> Any:
                     help="fig_4_13 (default): every axis scored on the whole profile, the windows the review judges (a step's "
                          "ends at the next change of any axis); axis: one axis' steps at a time, 10 s each (faster per evaluation)")
     ap.add_argument("--evals", type=int, default=100, help="linear-pass evaluations per axis")
+    ap.add_argument("--nonlinear-evals", type=int, default=12,
+                    help="Nelder-Mead evaluations per axis of the nonlinear refinement where the nonlinear check misses (default 12)")
     ap.add_argument("--budget", type=float, default=240.0, help="wall s after which the nonlinear refinement stops")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--apply", nargs=2, metavar=("NODE", "FILE"), help="send FILE's parameters to the running NODE and exit")
@@ -113,6 +115,8 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         raise cli.InputError(f"--headroom must be in (0, 1], got {a.headroom}")
     if a.filter and a.controller not in ("pid", "lqr"):
         raise cli.InputError("--filter: only the pid (D filter) and the lqr (rate filter) have a filter knob")
+    if not 0 <= a.nonlinear_evals <= 1000:
+        raise cli.InputError(f"--nonlinear-evals must be in [0, 1000], got {a.nonlinear_evals}")
     if not 0 <= a.starts <= 1024:
         raise cli.InputError(f"--starts must be in [0, 1024], got {a.starts}")
     if not (math.isfinite(a.start_decades) and 0.0 < a.start_decades <= 6.0):
@@ -177,7 +181,7 @@ def run(a: Any) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
     st = T.Settings(delay_s=a.delay, linear_evals=a.evals, experiments=a.experiments, budget_s=a.budget, sensors=CL.Sensors(seed=a.seed),
                     margin_weight=a.margin_weight, headroom=a.headroom, starts=a.starts, start_decades=a.start_decades,
-                    linear_noise=a.linear_noise, margins_all_models=a.margins_every_model)
+                    linear_noise=a.linear_noise, margins_all_models=a.margins_every_model, nonlinear_evals=a.nonlinear_evals)
     n_axes = sum(1 for x in AXES if x in spec.axes)
     total = n_axes * (a.evals + (st.rounds - 1) * (a.evals // 2)) + 2 * len(models)
     bar = tqdm(total=total, desc="tune", unit="eval", disable=a.no_progress, file=sys.stderr)

@@ -52,6 +52,7 @@ def test_sysid_folder_without_intervals_exit_2_nothing_written(tmp_path, capsys)
     (["--controller", "pid", "--gains", "roll.derivative_on"], "not a tunable"),
     (["--controller", "pid", "--delay", "-1"], "--delay"),
     (["--controller", "pid", "--starts", "-1"], "--starts"),
+    (["--controller", "pid", "--nonlinear-evals", "-1"], "--nonlinear-evals"),
     (["--controller", "pid", "--start-decades", "0"], "--start-decades"),
 ])
 def test_bad_options_exit_2(tmp_path, capsys, args, what):
