@@ -54,6 +54,9 @@ def parse(argv: list[str] | None) -> Any:
     ap.add_argument("--filter", action="store_true",
                     help="pid: tune each judged axis' D filter time constant (derivative_filter_time_constant) too; "
                          "lqr: the rate filter's (lqr.rate_filter_time_constant, one for every axis, with roll's knobs)")
+    ap.add_argument("--prefilter", action="store_true",
+                    help="lqr: tune the reference prefilter's time constant (lqr.reference_filter_time_constant, one for every "
+                         "axis, with roll's knobs; default 0 = off) too")
     ap.add_argument("--starts", type=int, default=0,
                     help="multi-start: per axis, the linear cost on N quasi-random points of its knobs within +-"
                          "--start-decades of the starting gains; the search starts from the best (default 0: off)")
@@ -115,6 +118,8 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         raise cli.InputError(f"--headroom must be in (0, 1], got {a.headroom}")
     if a.filter and a.controller not in ("pid", "lqr"):
         raise cli.InputError("--filter: only the pid (D filter) and the lqr (rate filter) have a filter knob")
+    if a.prefilter and a.controller != "lqr":
+        raise cli.InputError("--prefilter: only the lqr has a reference prefilter (lqr.reference_filter_time_constant)")
     if not 0 <= a.nonlinear_evals <= 1000:
         raise cli.InputError(f"--nonlinear-evals must be in [0, 1000], got {a.nonlinear_evals}")
     if not 0 <= a.starts <= 1024:
@@ -150,6 +155,8 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         names = [g.strip() for g in a.gains.split(",") if g.strip()] or None
         if a.filter:
             names = [*(names or T.PRESETS[a.controller]), *T.filter_knobs(values, [x for x in AXES if x in spec.axes])]
+        if a.prefilter:
+            names = [*(names or T.PRESETS[a.controller]), *T.prefilter_knobs(values)]
         ks = T.knobs(a.controller, values, names)
     with cli.inputs("--params"):
         make_controller({**values, "driver.collective": base.hover_collective})

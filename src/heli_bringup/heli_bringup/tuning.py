@@ -107,6 +107,8 @@ def knobs(ctype: str, values: dict[str, Any], names: Sequence[str] | None = None
             raise ValueError(f"{n!r} is not a tunable float gain of controller type {ctype!r}")
         if n.endswith(FILTER_SUFFIX) or n == LQR_RATE_FILTER:
             lo, hi = FILTER_RANGE
+        elif n == LQR_PREFILTER:
+            lo, hi = PREFILTER_RANGE
         else:
             lo, hi = s.bounds
             lo = max(lo, MIN_GAIN if lo <= 0 else lo)
@@ -123,6 +125,8 @@ def knobs(ctype: str, values: dict[str, Any], names: Sequence[str] | None = None
 FILTER_SUFFIX = ".derivative_filter_time_constant"  # the PID's D filter tau (default 0): a knob when named (tune --filter)
 FILTER_RANGE = (1e-3, 0.1)  # s: log-scale search range of a D filter knob (1 ms ~ the raw difference at Ts = 20 ms)
 LQR_RATE_FILTER = "lqr.rate_filter_time_constant"  # the LQR's low-pass of the measured rates (default 50 ms): one knob, every axis
+LQR_PREFILTER = "lqr.reference_filter_time_constant"  # the LQR's reference low-pass (default 0): one knob, every axis (tune --prefilter)
+PREFILTER_RANGE = (1e-2, 1.0)  # s: log-scale search range (10 ms ~ none at Ts = 20 ms; 1 s: 3 tau already > the 2.5 s settling)
 
 
 def filter_knobs(values: dict[str, Any], axes: Sequence[str] = AXES) -> list[str]:
@@ -133,9 +137,15 @@ def filter_knobs(values: dict[str, Any], axes: Sequence[str] = AXES) -> list[str
     return [f"{a}{FILTER_SUFFIX}" for a in axes if f"{a}{FILTER_SUFFIX}" in values]
 
 
+def prefilter_knobs(values: dict[str, Any]) -> list[str]:
+    """The reference prefilter's time constant as a knob name: the lqr's (one for every axis, tuned with the first
+    axis' knobs: a slower yaw reference is what eases roll's coupling), none for another type."""
+    return [LQR_PREFILTER] if values.get("controller.type") == "lqr" and LQR_PREFILTER in values else []
+
+
 def _tunable(s: Any) -> bool:
-    if s.name.endswith(FILTER_SUFFIX) or s.name == LQR_RATE_FILTER:
-        return True  # default 0 (no filter): searched on FILTER_RANGE
+    if s.name.endswith(FILTER_SUFFIX) or s.name in (LQR_RATE_FILTER, LQR_PREFILTER):
+        return True  # default 0 (no filter): searched on FILTER_RANGE / PREFILTER_RANGE
     d = s.default
     ok = (isinstance(d, float) and d > 0) or (isinstance(d, list) and len(d) == LIST_AXES
                                              and all(isinstance(x, float) and x > 0 for x in d))

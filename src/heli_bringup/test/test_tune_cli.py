@@ -54,12 +54,24 @@ def test_sysid_folder_without_intervals_exit_2_nothing_written(tmp_path, capsys)
     (["--controller", "pid", "--starts", "-1"], "--starts"),
     (["--controller", "pid", "--nonlinear-evals", "-1"], "--nonlinear-evals"),
     (["--controller", "pid", "--start-decades", "0"], "--start-decades"),
+    (["--controller", "pid", "--prefilter"], "--prefilter"),
 ])
 def test_bad_options_exit_2(tmp_path, capsys, args, what):
     out = tmp_path / "out"
     rc = main([*args, "--out", str(out), *FAST])
     line = _one_error_line(capsys.readouterr().err)
     assert rc == 2 and what in line and not out.exists()
+
+
+def test_prefilter_adds_the_lqr_reference_filter_knob(tmp_path):
+    from heli_bringup import tune
+    from heli_bringup import tuning as T
+
+    ks = tune.read_inputs(tune.parse(["--controller", "lqr", "--prefilter", "--out", str(tmp_path / "o")]))[4]
+    assert [k.label for k in ks if k.axis is None] == [T.LQR_PREFILTER]
+    ks = tune.read_inputs(tune.parse(["--controller", "lqr", "--prefilter", "--filter", "--out", str(tmp_path / "o")]))[4]
+    assert [k.label for k in ks if k.axis is None] == [T.LQR_RATE_FILTER, T.LQR_PREFILTER]
+    assert not (tmp_path / "o").exists()
 
 
 def _tune_with_spec(tmp_path: Path, text: str) -> tuple[int, Path]:

@@ -213,6 +213,28 @@ def test_lqr_rate_filter_is_one_knob_when_named_and_costs_phase():
     assert T.margins(w, lin, 0.0)["roll"][1] > T.margins(v, lin, 0.0)["roll"][1] + 15.0
 
 
+def test_lqr_prefilter_is_one_knob_when_named_eases_the_steps_not_the_margins():
+    """tune --prefilter: lqr.reference_filter_time_constant (default 0 = off) is one knob on PREFILTER_RANGE, tuned with
+    roll's; on the linear loop (hand-tuned weights, belt_cpx.yaml, fig. 4.13) 0.3 s of it lowers roll's step cost and
+    halves the yaw input's peak, and leaves the loop margins as they are (it is outside the loop)."""
+    from heli_controller.profiles import FIG_4_13
+
+    v = {**tuned_params(), "controller.type": "lqr", "driver.collective": load_model_params().hover_collective}
+    assert T.prefilter_knobs(v) == [T.LQR_PREFILTER] and T.prefilter_knobs({**v, "controller.type": "pid"}) == []
+    ks = T.knobs("lqr", v, [*T.PRESETS["lqr"], *T.prefilter_knobs(v)])
+    (f,) = [k for k in ks if k.name == T.LQR_PREFILTER]
+    assert (f.axis, f.lo, f.hi) == (None, *T.PREFILTER_RANGE)
+    assert T.log_gains(v, [f])[0] == pytest.approx(math.log(T.PREFILTER_RANGE[0]))  # 0 (off) starts at the bottom
+    w = T.with_gains(v, [f], [math.log(0.3)])
+    assert w[T.LQR_PREFILTER] == pytest.approx(0.3) and T.gain_params(w, ks)[T.LQR_PREFILTER] == pytest.approx(0.3)
+    lin = T.linear_loop(load_model_params())
+    raw, filt = (T.simulate_linear(x, lin, FIG_4_13, 1) for x in (v, w))
+    spec = PS.load_default_spec()
+    assert T.score(filt, spec, ("roll",)).cost < 0.5 * T.score(raw, spec, ("roll",)).cost
+    assert np.max(np.abs(filt.u[:, 3])) < 0.5 * np.max(np.abs(raw.u[:, 3]))
+    assert T.margins(w, lin, 0.0) == T.margins(v, lin, 0.0)
+
+
 def test_coulomb_equivalent_is_the_describing_function_of_the_friction(base):
     a, w = math.radians(0.5), (16.0, 20.0, math.nan)
     q = T.coulomb_equivalent(base, a, w)

@@ -29,6 +29,14 @@ design. (An excitation added after the controller is not in u: z_hat then lags b
 Measured rates may be low-pass filtered first (lqr.rate_filter_time_constant, tau; the design
 does not model that lag, so keep tau well below the closed-loop time constants).
 
+The attitude reference may be low-pass filtered first (lqr.reference_filter_time_constant, tau_r,
+default 0 = none): a prefilter outside the loop, r_f[k] = r_f[k-1] + Ts/(tau_r + Ts) wrap(r[k] - r_f[k-1])
+(backward Euler; yaw wrapped), the error and the integral then on wrap(y - r_f). It slows what the loop
+is asked to follow (a 40 deg yaw step no longer drives the roll coupling at full rate) and leaves the
+feedback, so the loop margins, unchanged. Bumpless: after a reset (and when it is switched on) r_f
+starts at the measured attitude, so the first error is a fraction of the reference change, not all of
+it. A non-finite sample does not stay in the filter (it restarts at the next finite one).
+
 Anti-windup: conditional integration per axis (xi_j does not integrate while input j is
 at its limit and the integration would push it further), and |xi| <= integral_limit per axis.
 Yaw errors are wrapped to (-pi, pi], as the PID's.
@@ -59,6 +67,7 @@ WEIGHT_RANGE = (0.0, 1.0e6)  # Q entries (1/rad^2, s^2/rad^2, 1/(rad s)^2)
 R_RANGE = (1.0e-3, 1.0e6)  # R entries (1/input^2): > 0, R must be positive definite
 INTEGRAL_LIMIT_RANGE = (0.0, 100.0)  # rad s
 RATE_FILTER_RANGE = (0.0, 1.0)  # s
+REFERENCE_FILTER_RANGE = (0.0, 5.0)  # s
 DRIVEN = (LATERAL, LONGITUDINAL, PEDAL)  # actuator channel of input j (= of axis j: roll, pitch, yaw)
 
 
@@ -201,6 +210,9 @@ class LqrController:
             Spec("lqr.r", [3.0, 3.0, 1000.0], "R of U_lat, U_lon, U_ped (1/input^2, > 0)", r),
             Spec("lqr.rate_filter_time_constant", 0.05, "first-order low-pass of the measured body rates, s (0 = none; "
                  "the gyro carries rotor vibration the PID, on the estimated attitude, does not see)", in_range(*RATE_FILTER_RANGE)),
+            Spec("lqr.reference_filter_time_constant", 0.0, "first-order low-pass of the attitude reference (roll, pitch, yaw), s "
+                 "(0 = none): a prefilter outside the loop, bumpless from the measured attitude after a reset",
+                 in_range(*REFERENCE_FILTER_RANGE)),
             Spec("lqr.integral_limit", 1.0, "|integral of each attitude error| <= this (rad s): anti-windup bound", lim),
             Spec("lqr.plant_file", "", f"linear plant YAML ('' = share/heli_controller/config/{PLANT_FILE})", read_only=True),
         ]
@@ -225,6 +237,7 @@ class LqrController:
         self.integral_limit = float(values["lqr.integral_limit"])
         self.collective = float(values["driver.collective"])
         self.rate_tau = float(values["lqr.rate_filter_time_constant"])
+        self.ref_tau = float(values.get("lqr.reference_filter_time_constant", 0.0))
         if (w, ts) != self._key:
             self.design = design(self.plant, ts, w)
             self._key = (w, ts)
@@ -241,6 +254,7 @@ class LqrController:
         self.xi = np.zeros(N_INT)
         self.z_hat = np.zeros(self.plant.n - N_MEASURED)
         self.w_f: np.ndarray | None = None  # filtered body rates (None: take the next sample as it is)
+        self.r_f: np.ndarray | None = None  # filtered reference (None: start at the next measured attitude)
         self._state = [0.0] * (len(AXES) * 8)
 
     def update(self, ref_rpy: Sequence[float], rpy: Sequence[float], rates: Sequence[float], dt: float) -> Outputs:
@@ -250,6 +264,10 @@ class LqrController:
         r = np.asarray(ref_rpy, dtype=float)
         y = np.asarray(rpy, dtype=float)
         w = np.asarray(rates, dtype=float)
+        if self.ref_tau > 0:
+            r = self._prefilter(r, y, dt)
+        else:
+            self.r_f = None
         if self.w_f is not None and self.rate_tau > 0:  # backward-Euler first-order low-pass
             w = self.w_f + dt / (self.rate_tau + dt) * (w - self.w_f)
         self.w_f = w
@@ -277,6 +295,16 @@ class LqrController:
             st += [float(r[j]), float(y[j]), float(-e[j]), float(p_part[j]), float(i_part[j]), float(d_part[j]), float(u[j]), float(sat[j])]
         self._state = st
         return (self.collective, float(u[0]), float(u[1]), float(u[2]))
+
+    def _prefilter(self, r: np.ndarray, y: np.ndarray, dt: float) -> np.ndarray:
+        """One backward-Euler step of the reference low-pass (module docstring); r itself while non-finite."""
+        prev = y if self.r_f is None else self.r_f
+        r_f = wrap_angle(prev + dt / (self.ref_tau + dt) * wrap_angle(r - prev))
+        if not np.all(np.isfinite(r_f)):
+            self.r_f = None
+            return r
+        self.r_f = r_f
+        return r_f
 
     def state_values(self) -> list[float]:
         """pid_state values: per axis reference, measurement, error (r - y), p = attitude feedback,

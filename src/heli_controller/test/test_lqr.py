@@ -132,3 +132,72 @@ def test_rate_filter_first_order(values):
     for k in range(1, 6):
         c.update([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], TS)
         assert c.w_f[0] == pytest.approx(1.0 - (0.1 / 0.12) ** k)
+
+
+def _step_overshoot(values, tau_r: float, n: int = 300) -> tuple[float, np.ndarray]:
+    """Roll overshoot (fraction) of a 0.2 rad roll step on the linear plant, with lqr.reference_filter_time_constant tau_r."""
+    values["lqr.reference_filter_time_constant"] = tau_r
+    c = make_controller(values)
+    ad, bd = c.design.ad, c.design.bd
+    x = np.zeros(c.plant.n)
+    c.update(np.zeros(3), x[:3], x[3:6], TS)  # the reference before the step: 0
+    ys, us = [], []
+    for _ in range(n):
+        u = np.array(c.update([0.2, 0.0, 0.0], x[:3], x[3:6], TS)[1:])
+        x = ad @ x + bd @ u
+        ys.append(x[0])
+        us.append(u)
+    return max(ys) / 0.2 - 1.0, np.array(us)
+
+
+def test_reference_filter_smooths_the_step(values):
+    """lqr.reference_filter_time_constant: the filtered reference follows a step as 1 - (tau/(tau+Ts))^k; the loop then
+    overshoots less and asks for a smaller first input than the raw step (fails without the filter's effect)."""
+    os_raw, u_raw = _step_overshoot(values, 0.0)
+    os_f, u_f = _step_overshoot(values, 0.6)
+    assert os_raw > 0.02  # today's weights overshoot a raw step
+    assert os_f < 0.3 * os_raw  # 24 % -> 4 % (integral action: the error the raw step leaves for it to wind up)
+    assert abs(u_f[0, 0]) < 0.2 * abs(u_raw[0, 0])
+    values["lqr.reference_filter_time_constant"] = 0.1
+    c = make_controller(values)
+    c.update([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], TS)
+    for k in range(1, 6):
+        c.update([1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], TS)
+        assert c.r_f[0] == pytest.approx(1.0 - (0.1 / 0.12) ** k)
+        assert c.state_values()[0] == pytest.approx(c.r_f[0])  # pid_state reports the reference the law follows
+
+
+def test_reference_filter_default_off_leaves_outputs_unchanged(values):
+    """Default 0: bit-identical outputs and states to a controller without the key on a random sequence."""
+    assert {s.name: s.default for s in lqr.LqrController.specs()}["lqr.reference_filter_time_constant"] == 0.0
+    assert load_params()["lqr.reference_filter_time_constant"] == 0.0
+    rng = np.random.default_rng(1)
+    seq = rng.normal(0.0, 0.3, (200, 9))
+    legacy = {k: v for k, v in values.items() if k != "lqr.reference_filter_time_constant"}
+    a, b = make_controller(values), make_controller(legacy)
+    for row in seq:
+        assert a.update(row[:3], row[3:6], row[6:], TS) == b.update(row[:3], row[3:6], row[6:], TS)
+        assert a.state_values() == b.state_values()
+
+
+def test_reference_filter_bumpless_wrapped_and_finite(values):
+    values["lqr.reference_filter_time_constant"] = 0.5
+    c = make_controller(values)
+    # after a reset the filter starts at the measured attitude: the first error is Ts/(tau+Ts) of the reference change
+    c.update([0.3, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.0, 0.0], TS)
+    assert c.r_f[0] == pytest.approx(0.1 + 0.2 * TS / (0.5 + TS))
+    c.reset()
+    assert c.r_f is None
+    # yaw across +-pi: the short way round, wrapped
+    c.update([0.0, 0.0, -np.pi + 0.05], [0.0, 0.0, np.pi - 0.05], [0.0, 0.0, 0.0], TS)
+    assert np.pi - 0.05 < c.r_f[2] <= np.pi or -np.pi < c.r_f[2] < -np.pi + 0.05
+    # a non-finite sample: NonFiniteOutput as without the filter, and it does not stay in the filter
+    from heli_controller.controller import NonFiniteOutput
+
+    with pytest.raises(NonFiniteOutput):
+        c.update([np.nan, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], TS)
+    assert c.r_f is None
+    c.reset()
+    for r in (1e6, -1e6, 1e300):  # huge references: the wrapped filter stays finite
+        out = c.update([r, r, r], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1e3)
+        assert np.all(np.isfinite(out)) and np.all(np.isfinite(c.r_f))
