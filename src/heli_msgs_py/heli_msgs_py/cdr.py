@@ -416,10 +416,9 @@ def command_to_numpy(data: bytes) -> tuple[int, np.ndarray]:
     if lay is not None and type(data) is bytes:
         size, head, tail, off, st, order = lay
         if len(data) == size and data[off + st.size:] == tail and data[12:off] == head and data[0:2] == ENCAPSULATION_LE[0:2]:
-            sec, nsec = _STAMP.unpack_from(data, 4)
             pos = st.unpack_from(data, off)
             if all(map(math.isfinite, pos)):
-                return sec * NS_PER_S + nsec, np.array([pos[i] for i in order], dtype=float)
+                return _stamp_at_4(data), np.array([pos[i] for i in order], dtype=float)
     stamp, names, pos = joint_state_to_lists(data)
     u = command_from_lists(names, pos)
     _learn_command_layout(data, stamp, names, pos)
