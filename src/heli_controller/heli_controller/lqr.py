@@ -178,7 +178,7 @@ _plants: dict[str, LinearPlant] = {}
 
 
 def _plant(values: dict[str, Any]) -> LinearPlant:
-    key = str(values.get("lqr.plant_file", ""))
+    key = str(values["lqr.plant_file"])
     if key not in _plants:
         _plants[key] = load_plant(key or None)
     return _plants[key]
@@ -237,7 +237,7 @@ class LqrController:
         self.integral_limit = float(values["lqr.integral_limit"])
         self.collective = float(values["driver.collective"])
         self.rate_tau = float(values["lqr.rate_filter_time_constant"])
-        self.ref_tau = float(values.get("lqr.reference_filter_time_constant", 0.0))
+        self.ref_tau = float(values["lqr.reference_filter_time_constant"])
         if (w, ts) != self._key:
             self.design = design(self.plant, ts, w)
             self._key = (w, ts)

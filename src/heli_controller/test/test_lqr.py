@@ -102,6 +102,9 @@ def test_weights_checked_and_gain_recomputed_on_configure(values):
     reason = lqr.LqrController.check(dict(values, **{"lqr.q_integral": [0.0, 0.0, 0.0]}))  # integrators unobservable in J
     assert reason and reason.startswith("lqr:"), reason
     assert "lqr.plant_file" in lqr.LqrController.check(dict(values, **{"lqr.plant_file": "/nonexistent/plant.yaml"}))
+    assert values["lqr.plant_file"] == ""  # the spec's default: the package's plant file; the key is required (no fallback)
+    with pytest.raises(KeyError, match=r"lqr\.plant_file"):
+        lqr.LqrController.check({k: v for k, v in values.items() if k != "lqr.plant_file"})
 
 
 def test_saturation_and_antiwindup(values):
@@ -167,17 +170,21 @@ def test_reference_filter_smooths_the_step(values):
         assert c.state_values()[0] == pytest.approx(c.r_f[0])  # pid_state reports the reference the law follows
 
 
-def test_reference_filter_default_off_leaves_outputs_unchanged(values):
-    """Default 0: bit-identical outputs and states to a controller without the key on a random sequence."""
+def test_reference_filter_default_off_leaves_outputs_unchanged(values, monkeypatch):
+    """Default 0, the spec's (load_params fills it in): on a random sequence the prefilter never runs and the law
+    follows the raw reference, bit for bit. The key is required: the spec holds the one default (no fallback)."""
     assert {s.name: s.default for s in lqr.LqrController.specs()}["lqr.reference_filter_time_constant"] == 0.0
-    assert load_params()["lqr.reference_filter_time_constant"] == 0.0
+    assert values["lqr.reference_filter_time_constant"] == 0.0  # from the spec: config/pid.yaml does not set it
     rng = np.random.default_rng(1)
     seq = rng.normal(0.0, 0.3, (200, 9))
-    legacy = {k: v for k, v in values.items() if k != "lqr.reference_filter_time_constant"}
-    a, b = make_controller(values), make_controller(legacy)
+    c = make_controller(values)
+    monkeypatch.setattr(c, "_prefilter", lambda *a: pytest.fail("the prefilter ran at its default 0"))
     for row in seq:
-        assert a.update(row[:3], row[3:6], row[6:], TS) == b.update(row[:3], row[3:6], row[6:], TS)
-        assert a.state_values() == b.state_values()
+        c.update(row[:3], row[3:6], row[6:], TS)
+        assert c.state_values()[0::8] == list(row[:3]) and c.r_f is None
+    missing = {k: v for k, v in values.items() if k != "lqr.reference_filter_time_constant"}
+    with pytest.raises(KeyError, match=r"lqr\.reference_filter_time_constant"):
+        make_controller(missing)
 
 
 def test_reference_filter_bumpless_wrapped_and_finite(values):
