@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -295,11 +296,15 @@ class _HeaderLayout:
     well-formed message (one per decoder). A message of the same size whose bytes from the
     frame_id's length up to that offset are the same (every message of one publisher: same
     frame_id) has them at the same offsets: read there, the values are the full read's, without
-    parsing the header's string again. Anything else takes the full read (and its errors)."""
+    parsing the header's string again. Anything else takes the full read (and its errors).
 
-    __slots__ = ("lay",)
+    A decoder tests :meth:`offset` inline (the hot path: no call beyond it) and otherwise takes
+    :meth:`full_read`, which walks the message with its ``body`` and learns the layout."""
 
-    def __init__(self) -> None:
+    __slots__ = ("body", "lay")
+
+    def __init__(self, body: Callable[[Reader], Any]) -> None:
+        self.body = body  # the full read of the fields after the header, from the first float64
         self.lay: tuple[int, bytes, int] | None = None  # (size, data[12:off], off), replaced as one
 
     def offset(self, data: bytes) -> int:
@@ -310,22 +315,42 @@ class _HeaderLayout:
             return lay[2]
         return -1
 
-    def read_header(self, data: bytes) -> tuple[Reader, int, int]:
-        """Full read of the header: (reader at the first float64, stamp ns, its offset)."""
+    def full_read(self, data: bytes) -> tuple[int, Any]:
+        """(stamp ns, ``body``'s value) by the Reader's walk (its errors); the layout is learnt
+        when that walk read ``data`` to its last byte (a bytes object: a buffer may change)."""
         r = Reader(data)
         stamp, _ = r.header()
         r._align(8)
-        return r, stamp, r.pos
-
-    def remember(self, data: bytes, off: int) -> None:
-        """``data`` was read in full, to its last byte, with its first float64 at ``off``."""
-        if type(data) is bytes:
+        off = r.pos
+        out = self.body(r)
+        if r.pos == len(data) and type(data) is bytes:
             self.lay = (len(data), data[12:off], off)
+        return stamp, out
 
 
-_IMU_LAYOUT = _HeaderLayout()
-_MAG_LAYOUT = _HeaderLayout()
-_QUATERNION_LAYOUT = _HeaderLayout()
+def _imu_body(r: Reader) -> tuple[np.ndarray, np.ndarray]:
+    r.skip_doubles(13)  # orientation, its covariance
+    g = r.doubles(3)
+    r.skip_doubles(9)
+    a = r.doubles(3)
+    r.skip_doubles(9)  # a truncated covariance is a malformed message too
+    return g, a
+
+
+def _mag_body(r: Reader) -> np.ndarray:
+    f = r.doubles(3)
+    r.skip_doubles(9)
+    return f
+
+
+def _quaternion_body(r: Reader) -> np.ndarray:
+    x, y, z, w = r.doubles(4)
+    return np.array([w, x, y, z])
+
+
+_IMU_LAYOUT = _HeaderLayout(_imu_body)
+_MAG_LAYOUT = _HeaderLayout(_mag_body)
+_QUATERNION_LAYOUT = _HeaderLayout(_quaternion_body)
 
 
 def _stamp_at_4(data: bytes) -> int:
@@ -343,14 +368,7 @@ def imu_to_numpy(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
     off = _IMU_LAYOUT.offset(data)
     if off >= 0:  # orientation 4, covariance 9, then g 3, covariance 9, then a 3
         return _stamp_at_4(data), _f8(data, 3, off + 104), _f8(data, 3, off + 200)
-    r, stamp, off = _IMU_LAYOUT.read_header(data)
-    r.skip_doubles(13)  # orientation, its covariance
-    g = r.doubles(3)
-    r.skip_doubles(9)
-    a = r.doubles(3)
-    r.skip_doubles(9)  # a truncated covariance is a malformed message too
-    if r.pos == len(data):
-        _IMU_LAYOUT.remember(data, off)
+    stamp, (g, a) = _IMU_LAYOUT.full_read(data)
     return stamp, g, a
 
 
@@ -359,12 +377,7 @@ def mag_to_numpy(data: bytes) -> tuple[int, np.ndarray]:
     off = _MAG_LAYOUT.offset(data)
     if off >= 0:
         return _stamp_at_4(data), _f8(data, 3, off)
-    r, stamp, off = _MAG_LAYOUT.read_header(data)
-    f = r.doubles(3)
-    r.skip_doubles(9)
-    if r.pos == len(data):
-        _MAG_LAYOUT.remember(data, off)
-    return stamp, f
+    return _MAG_LAYOUT.full_read(data)
 
 
 def quaternion_stamped_to_numpy(data: bytes) -> tuple[int, np.ndarray]:
@@ -374,11 +387,7 @@ def quaternion_stamped_to_numpy(data: bytes) -> tuple[int, np.ndarray]:
     if off >= 0:
         x, y, z, w = _QUAT.unpack_from(data, off)
         return _stamp_at_4(data), np.array([w, x, y, z])
-    r, stamp, off = _QUATERNION_LAYOUT.read_header(data)
-    x, y, z, w = r.doubles(4)
-    if r.pos == len(data):
-        _QUATERNION_LAYOUT.remember(data, off)
-    return stamp, np.array([w, x, y, z])
+    return _QUATERNION_LAYOUT.full_read(data)
 
 
 def vector3_stamped_to_numpy(data: bytes) -> tuple[int, np.ndarray]:
