@@ -202,7 +202,13 @@ def test_a_stalled_realtime_plant_slips_sim_time_instead_of_bursting_the_owed_sa
     assert pairs <= 6, f"{pairs} of the 25 samples after the stall published < 5 ms after the one before"
     wait_for(lambda: int(plant_diag(diags, probe.lock).get("realtime_slips", 0)) >= 1, 10, "the slip in /diagnostics")
     d = plant_diag(diags, probe.lock)
-    assert float(d["realtime_slipped_s"]) >= 0.3, d
+    assert float(d["realtime_slipped_s"]) >= 0.3 and "samples due at once" in d["last_realtime_slips_reason"], d
+    # a new pace (the schedule re-anchored) keeps the plant's slip counts: one schedule, its counters
+    assert probe.set_parameters(f"{topics.NAMESPACE}/{topics.PLANT_NODE}", {"realtime_max_catch_up": 3})[0].successful
+    n_d = len(diags)
+    wait_for(lambda: len(diags) >= n_d + 2, 10, "2 reports after the new pace")
+    after = plant_diag(diags, probe.lock)
+    assert (after["realtime_slips"], after["realtime_slipped_s"]) == (d["realtime_slips"], d["realtime_slipped_s"]), after
 
 
 def test_parameters_have_finite_published_ranges_and_live_ones_act(procs, probe) -> None:

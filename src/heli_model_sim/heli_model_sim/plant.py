@@ -50,16 +50,22 @@ class RealtimeSchedule:
     """
 
     def __init__(self, period_s: float, real_time_factor: float, max_catch_up: int = DEFAULT_MAX_CATCH_UP) -> None:
-        if not (0.0 < period_s < math.inf and 0.0 < real_time_factor < math.inf and max_catch_up >= 1):
-            raise ValueError(f"period_s and real_time_factor must be > 0, max_catch_up >= 1: {period_s}, "
-                             f"{real_time_factor}, {max_catch_up}")
+        if not 0.0 < period_s < math.inf:
+            raise ValueError(f"period_s must be > 0: {period_s}")
         self.period_s = float(period_s)
-        self.real_time_factor = float(real_time_factor)
-        self.max_catch_up = int(max_catch_up)
+        self.retime(real_time_factor, max_catch_up)
         self.t0, self.k0 = 0.0, 0
         self.slips = 0
         self.slipped_s = 0.0  # sim s not run in real time (the lag dropped at the slips)
         self.last_slip = ""
+
+    def retime(self, real_time_factor: float, max_catch_up: int) -> None:
+        """A new pace; the slip counters run on (one schedule per plant: they are its slips).
+        Anchor it again with :meth:`start`."""
+        if not (0.0 < real_time_factor < math.inf and max_catch_up >= 1):
+            raise ValueError(f"real_time_factor must be > 0, max_catch_up >= 1: {real_time_factor}, {max_catch_up}")
+        self.real_time_factor = float(real_time_factor)
+        self.max_catch_up = int(max_catch_up)
 
     def start(self, now_s: float, k: int) -> None:
         """Anchor the schedule: sample ``k`` is due at wall time ``now_s``."""

@@ -141,6 +141,8 @@ class PlantNode(Node):
         self.stalled = False  # commands stopped answering (stall_misses)
         self.consecutive_misses = 0  # lockstep: samples in a row that timed out
         self.since_command = 0  # samples published since the last good command
+        # realtime pacing; its slip counters are the plant's (they run on across re-pacing and resets)
+        self.schedule = RealtimeSchedule(self.period_s, v["real_time_factor"], v["realtime_max_catch_up"])
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, PUBLISHER_QOS)
         self.pub_imu = self.create_publisher(Imu, topics.IMU_RAW, PUBLISHER_QOS)
@@ -243,8 +245,7 @@ class PlantNode(Node):
             self.destroy_timer(self.pace_timer)
         if v["pacing"] == "realtime":
             # the schedule is anchored at this moment and sample k is due at k * period / rtf
-            self.schedule = RealtimeSchedule(self.period_s, v["real_time_factor"], v["realtime_max_catch_up"])
-            self._slipped_s = 0.0
+            self.schedule.retime(v["real_time_factor"], v["realtime_max_catch_up"])
             self.schedule.start(time.monotonic(), self.core.k)
             self.pace_timer = self.create_timer(self.period_s / v["real_time_factor"], self._on_realtime_tick, clock=self.steady)
         else:
@@ -326,9 +327,6 @@ class PlantNode(Node):
         slips = sched.slips
         owed = sched.owed(time.monotonic(), self.core.k)
         if sched.slips != slips:
-            self.events.count("realtime_slips", sched.last_slip)
-            self.events.count("realtime_slipped_ms", n=round((sched.slipped_s - self._slipped_s) * 1e3))
-            self._slipped_s = sched.slipped_s
             self.get_logger().warning(f"sim t={self.model.time:.2f} s: {sched.last_slip}", throttle_duration_sec=1.0)
             # the timer's phase to the new anchor (as at its creation): off by half a period, the ticks'
             # rounding would alternate 0 and 2 samples, each second command then late for its sample
@@ -436,7 +434,8 @@ class PlantNode(Node):
         n = self.events["samples"] - self._diag_samples
         sim = self.model.time - self._diag_sim
         self._diag_wall, self._diag_samples, self._diag_sim = now, self.events["samples"], self.model.time
-        counts = {k: self.events[k] for k in ("misses", "rejected_commands", "late_commands", "stamp_mismatch", "realtime_slips")}
+        counts = {k: self.events[k] for k in ("misses", "rejected_commands", "late_commands", "stamp_mismatch")}
+        counts["realtime_slips"] = self.schedule.slips
         counts.update({k: self.core.counts[k] for k in ("saturated_commands", "nonfinite_resets")})
         new = {k: c - self._diag_prev.get(k, 0) for k, c in counts.items()}
         self._diag_prev = counts
@@ -455,8 +454,8 @@ class PlantNode(Node):
             "rejected_commands": self.events["rejected_commands"],
             "late_commands": self.events["late_commands"],
             "stamp_mismatch": self.events["stamp_mismatch"],
-            "realtime_slips": self.events["realtime_slips"],
-            "realtime_slipped_s": self.events["realtime_slipped_ms"] * 1e-3,
+            "realtime_slips": self.schedule.slips,
+            "realtime_slipped_s": self.schedule.slipped_s,
             "saturated_commands": self.core.counts["saturated_commands"],
             **{f"saturated_{c}": self.core.counts[f"saturated_{c}"] for c in ACTUATOR_CHANNELS},
             "nonfinite_resets": self.core.counts["nonfinite_resets"],
@@ -469,6 +468,8 @@ class PlantNode(Node):
         }
         for k, reason in (self.events.last_reason | self.core.last_reason).items():
             values[f"last_{k}_reason"] = reason
+        if self.schedule.last_slip:
+            values["last_realtime_slips_reason"] = self.schedule.last_slip
         st = [diagnostics.status(f"{self.get_name()}: plant", "heli_model_sim/plant_node", level, message, values)]
         if self.joints is not None:
             j_level, j_msg, j_vals = self.joints.health()

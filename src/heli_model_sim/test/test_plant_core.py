@@ -101,3 +101,12 @@ def test_realtime_schedule_scales_with_the_real_time_factor_and_checks_its_argum
     for bad in ((0.0, 1.0, 2), (0.02, 0.0, 2), (0.02, 1.0, 0), (math.inf, 1.0, 2)):
         with pytest.raises(ValueError):
             RealtimeSchedule(*bad)
+    # a new pace (plant_node: real_time_factor or realtime_max_catch_up set live) keeps the slip counters
+    s.retime(1.0, 2)
+    s.start(1.0, 14)
+    assert (s.real_time_factor, s.max_catch_up) == (1.0, 2) and s.slips == 1 and s.slipped_s == pytest.approx(16 * 0.02)
+    assert s.owed(1.021, 14) == 1  # 20 ms of sim time every 20 wall ms
+    assert s.owed(1.200, 15) == 1 and s.slips == 2 and s.slipped_s == pytest.approx((16 + 8) * 0.02)
+    for bad in ((0.0, 2), (1.0, 0), (math.inf, 2)):
+        with pytest.raises(ValueError):
+            s.retime(*bad)
