@@ -39,3 +39,15 @@ def test_start_up_set_in_interfaces_md_is_the_codes(node: str) -> None:
     # the role types are in it (DESIGN.md), and use_sim_time everywhere
     assert "use_sim_time" in P.startup_names(specs)
     assert all(p.read_only for p in specs if p.name.endswith(".type"))
+
+
+def test_realtime_catch_up_stays_inside_the_controllers_stale_window() -> None:
+    """plant_node's realtime_max_catch_up (samples of sim time a late tick publishes at once: /clock that far ahead of
+    the estimator's answers) is below the controller's stale_samples (its stale window in samples of sim time), with a
+    sample left for the answer's hop: a catch-up never reads as a stale attitude (heli_model_sim README, Realtime)."""
+    from heli_controller.controller_node import param_specs
+    from heli_model_sim.plant_node import SPECS as plant
+
+    catch_up = next(p.default for p in plant if p.name == "realtime_max_catch_up")
+    stale = next(p.default for p in param_specs() if p.name == "stale_samples")
+    assert catch_up < stale, (catch_up, stale)

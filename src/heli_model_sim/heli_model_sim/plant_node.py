@@ -72,9 +72,11 @@ SPECS = [
     Param("pacing", "lockstep", "lockstep | realtime (set at start-up: launch_rig starts the graph for one)",
           one_of("lockstep", "realtime"), read_only=True),
     Param("real_time_factor", 1.0, "realtime pacing: sim s per wall s", in_range(1e-3, 1000.0)),
-    Param("realtime_max_catch_up", DEFAULT_MAX_CATCH_UP, "realtime pacing: samples a late tick publishes at once; a longer "
-          "lag (the plant process did not run) slips sim time instead of stepping the stall with one held command "
-          "(counted realtime_slips, WARN)", in_range(1, 1000)),
+    Param("realtime_max_catch_up", DEFAULT_MAX_CATCH_UP, "realtime pacing: samples (of sim time, whatever the "
+          "real_time_factor: at 4, 2 samples are 10 wall ms) a late tick publishes at once; a longer lag (the plant process "
+          "did not run) slips sim time instead of stepping the stall with one held command (counted realtime_slips, WARN). "
+          "In samples because a catch-up puts /clock that far ahead of the estimator's answers and the controller's stale "
+          "check is in samples of sim time (stale_samples, 3): keep it below that", in_range(1, 1000)),
     Param("lockstep_timeout", 0.5, "wall s to wait for the command answering a sample (then a miss)", in_range(1e-3, 60.0)),
     Param("stall_misses", 25, "consecutive misses (lockstep) or samples without a command (realtime) after which the "
           "commands count as stopped: ERROR, and lockstep waits one sample period instead of lockstep_timeout",

@@ -110,3 +110,16 @@ def test_realtime_schedule_scales_with_the_real_time_factor_and_checks_its_argum
     for bad in ((0.0, 2), (1.0, 0), (math.inf, 2)):
         with pytest.raises(ValueError):
             s.retime(*bad)
+
+
+def test_realtime_max_catch_up_counts_samples_of_sim_time_not_wall_time() -> None:
+    """The same 15 wall ms of lateness: caught up at real_time_factor 1 (under a sample), a slip at 4 (3 samples owed
+    > 2): the limit bounds the sim time one tick puts on /clock, which the controller's stale check sees."""
+    slow, fast = RealtimeSchedule(0.02, 1.0), RealtimeSchedule(0.02, 4.0)
+    assert slow.max_catch_up == fast.max_catch_up == 2  # DEFAULT_MAX_CATCH_UP
+    slow.start(0.0, 0)
+    fast.start(0.0, 0)
+    assert fast.owed(0.0101, 0) == 2 and fast.slips == 0  # 2 samples (40 ms of sim time) in 10 wall ms: caught up
+    assert slow.owed(0.0151, 0) == 1 and slow.slips == 0
+    fast.start(0.0, 0)
+    assert fast.owed(0.0151, 0) == 1 and fast.slips == 1 and fast.slipped_s == pytest.approx(2 * 0.02)
