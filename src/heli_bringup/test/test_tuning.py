@@ -278,3 +278,54 @@ def test_board_rate_noise_is_the_boards_gyro_error_at_rest_and_reaches_the_linea
     assert np.array_equal(T.simulate_linear(v, lin, prof, 0, rate_noise=np.zeros((n, 3))).u, clean.u)
     noisy = T.simulate_linear(v, lin, prof, 0, rate_noise=nz)
     assert np.abs(np.diff(noisy.u[:, 1])).sum() > 2 * np.abs(np.diff(clean.u[:, 1])).sum()  # Kd x gyro noise: more servo travel
+
+
+def _lqr_delay_state_space(c):
+    """The delay-design LQR (rate filter off, reference 0, no saturation) as a state space from m = [y, w] to u:
+    s = [z_hat, u[k-1], xi], s+ = Ac s + Bc m, u = Cc s + Dc m (heli_controller.lqr module docstring)."""
+    d, n = c.design, c.plant.n
+    nz = n - 6
+    k = d.k
+    kz, ku, ki = k[:, 6:n], k[:, n:n + 3], k[:, n + 3:]
+    cc, dc = -np.hstack([kz, ku, ki]), -k[:, :6]
+    ac = np.zeros((nz + 6, nz + 6))
+    bc = np.zeros((nz + 6, 6))
+    ac[:nz, :nz], ac[:nz, nz:nz + 3], bc[:nz] = d.ad[6:, 6:], d.bd[6:], d.ad[6:, :6]
+    ac[nz:nz + 3], bc[nz:nz + 3] = cc, dc
+    ac[nz + 3:, nz + 3:], bc[nz + 3:, :3] = np.eye(3), T.TS * np.eye(3)
+    return ac, bc, cc, dc
+
+
+def test_lqr_design_delay_frf_is_its_state_space_and_raises_the_phase_margin():
+    """lqr.design_delay_samples 1: the tuner's impulse-response FRF of the controller equals the closed form of its
+    state space; that controller on its own (delayed) design plant has the closed-loop poles of the design,
+    eig(Aa - Ba K) and the observer's eig(Ad_zz); and on belt_cpx.yaml's linear loop the roll and pitch phase margins
+    (hand-tuned weights) are larger than today's design's, with the one-sample delay (roll 7 -> 21 deg) and without it
+    (lockstep, 24 -> 35 deg)."""
+    from heli_controller import lqr
+
+    v = {**tuned_params(), "controller.type": "lqr"}
+    w1 = {**v, "lqr.design_delay_samples": 1, "lqr.rate_filter_time_constant": 0.0, "driver.collective": 0.05}
+    c = T.fresh_controller(w1)
+    ac, bc, cc, dc = _lqr_delay_state_space(c)
+    z = np.exp(1j * T.FREQS * T.TS)
+    closed = np.array([cc @ np.linalg.solve(zi * np.eye(ac.shape[0]) - ac, bc) + dc for zi in z])
+    assert np.allclose(T.controller_frf(w1, T.FREQS), closed, rtol=1e-6, atol=1e-6 * np.max(np.abs(closed)))
+    # the loop on the design plant with the delay: plant x+ = Ad x + Bd u[k-1] (state [x, u_held]) and the controller
+    d, n = c.design, c.plant.n
+    nz, nc = n - 6, ac.shape[0]
+    big = np.zeros((n + 3 + nc, n + 3 + nc))
+    big[:n, :n], big[:n, n:n + 3] = d.ad, d.bd
+    big[n:n + 3, :6], big[n:n + 3, n + 3:] = dc, cc  # u_held+ = u[k]
+    big[n + 3:, :6], big[n + 3:, n + 3:] = bc, ac
+    aa, ba = lqr.augment_delay(d.ad, d.bd, T.TS)
+    want = np.concatenate([np.linalg.eigvals(aa - ba @ d.k), np.linalg.eigvals(d.ad[6:, 6:]), np.zeros(3)])
+    got = np.linalg.eigvals(big)
+    assert np.allclose(np.sort_complex(np.round(got, 8)), np.sort_complex(np.round(want, 8)), atol=1e-6)
+    assert nz == 4
+    # margins on belt_cpx.yaml's linear loop, the default rate filter kept
+    lin = T.linear_loop(load_model_params())
+    for delay_s, gain in ((T.TS, 10.0), (0.0, 8.0)):
+        m0 = T.margins(v, lin, delay_s)
+        m1 = T.margins({**v, "lqr.design_delay_samples": 1}, lin, delay_s)
+        assert m1["roll"][1] > m0["roll"][1] + gain and m1["pitch"][1] > m0["pitch"][1] + 5.0, (delay_s, m0, m1)

@@ -37,6 +37,19 @@ feedback, so the loop margins, unchanged. Bumpless: after a reset (and when it i
 starts at the measured attitude, so the first error is a fraction of the reference change, not all of
 it. A non-finite sample does not stay in the filter (it restarts at the next finite one).
 
+Design delay (lqr.design_delay_samples, d, 0 or 1, default 0). With d = 1 the design assumes the command
+computed at sample k acts over [k+1, k+2] (the hardware's N3 = N1 + 1 timing; the lockstep graph's command acts
+over [k, k+1]): the previous command u[k-1] (the controller's own saturated output, known exactly) becomes a
+state of the design model::
+
+    x[k+1] = Ad x + Bd u[k-1],  u[k-1] -> u[k]       Aa = [[Ad, Bd, 0], [0, 0, 0], [Ts C, 0, I]], Ba = [[0], [I], [0]]
+    u[k] = sat(-K [wrap(y - r), w, z_hat, u[k-1], xi])                 (3 x 16)
+
+and the flapping observer is driven by the command that acts in that interval in the design's timing,
+z_hat[k+1] = Ad_zz z_hat + Ad_zm x_m + Bd_z u[k-1]. Q of u[k-1] is 0 (its cost is R's, one sample earlier).
+On the lockstep loop (no delay) it is a deliberately conservative design: it gives higher phase margins for the same
+weights (heli_controller README); d = 0 is today's design, outputs bit-identical.
+
 Anti-windup: conditional integration per axis (xi_j does not integrate while input j is
 at its limit and the integration would push it further), and |xi| <= integral_limit per axis.
 Yaw errors are wrapped to (-pi, pi], as the PID's.
@@ -68,6 +81,7 @@ R_RANGE = (1.0e-3, 1.0e6)  # R entries (1/input^2): > 0, R must be positive defi
 INTEGRAL_LIMIT_RANGE = (0.0, 100.0)  # rad s
 RATE_FILTER_RANGE = (0.0, 1.0)  # s
 REFERENCE_FILTER_RANGE = (0.0, 5.0)  # s
+DESIGN_DELAY_RANGE = (0, 1)  # samples: the command delay the design assumes (0: lockstep timing, 1: N3 = N1 + 1)
 DRIVEN = (LATERAL, LONGITUDINAL, PEDAL)  # actuator channel of input j (= of axis j: roll, pitch, yaw)
 
 
@@ -114,6 +128,18 @@ def discretize(a: np.ndarray, b: np.ndarray, ts: float) -> tuple[np.ndarray, np.
     return e[:n, :n], e[:n, n:]
 
 
+def augment_delay(ad: np.ndarray, bd: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Aa, Ba) of the delay design: state [x, u[k-1], xi], x[k+1] = ad x + bd u[k-1], u[k-1] -> u[k] (module docstring)."""
+    n, m = bd.shape
+    aa = np.zeros((n + m + N_INT, n + m + N_INT))
+    aa[:n, :n], aa[:n, n:n + m] = ad, bd
+    aa[n + m:, :N_INT] = ts * np.eye(N_INT)
+    aa[n + m:, n + m:] = np.eye(N_INT)
+    ba = np.zeros((n + m + N_INT, m))
+    ba[n:n + m] = np.eye(m)
+    return aa, ba
+
+
 def augment(ad: np.ndarray, bd: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
     """(Aa, Ba) with the integral states xi[k+1] = xi[k] + ts (roll, pitch, yaw)[k] appended."""
     n, m = bd.shape
@@ -149,13 +175,27 @@ class Design:
     bd: np.ndarray  # (n, 3)
     ts: float
     spectral_radius: float  # of Aa - Ba K (< 1: stable)
+    delay: int = 0  # lqr.design_delay_samples: K is (3, n + 6) over [x, u[k-1], xi] when 1
+
+    @property
+    def i0(self) -> int:
+        """Column of K where the integral states start."""
+        return self.ad.shape[0] + (self.bd.shape[1] if self.delay else 0)
 
 
-def design(plant: LinearPlant, ts: float, w: Weights) -> Design:
-    """DARE design on the augmented 50 Hz model; ValueError if no stabilising gain results."""
+def design(plant: LinearPlant, ts: float, w: Weights, delay: int = 0) -> Design:
+    """DARE design on the augmented 50 Hz model (``delay`` 1: with the previous command as a state, module
+    docstring); ValueError if no stabilising gain results."""
+    if delay not in DESIGN_DELAY_RANGE:
+        raise ValueError(f"lqr.design_delay_samples must be 0 or 1, got {delay!r}")
     ad, bd = discretize(plant.a, plant.b, ts)
-    aa, ba = augment(ad, bd, ts)
-    q = np.diag(w.q_diag(plant.n - N_MEASURED))
+    qd = w.q_diag(plant.n - N_MEASURED)
+    if delay:
+        aa, ba = augment_delay(ad, bd, ts)
+        qd = np.concatenate([qd[:plant.n], np.zeros(bd.shape[1]), qd[plant.n:]])
+    else:
+        aa, ba = augment(ad, bd, ts)
+    q = np.diag(qd)
     r = np.diag(np.asarray(w.r, dtype=float))
     try:
         p = scipy.linalg.solve_discrete_are(aa, ba, q, r)
@@ -165,7 +205,7 @@ def design(plant: LinearPlant, ts: float, w: Weights) -> Design:
     rho = float(np.max(np.abs(np.linalg.eigvals(aa - ba @ k)))) if np.all(np.isfinite(k)) else math.inf
     if not rho < 1.0:
         raise ValueError(f"lqr: the gain for these weights does not stabilise the model (spectral radius {rho:.4g})")
-    return Design(k, ad, bd, ts, rho)
+    return Design(k, ad, bd, ts, rho, int(delay))
 
 
 def weights_of(values: dict[str, Any]) -> Weights:
@@ -213,6 +253,10 @@ class LqrController:
             Spec("lqr.reference_filter_time_constant", 0.0, "first-order low-pass of the attitude reference (roll, pitch, yaw), s "
                  "(0 = none): a prefilter outside the loop, bumpless from the measured attitude after a reset",
                  in_range(*REFERENCE_FILTER_RANGE)),
+            Spec("lqr.design_delay_samples", 0, "command delay the design assumes, samples: 0 = the lockstep timing (the "
+                 "command of k acts over [k, k+1]), 1 = N3 = N1 + 1 (acts from k+1; the previous command is a design state "
+                 "and drives the flapping observer; on the lockstep loop a more conservative design, higher margins)",
+                 in_range(*DESIGN_DELAY_RANGE)),
             Spec("lqr.integral_limit", 1.0, "|integral of each attitude error| <= this (rad s): anti-windup bound", lim),
             Spec("lqr.plant_file", "", f"linear plant YAML ('' = share/heli_controller/config/{PLANT_FILE})", read_only=True),
         ]
@@ -223,8 +267,11 @@ class LqrController:
         for k, n in (("lqr.q_attitude", 3), ("lqr.q_rates", 3), ("lqr.q_integral", 3), ("lqr.r", 3)):
             if len(values[k]) != n:
                 return f"{k} must have {n} values, got {len(values[k])}"
+        delay = values["lqr.design_delay_samples"]
+        if delay not in DESIGN_DELAY_RANGE or isinstance(delay, bool):
+            return f"lqr.design_delay_samples must be 0 or 1, got {delay!r}"
         try:
-            design(_plant(values), float(values["sample_period"]), weights_of(values))
+            design(_plant(values), float(values["sample_period"]), weights_of(values), int(delay))
         except OSError as e:
             return f"lqr.plant_file: {e}"
         except ValueError as e:
@@ -238,20 +285,22 @@ class LqrController:
         self.collective = float(values["driver.collective"])
         self.rate_tau = float(values["lqr.rate_filter_time_constant"])
         self.ref_tau = float(values["lqr.reference_filter_time_constant"])
-        if (w, ts) != self._key:
-            self.design = design(self.plant, ts, w)
-            self._key = (w, ts)
+        delay = int(values["lqr.design_delay_samples"])
+        if (w, ts, delay) != self._key:
+            self.design = design(self.plant, ts, w, delay)
+            self._key = (w, ts, delay)
         if hasattr(self, "xi"):
             self.xi = np.clip(self.xi, -self.integral_limit, self.integral_limit)
 
     @property
     def gain(self) -> np.ndarray:
-        """K (3 x (n + 3)) in use."""
+        """K (3 x (n + 3); 3 x (n + 6) with the design delay) in use."""
         return self.design.k
 
     def reset(self) -> None:
-        """Integrals and the flapping estimate to zero."""
+        """Integrals, the flapping estimate and the previous command to zero."""
         self.xi = np.zeros(N_INT)
+        self.u_prev = np.zeros(len(DRIVEN))  # the last saturated command (a design state when design_delay_samples = 1)
         self.z_hat = np.zeros(self.plant.n - N_MEASURED)
         self.w_f: np.ndarray | None = None  # filtered body rates (None: take the next sample as it is)
         self.r_f: np.ndarray | None = None  # filtered reference (None: start at the next measured attitude)
@@ -273,23 +322,27 @@ class LqrController:
         self.w_f = w
         xm = np.concatenate([y, w])
         e = wrap_angle(y - r)
-        k = self.design.k
-        n = self.plant.n
-        x = np.concatenate([e, xm[3:], self.z_hat, self.xi])
+        d = self.design
+        k = d.k
+        u_act = self.u_prev  # the command acting over [k, k+1] in the design's timing (delay 1); u itself when 0
+        x = np.concatenate([e, xm[3:], self.z_hat, self.u_prev, self.xi] if d.delay else [e, xm[3:], self.z_hat, self.xi])
         u_lin = -k @ x
         u = np.clip(u_lin, self.lo, self.hi)
         sat = u != u_lin
         if not np.all(np.isfinite(u)):
             raise NonFiniteOutput(f"non-finite LQR output {u_lin.tolist()} (x = {x.tolist()})")
         # conditional integration per axis: no integration that would push an input further into its limit
-        n_i = k[np.arange(N_INT), n + np.arange(N_INT)]  # dU_j / dxi_j
+        i0 = d.i0
+        n_i = k[np.arange(N_INT), i0 + np.arange(N_INT)]  # dU_j / dxi_j
         push = sat & (-n_i * e * (u_lin - u) > 0)
         self.xi = np.clip(self.xi + dt * np.where(push, 0.0, e), -self.integral_limit, self.integral_limit)
-        d = self.design
-        self.z_hat = d.ad[N_MEASURED:, :N_MEASURED] @ xm + d.ad[N_MEASURED:, N_MEASURED:] @ self.z_hat + d.bd[N_MEASURED:] @ u
+        if not d.delay:
+            u_act = u
+        self.z_hat = d.ad[N_MEASURED:, :N_MEASURED] @ xm + d.ad[N_MEASURED:, N_MEASURED:] @ self.z_hat + d.bd[N_MEASURED:] @ u_act
+        self.u_prev = u
         p_part = -k[:, :3] @ e
-        d_part = -k[:, 3:n] @ x[3:n]
-        i_part = -k[:, n:] @ x[n:]
+        d_part = -k[:, 3:i0] @ x[3:i0]
+        i_part = -k[:, i0:] @ x[i0:]
         st: list[float] = []
         for j in range(len(AXES)):
             st += [float(r[j]), float(y[j]), float(-e[j]), float(p_part[j]), float(i_part[j]), float(d_part[j]), float(u[j]), float(sat[j])]
@@ -308,5 +361,6 @@ class LqrController:
 
     def state_values(self) -> list[float]:
         """pid_state values: per axis reference, measurement, error (r - y), p = attitude feedback,
-        i = integral feedback, d = rate + flapping feedback (the parts of the axis' input), output, saturated."""
+        i = integral feedback, d = rate + flapping (+ previous command, design delay 1) feedback (the parts of the axis'
+        input), output, saturated."""
         return self._state

@@ -11,6 +11,7 @@ import scipy.linalg
 from heli_controller import lqr
 from heli_controller.config import load_params
 from heli_controller.controller import make_controller
+from heli_msgs_py.units import wrap_angle
 
 TS = 0.02
 
@@ -208,3 +209,83 @@ def test_reference_filter_bumpless_wrapped_and_finite(values):
     for r in (1e6, -1e6, 1e300):  # huge references: the wrapped filter stays finite
         out = c.update([r, r, r], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1e3)
         assert np.all(np.isfinite(out)) and np.all(np.isfinite(c.r_f))
+
+
+def test_design_delay_default_off_is_todays_law(values):
+    """lqr.design_delay_samples default 0 (the spec's; load_params fills it in): K is the DARE gain of augment() and the
+    outputs are today's law bit for bit on a random sequence (u = -K [e, w, z_hat, xi], z_hat driven by u[k], xi += Ts e;
+    e wrapped; small enough not to saturate). A saturating sequence gave identical outputs and states to main's lqr.py before the
+    option (a script, heli_controller README). The key is required: the spec holds the one default."""
+    assert {s.name: s.default for s in lqr.LqrController.specs()}["lqr.design_delay_samples"] == 0
+    assert values["lqr.design_delay_samples"] == 0
+    c = make_controller(values)
+    d, n = c.design, c.plant.n
+    aa, ba = lqr.augment(d.ad, d.bd, TS)
+    q = np.diag(lqr.weights_of(values).q_diag(n - 6))
+    r = np.diag(values["lqr.r"])
+    pp = scipy.linalg.solve_discrete_are(aa, ba, q, r)
+    assert c.gain.shape == (3, n + 3) and np.array_equal(c.gain, np.linalg.solve(r + ba.T @ pp @ ba, ba.T @ pp @ aa))
+    rng = np.random.default_rng(2)
+    z, xi = np.zeros(n - 6), np.zeros(3)
+    for row in rng.normal(0.0, 1e-3, (300, 9)):
+        e = wrap_angle(row[3:6] - row[:3])
+        x = np.concatenate([e, row[6:], z, xi])
+        u = -c.gain @ x
+        assert c.update(row[:3], row[3:6], row[6:], TS)[1:] == tuple(float(v) for v in u)
+        xm = np.concatenate([row[3:6], row[6:]])
+        z = d.ad[6:, :6] @ xm + d.ad[6:, 6:] @ z + d.bd[6:] @ u
+        xi = xi + TS * e
+    missing = {k: v for k, v in values.items() if k != "lqr.design_delay_samples"}
+    with pytest.raises(KeyError, match=r"lqr\.design_delay_samples"):
+        make_controller(missing)
+
+
+def test_design_delay_checked(values):
+    for bad in (2, -1, 0.5, True):
+        values["lqr.design_delay_samples"] = bad
+        assert "design_delay_samples" in lqr.LqrController.check(values)
+    values["lqr.design_delay_samples"] = 1
+    assert lqr.LqrController.check(values) is None
+
+
+def test_design_delay_closed_loop_is_the_design_on_the_delayed_plant(values):
+    """delay 1 on the plant it assumes (x[k+1] = Ad x + Bd u[k-1]): the observer, driven by u[k-1], tracks the
+    flapping exactly, so the loop runs as X[k+1] = (Aa - Ba K) X[k] on X = [x, u[k-1], xi] (eigenvalues < 1);
+    today's observer input u[k] on the same loop would leave z_hat off the true flapping."""
+    values["lqr.design_delay_samples"] = 1
+    c = make_controller(values)
+    p = c.plant
+    ad, bd = c.design.ad, c.design.bd
+    aa, ba = lqr.augment_delay(ad, bd, TS)
+    acl = aa - ba @ c.gain
+    assert c.gain.shape == (3, p.n + 6)
+    assert np.max(np.abs(np.linalg.eigvals(acl))) == pytest.approx(c.design.spectral_radius) and c.design.spectral_radius < 1.0
+    x = np.zeros(p.n)
+    x[:3] = [0.01, -0.01, 0.02]  # small: no saturation
+    big_x = np.concatenate([x, np.zeros(6)])
+    u_prev = np.zeros(3)
+    z_now, off = np.zeros(p.n - 6), 0.0  # the observer fed u[k] instead: how far it gets from the flapping
+    for _ in range(200):
+        xm = x[:6].copy()
+        u = np.array(c.update(np.zeros(3), x[:3], x[3:6], TS)[1:])
+        z_now = ad[6:, :6] @ xm + ad[6:, 6:] @ z_now + bd[6:] @ u
+        x = ad @ x + bd @ u_prev
+        u_prev = u
+        big_x = acl @ big_x
+        off = max(off, float(np.max(np.abs(z_now - x[6:]))))
+        assert np.allclose(c.z_hat, x[6:], atol=1e-12)
+        assert np.allclose(np.concatenate([x, c.u_prev, c.xi]), big_x, atol=1e-12)
+    assert np.max(np.abs(x[:3])) < 1e-3  # and it converges
+    assert off > 1e-4
+
+
+def test_design_delay_switched_live(values):
+    c = make_controller(values)
+    values["lqr.design_delay_samples"] = 1
+    c.configure(values)
+    assert c.gain.shape == (3, c.plant.n + 6) and c.design.delay == 1
+    u = c.update([0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], TS)
+    assert np.all(np.isfinite(u)) and c.u_prev.tolist() == list(u[1:])
+    values["lqr.design_delay_samples"] = 0
+    c.configure(values)
+    assert c.gain.shape == (3, c.plant.n + 3)
