@@ -57,6 +57,9 @@ def parse(argv: list[str] | None) -> Any:
     ap.add_argument("--prefilter", action="store_true",
                     help="lqr: tune the reference prefilter's time constant (lqr.reference_filter_time_constant, one for every "
                          "axis, with roll's knobs; default 0 = off) too")
+    ap.add_argument("--design-delay", action="store_true",
+                    help="lqr: design K with the one-sample command delay as a design state (lqr.design_delay_samples 1, "
+                         "heli_controller README; gains.yaml then carries it): higher phase margins for the same weights")
     ap.add_argument("--starts", type=int, default=0,
                     help="multi-start: per axis, the linear cost on N quasi-random points of its knobs within +-"
                          "--start-decades of the starting gains; the search starts from the best (default 0: off)")
@@ -120,6 +123,8 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         raise cli.InputError("--filter: only the pid (D filter) and the lqr (rate filter) have a filter knob")
     if a.prefilter and a.controller != "lqr":
         raise cli.InputError("--prefilter: only the lqr has a reference prefilter (lqr.reference_filter_time_constant)")
+    if a.design_delay and a.controller != "lqr":
+        raise cli.InputError("--design-delay: only the lqr has a design delay (lqr.design_delay_samples)")
     if not 0 <= a.nonlinear_evals <= 1000:
         raise cli.InputError(f"--nonlinear-evals must be in [0, 1000], got {a.nonlinear_evals}")
     if not 0 <= a.starts <= 1024:
@@ -151,6 +156,8 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
     if a.controller == "pid" and a.derivative_on == "rate":
         values.update({f"{x}.derivative_on": "rate" for x in AXES})  # as config/pid_rate.yaml
     values["controller.type"] = a.controller
+    if a.design_delay:
+        values[T.LQR_DESIGN_DELAY] = 1
     with cli.inputs("--gains"):
         names = [g.strip() for g in a.gains.split(",") if g.strip()] or None
         if a.filter:

@@ -172,12 +172,15 @@ def log_gains(values: dict[str, Any], ks: Sequence[Knob]) -> np.ndarray:
 
 
 AXIS_MODES: tuple[str, ...] = ("derivative_on",)  # per-axis settings the tuned gains of that axis depend on
+LQR_DESIGN_DELAY = "lqr.design_delay_samples"  # the lqr's design delay (default 0; tune --design-delay: 1)
+SETTINGS: tuple[str, ...] = (LQR_DESIGN_DELAY,)  # settings of a type (not knobs) every tuned gain depends on
 
 
 def gain_params(values: dict[str, Any], ks: Sequence[Knob]) -> dict[str, Any]:
     """The parameters the knobs touch (whole lists), plus controller.type, plus the tuned axes'
     :data:`AXIS_MODES` that differ from their declared default (gains tuned with ``derivative_on: rate``
-    carry it): what gains.yaml holds."""
+    carry it), and the type's :data:`SETTINGS` that do (lqr weights tuned with ``design_delay_samples: 1``):
+    what gains.yaml holds."""
     out = {k.name: values[k.name] for k in ks}
     ctype = values.get("controller.type", "pid")
     specs = {sp.name: sp for sp in controller_class(ctype).specs()}
@@ -186,6 +189,9 @@ def gain_params(values: dict[str, Any], ks: Sequence[Knob]) -> dict[str, Any]:
             name = f"{axis}.{m}"
             if name in specs and name in values and values[name] != specs[name].default:
                 out[name] = values[name]
+    for name in SETTINGS:
+        if name in specs and name in values and values[name] != specs[name].default:
+            out[name] = values[name]
     out["controller.type"] = ctype
     return out
 

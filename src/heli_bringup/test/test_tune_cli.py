@@ -55,6 +55,7 @@ def test_sysid_folder_without_intervals_exit_2_nothing_written(tmp_path, capsys)
     (["--controller", "pid", "--nonlinear-evals", "-1"], "--nonlinear-evals"),
     (["--controller", "pid", "--start-decades", "0"], "--start-decades"),
     (["--controller", "pid", "--prefilter"], "--prefilter"),
+    (["--controller", "pid", "--design-delay"], "--design-delay"),
 ])
 def test_bad_options_exit_2(tmp_path, capsys, args, what):
     out = tmp_path / "out"
@@ -71,6 +72,19 @@ def test_prefilter_adds_the_lqr_reference_filter_knob(tmp_path):
     assert [k.label for k in ks if k.axis is None] == [T.LQR_PREFILTER]
     ks = tune.read_inputs(tune.parse(["--controller", "lqr", "--prefilter", "--filter", "--out", str(tmp_path / "o")]))[4]
     assert [k.label for k in ks if k.axis is None] == [T.LQR_RATE_FILTER, T.LQR_PREFILTER]
+    assert not (tmp_path / "o").exists()
+
+
+def test_design_delay_sets_the_lqr_design_and_gains_yaml_carries_it(tmp_path):
+    from heli_bringup import tune
+    from heli_bringup import tuning as T
+
+    v, ks = tune.read_inputs(tune.parse(["--controller", "lqr", "--design-delay", "--out", str(tmp_path / "o")]))[3:5]
+    assert v[T.LQR_DESIGN_DELAY] == 1 and T.LQR_DESIGN_DELAY not in [k.name for k in ks]  # a setting, not a knob
+    back = param_io.load(param_io.dump(NODE_FQN, T.gain_params(v, ks)), NODE_FQN)
+    assert back[T.LQR_DESIGN_DELAY] == 1 and isinstance(back[T.LQR_DESIGN_DELAY], int)
+    v0, ks0 = tune.read_inputs(tune.parse(["--controller", "lqr", "--out", str(tmp_path / "o")]))[3:5]
+    assert v0[T.LQR_DESIGN_DELAY] == 0 and T.LQR_DESIGN_DELAY not in T.gain_params(v0, ks0)  # default: not written
     assert not (tmp_path / "o").exists()
 
 
