@@ -1,6 +1,6 @@
 """Benchmark family for the estimator at rest and in slow motion under calibration residuals (issue 27).
 
-    python bench/bench_estimator_rest.py [--split report|tune] [--n 10] [--classes a,b] [--cost] [--per-seed]
+    python bench/bench_estimator_rest.py [--split report|tune|wide] [--n 10] [--classes a,b] [--cost] [--per-seed]
                                          [--baseline a205a20] [--set KEY=VALUE ...] [--calibration-scale X]
 
 Cases from bench/estimator_family.py with the calibration residuals drawn per seed at a random
@@ -9,7 +9,9 @@ gyro scale 1 % / offset 3 counts (the offset left after a bench calibration), ma
 cross 1 % / hard iron 3 counts): static (120 s), slow (procedure 1: rest, then +-45..90 deg moves
 with holds), oscillating (the rig's oscillation), each with and without rotor vibration, plus the
 family's own vibration and magnetic-disturbance classes (their draws unchanged). ``--split
-tune``: seeds 0-4 (the only ones any tuning looked at); ``report``: seeds 100-109.
+tune``: seeds 0-4 (the only ones any tuning looked at); ``report``: seeds 100-109; ``wide``: seeds
+100-149 (the report's ten and forty more that nothing was ever run on before session 11: a p90 of
+ten seeds is their ninth-to-tenth value, so one seed decides it).
 
 Ours runs through ``heli_estimator.batch.estimate`` as the family bench runs it (ENU, 50-sample
 alignment, defaults otherwise); ahrs EKF and imufusion (with rejection) on the same samples.
@@ -69,7 +71,7 @@ CLASSES: dict[str, tuple[str, dict[str, Any]]] = {
 REST_CLASSES = ("static", "static+vibration", "slow", "slow+vibration")  # median / p90 vs ahrs EKF
 KEEP_CLASSES = ("vibration", "mag_disturbance")  # no worse than the baseline
 PEERS = ("ahrs EKF", EKF_LEARNT, "imufusion (rejection)")
-SEEDS = {"tune": list(range(0, 5)), "report": list(range(100, 110))}
+SEEDS = {"tune": list(range(0, 5)), "report": list(range(100, 110)), "wide": list(range(100, 150))}
 TOL = 1.005
 DIP_STD = 0.01  # rad, eskf.mag_dip_std of the "field dip given" row (tuning seeds: 0.005 / 0.01 / 0.02)
 DIP_ROW = "ours, field dip given"
