@@ -21,7 +21,8 @@
                                [--tune-args '--experiments fig_4_13'] [--lqr-tune-args '--filter --starts 32']
     python bench/bench_tune.py --reach [--controllers pid] [--params FILE ...]
     (--params: the starting params files instead of pid.yaml + pid_tuned.yaml, e.g. one with
-    ``<axis>.derivative_on: rate``: the settings they fix are kept, only the knobs move)
+    ``<axis>.derivative_on: rate``: the settings they fix are kept, only the knobs move; an axis whose
+    ``<axis>.lead_time_constant`` is > 0 there has its lead and setpoint weight searched too)
 
 PASS/FAIL lines; exit 1 on a miss. Times are on a shared machine: ``uptime`` is printed beside them.
 """
@@ -127,8 +128,12 @@ def reach(ctype: str, spec: PS.PerfSpec, params: list[str] | None = None) -> boo
     lin = T.linear_loop(load_model_params())
     v0 = {**(load_params(*params) if params else tuned_params()), "controller.type": ctype}
     ok = True
+    names = None
+    if ctype == "pid":  # an axis with its lead on (a --params file sets <axis>.lead_time_constant > 0): its lead is searched too
+        lead_axes = [a for a in AXES if float(v0.get(f"{a}.lead_time_constant", 0.0)) > 0]
+        names = [*T.PRESETS["pid"], *T.lead_knobs(v0, lead_axes)]
     for j, axis in enumerate(AXES):
-        ks = [k for k in T.knobs(ctype, v0) if k.axis == axis]
+        ks = [k for k in T.knobs(ctype, v0, names) if k.axis == axis]
         prof = StepProfile(((0.5, *[1e-3 if i == j else 0.0 for i in range(3)]),), 40.0)
 
         def f(x, ks=ks, prof=prof, j=j, axis=axis):

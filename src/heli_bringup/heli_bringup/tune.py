@@ -60,6 +60,11 @@ def parse(argv: list[str] | None) -> Any:
     ap.add_argument("--design-delay", action="store_true",
                     help="lqr: design K with the one-sample command delay as a design state (lqr.design_delay_samples 1, "
                          "heli_controller README; gains.yaml then carries it): higher phase margins for the same weights")
+    ap.add_argument("--lead", nargs="*", default=None, metavar="AXIS",
+                    help="pid: tune a lead (T s + 1) / (a T s + 1) on the output of these axes (default roll pitch: behind the "
+                         "flybar's lag) and P's setpoint weight b: <axis>.lead_time_constant (starting at "
+                         f"{T.LEAD_START_S:g} s where the params have none), .lead_ratio, .setpoint_weight (heli_controller "
+                         "README 'PID'); default off (no lead)")
     ap.add_argument("--starts", type=int, default=0,
                     help="multi-start: per axis, the linear cost on N quasi-random points of its knobs within +-"
                          "--start-decades of the starting gains; the search starts from the best (default 0: off)")
@@ -75,6 +80,9 @@ def parse(argv: list[str] | None) -> Any:
                          "uses the spec): room for what the final check and the real graph add")
     ap.add_argument("--margin-weight", type=float, default=1.0,
                     help="weight of the loop margins' shortfall in the cost against the step criteria (default 1)")
+    ap.add_argument("--margin-aim", type=float, nargs=2, default=None, metavar=("DB", "DEG"),
+                    help="the margins' cost aims at these gain / phase margins instead of the spec's (>= them; the verdict "
+                         "uses the spec): room for a true plant outside the model set")
     ap.add_argument("--models", type=int, default=3, help="models in the uncertainty set, the nominal one included (default 3)")
     ap.add_argument("--uncertainty", type=float, default=0.2, help="without --sysid: +- this fraction on inertia, friction, flapping")
     ap.add_argument("--delay", type=float, default=0.0,
@@ -117,6 +125,8 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         raise cli.InputError(f"--delay must be in [0, 0.2] s, got {a.delay}")
     if not (math.isfinite(a.margin_weight) and a.margin_weight >= 0.0):
         raise cli.InputError(f"--margin-weight must be a finite number >= 0, got {a.margin_weight}")
+    if a.margin_aim is not None and not all(math.isfinite(x) and 0.0 <= x < 180.0 for x in a.margin_aim):
+        raise cli.InputError(f"--margin-aim: two finite numbers (dB, deg) in [0, 180), got {a.margin_aim}")
     if not 0.0 < a.headroom <= 1.0:
         raise cli.InputError(f"--headroom must be in (0, 1], got {a.headroom}")
     if a.filter and a.controller not in ("pid", "lqr"):
@@ -125,6 +135,12 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         raise cli.InputError("--prefilter: only the lqr has a reference prefilter (lqr.reference_filter_time_constant)")
     if a.design_delay and a.controller != "lqr":
         raise cli.InputError("--design-delay: only the lqr has a design delay (lqr.design_delay_samples)")
+    if a.lead is not None:
+        if a.controller != "pid":
+            raise cli.InputError("--lead: only the pid has a lead (<axis>.lead_time_constant)")
+        bad = [x for x in a.lead if x not in AXES]
+        if bad:
+            raise cli.InputError(f"--lead: unknown axis {bad[0]!r} (one of {', '.join(AXES)})")
     if not 0 <= a.nonlinear_evals <= 1000:
         raise cli.InputError(f"--nonlinear-evals must be in [0, 1000], got {a.nonlinear_evals}")
     if not 0 <= a.starts <= 1024:
@@ -164,6 +180,12 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
             names = [*(names or T.PRESETS[a.controller]), *T.filter_knobs(values, [x for x in AXES if x in spec.axes])]
         if a.prefilter:
             names = [*(names or T.PRESETS[a.controller]), *T.prefilter_knobs(values)]
+        if a.lead is not None:
+            lead_axes = [x for x in (a.lead or T.LEAD_AXES) if x in spec.axes]
+            for x in lead_axes:
+                if not float(values.get(f"{x}.lead_time_constant", 0.0)) > 0:
+                    values[f"{x}.lead_time_constant"] = T.LEAD_START_S
+            names = [*(names or T.PRESETS[a.controller]), *T.lead_knobs(values, lead_axes)]
         ks = T.knobs(a.controller, values, names)
     with cli.inputs("--params"):
         make_controller({**values, "driver.collective": base.hover_collective})
@@ -194,7 +216,8 @@ def run(a: Any) -> int:
     with cli.inputs("--out"):
         out.parent.mkdir(parents=True, exist_ok=True)
     st = T.Settings(delay_s=a.delay, linear_evals=a.evals, experiments=a.experiments, budget_s=a.budget, sensors=CL.Sensors(seed=a.seed),
-                    margin_weight=a.margin_weight, headroom=a.headroom, starts=a.starts, start_decades=a.start_decades,
+                    margin_weight=a.margin_weight, margin_aim=tuple(a.margin_aim) if a.margin_aim else None,
+                    headroom=a.headroom, starts=a.starts, start_decades=a.start_decades,
                     linear_noise=a.linear_noise, margins_all_models=a.margins_every_model, nonlinear_evals=a.nonlinear_evals)
     n_axes = sum(1 for x in AXES if x in spec.axes)
     total = n_axes * (a.evals + (st.rounds - 1) * (a.evals // 2)) + 2 * len(models)

@@ -107,6 +107,8 @@ def knobs(ctype: str, values: dict[str, Any], names: Sequence[str] | None = None
             raise ValueError(f"{n!r} is not a tunable float gain of controller type {ctype!r}")
         if n.endswith(FILTER_SUFFIX) or n == LQR_RATE_FILTER:
             lo, hi = FILTER_RANGE
+        elif any(n.endswith(sfx) for sfx in LEAD_RANGES):
+            lo, hi = next(r for sfx, r in LEAD_RANGES.items() if n.endswith(sfx))
         elif n == LQR_PREFILTER:
             lo, hi = PREFILTER_RANGE
         else:
@@ -129,6 +131,21 @@ LQR_PREFILTER = "lqr.reference_filter_time_constant"  # the LQR's reference low-
 PREFILTER_RANGE = (1e-2, 1.0)  # s: log-scale search range (10 ms ~ none at Ts = 20 ms; 1 s: 3 tau already > the 2.5 s settling)
 
 
+# the PID's lead (T s + 1) / (a T s + 1) on its output and its setpoint weight b (heli_controller pid.py; tune --lead):
+# knob suffix -> log-scale search range. T from 20 ms (~ none at Ts = 20 ms) to 2 s (the flybar's lag is 0.3 s), a from
+# 0.02 (high-frequency gain 50) to 0.8, b from 0.02 (P on -y alone, I-PD) to 1 (P on the error)
+LEAD_RANGES: dict[str, tuple[float, float]] = {".lead_time_constant": (0.02, 2.0), ".lead_ratio": (0.02, 0.8),
+                                                ".setpoint_weight": (0.02, 1.0)}
+LEAD_START_S = 0.3  # s: tune --lead's starting T where the params have none (the flybar's time constant)
+LEAD_AXES: tuple[str, ...] = ("roll", "pitch")  # tune --lead's default axes: those behind the flybar's lag
+
+
+def lead_knobs(values: dict[str, Any], axes: Sequence[str] = LEAD_AXES) -> list[str]:
+    """The pid's lead and setpoint-weight parameters of ``axes`` as knob names (those ``values`` holds: yaw has no
+    setpoint weight)."""
+    return [f"{a}{sfx}" for a in axes for sfx in LEAD_RANGES if f"{a}{sfx}" in values]
+
+
 def filter_knobs(values: dict[str, Any], axes: Sequence[str] = AXES) -> list[str]:
     """The filter time constants as knob names: the pid's D filters of ``axes``
     (``<axis>.derivative_filter_time_constant``), the lqr's rate filter (one for every axis)."""
@@ -144,8 +161,8 @@ def prefilter_knobs(values: dict[str, Any]) -> list[str]:
 
 
 def _tunable(s: Any) -> bool:
-    if s.name.endswith(FILTER_SUFFIX) or s.name in (LQR_RATE_FILTER, LQR_PREFILTER):
-        return True  # default 0 (no filter): searched on FILTER_RANGE / PREFILTER_RANGE
+    if s.name.endswith(FILTER_SUFFIX) or s.name in (LQR_RATE_FILTER, LQR_PREFILTER) or any(s.name.endswith(x) for x in LEAD_RANGES):
+        return True  # default 0 (no filter, no lead) or a ratio: searched on FILTER_RANGE / PREFILTER_RANGE / LEAD_RANGES
     d = s.default
     ok = (isinstance(d, float) and d > 0) or (isinstance(d, list) and len(d) == LIST_AXES
                                              and all(isinstance(x, float) and x > 0 for x in d))
@@ -586,6 +603,8 @@ class Settings:
     dwell_s: float = 10.0  # s per step of the axis experiments (fig. 4.13 holds a step 6-30 s: a shorter window hides a slow tail)
     nonlinear_evals: int = 12  # Nelder-Mead evaluations per axis when the nonlinear check misses
     margin_weight: float = 1.0  # weight of the margin shortfall (relative, per loop) against the step criteria's cost
+    margin_aim: tuple[float, float] | None = None  # (dB, deg) the margins' cost aims at instead of the spec's (>= them:
+    # room for the truth's distance from the model set, as headroom for the steps); the verdict uses the spec
     headroom: float = 0.8  # the search aims at the step limits x this (overshoot, settling, e_ss): a margin for what the
     # final check and the real graph add (other noise seeds, timing); the verdict uses the spec itself
     margins_all_models: bool = False  # the margins' cost on the worst model the linear pass scores (round 1: the nominal
@@ -650,6 +669,7 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
     profiles = {a: axis_profile(a, dwell=st.dwell_s) if st.experiments == "axis" else st.final_profile for a in AXES}
     cur = dict(values)
     target = tightened(spec, st.headroom)
+    mg_spec = spec if st.margin_aim is None else replace(spec, gain_margin_db=st.margin_aim[0], phase_margin_deg=st.margin_aim[1])
     evals = {"linear": 0, "nonlinear": 0, "margins": 0}
     log: list[str] = []
 
@@ -674,7 +694,7 @@ def search(values: dict[str, Any], ks: Sequence[Knob], models: Sequence[ModelPar
         evals["margins"] += 1
         judged = [a for a in sel if a in spec.axes]
         try:  # the worst model of those the linear pass scores (round 1: the nominal one; later rounds: every model)
-            return st.margin_weight * max(margin_cost(margins(v, lin, st.delay_s), spec, judged)
+            return st.margin_weight * max(margin_cost(margins(v, lin, st.delay_s), mg_spec, judged)
                                           for lin in (lins[:n_lin] if st.margins_all_models else lins[:1]))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return 10.0

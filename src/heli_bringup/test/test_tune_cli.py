@@ -56,6 +56,9 @@ def test_sysid_folder_without_intervals_exit_2_nothing_written(tmp_path, capsys)
     (["--controller", "pid", "--start-decades", "0"], "--start-decades"),
     (["--controller", "pid", "--prefilter"], "--prefilter"),
     (["--controller", "pid", "--design-delay"], "--design-delay"),
+    (["--controller", "lqr", "--lead"], "--lead: only the pid"),
+    (["--controller", "pid", "--lead", "heave"], "--lead: unknown axis"),
+    (["--controller", "pid", "--margin-aim", "nan", "55"], "--margin-aim"),
 ])
 def test_bad_options_exit_2(tmp_path, capsys, args, what):
     out = tmp_path / "out"
@@ -85,6 +88,19 @@ def test_design_delay_sets_the_lqr_design_and_gains_yaml_carries_it(tmp_path):
     assert back[T.LQR_DESIGN_DELAY] == 1 and isinstance(back[T.LQR_DESIGN_DELAY], int)
     v0, ks0 = tune.read_inputs(tune.parse(["--controller", "lqr", "--out", str(tmp_path / "o")]))[3:5]
     assert v0[T.LQR_DESIGN_DELAY] == 0 and T.LQR_DESIGN_DELAY not in T.gain_params(v0, ks0)  # default: not written
+
+
+def test_lead_adds_roll_and_pitch_lead_knobs_starting_at_the_flybar_time_constant(tmp_path):
+    from heli_bringup import tune
+    from heli_bringup import tuning as T
+
+    _, _, _, v, ks, _ = tune.read_inputs(tune.parse(["--controller", "pid", "--out", str(tmp_path / "o")]))
+    assert [k.label for k in ks] == list(T.PRESETS["pid"]) and v["roll.lead_time_constant"] == 0.0  # default: no lead
+    _, _, _, v, ks, _ = tune.read_inputs(tune.parse(["--controller", "pid", "--lead", "--out", str(tmp_path / "o")]))
+    assert [k.label for k in ks] == [*T.PRESETS["pid"], *T.lead_knobs(v, ("roll", "pitch"))]
+    assert v["roll.lead_time_constant"] == v["pitch.lead_time_constant"] == T.LEAD_START_S and v["yaw.lead_time_constant"] == 0.0
+    _, _, _, v, ks, _ = tune.read_inputs(tune.parse(["--controller", "pid", "--lead", "yaw", "--out", str(tmp_path / "o")]))
+    assert [k.label for k in ks][-2:] == ["yaw.lead_time_constant", "yaw.lead_ratio"] and v["roll.lead_time_constant"] == 0.0
     assert not (tmp_path / "o").exists()
 
 

@@ -329,3 +329,53 @@ def test_lqr_design_delay_frf_is_its_state_space_and_raises_the_phase_margin():
         m0 = T.margins(v, lin, delay_s)
         m1 = T.margins({**v, "lqr.design_delay_samples": 1}, lin, delay_s)
         assert m1["roll"][1] > m0["roll"][1] + gain and m1["pitch"][1] > m0["pitch"][1] + 5.0, (delay_s, m0, m1)
+
+
+@pytest.mark.parametrize("mode", ["rate", "measurement"])
+def test_controller_frf_models_the_pid_lead_exactly(mode):
+    """The tuner's controller FRF (impulse responses) of a PID with the lead on (roll, pitch) equals the discrete
+    implementation's: a sine fed through PidController.update (the roll angle, and in rate mode the roll rate), gain
+    and phase of U_lat measured over whole periods; and the lead's own (T s + 1) / (a T s + 1) (backward Euler) times
+    the PID without it."""
+    from heli_controller.controller import make_controller
+
+    v = {**tuned_params(), "controller.type": "pid", "driver.collective": load_model_params().hover_collective,
+         "roll.derivative_on": mode, "roll.lead_time_constant": 0.3, "roll.lead_ratio": 0.1,
+         "roll.setpoint_weight": 0.5, "roll.u_clamp_min": -1e3, "roll.u_clamp_max": 1e3}
+    ts, per, n_per = T.TS, 40, 20  # 40 samples a period: w = 7.85 rad/s, 20 periods measured after 40 of transient
+    w = np.array([2 * math.pi / (per * ts)])
+    kf = T.controller_frf(v, w)
+    off = T.controller_frf({**v, "roll.lead_time_constant": 0.0}, w)
+    z = np.exp(1j * w[0] * ts)
+    s = (1 - 1 / z) / ts
+    assert kf[0, 0, 0] == pytest.approx(off[0, 0, 0] * (0.3 * s + 1) / (0.03 * s + 1), rel=1e-6)
+    for src in ([0, 3] if mode == "rate" else [0]):
+        ctl = make_controller(v)
+        eps, n0 = 1e-4, 40 * per
+        k_all = np.arange(n0 + n_per * per)
+        x = eps * np.sin(w[0] * ts * k_all)
+        u = np.zeros(k_all.size)
+        for k in k_all:
+            m = np.zeros(6)
+            m[src] = x[k]
+            u[k] = ctl.update((0.0, 0.0, 0.0), m[:3], m[3:], ts)[1]
+        u0 = make_controller(v).update((0.0, 0.0, 0.0), (0.0,) * 3, (0.0,) * 3, ts)[1]  # the driver's offset
+        sel = k_all >= n0
+        ph = np.exp(-1j * w[0] * ts * k_all[sel])
+        h = np.sum((u[sel] - u0) * ph) / np.sum(x[sel] * ph)
+        assert h == pytest.approx(kf[0, 0, src], rel=2e-3)
+
+
+def test_lead_knobs_named_with_their_ranges():
+    v = {**tuned_params(), "controller.type": "pid"}
+    names = T.lead_knobs(v)
+    assert names == ["roll.lead_time_constant", "roll.lead_ratio", "roll.setpoint_weight",
+                     "pitch.lead_time_constant", "pitch.lead_ratio", "pitch.setpoint_weight"]
+    assert T.lead_knobs(v, ["yaw"]) == ["yaw.lead_time_constant", "yaw.lead_ratio"]  # no setpoint weight on yaw (wrapped)
+    ks = T.knobs("pid", v, [*T.PRESETS["pid"], *names])
+    rng = {k.name: (k.lo, k.hi, k.axis) for k in ks}
+    assert rng["roll.lead_time_constant"] == (*T.LEAD_RANGES[".lead_time_constant"], "roll")
+    assert rng["pitch.setpoint_weight"] == (*T.LEAD_RANGES[".setpoint_weight"], "pitch")
+    w = T.with_gains({**v, "roll.lead_time_constant": 0.3}, ks, T.log_gains({**v, "roll.lead_time_constant": 0.3}, ks))
+    assert w["roll.lead_time_constant"] == pytest.approx(0.3) and w["roll.setpoint_weight"] == pytest.approx(1.0)
+    assert {"roll.lead_time_constant", "roll.lead_ratio"} <= set(T.gain_params(w, ks))

@@ -57,6 +57,9 @@ def gains_of(values: dict[str, Any], axis: str, driver: DriverConfig) -> PidGain
         derivative_filter_time_constant=float(v["derivative_filter_time_constant"]),
         derivative_on=v["derivative_on"],
         wrap=(axis == "yaw"),
+        lead_time_constant=float(v.get("lead_time_constant", 0.0)),
+        lead_ratio=float(v.get("lead_ratio", PidGains.lead_ratio)),
+        setpoint_weight=float(v.get("setpoint_weight", 1.0)),
     )
 
 

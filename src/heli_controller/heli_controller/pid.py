@@ -16,16 +16,24 @@ implemented per sample k (dt = Ts, or the measured sample interval) as::
              x'_f = first-order filtered difference, tau_d x'_f' + x'_f = dx/dt, backward Euler:
              x'_f[k] = (tau_d x'_f[k-1] + (x[k] - x[k-1])) / (tau_d + Ts)   (tau_d = 0: eq. 2.21)
              w_f[k]  = (tau_d w_f[k-1] + Ts w[k]) / (tau_d + Ts)   (the same filter; tau_d = 0: w[k])
-    u[k]   = P + I + D ;  output = clamp(u, u_clamp_min, u_clamp_max)
+    u[k]   = P + I + D ;  output = clamp(v, u_clamp_min, u_clamp_max)
+    v[k]   = u[k]  (lead_time_constant T = 0, the default: eq. 2.21)
+             or the lead C(s) = (T s + 1) / (a T s + 1) of u (a = lead_ratio in (0, 1)), backward Euler,
+             as C = 1/a - (1/a - 1) / (a T s + 1):
+             f[k] = (a T f[k-1] + Ts u[k]) / (a T + Ts) ;  v[k] = u[k] / a - (1/a - 1) f[k]
     I[k+1] = clamp(I[k] + Ki Ts e[k] + AW, i_clamp_min, i_clamp_max)
+
+The setpoint weight b (setpoint_weight, default 1) makes P act on b r - y (Astrom's 2-DOF PID):
+P[k] = Kp (e[k] - (1 - b) r[k]); I and D are unchanged (b = 1: eq. 2.21; not on a wrapped axis).
 
 c[0] (the output bias of eq. 2.21) is the driver offset (driver.py). On the first sample
 after a reset x[k-1] = x[k] (no derivative); the rate mode needs no history (its first
-sample already has D). For the rig's axes the rate is the FLU body rate (p, q, r for roll,
+sample already has D); the lead starts from f = u (v = u: no kick), and keeps f, the low-passed u (= u in
+steady state), across a change of T or a: bumpless as the integral. For the rig's axes the rate is the FLU body rate (p, q, r for roll,
 pitch, yaw; pid_controller.py), the small-angle map the LQR's rate states use. Anti-windup AW: 'none' (only the i clamps),
 'conditional_integration' (do not integrate while the output is saturated and the error
 pushes further into saturation), 'back_calculation' (AW = Ts/Tt (output - u), Tt =
-tracking_time_constant, 0 -> sqrt(Kd/Ki), or Kp/Ki without D). |e| <= error_deadband
+tracking_time_constant, 0 -> sqrt(Kd/Ki), or Kp/Ki without D); both see v, the output after the lead. |e| <= error_deadband
 stops integration (control_toolbox semantics).
 """
 
@@ -62,6 +70,9 @@ class PidGains:
     derivative_filter_time_constant: float = 0.0  # tau_d, s; 0 = raw difference (eq. 2.21)
     derivative_on: str = "measurement"  # 'measurement' | 'error' | 'rate' (update's rate, rad/s)
     wrap: bool = False  # angle error wrapped to (-pi, pi] (yaw)
+    lead_time_constant: float = 0.0  # T, s, of the lead (T s + 1) / (a T s + 1) on the output; 0 = no lead (eq. 2.21)
+    lead_ratio: float = 0.2  # a in (0, 1): the lead's pole at 1 / (a T); its high-frequency gain 1 / a
+    setpoint_weight: float = 1.0  # b in [0, 1]: P on b r - y (1 = on the error, eq. 2.21)
 
     def validate(self) -> str | None:
         """A reason why these gains are invalid, or None."""
@@ -73,6 +84,14 @@ class PidGains:
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 return f"{name} must be finite and >= 0, got {v}"
+        if not math.isfinite(self.lead_time_constant) or self.lead_time_constant < 0:
+            return f"lead_time_constant must be finite and >= 0, got {self.lead_time_constant}"
+        if not 0.0 < self.lead_ratio < 1.0:
+            return f"lead_ratio must be in (0, 1) (the lead's pole / zero ratio), got {self.lead_ratio}"
+        if not 0.0 <= self.setpoint_weight <= 1.0:
+            return f"setpoint_weight must be in [0, 1], got {self.setpoint_weight}"
+        if self.wrap and self.setpoint_weight != 1.0:
+            return f"setpoint_weight must be 1 on a wrapped axis (b r of an angle is not defined), got {self.setpoint_weight}"
         if self.i_clamp_min > self.i_clamp_max:
             return f"i_clamp_min ({self.i_clamp_min}) > i_clamp_max ({self.i_clamp_max})"
         if self.u_clamp_min > self.u_clamp_max:
@@ -147,6 +166,8 @@ class Pid:
             if gains.derivative_on != old.derivative_on:  # x changes meaning (e <-> y <-> w): no kick
                 self._x_prev = None
                 self._dx_f = 0.0
+            if gains.lead_time_constant <= 0:  # lead off: it restarts from v = u when switched on again
+                self._lead_f = None
 
     def update_gains(self, **changes: object) -> None:
         """``set_gains(replace(gains, **changes))``."""
@@ -157,6 +178,7 @@ class Pid:
         self._i = min(max(float(i_term), self._g.i_clamp_min), self._g.i_clamp_max)
         self._x_prev: float | None = None  # e[k-1] or y[k-1]
         self._dx_f = 0.0  # filtered derivative of x (1/s units of x; the filtered rate in rate mode)
+        self._lead_f: float | None = None  # the lead's low-passed u (output units); None: next sample starts it at u
 
     def update(self, reference: float, measurement: float, dt: float, rate: float | None = None) -> PidOutput:
         """One sample: returns the state incl. the (clamped) output. ``dt`` in s, > 0. ``rate``: the
@@ -182,10 +204,15 @@ class Pid:
                     dx = wrap_angle(dx)
             self._x_prev = x
             self._dx_f = (tau * self._dx_f + dx) / (tau + dt)
-        p_term = g.p * e
+        p_term = g.p * e if g.setpoint_weight == 1.0 else g.p * (e - (1.0 - g.setpoint_weight) * reference)
         i_term = self._i
         d_term = g.d * self._dx_f if g.derivative_on == "error" else -g.d * self._dx_f
         u = p_term + i_term + d_term
+        if g.lead_time_constant > 0:  # v = u / a - (1/a - 1) f, f = u low-passed with a T (backward Euler)
+            at = g.lead_ratio * g.lead_time_constant
+            f = u if self._lead_f is None else (at * self._lead_f + dt * u) / (at + dt)
+            self._lead_f = f if math.isfinite(f) else self._lead_f  # a non-finite sample is not kept
+            u = u / g.lead_ratio - (1.0 / g.lead_ratio - 1.0) * f
         out = min(max(u, g.u_clamp_min), g.u_clamp_max)
         saturated = out != u
 

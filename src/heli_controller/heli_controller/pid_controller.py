@@ -28,7 +28,7 @@ from heli_controller.config import (
 from heli_controller.control import control_step
 from heli_controller.controller import Outputs
 from heli_controller.driver import DRIVEN_CHANNELS, Channel
-from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, RATE_MODE, Pid
+from heli_controller.pid import ANTIWINDUP_STRATEGIES, DERIVATIVE_MODES, RATE_MODE, Pid, PidGains
 from heli_msgs_py import actuator_limits
 from heli_msgs_py.channels import AXES, PID_STATE_FIELDS
 from heli_msgs_py.spec import Spec, in_range, one_of
@@ -39,6 +39,10 @@ DRIVER_DEFAULTS: dict[str, Channel] = {
     "longitudinal": Channel(gain=-0.2, offset=0.0, min=-1.0, max=1.0),
     "pedal": Channel(gain=0.02, offset=0.0, min=-1.0, max=1.0),
 }
+
+
+LEAD_RATIO_DEFAULT = PidGains.lead_ratio
+LEAD_RATIO_RANGE = (0.01, 0.99)  # the lead's a: high-frequency gain 1/a <= 100; a < 1 (a = 1 is no lead: T = 0 says it)
 
 
 class PidController:
@@ -82,7 +86,13 @@ class PidController:
                 Spec(f"{a}.derivative_filter_time_constant", 0.0, f"{a} first-order D filter tau, s (0 = eq. 2.21 difference)", tc),
                 Spec(f"{a}.derivative_on", "measurement", f"{a}: D on one of {list(DERIVATIVE_MODES)} ('rate': -Kd x the body "
                      "rate of the axis, rad/s; set at start, the node then subscribes to the rates)", one_of(*DERIVATIVE_MODES)),
+                Spec(f"{a}.lead_time_constant", 0.0, f"{a} lead (T s + 1) / (a T s + 1) on the PID output: T, s (0 = no lead)", tc),
+                Spec(f"{a}.lead_ratio", LEAD_RATIO_DEFAULT, f"{a} lead's a = pole / zero time constant ratio, in "
+                     f"[{LEAD_RATIO_RANGE[0]:g}, {LEAD_RATIO_RANGE[1]:g}] (high-frequency gain 1 / a)", in_range(*LEAD_RATIO_RANGE)),
             ]  # fmt: skip
+            if a != "yaw":  # yaw's error is wrapped: b r of an angle is not defined
+                out.append(Spec(f"{a}.setpoint_weight", 1.0, f"{a} setpoint weight b: P on b r - y (1 = on the error)",
+                                in_range(0.0, 1.0)))
         # model-input ranges: the servo travel (heli_msgs_py.actuator_limits, share/heli_msgs_py/config/actuator_limits.yaml)
         lim = actuator_limits.load().as_dict()
         out.append(Spec("driver.collective", hover_collective(),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -170,3 +171,137 @@ def test_switching_to_rate_mode_and_back_gives_no_kick():
     assert pid.update(0.0, 1.0, 0.02, rate=0.0).d == 0.0
     pid.update_gains(derivative_on="measurement")
     assert pid.update(0.0, 3.0, 0.02).d == 0.0  # history restarted: no jump from the old y
+
+
+# ----------------------------------------------------------------------------- lead, setpoint weight (issue 24)
+def _random_run(gains: PidGains, n: int = 400, seed: int = 3, rate: bool = False) -> list[tuple]:
+    import random
+
+    rng = random.Random(seed)
+    pid = Pid(gains)
+    out = []
+    for k in range(n):
+        r = 0.3 if k > 50 else 0.0
+        y, w = rng.uniform(-1, 1), rng.uniform(-2, 2)
+        if k == 200:
+            pid.reset()
+        out.append(tuple(pid.update(r, y, 0.02, rate=w if rate else None).values()))
+    return out
+
+
+@pytest.mark.parametrize("mode", ["measurement", "error", "rate"])
+def test_lead_off_by_default_outputs_bit_identical(mode):
+    """lead_time_constant 0 (the default) and setpoint_weight 1: every output bit-identical to the gains without them,
+    whatever lead_ratio says."""
+    g = PidGains(p=40.0, i=12.0, d=8.0, u_clamp_min=-3.0, u_clamp_max=3.0, antiwindup_strategy="back_calculation",
+                 derivative_filter_time_constant=0.01, derivative_on=mode)
+    assert g.lead_time_constant == 0.0 and g.setpoint_weight == 1.0
+    base = _random_run(g, rate=mode == "rate")
+    assert _random_run(replace(g, lead_ratio=0.05), rate=mode == "rate") == base
+    assert _random_run(replace(g, lead_time_constant=0.0, lead_ratio=0.9, setpoint_weight=1.0), rate=mode == "rate") == base
+
+
+def test_lead_hand_computed_backward_euler():
+    """v = u / a - (1/a - 1) f, f[k] = (a T f[k-1] + Ts u[k]) / (a T + Ts), f starts at u (no kick)."""
+    t, a, dt = 0.3, 0.2, 0.02
+    pid = Pid(PidGains(p=1.0, lead_time_constant=t, lead_ratio=a))
+    ys = [0.0, -1.0, -1.0, -0.5]  # r = 0: u = -y
+    out = [pid.update(0.0, y, dt).output for y in ys]
+    f, exp = None, []
+    for y in ys:
+        u = -y
+        f = u if f is None else (a * t * f + dt * u) / (a * t + dt)
+        exp.append(u / a - (1 / a - 1) * f)
+    assert out == pytest.approx(exp, abs=1e-12)
+    assert out[0] == 0.0 and out[1] == pytest.approx(1.0 / a - (1 / a - 1) * (dt / (a * t + dt)))
+    # DC gain 1: a held u comes out as itself
+    for _ in range(500):
+        o = pid.update(0.0, -2.0, dt)
+    assert o.output == pytest.approx(2.0, abs=1e-9) and o.p == 2.0
+
+
+def test_lead_frequency_response_is_the_backward_euler_lead():
+    """A sine through update: gain and phase of (T s + 1) / (a T s + 1) with s = (1 - z^-1) / Ts."""
+    import cmath
+
+    t, a, dt = 0.3, 0.1, 0.02
+    w = 2 * math.pi / (80 * dt)  # 3.93 rad/s: 80 samples a period, 40 periods measured
+    pid = Pid(PidGains(p=1.0, lead_time_constant=t, lead_ratio=a))
+    n = 80 * 40
+    ks = range(3000, 3000 + n)
+    out = {}
+    for k in range(3000 + n):
+        out[k] = pid.update(math.sin(w * k * dt), 0.0, dt).output
+    num = sum(out[k] * cmath.exp(-1j * w * k * dt) for k in ks)
+    den = sum(math.sin(w * k * dt) * cmath.exp(-1j * w * k * dt) for k in ks)
+    s = (1 - cmath.exp(-1j * w * dt)) / dt
+    assert num / den == pytest.approx((t * s + 1) / (a * t * s + 1), rel=2e-3)
+
+
+def test_lead_saturates_after_the_lead_and_antiwindup_sees_it():
+    """The output clamp acts on v (after the lead); back-calculation pulls I by out - v."""
+    pid = Pid(PidGains(p=1.0, i=1.0, u_clamp_min=-1.0, u_clamp_max=1.0, antiwindup_strategy="back_calculation",
+                       tracking_time_constant=0.1, lead_time_constant=0.3, lead_ratio=0.1))
+    pid.update(0.0, 0.0, 0.02)
+    o = pid.update(0.5, 0.0, 0.02)  # u = 0.5 -> v = 0.5 / 0.1 - 9 * f = 5 - 9 * (0.03 * 0 + 0.02 * 0.5) / 0.05 = 3.2
+    assert o.saturated and o.output == 1.0
+    assert pid.i_term == pytest.approx(0.02 * 0.5 + 0.2 * (1.0 - 3.2))  # Ki Ts e + Ts/Tt (out - v)
+    cond = Pid(PidGains(p=1.0, i=1.0, u_clamp_min=-1.0, u_clamp_max=1.0, antiwindup_strategy="conditional_integration",
+                        lead_time_constant=0.3, lead_ratio=0.1))
+    cond.update(0.0, 0.0, 0.02)
+    assert cond.update(0.5, 0.0, 0.02).saturated and cond.i_term == 0.0  # u = 0.5 unsaturated, v = 3.2 is: no integration
+
+
+def test_lead_bumpless_on_reset_and_parameter_change():
+    """f (the low-passed u) is kept across a change of T and a: a settled output does not move; a reset starts at v = u."""
+    pid = Pid(PidGains(p=2.0, i=0.0, lead_time_constant=0.3, lead_ratio=0.2))
+    for _ in range(600):
+        before = pid.update(0.1, 0.05, 0.02).output
+    assert before == pytest.approx(0.1, abs=1e-12)
+    pid.update_gains(lead_time_constant=0.6, lead_ratio=0.05)
+    assert pid.update(0.1, 0.05, 0.02).output == pytest.approx(before, abs=1e-12)
+    pid.update_gains(lead_time_constant=0.0)  # off, then on again: restarts from v = u
+    assert pid.update(0.1, 0.05, 0.02).output == pytest.approx(0.1, abs=1e-12)
+    pid.update_gains(lead_time_constant=0.3)
+    assert pid.update(0.1, -0.05, 0.02).output == pytest.approx(0.3, abs=1e-12)
+    pid.reset()
+    assert pid.update(0.0, 0.5, 0.02).output == pytest.approx(-1.0)  # after a reset: v = u, no kick from old f
+
+
+def test_setpoint_weight_p_on_b_r_minus_y():
+    g = PidGains(p=2.0, i=1.0, setpoint_weight=0.25)
+    pid = Pid(g)
+    o = pid.update(1.0, 0.2, 0.02)
+    assert o.p == pytest.approx(2.0 * (0.25 * 1.0 - 0.2)) and o.error == pytest.approx(0.8)
+    assert pid.i_term == pytest.approx(1.0 * 0.02 * 0.8)  # I on the error
+
+
+@pytest.mark.parametrize(
+    ("changes", "reason"),
+    [
+        (dict(lead_time_constant=float("nan")), "lead_time_constant is NaN"),
+        (dict(lead_time_constant=-0.1), "lead_time_constant must be finite and >= 0"),
+        (dict(lead_time_constant=float("inf")), "lead_time_constant must be finite and >= 0"),
+        (dict(lead_ratio=0.0), "lead_ratio must be in (0, 1)"),
+        (dict(lead_ratio=1.0), "lead_ratio must be in (0, 1)"),
+        (dict(lead_ratio=float("nan")), "lead_ratio is NaN"),
+        (dict(setpoint_weight=1.5), "setpoint_weight must be in [0, 1]"),
+        (dict(setpoint_weight=-0.1), "setpoint_weight must be in [0, 1]"),
+        (dict(wrap=True, setpoint_weight=0.5), "setpoint_weight must be 1 on a wrapped axis"),
+    ],
+)
+def test_invalid_lead_and_weight_rejected_with_reason(changes, reason):
+    pid = Pid(PidGains(p=3.0, lead_time_constant=0.2))
+    with pytest.raises(ValueError) as ei:
+        pid.update_gains(**changes)
+    assert reason in str(ei.value)
+    assert pid.gains.lead_time_constant == 0.2
+
+
+def test_lead_does_not_keep_a_non_finite_sample():
+    """A non-finite u is passed on (as without the lead) but not kept in the lead's state (rate mode, no I: no other
+    state holds it)."""
+    pid = Pid(PidGains(p=1.0, derivative_on="rate", lead_time_constant=0.3, lead_ratio=0.2))
+    pid.update(0.0, 0.0, 0.02, rate=0.0)
+    assert not math.isfinite(pid.update(0.0, float("nan"), 0.02, rate=0.0).output)
+    assert pid.update(0.0, 0.0, 0.02, rate=0.0).output == pytest.approx(0.0)  # f kept at its last finite value (0)
