@@ -33,6 +33,7 @@ FILES = {
     "heli_controller/config/pid_tuned.yaml": (T.CONTROLLER_NODE, controller_specs, ["heli_controller/config/pid.yaml"]),
     "heli_controller/config/pid_rate.yaml": (T.CONTROLLER_NODE, controller_specs,
                                              ["heli_controller/config/pid.yaml", "heli_controller/config/pid_tuned.yaml"]),
+    "heli_controller/config/pid_lead.yaml": (T.CONTROLLER_NODE, controller_specs, ["heli_controller/config/pid.yaml"]),
     "heli_bringup/config/recorder.yaml": (T.RECORDER_NODE, lambda: recorder_node.SPECS, []),
     "heli_bringup/config/live_view.yaml": (T.LIVE_VIEW_NODE, lambda: live_view_node.SPECS, []),
     "heli_bringup/config/sim_plant.yaml": (T.PLANT_NODE, lambda: plant_node.SPECS, ["heli_model_sim/config/plant.yaml"]),
