@@ -142,6 +142,8 @@ def test_live_parameters_rejection_and_stale_attitude(procs, probe):
         ({"yaw.antiwindup_strategy": "legacy"}, "yaw.antiwindup_strategy: must be one of"),
         ({"driver.pedal.min": 2.0}, "driver.pedal.min out of range"),
         ({"roll.derivative_on": "gyro"}, "roll.derivative_on: must be one of"),
+        ({"roll.lead_ratio": 0.0}, "roll.lead_ratio out of range"),  # the lead's a (issue 24): in [0.01, 0.99]
+        ({"pitch.setpoint_weight": 1.5}, "pitch.setpoint_weight out of range"),
         # started without the body-rate subscription: D on the rate cannot be switched on live
         ({"pitch.derivative_on": "rate"}, "not subscribed to the rates"),
     ]
