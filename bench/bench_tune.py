@@ -1,6 +1,8 @@
 """The tuner's figures (issue 24): one PID tune's wall time, and robustness on the perturbed truths of bench_sysid.
 
-(a) ``tune --controller pid`` on belt_cpx.yaml (the default +-20 % uncertainty set), wall time < 5 min.
+(a) ``tune --controller pid`` on belt_cpx.yaml (the default +-20 % uncertainty set), wall time < 5 min. The PID's tunes
+    of (a) and (b) take the PID recipe (``pid_recipe``: pid_lead.yaml's lead and setpoint weight on roll and pitch, D on
+    the rates; ``--tune-args`` replaces it, ``--tune-args ''`` = tune's defaults).
 (b) For each truth of bench/bench_sysid.py (every sysid candidate x U(0.7, 1.3), seeds 0-4): its bags and
     sysid twin (bench_sysid.fit_twin, cached in --out), ``tune --sysid TWIN --controller pid``, then the
     tuned gains on the TRUE model: the full fig. 4.13 profile, nonlinear, estimator in the loop (board
@@ -49,6 +51,14 @@ from heli_controller.config import default_params_file, load_params, tuned_param
 
 ROOT = Path(__file__).resolve().parents[1]
 TIME_LIMIT_S = 300.0
+
+
+def pid_recipe() -> list[str]:
+    """The PID's tune options of (a), (b), (d) unless --tune-args is given (session 11, heli_bringup README issue-24 PID
+    paragraph): start from pid_lead.yaml (D on the rates, a lead and P's setpoint weight on roll and pitch), tune the lead
+    too, aim the margins at 8 dB / 55 deg with weight 5, the board's noise in the linear pass, 60 evaluations."""
+    return ["--params", str(default_params_file()), str(default_params_file("pid_lead.yaml")), "--lead",
+            "--margin-aim", "8", "55", "--linear-noise", "--margin-weight", "5", "--evals", "60"]
 MIN_TRUTHS = 4  # of 5
 
 
@@ -178,8 +188,10 @@ def main() -> int:
     ap.add_argument("--board-seeds", type=int, default=1,
                     help="(b)/(c): also judge the steps with board noise seeds 1 .. N-1 (printed, not counted; default 1: seed 0 only)")
     ap.add_argument("--vibration", action="store_true", help="sysid bags recorded with rotor vibration on the board")
-    ap.add_argument("--tune-args", default="", metavar="'ARGS'",
-                    help="extra tune options for every tune of (a)-(c), one string (e.g. '--experiments fig_4_13')")
+    ap.add_argument("--tune-args", default=None, metavar="'ARGS'",
+                    help="tune options for every tune of (a)-(c), one string (e.g. '--experiments fig_4_13'); default: the "
+                         "PID's recipe (pid_recipe: pid_lead.yaml, --lead, --margin-aim 8 55, --linear-noise, --margin-weight 5, "
+                         "--evals 60) for (a), (b), and tune's own defaults for (c); '' = tune's defaults everywhere")
     ap.add_argument("--lqr-tune-args", default=None, metavar="'ARGS'",
                     help="(c): the lqr's tune options instead of --tune-args (e.g. '--filter --starts 32 --linear-noise')")
     ap.add_argument("--params", nargs="+", default=None, metavar="FILE",
@@ -188,7 +200,8 @@ def main() -> int:
     root = Path(a.out)
     root.mkdir(parents=True, exist_ok=True)
     spec = PS.load_default_spec()
-    extra = a.tune_args.split()
+    extra = pid_recipe() if a.tune_args is None else a.tune_args.split()
+    lqr_extra = a.lqr_tune_args.split() if a.lqr_tune_args is not None else ([] if a.tune_args is None else extra)
     if a.reach:
         return 0 if all([reach(c, spec, a.params) for c in a.controllers]) else 1
     ok = True
@@ -228,7 +241,7 @@ def main() -> int:
             if a.reuse_tuned and (out / "gains.yaml").is_file():
                 rc, wall = "cached", math.nan
             else:
-                args = (a.lqr_tune_args.split() if ctype == "lqr" and a.lqr_tune_args is not None else extra)
+                args = lqr_extra if ctype == "lqr" else extra
                 rc = tune_main(["--controller", ctype, "--sysid", str(twin), "--out", str(out), "--no-progress", *args])
                 wall = time.perf_counter() - t0
             after = load_params(default_params_file(), default_params_file("pid_tuned.yaml"), out / "gains.yaml")
