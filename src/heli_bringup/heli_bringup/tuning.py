@@ -201,12 +201,8 @@ def gain_params(values: dict[str, Any], ks: Sequence[Knob]) -> dict[str, Any]:
     out = {k.name: values[k.name] for k in ks}
     ctype = values.get("controller.type", "pid")
     specs = {sp.name: sp for sp in controller_class(ctype).specs()}
-    for axis in dict.fromkeys(k.axis for k in ks if k.axis):
-        for m in AXIS_MODES:
-            name = f"{axis}.{m}"
-            if name in specs and name in values and values[name] != specs[name].default:
-                out[name] = values[name]
-    for name in SETTINGS:
+    modes = [f"{axis}.{m}" for axis in dict.fromkeys(k.axis for k in ks if k.axis) for m in AXIS_MODES]
+    for name in (*modes, *SETTINGS):
         if name in specs and name in values and values[name] != specs[name].default:
             out[name] = values[name]
     out["controller.type"] = ctype

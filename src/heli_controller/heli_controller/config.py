@@ -57,9 +57,10 @@ def gains_of(values: dict[str, Any], axis: str, driver: DriverConfig) -> PidGain
         derivative_filter_time_constant=float(v["derivative_filter_time_constant"]),
         derivative_on=v["derivative_on"],
         wrap=(axis == "yaw"),
-        lead_time_constant=float(v.get("lead_time_constant", 0.0)),
-        lead_ratio=float(v.get("lead_ratio", PidGains.lead_ratio)),
-        setpoint_weight=float(v.get("setpoint_weight", 1.0)),
+        lead_time_constant=float(v["lead_time_constant"]),
+        lead_ratio=float(v["lead_ratio"]),
+        # yaw declares no setpoint weight (its error is wrapped): PidGains' b = 1 there
+        setpoint_weight=float(v.get("setpoint_weight", PidGains.setpoint_weight)),
     )
 
 

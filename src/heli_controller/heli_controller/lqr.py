@@ -324,7 +324,6 @@ class LqrController:
         e = wrap_angle(y - r)
         d = self.design
         k = d.k
-        u_act = self.u_prev  # the command acting over [k, k+1] in the design's timing (delay 1); u itself when 0
         x = np.concatenate([e, xm[3:], self.z_hat, self.u_prev, self.xi] if d.delay else [e, xm[3:], self.z_hat, self.xi])
         u_lin = -k @ x
         u = np.clip(u_lin, self.lo, self.hi)
@@ -336,8 +335,7 @@ class LqrController:
         n_i = k[np.arange(N_INT), i0 + np.arange(N_INT)]  # dU_j / dxi_j
         push = sat & (-n_i * e * (u_lin - u) > 0)
         self.xi = np.clip(self.xi + dt * np.where(push, 0.0, e), -self.integral_limit, self.integral_limit)
-        if not d.delay:
-            u_act = u
+        u_act = self.u_prev if d.delay else u  # the command acting over [k, k+1] in the design's timing
         self.z_hat = d.ad[N_MEASURED:, :N_MEASURED] @ xm + d.ad[N_MEASURED:, N_MEASURED:] @ self.z_hat + d.bd[N_MEASURED:] @ u_act
         self.u_prev = u
         p_part = -k[:, :3] @ e

@@ -80,12 +80,11 @@ class PidGains:
             v = getattr(self, f.name)
             if isinstance(v, float) and math.isnan(v):
                 return f"{f.name} is NaN"
-        for name in ("p", "i", "d", "tracking_time_constant", "error_deadband", "derivative_filter_time_constant"):
+        for name in ("p", "i", "d", "tracking_time_constant", "error_deadband", "derivative_filter_time_constant",
+                     "lead_time_constant"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 return f"{name} must be finite and >= 0, got {v}"
-        if not math.isfinite(self.lead_time_constant) or self.lead_time_constant < 0:
-            return f"lead_time_constant must be finite and >= 0, got {self.lead_time_constant}"
         if not 0.0 < self.lead_ratio < 1.0:
             return f"lead_ratio must be in (0, 1) (the lead's pole / zero ratio), got {self.lead_ratio}"
         if not 0.0 <= self.setpoint_weight <= 1.0:
