@@ -92,7 +92,10 @@ def test_backward_time_jump_resets_cekf_and_it_resumes_within_one_second(procs, 
         loop.tick(loop.t + TS)
     assert t_first is not None, "no attitude within 1 s of sim time after the backward jump"
     print(f"\ncekf_node: first attitude after the jump to 0 s answers the sample at {t_first * 1e-9:.3f} s of sim time")
-    st = loop.wait_diag(lambda st: int(diag.values_of(st).get("time_jump", 0)) >= 1, 10.0, "time_jump counted")
+    loop.wait_diag(lambda st: int(diag.values_of(st).get("time_jump", 0)) >= 1, 10.0, "time_jump counted")
+    # the status of the period the jump fell in (the first that counts it), not the latest: the wait for an
+    # attitude above can outlast that period on a busy host, and the later periods' level is the alignment's
+    st = next(st for st in loop.statuses() if int(diag.values_of(st).get("time_jump", 0)) >= 1)
     v = diag.values_of(st)
     assert v["aligning"] == "True"  # a new alignment, from the restarted plant's first samples
     assert "jumped -" in v["last_reason.time_jump"]
