@@ -136,13 +136,18 @@ def test_hardware_graph_on_the_firmware_in_simavr(procs, tmp_path):
     # the board never latched itself while the controller flew (the host met the board's 100 ms deadline)
     latched = [(t, st["message"]) for t, sts in run.diagnostics for st in sts
                if st["name"].endswith(": board") and st["level"] >= 2 and t < last_cmd_ns]
-    assert not latched, latched[:3]
+    # (a stall of hil_node itself is no host silence: its pacer catches it up at 1.25x, not in a burst the
+    # board would see as 50-60 ms more without a command; the figures name which side stalled)
+    pacing = {k: hil[-1]["values"].get(k) for k in ("slips", "catch_ups", "max_lag_ms")} if hil else {}
+    assert not latched, (latched[:3], pacing)
     boards = [st for _, sts in run.diagnostics for st in sts if st["name"].endswith(": board")]
     assert any(st["values"]["board.state"] == "armed" for st in boards), boards[-1:]  # armed by the run's start
     assert hil and hil[-1]["values"]["gimbal_released"] == "True", hil[-1:]  # the rotor came on: the ESC pulse flew
     rtf = [float(st["values"]["real_time_factor"]) for st in hil[2:-1]]
     steady = [(s["axis"], s["index"], round(s["ess"], 3)) for s in res["steps"] if s["steady"]]
-    print(f"hil real-time factor per second: min {min(rtf):.3f} median {np.median(rtf):.3f}; slips {hil[-1]['values']['slips']}; "
+    hv = hil[-1]["values"]  # the catch-ups: stalls of hil_node caught up at 1.25x (heli_model_sim.hil.Pacer), not in a burst
+    print(f"hil real-time factor per second: min {min(rtf):.3f} median {np.median(rtf):.3f}; slips {hv['slips']}; "
+          f"catch-ups {hv.get('catch_ups')}; max lag {float(hv['max_lag_ms']):.1f} ms; "
           f"steps e_ss {steady}; estimator RMS {res['estimator']['cekf']['angle']['rms']:.3f} deg; "
           f"missed samples {res['loop']['missed_samples']}")
     assert res["estimator"]["cekf"]["angle"]["rms"] < 2.0, res["estimator"]

@@ -25,11 +25,16 @@ the host published (its stamp, its SI values), the line it came from: ground tru
 with the host's own stamp, as the review matches estimator and truth by stamp.
 
 :class:`Pacer` paces AVR time to the wall clock and counts the lag. A lag up to ``max_lag_s``
-(60 ms) is caught up by running faster (as a real board's samples wait in the host's serial
-buffer while the host is stalled: the host then stamps them in a burst, and its stamps still add
-up to physics time); a larger one (the process cannot keep up, or the machine stalled) is
-slipped and counted: caught up in one burst, the firmware would see more than its 100 ms
-without a command and latch, and the host's stamps then run ahead of physics time.
+(60 ms) is caught up by running faster, at most ``catch_up_rate`` (25 %) faster than the wall
+clock (beyond ``free_lag_s``, 2 ms); a larger one (the process cannot keep up, or the machine
+stalled) is slipped and counted. The loop is closed through the host: it answers each sample
+line, so while this process stands still the host has nothing to answer. Caught up in one burst
+(as before), a stall of Y ms ran the stall's samples at several times real time and the host's
+answers, which come in wall time, reached the board only after it had run the whole lag: its
+100 ms command watchdog saw Y ms more without a command (the period + Y), and a 50-60 ms stall
+latched it. At 1.25x the longest gap across a stall is the period + 1.25 x the host's latency
+(an answer that came during the stall counts from the AVR time the stall began), whatever the
+stall's length, and the host's stamps still add up to physics time once the lag is caught up.
 """
 
 from __future__ import annotations
@@ -315,32 +320,60 @@ def _distance(a: np.ndarray, b: np.ndarray) -> float:
 
 
 class Pacer:
-    """AVR time paced to the wall clock (module docstring); ``clock`` in ns (time.monotonic_ns)."""
+    """AVR time paced to the wall clock (module docstring); ``clock`` in ns (time.monotonic_ns).
 
-    def __init__(self, clock: Callable[[], int], max_lag_s: float = 0.05) -> None:
+    Due now: anchor cycle + the wall time since the anchor; while a lag above ``free_lag_s`` is
+    caught up, at most the cycle when that began + (1 + ``catch_up_rate``) x the wall time since."""
+
+    def __init__(self, clock: Callable[[], int], max_lag_s: float = 0.06, catch_up_rate: float = 0.25,
+                 free_lag_s: float = 0.002) -> None:
+        if catch_up_rate <= 0:
+            raise ValueError(f"catch_up_rate must be > 0 (got {catch_up_rate}): a lag would never be caught up")
         self.clock = clock
         self.max_lag_ns = int(max_lag_s * 1e9)
+        self.catch_up_rate = float(catch_up_rate)
+        self.free_lag_s = float(free_lag_s)
         self.anchor_wall_ns = clock()
         self.anchor_cycle = 0
+        self._catch: tuple[int, int] | None = None  # (wall ns, cycle) where the catch-up under way began
         self.slips = 0
         self.slipped_s = 0.0  # wall s of physics time not run (the lag dropped at the slips)
+        self.catch_ups = 0  # lags above free_lag_s caught up at the bounded rate (begun)
         self.max_lag_s = 0.0  # largest lag seen (s)
         self._lag_sum, self._lag_n, self._lag_max = 0.0, 0, 0.0  # since :meth:`period_lag`
 
     def start(self, cycle: int) -> None:
         self.anchor_wall_ns, self.anchor_cycle = self.clock(), int(cycle)
+        self._catch = None
+
+    @property
+    def catching_up(self) -> bool:
+        return self._catch is not None
+
+    def _wall_due(self, now: int) -> int:
+        return self.anchor_cycle + (now - self.anchor_wall_ns) * F_CPU // 1_000_000_000
+
+    def _rate_due(self, now: int) -> int | None:
+        if self._catch is None:
+            return None
+        wall0, cyc0 = self._catch
+        return cyc0 + int((now - wall0) * (1.0 + self.catch_up_rate) * F_CPU) // 1_000_000_000
 
     def due_cycle(self) -> int:
-        """The AVR cycle the wall clock asks for now."""
-        return self.anchor_cycle + (self.clock() - self.anchor_wall_ns) * F_CPU // 1_000_000_000
+        """The AVR cycle to run up to now: the wall clock's, bounded by the catch-up rate."""
+        now = self.clock()
+        due, rate = self._wall_due(now), self._rate_due(now)
+        return due if rate is None else min(due, rate)
 
     def lag_s(self, cycle: int) -> float:
         """How far AVR time is behind the wall clock (s; <= 0: on time)."""
-        return (self.due_cycle() - int(cycle)) / F_CPU
+        return (self._wall_due(self.clock()) - int(cycle)) / F_CPU
 
     def check(self, cycle: int) -> float:
-        """Record the lag; slip (re-anchor) when it exceeds ``max_lag_s``. Returns the lag (s)."""
-        lag = self.lag_s(cycle)
+        """Record the lag; slip (re-anchor) when it exceeds ``max_lag_s``; begin (end) a bounded
+        catch-up when it rises above (falls to) ``free_lag_s``. Returns the lag (s)."""
+        now = self.clock()
+        lag = (self._wall_due(now) - int(cycle)) / F_CPU
         self.max_lag_s = max(self.max_lag_s, lag)
         self._lag_sum += max(lag, 0.0)
         self._lag_n += 1
@@ -350,6 +383,11 @@ class Pacer:
             self.slipped_s += lag
             self.start(cycle)
             return 0.0
+        if lag <= self.free_lag_s:
+            self._catch = None
+        elif self._catch is None:
+            self._catch = (now, int(cycle))
+            self.catch_ups += 1
         return lag
 
     def period_lag(self) -> tuple[float, float]:
@@ -359,6 +397,10 @@ class Pacer:
         return out
 
     def wait_ns(self, cycle: int) -> int:
-        """ns until ``cycle`` is due (<= 0: due now)."""
-        return (int(cycle) - self.anchor_cycle) * 1_000_000_000 // F_CPU - (self.clock() - self.anchor_wall_ns)
-
+        """ns until ``cycle`` is due (<= 0: due now), by the wall clock and the catch-up rate."""
+        now = self.clock()
+        wait = (int(cycle) - self.anchor_cycle) * 1_000_000_000 // F_CPU - (now - self.anchor_wall_ns)
+        if self._catch is not None:
+            wall0, cyc0 = self._catch
+            wait = max(wait, int((int(cycle) - cyc0) * 1e9 / ((1.0 + self.catch_up_rate) * F_CPU)) - (now - wall0))
+        return wait

@@ -4,9 +4,10 @@ firmware").
 
 Thin ROS shell around :class:`heli_model_sim.hil.HilCore` (plant core + AvrBoard). A stepping
 thread runs the AVR in chunks of ``chunk_s`` (1 ms) paced to the wall clock (physics time =
-AVR cycles / 16 MHz), the plant every ``dt`` (RK4), and bridges UART0 to a pty (raw mode)
-published at ``link``: interface_node opens it as its ``serial.port``; the board's bytes are
-dropped (counted) while no host has the port open, as a board without USB host.
+AVR cycles / 16 MHz; a lag caught up at most ``catch_up_rate`` faster: heli_model_sim.hil.Pacer),
+the plant every ``dt`` (RK4), and bridges UART0 to a pty (raw mode) published at ``link``:
+interface_node opens it as its ``serial.port``; the board's bytes are dropped (counted) while no
+host has the port open, as a board without USB host.
 
 Ground truth: interface_node stamps each sample on arrival with the ROS clock; this node
 subscribes imu/data_raw and publishes ground_truth, ground_truth/rates and rotor_state stamped
@@ -17,7 +18,7 @@ on wall time, as on the rig.
 Health (/diagnostics ``hil``): ERROR if the AVR core stopped; WARN while no host has the port,
 while AVR time lags the wall clock by more than one chunk or slipped in the last period
 (``max_lag_s``: the process could not keep up), never OK while behind; OK otherwise. Values: the
-real-time factor achieved, lag, slips, the board's lines.
+real-time factor achieved, lag, slips, catch-ups, the board's lines.
 
 ``log_dir`` (benches, tests): rx.csv (host -> board lines: the firmware emulator's
 --log-commands columns plus the AVR cycle they were queued at and the bytes pending), pulses.csv
@@ -80,6 +81,9 @@ SPECS = [
     Param("chunk_s", 0.001, "s of AVR time per chunk", in_range(1e-4, 0.01), read_only=True),
     Param("max_lag_s", 0.06, "s: AVR time behind the wall clock by up to this is caught up, by more slipped (counted)",
           in_range(0.005, 5.0)),
+    Param("catch_up_rate", 0.25, "a lag is caught up at most this much faster than the wall clock (0.25: 1.25x), so the "
+          "board sees the host's latency at most this share longer (heli_model_sim.hil.Pacer; 100: in one burst)",
+          in_range(0.01, 100.0), read_only=True),
     Param("rt_priority", 10, "SCHED_RR priority of the stepping thread (a board does not wait for the host's CPU; "
           "0 = none; refused = a warning and nice -10 instead)", in_range(0, 99), read_only=True),
     Param("initial_rpy", [0.0, 0.0, 0.0], "rad, FLU ZYX initial attitude", length(3, in_range(-3.2, 3.2)), read_only=True),
@@ -131,7 +135,7 @@ class HilNode(Node):
                             rig_pots(ADC_JOINTS, int(v["seed"]), bool(v["pot_errors"]), float(v["pot_dropout"]),
                                      bool(v["noise_enabled"])))
         self.matcher = TruthMatcher(host_cal)
-        self.pacer = Pacer(time.monotonic_ns, float(v["max_lag_s"]))
+        self.pacer = Pacer(time.monotonic_ns, float(v["max_lag_s"]), float(v["catch_up_rate"]), 2.0 * float(v["chunk_s"]))
         self.lock = threading.Lock()  # core + matcher + pty
         self.pty = Pty(Path(v["link"]))
         self.host_connected = False
@@ -219,6 +223,7 @@ class HilNode(Node):
         st = {"samples_sent": c.sample_lines, "commands_ok": self.rx_counts["ok"], "commands_bad": self.rx_counts["bad"],
               "arms": self.rx_counts["arm"], "reopens": self.reopens, "close_wall_times": self.close_wall_times,
               "reopen_wall_times": self.reopen_wall_times, "avr_time_s": self.core.time_s, "slips": self.pacer.slips,
+              "catch_ups": self.pacer.catch_ups,
               "host_connects": self.host_connects}
         for f in self._logs.values():
             f.flush()
@@ -254,21 +259,21 @@ class HilNode(Node):
                 core.uart_in(host)
                 out = b""
                 due = self.pacer.due_cycle()
-                # run what the wall clock asks for (a few chunks at most before looking at the host again)
+                # run what the wall clock asks for (at the bounded rate while catching up), a few chunks at most
+                # before looking at the host again
                 for _ in range(4):
                     if core.cycle >= due:
                         break
                     out += core.step()
                 new_recs, board_lines = core.take()
-                lag = self.pacer.check(core.cycle)
+                self.pacer.check(core.cycle)  # slips a lag beyond max_lag_s
                 if self._logs:
                     self._log_io(board_lines)
             if out:
                 self._write_host(out, new_recs)
-            if lag <= 0:
-                wait = self.pacer.wait_ns(core.cycle + core.chunk_cycles)
-                if wait > 0:
-                    self.pty.poller.poll(max(0, min(wait // 1_000_000, 2)))  # wakes early on host bytes
+            wait = self.pacer.wait_ns(core.cycle + core.chunk_cycles)  # > 0 also while catching up at the bounded rate
+            if wait > 0:
+                self.pty.poller.poll(max(0, min(wait // 1_000_000, 2)))  # wakes early on host bytes
 
     def _read_host(self) -> bytes:
         try:
@@ -370,6 +375,7 @@ class HilNode(Node):
                 "max_lag_ms": self.pacer.max_lag_s * 1e3,
                 "slips": self.pacer.slips,
                 "slipped_s": self.pacer.slipped_s,
+                "catch_ups": self.pacer.catch_ups,
                 "host_connected": self.host_connected,
                 "host_connects": self.host_connects,
                 "host_bytes": c.host_bytes,
