@@ -26,7 +26,7 @@ with the host's own stamp, as the review matches estimator and truth by stamp.
 
 :class:`Pacer` paces AVR time to the wall clock and counts the lag. A lag up to ``max_lag_s``
 (60 ms) is caught up by running faster, at most ``catch_up_rate`` (25 %) faster than the wall
-clock (beyond ``free_lag_s``, 2 ms); a larger one (the process cannot keep up, or the machine
+clock (beyond a ``burst_s`` of 2 ms); a larger one (the process cannot keep up, or the machine
 stalled) is slipped and counted. The loop is closed through the host: it answers each sample
 line, so while this process stands still the host has nothing to answer. Caught up in one burst
 (as before), a stall of Y ms ran the stall's samples at several times real time and the host's
@@ -35,6 +35,10 @@ answers, which come in wall time, reached the board only after it had run the wh
 latched it. At 1.25x the longest gap across a stall is the period + 1.25 x the host's latency
 (an answer that came during the stall counts from the AVR time the stall began), whatever the
 stall's length, and the host's stamps still add up to physics time once the lag is caught up.
+The bound is a token bucket ``burst_s`` deep, refilled at 1.25x the wall time between the
+stepper's checks, so a stall (no check in it) leaves no credit: bounded from where the catch-up
+began instead (68c751a), a second stall while a lag was caught up ran it ahead in a burst again
+(a 79 ms command gap in bench/bench_hil_stall.py).
 """
 
 from __future__ import annotations
@@ -322,57 +326,59 @@ def _distance(a: np.ndarray, b: np.ndarray) -> float:
 class Pacer:
     """AVR time paced to the wall clock (module docstring); ``clock`` in ns (time.monotonic_ns).
 
-    Due now: anchor cycle + the wall time since the anchor; while a lag above ``free_lag_s`` is
-    caught up, at most the cycle when that began + (1 + ``catch_up_rate``) x the wall time since."""
+    Due now: the lesser of the wall clock's cycle (anchor + the wall time since) and a token
+    bucket's: AVR time may run ``burst_s`` (2 ms) ahead of the cycle of the last :meth:`check`,
+    refilled at (1 + ``catch_up_rate``) x the wall time and never above ``burst_s``, so a stall
+    of the stepper (in which nothing is stepped) leaves no credit for a burst after it."""
 
     def __init__(self, clock: Callable[[], int], max_lag_s: float = 0.06, catch_up_rate: float = 0.25,
-                 free_lag_s: float = 0.002) -> None:
+                 burst_s: float = 0.002) -> None:
         if catch_up_rate <= 0:
             raise ValueError(f"catch_up_rate must be > 0 (got {catch_up_rate}): a lag would never be caught up")
         self.clock = clock
         self.max_lag_ns = int(max_lag_s * 1e9)
         self.catch_up_rate = float(catch_up_rate)
-        self.free_lag_s = float(free_lag_s)
+        self.burst_cycles = max(1, round(burst_s * F_CPU))
         self.anchor_wall_ns = clock()
         self.anchor_cycle = 0
-        self._catch: tuple[int, int] | None = None  # (wall ns, cycle) where the catch-up under way began
+        self._tokens = (self.anchor_wall_ns, 0, self.burst_cycles)  # (wall ns, cycle, tokens) at the last check
+        self.catching_up = False  # a lag above burst_s is being caught up (until it is down to half of it)
         self.slips = 0
         self.slipped_s = 0.0  # wall s of physics time not run (the lag dropped at the slips)
-        self.catch_ups = 0  # lags above free_lag_s caught up at the bounded rate (begun)
+        self.catch_ups = 0  # lags above burst_s caught up at the bounded rate (begun)
         self.max_lag_s = 0.0  # largest lag seen (s)
         self._lag_sum, self._lag_n, self._lag_max = 0.0, 0, 0.0  # since :meth:`period_lag`
 
     def start(self, cycle: int) -> None:
         self.anchor_wall_ns, self.anchor_cycle = self.clock(), int(cycle)
-        self._catch = None
-
-    @property
-    def catching_up(self) -> bool:
-        return self._catch is not None
+        self._tokens = (self.anchor_wall_ns, int(cycle), self.burst_cycles)
+        self.catching_up = False
 
     def _wall_due(self, now: int) -> int:
         return self.anchor_cycle + (now - self.anchor_wall_ns) * F_CPU // 1_000_000_000
 
-    def _rate_due(self, now: int) -> int | None:
-        if self._catch is None:
-            return None
-        wall0, cyc0 = self._catch
-        return cyc0 + int((now - wall0) * (1.0 + self.catch_up_rate) * F_CPU) // 1_000_000_000
+    def _refill(self, now: int) -> tuple[int, int]:
+        """(cycle of the last check, tokens now)."""
+        wall0, cyc0, tok = self._tokens
+        return cyc0, min(self.burst_cycles, tok + int((now - wall0) * (1.0 + self.catch_up_rate) * F_CPU) // 1_000_000_000)
 
     def due_cycle(self) -> int:
         """The AVR cycle to run up to now: the wall clock's, bounded by the catch-up rate."""
         now = self.clock()
-        due, rate = self._wall_due(now), self._rate_due(now)
-        return due if rate is None else min(due, rate)
+        cyc0, tok = self._refill(now)
+        return min(self._wall_due(now), cyc0 + tok)
 
     def lag_s(self, cycle: int) -> float:
         """How far AVR time is behind the wall clock (s; <= 0: on time)."""
         return (self._wall_due(self.clock()) - int(cycle)) / F_CPU
 
     def check(self, cycle: int) -> float:
-        """Record the lag; slip (re-anchor) when it exceeds ``max_lag_s``; begin (end) a bounded
-        catch-up when it rises above (falls to) ``free_lag_s``. Returns the lag (s)."""
+        """Record the lag and take the cycles run since the last check from the bucket; slip
+        (re-anchor) when the lag exceeds ``max_lag_s``. Returns the lag (s)."""
         now = self.clock()
+        cyc0, tok = self._refill(now)
+        tok -= int(cycle) - cyc0  # a chunk begun on a few tokens overdraws them: the next waits
+        self._tokens = (now, int(cycle), tok)
         lag = (self._wall_due(now) - int(cycle)) / F_CPU
         self.max_lag_s = max(self.max_lag_s, lag)
         self._lag_sum += max(lag, 0.0)
@@ -383,11 +389,12 @@ class Pacer:
             self.slipped_s += lag
             self.start(cycle)
             return 0.0
-        if lag <= self.free_lag_s:
-            self._catch = None
-        elif self._catch is None:
-            self._catch = (now, int(cycle))
+        behind = self._wall_due(now) - int(cycle)
+        if not self.catching_up and behind > self.burst_cycles:  # beyond the burst: the bucket holds it back
+            self.catching_up = True
             self.catch_ups += 1
+        elif self.catching_up and behind <= self.burst_cycles // 2:
+            self.catching_up = False
         return lag
 
     def period_lag(self) -> tuple[float, float]:
@@ -397,10 +404,12 @@ class Pacer:
         return out
 
     def wait_ns(self, cycle: int) -> int:
-        """ns until ``cycle`` is due (<= 0: due now), by the wall clock and the catch-up rate."""
+        """ns until ``cycle`` is due (<= 0: due now), by the wall clock and the bucket (whose
+        tokens reach at most ``burst_s`` past the last check's cycle)."""
         now = self.clock()
         wait = (int(cycle) - self.anchor_cycle) * 1_000_000_000 // F_CPU - (now - self.anchor_wall_ns)
-        if self._catch is not None:
-            wall0, cyc0 = self._catch
-            wait = max(wait, int((int(cycle) - cyc0) * 1e9 / ((1.0 + self.catch_up_rate) * F_CPU)) - (now - wall0))
+        wall0, cyc0, tok = self._tokens
+        need = min(int(cycle) - cyc0, self.burst_cycles) - tok
+        if need > 0:
+            wait = max(wait, int(need * 1e9 / ((1.0 + self.catch_up_rate) * F_CPU)) - (now - wall0))
         return wait

@@ -135,7 +135,8 @@ class HilNode(Node):
                             rig_pots(ADC_JOINTS, int(v["seed"]), bool(v["pot_errors"]), float(v["pot_dropout"]),
                                      bool(v["noise_enabled"])))
         self.matcher = TruthMatcher(host_cal)
-        self.pacer = Pacer(time.monotonic_ns, float(v["max_lag_s"]), float(v["catch_up_rate"]), 2.0 * float(v["chunk_s"]))
+        self.pacer = Pacer(time.monotonic_ns, float(v["max_lag_s"]), float(v["catch_up_rate"]),
+                           burst_s=2.0 * float(v["chunk_s"]))
         self.lock = threading.Lock()  # core + matcher + pty
         self.pty = Pty(Path(v["link"]))
         self.host_connected = False
