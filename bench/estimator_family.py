@@ -40,6 +40,7 @@ from estimator_scenarios import BOARD, smooth  # the board truth (thesis annex I
 from scipy import signal
 
 from heli_msgs_py import quaternion as quat
+from heli_msgs_py.kinematics import body_rates
 from heli_msgs_py.sen10724 import Sen10724Calibration, SensorCalibration
 from heli_msgs_py.sen10724_sim import SensorNoise, SimulatedSen10724
 from heli_msgs_py.units import G0, RAD_PER_DEG
@@ -76,20 +77,6 @@ class Case:
     imu_position: np.ndarray  # (3,) m, IMU offset from the pivot (body FLU)
     conditions: dict[str, object] = field(default_factory=dict)
     score_from: float = SCORE_FROM
-
-
-def _euler_rates_to_body(e: np.ndarray, de: np.ndarray) -> np.ndarray:
-    """Body rates (N, 3) of ZYX Euler angles e = (roll, pitch, yaw) and their rates."""
-    phi, th = e[:, 0], e[:, 1]
-    dphi, dth, dpsi = de[:, 0], de[:, 1], de[:, 2]
-    return np.stack(
-        [
-            dphi - dpsi * np.sin(th),
-            dth * np.cos(phi) + dpsi * np.cos(th) * np.sin(phi),
-            -dth * np.sin(phi) + dpsi * np.cos(th) * np.cos(phi),
-        ],
-        axis=1,
-    )
 
 
 def _random_unit(rng: np.random.Generator) -> np.ndarray:
@@ -235,7 +222,7 @@ def make(cls: str, seed: int, force: dict[str, object] | None = None) -> Case:
         rpy0 = np.asarray(force["rpy0_deg"], dtype=float) * RAD_PER_DEG
     q0 = quat.from_euler_zyx(*rpy0)
     qf = quat.multiply(q0[None, :], q_rel)
-    w = _euler_rates_to_body(e, de)  # q0 constant: body rates of the relative motion
+    w = body_rates(e, de)  # q0 constant: body rates of the relative motion
     wd = np.gradient(w, DTF, axis=0)
     r = _random_unit(rng) * float(rng.uniform(0.0, 0.05))
     if "lever_m" in force:

@@ -60,6 +60,10 @@ def parse(argv: list[str] | None) -> Any:
     ap.add_argument("--design-delay", action="store_true",
                     help="lqr: design K with the one-sample command delay as a design state (lqr.design_delay_samples 1, "
                          "heli_controller README; gains.yaml then carries it): higher phase margins for the same weights")
+    ap.add_argument("--rate-feedforward", action="store_true",
+                    help="lqr: the prefiltered reference's rate is the rate states' reference (lqr.reference_rate_feedforward "
+                         f"true; the prefilter starts at {T.RATE_FEEDFORWARD_PREFILTER_S:g} s where the params have it off; "
+                         "gains.yaml then carries both): the loop follows the filtered reference instead of braking against it")
     ap.add_argument("--lead", nargs="*", default=None, metavar="AXIS",
                     help="pid: tune a lead (T s + 1) / (a T s + 1) on the output of these axes (default roll pitch: behind the "
                          "flybar's lag) and P's setpoint weight b: <axis>.lead_time_constant (starting at "
@@ -135,6 +139,8 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
         raise cli.InputError("--prefilter: only the lqr has a reference prefilter (lqr.reference_filter_time_constant)")
     if a.design_delay and a.controller != "lqr":
         raise cli.InputError("--design-delay: only the lqr has a design delay (lqr.design_delay_samples)")
+    if a.rate_feedforward and a.controller != "lqr":
+        raise cli.InputError("--rate-feedforward: only the lqr has a reference rate feedforward (lqr.reference_rate_feedforward)")
     if a.lead is not None:
         if a.controller != "pid":
             raise cli.InputError("--lead: only the pid has a lead (<axis>.lead_time_constant)")
@@ -174,6 +180,10 @@ def read_inputs(a: Any) -> tuple[Any, list[Any], PS.PerfSpec, dict[str, Any], li
     values["controller.type"] = a.controller
     if a.design_delay:
         values[T.LQR_DESIGN_DELAY] = 1
+    if a.rate_feedforward:
+        values[T.LQR_RATE_FEEDFORWARD] = True
+        if not float(values[T.LQR_PREFILTER]) > 0:
+            values[T.LQR_PREFILTER] = T.RATE_FEEDFORWARD_PREFILTER_S
     with cli.inputs("--gains"):
         names = [g.strip() for g in a.gains.split(",") if g.strip()] or None
         if a.filter:

@@ -190,13 +190,18 @@ def log_gains(values: dict[str, Any], ks: Sequence[Knob]) -> np.ndarray:
 
 AXIS_MODES: tuple[str, ...] = ("derivative_on",)  # per-axis settings the tuned gains of that axis depend on
 LQR_DESIGN_DELAY = "lqr.design_delay_samples"  # the lqr's design delay (default 0; tune --design-delay: 1)
-SETTINGS: tuple[str, ...] = (LQR_DESIGN_DELAY,)  # settings of a type (not knobs) every tuned gain depends on
+LQR_RATE_FEEDFORWARD = "lqr.reference_rate_feedforward"  # the prefiltered reference's rate as the rates' reference
+# (default false; tune --rate-feedforward: true, the prefilter starting at RATE_FEEDFORWARD_PREFILTER_S where it is off)
+RATE_FEEDFORWARD_PREFILTER_S = 0.3  # s: a 40 deg yaw step at 3 tau ~ 0.9 s, inside the 2.5 s settling
+SETTINGS: tuple[str, ...] = (LQR_DESIGN_DELAY, LQR_RATE_FEEDFORWARD, LQR_PREFILTER)  # settings of a type every tuned gain
+# depends on (a knob when tuned; carried where not default)
 
 
 def gain_params(values: dict[str, Any], ks: Sequence[Knob]) -> dict[str, Any]:
     """The parameters the knobs touch (whole lists), plus controller.type, plus the tuned axes'
     :data:`AXIS_MODES` that differ from their declared default (gains tuned with ``derivative_on: rate``
-    carry it), and the type's :data:`SETTINGS` that do (lqr weights tuned with ``design_delay_samples: 1``):
+    carry it), and the type's :data:`SETTINGS` that do (lqr weights tuned with ``design_delay_samples: 1`` or
+    ``reference_rate_feedforward: true``):
     what gains.yaml holds."""
     out = {k.name: values[k.name] for k in ks}
     ctype = values.get("controller.type", "pid")

@@ -56,6 +56,7 @@ def test_sysid_folder_without_intervals_exit_2_nothing_written(tmp_path, capsys)
     (["--controller", "pid", "--start-decades", "0"], "--start-decades"),
     (["--controller", "pid", "--prefilter"], "--prefilter"),
     (["--controller", "pid", "--design-delay"], "--design-delay"),
+    (["--controller", "pid", "--rate-feedforward"], "--rate-feedforward"),
     (["--controller", "lqr", "--lead"], "--lead: only the pid"),
     (["--controller", "pid", "--lead", "heave"], "--lead: unknown axis"),
     (["--controller", "pid", "--margin-aim", "nan", "55"], "--margin-aim"),
@@ -88,6 +89,24 @@ def test_design_delay_sets_the_lqr_design_and_gains_yaml_carries_it(tmp_path):
     assert back[T.LQR_DESIGN_DELAY] == 1 and isinstance(back[T.LQR_DESIGN_DELAY], int)
     v0, ks0 = tune.read_inputs(tune.parse(["--controller", "lqr", "--out", str(tmp_path / "o")]))[3:5]
     assert v0[T.LQR_DESIGN_DELAY] == 0 and T.LQR_DESIGN_DELAY not in T.gain_params(v0, ks0)  # default: not written
+
+
+def test_rate_feedforward_turns_the_prefilter_on_and_gains_yaml_carries_both(tmp_path):
+    """--rate-feedforward: lqr.reference_rate_feedforward true and the prefilter at RATE_FEEDFORWARD_PREFILTER_S where it
+    was off; gains.yaml carries both (a setting each; the prefilter a knob with --prefilter) and loads back typed."""
+    from heli_bringup import tune
+    from heli_bringup import tuning as T
+
+    v, ks = tune.read_inputs(tune.parse(["--controller", "lqr", "--rate-feedforward", "--out", str(tmp_path / "o")]))[3:5]
+    assert v[T.LQR_RATE_FEEDFORWARD] is True and v[T.LQR_PREFILTER] == T.RATE_FEEDFORWARD_PREFILTER_S
+    assert T.LQR_PREFILTER not in [k.name for k in ks]  # fixed unless --prefilter
+    back = param_io.load(param_io.dump(NODE_FQN, T.gain_params(v, ks)), NODE_FQN)
+    assert back[T.LQR_RATE_FEEDFORWARD] is True and back[T.LQR_PREFILTER] == T.RATE_FEEDFORWARD_PREFILTER_S
+    v, ks = tune.read_inputs(tune.parse(["--controller", "lqr", "--rate-feedforward", "--prefilter", "--out", str(tmp_path / "o")]))[3:5]
+    assert [k.name for k in ks if k.axis is None] == [T.LQR_PREFILTER]
+    v0, ks0 = tune.read_inputs(tune.parse(["--controller", "lqr", "--out", str(tmp_path / "o")]))[3:5]
+    assert not ({T.LQR_RATE_FEEDFORWARD, T.LQR_PREFILTER} & set(T.gain_params(v0, ks0)))  # defaults: not written
+    assert not (tmp_path / "o").exists()
 
 
 def test_lead_adds_roll_and_pitch_lead_knobs_starting_at_the_flybar_time_constant(tmp_path):

@@ -233,6 +233,9 @@ def test_lqr_prefilter_is_one_knob_when_named_eases_the_steps_not_the_margins():
     assert T.score(filt, spec, ("roll",)).cost < 0.5 * T.score(raw, spec, ("roll",)).cost
     assert np.max(np.abs(filt.u[:, 3])) < 0.5 * np.max(np.abs(raw.u[:, 3]))
     assert T.margins(w, lin, 0.0) == T.margins(v, lin, 0.0)
+    ff = {**w, T.LQR_RATE_FEEDFORWARD: True}  # the reference's rate: outside the loop as well
+    assert T.margins(ff, lin, 0.0) == T.margins(v, lin, 0.0)
+    assert np.max(np.abs(T.simulate_linear(ff, lin, FIG_4_13, 1).u[:, 1] - filt.u[:, 1])) > 0.01  # and it acts
 
 
 def test_coulomb_equivalent_is_the_describing_function_of_the_friction(base):

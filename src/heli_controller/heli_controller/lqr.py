@@ -37,6 +37,14 @@ feedback, so the loop margins, unchanged. Bumpless: after a reset (and when it i
 starts at the measured attitude, so the first error is a fraction of the reference change, not all of
 it. A non-finite sample does not stay in the filter (it restarts at the next finite one).
 
+With the prefilter on, its rate may be the rate states' reference too (lqr.reference_rate_feedforward,
+default false): w_ref[k] = body_rates(y[k], wrap(r_f[k] - r_f[k-1]) / Ts) (the filtered reference's ZYX
+Euler-angle rates as FLU body rates at the measured attitude, heli_msgs_py.kinematics), and the rate part
+of the state error is w - w_ref instead of w - 0: the reference model x_ref = [r_f, w_ref] the loop follows,
+so it no longer brakes against the reference's own motion (the lag the integral then winds up on), and a yaw
+turn at a tilt asks for the body roll rate it needs (p = roll' - sin(pitch) yaw'). Outside the loop like the
+prefilter: the loop margins are unchanged. Zero on the first sample after a (re)start of the filter.
+
 Design delay (lqr.design_delay_samples, d, 0 or 1, default 0). With d = 1 the design assumes the command
 computed at sample k acts over [k+1, k+2] (the hardware's N3 = N1 + 1 timing; the lockstep graph's command acts
 over [k, k+1]): the previous command u[k-1] (the controller's own saturated output, known exactly) becomes a
@@ -71,6 +79,7 @@ from heli_controller.config import PLANT_FILE, default_params_file
 from heli_controller.controller import NonFiniteOutput, Outputs
 from heli_msgs_py import actuator_limits
 from heli_msgs_py.channels import AXES, LATERAL, LONGITUDINAL, PEDAL
+from heli_msgs_py.kinematics import body_rates
 from heli_msgs_py.spec import Spec, in_range
 from heli_msgs_py.units import wrap_angle
 
@@ -253,6 +262,9 @@ class LqrController:
             Spec("lqr.reference_filter_time_constant", 0.0, "first-order low-pass of the attitude reference (roll, pitch, yaw), s "
                  "(0 = none): a prefilter outside the loop, bumpless from the measured attitude after a reset",
                  in_range(*REFERENCE_FILTER_RANGE)),
+            Spec("lqr.reference_rate_feedforward", False, "with the reference prefilter on: its rate (as FLU body rates "
+                 "at the measured attitude) is the rate states' reference, w - w_ref instead of w (outside the loop: "
+                 "margins unchanged; false = the rates regulated to 0)"),
             Spec("lqr.design_delay_samples", 0, "command delay the design assumes, samples: 0 = the lockstep timing (the "
                  "command of k acts over [k, k+1]), 1 = N3 = N1 + 1 (acts from k+1; the previous command is a design state "
                  "and drives the flapping observer; on the lockstep loop a more conservative design, higher margins)",
@@ -285,6 +297,7 @@ class LqrController:
         self.collective = float(values["driver.collective"])
         self.rate_tau = float(values["lqr.rate_filter_time_constant"])
         self.ref_tau = float(values["lqr.reference_filter_time_constant"])
+        self.ref_ff = bool(values["lqr.reference_rate_feedforward"])
         delay = int(values["lqr.design_delay_samples"])
         if (w, ts, delay) != self._key:
             self.design = design(self.plant, ts, w, delay)
@@ -313,8 +326,12 @@ class LqrController:
         r = np.asarray(ref_rpy, dtype=float)
         y = np.asarray(rpy, dtype=float)
         w = np.asarray(rates, dtype=float)
+        w_ref = None
         if self.ref_tau > 0:
+            r_prev = self.r_f
             r = self._prefilter(r, y, dt)
+            if self.ref_ff and r_prev is not None and self.r_f is not None:
+                w_ref = body_rates(y, wrap_angle(self.r_f - r_prev) / dt)
         else:
             self.r_f = None
         if self.w_f is not None and self.rate_tau > 0:  # backward-Euler first-order low-pass
@@ -324,7 +341,8 @@ class LqrController:
         e = wrap_angle(y - r)
         d = self.design
         k = d.k
-        x = np.concatenate([e, xm[3:], self.z_hat, self.u_prev, self.xi] if d.delay else [e, xm[3:], self.z_hat, self.xi])
+        ew = w if w_ref is None else w - w_ref  # the rates' error (the reference's rate: lqr.reference_rate_feedforward)
+        x = np.concatenate([e, ew, self.z_hat, self.u_prev, self.xi] if d.delay else [e, ew, self.z_hat, self.xi])
         u_lin = -k @ x
         u = np.clip(u_lin, self.lo, self.hi)
         sat = u != u_lin

@@ -289,3 +289,56 @@ def test_design_delay_switched_live(values):
     values["lqr.design_delay_samples"] = 0
     c.configure(values)
     assert c.gain.shape == (3, c.plant.n + 3)
+
+
+def test_reference_rate_feedforward_is_the_prefiltered_rate_as_body_rates(values):
+    """lqr.reference_rate_feedforward: from the second sample of the prefilter on, the law's rate error is w - w_ref with
+    w_ref = body_rates(y, (r_f[k] - r_f[k-1]) / Ts): the output differs from the law without it by K_rates w_ref
+    exactly (the other states are the same), and a yaw turn at a pitch asks for the body roll rate -sin(pitch) yaw'."""
+    from heli_msgs_py.kinematics import body_rates
+
+    values["lqr.reference_filter_time_constant"] = 0.3
+    off = make_controller(values)
+    on = make_controller({**values, "lqr.reference_rate_feedforward": True})
+    y, w = np.array([0.0, 0.2, 0.1]), np.array([0.01, -0.02, 0.03])
+    assert off.update([0.0, 0.2, 0.5], y, w, TS) == on.update([0.0, 0.2, 0.5], y, w, TS)  # first sample: no rate yet
+    rf0 = on.r_f.copy()
+    u_off = np.array(off.update([0.0, 0.2, 0.5], y, w, TS)[1:])
+    u_on = np.array(on.update([0.0, 0.2, 0.5], y, w, TS)[1:])
+    w_ref = body_rates(y, (on.r_f - rf0) / TS)
+    assert w_ref[0] == pytest.approx(-np.sin(0.2) * (on.r_f[2] - rf0[2]) / TS)  # roll ref still: p from yaw' alone
+    assert abs(w_ref[0]) > 0.1
+    assert u_on - u_off == pytest.approx(on.gain[:, 3:6] @ w_ref, abs=1e-12)
+    assert np.all(np.abs(u_on) < 1.0)  # not saturated: the difference above is the law's, not the limits'
+
+
+def test_reference_rate_feedforward_needs_the_prefilter_and_defaults_off(values, monkeypatch):
+    """Default false (the spec's): with the prefilter on, no rate reference is computed (the law as before); with it on
+    and the prefilter off (a step has no finite rate), none either."""
+    assert {s.name: s.default for s in lqr.LqrController.specs()}["lqr.reference_rate_feedforward"] is False
+    assert values["lqr.reference_rate_feedforward"] is False
+    monkeypatch.setattr(lqr, "body_rates", lambda *a: pytest.fail("a rate reference was computed"))
+    rng = np.random.default_rng(2)
+    for v in ({**values, "lqr.reference_filter_time_constant": 0.3}, {**values, "lqr.reference_rate_feedforward": True}):
+        c = make_controller(v)
+        for row in rng.normal(0.0, 0.3, (50, 9)):
+            c.update(row[:3], row[3:6], row[6:], TS)
+
+
+def _follow_error(values, ff: bool, n: int = 200) -> float:
+    """RMS of y - r_f (rad) on the linear plant over a 0.2 rad roll step, prefilter 0.3 s."""
+    c = make_controller({**values, "lqr.reference_filter_time_constant": 0.3, "lqr.reference_rate_feedforward": ff})
+    ad, bd = c.design.ad, c.design.bd
+    x = np.zeros(c.plant.n)
+    c.update(np.zeros(3), x[:3], x[3:6], TS)
+    err = []
+    for _ in range(n):
+        u = np.array(c.update([0.2, 0.0, 0.0], x[:3], x[3:6], TS)[1:])
+        x = ad @ x + bd @ u
+        err.append(x[0] - c.r_f[0])
+    return float(np.sqrt(np.mean(np.square(err))))
+
+
+def test_reference_rate_feedforward_follows_the_filtered_reference_closer(values):
+    """The loop follows r_f instead of braking against its motion: the following error falls (fails if w_ref is not fed)."""
+    assert _follow_error(values, True) < 0.75 * _follow_error(values, False)  # 0.0151 vs 0.0225 rad with the default weights

@@ -18,8 +18,7 @@ this module; tests/test_heli_controller_lqr_plant.py checks that the file is thi
 from __future__ import annotations
 
 import argparse
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,19 +27,12 @@ import numpy as np
 from heli_model_sim import zdown
 from heli_model_sim.dynamics import make_derivative, rotor_thrust
 from heli_model_sim.model_params import ModelParams, load_model_params
+from heli_msgs_py.kinematics import euler_rates
 from heli_msgs_py.quaternion import from_euler_zyx
 
 STATES: tuple[str, ...] = ("roll", "pitch", "yaw", "p", "q", "r", "beta_1c", "beta_1s", "flybar_c", "flybar_d")
 INPUTS: tuple[str, ...] = ("lateral", "longitudinal", "pedal")
 EPS = 1e-6  # finite-difference step (rad, rad/s, model input units)
-
-
-def euler_rates(rpy: Sequence[float], w: Sequence[float]) -> np.ndarray:
-    """ZYX Euler-angle rates (roll', pitch', yaw') for FLU body rates ``w`` at attitude ``rpy``."""
-    sr, cr = math.sin(rpy[0]), math.cos(rpy[0])
-    tp, cp = math.tan(rpy[1]), math.cos(rpy[1])
-    p, q, r = w
-    return np.array([p + sr * tp * q + cr * tp * r, cr * q - sr * r, (sr * q + cr * r) / cp])
 
 
 def flu_derivative(params: ModelParams, u_col: float, friction_on: bool = False) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:

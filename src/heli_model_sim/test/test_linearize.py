@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from heli_model_sim.linearize import STATES, euler_rates, hover_model, jacobians
+from heli_model_sim.linearize import STATES, hover_model, jacobians
 from heli_model_sim.model import HeliModel, load_model_params
 
 
@@ -19,12 +19,6 @@ def test_jacobians_of_an_analytic_function():
     a, b = jacobians(f, x0, u0)
     assert a == pytest.approx(np.array([[math.cos(0.3) * -0.7, math.sin(0.3)], [2.0, 0.0], [0.0, math.exp(-0.7)]]), abs=1e-8)
     assert b == pytest.approx(np.array([[1.0, 0.0], [0.0, 0.3], [-2.0, -0.5]]), abs=1e-8)
-
-
-def test_euler_rates_zyx():
-    assert euler_rates([0.0, 0.0, 0.0], [0.1, 0.2, 0.3]) == pytest.approx([0.1, 0.2, 0.3])
-    # pure yaw rate about body z at roll 90 deg shows up as pitch rate -r
-    assert euler_rates([math.pi / 2, 0.0, 0.0], [0.0, 0.0, 0.3]) == pytest.approx([0.0, -0.3, 0.0], abs=1e-12)
 
 
 def test_hover_model_structure():
