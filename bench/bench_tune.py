@@ -9,7 +9,9 @@
     noise and vibration), judged by the spec's step criteria, and the margins on the true model's
     linearisation. Count the truths where every criterion is met (target >= 4 of 5); the same count for
     today's hand-tuned gains (heli_controller config/pid_tuned.yaml).
-(c) The same for the LQR's weights (``--controller lqr``) against its default weights.
+(c) The same for the LQR's weights (``--controller lqr``) against its default weights, with the LQR recipe (``lqr_recipe``:
+    the delay-aware design, the prefiltered reference and its rate fed forward, margins weighted 20; ``--lqr-tune-args``
+    replaces it).
 (d) The main job with (a)'s gains file on the real graph: ``launch_rig --params-file DIR/gains.yaml --spec
     spec_default.yaml --check`` in lockstep and with ``--realtime`` (``--lockstep-only``: lockstep alone); PASS when the review's
     checks, the spec's per-axis step checks included, all pass (launch_rig exit 0).
@@ -59,6 +61,18 @@ def pid_recipe() -> list[str]:
     too, aim the margins at 8 dB / 55 deg with weight 5, the board's noise in the linear pass, 60 evaluations."""
     return ["--params", str(default_params_file()), str(default_params_file("pid_lead.yaml")), "--lead",
             "--margin-aim", "8", "55", "--linear-noise", "--margin-weight", "5", "--evals", "60"]
+
+
+def lqr_recipe() -> list[str]:
+    """The LQR's tune options of (c) unless --lqr-tune-args (or --tune-args) is given (session 12, heli_bringup README
+    issue-24 LQR paragraph): K designed for the one-sample delay, the prefiltered reference (0.4 s) and its rate as the
+    rates' reference, the margins' shortfall weighted 20 on every model of the set after round 1, the rate filter a
+    knob, 32 multi-start points per axis, the board's noise in the linear pass, a 900 s budget (this 2-core machine under
+    load: the tunes took 311-587 s, none cut)."""
+    return ["--design-delay", "--rate-feedforward", "--margin-weight", "20", "--filter", "--starts", "32", "--linear-noise",
+            "--margins-every-model", "--budget", "900"]
+
+
 MIN_TRUTHS = 4  # of 5
 
 
@@ -191,9 +205,10 @@ def main() -> int:
     ap.add_argument("--tune-args", default=None, metavar="'ARGS'",
                     help="tune options for every tune of (a)-(c), one string (e.g. '--experiments fig_4_13'); default: the "
                          "PID's recipe (pid_recipe: pid_lead.yaml, --lead, --margin-aim 8 55, --linear-noise, --margin-weight 5, "
-                         "--evals 60) for (a), (b), and tune's own defaults for (c); '' = tune's defaults everywhere")
+                         "--evals 60) for (a), (b), and the LQR's (lqr_recipe) for (c); '' = tune's defaults everywhere")
     ap.add_argument("--lqr-tune-args", default=None, metavar="'ARGS'",
-                    help="(c): the lqr's tune options instead of --tune-args (e.g. '--filter --starts 32 --linear-noise')")
+                    help="(c): the lqr's tune options instead of its recipe (lqr_recipe) or --tune-args (e.g. '--filter "
+                         "--starts 32 --linear-noise'; '' = tune's defaults)")
     ap.add_argument("--params", nargs="+", default=None, metavar="FILE",
                     help="with --reach: starting params files (default heli_controller pid.yaml + pid_tuned.yaml)")
     a = ap.parse_args()
@@ -201,7 +216,7 @@ def main() -> int:
     root.mkdir(parents=True, exist_ok=True)
     spec = PS.load_default_spec()
     extra = pid_recipe() if a.tune_args is None else a.tune_args.split()
-    lqr_extra = a.lqr_tune_args.split() if a.lqr_tune_args is not None else ([] if a.tune_args is None else extra)
+    lqr_extra = a.lqr_tune_args.split() if a.lqr_tune_args is not None else (lqr_recipe() if a.tune_args is None else extra)
     if a.reach:
         return 0 if all([reach(c, spec, a.params) for c in a.controllers]) else 1
     ok = True

@@ -192,7 +192,7 @@ AXIS_MODES: tuple[str, ...] = ("derivative_on",)  # per-axis settings the tuned 
 LQR_DESIGN_DELAY = "lqr.design_delay_samples"  # the lqr's design delay (default 0; tune --design-delay: 1)
 LQR_RATE_FEEDFORWARD = "lqr.reference_rate_feedforward"  # the prefiltered reference's rate as the rates' reference
 # (default false; tune --rate-feedforward: true, the prefilter starting at RATE_FEEDFORWARD_PREFILTER_S where it is off)
-RATE_FEEDFORWARD_PREFILTER_S = 0.3  # s: a 40 deg yaw step at 3 tau ~ 0.9 s, inside the 2.5 s settling
+RATE_FEEDFORWARD_PREFILTER_S = 0.4  # s: 3 tau = 1.2 s, inside the 2.5 s settling (a 40 deg yaw step)
 SETTINGS: tuple[str, ...] = (LQR_DESIGN_DELAY, LQR_RATE_FEEDFORWARD, LQR_PREFILTER)  # settings of a type every tuned gain
 # depends on (a knob when tuned; carried where not default)
 
