@@ -274,7 +274,11 @@ class HilNode(Node):
                 self._write_host(out, new_recs)
             wait = self.pacer.wait_ns(core.cycle + core.chunk_cycles)  # > 0 also while catching up at the bounded rate
             if wait > 0:
-                self.pty.poller.poll(max(0, min(wait // 1_000_000, 2)))  # wakes early on host bytes
+                ms = min(wait // 1_000_000, 2)
+                if ms and self.host_connected:
+                    self.pty.poller.poll(ms)  # wakes early on host bytes
+                else:  # under 1 ms, or no host: the master's POLLHUP ends poll() at once (this RR thread spun a CPU)
+                    time.sleep(min(wait, 2_000_000) / 1e9)
 
     def _read_host(self) -> bytes:
         try:
