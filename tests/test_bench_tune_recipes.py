@@ -3,17 +3,18 @@ their inputs (no tune runs), and the LQR's sets what the recipe names (issue 24)
 
 from __future__ import annotations
 
-import sys
+import importlib.util
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from heli_bringup import tune
+from heli_bringup import tuning as T
 
-import bench_tune  # noqa: E402
-
-from heli_bringup import tune  # noqa: E402
-from heli_bringup import tuning as T  # noqa: E402
+# bench/ scripts are not a package (run by hand, not installed): load the file itself, as test_manifests expects
+_spec = importlib.util.spec_from_file_location("bench_tune", Path(__file__).resolve().parents[1] / "bench" / "bench_tune.py")
+bench_tune = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench_tune)
 
 
 @pytest.mark.parametrize(("ctype", "recipe"), [("pid", bench_tune.pid_recipe), ("lqr", bench_tune.lqr_recipe)])
