@@ -30,8 +30,11 @@ class Pty:
         self.poller.register(self.master, select.POLLIN)
 
     def host_connected(self) -> bool:
-        """True while some process has the slave open (no POLLHUP on the master)."""
-        return not any(ev & select.POLLHUP for _, ev in self.poller.poll(0))
+        """True while some process has the slave open (no POLLHUP on the master). Safe from any thread: a poll
+        object of its own per call (one poll object polled from two threads at once raises RuntimeError)."""
+        p = select.poll()
+        p.register(self.master, 0)  # POLLHUP is reported whatever the mask
+        return not any(ev & select.POLLHUP for _, ev in p.poll(0))
 
     def close(self) -> None:
         """Close the master (the host sees EOF / EIO) and remove the link."""
