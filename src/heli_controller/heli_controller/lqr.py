@@ -320,7 +320,8 @@ class LqrController:
         self._state = [0.0] * (len(AXES) * 8)
 
     def update(self, ref_rpy: Sequence[float], rpy: Sequence[float], rates: Sequence[float], dt: float) -> Outputs:
-        """u = sat(-K [wrap(y - r), w, z_hat, xi]); then xi and z_hat advance one sample."""
+        """u = sat(-K [wrap(y - r), w - w_ref, z_hat, xi]) (w_ref = 0 without lqr.reference_rate_feedforward); then xi
+        and z_hat advance one sample."""
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be finite and > 0, got {dt}")
         r = np.asarray(ref_rpy, dtype=float)

@@ -379,7 +379,8 @@ class Pacer:
         cyc0, tok = self._refill(now)
         tok -= int(cycle) - cyc0  # a chunk begun on a few tokens overdraws them: the next waits
         self._tokens = (now, int(cycle), tok)
-        lag = (self._wall_due(now) - int(cycle)) / F_CPU
+        behind = self._wall_due(now) - int(cycle)  # cycles
+        lag = behind / F_CPU
         self.max_lag_s = max(self.max_lag_s, lag)
         self._lag_sum += max(lag, 0.0)
         self._lag_n += 1
@@ -389,7 +390,6 @@ class Pacer:
             self.slipped_s += lag
             self.start(cycle)
             return 0.0
-        behind = self._wall_due(now) - int(cycle)
         if not self.catching_up and behind > self.burst_cycles:  # beyond the burst: the bucket holds it back
             self.catching_up = True
             self.catch_ups += 1
