@@ -246,12 +246,17 @@ def test_truth_commands_failsafe_latch_and_shutdown(procs, probe, tmp_path, kind
         # as the commands stopped, so the sample watchdog, checked first, tripped before the command
         # one (seen once in 936 in a CI run): a correct trip of the same fail-safe, named by cause
         assert int(fs["trips.sample_timeout"]) >= 1, fs
-        print(f"tripped on the sample watchdog first (host stall): {fs['reason']}")
+        # the AVR stood still through the stall (no samples, so no commands either): the fail-safe lines
+        # are the first the board reads after it, at the same sample index as the last command (seen
+        # in a CI run: 330 ms of wall time, 8 fail-safe lines queued at one AVR cycle), >= 100 ms later
+        wall = float(rows[first_fs]["wall_time"]) - float(rows[last_cmd]["wall_time"])
+        assert wall >= 0.1 and 0 <= gap <= 9, (wall, gap)
+        print(f"tripped on the sample watchdog first (host stall of {wall * 1e3:.0f} ms): {fs['reason']}")
     else:
         assert fs["reason"].startswith("no valid command") and int(fs["trips.command_timeout"]) >= 1, fs
-    # device side: 5 sample periods on a quiet host; a late last command or host / emulator
-    # scheduling lag on this shared 2-core machine moves it by a few
-    assert 3 <= gap <= 9, f"fail-safe {gap} sample periods after the last command"
+        # device side: 5 sample periods on a quiet host; a late last command or host / emulator
+        # scheduling lag on this shared 2-core machine moves it by a few
+        assert 3 <= gap <= 9, f"fail-safe {gap} sample periods after the last command"
     print(f"fail-safe reached the device {gap} sample periods after the last command")
 
     # 4. commands resume: latched, servos stay neutral until ~/clear_failsafe
